@@ -1,0 +1,1 @@
+"""controller_node: see README.md (node suite)."""

@@ -1,0 +1,1 @@
+"""mocap_bridge: see README.md (node suite)."""

@@ -1,0 +1,1 @@
+"""monitor_node: see README.md (node suite)."""
