@@ -1,0 +1,98 @@
+"""The supervisor's arming gate and every failsafe path (thesis 5.2's gate; issue 6/7)."""
+
+from __future__ import annotations
+
+import pytest
+
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.supervisor import FlightMode, Supervisor, SupervisorConfig
+
+
+def armed(config: SupervisorConfig | None = None) -> Supervisor:
+    s = Supervisor(config or SupervisorConfig(pose_timeout_s=0.1, arm_hold_s=0.5))
+    s.on_trajectory(0.0)
+    s.on_pose(0.0)
+    assert s.tick(0.0) == FlightMode.ARMED
+    return s
+
+
+def test_waits_for_trajectory_and_pose() -> None:
+    s = Supervisor()
+    s.on_pose(0.0)
+    assert s.tick(0.0) == FlightMode.WAITING
+    s.on_trajectory(0.0)
+    assert s.tick(0.01) == FlightMode.ARMED
+
+
+def test_tracking_starts_only_after_the_gate_held_for_arm_hold() -> None:
+    s = armed()
+    t, last_break = 0.0, 0.0
+    for k in range(100):
+        t = 0.01 * k
+        s.on_pose(t)
+        certified = k % 10 != 5  # the gate breaks every 10 steps: never 0.5 s in a row
+        last_break = last_break if certified else t
+        s.on_gate(t, certified=certified)
+        s.tick(t)
+    assert s.mode == FlightMode.ARMED
+    start = last_break + 0.01
+    while s.mode == FlightMode.ARMED:
+        t += 0.01
+        s.on_pose(t)
+        s.on_gate(t, certified=True)
+        s.tick(t)
+    assert s.mode == FlightMode.TRACKING
+    assert s.tracking_start is not None and s.tracking_start - start >= 0.5 - 1e-9
+    assert s.trajectory_time(s.tracking_start + 1.0) == pytest.approx(1.0)
+
+
+def test_stale_pose_goes_to_failsafe_and_latches() -> None:
+    s = armed()
+    s.on_pose(1.0)
+    assert s.tick(1.05) == FlightMode.ARMED
+    assert s.tick(1.2) == FlightMode.FAILSAFE
+    assert "stale pose" in s.reason
+    s.on_pose(1.3)
+    assert s.tick(1.3) == FlightMode.FAILSAFE  # latched: a returning pose does not re-arm
+
+
+def test_violation_triggers_failsafe_by_default_and_is_reported_otherwise() -> None:
+    s = armed()
+    s.on_violation(0.2, "||e_p|| 0.3 > L_p 0.21")
+    assert s.mode == FlightMode.FAILSAFE and "bound violation" in s.reason
+    s2 = armed(SupervisorConfig(failsafe_on_violation=False, arm_hold_s=0.0))
+    s2.on_pose(0.0)
+    s2.on_gate(0.0, True)
+    assert s2.mode == FlightMode.TRACKING
+    s2.on_violation(0.1, "x")
+    assert s2.mode == FlightMode.VIOLATION and s2.violation_seen
+    assert s2.trajectory_time(0.1) is not None
+
+
+def test_failsafe_command_descends_then_stops() -> None:
+    s = armed(SupervisorConfig(failsafe_descent_s=2.0, failsafe_thrust_ratio=0.8))
+    s.trigger_failsafe(10.0, "operator stop")
+    assert s.failsafe_thrust(10.5, hover_thrust=0.3) == pytest.approx(0.24)
+    assert s.failsafe_thrust(12.0, hover_thrust=0.3) == 0.0
+
+
+def test_arm_timeout() -> None:
+    s = armed(SupervisorConfig(arm_timeout_s=1.0))
+    for k in range(120):
+        s.on_pose(0.01 * k)
+        s.on_gate(0.01 * k, certified=False)
+        s.tick(0.01 * k)
+    assert s.mode == FlightMode.FAILSAFE and "arm_timeout" in s.reason
+
+
+def test_new_trajectory_ignored_while_tracking() -> None:
+    s = armed(SupervisorConfig(arm_hold_s=0.0))
+    s.on_gate(0.0, True)
+    start = s.tracking_start
+    s.on_trajectory(0.5)
+    assert s.mode == FlightMode.TRACKING and s.tracking_start == start
+
+
+def test_bad_config_names_the_field() -> None:
+    with pytest.raises(ParameterError, match="supervisor.failsafe_thrust_ratio"):
+        SupervisorConfig(failsafe_thrust_ratio=1.5)
