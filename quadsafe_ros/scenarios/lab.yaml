@@ -1,0 +1,56 @@
+# The lab reach-avoid task of thesis 5.3.1 (Figure 5.11): a small flight room with one pillar,
+# flown with a Crazyflie 2.1, Optitrack motion capture and the gains of thesis 5.1.2.
+# Units: metres, seconds, kg. Boxes are closed axis-aligned boxes [[lower, upper]]; the planner
+# inflates the obstacles and shrinks the domain and the target by p_safe = L_p (eqs 3.1-3.4).
+#
+# With the seed's L_p = 0.2589 m the shrunk target is only about 8 cm wide
+# ([0.459, 0.541] x [0.459, 0.541] x [1.159, 1.241]); a margin above 0.3 m empties it.
+
+name: lab
+
+# Operating domain X_o: the flight volume [-1, 1] x [-1, 1] x [0, 1.5].
+domain: {lower: [-1.0, -1.0, 0.0], upper: [1.0, 1.0, 1.5]}
+
+# The vehicle is first commanded to hover here.
+start: [-0.5, -0.5, 1.0]
+
+# Target set X_t.
+target: {lower: [0.2, 0.2, 0.9], upper: [0.8, 0.8, 1.5]}
+
+# Unsafe set X_u: one floor-to-ceiling pillar between the start and the target.
+obstacles:
+  - {lower: [-0.2, -0.2, 0.0], upper: [0.0, 0.0, 1.5]}
+
+# Crazyflie 2.1 (thesis 5.1).
+vehicle:
+  mass: 0.033
+  inertia: [2.31e-5, 2.31e-5, 4.125e-5]
+
+# "Under the same parameters mentioned in Section 5.1.2": limits, certificate and gain box
+# as in the seed's scenario.
+limits:
+  v_max: [1.0, 1.0, 1.0]
+  a_max: [0.1, 0.1, 9.9]
+
+certificate:
+  psi_bar: 0.005
+  alpha_psi: 0.4
+  V1_bar: 1.0e-4
+
+tuning:
+  gain_lower: 0.001
+  gain_upper: 0.05
+  weights: [1.0, 0.0, 0.0]
+
+planner:
+  alpha: 0.9
+  max_vertices: 400
+  c_sample: 0.9
+  seed: 0
+
+# The thesis does not give T0 for the lab; the room is about 1/3 the size of the seed's domain,
+# so the initial horizon is scaled down (Algorithm 2 grows it by alpha_T until the LP is feasible).
+trajectory:
+  control_points: 15
+  T0: 20.0
+  alpha_T: 1.1
