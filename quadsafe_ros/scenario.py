@@ -172,7 +172,9 @@ def _parse_yaml(text: str, file: str) -> Any:
         mark = exc.problem_mark or exc.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else _DOC
         problem = exc.problem or exc.context or "invalid YAML"
-        raise ScenarioError(file, where, f"YAML syntax error: {problem}") from None
+        # Constructor errors are well-formed YAML the loader refuses (an unsafe tag, a duplicate key).
+        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML syntax error"
+        raise ScenarioError(file, where, f"{kind}: {problem}") from None
     except yaml.YAMLError as exc:
         raise ScenarioError(file, _DOC, f"YAML error: {exc}") from None
 
