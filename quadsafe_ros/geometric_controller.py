@@ -40,14 +40,14 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from ._vec3 import cross, dot, unit_with_derivatives
 from .errors import ParameterError, QuadsafeError
 from .flat_output import FlatOutput
 from .gains import ControlGains
 from .state import QuadState
-from .tracking_errors import TrackingErrors, attitude_errors
+from .tracking_errors import TrackingErrors
 from .vehicle import VehicleParams
 
 Array = NDArray[np.float64]
@@ -99,32 +99,77 @@ class ControlOutput:
     errors: TrackingErrors
 
 
-class _VehicleConstants(NamedTuple):
+# Constant linear maps. A control step on one state costs what its numpy calls cost
+# (each a fraction of a microsecond on tiny arrays), so index gymnastics (fancy
+# indexing, stacking, many element writes) are replaced by products with constant
+# matrices: one call each, and they vectorise over runs just as well.
+
+# hat(w) flattened row-major = w @ _HAT (2.2, below 2.8).
+_HAT = np.zeros((3, 9))
+_HAT[2, 1], _HAT[1, 2], _HAT[2, 3], _HAT[0, 5], _HAT[1, 6], _HAT[0, 7] = -1.0, 1.0, 1.0, -1.0, -1.0, 1.0
+
+# For Q = R^T R_d flattened: Q @ _ERR = (e_R, Psi - 3/2), with e_R = (Q^T - Q)^vee / 2 (2.19)
+# and Psi = (3 - tr Q) / 2 (2.39).
+_ERR = np.zeros((9, 4))
+_ERR[5, 0], _ERR[7, 0] = 0.5, -0.5
+_ERR[6, 1], _ERR[2, 1] = 0.5, -0.5
+_ERR[1, 2], _ERR[3, 2] = 0.5, -0.5
+_ERR[[0, 4, 8], 3] = -0.5
+
+# Minimal desired attitude (2.28, with b2d's misprint fixed). With s = 1 / (1 + u3) and the
+# features (s u1 u1, s u1 u2, s u2 u1, s u2 u2, u1, u2, u3), A = [b1d b2d b3d k] (3x4,
+# flattened row-major) is _MIN_A0 + features @ _MIN_A, where k = e3 x u = (-u2, u1, 0):
+#   b1d = (1 - s u1^2, -s u1 u2, -u1), b2d = (-s u1 u2, 1 - s u2^2, -u2), b3d = u.
+_MIN_A = np.zeros((7, 12))
+_MIN_A0 = np.zeros(12)
+_MIN_A0[[0, 5]] = 1.0
+for (_row, _col), (_feat, _coef) in {
+    (0, 0): (0, -1.0), (0, 1): (1, -1.0), (0, 2): (4, 1.0), (0, 3): (5, -1.0),
+    (1, 0): (2, -1.0), (1, 1): (3, -1.0), (1, 2): (5, 1.0), (1, 3): (4, 1.0),
+    (2, 0): (4, -1.0), (2, 1): (5, -1.0), (2, 2): (6, 1.0),
+}.items():  # fmt: skip
+    _MIN_A[_feat, 4 * _row + _col] = _coef
+
+_EYE3 = np.eye(3)
+
+
+class _Plan(NamedTuple):
+    """Constants of one (vehicle, gains) pair, computed once."""
+
     m: float
-    g: float
-    J: Array
-    J_T: Array  # J transposed, for row-vector products w @ J^T = (J w)^T
-    force_tol: float
+    inv_m: float
+    kp: float
+    kv_m: float  # kv / m
+    kR: float
+    kw: float
+    J_T: Array  # J^T: row vectors times J_T are (J x)^T
+    g_e3: Array  # (0, 0, g)
+    M1: Array  # (3,5): rows (F_d, K1, K2) from rows (e_p, e_v, a_d + g e3, j_d, s_d); see geometric_controller
+    force_tol2: float  # (FORCE_TOL m g)^2
 
 
-_CONSTANTS: dict[int, tuple[VehicleParams, _VehicleConstants]] = {}
+_PLANS: dict[tuple[int, int], tuple[VehicleParams, ControlGains, _Plan]] = {}
 
 
-def _constants(vehicle: VehicleParams) -> _VehicleConstants:
-    """Per-vehicle constants, computed once (VehicleParams.J builds a new array per call)."""
-    hit = _CONSTANTS.get(id(vehicle))
-    if hit is not None and hit[0] is vehicle:
-        return hit[1]
-    J = vehicle.J
-    c = _VehicleConstants(
-        float(vehicle.mass),
-        float(vehicle.gravity),
-        J,
-        np.ascontiguousarray(J.T),
-        FORCE_TOL * vehicle.mass * vehicle.gravity,
-    )
-    _CONSTANTS[id(vehicle)] = (vehicle, c)
-    return c
+def _plan(vehicle: VehicleParams, gains: ControlGains) -> _Plan:
+    hit = _PLANS.get((id(vehicle), id(gains)))
+    if hit is not None and hit[0] is vehicle and hit[1] is gains:
+        return hit[2]
+    m, kp, kv = float(vehicle.mass), gains.kp, gains.kv
+    M1 = np.array([[-kp, -kv, m, 0.0, 0.0], [0.0, -kp, kv, m, 0.0], [0.0, 0.0, kp, kv, m]])
+    plan = _Plan(
+        m, 1.0 / m, kp, kv / m, gains.kR, gains.kw, np.ascontiguousarray(vehicle.J.T),
+        np.array([0.0, 0.0, float(vehicle.gravity)]), M1, _force_tol(vehicle) ** 2,
+    )  # fmt: skip
+    if len(_PLANS) > 64:  # gains change during tuning: keep the cache small
+        _PLANS.clear()
+    _PLANS[(id(vehicle), id(gains))] = (vehicle, gains, plan)
+    return plan
+
+
+def _force_tol(vehicle: VehicleParams | None) -> float:
+    m, g = (0.033, 9.81) if vehicle is None else (vehicle.mass, vehicle.gravity)
+    return FORCE_TOL * m * g
 
 
 def _runs(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], str]:
@@ -133,34 +178,30 @@ def _runs(mask: NDArray[np.bool_]) -> tuple[NDArray[np.intp], str]:
     return idx, where
 
 
-def _minimal_heading(u: Array, u_dot: Array, u_ddot: Array, R_d: Array) -> tuple[Array, Array]:
-    """Fill R_d with the minimal rotation e3 -> u (2.28, fixed) and return (w3, w3_dot).
+def _unit_rows(S: Array, G: Array) -> Array:
+    """Rows (u, u_dot, u_ddot) of u = x / ||x|| from the rows S = (x, x_dot, x_ddot) and G = S S^T.
 
-    With s = 1 / (1 + u3): b1d = (1 - u1^2 s, -u1 u2 s, -u1), b2d = (-u1 u2 s, 1 - u2^2 s, -u2),
-    w3 = s (u2 u1_dot - u1 u2_dot), w3_dot = s ((u2 u1_ddot - u1 u2_ddot) - u3_dot w3).
+    With n = ||x||, a = x.x_dot / n^2, b = x.x_ddot / n^2, c = x_dot.x_dot / n^2 (using
+    u.u_dot = 0 and u.u_ddot = -||u_dot||^2):
+        u = x / n,  u_dot = (x_dot - a x) / n,  u_ddot = (x_ddot - 2 a x_dot + (3 a^2 - b - c) x) / n.
     """
-    u1, u2, u3 = u[..., 0], u[..., 1], u[..., 2]
-    s = 1.0 / (1.0 + u3)
-    B = u1 * u2 * s
-    R_d[..., 0, 0] = 1.0 - u1 * u1 * s
-    R_d[..., 1, 0] = -B
-    R_d[..., 2, 0] = -u1
-    R_d[..., 0, 1] = -B
-    R_d[..., 1, 1] = 1.0 - u2 * u2 * s
-    R_d[..., 2, 1] = -u2
-    R_d[..., :, 2] = u
-    w3 = s * (u2 * u_dot[..., 0] - u1 * u_dot[..., 1])
-    w3_dot = s * ((u2 * u_ddot[..., 0] - u1 * u_ddot[..., 1]) - u_dot[..., 2] * w3)
-    return w3, w3_dot
+    inv_n2 = 1.0 / G[..., 0, 0]
+    a = G[..., 0, 1] * inv_n2
+    C = np.empty(S.shape)
+    C[...] = _EYE3
+    C[..., 1, 0] = -a
+    C[..., 2, 0] = 3.0 * a * a - (G[..., 0, 2] + G[..., 1, 1]) * inv_n2
+    C[..., 2, 1] = -2.0 * a
+    return (C @ S) * np.sqrt(inv_n2)[..., None, None]  # type: ignore[no-any-return]
 
 
-def _yaw_heading(
-    u: Array, u_dot: Array, u_ddot: Array, psi: Array, psi_dot: Array, psi_ddot: Array, R_d: Array
-) -> tuple[Array, Array, Array]:
-    """Fill R_d with the yaw-following frame of (2.45) and return (w3, w3_dot, ||y_C x u||).
+def _yaw_frame(
+    u: Array, u_dot: Array, u_ddot: Array, psi: Array, psi_dot: Array, psi_ddot: Array
+) -> tuple[Array, Array, Array, Array]:
+    """The yaw-following frame of (2.45): x_B = unit(y_C x u), y_B = u x x_B, z_B = u.
 
-    x_B = unit(y_C x u), y_B = u x x_B; w3 = y_B . x_B_dot and w3_dot = -w1 w2 + y_B . x_B_ddot
-    (the -w1 w2 term is added by the caller, which knows w1, w2).
+    Returns (R_d, w3, b2 . b1_ddot, ||y_C x u||) with w3 = y_B . x_B_dot; the caller adds
+    -w1 w2 to b2 . b1_ddot to get w3_dot.
     """
     c, s = np.cos(psi), np.sin(psi)
     shape = np.broadcast_shapes(u.shape, c.shape + (3,))
@@ -171,74 +212,74 @@ def _yaw_heading(
     y_c[..., 0] = -s
     y_c[..., 1] = c
     pd = psi_dot[..., None]
-    # y_C_dot = -psi_dot x_C, y_C_ddot = -psi_ddot x_C - psi_dot^2 y_C (2.60).
+    # y_C_dot = -psi_dot x_C (2.60), y_C_ddot = -psi_ddot x_C - psi_dot^2 y_C.
     y_c_dot = -pd * x_c
     y_c_ddot = -psi_ddot[..., None] * x_c - (pd * pd) * y_c
     xt = cross(y_c, u)
     xt_dot = cross(y_c_dot, u) + cross(y_c, u_dot)
     xt_ddot = cross(y_c_ddot, u) + 2.0 * cross(y_c_dot, u_dot) + cross(y_c, u_ddot)
     norm_xt = np.sqrt(dot(xt, xt))
-    safe = np.where((norm_xt > 0.0)[..., None], xt, 1.0)  # keep the arithmetic finite; the caller refuses these runs
+    safe = np.where((norm_xt > 0.0)[..., None], xt, 1.0)  # finite arithmetic; the caller refuses these runs
     b1, b1_dot, b1_ddot, _ = unit_with_derivatives(safe, xt_dot, xt_ddot)
     b2 = cross(u, b1)
+    R_d = np.empty(shape + (3,))
     R_d[..., :, 0] = b1
     R_d[..., :, 1] = b2
     R_d[..., :, 2] = u
-    return dot(b2, b1_dot), dot(b2, b1_ddot), norm_xt
+    return R_d, dot(b2, b1_dot), dot(b2, b1_ddot), norm_xt
 
 
 def desired_attitude(
-    F_d: Array,
-    F_d_dot: Array,
-    F_d_ddot: Array,
+    F_d: ArrayLike,
+    F_d_dot: ArrayLike,
+    F_d_ddot: ArrayLike,
     *,
     attitude: AttitudeMode | str = "minimal",
-    psi: Array | None = None,
-    psi_dot: Array | None = None,
-    psi_ddot: Array | None = None,
+    psi: ArrayLike | None = None,
+    psi_dot: ArrayLike | None = None,
+    psi_ddot: ArrayLike | None = None,
     vehicle: VehicleParams | None = None,
 ) -> tuple[Array, Array, Array]:
-    """R_d (2.25, 2.28 or 2.45), omega_d (2.26) and omega_d_dot (2.27) from F_d and two derivatives.
+    """R_d (2.25 with 2.28 or 2.45), omega_d (2.26) and omega_d_dot (2.27) from F_d and two derivatives.
 
-    Arrays have a leading run axis: F_d, F_d_dot, F_d_ddot (N,3); psi and its
-    derivatives (N,) or (1,), needed for ``attitude="yaw"``. ``vehicle`` sets the
-    scale of "||F_d|| is zero" (FORCE_TOL * m g; default the Crazyflie's m g).
-    Raises ControllerSingularity, naming the run, where R_d is undefined.
+    F_d, F_d_dot, F_d_ddot are (N,3) (or one 3-vector); psi and its derivatives
+    (N,) or scalars, needed for ``attitude="yaw"``. ``vehicle`` sets the scale of
+    "||F_d|| is zero" (FORCE_TOL * m g; default the Crazyflie's m g). Raises
+    ControllerSingularity, naming the run, where R_d is undefined.
     """
-    tol = _constants(vehicle).force_tol if vehicle is not None else FORCE_TOL * 0.033 * 9.81
-    F_d = np.asarray(F_d, dtype=float)
-    if F_d.ndim == 1:
-        F_d, F_d_dot, F_d_ddot = (
-            F_d[None],
-            np.asarray(F_d_dot, dtype=float)[None],
-            np.asarray(F_d_ddot, dtype=float)[None],
-        )
-    return _desired_attitude(
-        F_d, np.asarray(F_d_dot, float), np.asarray(F_d_ddot, float), attitude, psi, psi_dot, psi_ddot, tol
-    )
+    S = np.stack([np.atleast_2d(np.asarray(x, dtype=float)) for x in (F_d, F_d_dot, F_d_ddot)], axis=-2)
+    yaw = None
+    if attitude == "yaw":
+        if psi is None or psi_dot is None or psi_ddot is None:
+            raise ParameterError("psi", "attitude='yaw' needs psi, psi_dot and psi_ddot")
+        yaw = tuple(np.atleast_1d(np.asarray(x, dtype=float)) for x in (psi, psi_dot, psi_ddot))
+    R_d, W = _desired_attitude(S, attitude, yaw, _force_tol(vehicle) ** 2)
+    return R_d, W[..., 0], W[..., 1]
 
 
-def _desired_attitude(
-    F_d: Array,
-    F_d_dot: Array,
-    F_d_ddot: Array,
-    attitude: str,
-    psi: Array | None,
-    psi_dot: Array | None,
-    psi_ddot: Array | None,
-    force_tol: float,
-) -> tuple[Array, Array, Array]:
-    n = np.sqrt(dot(F_d, F_d))
-    small = n <= force_tol
+def _desired_attitude(S: Array, attitude: str, yaw: tuple[Array, ...] | None, force_tol2: float) -> tuple[Array, Array]:
+    """R_d and W = [omega_d omega_d_dot] (..., 3, 2) from the rows S = (F_d, F_d_dot, F_d_ddot).
+
+    For any frame with third column b3d = u the body rates (2.26)-(2.27) are
+        w_d     = (-b2d . u_dot, b1d . u_dot, w3),
+        w_d_dot = (w2 w3 - b2d . u_ddot, -w1 w3 + b1d . u_ddot, w3_dot),
+    (from R_d^T R_d_dot = hat(w_d) and b1d_dot = w3 b2d - w2 b3d, b2d_dot = -w3 b1d + w1 b3d);
+    only (w3, w3_dot) depend on the heading. For the minimal rotation (2.28), with
+    s = 1 / (1 + u3) and k = e3 x u: w3 = -s k . u_dot, w3_dot = -s (k . u_ddot + u3_dot w3).
+    """
+    G = S @ S.swapaxes(-1, -2)
+    n2 = G[..., 0, 0]
+    small = n2 <= force_tol2
     if small.any():
         idx, where = _runs(small)
         raise ControllerSingularity(
-            f"||F_d|| = {n[idx[0]]:.3g} N at {where}: the desired thrust direction b3d = F_d/||F_d|| "
-            "(2.28) is undefined (commanded acceleration cancels gravity)",
+            f"||F_d|| = {np.sqrt(n2[idx[0]]):.3g} N at {where}: the desired thrust direction "
+            "b3d = F_d/||F_d|| (2.28) is undefined (the commanded acceleration cancels gravity)",
             idx,
         )
-    u, u_dot, u_ddot, _ = unit_with_derivatives(F_d, F_d_dot, F_d_ddot)
-    R_d = np.empty(u.shape + (3,))
+    Urows = _unit_rows(S, G)
+    u = Urows[..., 0, :]
+    U2 = Urows[..., 1:, :]  # rows u_dot, u_ddot
     if attitude == "minimal":
         margin = 1.0 + u[..., 2]
         bad = margin <= SINGULAR_TOL
@@ -250,12 +291,20 @@ def _desired_attitude(
                 "that keeps the thrust pointing up",
                 idx,
             )
-        w3, w3_dot = _minimal_heading(u, u_dot, u_ddot, R_d)
-        yaw = False
+        s = 1.0 / margin
+        feat = np.empty(u.shape[:-1] + (7,))
+        su = u[..., :2] * s[..., None]
+        feat[..., :4] = (su[..., :, None] * u[..., None, :2]).reshape(u.shape[:-1] + (4,))
+        feat[..., 4:] = u
+        A = (feat @ _MIN_A + _MIN_A0).reshape(u.shape[:-1] + (3, 4))
+        Z = U2 @ A  # Z[k, i] = u^(k) . A_i
+        w3 = -s * Z[..., 0, 3]
+        w3_dot = -s * (Z[..., 1, 3] + Urows[..., 1, 2] * w3)
+        R_d = A[..., :3]
     elif attitude == "yaw":
-        if psi is None or psi_dot is None or psi_ddot is None:
+        if yaw is None:
             raise ParameterError("psi", "attitude='yaw' needs psi, psi_dot and psi_ddot")
-        w3, w3_dot, norm_xt = _yaw_heading(u, u_dot, u_ddot, psi, psi_dot, psi_ddot, R_d)
+        R_d, w3, b2_b1dd, norm_xt = _yaw_frame(u, U2[..., 0, :], U2[..., 1, :], *yaw)
         bad = norm_xt <= SINGULAR_TOL
         if bad.any():
             idx, where = _runs(bad)
@@ -264,22 +313,21 @@ def _desired_attitude(
                 f"{norm_xt[idx[0]]:.3g}): the yaw-following desired attitude (2.45) is undefined there",
                 idx,
             )
-        yaw = True
+        Z = U2 @ R_d
+        w3_dot = b2_b1dd + Z[..., 0, 1] * Z[..., 0, 0]  # - w1 w2 with w1 = -Z01, w2 = Z00
     else:
         raise ParameterError("attitude", f"must be one of {ATTITUDE_MODES}, got {attitude!r}")
-    # r[..., i, k] = b_i . (u_dot, u_ddot)[k]: one batched product gives all four projections.
-    r = np.swapaxes(R_d, -1, -2) @ np.stack([u_dot, u_ddot], axis=-1)
-    omega_d = np.empty(u.shape)
-    omega_d_dot = np.empty(u.shape)
-    w1 = -r[..., 1, 0]
-    w2 = r[..., 0, 0]
-    omega_d[..., 0] = w1
-    omega_d[..., 1] = w2
-    omega_d[..., 2] = w3
-    omega_d_dot[..., 0] = w2 * w3 - r[..., 1, 1]
-    omega_d_dot[..., 1] = r[..., 0, 1] - w1 * w3
-    omega_d_dot[..., 2] = w3_dot - w1 * w2 if yaw else w3_dot
-    return R_d, omega_d, omega_d_dot
+    W = np.empty(u.shape + (2,))
+    # (np.negative(x, out=view) with a strided x is wrong in numpy 2.4.6: plain assignment.)
+    W[..., 0, 0] = -Z[..., 0, 1]
+    w1 = W[..., 0, 0]
+    w2 = Z[..., 0, 0]
+    W[..., 1, 0] = w2
+    W[..., 2, 0] = w3
+    W[..., 0, 1] = w2 * w3 - Z[..., 1, 1]
+    W[..., 1, 1] = Z[..., 1, 0] - w1 * w3
+    W[..., 2, 1] = w3_dot
+    return R_d, W
 
 
 def geometric_controller(
@@ -294,42 +342,65 @@ def geometric_controller(
     ``desired`` holds one row (the same desired point for every run) or N rows.
     Raises ControllerSingularity (naming the run) where R_d is undefined, and
     ParameterError if an input is not finite: the output is never NaN.
+
+    From (2.23) and the model (2.6) with the commanded f (b3 = R e3):
+        F_d      = m a_g - kp e_p - kv e_v,   a_g = a_d + g e3,      f = F_d . b3
+        e_v_dot  = f b3 / m - a_g
+        F_d_dot  = m j_d - kp e_v - kv e_v_dot = K1 - c1 b3,          c1 = kv f / m
+        f_dot    = F_d_dot . b3 + F_d . b3_dot = K1 . b3 - c1 + F_d . b3_dot
+        e_v_ddot = (f_dot b3 + f b3_dot) / m - j_d
+        F_d_ddot = m s_d - kp e_v_dot - kv e_v_ddot = K2 - c2 b3 - c1 b3_dot,   c2 = (kp f + kv f_dot) / m
+    with K1 = m j_d + kv a_g - kp e_v, K2 = m s_d + kp a_g + kv j_d (independent of f) and
+    b3_dot = R hat(w) e3 = w2 b1 - w1 b2.
     """
-    c = _constants(vehicle)
-    m, g = c.m, c.g
-    kp, kv, kR, kw = gains.kp, gains.kv, gains.kR, gains.kw
-    n = state.p.shape[0]
-    k = desired.p.shape[0]
-    if k != 1 and k != n:
-        raise ParameterError("desired", f"must have 1 row or one per run ({n}), got {k}")
+    c = _plan(vehicle, gains)
+    p = state.p
+    n = p.shape[0]
+    if desired.p.shape[0] != 1 and desired.p.shape[0] != n:
+        raise ParameterError("desired", f"must have 1 row or one per run ({n}), got {desired.p.shape[0]}")
     R, w = state.R, state.w
-    a_d = desired.a
-    e_p = state.p - desired.p
-    e_v = state.v - desired.v
-    # (2.23): F_d = -kp e_p - kv e_v + m g e3 + m a_d
-    F_d = m * a_d - kp * e_p - kv * e_v
-    F_d[..., 2] += m * g
-    b3 = R[..., :, 2]
-    f = dot(F_d, b3)
-    # Model (2.6) with the commanded f gives e_v_dot; b3_dot = R hat(w) e3 = w2 b1 - w1 b2.
-    e_v_dot = (f / m)[..., None] * b3 - a_d
-    e_v_dot[..., 2] -= g
-    F_d_dot = m * desired.j - kp * e_v - kv * e_v_dot
-    b3_dot = w[..., 1:2] * R[..., :, 0] - w[..., 0:1] * R[..., :, 1]
-    f_dot = dot(F_d_dot, b3) + dot(F_d, b3_dot)
-    e_v_ddot = (f_dot[..., None] * b3 + f[..., None] * b3_dot) * (1.0 / m) - desired.j
-    F_d_ddot = m * desired.s - kp * e_v_dot - kv * e_v_ddot
-    R_d, omega_d, omega_d_dot = _desired_attitude(
-        F_d, F_d_dot, F_d_ddot, attitude, desired.psi, desired.psi_dot, desired.psi_ddot, c.force_tol
+    # Y rows: e_p (2.17), e_v (2.18), a_g, j_d, s_d; X = M1 Y has rows F_d, K1, K2.
+    Y = np.empty(p.shape[:-1] + (5, 3))
+    e_p = np.subtract(p, desired.p, out=Y[..., 0, :])
+    e_v = np.subtract(state.v, desired.v, out=Y[..., 1, :])
+    np.add(desired.a, c.g_e3, out=Y[..., 2, :])
+    Y[..., 3, :] = desired.j
+    Y[..., 4, :] = desired.s
+    X = c.M1 @ Y
+    XR = X @ R  # XR[i, k] = X_i . b_k
+    w1 = w[..., 0]
+    w2 = w[..., 1]
+    f = XR[..., 0, 2]
+    c1 = f * c.kv_m
+    f_dot = (XR[..., 1, 2] - c1) + (w2 * XR[..., 0, 0] - w1 * XR[..., 0, 1])
+    # S = X - D R^T has rows F_d, F_d_dot, F_d_ddot, where in the body frame
+    # D = [0; c1 e3; (c1 w2, -c1 w1, c2)] (c1 b3 and c2 b3 + c1 b3_dot, expressed in body axes).
+    D = np.zeros(X.shape)
+    D[..., 1, 2] = c1
+    D[..., 2, 0] = c1 * w2
+    D[..., 2, 1] = -c1 * w1
+    D[..., 2, 2] = (c.kp * f + c.kv_m * c.m * f_dot) * c.inv_m
+    S = X - D @ R.swapaxes(-1, -2)
+    R_d, W = _desired_attitude(
+        S, attitude, (desired.psi, desired.psi_dot, desired.psi_ddot) if attitude == "yaw" else None, c.force_tol2
     )
-    e_R, e_w, Psi, RtRd = attitude_errors(R, R_d, w, omega_d)
-    # tau = -kR e_R - kw e_w + w x Jw + J (R^T R_d w_d_dot - w x R^T R_d w_d)     (2.23)
-    q = w - e_w  # = R^T R_d omega_d
-    qd = (RtRd @ omega_d_dot[..., None])[..., 0]
-    tau = (cross(w, w @ c.J_T) - kR * e_R - kw * e_w) + (qd - cross(w, q)) @ c.J_T
+    RtRd = R.swapaxes(-1, -2) @ R_d
+    E = RtRd.reshape(RtRd.shape[:-2] + (9,)) @ _ERR
+    e_R = E[..., :3]
+    Q = RtRd @ W  # columns R^T R_d omega_d, R^T R_d omega_d_dot
+    q = Q[..., 0]
+    e_w = w - q  # (2.20)
+    # tau = -kR e_R - kw e_w + w x Jw - J (w x q) + J R^T R_d omega_d_dot   (2.23, hat(w) q = w x q)
+    H = (w @ _HAT).reshape(w.shape + (3,))
+    V = np.empty(w.shape + (2,))
+    V[..., 0] = w @ c.J_T
+    V[..., 1] = q
+    T = H @ V  # columns w x Jw, w x q
+    tau = (T[..., 0] - c.kR * e_R - c.kw * e_w) + (Q[..., 1] - T[..., 1]) @ c.J_T
     if not math.isfinite(float(np.add.reduce(tau, None)) + float(np.add.reduce(f, None))):
         _raise_non_finite(state, desired)
-    return ControlOutput(f, tau, F_d, R_d, omega_d, omega_d_dot, TrackingErrors(e_p, e_v, e_R, e_w, Psi))
+    errors = TrackingErrors(e_p, e_v, e_R, e_w, E[..., 3] + 1.5)
+    return ControlOutput(f, tau, S[..., 0, :], R_d, W[..., 0], W[..., 1], errors)
 
 
 def _raise_non_finite(state: QuadState, desired: FlatOutput) -> None:

@@ -21,7 +21,7 @@ from .state import QuadState
 
 Array = NDArray[np.float64]
 
-__all__ = ["TrackingErrors", "tracking_errors", "attitude_errors"]
+__all__ = ["TrackingErrors", "tracking_errors", "attitude_errors", "rotation_errors"]
 
 
 @dataclass
@@ -40,24 +40,27 @@ class TrackingErrors:
         return TrackingErrors(self.e_p[idx], self.e_v[idx], self.e_R[idx], self.e_w[idx], self.Psi[idx])
 
 
+_SKEW_A = np.array([5, 6, 1])  # flat indices of (1,2), (2,0), (0,1) in a row-major 3x3
+_SKEW_B = np.array([7, 2, 3])  # flat indices of (2,1), (0,2), (1,0)
+_DIAG = np.array([0, 4, 8])
+
+
+def rotation_errors(RtRd: Array) -> tuple[Array, Array]:
+    """(e_R, Psi) from Q = R^T R_d (..., 3, 3): e_R = (Q^T - Q)^vee / 2 (2.19), Psi = (3 - tr Q) / 2 (2.39)."""
+    q = RtRd.reshape(RtRd.shape[:-2] + (9,))
+    e_R = 0.5 * (q[..., _SKEW_A] - q[..., _SKEW_B])
+    Psi = 1.5 - 0.5 * np.add.reduce(q[..., _DIAG], -1)
+    return e_R, Psi
+
+
 def attitude_errors(R: Array, R_d: Array, w: Array, omega_d: Array) -> tuple[Array, Array, Array, Array]:
     """(e_R, e_w, Psi, R^T R_d) for R, R_d (N,3,3), omega, omega_d (N,3); (2.19), (2.20), (2.39).
 
     R^T R_d is returned because the controller (2.23) reuses it.
     """
-    Rt = np.swapaxes(R, -1, -2)
-    RtRd = Rt @ R_d
-    # (R_d^T R - R^T R_d) = (RtRd)^T - RtRd, so e_R = -vee-of-skew(RtRd) written out.
-    e_R = 0.5 * np.stack(
-        [
-            RtRd[..., 1, 2] - RtRd[..., 2, 1],
-            RtRd[..., 2, 0] - RtRd[..., 0, 2],
-            RtRd[..., 0, 1] - RtRd[..., 1, 0],
-        ],
-        axis=-1,
-    )
+    RtRd = R.swapaxes(-1, -2) @ R_d
+    e_R, Psi = rotation_errors(RtRd)
     e_w = w - (RtRd @ omega_d[..., None])[..., 0]
-    Psi = 0.5 * (3.0 - (RtRd[..., 0, 0] + RtRd[..., 1, 1] + RtRd[..., 2, 2]))
     return e_R, e_w, Psi, RtRd
 
 
