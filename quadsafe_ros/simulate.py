@@ -416,10 +416,13 @@ def simulate(
             stride = round(ratio)
             if stride < 1 or abs(ratio - stride) > 1e-6 * ratio:
                 raise ParameterError("record_dt", f"must be a positive multiple of dt = {h}, got {record_dt}")
-        return _simulate_lie_rk4(x0, trajectory, gains, vehicle, attitude, tf, h, stride, input_hook, progress)
+        # Overflow in a diverging run is detected (non-finite state) and reported per run; no warning spam.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return _simulate_lie_rk4(x0, trajectory, gains, vehicle, attitude, tf, h, stride, input_hook, progress)
     rdt = DEFAULT_RECORD_DT if record_dt is None else _positive("record_dt", record_dt)
     tols = (_positive("rtol", rtol), _positive("atol", atol))
-    return _simulate_rk45(x0, trajectory, gains, vehicle, attitude, tf, rdt, tols, input_hook, progress)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _simulate_rk45(x0, trajectory, gains, vehicle, attitude, tf, rdt, tols, input_hook, progress)
 
 
 def _progress_bar(enabled: bool, total: float, unit: str) -> Any:
@@ -720,8 +723,9 @@ class RigidBodySim:
         m = max(1, math.ceil(h / self.max_substep - 1e-9))
         sub = h / m
         state = self._state
-        for _substep in range(m):
-            state, _ = lie_rk4_step(state, sub, field)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+            for _substep in range(m):
+                state, _ = lie_rk4_step(state, sub, field)
         if _nonfinite_rows(state.p, state.v, state.R, state.w).any():
             raise QuadsafeError("RigidBodySim.step: the state became non-finite (command too large for dt?)")
         self._state = state
