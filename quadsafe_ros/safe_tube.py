@@ -230,8 +230,9 @@ def _safe_radius(y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha
     gap = np.maximum(y - ohi, olo - y)  # per-axis separation from each obstacle
     d = gap.max(axis=1)  # ||y - ClosestPoint(y, X~_u^(i))||_inf (3.8), < 0 only inside
     # Slab: S_i limits only the axis (or tied axes) attaining d_i. Cube: every axis by min d_i.
-    limit = np.where(gap >= d[:, None], d[:, None], np.inf).min(axis=0) if slab else d.min()
-    r = np.minimum(r, alpha * np.maximum(limit, 0.0))
+    ad = alpha * np.maximum(d, 0.0)  # (alpha inf would be NaN for alpha = 0: scale d, not the limit)
+    limit = np.where(gap >= d[:, None], ad[:, None], np.inf).min(axis=0) if slab else ad.min()
+    r = np.minimum(r, limit)
     lo, hi = y - r, y + r
     # Exact check as every consumer rebuilds the box: inside X~_o, and for every obstacle an axis
     # on which the box ends at or before the obstacle's face. Fails only by rounding (or when
