@@ -38,6 +38,9 @@ __all__ = [
     "from_dict",
     "idl_class",
     "idl_deserialize",
+    "idl_from_dict",
+    "idl_from_rosbags",
+    "normalize_type_name",
     "our_type_names",
     "serialize",
     "to_dict",
@@ -368,6 +371,50 @@ def idl_deserialize(data: bytes | bytearray | memoryview, name: str) -> Any:
         return cls.deserialize(bytes(data), has_header=True)
     except Exception as exc:  # cyclonedds raises struct.error, IndexError, UnicodeDecodeError...
         raise QuadsafeError(f"{normalize_type_name(name)}: cannot deserialise {len(data)} bytes: {exc}") from exc
+
+
+def idl_from_dict(name: str, values: Mapping[str, Any] | None = None, *, where: str = "") -> Any:
+    """Build an ``idl_class(name)`` instance from a nested dict; missing fields are zero.
+
+    Same checks as :func:`from_dict` (unknown fields, wrong types, array lengths), but
+    constructs the Cyclone classes directly, so both paths are tested independently.
+    """
+    from rosbags.interfaces import Nodetype
+
+    name = normalize_type_name(name)
+    values = dict(values or {})
+    where = where or name
+    _, fields = _fielddefs(name)
+    cls = idl_class(name)
+    known = {f for f, _ in fields}
+    for key in values:
+        if key not in known:
+            raise QuadsafeError(f"{where}.{key}: no such field in {name}")
+    kwargs: dict[str, Any] = {}
+    for fname, (kind, spec) in fields:
+        if fname not in values:
+            continue  # the dataclass default is the zero value
+        here = f"{where}.{fname}"
+        v = values[fname]
+        if kind == Nodetype.BASE:
+            kwargs[fname] = _base_value(spec[0], v, here)
+        elif kind == Nodetype.NAME:
+            if not isinstance(v, Mapping):
+                raise QuadsafeError(f"{here}: expected a mapping for {spec}, got {v!r}")
+            kwargs[fname] = idl_from_dict(spec, v, where=here)
+        else:
+            (sub_kind, sub_spec), length = spec
+            if isinstance(v, (str, bytes, Mapping)) or not hasattr(v, "__len__"):
+                raise QuadsafeError(f"{here}: expected a list, got {v!r}")
+            if kind == Nodetype.ARRAY and len(v) != length:
+                raise QuadsafeError(f"{here}: expected exactly {length} elements, got {len(v)}")
+            if kind == Nodetype.SEQUENCE and length and len(v) > length:
+                raise QuadsafeError(f"{here}: at most {length} elements allowed, got {len(v)}")
+            if sub_kind == Nodetype.BASE:
+                kwargs[fname] = [_base_value(sub_spec[0], x, f"{here}[{i}]") for i, x in enumerate(v)]
+            else:
+                kwargs[fname] = [idl_from_dict(sub_spec, x, where=f"{here}[{i}]") for i, x in enumerate(v)]
+    return cls(**kwargs)
 
 
 def idl_from_rosbags(msg: Any, name: str) -> Any:
