@@ -1,0 +1,332 @@
+"""Gain autotuning (thesis 4.4): minimise the uniform bounds over the gain box (4.63).
+
+    min  w1 L_p + w2 L_v + w3 L_f    over kp, kv, kR, kw in [k_lo, k_hi], gamma1, gamma2 in (0, 1)
+
+(the thesis minimises L_p alone, i.e. weights (1, 0, 0); seed-facts). The
+bounds are evaluated by :func:`~quadsafe_ros.uniform_bounds.closed_form_bounds`,
+vectorised over candidates, and the winner is recomputed by the reference
+:func:`~quadsafe_ros.uniform_bounds.uniform_bounds`.
+
+Three optimisers, all seeded by ``TuningConfig.seed`` through a numpy Generator
+(the same seed gives the same gains):
+
+- ``"multistart"`` (default): a batch of random candidates evaluated at once,
+  then L-BFGS-B from the best few, with gradients by central differences that are
+  themselves one batched evaluation.
+- ``"dual_annealing"``: :func:`scipy.optimize.dual_annealing` on the same
+  objective, with the batched gradient for its local searches.
+- ``"simulated_annealing"``: Algorithm 3 of the thesis (the seed used MATLAB's
+  simulannealbnd from kp = kv = kR = kw = 0.05, gamma1 = gamma2 = 0.5).
+
+The search runs in normalised coordinates u in [0, 1]^6: gains log-uniformly
+over [k_lo, k_hi] (the box spans decades, and the bounds depend on ratios of
+gains), gammas linearly over [eps, 1 - eps]. The objective is the logarithm of
+(4.63), which is scale-free (SA's temperature is a relative change) and finite
+where the bounds themselves overflow.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import dual_annealing, minimize
+
+from .config import CertificateParams, Limits, TuningConfig
+from .errors import ParameterError, QuadsafeError
+from .gains import ControlGains
+from .uniform_bounds import BoundProblem, UniformBounds, closed_form_bounds, uniform_bounds
+from .vehicle import VehicleParams
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "METHODS",
+    "TuneResult",
+    "TuningObjective",
+    "autotune",
+    "multistart",
+    "dual_annealing_search",
+    "simulated_annealing",
+    "straightforward_objective",
+]
+
+METHODS = ("multistart", "dual_annealing", "simulated_annealing")
+
+# gamma in [GAMMA_EPS, 1 - GAMMA_EPS]: (4.41)-(4.42) are strict, and at gamma = 1
+# W'_1 or W'_2 is singular.
+GAMMA_EPS = 1e-6
+# log-objective given to the optimisers for candidates outside the domain: finite,
+# so line searches and acceptance tests keep working, and larger than any real value.
+PENALTY = 1e3
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The tuned gains and their certified bounds."""
+
+    gains: ControlGains
+    gamma1: float
+    gamma2: float
+    bounds: UniformBounds
+    method: str
+    seed: int
+    wall_time_s: float
+    evaluations: int
+    objective: float  # w1 L_p + w2 L_v + w3 L_f at the optimum
+    weights: tuple[float, float, float]
+
+
+class TuningObjective:
+    """The objective of (4.63) on normalised coordinates, batched; counts evaluations."""
+
+    def __init__(
+        self, vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: CertificateParams, tuning: TuningConfig
+    ) -> None:
+        self.problem = BoundProblem.from_inputs(vehicle, a_max, cert)
+        self.lo = float(tuning.gain_lower)
+        self.hi = float(tuning.gain_upper)
+        self.weights = tuple(float(w) for w in tuning.weights)
+        self.evaluations = 0
+        self._log_ratio = math.log(self.hi / self.lo)
+
+    def decode(self, u: ArrayLike) -> Array:
+        """(..., 6) normalised -> (..., 6) physical (kp, kv, kR, kw, gamma1, gamma2)."""
+        ua = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        out = np.empty_like(ua)
+        out[..., :4] = self.lo * np.exp(self._log_ratio * ua[..., :4])
+        out[..., 4:] = GAMMA_EPS + (1.0 - 2.0 * GAMMA_EPS) * ua[..., 4:]
+        return out
+
+    def encode(self, x: ArrayLike) -> Array:
+        """Inverse of :meth:`decode` (physical -> normalised, clipped to the box)."""
+        xa = np.asarray(x, dtype=float)
+        out = np.empty_like(xa)
+        out[..., :4] = np.log(np.clip(xa[..., :4], self.lo, self.hi) / self.lo) / self._log_ratio
+        out[..., 4:] = (np.clip(xa[..., 4:], GAMMA_EPS, 1.0 - GAMMA_EPS) - GAMMA_EPS) / (1.0 - 2.0 * GAMMA_EPS)
+        return np.clip(out, 0.0, 1.0)
+
+    def batch(self, u: ArrayLike) -> Array:
+        """log objective of every row of ``u`` (K, 6); PENALTY where invalid."""
+        x = self.decode(np.atleast_2d(u))
+        self.evaluations += x.shape[0]
+        cf = closed_form_bounds(self.problem, x[:, 0], x[:, 1], x[:, 2], x[:, 3], x[:, 4], x[:, 5])
+        f = cf.log_objective(self.weights)
+        return np.where(np.isfinite(f), np.minimum(f, PENALTY), PENALTY)
+
+    def scalar(self, u: ArrayLike) -> float:
+        return float(self.batch(np.asarray(u, dtype=float)[None, :])[0])
+
+    def value_and_grad(self, u: ArrayLike, h: float = 1e-7) -> tuple[float, Array]:
+        """f(u) and its gradient by central differences, as one batched evaluation of 13 points.
+
+        At a face of the box the difference is one-sided (the step is clipped to [0, 1]).
+        """
+        u0 = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        n = u0.size
+        eye = np.eye(n) * h
+        up = np.clip(u0 + eye, 0.0, 1.0)
+        dn = np.clip(u0 - eye, 0.0, 1.0)
+        f = self.batch(np.vstack([u0[None, :], up, dn]))
+        width = np.diagonal(up - dn)
+        g = np.where(width > 0, (f[1 : n + 1] - f[n + 1 :]) / np.where(width > 0, width, 1.0), 0.0)
+        return float(f[0]), g
+
+
+def straightforward_objective(
+    vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: CertificateParams, weights: tuple[float, float, float]
+) -> Callable[[ArrayLike], float]:
+    """(4.63) on physical variables through the reference :func:`uniform_bounds` (numpy.linalg, one point at a time).
+
+    The peer of the benchmark and the cross-check of the tests; +PENALTY-like
+    large value (1e6) where the reference refuses the point.
+    """
+    w1, w2, w3 = weights
+
+    def f(x: ArrayLike) -> float:
+        kp, kv, kR, kw, g1, g2 = (float(v) for v in np.asarray(x, dtype=float))
+        try:
+            b = uniform_bounds(vehicle, ControlGains(kp, kv, kR, kw), g1, g2, a_max, cert)
+        except ParameterError:
+            return 1e6
+        return w1 * b.L_p + w2 * b.L_v + w3 * b.L_f
+
+    return f
+
+
+# ---------------------------------------------------------------------------
+# Optimisers on normalised coordinates. Each returns (u_best, f_best).
+# ---------------------------------------------------------------------------
+
+
+def _local_lbfgsb(obj: TuningObjective, u0: Array, maxiter: int = 200) -> tuple[Array, float]:
+    res = minimize(
+        obj.value_and_grad,
+        u0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=[(0.0, 1.0)] * u0.size,
+        options={"maxiter": maxiter, "ftol": 1e-13, "gtol": 1e-10},
+    )
+    return np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0), float(res.fun)
+
+
+def multistart(
+    obj: TuningObjective, rng: np.random.Generator, *, n_samples: int = 4096, n_starts: int = 4
+) -> tuple[Array, float]:
+    """Random batch of ``n_samples`` candidates (one vectorised call), L-BFGS-B from the best ``n_starts``.
+
+    Starts are taken best-first, skipping candidates within 0.05 (normalised,
+    infinity norm) of an earlier start, so they sample distinct basins.
+    """
+    if n_samples < 1 or n_starts < 1:
+        raise ParameterError("tuning.multistart", f"n_samples and n_starts must be >= 1, got {n_samples}, {n_starts}")
+    u = rng.random((n_samples, 6))
+    f = obj.batch(u)
+    order = np.argsort(f, kind="stable")
+    starts: list[Array] = []
+    for i in order:
+        if len(starts) == n_starts:
+            break
+        if all(np.max(np.abs(u[i] - s)) > 0.05 for s in starts):
+            starts.append(u[i])
+    best_u, best_f = u[order[0]], float(f[order[0]])
+    for s in starts:
+        ul, fl = _local_lbfgsb(obj, s)
+        if fl < best_f:
+            best_u, best_f = ul, fl
+    return best_u, best_f
+
+
+def dual_annealing_search(obj: TuningObjective, rng: np.random.Generator, *, maxiter: int = 100) -> tuple[Array, float]:
+    """:func:`scipy.optimize.dual_annealing` over [0, 1]^6, local searches by L-BFGS-B with the batched gradient."""
+    res = dual_annealing(
+        obj.scalar,
+        bounds=[(0.0, 1.0)] * 6,
+        maxiter=maxiter,
+        seed=rng,
+        minimizer_kwargs={
+            "method": "L-BFGS-B",
+            "jac": lambda u: obj.value_and_grad(u)[1],
+            "bounds": [(0.0, 1.0)] * 6,
+        },
+    )
+    return np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0), float(res.fun)
+
+
+def simulated_annealing(
+    obj: TuningObjective,
+    rng: np.random.Generator,
+    *,
+    x0: ArrayLike | None = None,
+    max_iter: int = 3000,
+    T0: float = 1.0,
+    cooling: float = 0.995,
+    step: float = 0.25,
+    delta: float = 1e-6,
+    stall_iter: int = 500,
+    chains: int = 1,
+) -> tuple[Array, float]:
+    """Algorithm 3 (thesis 4.4.2): simulated annealing with the Metropolis rule.
+
+    From k_init (default, as the seed: every gain at the box's upper end and
+    gamma1 = gamma2 = 0.5), repeat: k_new = Neighbor(k_current), a Gaussian step of
+    size ``step * sqrt(T / T0)`` reflected into the box; accept when
+    Delta L < 0 or e^{-Delta L / T} >= U(0, 1); cool T <- cooling * T. Stop after
+    ``max_iter`` iterations, or once the best value has improved by less than
+    ``delta`` over ``stall_iter`` iterations (the "Delta L > delta" test of
+    Algorithm 3). Returns the best point visited (as MATLAB's simulannealbnd does).
+
+    ``chains`` > 1 runs independent chains side by side (one batched evaluation
+    per iteration); the thesis's algorithm is ``chains = 1``.
+    """
+    if chains < 1 or max_iter < 1:
+        raise ParameterError(
+            "tuning.simulated_annealing", f"chains and max_iter must be >= 1, got {chains}, {max_iter}"
+        )
+    # The seed's initial guess: every gain at the box's upper end, gamma1 = gamma2 = 0.5.
+    start = np.array([1.0, 1.0, 1.0, 1.0, 0.5, 0.5]) if x0 is None else obj.encode(np.asarray(x0, dtype=float))
+    cur = np.tile(start, (chains, 1))
+    f_cur = obj.batch(cur)
+    best_i = int(np.argmin(f_cur))
+    best_u, best_f = cur[best_i].copy(), float(f_cur[best_i])
+    last_best, last_improve = best_f, 0
+    T = T0
+    for i in range(1, max_iter + 1):
+        prop = cur + rng.normal(0.0, step * math.sqrt(T / T0), cur.shape)
+        # Reflect into [0, 1] (a clip would pile proposals on the faces).
+        prop = np.abs(prop)
+        prop = 1.0 - np.abs(1.0 - np.mod(prop, 2.0))
+        f_new = obj.batch(prop)
+        dL = f_new - f_cur
+        accept = (dL < 0.0) | (np.exp(-np.maximum(dL, 0.0) / max(T, 1e-300)) >= rng.random(chains))
+        cur = np.where(accept[:, None], prop, cur)
+        f_cur = np.where(accept, f_new, f_cur)
+        j = int(np.argmin(f_cur))
+        if f_cur[j] < best_f:
+            best_u, best_f = cur[j].copy(), float(f_cur[j])
+        if last_best - best_f > delta:
+            last_best, last_improve = best_f, i
+        elif i - last_improve >= stall_iter:
+            break
+        T *= cooling
+    return best_u, best_f
+
+
+# ---------------------------------------------------------------------------
+# Entry point
+# ---------------------------------------------------------------------------
+
+
+def autotune(
+    vehicle: VehicleParams,
+    a_max: ArrayLike | Limits,
+    cert: CertificateParams,
+    tuning: TuningConfig,
+    method: str | None = None,
+    **options: Any,
+) -> TuneResult:
+    """Solve (4.63) with ``method`` (default ``tuning.method``) and return the certified result.
+
+    ``options`` go to the optimiser (e.g. ``n_samples`` for multistart, ``chains``
+    for simulated annealing). Raises :class:`ParameterError` for an unknown method
+    and :class:`QuadsafeError` if no point of the box gives finite bounds.
+    """
+    name = tuning.method if method is None else method
+    if name not in METHODS:
+        raise ParameterError("tuning.method", f"unknown method {name!r} (choose from {', '.join(METHODS)})")
+    obj = TuningObjective(vehicle, a_max, cert, tuning)
+    rng = np.random.default_rng(tuning.seed)
+    t0 = time.perf_counter()
+    if name == "multistart":
+        u, f = multistart(obj, rng, **options)
+    elif name == "dual_annealing":
+        u, f = dual_annealing_search(obj, rng, **options)
+    else:
+        u, f = simulated_annealing(obj, rng, **options)
+    wall = time.perf_counter() - t0
+    if not f < PENALTY:
+        raise QuadsafeError(
+            f"tuning: no gains in [{tuning.gain_lower}, {tuning.gain_upper}] give finite bounds for this vehicle"
+        )
+    x = obj.decode(u)
+    gains = ControlGains(float(x[0]), float(x[1]), float(x[2]), float(x[3]))
+    bounds = uniform_bounds(vehicle, gains, float(x[4]), float(x[5]), a_max, cert)
+    w1, w2, w3 = obj.weights
+    return TuneResult(
+        gains=gains,
+        gamma1=float(x[4]),
+        gamma2=float(x[5]),
+        bounds=bounds,
+        method=name,
+        seed=tuning.seed,
+        wall_time_s=wall,
+        evaluations=obj.evaluations,
+        objective=w1 * bounds.L_p + w2 * bounds.L_v + w3 * bounds.L_f,
+        weights=(w1, w2, w3),
+    )
