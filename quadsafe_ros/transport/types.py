@@ -232,6 +232,13 @@ def from_dict(name: str, values: Mapping[str, Any] | None = None, *, where: str 
     return typestore().types[name](**kwargs)
 
 
+def normalize_fieldname(name: str) -> str:
+    """The Python attribute for a .msg field (rosbags appends '_' to Python keywords)."""
+    import keyword
+
+    return f"{name}_" if keyword.iskeyword(name) else name
+
+
 def _zero_base(base: str) -> Any:
     if base in ("string", "wstring"):
         return ""
@@ -248,8 +255,12 @@ def to_dict(msg: Any) -> Any:
         return msg.tolist()
     if isinstance(msg, (list, tuple)):
         return [to_dict(x) for x in msg]
+    msgtype = getattr(msg, "__msgtype__", None)
+    if isinstance(msgtype, str) and not isinstance(msg, type):
+        # Fields from the type definition: rosbags classes also list constants and
+        # ``__msgtype__`` as dataclass fields.
+        return {name: to_dict(getattr(msg, normalize_fieldname(name))) for name in field_names(msgtype)}
     if dataclasses.is_dataclass(msg) and not isinstance(msg, type):
-        # rosbags classes carry ``__msgtype__`` as a dataclass field: not a message field.
         return {f.name: to_dict(getattr(msg, f.name)) for f in dataclasses.fields(msg) if not f.name.startswith("__")}
     if isinstance(msg, np.generic):
         return msg.item()
