@@ -12,9 +12,10 @@ The result is waypoints p_0..p_N and radii r_0..r_N meeting (3.7):
     p_N + [[-r_N, r_N]] in X~_t.
 
 Every box, the last included, lies in the shrunk domain and meets no inflated obstacle's interior
-(a box may touch an inflated obstacle's face: the obstacle is closed, but the tracking error
-stays within p_safe of the box, so a touching box keeps the vehicle outside the real
-obstacle X_u^(i), which is all (3.2) asks). The claims hold exactly in floating point, not
+(a box may touch an inflated obstacle's face, which (3.7) read with the closed X~_u forbids;
+the tracking error stays within p_safe, so a touching box still keeps the vehicle out of the
+interior of the real obstacle X_u^(i), at worst on its boundary; only a start on such a face
+or a degenerate safe box produces one, since alpha < 1 keeps every other box strictly clear). The claims hold exactly in floating point, not
 within a tolerance: every radius is rounded down until ``p - r`` and ``p + r`` (the way every
 consumer rebuilds a box) satisfy them.
 
@@ -27,10 +28,12 @@ ball is not a box, and the tube (3.7) needs boxes centred at the waypoints, so t
 reads S as a box region (``region`` argument of :func:`safe_radius`):
 
 - ``"slab"`` (default): S_i = {z : |z_k - x_k| <= alpha d_i} for the axis k along which x is
-  farthest from X~_u^(i) (the axis that attains the inf-norm distance d_i). The box then stays
-  a distance >= (1 - alpha) d_i short of the obstacle along k, so it avoids the obstacle
-  whatever its extent on the other axes. This is the largest centred box the distance d_i
-  certifies, and the default because larger boxes mean fewer of them.
+  farthest from X~_u^(i) (the axis attaining the inf-norm distance d_i), and S_i = R^3 when H
+  alone already clears X~_u^(i) along some axis (r_H,k <= alpha times the separation along k).
+  The box then stops short of each obstacle along one axis, a distance >= (1 - alpha) times the
+  separation, so it avoids the obstacle whatever its extent on the other axes. This keeps the
+  boxes as large as the distances d_i certify (wide along corridors, not just across them), and
+  is the default because larger boxes mean fewer of them.
 - ``"cube"``: S_i = x + alpha d_i B_inf, the ball of the text taken in the inf-norm (a subset
   of the slab); the conservative literal reading.
 
@@ -218,28 +221,40 @@ def safe_radius(
     dhi = np.asarray(domain_hi, dtype=float)
     olo = np.asarray(obstacles_lo, dtype=float).reshape(-1, 3)
     ohi = np.asarray(obstacles_hi, dtype=float).reshape(-1, 3)
+    if yv.shape != (3,) or not np.all((yv >= dlo) & (yv <= dhi)):
+        raise ParameterError("y", f"must be a point of the domain [{dlo.tolist()}, {dhi.tolist()}], got {yv.tolist()}")
+    if np.any(np.all((yv > olo) & (yv < ohi), axis=1)):
+        raise ParameterError("y", f"{yv.tolist()} is inside an obstacle: no safe box exists")
     return _safe_radius(yv, dlo, dhi, olo, ohi, float(alpha), region == "slab")
 
 
 def _safe_radius(y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha: float, slab: bool) -> Array:
-    """:func:`safe_radius` on validated arrays (the RRT's inner loop: few numpy calls)."""
+    """:func:`safe_radius` on validated arrays (the RRT's inner loop: a fixed, small number of numpy calls)."""
     # H(y, X~_o): radius - |center - y| = min(y - a, b - y) componentwise.
     r = np.maximum(np.minimum(y - dlo, dhi - y), 0.0)
     if olo.shape[0] == 0:
         return _round_down(y, r, dlo, dhi)
-    gap = np.maximum(y - ohi, olo - y)  # per-axis separation from each obstacle
-    d = gap.max(axis=1)  # ||y - ClosestPoint(y, X~_u^(i))||_inf (3.8), < 0 only inside
-    # Slab: S_i limits only the axis (or tied axes) attaining d_i. Cube: every axis by min d_i.
-    ad = alpha * np.maximum(d, 0.0)  # (alpha inf would be NaN for alpha = 0: scale d, not the limit)
-    limit = np.where(gap >= d[:, None], ad[:, None], np.inf).min(axis=0) if slab else ad.min()
-    r = np.minimum(r, limit)
+    gap = np.maximum(y - ohi, olo - y)  # per-axis separation from each obstacle (>= 0: on one side)
+    # alpha * separation, the half-width S_i allows along each axis (-inf where y is not clear of it).
+    G = np.where(gap >= 0.0, alpha * np.maximum(gap, 0.0), -np.inf)
+    if slab:
+        # An obstacle that H already clears along some axis constrains nothing; every other one
+        # limits the axis attaining its inf-norm distance d_i = max_k gap_ik (3.8).
+        unsat = ~np.any(r <= G, axis=1)
+        if unsat.any():
+            Gu = G[unsat]
+            k = np.argmax(Gu, axis=1)
+            r = np.minimum(r, np.where(k[:, None] == np.arange(3), np.maximum(Gu, 0.0), np.inf).min(axis=0))
+    else:
+        r = np.minimum(r, max(float(G.max(axis=1).min()), 0.0))  # alpha min_i d_i on every axis
     lo, hi = y - r, y + r
     # Exact check as every consumer rebuilds the box: inside X~_o, and for every obstacle an axis
     # on which the box ends at or before the obstacle's face. Fails only by rounding (or when
-    # alpha d is below an ulp); then round r down against the same faces.
+    # alpha d is below an ulp); then round r down against the faces of the axis with most slack.
     if (lo >= dlo).all() and (hi <= dhi).all() and ((hi <= olo) | (lo >= ohi)).any(axis=1).all():
         return r
-    sep = gap >= d[:, None]
+    k = np.argmax(G - r, axis=1)
+    sep = k[:, None] == np.arange(3)
     is_above = (olo - y) >= (y - ohi)
     face_hi = np.where(sep & is_above, olo, np.inf).min(axis=0)
     face_lo = np.where(sep & ~is_above, ohi, -np.inf).max(axis=0)

@@ -141,6 +141,48 @@ def test_safe_box_is_centred_inside_the_domain_and_off_every_obstacle(y, obstacl
     np.testing.assert_allclose(cube, literal, rtol=1e-12, atol=1e-300)
 
 
+@given(
+    y=point,
+    obstacles=st.lists(st.tuples(point, point), min_size=1, max_size=4),
+    scale=st.floats(min_value=-6, max_value=6),
+    offset=st.floats(min_value=-1e4, max_value=1e4),
+)
+@settings(max_examples=300, deadline=None)
+def test_safe_box_is_exact_at_any_scale(y, obstacles, scale, offset):
+    """p - r and p + r obey the domain and every obstacle face in floating point, not just in exact
+    arithmetic (naive radii break this for about 7% of random mixed-magnitude boxes)."""
+    s = 10.0**scale
+    yv = offset + s * np.array(y)
+    olo = offset + s * np.array([np.minimum(a, b) for a, b in obstacles])
+    ohi = offset + s * np.array([np.maximum(a, b) for a, b in obstacles])
+    dlo, dhi = offset + np.zeros(3), offset + s * np.ones(3)
+    assume(np.all((yv >= dlo) & (yv <= dhi)) and not np.any(np.all((yv > olo) & (yv < ohi), axis=1)))
+    for region in ("slab", "cube"):
+        r = safe_radius(yv, dlo, dhi, olo, ohi, 0.9, region)  # type: ignore[arg-type]
+        lo, hi = yv - r, yv + r
+        assert np.all(lo >= dlo) and np.all(hi <= dhi)
+        assert not np.any(np.all((lo < ohi) & (hi > olo) & (olo < ohi), axis=1))
+
+
+def test_radii_are_rounded_down_where_rounding_would_leave_the_domain():
+    dlo, dhi, y = -0.01946653723366363, 4415.98993056852, 1562.6095001009135
+    naive = min(y - dlo, dhi - y)
+    assert y - naive < dlo or y + naive > dhi  # the float trap this guards against
+    r = safe_radius([y] * 3, [dlo] * 3, [dhi] * 3, np.zeros((0, 3)), np.zeros((0, 3)), 0.9)
+    assert np.all(y - r >= dlo) and np.all(y + r <= dhi)
+    assert np.all(naive - r <= 4 * np.spacing(naive))  # only by an ulp or so
+
+
+def test_safe_box_needs_a_free_point():
+    with pytest.raises(ValueError, match="inside an obstacle"):
+        safe_radius([0.5, 0.5, 0.5], np.zeros(3), np.ones(3), [[0.4, 0.4, 0.4]], [[0.6, 0.6, 0.6]], 0.9)
+    with pytest.raises(ValueError, match="point of the domain"):
+        safe_radius([1.5, 0.5, 0.5], np.zeros(3), np.ones(3), np.zeros((0, 3)), np.zeros((0, 3)), 0.9)
+    # On an obstacle's face the box is flat across that face, and still off the interior.
+    r = safe_radius([0.4, 0.5, 0.5], np.zeros(3), np.ones(3), [[0.4, 0.4, 0.4]], [[0.6, 0.6, 0.6]], 0.9)
+    assert r[0] == 0.0 and r[1] > 0 and r[2] > 0
+
+
 @given(x=st.tuples(*[st.floats(-10, 10)] * 3), a=point, b=point)
 @settings(max_examples=200, deadline=None)
 def test_closest_point_is_3_8(x, a, b):

@@ -1,0 +1,119 @@
+"""Safe-tube benchmark: planning time and box count on the seed's scenario, against the seed.
+
+    python -m benchmarks.bench_tube [--quick] [--seeds N] [--scenario NAME_OR_PATH]
+
+For the margins p_safe = 0.2589 m (the seed's L_p) and 0.212 m (what a global optimiser of the
+gains reaches, seed-facts.md), and for both readings of the safe box (``slab``, the default, and
+``cube``, the inf-norm reading of S; see quadsafe_ros/safe_tube.py), it runs the modified RRT
+(Algorithm 1) with the scenario's planner settings over planner seeds 0..N-1 and prints:
+
+- how many seeds found a tube within max_vertices;
+- the median wall time of ``safe_tube`` (check_margin, RRT, shortest path) and its ratio to the
+  seed's 0.06 s (MATLAB on an i7-12700, thesis 5.1.3);
+- the median number of boxes N+1 of (3.7) and of trajectory segments N, and the ratio of the
+  boxes to the seed's 15 (the thesis counts 15 boxes and 15 Bezier segments);
+- the median RRT size and the figures of the default seed 0 (what ``quadsafe plan`` does).
+
+Not like with like: one MATLAB run (rng "default") against a distribution over seeds here, on
+a different machine; the box count of the seed is a single draw of a random algorithm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from dataclasses import replace
+
+import numpy as np
+import scipy
+
+from quadsafe_ros.safe_tube import NoPathFound, SafeTube, safe_tube, tube_invariants
+from quadsafe_ros.scenario import load_scenario
+
+SEED_TIME_S = 0.06  # thesis 5.1.3
+SEED_BOXES = 15
+MARGINS = (0.2589, 0.212)
+
+
+def _run(name: str, margin: float, region: str, seeds: int) -> dict[str, float]:
+    scenario = load_scenario(name)
+    times, boxes, vertices = [], [], []
+    default: SafeTube | None = None
+    for seed in range(seeds):
+        cfg = replace(scenario.planner, seed=seed)
+        t0 = time.perf_counter()
+        try:
+            tube = safe_tube(scenario, margin, cfg, region=region)  # type: ignore[arg-type]
+        except NoPathFound:
+            times.append(time.perf_counter() - t0)  # a failure costs its time too
+            continue
+        times.append(time.perf_counter() - t0)
+        problems = tube_invariants(tube, scenario)
+        if problems:  # never expected: the benchmark refuses to report an unsafe tube
+            raise AssertionError(f"seed {seed}: {problems[0]}")
+        boxes.append(tube.n_boxes)
+        vertices.append(tube.vertices_explored)
+        if seed == 0:
+            default = tube
+    med_t = float(np.median(times))
+    row = {
+        "found": len(boxes),
+        "time": med_t,
+        "boxes": float(np.median(boxes)) if boxes else float("nan"),
+        "min_boxes": float(min(boxes)) if boxes else float("nan"),
+        "max_boxes": float(max(boxes)) if boxes else float("nan"),
+        "vertices": float(np.median(vertices)) if vertices else float("nan"),
+        "seed0_boxes": float(default.n_boxes) if default else float("nan"),
+        "seed0_time": default.wall_time_s if default else float("nan"),
+    }
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_tube", description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10 seeds instead of --seeds")
+    parser.add_argument("--seeds", type=int, default=50, help="planner seeds 0..N-1 per case (default 50)")
+    parser.add_argument("--scenario", default="seed_5m", help="scenario file or shipped name (default seed_5m)")
+    args = parser.parse_args(argv)
+    seeds = 10 if args.quick else args.seeds
+
+    print("bench_tube: safe tube by the modified RRT (Algorithm 1) + shortest path")
+    print(
+        f"  machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
+        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+    )
+    scenario = load_scenario(args.scenario)
+    p = scenario.planner
+    print(
+        f"  scenario {scenario.name}: {len(scenario.obstacles)} obstacles; planner alpha={p.alpha}, "
+        f"max_vertices={p.max_vertices}, c_sample={p.c_sample}; seeds 0..{seeds - 1}"
+    )
+    print(f"  seed (MATLAB, i7-12700): {SEED_BOXES} boxes in {SEED_TIME_S} s")
+    safe_tube(scenario, MARGINS[0])  # warm-up (imports, caches)
+    header = (
+        f"  {'margin':>7} {'region':>6} {'found':>7} {'median ms':>10} {'x seed':>7} "
+        f"{'boxes med [min-max]':>20} {'segments':>8} {'x seed':>7} {'RRT size':>8} {'seed 0':>14}"
+    )
+    print(header)
+    for margin in MARGINS:
+        for region in ("slab", "cube"):
+            r = _run(args.scenario, margin, region, seeds)
+            boxes = f"{r['boxes']:.1f} [{r['min_boxes']:.0f}-{r['max_boxes']:.0f}]" if r["found"] else "-"
+            seed0 = (
+                f"{r['seed0_boxes']:.0f} b, {r['seed0_time'] * 1e3:.1f} ms"
+                if r["seed0_boxes"] == r["seed0_boxes"]
+                else "no path"
+            )
+            print(
+                f"  {margin:>7.4f} {region:>6} {r['found']:>3}/{seeds:<3} {r['time'] * 1e3:>10.2f} "
+                f"{r['time'] / SEED_TIME_S:>7.2f} {boxes:>20} {r['boxes'] - 1:>8.1f} "
+                f"{r['boxes'] / SEED_BOXES:>7.2f} {r['vertices']:>8.0f} {seed0:>14}"
+            )
+    print("  x seed: ratio to the seed's figure (time / 0.06 s, boxes / 15); < 1 is better.")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
