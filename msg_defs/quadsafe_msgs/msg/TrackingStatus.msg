@@ -35,3 +35,7 @@ uint8 state
 
 # Human-readable detail (e.g. which bound was violated).
 string detail
+
+# Time along the trajectory [s] since tracking started (the controller's
+# supervisor armed at header.stamp - trajectory_time); -1 when not tracking.
+float64 trajectory_time
