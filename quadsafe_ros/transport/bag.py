@@ -33,7 +33,7 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import yaml
 from rosbags.interfaces import (
@@ -72,7 +72,7 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 ROS_DISTRO = "jazzy"
-BAG_VERSION = 9
+BAG_VERSION: Literal[9] = 9
 # rmw's "infinite" duration as rosbag2 writes it (RMW_DURATION_INFINITE = {INT64_MAX / 1e9 s, rest ns}).
 INFINITE = QosTime(9223372036, 854775807)
 _DDS_INFINITY_NS = 2**63 - 1
@@ -422,7 +422,7 @@ class BagWriter:
             raise QuadsafeError(f"{conn.topic}: {len(data)} bytes is shorter than the CDR encapsulation header")
         with self._lock:
             self._require_open()
-            self._writer.write(conn, timestamp_ns, data)
+            self._writer.write(conn, timestamp_ns, bytes(data) if isinstance(data, bytearray) else data)
             self._counts[conn.topic] += 1
             self._flush_if_due_locked()
 
