@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
-__all__ = ["dot", "cross", "unit_with_derivatives", "unit_rows_with_derivatives"]
+__all__ = ["dot", "cross", "unit_with_derivatives"]
 
 _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
@@ -46,31 +46,3 @@ def unit_with_derivatives(x: Array, x_dot: Array, x_ddot: Array) -> tuple[Array,
     u_dot = (x_dot - n_dot * u) * inv
     u_ddot = (x_ddot - dot(u, x_ddot)[..., None] * u - 2.0 * n_dot * u_dot) * inv - dot(u_dot, u_dot)[..., None] * u
     return u, u_dot, u_ddot, n
-
-
-def unit_rows_with_derivatives(S: Array) -> tuple[Array, Array]:
-    """The rows (u, u_dot, u_ddot) of u = x / ||x|| from the rows S = (x, x_dot, x_ddot), and ||x||^2.
-
-    ``S`` has shape (..., 3, 3). The same identities as :func:`unit_with_derivatives`
-    make every row a combination of the rows of S; with n = ||x||,
-    a = x.x_dot / n^2, b = x.x_ddot / n^2, c = x_dot.x_dot / n^2:
-        u = x / n,  u_dot = (x_dot - a x) / n,
-        u_ddot = (x_ddot - 2 a x_dot + (3 a^2 - b - c) x) / n,
-    so one Gram matrix S S^T and one product C S give all three (few numpy calls,
-    which is what a single-state control step pays for). The caller guarantees n > 0.
-    """
-    G = S @ S.swapaxes(-1, -2)
-    n2 = G[..., 0, 0]
-    inv_n2 = 1.0 / n2
-    a = G[..., 0, 1] * inv_n2
-    inv_n = np.sqrt(inv_n2)
-    C = np.empty(S.shape)
-    C[..., 0, 0] = inv_n
-    C[..., 0, 1:] = 0.0
-    C[..., 1, 0] = -a * inv_n
-    C[..., 1, 1] = inv_n
-    C[..., 1, 2] = 0.0
-    C[..., 2, 0] = (3.0 * a * a - (G[..., 0, 2] + G[..., 1, 1]) * inv_n2) * inv_n
-    C[..., 2, 1] = 2.0 * C[..., 1, 0]  # -2 a / n
-    C[..., 2, 2] = inv_n
-    return C @ S, n2
