@@ -1,0 +1,5 @@
+"""Figures (matplotlib, Agg backend): the only part of the package that imports matplotlib.
+
+One module per topic (``plan_plot`` for the environment, tube and trajectory, ...);
+each takes core objects and writes or returns a figure, so the core never needs matplotlib.
+"""
