@@ -145,24 +145,24 @@ def axis_angle_from_rotation(r: ArrayLike) -> tuple[Array, Array]:
     """Unit axis and angle in [0, pi] of R (A.1.5, eq. A.3); axis e3 for the identity."""
     r = np.asarray(r, dtype=float)
     cos_t = np.clip(0.5 * (np.trace(r, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
-    angle = np.arccos(cos_t)
     v = vee(r)  # = axis * sin(angle)
     sin_t = np.linalg.norm(v, axis=-1)
+    # atan2 is accurate over the whole range (arccos loses half the digits near 0 and pi).
+    angle = np.arctan2(sin_t, cos_t)
     axis = np.where(sin_t[..., None] > 1e-9, v / np.maximum(sin_t, 1e-300)[..., None], 0.0)
-    # Near angle = pi the skew part vanishes: read the axis off (R + I) / 2 = a a^T.
+    # Near angle = pi the skew part vanishes: read the axis off the symmetric part,
+    # (R + R^T)/2 - cos(t) I = (1 - cos t) a a^T, and take its sign from the skew part.
     near_pi = (sin_t <= 1e-6) & (cos_t < 0.0)
     if np.any(near_pi):
-        sym = 0.5 * (r + np.eye(3))
+        sym = 0.5 * (r + np.swapaxes(r, -1, -2)) - cos_t[..., None, None] * np.eye(3)
         diag = np.clip(np.diagonal(sym, axis1=-2, axis2=-1), 0.0, None)
         k = np.argmax(diag, axis=-1)
         col = np.take_along_axis(sym, k[..., None, None].repeat(3, axis=-1), axis=-2)[..., 0, :]
         col = col / np.maximum(np.linalg.norm(col, axis=-1, keepdims=True), 1e-300)
+        col = np.where(np.sum(col * v, axis=-1, keepdims=True) < 0.0, -col, col)
         axis = np.where(near_pi[..., None], col, axis)
     identity = (sin_t <= 1e-9) & (cos_t >= 0.0)
     axis = np.where(identity[..., None], np.array([0.0, 0.0, 1.0]), axis)
-    # For small angles the skew part is exact and more accurate than arccos.
-    small = cos_t > 0.99
-    angle = np.where(small, np.arcsin(np.clip(sin_t, 0.0, 1.0)), angle)
     return axis, angle
 
 
