@@ -171,18 +171,28 @@ def _local_lbfgsb(obj: TuningObjective, u0: Array, maxiter: int = 200) -> tuple[
         jac=True,
         method="L-BFGS-B",
         bounds=[(0.0, 1.0)] * u0.size,
-        options={"maxiter": maxiter, "ftol": 1e-13, "gtol": 1e-10},
+        options={"maxiter": maxiter, "ftol": 1e-11, "gtol": 1e-10},
     )
     return np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0), float(res.fun)
 
 
 def multistart(
-    obj: TuningObjective, rng: np.random.Generator, *, n_samples: int = 4096, n_starts: int = 4
+    obj: TuningObjective,
+    rng: np.random.Generator,
+    *,
+    n_samples: int = 4096,
+    n_starts: int = 6,
+    agree_starts: int = 2,
+    agree_tol: float = 1e-5,
 ) -> tuple[Array, float]:
     """Random batch of ``n_samples`` candidates (one vectorised call), L-BFGS-B from the best ``n_starts``.
 
     Starts are taken best-first, skipping candidates within 0.05 (normalised,
-    infinity norm) of an earlier start, so they sample distinct basins.
+    infinity norm) of an earlier start, so they sample distinct basins. The
+    search stops early once ``agree_starts`` local searches have ended at the
+    same best value (within ``agree_tol`` in log objective, i.e. a relative
+    1e-5 in the bound): independent starts agreeing on the minimum is the usual
+    multistart stopping evidence.
     """
     if n_samples < 1 or n_starts < 1:
         raise ParameterError("tuning.multistart", f"n_samples and n_starts must be >= 1, got {n_samples}, {n_starts}")
@@ -196,10 +206,17 @@ def multistart(
         if all(np.max(np.abs(u[i] - s)) > 0.05 for s in starts):
             starts.append(u[i])
     best_u, best_f = u[order[0]], float(f[order[0]])
+    agree = 0
     for s in starts:
         ul, fl = _local_lbfgsb(obj, s)
+        if abs(fl - best_f) <= agree_tol:
+            agree += 1  # another basin led to the same minimum
+        elif fl < best_f:
+            agree = 1
         if fl < best_f:
             best_u, best_f = ul, fl
+        if agree >= agree_starts:
+            break
     return best_u, best_f
 
 

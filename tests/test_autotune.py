@@ -122,8 +122,8 @@ def test_weights_choose_what_is_minimised():
     mixed = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningConfig(weights=(1.0, 1.0, 1.0)))
     b = mixed.bounds
     assert mixed.objective == pytest.approx(b.L_p + b.L_v + b.L_f)
-    for other in (lp.bounds, lf.bounds):
-        assert mixed.objective <= other.L_p + other.L_v + other.L_f
+    for other in (lp.bounds, lf.bounds):  # to the optimiser's precision (multistart agree_tol)
+        assert mixed.objective <= (other.L_p + other.L_v + other.L_f) * (1 + 1e-5)
 
 
 def test_another_vehicle_and_box_are_tuned_within_the_box():
