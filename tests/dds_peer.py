@@ -69,6 +69,15 @@ def role_pub(a: argparse.Namespace, ros: list[str]) -> int:
                 emit("timeout", where="match")
                 return 2
         emit("matched", count=pub.get_subscription_count())
+    if a.start_file:
+        # The test creates this file once the subscriber reports its side matched too.
+        from pathlib import Path
+
+        while not Path(a.start_file).exists():
+            node.spin_once(0.02)
+            if time.monotonic() > deadline:
+                emit("timeout", where="start file")
+                return 2
     period = 1.0 / a.rate
     next_t = time.monotonic()
     for seq in range(a.count):
@@ -104,6 +113,14 @@ def role_sub(a: argparse.Namespace, ros: list[str]) -> int:
     emit("ready", topic=sub.topic)
     deadline = time.monotonic() + a.timeout
     matched = False
+    if a.expect_incompatible:
+        # DDS-level status (test-only): the writer was discovered and refused on QoS grounds.
+        while time.monotonic() < deadline:
+            node.spin_once(0.05)
+            status = sub.reader.get_requested_incompatible_qos_status()
+            if status.total_count > 0:
+                emit("incompatible", count=status.total_count, matched=sub.get_publisher_count())
+                break
     while len(got) < a.count and time.monotonic() < deadline:
         node.spin_once(0.05)
         if not matched and sub.get_publisher_count() > 0:
@@ -326,6 +343,23 @@ def role_simtimer(a: argparse.Namespace, ros: list[str]) -> int:
     return 0 if len(fires) >= a.fires else 3
 
 
+def role_spin(a: argparse.Namespace, ros: list[str]) -> int:
+    node = create_node(a.name, argv=["peer", *ros])
+    pub = node.create_publisher(POSE, a.topic, profile(a.qos, a.depth))
+    ticks = [0]
+
+    def tick() -> None:
+        ticks[0] += 1
+        pub.publish(pose(node, ticks[0]))
+        if ticks[0] == 3:
+            emit("spinning")
+
+    node.create_timer(1.0 / a.rate, tick)
+    node.spin()  # returns on SIGTERM / Ctrl-C
+    emit("stopped", ticks=ticks[0], ok=node.ok())
+    return 0
+
+
 ROLES = {
     "pub": role_pub,
     "sub": role_sub,
@@ -335,6 +369,7 @@ ROLES = {
     "params": role_params,
     "clockpub": role_clockpub,
     "simtimer": role_simtimer,
+    "spin": role_spin,
 }
 
 
@@ -356,6 +391,8 @@ def main(argv: list[str]) -> int:
     p.add_argument("--rate", type=float, default=50.0)
     p.add_argument("--wait-match", type=int, default=0)
     p.add_argument("--until-unmatched", action="store_true")
+    p.add_argument("--start-file", default="")
+    p.add_argument("--expect-incompatible", action="store_true")
     p.add_argument("--timeout", type=float, default=60.0)
     p.add_argument("--grace", type=float, default=0.0)
     p.add_argument("--expect", default="")

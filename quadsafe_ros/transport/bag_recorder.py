@@ -45,6 +45,8 @@ from rosbags.interfaces import QosDurability, QosHistory, QosLiveliness, QosReli
 
 from ..errors import QuadsafeError
 from .bag import INFINITE, BagWriter
+from .dds_backend import domain_id_from_env
+from .names import dds_topic_name, resolve_topic
 from .types import idl_class, serialize, type_hash, typestore
 
 try:  # The raw wire bytes of each sample: no Python deserialise + serialise round trip.
@@ -138,6 +140,7 @@ def reader_qos_for(offered: Sequence[BagQos], ros_type: str) -> Qos:
         Policy.ResourceLimits(max_samples=-1, max_instances=-1, max_samples_per_instance=-1),
         # ROS logs a warning per endpoint without the type hash (ros2-wire-facts.md).
         Policy.Userdata(f"typehash={type_hash(ros_type)};".encode()),
+        Policy.DataRepresentation(use_cdrv0_representation=True),  # XCDR1, as rmw_cyclonedds
     )
 
 
@@ -177,7 +180,7 @@ class RecordStats:
 class BagRecorder:
     """Subscribe to ROS 2 topics on a DDS domain and write every sample to a bag.
 
-    ``topics``: ROS names to record (``/cf1/pose``; a missing leading slash is added), or
+    ``topics``: ROS names to record (``/cf1/pose``; relative names resolve to ``/``), or
     ``all_topics=True`` for every topic whose type our typestore knows. ``on_subscribed``
     is called with (topic, type) each time a subscription is created.
     """
@@ -192,10 +195,8 @@ class BagRecorder:
         flush_interval: float = 0.2,
         on_subscribed: Callable[[str, str], None] | None = None,
     ) -> None:
-        wanted = {t if t.startswith("/") else "/" + t for t in topics}
-        for t in wanted:
-            if t == "/" or t.endswith("/") or " " in t:
-                raise QuadsafeError(f"topic {t!r}: not a valid ROS topic name")
+        # Relative names resolve against the root namespace, as for ``ros2 bag record``.
+        wanted = {resolve_topic(t, "/", "quadsafe_bag_recorder") for t in topics}
         if all_topics and wanted:
             raise QuadsafeError("topics: give either topic names or -a/--all, not both")
         if not all_topics and not wanted:
@@ -287,7 +288,9 @@ class BagRecorder:
             _log.warning("%s: publishers disagree on the type %s; recording %s", topic, sorted(types), ros_type)
         offered = [p.qos for p in pubs if p.ros_type == ros_type]
         qos = reader_qos_for(offered, ros_type)
-        reader: DataReader[Any] = DataReader(participant, Topic(participant, "rt" + topic, idl_class(ros_type)), qos)
+        reader: DataReader[Any] = DataReader(
+            participant, Topic(participant, dds_topic_name(topic), idl_class(ros_type)), qos
+        )
         waitset.attach(ReadCondition(reader, _ANY_STATE))
         conn = self._writer.add_topic(topic, ros_type, offered)
         reliable = qos[Policy.Reliability] != Policy.Reliability.BestEffort
@@ -341,11 +344,7 @@ def _take_raw(reader: DataReader[Any], topic: str, ros_type: str) -> tuple[int, 
 
 def _domain_id(domain_id: int | None) -> int:
     if domain_id is None:
-        raw = os.environ.get("ROS_DOMAIN_ID", "0").strip() or "0"
-        try:
-            domain_id = int(raw)
-        except ValueError:
-            raise QuadsafeError(f"ROS_DOMAIN_ID: {raw!r} is not an integer") from None
+        return domain_id_from_env()  # ROS_DOMAIN_ID, as every node of ours reads it
     if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= 232:
         raise QuadsafeError(f"domain: {domain_id!r} is not a DDS domain id in 0..232")
     return domain_id

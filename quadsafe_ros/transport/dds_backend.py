@@ -277,7 +277,7 @@ class _DdsSubscription:
                     msg = self.cls.deserialize(data)
                 except Exception as exc:  # malformed CDR: struct.error, UnicodeDecodeError, IndexError...
                     self._node._drops.drop(
-                        self.topic, f"cannot deserialise {len(data)} bytes as {self.type_name}: {exc}"
+                        self.topic, f"cannot deserialise {len(data)} bytes as {self.type_name}: {exc}", "malformed"
                     )
                     continue
                 self.received += 1

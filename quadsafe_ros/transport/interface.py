@@ -223,26 +223,28 @@ def finite_check(msg: Any, path: str = "") -> str | None:
 
 
 class DropLog:
-    """Rate-limited "dropped message on <topic>" warnings (at most one per interval per topic)."""
+    """Rate-limited "dropped message on <topic>" warnings: at most one per interval per topic and kind."""
 
     def __init__(self, logger: Logger, interval_s: float = 1.0) -> None:
         self._logger = logger
         self._interval = interval_s
-        self._last: dict[str, float] = {}
-        self._suppressed: dict[str, int] = {}
+        self._last: dict[tuple[str, str], float] = {}
+        self._suppressed: dict[tuple[str, str], int] = {}
         self.total: dict[str, int] = {}
 
-    def drop(self, topic: str, reason: str) -> None:
+    def drop(self, topic: str, reason: str, kind: str = "non-finite") -> None:
+        """Count a dropped message; log it unless one of this kind was logged within the interval."""
         self.total[topic] = self.total.get(topic, 0) + 1
+        key = (topic, kind)
         now = time.monotonic()
-        last = self._last.get(topic)
+        last = self._last.get(key)
         if last is not None and now - last < self._interval:
-            self._suppressed[topic] = self._suppressed.get(topic, 0) + 1
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
             return
-        extra = self._suppressed.pop(topic, 0)
+        extra = self._suppressed.pop(key, 0)
         more = f" ({extra} more dropped since the last report)" if extra else ""
         self._logger.warning(f"dropped message on {topic}: {reason}{more}")
-        self._last[topic] = now
+        self._last[key] = now
 
 
 def guarded_subscription_callback(
