@@ -125,6 +125,7 @@ def test_physical_pwm_model_produces_the_commanded_wrench(f: float, tau: np.ndar
     np.testing.assert_allclose(wrench_cf, np.concatenate([[f], tau_cf]), rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(motor_forces(f, tau, V, frame=frame), forces, rtol=1e-9, atol=1e-15)  # type: ignore[arg-type]
     f2, tau2 = wrench_from_motor_forces(forces, V, frame=frame)  # type: ignore[arg-type]
+    assert f2 == pytest.approx(f, rel=1e-12)
     np.testing.assert_allclose(tau2, tau, atol=1e-15)
 
 
