@@ -55,7 +55,7 @@ def stand_in_trajectory(duration: float = SEED_DURATION) -> DesiredTrajectory:
     """A smooth rest-to-rest polynomial START -> GOAL over ``duration``, standing in for the plan."""
     from quadsafe_ros.reference_trajectories import Polynomial
 
-    return Polynomial.rest_to_rest(START, GOAL, duration)  # type: ignore[attr-defined,no-any-return]
+    return Polynomial.rest_to_rest(START, GOAL, duration)
 
 
 def plan_trajectory(path: str) -> DesiredTrajectory:
@@ -231,7 +231,8 @@ def main(argv: list[str] | None = None) -> int:
 
     print(
         f"bench_sim: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python "
-        f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+        f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"load average {os.getloadavg()[0]:.2f} (other processes slow every figure alike)"
     )
     source = f"plan {args.plan}" if args.plan else f"stand-in polynomial {START} -> {GOAL}"
     print(

@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.simulate import RigidBodySim, lie_rk4_step
+from quadsafe_ros.reference_trajectories import Circle, Hover
+from quadsafe_ros.simulate import RigidBodySim, SimResult, lie_rk4_step, simulate
 from quadsafe_ros.so3 import exp_so3, orthogonality_error
 from quadsafe_ros.state import QuadState
 from quadsafe_ros.vehicle import VehicleParams
@@ -140,3 +141,197 @@ def test_rigid_body_sim_input_hook_and_bad_commands() -> None:
     assert exc.value.field == "initial.p"
     with pytest.raises(QuadsafeError):
         RigidBodySim(QuadState.from_arrays([0.0, 0.0, 1.0]), VEHICLE).step(1e300, [1e300, 0.0, 0.0], 1.0)
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def initial_states(p_d0: np.ndarray, n: int, seed: int = 0) -> QuadState:
+    """Initial states sampled as in thesis 5.1.4 around p_d(0)."""
+    rng = np.random.default_rng(seed)
+    return QuadState.from_arrays(
+        p_d0 + rng.uniform(-0.2, 0.2, (n, 3)),
+        rng.uniform(-0.05, 0.05, (n, 3)),
+        exp_so3(rng.uniform(-0.05, 0.05, (n, 3))),
+        rng.uniform(-0.05, 0.05, (n, 3)),
+    )
+
+
+def circle() -> Circle:
+    return Circle((0.0, 0.0), radius=0.5, period=20.0, height=1.0, turns=1.5, ramp=5.0)
+
+
+def assert_converges(r: SimResult) -> None:
+    """Errors decay window by window, end small, and never exceed their start by much."""
+    assert not r.failed.any(), r.failure_message
+    e_p = np.linalg.norm(r.errors.e_p, axis=-1)  # (T, N)
+    windows = np.array_split(np.arange(r.t.size), 4)
+    env = np.array([e_p[w].max(axis=0) for w in windows])  # (4, N) envelope per quarter
+    assert np.all(np.diff(env, axis=0) < 0.0), env
+    assert np.all(e_p[-1] < 0.01 * e_p[0])
+    e_v0 = np.linalg.norm(r.errors.e_v[0], axis=-1)
+    # The translational loop (2.29)-(2.30) is a damped oscillator with natural frequency sqrt(kp / m):
+    # the error cannot grow beyond its start plus what the initial velocity error carries.
+    w_n = np.sqrt(SEED_GAINS.kp / VEHICLE.mass)
+    assert np.all(e_p.max(axis=0) <= e_p[0] + 2.0 * e_v0 / w_n + 1e-9)
+    assert np.all(r.errors.Psi[-1] < 1e-6)
+    assert np.all(np.linalg.norm(r.errors.e_w[-1], axis=-1) < 1e-3)
+    assert np.all((r.f > 0.0) & (r.f < VEHICLE.thrust_max))
+
+
+def test_hover_converges_from_the_thesis_initial_set() -> None:
+    target = np.array([0.5, 0.5, 1.0])
+    x0 = initial_states(target, 6)
+    r = simulate(x0, Hover(target, duration=20.0), SEED_GAINS, VEHICLE, dt=0.01)
+    assert r.p.shape == (r.t.size, 6, 3)
+    assert_converges(r)
+
+
+def test_circle_tracking_converges() -> None:
+    traj = circle()
+    x0 = initial_states(traj.flat_output(0.0).p[0], 4, seed=1)
+    r = simulate(x0, traj, SEED_GAINS, VEHICLE, t_final=20.0, dt=0.01)
+    assert_converges(r)
+    np.testing.assert_allclose(r.p_d, traj.flat_output(r.t).p)
+    np.testing.assert_allclose(r.errors.e_p, r.p - r.p_d[:, None, :], atol=1e-12)
+
+
+def test_the_two_integrators_agree_on_a_short_run() -> None:
+    traj = circle()
+    x0 = initial_states(traj.flat_output(0.0).p[0], 3, seed=2)
+    lie = simulate(x0, traj, SEED_GAINS, VEHICLE, t_final=4.0, dt=0.005, record_dt=0.1)
+    rk = simulate(x0, traj, SEED_GAINS, VEHICLE, t_final=4.0, method="rk45", record_dt=0.1, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(lie.t, rk.t, atol=1e-12)
+    np.testing.assert_allclose(lie.p, rk.p, atol=1e-8)
+    np.testing.assert_allclose(lie.v, rk.v, atol=1e-8)
+    np.testing.assert_allclose(lie.R, rk.R, atol=1e-7)
+    np.testing.assert_allclose(lie.w, rk.w, atol=1e-6)
+    np.testing.assert_allclose(lie.f, rk.f, atol=1e-9)
+    assert rk.dt is None and lie.dt == 0.005
+
+
+def test_lie_rk4_stays_on_SO3_where_rk45_drifts_and_reports_it() -> None:
+    traj = circle()
+    x0 = initial_states(traj.flat_output(0.0).p[0], 1, seed=3)
+    lie = simulate(x0, traj, SEED_GAINS, VEHICLE, dt=0.02, record_dt=0.5)  # 35 s, 1750 steps
+    rk = simulate(x0, traj, SEED_GAINS, VEHICLE, method="rk45", record_dt=0.5)
+    assert lie.t[-1] == pytest.approx(traj.duration)
+    assert lie.orthogonality_drift[0] < 1e-12
+    assert np.all(orthogonality_error(lie.R) < 1e-12)
+    # rk45 integrates R as 9 numbers: its drift is measured on what it returns, not hidden.
+    assert rk.orthogonality_drift[0] == pytest.approx(orthogonality_error(rk.R).max())
+    assert rk.orthogonality_drift[0] > 1e-12 > lie.orthogonality_drift[0]
+
+
+def test_a_batch_of_n_equals_n_single_runs() -> None:
+    traj = circle()
+    x0 = initial_states(traj.flat_output(0.0).p[0], 4, seed=4)
+    batch = simulate(x0, traj, SEED_GAINS, VEHICLE, t_final=2.0, dt=0.01)
+    for i in range(4):
+        one = simulate(x0[i], traj, SEED_GAINS, VEHICLE, t_final=2.0, dt=0.01)
+        for name in ("p", "v", "R", "w", "f", "tau"):
+            np.testing.assert_allclose(getattr(batch, name)[:, i], getattr(one, name)[:, 0], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(batch.errors.e_R[:, i], one.errors.e_R[:, 0], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(batch.errors.Psi[:, i], one.errors.Psi[:, 0], rtol=1e-12, atol=1e-16)
+
+
+@pytest.mark.parametrize("method", ["lie_rk4", "rk45"])
+def test_a_singular_run_is_flagged_and_frozen_while_the_others_fly_on(method: str) -> None:
+    target = np.array([0.0, 0.0, 1.0])
+    x0 = initial_states(target, 4, seed=5)
+    # Run 2 starts 10 m above the target: F_d = (0, 0, m g - 10 kp) points straight down, where the
+    # minimal desired attitude (2.28) is singular.
+    x0.p[2] = target + [0.0, 0.0, 10.0]
+    x0.v[2] = 0.0
+    traj = Hover(target, duration=3.0)
+    r = simulate(x0, traj, SEED_GAINS, VEHICLE, method=method, dt=0.01)
+    assert r.failed.tolist() == [False, False, True, False]
+    assert r.failure_time[2] == 0.0 and np.isnan(r.failure_time[[0, 1, 3]]).all()
+    msg = r.failure_message[2]
+    assert msg is not None and "singular" in msg
+    assert r.failure_message[0] is None
+    np.testing.assert_array_equal(r.p[:, 2], np.broadcast_to(x0.p[2], r.p[:, 2].shape))  # frozen
+    assert np.isnan(r.f[:, 2]).all() and np.isnan(r.errors.e_p[:, 2]).all()
+    others = simulate(x0[np.array([0, 1, 3])], traj, SEED_GAINS, VEHICLE, method=method, dt=0.01)
+    tol = 1e-12 if method == "lie_rk4" else 1e-6  # rk45's step control sees the whole stacked vector
+    np.testing.assert_allclose(r.p[:, [0, 1, 3]], others.p, atol=tol)
+    assert np.isfinite(r.f[:, [0, 1, 3]]).all()
+
+
+def test_a_run_that_diverges_mid_flight_is_flagged_and_the_others_continue() -> None:
+    target = np.array([0.0, 0.0, 1.0])
+    x0 = initial_states(target, 3, seed=6)
+
+    def broken_motor(t: float, f: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if t >= 1.0 and f.shape[0] == 3:
+            f = f.copy()
+            f[1] = np.nan  # run 1's thrust becomes garbage at t = 1 s
+        return f, tau
+
+    r = simulate(x0, Hover(target, duration=2.0), SEED_GAINS, VEHICLE, dt=0.01, input_hook=broken_motor)
+    assert r.failed.tolist() == [False, True, False]
+    assert 1.0 - 0.01 <= r.failure_time[1] <= 1.0 + 0.01
+    assert np.isfinite(r.p[:, 1]).all()  # frozen at its last finite state, never NaN
+    ok = simulate(x0[np.array([0, 2])], Hover(target, duration=2.0), SEED_GAINS, VEHICLE, dt=0.01)
+    np.testing.assert_allclose(r.p[:, [0, 2]], ok.p, atol=1e-12)
+
+
+def test_the_input_hook_is_what_the_plant_receives() -> None:
+    # Cut all thrust and torque: whatever the controller commands, the vehicle falls freely.
+    def off(t: float, f: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros_like(f), np.zeros_like(tau)
+
+    x0 = QuadState.from_arrays([[0.0, 0.0, 5.0]])
+    r = simulate(x0, Hover([0.0, 0.0, 5.0], duration=1.0), SEED_GAINS, VEHICLE, dt=0.01, record_dt=0.1, input_hook=off)
+    assert np.all(r.f == 0.0) and np.all(r.tau == 0.0)
+    np.testing.assert_allclose(r.p[:, 0, 2], 5.0 - 0.5 * VEHICLE.gravity * r.t**2, atol=1e-12)
+
+
+def test_record_grid_and_defaults() -> None:
+    traj = Hover([0.0, 0.0, 1.0], duration=1.003)
+    x0 = QuadState.from_arrays([[0.05, 0.0, 1.0], [0.0, -0.05, 1.0]])
+    r = simulate(x0, traj, SEED_GAINS, VEHICLE, dt=0.01, record_dt=0.1)
+    np.testing.assert_allclose(r.t, np.append(np.arange(11) * 0.1, 1.003))  # t_final = duration, recorded
+    T = r.t.size
+    assert r.R.shape == (T, 2, 3, 3) and r.errors.Psi.shape == (T, 2) and r.tau.shape == (T, 2, 3)
+    assert r.p_d.shape == (T, 3) and r.orthogonality_drift.shape == (2,) and r.wall_time > 0.0
+    np.testing.assert_allclose(r.p[0], x0.p)
+    r2 = simulate(x0, traj, SEED_GAINS, VEHICLE, t_final=0.5, dt=0.005)
+    np.testing.assert_allclose(np.diff(r2.t), 0.05)  # default record_dt
+
+
+def test_bad_input_raises_parameter_error_naming_the_field() -> None:
+    traj = Hover([0.0, 0.0, 1.0], duration=1.0)
+    good = QuadState.from_arrays([[0.0, 0.0, 1.0]])
+    nan_p = QuadState(np.array([[0.0, np.nan, 1.0]]), np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, 3)))
+    nan_w = QuadState(np.zeros((1, 3)), np.zeros((1, 3)), np.eye(3)[None], np.array([[0.0, 0.0, np.inf]]))
+    skew = QuadState(np.zeros((1, 3)), np.zeros((1, 3)), (np.eye(3) * 1.1)[None], np.zeros((1, 3)))
+
+    def wrong_shape(t: float, f: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return f[:0], tau
+
+    cases: list[tuple[dict[str, object], str]] = [
+        ({"initial": nan_p}, "initial.p"),
+        ({"initial": nan_w}, "initial.w"),
+        ({"initial": skew}, "initial.R"),
+        ({"dt": 0.0}, "dt"),
+        ({"dt": -0.01}, "dt"),
+        ({"dt": float("nan")}, "dt"),
+        ({"t_final": -1.0}, "t_final"),
+        ({"t_final": float("inf")}, "t_final"),
+        ({"record_dt": 0.013}, "record_dt"),
+        ({"record_dt": 0.0}, "record_dt"),
+        ({"method": "euler"}, "method"),
+        ({"method": "rk45", "rtol": 0.0}, "rtol"),
+        ({"method": "rk45", "atol": -1.0}, "atol"),
+        ({"attitude": "sideways"}, "attitude"),
+        ({"trajectory": object()}, "trajectory"),
+        ({"input_hook": 3}, "input_hook"),
+        ({"input_hook": wrong_shape}, "input_hook"),
+    ]
+    for override, fld in cases:
+        kwargs: dict[str, object] = {"initial": good, "trajectory": traj, "gains": SEED_GAINS, "vehicle": VEHICLE}
+        kwargs.update(override)
+        with pytest.raises(ParameterError) as exc:
+            simulate(**kwargs)  # type: ignore[arg-type]
+        assert exc.value.field == fld, (override, exc.value)
