@@ -12,7 +12,8 @@ gains reaches, seed-facts.md), and for both readings of the safe box (``slab``, 
   seed's 0.06 s (MATLAB on an i7-12700, thesis 5.1.3);
 - the median number of boxes N+1 of (3.7) and of trajectory segments N, and the ratio of the
   boxes to the seed's 15 (the thesis counts 15 boxes and 15 Bezier segments);
-- the median RRT size and the figures of the default seed 0 (what ``quadsafe plan`` does).
+- the median path length, the median RRT size and the figures of the default seed 0;
+- the same with ``box_cost`` large (the path over the same tree with the fewest boxes).
 
 Not like with like: one MATLAB run (rng "default") against a distribution over seeds here, on
 a different machine; the box count of the seed is a single draw of a random algorithm.
@@ -37,15 +38,15 @@ SEED_BOXES = 15
 MARGINS = (0.2589, 0.212)
 
 
-def _run(name: str, margin: float, region: str, seeds: int) -> dict[str, float]:
+def _run(name: str, margin: float, region: str, box_cost: float, seeds: int) -> dict[str, float]:
     scenario = load_scenario(name)
-    times, boxes, vertices = [], [], []
+    times, boxes, vertices, lengths = [], [], [], []
     default: SafeTube | None = None
     for seed in range(seeds):
         cfg = replace(scenario.planner, seed=seed)
         t0 = time.perf_counter()
         try:
-            tube = safe_tube(scenario, margin, cfg, region=region)  # type: ignore[arg-type]
+            tube = safe_tube(scenario, margin, cfg, region=region, box_cost=box_cost)  # type: ignore[arg-type]
         except NoPathFound:
             times.append(time.perf_counter() - t0)  # a failure costs its time too
             continue
@@ -55,6 +56,7 @@ def _run(name: str, margin: float, region: str, seeds: int) -> dict[str, float]:
             raise AssertionError(f"seed {seed}: {problems[0]}")
         boxes.append(tube.n_boxes)
         vertices.append(tube.vertices_explored)
+        lengths.append(float(np.linalg.norm(np.diff(tube.waypoints, axis=0), axis=1).sum()))
         if seed == 0:
             default = tube
     med_t = float(np.median(times))
@@ -65,6 +67,7 @@ def _run(name: str, margin: float, region: str, seeds: int) -> dict[str, float]:
         "min_boxes": float(min(boxes)) if boxes else float("nan"),
         "max_boxes": float(max(boxes)) if boxes else float("nan"),
         "vertices": float(np.median(vertices)) if vertices else float("nan"),
+        "length": float(np.median(lengths)) if lengths else float("nan"),
         "seed0_boxes": float(default.n_boxes) if default else float("nan"),
         "seed0_time": default.wall_time_s if default else float("nan"),
     }
@@ -93,24 +96,26 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  seed (MATLAB, i7-12700): {SEED_BOXES} boxes in {SEED_TIME_S} s")
     safe_tube(scenario, MARGINS[0])  # warm-up (imports, caches)
     header = (
-        f"  {'margin':>7} {'region':>6} {'found':>7} {'median ms':>10} {'x seed':>7} "
-        f"{'boxes med [min-max]':>20} {'segments':>8} {'x seed':>7} {'RRT size':>8} {'seed 0':>14}"
+        f"  {'margin':>7} {'box':>5} {'path':>8} {'found':>7} {'median ms':>10} {'x seed':>7} "
+        f"{'boxes med [min-max]':>20} {'segments':>8} {'x seed':>7} {'length m':>8} {'RRT size':>8} {'seed 0':>15}"
     )
     print(header)
+    cases = [("slab", "shortest", 0.0), ("slab", "fewest", 1e6), ("cube", "shortest", 0.0)]
     for margin in MARGINS:
-        for region in ("slab", "cube"):
-            r = _run(args.scenario, margin, region, seeds)
+        for region, path, box_cost in cases:
+            r = _run(args.scenario, margin, region, box_cost, seeds)
             boxes = f"{r['boxes']:.1f} [{r['min_boxes']:.0f}-{r['max_boxes']:.0f}]" if r["found"] else "-"
             seed0 = (
                 f"{r['seed0_boxes']:.0f} b, {r['seed0_time'] * 1e3:.1f} ms"
-                if r["seed0_boxes"] == r["seed0_boxes"]
+                if np.isfinite(r["seed0_boxes"])
                 else "no path"
             )
             print(
-                f"  {margin:>7.4f} {region:>6} {r['found']:>3}/{seeds:<3} {r['time'] * 1e3:>10.2f} "
+                f"  {margin:>7.4f} {region:>5} {path:>8} {r['found']:>3}/{seeds:<3} {r['time'] * 1e3:>10.2f} "
                 f"{r['time'] / SEED_TIME_S:>7.2f} {boxes:>20} {r['boxes'] - 1:>8.1f} "
-                f"{r['boxes'] / SEED_BOXES:>7.2f} {r['vertices']:>8.0f} {seed0:>14}"
+                f"{r['boxes'] / SEED_BOXES:>7.2f} {r['length']:>8.2f} {r['vertices']:>8.0f} {seed0:>15}"
             )
+    print("  box: reading of the safe box R(y); path: shortest (box_cost 0, the default) or fewest boxes.")
     print("  x seed: ratio to the seed's figure (time / 0.06 s, boxes / 15); < 1 is better.")
     return 0
 

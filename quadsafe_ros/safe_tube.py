@@ -74,8 +74,8 @@ Region = Literal["slab", "cube"]
 
 __all__ = ["NoPathFound", "SafeTube", "closest_point", "safe_radius", "safe_tube", "tube_invariants"]
 
+_AXES = np.arange(3)
 _BATCH = 64  # samples drawn per call to the generator (a constant, so results depend on the seed only)
-_TIE = 1e-9
 
 
 @dataclass
@@ -183,7 +183,7 @@ def closest_point(x: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> Array:
     the face of the box on the side of x: that is exactly clipping x to [a_i, b_i], which is how
     it is computed (and which keeps the result inside the box in floating point).
     """
-    return np.asarray(np.clip(np.asarray(x, dtype=float), lower, upper))
+    return np.minimum(np.maximum(np.asarray(x, dtype=float), lower), upper)
 
 
 def _round_down(p: Array, r: Array, lo: Array, hi: Array) -> Array:
@@ -231,20 +231,22 @@ def safe_radius(
 def _safe_radius(y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha: float, slab: bool) -> Array:
     """:func:`safe_radius` on validated arrays (the RRT's inner loop: a fixed, small number of numpy calls)."""
     # H(y, X~_o): radius - |center - y| = min(y - a, b - y) componentwise.
-    r = np.maximum(np.minimum(y - dlo, dhi - y), 0.0)
+    r = np.minimum(y - dlo, dhi - y)
+    np.maximum(r, 0.0, out=r)
     if olo.shape[0] == 0:
         return _round_down(y, r, dlo, dhi)
     gap = np.maximum(y - ohi, olo - y)  # per-axis separation from each obstacle (>= 0: on one side)
-    # alpha * separation, the half-width S_i allows along each axis (-inf where y is not clear of it).
-    G = np.where(gap >= 0.0, alpha * np.maximum(gap, 0.0), -np.inf)
+    # alpha * separation, the half-width S_i allows along each axis (-1 where y is not clear of it).
+    G = np.where(gap >= 0.0, alpha * gap, -1.0)
     if slab:
         # An obstacle that H already clears along some axis constrains nothing; every other one
         # limits the axis attaining its inf-norm distance d_i = max_k gap_ik (3.8).
-        unsat = ~np.any(r <= G, axis=1)
+        unsat = (r > G).all(axis=1)
         if unsat.any():
             Gu = G[unsat]
-            k = np.argmax(Gu, axis=1)
-            r = np.minimum(r, np.where(k[:, None] == np.arange(3), np.maximum(Gu, 0.0), np.inf).min(axis=0))
+            k = Gu.argmax(axis=1)
+            limit = np.where(k[:, None] == _AXES, Gu, np.inf).min(axis=0)
+            np.minimum(r, np.maximum(limit, 0.0), out=r)
     else:
         r = np.minimum(r, max(float(G.max(axis=1).min()), 0.0))  # alpha min_i d_i on every axis
     lo, hi = y - r, y + r
@@ -254,7 +256,7 @@ def _safe_radius(y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha
     if (lo >= dlo).all() and (hi <= dhi).all() and ((hi <= olo) | (lo >= ohi)).any(axis=1).all():
         return r
     k = np.argmax(G - r, axis=1)
-    sep = k[:, None] == np.arange(3)
+    sep = k[:, None] == _AXES
     is_above = (olo - y) >= (y - ohi)
     face_hi = np.where(sep & is_above, olo, np.inf).min(axis=0)
     face_lo = np.where(sep & ~is_above, ohi, -np.inf).max(axis=0)
@@ -293,12 +295,20 @@ def _box_samples(rng: np.random.Generator, lo: Array, hi: Array) -> Iterator[Arr
 
 
 def safe_tube(
-    scenario: Scenario, margin: float, config: PlannerConfig | None = None, *, region: Region = "slab"
+    scenario: Scenario,
+    margin: float,
+    config: PlannerConfig | None = None,
+    *,
+    region: Region = "slab",
+    box_cost: float = 0.0,
 ) -> SafeTube:
     """Safe tube (3.7) for ``scenario`` with p_safe = ``margin``, by Algorithm 1 and a shortest path.
 
     ``config`` defaults to ``scenario.planner`` (alpha, N_sample = max_vertices, C_sample, seed);
-    the same scenario, margin, config and region give the same tube. Raises
+    ``region`` is the reading of the safe box (module docstring). The path over the tree
+    minimises its Euclidean length plus ``box_cost`` metres per box: 0 (the default) gives the
+    shortest path, a large value the fewest boxes (fewer Bezier segments, a slightly longer
+    path). The same arguments give the same tube. Raises
     :class:`~quadsafe_ros.scenario.ScenarioError` when the margin does not fit the scenario
     (:func:`~quadsafe_ros.scenario.check_margin`) and :class:`NoPathFound` when no vertex reaches
     the shrunk target within max_vertices.
@@ -307,6 +317,8 @@ def safe_tube(
     cfg = scenario.planner if config is None else config
     if region not in ("slab", "cube"):
         raise ParameterError("region", f"must be 'slab' or 'cube', got {region!r}")
+    if isinstance(box_cost, bool) or not isinstance(box_cost, (int, float)) or not 0 <= box_cost < math.inf:
+        raise ParameterError("box_cost", f"must be a finite number >= 0 (metres per box), got {box_cost!r}")
     check_margin(scenario, margin)
     m = float(margin)
     dom = scenario.domain.shrink(m)  # X~_o (3.1)
@@ -355,7 +367,9 @@ def safe_tube(
         k = int(np.argmin(d_t))
         raise NoPathFound(float(d_t[k]), V[k], n, m, scenario.source)
 
-    waypoints, radii = _shortest_tube(V[:n], RAD[:n], LO[:n], HI[:n], tlo, thi, float(np.linalg.norm(dhi - dlo)))
+    waypoints, radii = _shortest_tube(
+        V[:n], RAD[:n], LO[:n], HI[:n], tlo, thi, float(np.linalg.norm(dhi - dlo)), float(box_cost)
+    )
     return SafeTube(
         waypoints=waypoints,
         radii=radii,
@@ -366,9 +380,12 @@ def safe_tube(
 
 
 def _shortest_tube(
-    V: Array, RAD: Array, LO: Array, HI: Array, tlo: Array, thi: Array, scale: float
+    V: Array, RAD: Array, LO: Array, HI: Array, tlo: Array, thi: Array, scale: float, box_cost: float
 ) -> tuple[Array, Array]:
-    """Shortest path from vertex 0 over "x_j in R(x_i)" to a box meeting X~_t; waypoints and radii."""
+    """Shortest path from vertex 0 over "x_j in R(x_i)" to a box meeting X~_t; waypoints and radii.
+
+    Edge weight: Euclidean length plus ``box_cost`` (metres charged per box).
+    """
     n = V.shape[0]
     # Successors: j follows i when x_j lies in R(x_i) (the second line of 3.7).
     # Axis by axis on contiguous columns: about 10x faster than one (n, n, 3) comparison.
@@ -379,10 +396,10 @@ def _shortest_tube(
         inside &= VT[k][None, :] <= HT[k][:, None]
     np.fill_diagonal(inside, False)
     rows, cols = np.nonzero(inside)
-    # A tiny cost per box breaks ties between collinear paths toward fewer boxes (and keeps every
-    # weight > 0, which csgraph needs to tell an edge from no edge).
-    tie = _TIE * max(scale, 1.0)
-    weights = np.linalg.norm(V[cols] - V[rows], axis=1) + tie
+    # On top of box_cost, a tiny cost per box breaks ties between collinear paths toward fewer
+    # boxes (and keeps every weight > 0, which csgraph needs to tell an edge from no edge).
+    per_box = box_cost + 1e-9 * max(scale, 1.0)
+    weights = np.linalg.norm(V[cols] - V[rows], axis=1) + per_box
     # The final box is R(x_i) cap X~_t; prefer vertices whose intersection has volume.
     ilo = np.maximum(LO, tlo)
     ihi = np.minimum(HI, thi)
@@ -395,7 +412,7 @@ def _shortest_tube(
     sink = n
     rows = np.concatenate([rows, end_idx])
     cols = np.concatenate([cols, np.full(end_idx.shape, sink)])
-    weights = np.concatenate([weights, np.linalg.norm(centres - V[end_idx], axis=1) + tie])
+    weights = np.concatenate([weights, np.linalg.norm(centres - V[end_idx], axis=1) + per_box])
     graph = csr_matrix((weights, (rows, cols)), shape=(n + 1, n + 1))
     _, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
     path = []

@@ -224,6 +224,28 @@ def test_seed_scenario_across_seeds():
     assert len({t.waypoints.tobytes() for t in tubes}) == len(tubes)
 
 
+def _length(t: SafeTube) -> float:
+    return float(np.linalg.norm(np.diff(t.waypoints, axis=0), axis=1).sum())
+
+
+def test_box_cost_trades_path_length_for_fewer_boxes():
+    """Same tree, two shortest paths: by length (box_cost 0) and by box count (box_cost huge)."""
+    scenario = load_scenario("seed_5m")
+    for seed in range(4):
+        cfg = replace(scenario.planner, seed=seed)
+        try:
+            short = safe_tube(scenario, GOOD_LP, cfg)
+        except NoPathFound:
+            continue
+        few = safe_tube(scenario, GOOD_LP, cfg, box_cost=1e6)
+        assert tube_invariants(few, scenario) == []
+        assert few.vertices_explored == short.vertices_explored
+        assert few.n_boxes <= short.n_boxes
+        assert _length(short) <= _length(few) + 1e-6
+    with pytest.raises(ValueError, match="box_cost"):
+        safe_tube(scenario, GOOD_LP, box_cost=-1.0)
+
+
 def test_last_box_is_the_last_safe_box_cut_to_the_target():
     scenario = load_scenario("lab")
     tube = safe_tube(scenario, SEED_LP)
