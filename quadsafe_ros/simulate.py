@@ -32,7 +32,7 @@ Two integrators, both batched over N runs (no Python loop over runs):
 In both, the controller runs inside the right-hand side (a continuous-time
 closed loop: each RK stage evaluates (2.23) at the stage state and time), as in
 the thesis's MATLAB simulations. ``input_hook`` maps (t, f, tau) -> (f, tau)
-between controller and plant, for example motor saturation through the PWM path.
+between controller and plant, for example :func:`motor_saturation` (the PWM path).
 
 A :class:`~quadsafe_ros.geometric_controller.ControllerSingularity` in one run
 (F_d pointing down through the singular direction of 2.28, or ||F_d|| = 0) does
@@ -69,6 +69,7 @@ from .errors import ParameterError, QuadsafeError
 from .flat_output import DesiredTrajectory, FlatOutput
 from .gains import ControlGains
 from .geometric_controller import ATTITUDE_MODES, ControllerSingularity, ControlOutput, geometric_controller
+from .motor_mixing import pwm_command, pwm_to_wrench
 from .so3 import exp_so3, orthogonality_error
 from .state import STATE_DIM, QuadState
 from .tracking_errors import TrackingErrors
@@ -84,6 +85,7 @@ __all__ = [
     "SimResult",
     "RigidBodySim",
     "lie_rk4_step",
+    "motor_saturation",
     "simulate",
 ]
 
@@ -195,6 +197,28 @@ def _apply_hook(hook: InputHook | None, t: float, f: Array, tau: Array) -> tuple
             "input_hook", f"must return f of shape {(n,)} and tau of shape {(n, 3)}, got {f_a.shape}, {tau_a.shape}"
         )
     return f_a, tau_a
+
+
+def _saturate(f: Array, tau: Array, vehicle: VehicleParams) -> tuple[Array, Array, NDArray[np.bool_]]:
+    """The wrench the Crazyflie's motors produce for the PWM command of (f, tau) (thesis 5.3.3)."""
+    cmd = pwm_command(f, tau, vehicle)
+    f_out, tau_out = pwm_to_wrench(cmd.pwm, vehicle)
+    return f_out, tau_out, cmd.saturated
+
+
+def motor_saturation(vehicle: VehicleParams) -> InputHook:
+    """An ``input_hook`` that passes (f, tau) through the PWM path: each motor clamped to 0..pwm_max.
+
+    The plant then receives the wrench of the uint16 PWM command the vehicle would
+    be sent (motor_mixing.pwm_command, then its inverse pwm_to_wrench), so
+    saturation and PWM rounding act as on the Crazyflie.
+    """
+
+    def hook(t: float, f: Array, tau: Array) -> tuple[Array, Array]:
+        f_out, tau_out, _ = _saturate(f, tau, vehicle)
+        return f_out, tau_out
+
+    return hook
 
 
 # --------------------------------------------------------------------------- result
@@ -660,7 +684,9 @@ class RigidBodySim:
     as a real vehicle receives commands) and integrates (2.5)-(2.8) with the
     same :func:`lie_rk4_step` as :func:`simulate`, in sub-steps of at most
     ``max_substep``. ``input_hook`` (t, f, tau) -> (f, tau) is applied to the
-    command first, e.g. motor saturation through the PWM path.
+    command first; then, with ``saturate_motors``, the command goes through the
+    PWM path (:func:`motor_saturation`) and :attr:`last_saturated` tells whether a
+    motor was capped.
     """
 
     def __init__(
@@ -671,6 +697,7 @@ class RigidBodySim:
         t0: float = 0.0,
         max_substep: float = 0.005,
         input_hook: InputHook | None = None,
+        saturate_motors: bool = False,
     ) -> None:
         self.vehicle = VehicleParams() if vehicle is None else vehicle
         if not isinstance(self.vehicle, VehicleParams):
@@ -681,7 +708,9 @@ class RigidBodySim:
         if input_hook is not None and not callable(input_hook):
             raise ParameterError("input_hook", "must be callable (t, f, tau) -> (f, tau)")
         self.input_hook = input_hook
+        self.saturate_motors = bool(saturate_motors)
         self._state = _check_initial(initial)
+        self.last_saturated: NDArray[np.bool_] = np.zeros(self._state.n, dtype=bool)
         self._t = float(t0)
 
     @property
@@ -696,6 +725,7 @@ class RigidBodySim:
     def reset(self, state: QuadState, t: float = 0.0) -> None:
         self._state = _check_initial(state)
         self._t = float(t)
+        self.last_saturated = np.zeros(self._state.n, dtype=bool)
 
     def step(self, f: ArrayLike, tau: ArrayLike, dt: float) -> QuadState:
         """Hold thrust ``f`` (N,) or scalar and torque ``tau`` (N,3) or (3,) for ``dt`` s; return the new state.
@@ -715,6 +745,8 @@ class RigidBodySim:
             raise ParameterError("tau", "contains a non-finite value")
         f_a, tau_a = _apply_hook(self.input_hook, self._t, f_a, tau_a)
         vehicle = self.vehicle
+        if self.saturate_motors:
+            f_a, tau_a, self.last_saturated = _saturate(f_a, tau_a, vehicle)
 
         def field(node: int, s: QuadState) -> tuple[Array, Array, None]:
             _, v_dot, _, w_dot = dynamics_state(s, f_a, tau_a, vehicle)

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.gains import ControlGains
 from quadsafe_ros.reference_trajectories import Circle, Hover
-from quadsafe_ros.simulate import RigidBodySim, SimResult, lie_rk4_step, simulate
+from quadsafe_ros.simulate import RigidBodySim, SimResult, lie_rk4_step, motor_saturation, simulate
 from quadsafe_ros.so3 import exp_so3, orthogonality_error
 from quadsafe_ros.state import QuadState
 from quadsafe_ros.vehicle import VehicleParams
@@ -335,3 +335,23 @@ def test_bad_input_raises_parameter_error_naming_the_field() -> None:
         with pytest.raises(ParameterError) as exc:
             simulate(**kwargs)  # type: ignore[arg-type]
         assert exc.value.field == fld, (override, exc.value)
+
+
+def test_motor_saturation_caps_every_motor_at_full_pwm() -> None:
+    # Full PWM on all four motors is pwm_max / kappa newtons in total (thesis 5.3.3: PWM = kappa f).
+    f_full = VEHICLE.pwm_max / VEHICLE.kappa_pwm
+    sim = RigidBodySim(QuadState.from_arrays([0.0, 0.0, 1.0]), VEHICLE, saturate_motors=True)
+    sim.step(2.0, np.zeros(3), 0.01)  # asks for 2 N, far beyond the motors
+    assert sim.last_saturated.tolist() == [True]
+    assert sim.state.v[0, 2] == pytest.approx((f_full / VEHICLE.mass - VEHICLE.gravity) * 0.01, rel=1e-9)
+    sim.step(VEHICLE.mass * VEHICLE.gravity, np.zeros(3), 0.01)
+    assert sim.last_saturated.tolist() == [False]
+    # In the closed loop: a vehicle 8 m below its target asks for more than the motors give.
+    target = np.array([0.0, 0.0, 9.0])
+    x0 = QuadState.from_arrays([[0.0, 0.0, 1.0], [0.05, 0.0, 9.0]])
+    r = simulate(x0, Hover(target, duration=2.0), SEED_GAINS, VEHICLE, dt=0.01, input_hook=motor_saturation(VEHICLE))
+    assert np.all(r.f <= f_full * (1 + 1e-12))
+    assert r.f[0, 0] == pytest.approx(f_full, rel=1e-12)
+    # Run 1 needs f = m g (level, F_d horizontal part only): unsaturated, up to the PWM rounding of
+    # half a unit per motor, 4 * 0.5 / (4 kappa) newtons.
+    assert r.f[0, 1] == pytest.approx(VEHICLE.mass * VEHICLE.gravity, abs=0.5 / VEHICLE.kappa_pwm + 1e-12)
