@@ -208,26 +208,33 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
     rep.add("trajectory: sampled curve inside the tube", not bad_s,
             f"{S * SAMPLES_PER_SEGMENT} samples" if not bad_s else "; ".join(bad_s[:5]))  # fmt: skip
 
-    # Initial conditions: p(0) = start, v = a = j = 0.
-    init = [_hodograph(C[0], D[0], r)[0] for r in range(4)]
-    errs = [float(np.max(np.abs(init[0] - start)))] + [float(np.max(np.abs(x))) for x in init[1:]]
-    rep.add("trajectory: p(0) = start, v(0) = a(0) = j(0) = 0", max(errs) <= POSITION_TOL,
-            f"|p(0) - start| = {errs[0]:.3g} m, |v(0)| = {errs[1]:.3g}, |a(0)| = {errs[2]:.3g}, |j(0)| = {errs[3]:.3g}")  # fmt: skip
+    # Initial and final conditions. Derivatives are compared with the scale of that
+    # derivative over the whole curve (a jump of 1e-6 of it is rounding, not motion).
+    scales = [max(float(np.max(np.abs(_hodograph(C[i], D[i], r)))) for i in range(S)) for r in range(4)]
 
-    # Final conditions.
+    def small(value: Array, r: int) -> bool:
+        return float(np.max(np.abs(value))) <= JUNCTION_RTOL * (1.0 + scales[r])
+
+    init = [_hodograph(C[0], D[0], r)[0] for r in range(4)]
+    err_p0 = float(np.max(np.abs(init[0] - start)))
+    ok = err_p0 <= POSITION_TOL and all(small(init[r], r) for r in (1, 2, 3))
+    rep.add("trajectory: p(0) = start, v(0) = a(0) = j(0) = 0", ok,
+            f"|p(0) - start| = {err_p0:.3g} m, |v(0)| = {np.max(np.abs(init[1])):.3g} m/s, "
+            f"|a(0)| = {np.max(np.abs(init[2])):.3g} m/s^2, |j(0)| = {np.max(np.abs(init[3])):.3g} m/s^3")  # fmt: skip
+
     pT = C[-1, -1]
     in_last = bool(np.all(pT >= lo[-1] - POSITION_TOL) and np.all(pT <= hi[-1] + POSITION_TOL))
     in_tgt = tgt is not None and bool(tgt.contains(pT, POSITION_TOL))
     rep.add("trajectory: p(T) in the last box and the shrunk target", in_last and in_tgt,
             f"p(T) = {_fmt(pT)}, last box {'contains' if in_last else 'does NOT contain'} it, "
             f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it")  # fmt: skip
-    final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, plan.final_rest_order + 1)]
-    names = ["v(T)", "a(T)", "j(T)"]
-    ferr = [float(np.max(np.abs(x))) for x in final]
-    vel_scale = max(float(np.max(np.abs(_hodograph(C[i], D[i], 1)))) for i in range(S))
-    rep.add("trajectory: at rest at T" + (f" to order {plan.final_rest_order}" if plan.final_rest_order > 1 else ""),
-            ferr[0] <= POSITION_TOL * (1 + vel_scale) and max(ferr) <= 1e-6 * (1 + vel_scale),
-            ", ".join(f"|{nm}| = {e:.3g}" for nm, e in zip(names, ferr, strict=False)))  # fmt: skip
+    order = plan.final_rest_order
+    final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, order + 1)]
+    names = ["|v(T)|", "|a(T)|", "|j(T)|"]
+    label = {1: "v(T) = 0", 2: "v(T) = a(T) = 0", 3: "v(T) = a(T) = j(T) = 0"}[order]
+    rep.add(f"trajectory: at rest at T, {label}",
+            all(small(x, r + 1) for r, x in enumerate(final)),
+            ", ".join(f"{nm} = {float(np.max(np.abs(x))):.3g}" for nm, x in zip(names, final, strict=False)))  # fmt: skip
 
     # C^4 junctions, evaluated from both sides.
     if S > 1:

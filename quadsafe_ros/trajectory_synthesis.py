@@ -275,6 +275,8 @@ class _AxisProblems:
                 e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
                 f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
             junctions.append((e_end.tocsr(), f_start.tocsr()))
+        self._junctions = junctions
+        self._S, self._Np, self._rest = S, Np, final_rest_order
 
         self.lo = cp.Parameter(S * Np, name="box_lower")
         self.hi = cp.Parameter(S * Np, name="box_upper")
@@ -322,6 +324,35 @@ class _AxisProblems:
         socp_cons = common(self.y, self.sigma)
         socp_cons.append(cp.abs(cp.multiply(self.s1, D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
         self.min_time = cp.Problem(cp.Maximize(self.sigma), socp_cons)
+
+    def project_on_equalities(self, x: Array, p0: float, durations: Array) -> Array:
+        """Least-norm correction of one axis's control points onto the equality constraints.
+
+        Interior-point solvers meet the equalities (initial p0, final rest, junctions) to
+        about 1e-10 m, which the r-th derivative scales by ~n^r / delta^r; this projection
+        x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
+        smaller than the 1e-6 m / relative tightening of the inequalities.
+        """
+        S, Np, k = self._S, self._Np, self._rest
+        N = S * Np
+        rows: list[sp.spmatrix] = []
+        rhs: list[Array] = []
+        rows.append(sp.eye(4, N, format="csr"))
+        rhs.append(np.full(4, p0))
+        last = N - 1
+        rows.append(sp.eye(k, N, last - k, format="csr") - sp.eye(k, N, last - k + 1, format="csr"))
+        rhs.append(np.zeros(k))
+        if S > 1:
+            rho = durations[1:] / durations[:-1]
+            for order, (e, f) in enumerate(self._junctions):
+                rows.append(sp.diags(rho**order) @ e - f)
+                rhs.append(np.zeros(S - 1))
+        A = sp.vstack(rows, format="csr")
+        b = np.concatenate(rhs)
+        residual = A @ x - b
+        Ad = A.toarray()
+        lam = np.linalg.lstsq(Ad @ Ad.T, residual, rcond=None)[0]
+        return np.asarray(x - Ad.T @ lam)
 
 
 @dataclass(frozen=True)
@@ -481,7 +512,8 @@ class BezierLP:
             ok = False
             for solver in [self.solver, *self.fallback_solvers]:
                 if self._run(P.effort, solver) and P.x.value is not None:
-                    out[:, :, axis] = np.asarray(P.x.value).reshape(self.S, self.Np)
+                    x = P.project_on_equalities(np.asarray(P.x.value, dtype=float), float(self.waypoints[0, axis]), d)
+                    out[:, :, axis] = x.reshape(self.S, self.Np)
                     if self.violation(out, d, axes=(axis,)) <= 0.0:
                         ok = True
                         break
@@ -494,13 +526,20 @@ class BezierLP:
     def minimum_time(self, durations: ArrayLike) -> MinimumTime | None:
         """The exact minimum total time for durations proportional to ``durations`` (one SOCP per axis).
 
-        None when the tube cannot host the curve for any T (sigma* = 0) or the solver fails.
+        An axis on which the start lies in every box needs no motion (the constant curve is
+        feasible for any T, and its SOCP would be unbounded): its minimum is 0. Returns None
+        when no axis needs motion (no positive minimum), when the tube cannot host the
+        curve for any T (sigma* = 0) or when the solver fails.
         """
         d_ref = self._check_durations(durations)
         P = self._problems
-        sigmas = np.zeros(3)
+        sigmas = np.full(3, np.inf)
         cps = np.empty((self.S, self.Np, 3))
+        p0 = self.waypoints[0]
         for axis in range(3):
+            if np.all(self._LO[:, axis] <= p0[axis]) and np.all(p0[axis] <= self._HI[:, axis]):
+                cps[:, :, axis] = p0[axis]
+                continue
             self._set(axis, d_ref)
             if not self._run(P.min_time, self.socp_solver):
                 return None
@@ -509,10 +548,12 @@ class BezierLP:
                 return None
             sigmas[axis] = s
             cps[:, :, axis] = np.asarray(P.y.value).reshape(self.S, self.Np) / s
+        if np.all(np.isinf(sigmas)):
+            return None
         T_ref = float(d_ref.sum())
         axis_T = T_ref / np.sqrt(sigmas)
         T = float(axis_T.max())
-        if not math.isfinite(T):
+        if not (math.isfinite(T) and T > 0.0):
             return None
         return MinimumTime(T, d_ref * (T / T_ref), (float(axis_T[0]), float(axis_T[1]), float(axis_T[2])), cps)
 
