@@ -382,7 +382,11 @@ class _Failures:
 
 
 def _nonfinite_rows(*arrays: Array) -> NDArray[np.bool_]:
+    """(N,) True where a row of any array holds a NaN or an infinity."""
     bad = np.zeros(arrays[0].shape[0], dtype=bool)
+    # Fast path, every step: a NaN or infinity anywhere makes the total non-finite.
+    if math.isfinite(sum(float(np.add.reduce(a, None)) for a in arrays)):
+        return bad
     for a in arrays:
         bad |= ~np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1)
     return bad
@@ -471,8 +475,9 @@ def _simulate_lie_rk4(
 ) -> SimResult:
     wall0 = time.perf_counter()
     n = x0.n
-    n_steps = max(1, math.ceil(tf / h - 1e-9))
-    # Step k runs from k h to min((k + 1) h, tf); records at steps 0, stride, ... and at tf.
+    n_steps = max(1, math.ceil(tf / h - 1e-6))
+    # Step k runs from k h to (k + 1) h, the last one to tf exactly (its length is within
+    # (1e-6 h, (1 + 1e-6) h]); records at steps 0, stride, ... and at tf.
     rec_steps = np.arange(0, n_steps, stride)
     t_rec = np.append(rec_steps * h, tf)
     rec = _Recorder(t_rec, n)
@@ -502,7 +507,9 @@ def _simulate_lie_rk4(
             k0 = k
             k1 = min(n_steps, k + _CHUNK_STEPS)
             starts = np.arange(k0, k1) * h
-            ends = np.minimum(starts + h, tf)
+            ends = starts + h
+            if k1 == n_steps:
+                ends[-1] = tf
             nodes = np.empty(2 * (k1 - k0) + 1)
             nodes[0:-1:2] = starts
             nodes[1:-1:2] = 0.5 * (starts + ends)
@@ -511,7 +518,7 @@ def _simulate_lie_rk4(
             if bar is not None:
                 bar.update(k1 - k0)
         t_k = k * h
-        step_h = min(h, tf - t_k)
+        step_h = tf - t_k if k == n_steps - 1 else h
         record = k % stride == 0
         if record:
             rec.state(j, state)
