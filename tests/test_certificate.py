@@ -1,0 +1,151 @@
+"""Specification of the Monte Carlo certificate (thesis 5.1.4-5.1.5): closed-loop runs against the bounds."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from quadsafe_ros.certificate import CHECKS, certify, check_assumptions
+from quadsafe_ros.config import CertificateParams, Limits
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.flat_output import FlatOutput
+from quadsafe_ros.gains import ControlGains
+from quadsafe_ros.reference_trajectories import Circle, Hover, Polynomial
+from quadsafe_ros.uniform_bounds import uniform_bounds
+from quadsafe_ros.vehicle import CRAZYFLIE_21
+
+CERT = CertificateParams()
+A_MAX = Limits().a_max
+# Near the tuned optimum of the seed box (L_p = 0.2121 m).
+TUNED = uniform_bounds(CRAZYFLIE_21, ControlGains(0.05, 0.0197, 0.0333, 0.001027), 0.5294, 0.6715, A_MAX, CERT)
+HOVER = Hover([0.5, 0.5, 1.0], duration=4.0)
+# A circle of radius 0.5 m and period 30 s with 6 s C^4 ramps: |p_dd| stays under a_max's 0.1 m/s^2.
+CIRCLE = Circle((0.0, 0.0, 1.0), radius=0.5, period=30.0, ramp=6.0, turns=0.4)
+
+
+@pytest.fixture(scope="module")
+def hover_cert():
+    return certify(HOVER, TUNED, runs=6, seed=3, chunk=4, keep_series=3)
+
+
+def test_runs_from_certified_states_stay_within_every_bound(hover_cert):
+    c = hover_cert
+    assert c.certified, c.reasons
+    assert c.runs == 6 and c.worst_ratio.shape == (6, len(CHECKS))
+    assert np.all(np.isfinite(c.worst_ratio)) and np.all(c.worst_ratio <= 1.0)
+    assert int(c.violations.sum()) == 0 and np.all(c.run_ok)
+    assert np.all(c.initial.ok) and np.all(TUNED.V2_bar >= c.V2_0)
+    assert c.assumptions.ok
+    # the position bound is not vacuous: the runs use a sizeable part of it
+    assert 0.05 < c.worst()["e_p"] < 1.0
+    # floors are numerical-error sized, far below the constant bounds
+    assert np.all(c.floors[:, 0] < 1e-6 * TUNED.L_p)
+    assert c.series is not None and c.series.e_p.shape == (c.records, 3)
+    assert c.summary().startswith("CERTIFIED: 6/6")
+
+
+def test_certificate_json_has_no_nan_and_a_row_per_run(hover_cert):
+    doc = json.loads(json.dumps(hover_cert.to_dict(), allow_nan=False))
+    assert doc["certified"] is True and doc["runs"] == 6 and len(doc["per_run"]) == 6
+    assert doc["bounds"]["L_p"] == pytest.approx(TUNED.L_p)
+    assert set(doc["worst_ratio"]) == set(CHECKS)
+    assert doc["initial_set"]["all_meet_4_62"] is True
+
+
+def test_circle_with_rk45_is_certified_and_ratios_match_a_direct_recomputation():
+    assert check_assumptions(CIRCLE, TUNED).ok
+    c = certify(CIRCLE, TUNED, runs=3, seed=1, method="rk45", t_final=8.0)
+    assert c.certified, c.reasons
+    assert c.method == "rk45" and c.dt is None
+    # the e_p ratio is max ||e_p|| / (L_p (1 + rtol) + floor): recompute it from the kept series
+    assert c.series is not None
+    direct = c.series.e_p[1:].max(axis=0) / (TUNED.L_p * (1 + c.rtol) + c.floors[:, 0])
+    np.testing.assert_allclose(c.worst_ratio[:, 0], direct, rtol=1e-12)
+
+
+def test_chunking_does_not_change_the_result(hover_cert):
+    one = certify(HOVER, TUNED, runs=6, seed=3, chunk=6, keep_series=3)
+    np.testing.assert_allclose(one.worst_ratio, hover_cert.worst_ratio, rtol=1e-9)
+    np.testing.assert_array_equal(one.violations, hover_cert.violations)
+    np.testing.assert_allclose(one.series.e_p, hover_cert.series.e_p, rtol=1e-9)
+
+
+def test_a_bound_smaller_than_the_truth_is_caught():
+    shrunk = replace(TUNED, L_p=0.2 * TUNED.L_p)
+    c = certify(HOVER, shrunk, runs=4, seed=3)
+    assert not c.certified
+    assert c.violations[:, CHECKS.index("e_p")].sum() > 0
+    assert any("(4.58)" in r for r in c.reasons)
+    assert c.summary().startswith("NOT CERTIFIED")
+    # a decay rate claimed faster than the truth breaks (4.47)
+    fast = replace(TUNED, beta=20.0 * TUNED.beta)
+    c = certify(HOVER, fast, runs=2, seed=3)
+    assert not c.certified and c.violations[:, CHECKS.index("V2")].sum() > 0
+
+
+def test_assumption_4_34_violated_is_reported():
+    fast = Circle((0.0, 0.0, 1.0), radius=0.5, period=4.0, ramp=1.0, turns=0.5)  # |p_dd| ~ 1.2 m/s^2
+    rep = check_assumptions(fast, TUNED)
+    assert not rep.a_max_ok and rep.a_ratio > 1.0
+    c = certify(fast, TUNED, runs=2, seed=0, t_final=1.5)
+    assert not c.certified and any("(4.34)" in r for r in c.reasons)
+
+
+def test_corollary_3_condition_is_checked():
+    # Accelerating down at 9.6 m/s^2: |g e3 + p_dd| = 0.21 <= 9.9 holds, but m p_dd3 < L_f - m g.
+    drop = Polynomial([[0.5], [0.5], [1.0, 0.0, -4.8]], duration=0.5)
+    rep = check_assumptions(drop, TUNED)
+    assert rep.a_max_ok and not rep.well_defined_ok
+    assert rep.thrust_margin == pytest.approx(0.033 * -9.6 - (TUNED.L_f - 0.033 * 9.81), rel=1e-9)
+    assert check_assumptions(HOVER, TUNED).ok
+
+
+class _NaNAfter:
+    """A broken trajectory: the desired position is NaN after 1 s."""
+
+    duration = 3.0
+
+    def flat_output(self, t):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = FlatOutput.constant([0.5, 0.5, 1.0], 0.0, t.size)
+        out.p[t > 1.0] = np.nan
+        return out
+
+
+def test_nan_anywhere_is_never_certified():
+    c = certify(_NaNAfter(), TUNED, runs=2, seed=0)
+    assert not c.certified
+    assert np.all(c.failed)
+    assert not np.all(np.isfinite(c.worst_ratio))
+    doc = json.loads(json.dumps(c.to_dict(), allow_nan=False))  # NaN written as null
+    assert doc["certified"] is False and doc["per_run"][0]["worst_ratio"]["e_p"] is None
+
+
+def test_same_seed_same_certificate_other_seed_other_states():
+    a = certify(HOVER, TUNED, runs=2, seed=11, t_final=1.0)
+    b = certify(HOVER, TUNED, runs=2, seed=11, t_final=1.0)
+    c = certify(HOVER, TUNED, runs=2, seed=12, t_final=1.0)
+    np.testing.assert_array_equal(a.worst_ratio, b.worst_ratio)
+    np.testing.assert_array_equal(a.initial.V1, b.initial.V1)
+    assert not np.array_equal(a.initial.V1, c.initial.V1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [({"runs": 0}, "runs"), ({"method": "euler"}, "method"), ({"chunk": 0}, "chunk"), ({"rtol": math.nan}, "rtol")],
+)
+def test_bad_arguments_are_refused(kwargs, field):
+    args = {"runs": 2, **kwargs}
+    with pytest.raises(ParameterError) as info:
+        certify(HOVER, TUNED, **args)
+    assert info.value.field == field
+
+
+def test_progress_callback_sees_every_chunk():
+    seen = []
+    certify(HOVER, TUNED, runs=5, seed=0, chunk=2, t_final=0.5, on_chunk=lambda done, total: seen.append((done, total)))
+    assert seen == [(2, 5), (4, 5), (5, 5)]
