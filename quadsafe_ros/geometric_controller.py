@@ -130,18 +130,22 @@ for (_row, _col), (_feat, _coef) in {
 }.items():  # fmt: skip
     _MIN_A[_feat, 4 * _row + _col] = _coef
 
-_EYE3 = np.eye(3)
+# [e3, hat(w) e3] as the columns of a 3x2 matrix, flattened row-major = w @ _E3W + _E3W0,
+# since hat(w) e3 = w x e3 = (w2, -w1, 0).
+_E3W = np.zeros((3, 6))
+_E3W[1, 1], _E3W[0, 3] = 1.0, -1.0
+_E3W0 = np.zeros(6)
+_E3W0[4] = 1.0
 
 
 class _Plan(NamedTuple):
     """Constants of one (vehicle, gains) pair, computed once."""
 
-    m: float
-    inv_m: float
-    kp: float
-    kv_m: float  # kv / m
-    kR: float
-    kw: float
+    # Scalars are 0-d arrays: ndarray * 0-d array is cheaper than ndarray * Python float.
+    kp_m: Array  # kp / m
+    kv_m: Array  # kv / m
+    kR: Array
+    kw: Array
     J_T: Array  # J^T: row vectors times J_T are (J x)^T
     g_e3: Array  # (0, 0, g)
     M1: Array  # (3,5): rows (F_d, K1, K2) from rows (e_p, e_v, a_d + g e3, j_d, s_d); see geometric_controller
@@ -158,8 +162,9 @@ def _plan(vehicle: VehicleParams, gains: ControlGains) -> _Plan:
     m, kp, kv = float(vehicle.mass), gains.kp, gains.kv
     M1 = np.array([[-kp, -kv, m, 0.0, 0.0], [0.0, -kp, kv, m, 0.0], [0.0, 0.0, kp, kv, m]])
     plan = _Plan(
-        m, 1.0 / m, kp, kv / m, gains.kR, gains.kw, np.ascontiguousarray(vehicle.J.T),
-        np.array([0.0, 0.0, float(vehicle.gravity)]), M1, _force_tol(vehicle) ** 2,
+        np.array(kp / m), np.array(kv / m), np.array(gains.kR), np.array(gains.kw),
+        np.ascontiguousarray(vehicle.J.T), np.array([0.0, 0.0, float(vehicle.gravity)]), M1,
+        _force_tol(vehicle) ** 2,
     )  # fmt: skip
     if len(_PLANS) > 64:  # gains change during tuning: keep the cache small
         _PLANS.clear()
@@ -186,13 +191,14 @@ def _unit_rows(S: Array, G: Array) -> Array:
         u = x / n,  u_dot = (x_dot - a x) / n,  u_ddot = (x_ddot - 2 a x_dot + (3 a^2 - b - c) x) / n.
     """
     inv_n2 = 1.0 / G[..., 0, 0]
-    a = G[..., 0, 1] * inv_n2
-    C = np.empty(S.shape)
-    C[...] = _EYE3
-    C[..., 1, 0] = -a
-    C[..., 2, 0] = 3.0 * a * a - (G[..., 0, 2] + G[..., 1, 1]) * inv_n2
-    C[..., 2, 1] = -2.0 * a
-    return (C @ S) * np.sqrt(inv_n2)[..., None, None]  # type: ignore[no-any-return]
+    a = (G[..., 0, 1] * inv_n2)[..., None]
+    c = (3.0 * a[..., 0] * a[..., 0] - (G[..., 0, 2] + G[..., 1, 1]) * inv_n2)[..., None]
+    x = S[..., 0, :]
+    U = S.copy()
+    U[..., 1, :] -= a * x
+    U[..., 2, :] += c * x - 2.0 * a * S[..., 1, :]
+    U *= np.sqrt(inv_n2)[..., None, None]
+    return U
 
 
 def _yaw_frame(
@@ -269,9 +275,9 @@ def _desired_attitude(S: Array, attitude: str, yaw: tuple[Array, ...] | None, fo
     """
     G = S @ S.swapaxes(-1, -2)
     n2 = G[..., 0, 0]
-    small = n2 <= force_tol2
-    if small.any():
-        idx, where = _runs(small)
+    # np.minimum.reduce: the cheapest test on tiny arrays; the mask only when it fails.
+    if np.minimum.reduce(n2, axis=None) <= force_tol2:
+        idx, where = _runs(n2 <= force_tol2)
         raise ControllerSingularity(
             f"||F_d|| = {np.sqrt(n2[idx[0]]):.3g} N at {where}: the desired thrust direction "
             "b3d = F_d/||F_d|| (2.28) is undefined (the commanded acceleration cancels gravity)",
@@ -282,9 +288,8 @@ def _desired_attitude(S: Array, attitude: str, yaw: tuple[Array, ...] | None, fo
     U2 = Urows[..., 1:, :]  # rows u_dot, u_ddot
     if attitude == "minimal":
         margin = 1.0 + u[..., 2]
-        bad = margin <= SINGULAR_TOL
-        if bad.any():
-            idx, where = _runs(bad)
+        if np.minimum.reduce(margin, axis=None) <= SINGULAR_TOL:
+            idx, where = _runs(margin <= SINGULAR_TOL)
             raise ControllerSingularity(
                 f"F_d points straight down at {where} ((||F_d|| + F_d3)/||F_d|| = {margin[idx[0]]:.3g}): "
                 "the minimal desired attitude (2.28) is singular there; use attitude='yaw' or a trajectory "
@@ -367,20 +372,18 @@ def geometric_controller(
     Y[..., 3, :] = desired.j
     Y[..., 4, :] = desired.s
     X = c.M1 @ Y
-    XR = X @ R  # XR[i, k] = X_i . b_k
-    w1 = w[..., 0]
-    w2 = w[..., 1]
-    f = XR[..., 0, 2]
+    # B2 = [b3, b3_dot] with b3_dot = R hat(w) e3; XB[i, k] = X_i . B2_k.
+    B2 = R @ (w @ _E3W + _E3W0).reshape(w.shape + (2,))
+    XB = X @ B2
+    f = XB[..., 0, 0]
     c1 = f * c.kv_m
-    f_dot = (XR[..., 1, 2] - c1) + (w2 * XR[..., 0, 0] - w1 * XR[..., 0, 1])
-    # S = X - D R^T has rows F_d, F_d_dot, F_d_ddot, where in the body frame
-    # D = [0; c1 e3; (c1 w2, -c1 w1, c2)] (c1 b3 and c2 b3 + c1 b3_dot, expressed in body axes).
-    D = np.zeros(X.shape)
-    D[..., 1, 2] = c1
-    D[..., 2, 0] = c1 * w2
-    D[..., 2, 1] = -c1 * w1
-    D[..., 2, 2] = (c.kp * f + c.kv_m * c.m * f_dot) * c.inv_m
-    S = X - D @ R.swapaxes(-1, -2)
+    f_dot = XB[..., 1, 0] + XB[..., 0, 1] - c1
+    # S = X - Coef B2^T, Coef = [[0, 0], [c1, 0], [c2, c1]]: rows F_d, F_d_dot, F_d_ddot.
+    Coef = np.zeros(XB.shape)
+    Coef[..., 1, 0] = c1
+    Coef[..., 2, 0] = f * c.kp_m + f_dot * c.kv_m
+    Coef[..., 2, 1] = c1
+    S = X - Coef @ B2.swapaxes(-1, -2)
     R_d, W = _desired_attitude(
         S, attitude, (desired.psi, desired.psi_dot, desired.psi_ddot) if attitude == "yaw" else None, c.force_tol2
     )
@@ -397,7 +400,8 @@ def geometric_controller(
     V[..., 1] = q
     T = H @ V  # columns w x Jw, w x q
     tau = (T[..., 0] - c.kR * e_R - c.kw * e_w) + (Q[..., 1] - T[..., 1]) @ c.J_T
-    if not math.isfinite(float(np.add.reduce(tau, None)) + float(np.add.reduce(f, None))):
+    # A non-finite input makes tau non-finite (f enters it through R_d), so one sum checks all.
+    if not math.isfinite(np.add.reduce(tau, None)):
         _raise_non_finite(state, desired)
     errors = TrackingErrors(e_p, e_v, e_R, e_w, E[..., 3] + 1.5)
     return ControlOutput(f, tau, S[..., 0, :], R_d, W[..., 0], W[..., 1], errors)
