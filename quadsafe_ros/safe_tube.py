@@ -53,6 +53,7 @@ centred at the vertex that entered the target, which gives the trajectory room t
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Iterator
@@ -75,7 +76,17 @@ Region = Literal["slab", "cube"]
 __all__ = ["NoPathFound", "SafeTube", "closest_point", "safe_radius", "safe_tube", "tube_invariants"]
 
 _AXES = np.arange(3)
-_BATCH = 64  # samples drawn per call to the generator (a constant, so results depend on the seed only)
+_BATCH = 64
+_PASS_MAX = 16  # samples per speculative pass of the RRT (see safe_tube)
+_EARLIER = np.tril(np.ones((_PASS_MAX, _PASS_MAX), dtype=bool), k=-1)  # [k, k']: k' before k
+
+
+def _pass_size(n: int) -> int:
+    """Samples per pass with n vertices: a sample picks a box made in the same pass with
+    probability of about (pass size) / n, so passes grow like sqrt(n)."""
+    return max(
+        1, min(_PASS_MAX, math.isqrt(n))
+    )  # samples drawn per call to the generator (a constant, so results depend on the seed only)
 
 
 @dataclass
@@ -225,44 +236,51 @@ def safe_radius(
         raise ParameterError("y", f"must be a point of the domain [{dlo.tolist()}, {dhi.tolist()}], got {yv.tolist()}")
     if np.any(np.all((yv > olo) & (yv < ohi), axis=1)):
         raise ParameterError("y", f"{yv.tolist()} is inside an obstacle: no safe box exists")
-    return _safe_radius(yv, dlo, dhi, olo, ohi, float(alpha), region == "slab")
+    return _safe_radii(yv[None, :], dlo, dhi, olo, ohi, float(alpha), region == "slab")[0]
 
 
-def _safe_radius(y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha: float, slab: bool) -> Array:
-    """:func:`safe_radius` on validated arrays (the RRT's inner loop: a fixed, small number of numpy calls)."""
+def _safe_radii(Y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha: float, slab: bool) -> Array:
+    """:func:`safe_radius` of K validated points Y (K, 3) at once, vectorised over points and obstacles."""
     # H(y, X~_o): radius - |center - y| = min(y - a, b - y) componentwise.
-    r = np.minimum(y - dlo, dhi - y)
+    r = np.minimum(Y - dlo, dhi - Y)
     np.maximum(r, 0.0, out=r)
     if olo.shape[0] == 0:
-        return _round_down(y, r, dlo, dhi)
-    gap = np.maximum(y - ohi, olo - y)  # per-axis separation from each obstacle (>= 0: on one side)
+        ok = ((Y - r) >= dlo).all(axis=1) & ((Y + r) <= dhi).all(axis=1)
+        for i in np.nonzero(~ok)[0]:
+            r[i] = _round_down(Y[i], r[i], dlo, dhi)
+        return r
+    Yb = Y[:, None, :]
+    gap = np.maximum(Yb - ohi, olo - Yb)  # (K, N_u, 3) per-axis separation (>= 0: on one side)
     # alpha * separation, the half-width S_i allows along each axis (-1 where y is not clear of it).
     G = np.where(gap >= 0.0, alpha * gap, -1.0)
     if slab:
         # An obstacle that H already clears along some axis constrains nothing; every other one
         # limits the axis attaining its inf-norm distance d_i = max_k gap_ik (3.8).
-        unsat = (r > G).all(axis=1)
-        if unsat.any():
-            Gu = G[unsat]
-            k = Gu.argmax(axis=1)
-            limit = np.where(k[:, None] == _AXES, Gu, np.inf).min(axis=0)
-            np.minimum(r, np.maximum(limit, 0.0), out=r)
+        unsat: NDArray[np.bool_] = np.all(r[:, None, :] > G, axis=2)
+        chosen = (G.argmax(axis=2)[..., None] == _AXES) & unsat[..., None]
+        limit = np.where(chosen, G, np.inf).min(axis=1)
+        np.minimum(r, np.maximum(limit, 0.0), out=r)
     else:
-        r = np.minimum(r, max(float(G.max(axis=1).min()), 0.0))  # alpha min_i d_i on every axis
-    lo, hi = y - r, y + r
+        np.minimum(r, np.maximum(G.max(axis=2).min(axis=1), 0.0)[:, None], out=r)  # alpha min_i d_i
+    lo, hi = Y - r, Y + r
     # Exact check as every consumer rebuilds the box: inside X~_o, and for every obstacle an axis
     # on which the box ends at or before the obstacle's face. Fails only by rounding (or when
     # alpha d is below an ulp); then round r down against the faces of the axis with most slack.
-    if (lo >= dlo).all() and (hi <= dhi).all() and ((hi <= olo) | (lo >= ohi)).any(axis=1).all():
-        return r
-    k = np.argmax(G - r, axis=1)
-    sep = k[:, None] == _AXES
-    is_above = (olo - y) >= (y - ohi)
-    face_hi = np.where(sep & is_above, olo, np.inf).min(axis=0)
-    face_lo = np.where(sep & ~is_above, ohi, -np.inf).max(axis=0)
-    lo_lim = np.maximum(dlo, np.minimum(face_lo, y))
-    hi_lim = np.minimum(dhi, np.maximum(face_hi, y))
-    return _round_down(y, r, lo_lim, hi_lim)
+    ok = (
+        (lo >= dlo).all(axis=1)
+        & (hi <= dhi).all(axis=1)
+        & np.all(np.any((hi[:, None, :] <= olo) | (lo[:, None, :] >= ohi), axis=2), axis=1)
+    )
+    for i in np.nonzero(~ok)[0]:
+        y, Gi = Y[i], G[i]
+        sep = np.argmax(Gi - r[i], axis=1)[:, None] == _AXES
+        is_above = (olo - y) >= (y - ohi)
+        face_hi = np.where(sep & is_above, olo, np.inf).min(axis=0)
+        face_lo = np.where(sep & ~is_above, ohi, -np.inf).max(axis=0)
+        lo_lim = np.maximum(dlo, np.minimum(face_lo, y))
+        hi_lim = np.minimum(dhi, np.maximum(face_hi, y))
+        r[i] = _round_down(y, r[i], lo_lim, hi_lim)
+    return r
 
 
 def _free_samples(rng: np.random.Generator, lo: Array, hi: Array, olo: Array, ohi: Array) -> Iterator[Array]:
@@ -334,16 +352,12 @@ def safe_tube(
     n_max = cfg.max_vertices
 
     slab = region == "slab"
-
-    def radius_at(y: Array) -> Array:
-        return _safe_radius(y, dlo, dhi, olo, ohi, alpha, slab)
-
     V = np.empty((n_max, 3))  # vertices x_i
     RAD = np.empty((n_max, 3))  # radii of their safe boxes R(x_i) = x_i +- RAD_i
     LO = np.empty((n_max, 3))  # corners of the safe boxes, built as every consumer does: x -+ r
     HI = np.empty((n_max, 3))
     p0 = scenario.start_arr
-    r0 = radius_at(p0)
+    r0 = _safe_radii(p0[None, :], dlo, dhi, olo, ohi, alpha, slab)[0]
     V[0], RAD[0], LO[0], HI[0] = p0, r0, p0 - r0, p0 + r0
     n = 1
     rng = np.random.default_rng(cfg.seed)
@@ -351,16 +365,41 @@ def safe_tube(
     goal = _box_samples(rng, tlo, thi)
     n_uniform = math.floor(cfg.c_sample * n_max)
     reached = bool(np.all((p0 >= tlo) & (p0 <= thi)))
+    # Algorithm 1 is sequential: each vertex may be the nearest of the next sample. It is run
+    # here speculatively on a few samples at once, with exactly the sequential result: every
+    # pending sample gets its nearest existing vertex, new vertex and safe box in one vectorised
+    # step; the new vertices are then accepted in order up to the first sample whose nearest box
+    # is one of those just made (strictly nearer: ties go to the older vertex, as the strict "<"
+    # of line 11), or the first one in the target (line 18). That sample is redone on the next
+    # pass. Few samples pick a box made in the same pass, so most passes accept most samples.
     while not reached and n < n_max:
-        xs = next(uniform) if n <= n_uniform else next(goal)
-        # d' = ||x_s - ClosestPoint(x_s, R(x_j))||_inf for every vertex at once (lines 8-14).
-        dist = np.max(np.maximum(np.maximum(LO[:n] - xs, xs - HI[:n]), 0.0), axis=1)
-        j = int(np.argmin(dist))  # first minimum, as the strict "<" of line 11
-        x_new = closest_point(xs, LO[j], HI[j])  # line 16
-        r_new = radius_at(x_new)
-        V[n], RAD[n], LO[n], HI[n] = x_new, r_new, x_new - r_new, x_new + r_new
-        n += 1
-        reached = bool(np.all((x_new >= tlo) & (x_new <= thi)))  # line 18
+        if n <= n_uniform:  # line 3: uniform samples while i <= C_sample N_sample
+            sampler, cap = uniform, n_uniform - n + 1
+        else:
+            sampler, cap = goal, n_max
+        count = min(_pass_size(n), cap, n_max - n)
+        pending = np.array(list(itertools.islice(sampler, count)))
+        while pending.shape[0] and not reached:
+            P = pending.shape[0]
+            Pb = pending[:, None, :]
+            # d' = ||x_s - ClosestPoint(x_s, R(x_j))||_inf for every sample and vertex (lines 8-14).
+            D = np.maximum(np.maximum(LO[None, :n] - Pb, Pb - HI[None, :n]), 0.0).max(axis=2)
+            j = D.argmin(axis=1)  # first minimum, as the strict "<" of line 11
+            d = D[np.arange(P), j]
+            cand = closest_point(pending, LO[j], HI[j])  # line 16
+            rc = _safe_radii(cand, dlo, dhi, olo, ohi, alpha, slab)
+            clo, chi = cand - rc, cand + rc
+            D_new = np.maximum(np.maximum(clo[None] - Pb, Pb - chi[None]), 0.0).max(axis=2)
+            changed = (np.where(_EARLIER[:P, :P], D_new, np.inf) < d[:, None]).any(axis=1)
+            inside = ((cand >= tlo) & (cand <= thi)).all(axis=1)
+            first_change = int(np.argmax(changed)) if changed.any() else P
+            first_reach = int(np.argmax(inside)) if inside.any() else P
+            take = min(first_change, first_reach + 1)  # >= 1: the first sample never changes
+            V[n : n + take], RAD[n : n + take] = cand[:take], rc[:take]
+            LO[n : n + take], HI[n : n + take] = clo[:take], chi[:take]
+            n += take
+            reached = first_reach < first_change
+            pending = pending[take:]
 
     if not reached:
         d_t = np.max(np.maximum(np.maximum(tlo - V[:n], V[:n] - thi), 0.0), axis=1)

@@ -5,6 +5,7 @@ The figures (box counts, times against the seed) are printed by ``benchmarks/ben
 
 from __future__ import annotations
 
+import math
 import pickle
 from dataclasses import replace
 from typing import Any
@@ -18,6 +19,9 @@ from quadsafe_ros.config import PlannerConfig
 from quadsafe_ros.safe_tube import (
     NoPathFound,
     SafeTube,
+    _box_samples,
+    _free_samples,
+    _shortest_tube,
     closest_point,
     safe_radius,
     safe_tube,
@@ -88,6 +92,62 @@ def fields(draw: Any) -> tuple[Scenario, float, PlannerConfig, str]:
     return scenario, margin, config, region
 
 
+def _algorithm_1(scenario: Scenario, margin: float, cfg: PlannerConfig, region: str) -> SafeTube | int:
+    """Algorithm 1 as printed, one sample at a time, from the same sample stream as safe_tube;
+    returns the tube over its tree, or the vertex count when the target is not reached."""
+    dom, tgt = scenario.domain.shrink(margin), scenario.target.shrink(margin)
+    assert dom is not None and tgt is not None
+    olo, ohi = scenario.obstacle_bounds()
+    olo, ohi = olo - margin, ohi + margin
+    keep = np.all((olo < dom.hi) & (ohi > dom.lo), axis=1)
+    olo, ohi = olo[keep], ohi[keep]
+    rng = np.random.default_rng(cfg.seed)
+    uniform, goal = _free_samples(rng, dom.lo, dom.hi, olo, ohi), _box_samples(rng, tgt.lo, tgt.hi)
+    x = [scenario.start_arr]
+    r = [safe_radius(x[0], dom.lo, dom.hi, olo, ohi, cfg.alpha, region)]  # type: ignore[arg-type]
+    i = 1
+    while not bool(tgt.contains(x[-1])) and i < cfg.max_vertices:
+        xs = next(uniform) if i <= math.floor(cfg.c_sample * cfg.max_vertices) else next(goal)
+        d, near = np.inf, -1
+        for j in range(len(x)):  # lines 8-14, one vertex at a time
+            dj = float(np.max(np.abs(xs - closest_point(xs, x[j] - r[j], x[j] + r[j]))))
+            if dj < d:
+                d, near = dj, j
+        x.append(closest_point(xs, x[near] - r[near], x[near] + r[near]))
+        r.append(safe_radius(x[-1], dom.lo, dom.hi, olo, ohi, cfg.alpha, region))  # type: ignore[arg-type]
+        i += 1
+    if not bool(tgt.contains(x[-1])):
+        return i
+    V, R = np.array(x), np.array(r)
+    p, q = _shortest_tube(V, R, V - R, V + R, tgt.lo, tgt.hi, float(np.linalg.norm(dom.hi - dom.lo)), 0.0)
+    return SafeTube(p, q, margin, i, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("name", "margin", "region", "seed"),
+    [
+        ("seed_5m", SEED_LP, "slab", 0),
+        ("seed_5m", GOOD_LP, "slab", 1),
+        ("seed_5m", GOOD_LP, "cube", 0),
+        ("lab", SEED_LP, "slab", 2),
+    ],
+)
+def test_speculative_passes_reproduce_algorithm_1_exactly(name, margin, region, seed):
+    """safe_tube batches the RRT for speed; the tree, and so the tube, are those of Algorithm 1."""
+    scenario = load_scenario(name)
+    _check_against_algorithm_1(scenario, margin, replace(scenario.planner, seed=seed), region)
+
+
+def _check_against_algorithm_1(scenario: Scenario, margin: float, cfg: PlannerConfig, region: str) -> None:
+    expected = _algorithm_1(scenario, margin, cfg, region)
+    if isinstance(expected, int):
+        with pytest.raises(NoPathFound) as info:
+            safe_tube(scenario, margin, cfg, region=region)  # type: ignore[arg-type]
+        assert info.value.vertices_explored == expected
+    else:
+        assert _same(safe_tube(scenario, margin, cfg, region=region), expected)  # type: ignore[arg-type]
+
+
 @given(fields())
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 def test_every_tube_meets_3_7_and_is_reproducible(field):
@@ -111,6 +171,13 @@ def test_every_tube_meets_3_7_and_is_reproducible(field):
     assert tube.margin == margin and 1 <= tube.vertices_explored <= config.max_vertices
     assert tube.waypoints.shape == tube.radii.shape == (tube.n_boxes, 3) and tube.n_boxes >= 2
     assert _same(tube, safe_tube(scenario, margin, config, region=region))
+
+
+@given(fields())
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+def test_speculative_passes_reproduce_algorithm_1_on_random_fields(field):
+    scenario, margin, config, region = field
+    _check_against_algorithm_1(scenario, margin, replace(config, max_vertices=min(config.max_vertices, 80)), region)
 
 
 @given(
