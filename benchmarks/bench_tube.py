@@ -9,7 +9,8 @@ gains reaches, seed-facts.md), and for both readings of the safe box (``slab``, 
 
 - how many seeds found a tube within max_vertices;
 - the median wall time of ``safe_tube`` (check_margin, RRT, shortest path) and its ratio to the
-  seed's 0.06 s (MATLAB on an i7-12700, thesis 5.1.3);
+  seed's 0.06 s (MATLAB on an i7-12700, thesis 5.1.3), and the median CPU time of the process
+  (less sensitive to a busy machine);
 - the median number of boxes N+1 of (3.7) and of trajectory segments N, and the ratio of the
   boxes to the seed's 15 (the thesis counts 15 boxes and 15 Bezier segments);
 - the median path length, the median RRT size and the figures of the default seed 0;
@@ -40,17 +41,19 @@ MARGINS = (0.2589, 0.212)
 
 def _run(name: str, margin: float, region: str, box_cost: float, seeds: int) -> dict[str, float]:
     scenario = load_scenario(name)
-    times, boxes, vertices, lengths = [], [], [], []
+    times, cpu, boxes, vertices, lengths = [], [], [], [], []
     default: SafeTube | None = None
     for seed in range(seeds):
         cfg = replace(scenario.planner, seed=seed)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             tube = safe_tube(scenario, margin, cfg, region=region, box_cost=box_cost)  # type: ignore[arg-type]
         except NoPathFound:
-            times.append(time.perf_counter() - t0)  # a failure costs its time too
-            continue
+            tube = None  # a failure costs its time too
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+        if tube is None:
+            continue
         problems = tube_invariants(tube, scenario)
         if problems:  # never expected: the benchmark refuses to report an unsafe tube
             raise AssertionError(f"seed {seed}: {problems[0]}")
@@ -63,6 +66,7 @@ def _run(name: str, margin: float, region: str, box_cost: float, seeds: int) -> 
     row = {
         "found": len(boxes),
         "time": med_t,
+        "cpu": float(np.median(cpu)),
         "boxes": float(np.median(boxes)) if boxes else float("nan"),
         "min_boxes": float(min(boxes)) if boxes else float("nan"),
         "max_boxes": float(max(boxes)) if boxes else float("nan"),
@@ -85,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     print("bench_tube: safe tube by the modified RRT (Algorithm 1) + shortest path")
     print(
         f"  machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; "
-        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+        f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}; "
+        f"load average {os.getloadavg()[0]:.1f} (wall times inflate when it exceeds the CPU count)"
     )
     scenario = load_scenario(args.scenario)
     p = scenario.planner
@@ -96,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  seed (MATLAB, i7-12700): {SEED_BOXES} boxes in {SEED_TIME_S} s")
     safe_tube(scenario, MARGINS[0])  # warm-up (imports, caches)
     header = (
-        f"  {'margin':>7} {'box':>5} {'path':>8} {'found':>7} {'median ms':>10} {'x seed':>7} "
+        f"  {'margin':>7} {'box':>5} {'path':>8} {'found':>7} {'wall ms':>8} {'x seed':>7} {'CPU ms':>7} "
         f"{'boxes med [min-max]':>20} {'segments':>8} {'x seed':>7} {'length m':>8} {'RRT size':>8} {'seed 0':>15}"
     )
     print(header)
@@ -111,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
                 else "no path"
             )
             print(
-                f"  {margin:>7.4f} {region:>5} {path:>8} {r['found']:>3}/{seeds:<3} {r['time'] * 1e3:>10.2f} "
-                f"{r['time'] / SEED_TIME_S:>7.2f} {boxes:>20} {r['boxes'] - 1:>8.1f} "
+                f"  {margin:>7.4f} {region:>5} {path:>8} {r['found']:>3}/{seeds:<3} {r['time'] * 1e3:>8.2f} "
+                f"{r['time'] / SEED_TIME_S:>7.2f} {r['cpu'] * 1e3:>7.2f} {boxes:>20} {r['boxes'] - 1:>8.1f} "
                 f"{r['boxes'] / SEED_BOXES:>7.2f} {r['length']:>8.2f} {r['vertices']:>8.0f} {seed0:>15}"
             )
     print("  box: reading of the safe box R(y); path: shortest (box_cost 0, the default) or fewest boxes.")
