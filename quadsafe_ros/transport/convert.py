@@ -54,10 +54,14 @@ __all__ = [
     "BOUND_RTOL",
     "QUATERNION_TOL",
     "MessageFactory",
+    "ParameterReader",
     "PoseMeasurement",
+    "Y_UP_TO_ENU",
+    "default_child_frame",
     "TrajectoryCommand",
     "clock_msg",
     "ensure_message_type",
+    "mocap_to_enu",
     "motor_pwm_from_msg",
     "motor_pwm_msg",
     "odometry_from_msg",
@@ -247,6 +251,28 @@ def odometry_from_msg(
     v = R @ _vec(msg.twist.twist.linear)
     w = _vec(msg.twist.twist.angular)
     return stamp_seconds(msg.header.stamp), QuadState(p[None], v[None], R[None], w[None])
+
+
+# Motive's default world frame is Y-up (x, y up, z); ENU (Z-up) = a +90 deg rotation about x:
+# (x, y, z)_ENU = (x, -z, y)_Y-up. A rigid body created aligned with that world frame has
+# its body axes converted by the same rotation, so R_ENU = C R C^T.
+Y_UP_TO_ENU = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def mocap_to_enu(p: ArrayLike, q: ArrayLike, up_axis: str = "z", tol: float = QUATERNION_TOL) -> tuple[Array, Array]:
+    """A mocap pose (position, quaternion x, y, z, w) in a Z-up or Y-up world -> (p, R) in ENU."""
+    pa = np.asarray(p, dtype=float).reshape(3)
+    qa = np.asarray(q, dtype=float).reshape(4)
+    try:
+        R = rotation_from_quaternion(qa, tol=tol)
+    except ValueError as exc:
+        raise ParameterError("pose.orientation", f"{exc} (x, y, z, w) = {qa.tolist()}") from None
+    if up_axis == "z":
+        return pa, R
+    if up_axis == "y":
+        C = Y_UP_TO_ENU
+        return C @ pa, C @ R @ C.T
+    raise ParameterError("up_axis", f"must be 'z' or 'y', got {up_axis!r}")
 
 
 def clock_msg(node: MessageFactory, t: float) -> Any:
@@ -612,3 +638,75 @@ def tracking_status_msg(
     msg.detail = detail
     msg.trajectory_time = float(trajectory_time)
     return msg
+
+
+# ----------------------------------------------------------------------------- parameters
+
+
+def default_child_frame(namespace: str) -> str:
+    """The vehicle's frame name: the namespace's last token ('/cf1' -> 'cf1'), else REP 105's ``base_link``."""
+    token = namespace.strip("/").split("/")[-1]
+    return token or "base_link"
+
+
+class ParameterReader:
+    """Declare a node's parameters with their defaults (ros2/examples style), validating values.
+
+    ``reader(name, default, description, ...)`` declares ``name`` typed by ``default`` and
+    returns its value. A value outside its ``choices`` or range is rejected with an error
+    log naming the parameter, and the default is used instead (the node keeps running).
+    An override of the wrong type is rejected by the transport (ParameterError naming it);
+    it is logged here and the default is used when the backend can ignore the override
+    (``ignore_override``), otherwise the error propagates and the node refuses to start:
+    a misconfigured controller must fail closed rather than fly on a value nobody chose.
+    """
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+        self.rejected: list[str] = []
+
+    def _reject(self, name: str, problem: str, default: Any) -> Any:
+        line = f"rejected parameter '{name}': {problem}; using the default {default!r}"
+        self.rejected.append(line)
+        self.node.logger.error(line)
+        return default
+
+    def __call__(
+        self,
+        name: str,
+        default: Any,
+        description: str = "",
+        *,
+        choices: Sequence[Any] | None = None,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        exclusive_minimum: float | None = None,
+        length: int | None = None,
+    ) -> Any:
+        try:
+            value = self.node.declare_parameter(name, default, description)
+        except ParameterError as exc:
+            line = f"rejected parameter override: {exc}"
+            self.node.logger.error(line)
+            self.rejected.append(line)
+            try:
+                return self.node.declare_parameter(name, default, description, ignore_override=True)
+            except TypeError:
+                raise exc from None
+        if choices is not None and value not in choices:
+            return self._reject(name, f"must be one of {list(choices)}, got {value!r}", default)
+        items = value if isinstance(value, list) else [value]
+        if length is not None and len(items) != length:
+            return self._reject(name, f"must have {length} elements, got {len(items)}", default)
+        for x in items:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                continue
+            if isinstance(x, float) and math.isnan(x):
+                return self._reject(name, "must not be NaN", default)
+            if minimum is not None and not x >= minimum:
+                return self._reject(name, f"must be >= {minimum}, got {value!r}", default)
+            if exclusive_minimum is not None and not x > exclusive_minimum:
+                return self._reject(name, f"must be > {exclusive_minimum}, got {value!r}", default)
+            if maximum is not None and not x <= maximum:
+                return self._reject(name, f"must be <= {maximum}, got {value!r}", default)
+        return value

@@ -1,0 +1,380 @@
+"""controller_node: the geometric tracking controller (2.23) behind the flight supervisor.
+
+Subscribes (topic names relative, so ``--ros-args -r __ns:=/cf1`` gives ``/cf1/pose``):
+
+- ``pose`` (geometry_msgs/PoseStamped, best-effort reader: matches any mocap or sim
+  writer) with the velocity and body rates estimated here (VelocityEstimator), or ``odom``
+  (nav_msgs/Odometry) with ``pose_source:=odom``;
+- ``trajectory`` (quadsafe_msgs/BezierTrajectory, latched): the curve and the gains and
+  bounds it is certified for; refused unless its bounds match this node's scenario
+  (vehicle, a_max, certificate) exactly;
+- ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable): the monitor's verdict; a
+  VIOLATION goes to :meth:`Supervisor.on_violation`.
+
+Publishes (reliable, keep-last 10: a lost command would stall a lockstep simulation and a
+reliable writer also serves best-effort readers):
+
+- ``cmd_thrust_torque`` (quadsafe_msgs/ThrustTorque) and ``cmd_pwm`` (quadsafe_msgs/MotorPwm),
+  both stamped with the stamp of the pose they answer (a lockstep simulator waits for that);
+  the thrust/torque published is the one the four motors deliver after the PWM clamp
+  (motor_mixing.pwm_to_wrench of the clamped PWM), so both commands always agree;
+- ``controller_status`` (quadsafe_msgs/TrackingStatus): the supervisor's mode and reason,
+  the controller's errors, V1, V2, L_p, L_v and ``trajectory_time`` (-1 unless tracking).
+
+Behaviour (thesis 5.2 and the supervisor): with a trajectory and fresh poses it hovers at
+p_d(0) (ARMED) and starts tracking only after the certified initial-state conditions
+(4.62) and the parameterised gate (defaults: the thesis's Webots thresholds) have held for
+``arm_hold_s``; trajectory time then runs from that pose's stamp. Stale pose (none for
+``pose_timeout_s``), an invalid pose (wrong frame, non-unit quaternion), a controller
+singularity (2.28) or a monitor violation switch to the supervisor's failsafe command
+(a descent at ``failsafe_thrust_ratio`` m g with zero torque for ``failsafe_descent_s``,
+then motors off), latched and reported in ``controller_status``. On Ctrl-C or SIGTERM it
+publishes a stop command (all motors 0) before leaving. Without a trajectory it publishes
+no command at all (a simulator then holds the vehicle; a real one stays on the ground).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.flat_output import FlatOutput
+from quadsafe_ros.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
+from quadsafe_ros.initial_set import ArmingGate, certified_initial
+from quadsafe_ros.lyapunov import V1, V2
+from quadsafe_ros.motor_mixing import pwm_command, pwm_to_wrench
+from quadsafe_ros.scenario import load_scenario
+from quadsafe_ros.state import QuadState
+from quadsafe_ros.supervisor import FlightMode, Supervisor, SupervisorConfig
+from quadsafe_ros.transport import convert
+from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+
+__all__ = ["ControllerNode", "main"]
+
+# Motor frame of the commands: the Crazyflie's own body frame (x forward, arms at 45 deg),
+# the frame mocap reports the vehicle's attitude in (motor_mixing, "x").
+MIXING_FRAME = "x"
+
+
+class ControllerNode:
+    """Wires poses, the trajectory and the monitor to the core controller and supervisor."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        log = node.logger
+        param = convert.ParameterReader(node)
+        self.params = param
+        scenario_name = param(
+            "scenario",
+            "lab",
+            "scenario file or shipped name: the vehicle model, a_max and certificate the bounds are for",
+        )
+        self.frame_id: str = param("frame_id", "world", "world frame (ENU) of poses and trajectory")
+        self.child_frame_id: str = param("child_frame_id", "", "body frame of the commands ('' = namespace name)")
+        self.pose_source: str = param(
+            "pose_source", "pose", "'pose' (PoseStamped + own estimate) or 'odom'", choices=("pose", "odom")
+        )
+        self.attitude: str = param(
+            "attitude", "minimal", "desired attitude R_d: 'minimal' (2.28) or 'yaw' (2.45)", choices=ATTITUDE_MODES
+        )
+        pose_timeout = param("pose_timeout_s", 0.1, "no pose for this long -> failsafe [s]", exclusive_minimum=0.0)
+        arm_hold = param("arm_hold_s", 0.5, "the arming gate must hold this long [s]", minimum=0.0)
+        arm_timeout = param(
+            "arm_timeout_s", math.inf, "failsafe if the gate has not held after this long [s]", exclusive_minimum=0.0
+        )
+        on_violation = param("failsafe_on_violation", True, "a monitor violation triggers the failsafe")
+        fs_ratio = param("failsafe_thrust_ratio", 0.8, "failsafe descent thrust / (m g)", minimum=0.0, maximum=0.999)
+        fs_descent = param("failsafe_descent_s", 2.0, "failsafe descent duration before motors off [s]", minimum=0.0)
+        gate_v1 = param("gate_v1_max", 1e-4, "arming gate: V1 <= this (thesis 5.2)", exclusive_minimum=0.0)
+        gate_psi = param("gate_psi_max", 2e-3, "arming gate: Psi <= this (thesis 5.2)", exclusive_minimum=0.0)
+        gate_ew = param(
+            "gate_ew_energy_max", 3e-5, "arming gate: e_w^T J e_w / 2 <= this (thesis 5.2)", exclusive_minimum=0.0
+        )
+        watchdog_hz = param("watchdog_rate_hz", 50.0, "staleness watchdog rate [Hz]", exclusive_minimum=0.0)
+        self.pwm_cap: str = param(
+            "pwm_cap", "clip", "motor PWM cap: 'clip' or 'firmware' (keep torque)", choices=("clip", "firmware")
+        )
+        self.quat_tol: float = param(
+            "quaternion_tolerance",
+            convert.QUATERNION_TOL,
+            "| ||q|| - 1 | above this is an invalid pose",
+            exclusive_minimum=0.0,
+        )
+        est = VelocityEstimatorConfig(
+            position_noise=param("estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0),
+            accel_noise=param("estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0),
+            rate_time_constant=param("estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0),
+        )  # fmt: skip
+
+        self.scenario = load_scenario(scenario_name)
+        self.vehicle = self.scenario.vehicle
+        self.body_frame = self.child_frame_id or convert.default_child_frame(node.namespace)
+        self.supervisor = Supervisor(
+            SupervisorConfig(
+                pose_timeout_s=pose_timeout, arm_hold_s=arm_hold, arm_timeout_s=arm_timeout,
+                failsafe_on_violation=on_violation, failsafe_thrust_ratio=fs_ratio, failsafe_descent_s=fs_descent,
+            )
+        )  # fmt: skip
+        self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
+        self.estimator = VelocityEstimator(est)
+        self.trajectory: convert.TrajectoryCommand | None = None
+        self._hover: FlatOutput | None = None
+        self._last_pose_t: float | None = None
+        self._last_cmd_t: float | None = None
+        self._reported_mode = self.supervisor.mode
+        self._complete_logged = False
+        self.counts = {"poses": 0, "invalid_poses": 0, "out_of_order": 0, "rejected_trajectories": 0, "commands": 0}
+        self._watchdog_period = 1.0 / watchdog_hz
+
+        self.pub_tt = node.create_publisher(convert.THRUST_TORQUE, "cmd_thrust_torque", presets.DEFAULT)
+        self.pub_pwm = node.create_publisher(convert.MOTOR_PWM, "cmd_pwm", presets.DEFAULT)
+        self.pub_status = node.create_publisher(convert.TRACKING_STATUS, "controller_status", presets.DEFAULT)
+        if self.pose_source == "pose":
+            node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA)
+        else:
+            node.create_subscription(convert.ODOM, "odom", self.on_odom, presets.SENSOR_DATA)
+        node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
+        node.create_subscription(convert.TRACKING_STATUS, "tracking_status", self.on_tracking_status, presets.DEFAULT)
+        node.create_timer(self._watchdog_period, self.on_watchdog)
+        log.info(
+            f"controller up: scenario {self.scenario.name}, pose from '{self.pose_source}', attitude {self.attitude}, "
+            f"gate V1 <= {gate_v1:g}, Psi <= {gate_psi:g}, e_w energy <= {gate_ew:g} (and (4.62)), "
+            f"pose timeout {pose_timeout:g} s; waiting for a trajectory"
+        )
+
+    # ------------------------------------------------------------------ inputs
+
+    def on_trajectory(self, msg: Any) -> None:
+        try:
+            cmd = convert.trajectory_from_msg(
+                msg, self.vehicle, self.scenario.limits.a_max, self.scenario.certificate, expected_frame=self.frame_id
+            )
+        except ParameterError as exc:
+            self.counts["rejected_trajectories"] += 1
+            self.node.logger.error(f"rejected trajectory: {exc}")
+            return
+        mode = self.supervisor.mode
+        if mode not in (FlightMode.WAITING, FlightMode.ARMED):
+            self.node.logger.warning(
+                f"ignoring a new trajectory while {mode.name}: it is only accepted before tracking"
+            )
+            return
+        self.trajectory = cmd
+        p0 = cmd.trajectory.flat_output(0.0).p[0]
+        self._hover = FlatOutput.constant(p0, cmd.trajectory.psi)
+        self.supervisor.on_trajectory(self.node.now())
+        b = cmd.bounds
+        self.node.logger.info(
+            f"trajectory accepted: {cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
+            f"{np.round(p0, 3).tolist()}; gains kp={b.gains.kp:.4g} kv={b.gains.kv:.4g} kR={b.gains.kR:.4g} "
+            f"kw={b.gains.kw:.4g}, L_p = {b.L_p:.4f} m; gate implies (4.62): {self.gate.implies_certified(b)}"
+        )
+
+    def on_pose(self, msg: Any) -> None:
+        try:
+            meas = convert.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+        except ParameterError as exc:
+            self._invalid_pose(str(exc))
+            return
+        if self._out_of_order(meas.t):
+            return
+        e = self.estimator.update(meas.t, meas.p, meas.R)
+        self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
+
+    def on_odom(self, msg: Any) -> None:
+        try:
+            t, state = convert.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+        except ParameterError as exc:
+            self._invalid_pose(str(exc))
+            return
+        if self._out_of_order(t):
+            return
+        self._control(t, state, valid=True)
+
+    def on_tracking_status(self, msg: Any) -> None:
+        if int(msg.state) != FlightMode.VIOLATION:
+            return
+        now = self.node.now()
+        self.supervisor.on_violation(now, f"monitor: {msg.detail}")
+        if self.supervisor.mode == FlightMode.FAILSAFE:
+            self._report_mode()
+            self._publish_failsafe(now)
+
+    def on_watchdog(self) -> None:
+        now = self.node.now()
+        if now <= 0.0:
+            return  # sim time has not started
+        mode = self.supervisor.tick(now)
+        self._report_mode()
+        if mode == FlightMode.FAILSAFE and (
+            self._last_cmd_t is None or now - self._last_cmd_t >= self._watchdog_period
+        ):
+            # Poses stopped: keep the failsafe command flowing on the node's clock.
+            self._publish_failsafe(now)
+
+    # ------------------------------------------------------------------ control
+
+    def _out_of_order(self, t: float) -> bool:
+        if self._last_pose_t is not None and t <= self._last_pose_t:
+            self.counts["out_of_order"] += 1
+            self.node.logger.warning(
+                f"ignored a pose stamped {t:.6f} s, not after the previous {self._last_pose_t:.6f} s"
+            )
+            return True
+        self._last_pose_t = t
+        self.counts["poses"] += 1
+        return False
+
+    def _invalid_pose(self, reason: str) -> None:
+        self.counts["invalid_poses"] += 1
+        now = self.node.now()
+        if self.supervisor.mode in (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION):
+            self.supervisor.trigger_failsafe(now, f"invalid pose: {reason}")
+            self._report_mode()
+            self._publish_failsafe(now)
+        else:
+            self.node.logger.error(f"rejected pose: {reason}")
+
+    def _control(self, t: float, state: QuadState, *, valid: bool) -> None:
+        sup = self.supervisor
+        sup.on_pose(t)
+        mode = sup.tick(t)
+        traj = self.trajectory
+        if mode == FlightMode.FAILSAFE:
+            self._report_mode()
+            self._publish_failsafe(t)
+            return
+        if traj is None or self._hover is None or mode == FlightMode.WAITING:
+            self._report_mode()
+            self._publish_status(t, None)
+            return
+        tt = sup.trajectory_time(t)
+        desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
+        try:
+            out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
+            if mode == FlightMode.ARMED:
+                gate_ok = bool(
+                    valid
+                    and t >= traj.start_time
+                    and self.gate.check(out.errors, traj.bounds)[0]
+                    and certified_initial(out.errors, traj.bounds)[0]
+                )
+                sup.on_gate(t, gate_ok)
+                if sup.mode == FlightMode.TRACKING:
+                    out = geometric_controller(
+                        state, traj.trajectory.flat_output(0.0), traj.gains, traj.bounds.vehicle, self.attitude
+                    )
+                    self._log_arming(out)
+        except QuadsafeError as exc:  # ControllerSingularity, or a refused non-finite computation
+            sup.trigger_failsafe(t, f"controller singularity: {exc}")
+            self._report_mode()
+            self._publish_failsafe(t)
+            return
+        self._report_mode()
+        self._publish_command(t, out.f[0], out.tau[0])
+        self._publish_status(t, out)
+
+    def _log_arming(self, out: ControlOutput) -> None:
+        assert self.trajectory is not None
+        b = self.trajectory.bounds
+        self.node.logger.info(
+            f"certified initial state held for {self.supervisor.config.arm_hold_s} s: tracking. "
+            f"V1(0) = {float(V1(out.errors, b)[0]):.3g}, V2(0) = {float(V2(out.errors, b)[0]):.3g}, "
+            f"Psi(0) = {float(out.errors.Psi[0]):.3g}, ||e_p(0)|| = {float(np.linalg.norm(out.errors.e_p[0])):.4f} m"
+        )
+
+    # ------------------------------------------------------------------ outputs
+
+    def _publish_command(self, t: float, f: float, tau: Any) -> None:
+        cmd = pwm_command(f, tau, self.vehicle, frame=MIXING_FRAME, cap=self.pwm_cap)  # type: ignore[arg-type]
+        f_out, tau_out = pwm_to_wrench(cmd.pwm, self.vehicle, frame=MIXING_FRAME)
+        self.pub_tt.publish(convert.thrust_torque_msg(self.node, t, float(f_out), tau_out, self.body_frame))
+        self.pub_pwm.publish(convert.motor_pwm_msg(self.node, t, cmd.pwm, bool(cmd.saturated), self.body_frame))
+        self._last_cmd_t = t
+        self.counts["commands"] += 1
+
+    def _publish_failsafe(self, t: float) -> None:
+        hover = self.vehicle.mass * self.vehicle.gravity
+        self._publish_command(t, self.supervisor.failsafe_thrust(t, hover), np.zeros(3))
+        self._publish_status(t, None)
+
+    def publish_stop(self) -> None:
+        """Motors off (all four PWM 0), reported as FAILSAFE: the last command before the node exits."""
+        t = self.node.now()
+        self.supervisor.trigger_failsafe(t, "shutdown: motors stopped")
+        self._publish_command(t, 0.0, np.zeros(3))
+        self._publish_status(t, None)
+        self.node.logger.info("shutdown: published the stop command (all motors 0)")
+        for pub in (self.pub_tt, self.pub_pwm, self.pub_status):
+            pub.wait_for_all_acked(0.5)
+
+    def _publish_status(self, t: float, out: ControlOutput | None) -> None:
+        sup = self.supervisor
+        tt = sup.trajectory_time(t)
+        detail = sup.reason
+        traj = self.trajectory
+        if traj is not None and tt is not None and tt >= traj.duration:
+            detail = f"trajectory complete (T = {traj.duration:.3f} s): holding the final point"
+            if not self._complete_logged:
+                self._complete_logged = True
+                self.node.logger.info(detail)
+        values: dict[str, float] = {}
+        if out is not None and traj is not None:
+            e, b = out.errors, traj.bounds
+            values = {
+                "e_p": float(np.linalg.norm(e.e_p[0])),
+                "e_v": float(np.linalg.norm(e.e_v[0])),
+                "e_r": float(np.linalg.norm(e.e_R[0])),
+                "e_w": float(np.linalg.norm(e.e_w[0])),
+                "v1": float(V1(e, b)[0]),
+                "v2": float(V2(e, b)[0]),
+            }
+        if traj is not None:
+            # The controller reports the uniform bound; the monitor the time-varying one (4.57).
+            values.update(l_p=traj.bounds.L_p, l_v=traj.bounds.L_v, bound=traj.bounds.L_p)
+        msg = convert.tracking_status_msg(
+            self.node, t, frame_id=self.frame_id, state=int(sup.mode), detail=detail,
+            trajectory_time=-1.0 if tt is None else tt, **values,
+        )  # fmt: skip
+        self.pub_status.publish(msg)
+
+    def _report_mode(self) -> None:
+        mode = self.supervisor.mode
+        if mode == self._reported_mode:
+            return
+        self._reported_mode = mode
+        text = f"mode {mode.name}: {self.supervisor.reason}"
+        if mode == FlightMode.FAILSAFE:
+            self.node.logger.error(f"FAILSAFE: {self.supervisor.reason}")
+        elif mode == FlightMode.VIOLATION:
+            self.node.logger.error(text)
+        else:
+            self.node.logger.info(text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run quadsafe_ros controller_node [--ros-args ...]`` / ``quadsafe node controller``."""
+    node = create_node("controller", argv=argv)
+    try:
+        controller = ControllerNode(node)
+    except QuadsafeError as exc:
+        node.logger.error(f"cannot start: {exc}")
+        node.shutdown()
+        return 2
+    try:
+        node.spin()
+    finally:
+        controller.publish_stop()
+        node.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,275 @@
+"""monitor_node: live tracking errors and Lyapunov values against the certified bounds.
+
+Subscribes ``odom`` (nav_msgs/Odometry, default: the simulator's ground truth, or the
+mocap bridge's estimate) or ``pose`` (PoseStamped with its own velocity estimate), the
+``trajectory`` (latched) and the controller's ``controller_status`` (which says when
+tracking started: trajectory time = stamp - (status stamp - status.trajectory_time)).
+
+For every state sample it computes, with the core and nothing of its own:
+
+- the errors (2.17)-(2.20) against the same desired point as the controller, with the
+  controller's own R_d and omega_d at that state (geometric_controller, same attitude mode);
+- V1, V2 (4.43)-(4.44) with the c1, c2 of the trajectory's bounds;
+- the uniform bounds L_p, L_v (4.58)-(4.59) and the time-varying position bound
+  norm_p L(V1(0), V2(0), t) of (4.48)-(4.51), with V1(0), V2(0) taken at the arming
+  instant (the sample stamped at the tracking start, else the controller's values).
+
+It publishes ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable) at the pose rate:
+the controller's mode, or VIOLATION when, while tracking, ||e_p|| > L_p, ||e_v|| > L_v or
+||e_p|| > norm_p L(t) (beyond ``violation_tolerance``, relative; the time-varying bound also
+beyond ``time_varying_slack``, absolute: L(t) holds for the continuous-time closed loop,
+and from a state armed at V(0) ~ 0 it is smaller than the error a 100 Hz zero-order-hold
+loop or a millimetre-accurate mocap can hold, so a sampled loop needs that much room; the
+uniform L_p, L_v that the safe tube relies on get no absolute slack). A violation is logged at
+error level naming the bound and the values (the first sample of each episode, then once
+per second while it lasts) and counted; the controller's supervisor acts on it.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import deque
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.flat_output import FlatOutput
+from quadsafe_ros.geometric_controller import ATTITUDE_MODES, geometric_controller
+from quadsafe_ros.lyapunov import V1, V2
+from quadsafe_ros.scenario import load_scenario
+from quadsafe_ros.state import QuadState
+from quadsafe_ros.supervisor import FlightMode
+from quadsafe_ros.transport import convert
+from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.velocity_estimator import VelocityEstimator
+
+__all__ = ["MonitorNode", "main"]
+
+_TRACKING = (FlightMode.TRACKING, FlightMode.VIOLATION)
+_HISTORY_S = 5.0  # seconds of (t, V1, V2) kept to find V1(0), V2(0) when the arming news arrives late
+
+
+class MonitorNode:
+    """Checks the live errors against Theorem 4.3.1 / Corollary 3 and reports TrackingStatus."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        param = convert.ParameterReader(node)
+        self.params = param
+        scenario_name = param("scenario", "lab", "scenario: the vehicle model, a_max and certificate of the bounds")
+        self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
+        self.pose_source: str = param(
+            "pose_source", "odom", "'odom' (Odometry) or 'pose' (PoseStamped + estimate)", choices=("odom", "pose")
+        )
+        self.attitude: str = param("attitude", "minimal", "the controller's R_d mode", choices=ATTITUDE_MODES)
+        self.tolerance: float = param(
+            "violation_tolerance", 0.0, "relative slack before a bound counts as violated", minimum=0.0
+        )
+        self.tv_slack: float = param(
+            "time_varying_slack", 0.01, "absolute slack on the time-varying bound norm_p L(t) [m]", minimum=0.0
+        )
+        self.quat_tol: float = param("quaternion_tolerance", convert.QUATERNION_TOL, "| ||q|| - 1 | above this is invalid", exclusive_minimum=0.0)  # fmt: skip
+        self.scenario = load_scenario(scenario_name)
+        self.estimator = VelocityEstimator()
+        self.trajectory: convert.TrajectoryCommand | None = None
+        self._hover: FlatOutput | None = None
+        self.controller_mode = FlightMode.WAITING
+        self.controller_detail = "no controller status yet"
+        self.tracking_start: float | None = None
+        self.x0y0: tuple[float, float] | None = None
+        self._pending_x0y0 = False
+        self._history: deque[tuple[float, float, float]] = deque()
+        self._last_t: float | None = None
+        self._in_violation = False
+        self._last_violation_log = -float("inf")
+        self.violations = 0
+        self.samples = 0
+        self.max_ratio = 0.0  # max over tracking of ||e_p|| / L_p
+
+        self.pub = node.create_publisher(convert.TRACKING_STATUS, "tracking_status", presets.DEFAULT)
+        if self.pose_source == "odom":
+            node.create_subscription(convert.ODOM, "odom", self.on_odom, presets.SENSOR_DATA)
+        else:
+            node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA)
+        node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
+        node.create_subscription(
+            convert.TRACKING_STATUS, "controller_status", self.on_controller_status, presets.DEFAULT
+        )
+        node.logger.info(f"monitor up: scenario {self.scenario.name}, state from '{self.pose_source}'")
+
+    # ------------------------------------------------------------------ inputs
+
+    def on_trajectory(self, msg: Any) -> None:
+        try:
+            cmd = convert.trajectory_from_msg(
+                msg,
+                self.scenario.vehicle,
+                self.scenario.limits.a_max,
+                self.scenario.certificate,
+                expected_frame=self.frame_id,
+            )
+        except ParameterError as exc:
+            self.node.logger.error(f"rejected trajectory: {exc}")
+            return
+        if self.tracking_start is not None:
+            self.node.logger.warning("ignoring a new trajectory while tracking one")
+            return
+        self.trajectory = cmd
+        self._hover = FlatOutput.constant(cmd.trajectory.flat_output(0.0).p[0], cmd.trajectory.psi)
+        self.node.logger.info(
+            f"trajectory: T = {cmd.duration:.2f} s, L_p = {cmd.bounds.L_p:.4f} m, L_v = {cmd.bounds.L_v:.4f} m/s"
+        )
+
+    def on_controller_status(self, msg: Any) -> None:
+        try:
+            self.controller_mode = FlightMode(int(msg.state))
+        except ValueError:
+            self.node.logger.error(f"rejected controller_status: unknown state {msg.state}")
+            return
+        self.controller_detail = str(msg.detail)
+        tt = float(msg.trajectory_time)
+        if self.tracking_start is None and self.controller_mode in _TRACKING and tt >= 0.0:
+            self.tracking_start = convert.stamp_seconds(msg.header.stamp) - tt
+            self._find_x0y0(controller_values=(float(msg.v1), float(msg.v2)) if tt < 1e-9 else None)
+
+    def on_odom(self, msg: Any) -> None:
+        try:
+            t, state = convert.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+        except ParameterError as exc:
+            self.node.logger.error(f"rejected odom: {exc}")
+            return
+        self._sample(t, state)
+
+    def on_pose(self, msg: Any) -> None:
+        try:
+            m = convert.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+        except ParameterError as exc:
+            self.node.logger.error(f"rejected pose: {exc}")
+            return
+        if self._last_t is not None and m.t <= self._last_t:
+            return
+        e = self.estimator.update(m.t, m.p, m.R)
+        self._sample(m.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]))
+
+    # ------------------------------------------------------------------ checking
+
+    def _find_x0y0(self, controller_values: tuple[float, float] | None) -> None:
+        t0 = self.tracking_start
+        assert t0 is not None
+        for t, v1, v2 in self._history:
+            if t >= t0 - 1e-6:
+                self.x0y0 = (v1, v2)
+                self.node.logger.info(f"tracking started at {t0:.4f} s: V1(0) = {v1:.4g}, V2(0) = {v2:.4g}")
+                return
+        if controller_values is not None:
+            self.x0y0 = controller_values
+            self.node.logger.info(
+                f"tracking started at {t0:.4f} s: V1(0), V2(0) from the controller {controller_values}"
+            )
+        else:
+            self._pending_x0y0 = True  # take the next own sample
+
+    def _sample(self, t: float, state: QuadState) -> None:
+        self._last_t = t
+        traj = self.trajectory
+        if traj is None or self._hover is None:
+            self._publish(t, FlightMode.WAITING, "no trajectory yet")
+            return
+        t0 = self.tracking_start
+        tt = None if t0 is None or t < t0 else t - t0
+        desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
+        try:
+            out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
+        except QuadsafeError as exc:
+            self._publish(t, FlightMode.FAILSAFE, f"errors undefined at this state: {exc}")
+            return
+        b = traj.bounds
+        e = out.errors
+        v1, v2 = float(V1(e, b)[0]), float(V2(e, b)[0])
+        self._history.append((t, v1, v2))
+        while self._history and self._history[0][0] < t - _HISTORY_S:
+            self._history.popleft()
+        if self._pending_x0y0 and tt is not None:
+            self._pending_x0y0 = False
+            self.x0y0 = (v1, v2)
+            self.node.logger.info(f"V1(0), V2(0) taken {tt:.4f} s after the tracking start: {v1:.4g}, {v2:.4g}")
+        ep, ev = float(np.linalg.norm(e.e_p[0])), float(np.linalg.norm(e.e_v[0]))
+        values = {
+            "e_p": ep, "e_v": ev, "e_r": float(np.linalg.norm(e.e_R[0])), "e_w": float(np.linalg.norm(e.e_w[0])),
+            "v1": v1, "v2": v2, "l_p": b.L_p, "l_v": b.L_v,
+        }  # fmt: skip
+        bound = b.L_p
+        if tt is not None and self.x0y0 is not None:
+            bound = float(b.norm_p * b.L(self.x0y0[0], self.x0y0[1], tt))
+        values["bound"] = bound
+        mode = self.controller_mode
+        detail = self.controller_detail
+        checking = tt is not None and mode in _TRACKING
+        if checking:
+            self.samples += 1
+            self.max_ratio = max(self.max_ratio, ep / b.L_p)
+            slack = 1.0 + self.tolerance
+            broken = []
+            if ep > b.L_p * slack:
+                broken.append(f"||e_p|| = {ep:.4f} m > L_p = {b.L_p:.4f} m (4.58)")
+            if ev > b.L_v * slack:
+                broken.append(f"||e_v|| = {ev:.4f} m/s > L_v = {b.L_v:.4f} m/s (4.59)")
+            if self.x0y0 is not None and ep > bound * slack + self.tv_slack:
+                broken.append(f"||e_p|| = {ep:.4f} m > norm_p L(V1(0), V2(0), t) = {bound:.4f} m (4.48)")
+            if broken:
+                self.violations += 1
+                mode = FlightMode.VIOLATION
+                detail = f"violation #{self.violations} at t = {tt:.3f} s: " + "; ".join(broken)
+                now = time.monotonic()
+                if not self._in_violation or now - self._last_violation_log >= 1.0:
+                    self.node.logger.error(f"BOUND VIOLATION {detail}")
+                    self._last_violation_log = now
+                self._in_violation = True
+            else:
+                if self._in_violation:
+                    self.node.logger.warning(
+                        f"errors back within the bounds at t = {tt:.3f} s ({self.violations} violating samples so far)"
+                    )
+                self._in_violation = False
+                mode = FlightMode.TRACKING
+                if tt is not None and tt >= traj.duration:
+                    detail = (
+                        f"trajectory complete (T = {traj.duration:.3f} s); max ||e_p|| / L_p = {self.max_ratio:.3f}"
+                    )
+        self._publish(t, mode, detail, tt, values)
+
+    def _publish(
+        self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None
+    ) -> None:
+        msg = convert.tracking_status_msg(
+            self.node, t, frame_id=self.frame_id, state=int(mode), detail=detail,
+            trajectory_time=-1.0 if tt is None else tt, **(values or {}),
+        )  # fmt: skip
+        self.pub.publish(msg)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run quadsafe_ros monitor_node [--ros-args ...]`` / ``quadsafe node monitor``."""
+    node = create_node("monitor", argv=argv)
+    try:
+        monitor = MonitorNode(node)
+    except QuadsafeError as exc:
+        node.logger.error(f"cannot start: {exc}")
+        node.shutdown()
+        return 2
+    try:
+        node.spin()
+    finally:
+        node.logger.info(
+            f"monitor: {monitor.samples} tracked samples, {monitor.violations} violating, max ||e_p|| / L_p = {monitor.max_ratio:.3f}"
+        )
+        node.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

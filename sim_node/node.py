@@ -1,0 +1,389 @@
+"""sim_node: the software-in-the-loop vehicle (the core RigidBodySim, (2.5)-(2.8)).
+
+Subscribes the commands (``command_source``): ``cmd_thrust_torque``
+(quadsafe_msgs/ThrustTorque) or ``cmd_pwm`` (quadsafe_msgs/MotorPwm, turned into thrust and
+torque by the inverse of the Crazyflie motor map, motor_mixing.pwm_to_wrench), and
+``trajectory`` (latched) to place the vehicle at its start. Publishes, at ``pose_rate``:
+
+- ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with optional
+  noise (position, attitude), latency (the stamp is the measurement time, published
+  ``latency_s`` later) and dropouts;
+- ``odom`` (nav_msgs/Odometry): the true state (pose, body-frame velocity, body rates),
+  never perturbed: the ground truth for the monitor and the bag;
+- ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the sim time, so that the other
+  nodes run on it with ``use_sim_time``.
+
+QoS: pose and odom are written reliable, keep-last 10. A reliable writer serves reliable
+and best-effort readers alike (a best-effort writer never reaches a reliable reader:
+RViz, ``ros2 topic echo`` and the bag recorder may ask for reliable), while the
+controller and monitor read best-effort (sensor data) so that they accept any mocap
+driver's writer too. ``/clock`` uses the QoS rclpy's time source subscribes with.
+
+The physics: the latest command is held (zero-order hold) and integrated in steps of
+1/``physics_rate`` (>= 500 Hz) with the same Lie-group RK4 as the offline simulator.
+``motor_saturation`` passes a thrust/torque command through the PWM clamp first (the
+four motors cannot push more than 65535 or pull). Ground contact: the vehicle never goes
+below ``ground_z``; touching it, it rests there (level, at rest) until the thrust lifts it.
+
+Holding: until the first command arrives the vehicle is held at its initial state (as
+if on a stand or in the thesis's hover at the start) while time runs; once commands have
+flowed, a command older than ``command_timeout_s`` (the Crazyflie firmware's 0.5 s
+setpoint watchdog) means motors off: the vehicle falls to the ground and rests.
+
+Time: without ``publish_clock`` the sim runs at ``real_time_factor`` x wall time and
+stamps with the ROS clock. With ``publish_clock`` it starts sim time at 0 and publishes
+/clock before each pose. With ``lockstep`` (needs ``publish_clock``) it publishes the pose
+of sim time t and advances to the next pose time only once a command stamped >= t has
+arrived, so the controller sees every pose exactly once and the run is deterministic
+(``real_time_factor`` 0: as fast as the graph can go; > 0: paced to that factor). If no
+such command comes within ``lockstep_timeout_s`` of wall time (a controller that stopped,
+or a pose lost on the way) it logs a warning and runs free (paced at the real-time factor,
+or 1 when it is 0) until commands come back; before the first command it also runs free,
+holding the vehicle, so a controller can join at any time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.motor_mixing import pwm_command, pwm_to_wrench
+from quadsafe_ros.simulate import RigidBodySim
+from quadsafe_ros.so3 import euler_zyx_from_rotation, exp_so3, rotation_from_euler_zyx
+from quadsafe_ros.state import QuadState
+from quadsafe_ros.transport import convert
+from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.vehicle import VehicleParams
+
+__all__ = ["SimNode", "main"]
+
+MIXING_FRAME = "x"  # commands are in the Crazyflie's body frame (see controller_node)
+MAX_CATCH_UP_STEPS = 50  # physics steps per timer tick when behind; beyond that the sim re-anchors (logged)
+STAMP_TOL = 1e-6  # s: stamps go through builtin_interfaces/Time (integer nanoseconds) and back
+
+
+class SimNode:
+    """The simulated vehicle: commands in, mocap-like pose and true odometry out."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        param = convert.ParameterReader(node)
+        self.params = param
+        self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
+        child = param("child_frame_id", "", "body frame name ('' = namespace name)")
+        mass = param("mass", 0.033, "vehicle mass [kg] (Crazyflie 2.1, thesis 5.1)", exclusive_minimum=0.0)
+        inertia = param(
+            "inertia_diagonal", [2.31e-5, 2.31e-5, 4.125e-5], "J diagonal [kg m^2]", exclusive_minimum=0.0, length=3
+        )
+        gravity = param("gravity", 9.81, "[m/s^2]", exclusive_minimum=0.0)
+        arm = param("arm_length", 0.046, "motor arm [m] (firmware ARM_LENGTH)", exclusive_minimum=0.0)
+        c_tf = param(
+            "torque_to_thrust", 0.0069929, "yaw torque / thrust [m] (firmware THRUST2TORQUE)", exclusive_minimum=0.0
+        )
+        kappa = param("kappa_pwm", 1.2e5, "PWM per newton (thesis 5.3.3)", exclusive_minimum=0.0)
+        self.start_at_trajectory: bool = param(
+            "start_at_trajectory", True, "place the vehicle at the first trajectory's start"
+        )
+        self.initial_position = np.asarray(
+            param("initial_position", [0.0, 0.0, 0.0], "start [m] when start_at_trajectory is false", length=3),
+            dtype=float,
+        )
+        self.initial_yaw: float = param("initial_yaw", 0.0, "initial yaw [rad]")
+        physics_rate = param("physics_rate", 500.0, "integration rate [Hz], >= 500", minimum=500.0)
+        pose_rate = param("pose_rate", 100.0, "pose (mocap) rate [Hz]", exclusive_minimum=0.0)
+        self.command_source: str = param(
+            "command_source", "thrust_torque", "'thrust_torque' or 'pwm'", choices=("thrust_torque", "pwm")
+        )
+        self.command_timeout: float = param(
+            "command_timeout_s", 0.5, "older command -> motors off [s]", exclusive_minimum=0.0
+        )
+        self.position_noise: float = param("position_noise_std", 0.0, "pose position noise std [m]", minimum=0.0)
+        self.attitude_noise: float = param("attitude_noise_std", 0.0, "pose attitude noise std [rad]", minimum=0.0)
+        latency = param("latency_s", 0.0, "pose latency [s] (rounded to physics steps)", minimum=0.0, maximum=1.0)
+        self.dropout: float = param(
+            "dropout_probability", 0.0, "probability a pose is not published", minimum=0.0, maximum=0.999
+        )
+        self.motor_saturation: bool = param(
+            "motor_saturation", True, "pass thrust/torque commands through the PWM clamp"
+        )
+        seed = param("seed", 0, "noise and dropout seed")
+        self.publish_clock: bool = param("publish_clock", False, "publish /clock (sim time)")
+        self.lockstep: bool = param("lockstep", False, "wait for the command answering each pose (needs publish_clock)")
+        self.rtf: float = param(
+            "real_time_factor", 1.0, "sim seconds per wall second (0: as fast as possible, lockstep only)", minimum=0.0
+        )
+        self.lockstep_timeout: float = param(
+            "lockstep_timeout_s", 1.0, "wall time to wait for a command [s]", exclusive_minimum=0.0
+        )
+        self.ground_z: float = param("ground_z", 0.0, "floor height [m]")  # fmt: skip
+
+        if self.lockstep and not self.publish_clock:
+            self.lockstep = param._reject(
+                "lockstep", "needs publish_clock:=true (the graph must run on sim time)", False
+            )
+        if self.rtf == 0.0 and not self.lockstep:
+            self.rtf = param._reject("real_time_factor", "0 (as fast as possible) needs lockstep:=true", 1.0)
+        self.vehicle = VehicleParams(
+            mass=mass, inertia=tuple(inertia), gravity=gravity, arm_length=arm, torque_to_thrust=c_tf, kappa_pwm=kappa
+        )
+        ratio = physics_rate / pose_rate
+        self.substeps = max(1, math.ceil(ratio - 1e-9))
+        if abs(ratio - self.substeps) > 1e-9:
+            node.logger.warning(
+                f"physics_rate {physics_rate:g} Hz is not a multiple of pose_rate {pose_rate:g} Hz: "
+                f"using {self.substeps * pose_rate:g} Hz ({self.substeps} steps per pose)"
+            )
+        self.pose_period = 1.0 / pose_rate
+        self.dt = self.pose_period / self.substeps
+        self.latency_steps = round(latency / self.dt)
+        self.child_frame_id = child or convert.default_child_frame(node.namespace)
+        self.rng = np.random.default_rng(seed)
+
+        self.sim: RigidBodySim | None = None
+        self.t = 0.0  # sim time of the current state
+        self.step_index = 0  # physics steps since start
+        self._history: deque[tuple[float, QuadState]] = deque(maxlen=self.latency_steps + 1)
+        self._epoch = 0.0  # ROS time of sim time 0 when not publishing /clock
+        self._cmd: tuple[float, np.ndarray] = (0.0, np.zeros(3))
+        self._cmd_stamp = -math.inf
+        self._cmd_at: float | None = None  # sim time the latest command arrived
+        self._engaged = False  # lockstep: commands are flowing, wait for each
+        self._awaiting: float | None = None  # stamp the next command must reach
+        self._awaiting_since = 0.0
+        self._anchor_wall = 0.0
+        self._anchor_step = 0
+        self._stale_logged = False
+        self.counts = {"poses": 0, "dropped_poses": 0, "commands": 0, "rejected_commands": 0, "lockstep_timeouts": 0}
+        self.landed = False
+
+        self.pub_pose = node.create_publisher(convert.POSE, "pose", presets.DEFAULT)
+        self.pub_odom = node.create_publisher(convert.ODOM, "odom", presets.DEFAULT)
+        self.pub_clock = node.create_publisher(convert.CLOCK, "/clock", presets.CLOCK) if self.publish_clock else None
+        if self.command_source == "thrust_torque":
+            node.create_subscription(convert.THRUST_TORQUE, "cmd_thrust_torque", self.on_thrust_torque, presets.DEFAULT)
+        else:
+            node.create_subscription(convert.MOTOR_PWM, "cmd_pwm", self.on_pwm, presets.DEFAULT)
+        if self.start_at_trajectory:
+            node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
+            node.logger.info("waiting for a trajectory to place the vehicle at its start")
+        else:
+            self._place(self.initial_position, self.initial_yaw)
+        # The stepping timer runs on the wall clock of this process (the sim owns sim time).
+        tick = self.dt / (self.rtf if self.rtf > 0 else 1.0)
+        node.create_timer(max(tick, 1e-3), self.on_tick)
+
+    # ------------------------------------------------------------------ setup
+
+    def _place(self, p: np.ndarray, yaw: float) -> None:
+        R = rotation_from_euler_zyx(np.array([0.0, 0.0, yaw]))
+        state = QuadState(np.asarray(p, dtype=float).reshape(1, 3), np.zeros((1, 3)), R[None], np.zeros((1, 3)))
+        hook = self._saturate if (self.motor_saturation and self.command_source == "thrust_torque") else None
+        self.sim = RigidBodySim(state, self.vehicle, max_substep=self.dt, input_hook=hook)
+        self.t, self.step_index = 0.0, 0
+        self._history.clear()
+        self._history.append((0.0, self.sim.state))
+        self._epoch = 0.0 if self.publish_clock else self.node.now()
+        self._anchor_wall, self._anchor_step = time.monotonic(), 0
+        self.node.logger.info(
+            f"vehicle placed at {np.round(p, 3).tolist()} (yaw {yaw:g} rad), held until the first command; "
+            f"physics {1.0 / self.dt:g} Hz, pose {1.0 / self.pose_period:g} Hz, "
+            f"{'lockstep' if self.lockstep else 'free-running'}, real-time factor {self.rtf:g}"
+        )
+        self._publish_measurements()
+
+    def on_trajectory(self, msg: Any) -> None:
+        if self.sim is not None:
+            return  # placed already: later trajectories do not teleport the vehicle
+        try:
+            n, s, d = int(msg.num_segments), int(msg.points_per_segment), int(msg.dimension)
+            cp = np.asarray(list(msg.control_points), dtype=float)
+            if n < 1 or s < 1 or d not in (3, 4) or cp.size != n * s * d:
+                raise ParameterError(
+                    "trajectory.control_points", "lengths do not match num_segments x points x dimension"
+                )
+        except ParameterError as exc:
+            self.node.logger.error(f"rejected trajectory (cannot place the vehicle): {exc}")
+            return
+        first = cp.reshape(n, s, d)[0, 0]
+        self._place(first[:3], float(first[3]) if d == 4 else self.initial_yaw)
+
+    # ------------------------------------------------------------------ commands
+
+    def _saturate(self, t: float, f: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """input_hook: what four clamped motors deliver of the commanded (f, tau)."""
+        cmd = pwm_command(f, tau, self.vehicle, frame=MIXING_FRAME)
+        return pwm_to_wrench(cmd.pwm, self.vehicle, frame=MIXING_FRAME)
+
+    def on_thrust_torque(self, msg: Any) -> None:
+        try:
+            stamp, f, tau = convert.thrust_torque_from_msg(msg)
+        except ParameterError as exc:
+            self.counts["rejected_commands"] += 1
+            self.node.logger.error(f"rejected command: {exc}")
+            return
+        self._command(stamp, f, tau)
+
+    def on_pwm(self, msg: Any) -> None:
+        try:
+            stamp, pwm, _ = convert.motor_pwm_from_msg(msg)
+        except ParameterError as exc:
+            self.counts["rejected_commands"] += 1
+            self.node.logger.error(f"rejected command: {exc}")
+            return
+        f, tau = pwm_to_wrench(pwm.astype(float), self.vehicle, frame=MIXING_FRAME)
+        self._command(stamp, float(f), tau)
+
+    def _command(self, stamp: float, f: float, tau: np.ndarray) -> None:
+        self.counts["commands"] += 1
+        self._cmd = (f, np.asarray(tau, dtype=float))
+        self._cmd_stamp = max(self._cmd_stamp, stamp)
+        self._cmd_at = self.t
+        if self._stale_logged:
+            self.node.logger.info("commands are back")
+            self._stale_logged = False
+        if self.lockstep and not self._engaged:
+            self._engaged = True
+            self.node.logger.info("lockstep engaged: each pose now waits for the command answering it")
+        if self._awaiting is not None and self._cmd_stamp >= self._awaiting - STAMP_TOL:
+            self._awaiting = None
+            if self.rtf == 0.0:
+                self._advance_pose_period()  # as fast as possible: step right away
+
+    # ------------------------------------------------------------------ stepping
+
+    def on_tick(self) -> None:
+        if self.sim is None:
+            return
+        if self._awaiting is not None:
+            if time.monotonic() - self._awaiting_since < self.lockstep_timeout:
+                return
+            self.counts["lockstep_timeouts"] += 1
+            self.node.logger.warning(
+                f"lockstep: no command stamped >= {self._awaiting:.4f} s within {self.lockstep_timeout:g} s wall; "
+                "running free until commands come back"
+            )
+            self._awaiting = None
+            self._engaged = False
+            self._reanchor()
+        if self.lockstep and self._engaged and self.rtf == 0.0:
+            self._advance_pose_period()  # unblocked by the timeout path above only when a command is overdue
+            return
+        pace = self.rtf if self.rtf > 0 else 1.0
+        due = int((time.monotonic() - self._anchor_wall) * pace / self.dt) - (self.step_index - self._anchor_step)
+        if due > MAX_CATCH_UP_STEPS:
+            self.node.logger.warning(f"sim is {due} physics steps behind wall time: re-anchoring (time runs slower)")
+            self._reanchor()
+            due = 1
+        for _ in range(max(0, due)):
+            if self._awaiting is not None:
+                return
+            self._physics_step()
+
+    def _reanchor(self) -> None:
+        self._anchor_wall, self._anchor_step = time.monotonic(), self.step_index
+
+    def _advance_pose_period(self) -> None:
+        """Step to the next pose instant (lockstep), unless a wait starts on the way."""
+        for _ in range(self.substeps):
+            self._physics_step()
+            if self._awaiting is not None:
+                return
+
+    def _physics_step(self) -> None:
+        assert self.sim is not None
+        if self._cmd_at is None:
+            f, tau = None, None  # no command yet: hold the initial state
+        elif self.t - self._cmd_at > self.command_timeout + 1e-9:
+            if not self._stale_logged:
+                self._stale_logged = True
+                self.node.logger.warning(
+                    f"no command for {self.t - self._cmd_at:.3f} s (timeout {self.command_timeout:g} s): motors off"
+                )
+            f, tau = 0.0, np.zeros(3)
+        else:
+            f, tau = self._cmd
+        if f is not None:
+            try:
+                self.sim.step(f, tau, self.dt)
+            except QuadsafeError as exc:
+                self.node.logger.error(f"physics step refused ({exc}): motors off")
+                self._cmd = (0.0, np.zeros(3))
+                self.sim.step(0.0, np.zeros(3), self.dt)
+            self._ground()
+        self.step_index += 1
+        self.t = self.step_index * self.dt
+        self._history.append((self.t, self.sim.state))
+        if self.step_index % self.substeps == 0:
+            self._publish_measurements()
+
+    def _ground(self) -> None:
+        """Ground contact: below ground_z the vehicle rests on it, level with its yaw, at rest."""
+        assert self.sim is not None
+        s = self.sim.state
+        if s.p[0, 2] >= self.ground_z:
+            self.landed = False
+            return
+        yaw = float(euler_zyx_from_rotation(s.R[0])[2])
+        p = np.array([[s.p[0, 0], s.p[0, 1], self.ground_z]])
+        R = rotation_from_euler_zyx(np.array([0.0, 0.0, yaw]))[None]
+        self.sim.reset(QuadState(p, np.zeros((1, 3)), R, np.zeros((1, 3))), self.sim.t)
+        if not self.landed:
+            self.landed = True
+            self.node.logger.info(f"vehicle on the ground at ({p[0, 0]:.3f}, {p[0, 1]:.3f}, {self.ground_z:g})")
+
+    # ------------------------------------------------------------------ outputs
+
+    def _publish_measurements(self) -> None:
+        """/clock, then the (perturbed, delayed) pose and the true odometry at sim time t."""
+        assert self.sim is not None
+        t = self.t
+        stamp_now = self._epoch + t
+        if self.pub_clock is not None:
+            self.pub_clock.publish(convert.clock_msg(self.node, t))
+        truth = self._history[-1][1]
+        self.pub_odom.publish(convert.odometry_msg(self.node, stamp_now, truth, self.frame_id, self.child_frame_id))
+        if self.dropout > 0.0 and self.rng.random() < self.dropout:
+            self.counts["dropped_poses"] += 1
+            return
+        t_meas, measured = self._history[0]
+        p = measured.p[0]
+        R = measured.R[0]
+        if self.position_noise > 0.0:
+            p = p + self.rng.normal(0.0, self.position_noise, 3)
+        if self.attitude_noise > 0.0:
+            R = R @ exp_so3(self.rng.normal(0.0, self.attitude_noise, 3))
+        self.pub_pose.publish(convert.pose_stamped_msg(self.node, self._epoch + t_meas, p, R, self.frame_id))
+        self.counts["poses"] += 1
+        if self.lockstep and self._engaged:
+            self._awaiting = self._epoch + t_meas
+            self._awaiting_since = time.monotonic()
+            if self._cmd_stamp >= self._awaiting - STAMP_TOL:
+                self._awaiting = None  # already answered (a command stamped ahead)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ros2 run quadsafe_ros sim_node [--ros-args ...]`` / ``quadsafe node sim``."""
+    node = create_node("sim", argv=argv)
+    try:
+        SimNode(node)
+    except QuadsafeError as exc:
+        node.logger.error(f"cannot start: {exc}")
+        node.shutdown()
+        return 2
+    try:
+        node.spin()
+    finally:
+        node.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
