@@ -107,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: {platform.machine()} {platform.processor() or ''} python {platform.python_version()} "
         f"numpy {np.__version__}; vehicle {CRAZYFLIE_21.name}; gains {SEED_GAINS.to_dict()}"
     )
+    a, b = np.ones((1, 3)), np.ones((1, 3))
+    overhead = float(np.median(_time_calls(lambda: a * b, calls)))
+    print(f"numpy call overhead now (a * b on (1,3) arrays, timed the same way): {overhead:.2f} us")
     one, d1 = _states(1), _desired()
     batch = _states(args.batch, seed=1)
     print(f"\n(1) one state, {calls} calls")
@@ -117,7 +120,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         medians[attitude] = float(np.median(us))
         target = "meets" if medians[attitude] < 50.0 else "misses"
-        print(f"  geometric_controller attitude={attitude:8s} {_summary(us)}   ({target} the 50 us target)")
+        print(
+            f"  geometric_controller attitude={attitude:8s} {_summary(us)}   ({target} the 50 us target; "
+            f"{medians[attitude] / overhead:.0f}x the call overhead)"
+        )
 
     print(f"\n(2) a batch of {args.batch} runs in one call")
     reps = max(20, calls // 200)

@@ -149,6 +149,9 @@ class _Plan(NamedTuple):
     J_T: Array  # J^T: row vectors times J_T are (J x)^T
     g_e3: Array  # (0, 0, g)
     M1: Array  # (3,5): rows (F_d, K1, K2) from rows (e_p, e_v, a_d + g e3, j_d, s_d); see geometric_controller
+    M_tau: (
+        Array  # (15,3): tau from (w x Jw, w x q interleaved; e_R; e_w; R^T R_d omega_d_dot); see geometric_controller
+    )
     force_tol2: float  # (FORCE_TOL m g)^2
 
 
@@ -161,10 +164,17 @@ def _plan(vehicle: VehicleParams, gains: ControlGains) -> _Plan:
         return hit[2]
     m, kp, kv = float(vehicle.mass), gains.kp, gains.kv
     M1 = np.array([[-kp, -kv, m, 0.0, 0.0], [0.0, -kp, kv, m, 0.0], [0.0, 0.0, kp, kv, m]])
+    J_T = np.ascontiguousarray(vehicle.J.T)
+    # tau = (w x Jw) - (w x q) J^T - kR e_R - kw e_w + qd J^T as one product (rows of J_T act on row vectors).
+    M_tau = np.zeros((15, 3))
+    M_tau[0:6:2] = np.eye(3)
+    M_tau[1:6:2] = -J_T
+    M_tau[6:9] = -gains.kR * np.eye(3)
+    M_tau[9:12] = -gains.kw * np.eye(3)
+    M_tau[12:15] = J_T
     plan = _Plan(
         np.array(kp / m), np.array(kv / m), np.array(gains.kR), np.array(gains.kw),
-        np.ascontiguousarray(vehicle.J.T), np.array([0.0, 0.0, float(vehicle.gravity)]), M1,
-        _force_tol(vehicle) ** 2,
+        J_T, np.array([0.0, 0.0, float(vehicle.gravity)]), M1, M_tau, _force_tol(vehicle) ** 2,
     )  # fmt: skip
     if len(_PLANS) > 64:  # gains change during tuning: keep the cache small
         _PLANS.clear()
@@ -399,7 +409,7 @@ def geometric_controller(
     V[..., 0] = w @ c.J_T
     V[..., 1] = q
     T = H @ V  # columns w x Jw, w x q
-    tau = (T[..., 0] - c.kR * e_R - c.kw * e_w) + (Q[..., 1] - T[..., 1]) @ c.J_T
+    tau = np.concatenate([T.reshape(w.shape[:-1] + (6,)), e_R, e_w, Q[..., 1]], axis=-1) @ c.M_tau
     # A non-finite input makes tau non-finite (f enters it through R_d), so one sum checks all.
     if not math.isfinite(np.add.reduce(tau, None)):
         _raise_non_finite(state, desired)

@@ -166,6 +166,8 @@ LEGACY_MIX = np.array([[1.0, -0.5, 0.5, 1.0], [1.0, -0.5, -0.5, -1.0], [1.0, 0.5
 """Motor PWM (m1..m4) = LEGACY_MIX @ (thrust, roll, pitch, yaw): the firmware's legacy power distribution."""
 
 _LEGACY_UNMIX = np.linalg.inv(LEGACY_MIX)
+_LEGACY_MIX_T = np.ascontiguousarray(LEGACY_MIX.T)
+_LEGACY_UNMIX_T = np.ascontiguousarray(_LEGACY_UNMIX.T)
 
 
 def _frame_matrix(frame: str) -> Array:
@@ -176,6 +178,22 @@ def _frame_matrix(frame: str) -> Array:
     raise ParameterError(
         "frame", f"must be 'plus' (thesis coordinate system 1) or 'x' (Crazyflie body frame), got {frame!r}"
     )
+
+
+_CACHE: dict[tuple[int, str, str], tuple[VehicleParams, Array, Array]] = {}
+
+
+def _matrices(vehicle: VehicleParams, frame: str, mapping: str) -> tuple[Array, Array]:
+    """(K^T, (K^-1)^T) for row-vector products, computed once per (vehicle, frame, mapping)."""
+    key = (id(vehicle), frame, mapping)
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is vehicle:
+        return hit[1], hit[2]
+    K = legacy_input_matrix(vehicle, frame, mapping)  # type: ignore[arg-type]
+    if len(_CACHE) > 64:
+        _CACHE.clear()
+    _CACHE[key] = (vehicle, np.ascontiguousarray(K.T), np.ascontiguousarray(np.linalg.inv(K).T))
+    return _CACHE[key][1], _CACHE[key][2]
 
 
 def legacy_input_matrix(vehicle: VehicleParams, frame: Frame = "plus", mapping: Mapping = "physical") -> Array:
@@ -238,8 +256,8 @@ def pwm_command(
     the torque), then clamp at 0. A non-finite input raises ParameterError.
     """
     w = _wrench(f, tau)
-    legacy = w @ legacy_input_matrix(vehicle, frame, mapping).T
-    exact = legacy @ LEGACY_MIX.T
+    legacy = w @ _matrices(vehicle, frame, mapping)[0]
+    exact = legacy @ _LEGACY_MIX_T
     top = float(vehicle.pwm_max)
     if cap == "clip":
         capped = exact
@@ -268,8 +286,8 @@ def pwm_to_wrench(
         raise ParameterError("pwm", f"expected shape (..., 4), got {p.shape}")
     if not np.all(np.isfinite(p)):
         raise ParameterError("pwm", "contains a non-finite value")
-    legacy = p @ _LEGACY_UNMIX.T
-    w = legacy @ np.linalg.inv(legacy_input_matrix(vehicle, frame, mapping)).T
+    legacy = p @ _LEGACY_UNMIX_T
+    w = legacy @ _matrices(vehicle, frame, mapping)[1]
     return w[..., 0], w[..., 1:]
 
 
