@@ -99,13 +99,16 @@ def peak_rss_mb() -> float:
 def run_ours(
     label: str, x0: QuadState, trajectory: DesiredTrajectory, t_final: float, method: str, dt: float
 ) -> dict[str, Any]:
+    cpu0 = time.process_time()
     r = simulate(x0, trajectory, SEED_GAINS, VehicleParams(), t_final=t_final, method=method, dt=dt)
+    cpu = time.process_time() - cpu0
     n = x0.n
     out = {
         "label": label,
         "runs": n,
         "t_final": t_final,
         "wall": r.wall_time,
+        "cpu": cpu,
         "sim_per_wall": t_final / r.wall_time,
         "run_seconds_per_wall": n * t_final / r.wall_time,
         "drift": float(r.orthogonality_drift.max()),
@@ -116,7 +119,7 @@ def run_ours(
         "final_p": r.p[-1],
     }
     print(
-        f"  {label:<28s} runs={n:<5d} wall={r.wall_time:8.2f} s  sim s/wall s={out['sim_per_wall']:8.2f}"
+        f"  {label:<28s} runs={n:<5d} wall={r.wall_time:8.2f} s (cpu {cpu:8.2f} s)  sim s/wall s={out['sim_per_wall']:8.2f}"
         f"  run-s/wall s={out['run_seconds_per_wall']:9.1f}  max||R^T R-I||={out['drift']:.2e}"
         f"  max||e_p||={out['max_ep']:.3f} m  failed={out['failed']}  rhs evals={out['rhs']}",
         flush=True,
@@ -175,7 +178,9 @@ def run_rotorpy(x0: QuadState, trajectory: DesiredTrajectory, seconds: float, dt
     n_steps = round(seconds / dt)
     table = _RotorPyTrajectory(trajectory, dt, n_steps)
     hover_speed = float(np.sqrt(quad_params["mass"] * 9.81 / (4 * quad_params["k_eta"])))
-    walls, max_ep = [], 0.0
+    walls: list[float] = []
+    cpus: list[float] = []
+    max_ep = 0.0
     for i in range(x0.n):
         # aero=False: no rotor drag, like our rigid-body model (2.5)-(2.8).
         vehicle = Multirotor(quad_params, aero=False)
@@ -189,6 +194,7 @@ def run_rotorpy(x0: QuadState, trajectory: DesiredTrajectory, seconds: float, dt
             "rotor_speeds": np.full(4, hover_speed),
         }
         t = 0.0
+        cpu0 = time.process_time()
         t0 = time.perf_counter()
         # The core of rotorpy.simulate.simulate (without its sensor, estimator and logging models).
         for k in range(n_steps):
@@ -198,8 +204,17 @@ def run_rotorpy(x0: QuadState, trajectory: DesiredTrajectory, seconds: float, dt
             t = (k + 1) * dt
             max_ep = max(max_ep, float(np.linalg.norm(state["x"] - table.update(t)["x"])))
         walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - cpu0)
     per_step = float(np.mean(walls)) / n_steps
-    return {"version": version, "per_step": per_step, "walls": walls, "seconds": seconds, "max_ep": max_ep}
+    per_step_cpu = float(np.mean(cpus)) / n_steps
+    return {
+        "version": version,
+        "per_step": per_step,
+        "per_step_cpu": per_step_cpu,
+        "walls": walls,
+        "seconds": seconds,
+        "max_ep": max_ep,
+    }
 
 
 # --------------------------------------------------------------------------- main
@@ -276,12 +291,13 @@ def main(argv: list[str] | None = None) -> int:
             f"({t_final / wall1:.2f} sim s/wall s); {n_runs} runs in {wallN:.0f} s "
             f"({n_runs * t_final / wallN:.1f} run-s/wall s)"
         )
-        print("\n  ratios ours / RotorPy (simulated seconds per wall second; > 1 means we are faster)")
-        print(f"    1 run,  lie_rk4: {lie1['sim_per_wall'] / (t_final / wall1):8.2f}")
-        print(f"    1 run,  rk45:    {rk1['sim_per_wall'] / (t_final / wall1):8.2f}")
-        print(f"    {n_runs} runs, lie_rk4: {lieN['run_seconds_per_wall'] / (n_runs * t_final / wallN):8.2f}")
+        cpu1 = rp["per_step_cpu"] * steps_flight
+        print("\n  ratios ours / RotorPy (simulated seconds per second, wall and cpu; > 1 means we are faster)")
+        rows = [("1 run,  lie_rk4", lie1, 1), ("1 run,  rk45", rk1, 1), (f"{n_runs} runs, lie_rk4", lieN, n_runs)]
         if rkN is not None:
-            print(f"    {n_runs} runs, rk45:    {rkN['run_seconds_per_wall'] / (n_runs * t_final / wallN):8.2f}")
+            rows.append((f"{n_runs} runs, rk45", rkN, n_runs))
+        for label, ours, runs in rows:
+            print(f"    {label:<18s} wall {runs * wall1 / ours['wall']:8.2f}   cpu {runs * cpu1 / ours['cpu']:8.2f}")
         print(
             "  not like with like: RotorPy's Crazyflie has m = 0.030 kg, Ixx = 1.43e-5 (ours 0.033, 2.31e-5),"
             "\n  first-order motor lag (tau_m 0.072 s) with rotor speeds in a 20-dim state, a zero-order hold of"
