@@ -39,6 +39,8 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import msg_defs
+
 from ..bezier import PiecewiseBezier
 from ..config import CertificateParams
 from ..errors import ParameterError, QuadsafeError
@@ -102,7 +104,7 @@ BOUND_RTOL = 1e-6
 """Relative agreement required between a trajectory's bounds and their recomputation
 (the same tolerance gains_file uses: JSON/CDR keep every digit, so only LAPACK differs)."""
 
-THIRD_PARTY_MSG_DIR = Path(__file__).resolve().parents[2] / "msg_defs" / "third_party"
+THIRD_PARTY_MSG_DIR = Path(msg_defs.__file__).resolve().parent / "third_party"
 """``.msg`` definitions of third-party types the DDS backend must know (motion_capture_tracking)."""
 
 

@@ -1,0 +1,26 @@
+# controller_node parameters.
+/**:
+  ros__parameters:
+    scenario: lab                  # the vehicle model, a_max and certificate the trajectory's bounds must match
+    frame_id: world
+    child_frame_id: ""             # body frame of the commands ("" = namespace name)
+    pose_source: pose              # pose (PoseStamped + own velocity estimate) or odom (Odometry)
+    attitude: minimal              # desired attitude: minimal (2.28) or yaw (2.45)
+    # Supervisor (failsafe: descent at failsafe_thrust_ratio m g, zero torque, then motors off).
+    pose_timeout_s: 0.1
+    arm_hold_s: 0.5
+    arm_timeout_s: .inf
+    failsafe_on_violation: true
+    failsafe_thrust_ratio: 0.8
+    failsafe_descent_s: 2.0
+    # Arming gate (thesis 5.2, Webots); (4.62) for the trajectory's bounds is always required too.
+    gate_v1_max: 1.0e-4
+    gate_psi_max: 2.0e-3
+    gate_ew_energy_max: 3.0e-5
+    watchdog_rate_hz: 50.0
+    pwm_cap: clip                  # clip (each motor) or firmware (shift down, keep torque)
+    quaternion_tolerance: 1.0e-3
+    # Velocity estimator (pose_source: pose).
+    estimator_position_noise: 1.0e-3
+    estimator_accel_noise: 0.5
+    estimator_rate_time_constant: 0.02

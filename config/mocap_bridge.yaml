@@ -1,0 +1,17 @@
+# mocap_bridge parameters (relay of an existing ROS 2 mocap driver).
+/**:
+  ros__parameters:
+    source: named_pose_array       # named_pose_array (motion_capture_tracking /poses) or pose_stamped (vrpn_mocap)
+    topic: ""                      # "" = /poses, or /vrpn_mocap/<body_name>/pose
+    body_name: ""                  # "" = the namespace's last token (cf1)
+    frame_id: world
+    child_frame_id: ""             # "" = body_name
+    up_axis: z                     # z (ENU) or y (Motive's default Y-up world)
+    max_speed: 5.0                 # [m/s] faster apparent motion is a teleport: rejected
+    reacquire_after_s: 0.5
+    stamp_source: message          # message (the driver's stamp) or receipt (this node's clock)
+    quaternion_tolerance: 1.0e-3
+    stats_period_s: 5.0
+    estimator_position_noise: 1.0e-3
+    estimator_accel_noise: 0.5
+    estimator_rate_time_constant: 0.02
