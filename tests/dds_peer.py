@@ -11,6 +11,7 @@ Roles (``python tests/dds_peer.py ROLE [options] [--ros-args ...]``):
   params    declare parameters from --declare JSON, print their values, spin once
   clockpub  publish /clock from --start in --step increments at --rate Hz
   simtimer  a node with use_sim_time; a timer of --period s prints sim and wall time
+  spin      a node publishing from a timer inside spin(); prints "stopped" when spin returns
 
 Every role exits by itself (count reached, --timeout, or the peer it serves going away);
 the tests wait on these events instead of sleeping.
@@ -126,6 +127,12 @@ def role_sub(a: argparse.Namespace, ros: list[str]) -> int:
         if not matched and sub.get_publisher_count() > 0:
             matched = True
             emit("matched")
+    if a.wait_unmatched:
+        # The writer leaving makes DDS deliver an invalid "no writers" sample: it must not
+        # reach the callback.
+        while sub.get_publisher_count() > 0 and time.monotonic() < deadline:
+            node.spin_once(0.05)
+        emit("unmatched", publishers=sub.get_publisher_count())
     # A short grace period shows nothing extra (e.g. a second latched sample) arrives.
     end = time.monotonic() + a.grace
     while time.monotonic() < end:
@@ -393,6 +400,7 @@ def main(argv: list[str]) -> int:
     p.add_argument("--until-unmatched", action="store_true")
     p.add_argument("--start-file", default="")
     p.add_argument("--expect-incompatible", action="store_true")
+    p.add_argument("--wait-unmatched", action="store_true")
     p.add_argument("--timeout", type=float, default=60.0)
     p.add_argument("--grace", type=float, default=0.0)
     p.add_argument("--expect", default="")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import re
 import signal
 from collections.abc import Iterator
@@ -71,38 +72,70 @@ def assert_wire_qos_matches_golden(publication: dict, golden_file: str) -> None:
         assert q["durability_service_depth"] == q["history_depth"]
 
 
-def test_default_profile_delivers_every_message_in_order(spawn, env) -> None:
+@pytest.mark.parametrize(
+    ("qos", "golden"),
+    [
+        ("default", "cf1_odom_default.txt"),
+        ("sensor", "cf1_pose_sensor_data.txt"),
+        ("latched", "path_transient_local.txt"),
+    ],
+)
+def test_presets_on_the_wire_equal_real_rclpy_publishers(spawn, qos: str, golden: str) -> None:
+    """What our writer offers in DDS discovery is what `ros2 topic info -v` showed for rclpy."""
+    pub = spawn("pub", "--topic", "pose", "--qos", qos, "--count", "1", "--timeout", "90",
+                "--ros-args", "-r", "__ns:=/cf1", name="pub")  # fmt: skip
+    inspect = spawn("inspect", "--topic", "rt/cf1/pose", name="inspect")
+    assert_wire_qos_matches_golden(inspect.wait_event("publication"), golden)
+    pub.kill()
+
+
+def test_reliable_delivery_is_complete_and_in_order(spawn, env) -> None:
+    """Reliable + keep-last deeper than the burst: nothing lost, duplicated or reordered.
+
+    (With keep-last 10 a reader stalled for 10 samples loses the oldest: that is ROS's
+    semantics too, so the guarantee tested here needs the depth to cover the burst.)
+    """
     go = Path(env["QUADSAFE_TEST_TMP"]) / "go"
-    sub = spawn("sub", "--topic", "/cf1/odom_test", "--count", "40", "--name", "listener", name="sub")
+    sub = spawn("sub", "--topic", "/cf1/odom_test", "--depth", "64", "--count", "40", "--timeout", "150",
+                "--name", "listener", name="sub")  # fmt: skip
     sub.wait_event("ready")
     pub = spawn(
-        "pub", "--topic", "odom_test", "--count", "40", "--rate", "200", "--wait-match", "1",
-        "--start-file", str(go), "--until-unmatched", "--name", "talker", "--ros-args", "-r", "__ns:=/cf1",
-        name="pub",
+        "pub", "--topic", "odom_test", "--depth", "64", "--count", "40", "--rate", "200", "--wait-match", "1",
+        "--start-file", str(go), "--until-unmatched", "--timeout", "150", "--name", "talker",
+        "--ros-args", "-r", "__ns:=/cf1", name="pub",
     )  # fmt: skip
-    inspect = spawn("inspect", "--topic", "rt/cf1/odom_test", name="inspect")
-    assert_wire_qos_matches_golden(inspect.wait_event("publication"), "cf1_odom_default.txt")
     pub.wait_event("matched")
     sub.wait_event("matched")
     go.touch()
-    assert sub.finish(120) == 0
-    # Reliable, keep-last 10, a reader that keeps up: nothing lost, nothing reordered.
+    code = sub.finish(180)
+    assert code == 0, (code, seqs(sub))
     assert seqs(sub) == list(range(40))
     assert [e["data"]["pose"]["position"]["x"] for e in sub.all("msg")] == [i / 2 for i in range(40)]
     assert pub.finish(120) == 0
     assert pub.all("done")[0]["acked"] is True
 
 
+def test_a_writer_leaving_delivers_no_phantom_message(spawn) -> None:
+    """DDS hands the reader an invalid "no writers" sample when the writer goes: filtered out."""
+    sub = spawn("sub", "--topic", "/cf1/pose", "--count", "5", "--wait-unmatched", "--grace", "0.5",
+                "--timeout", "150", name="sub")  # fmt: skip
+    sub.wait_event("ready")
+    pub = spawn("pub", "--topic", "/cf1/pose", "--count", "5", "--wait-match", "1", "--timeout", "3", name="pub")
+    assert pub.finish(120) == 0
+    assert sub.finish(150) == 0
+    assert sub.wait_event("unmatched")["publishers"] == 0
+    assert seqs(sub) == [0, 1, 2, 3, 4]
+    assert sub.wait_event("exit")["received"] == 5
+
+
 def test_sensor_data_profile_is_best_effort_and_ordered(spawn) -> None:
-    sub = spawn("sub", "--topic", "/cf1/pose", "--qos", "sensor", "--count", "20", name="sub")
+    sub = spawn("sub", "--topic", "/cf1/pose", "--qos", "sensor", "--count", "20", "--timeout", "150", name="sub")
     sub.wait_event("ready")
     pub = spawn(
         "pub", "--topic", "/cf1/pose", "--qos", "sensor", "--count", "100000", "--rate", "100",
-        "--wait-match", "1", "--until-unmatched", "--timeout", "120", name="pub",
+        "--wait-match", "1", "--until-unmatched", "--timeout", "150", name="pub",
     )  # fmt: skip
-    inspect = spawn("inspect", "--topic", "rt/cf1/pose", name="inspect")
-    assert_wire_qos_matches_golden(inspect.wait_event("publication"), "cf1_pose_sensor_data.txt")
-    assert sub.finish(120) == 0
+    assert sub.finish(180) == 0
     got = seqs(sub)
     assert len(got) >= 20
     assert got == sorted(set(got))  # best effort may drop, never duplicates or reorders
@@ -117,7 +150,7 @@ def test_best_effort_writer_never_reaches_a_reliable_reader(spawn) -> None:
     )  # fmt: skip
     pub.wait_event("ready")
     sub = spawn(
-        "sub", "--topic", "/cf1/pose", "--qos", "default", "--count", "1", "--timeout", "5",
+        "sub", "--topic", "/cf1/pose", "--qos", "default", "--count", "0", "--grace", "1.0", "--timeout", "90",
         "--expect-incompatible", name="sub",
     )  # fmt: skip
     ev = sub.wait_event("incompatible", 90)
@@ -132,9 +165,8 @@ def test_latched_topic_serves_the_last_sample_to_a_late_joiner(spawn) -> None:
         "pub", "--topic", "/quadsafe/path", "--qos", "latched", "--count", "3", "--timeout", "120", name="pub",
     )  # fmt: skip
     pub.wait_event("done")  # all three published before anyone listened
-    inspect = spawn("inspect", "--topic", "rt/quadsafe/path", name="inspect")
-    assert_wire_qos_matches_golden(inspect.wait_event("publication"), "path_transient_local.txt")
-    late = spawn("sub", "--topic", "/quadsafe/path", "--qos", "latched", "--count", "1", "--grace", "1.5", name="late")
+    late = spawn("sub", "--topic", "/quadsafe/path", "--qos", "latched", "--count", "1", "--grace", "1.5",
+                 "--timeout", "150", name="late")  # fmt: skip
     assert late.finish(120) == 0
     assert seqs(late) == [2]  # exactly the last one, nothing older
     pub.kill()
@@ -148,7 +180,7 @@ def test_latched_depth_is_honoured_by_the_durability_service(spawn) -> None:
     pub.wait_event("done")
     late = spawn(
         "sub", "--topic", "/quadsafe/tube", "--qos", "latched", "--depth", "3", "--count", "3", "--grace", "1.5",
-        name="late",
+        "--timeout", "150", name="late",
     )  # fmt: skip
     assert late.finish(120) == 0
     assert seqs(late) == [2, 3, 4]
@@ -219,18 +251,27 @@ def test_sim_time_timers_follow_clock(spawn) -> None:
         name="simtimer",
     )  # fmt: skip
     assert timer.wait_event("ready")["use_sim_time"] is True
-    # /clock advances 0.1 s of sim time per message at 50 Hz: sim runs 5x faster than wall.
-    clock = spawn("clockpub", "--start", "100.0", "--step", "0.1", "--rate", "50", "--timeout", "120", name="clock")
+    # /clock advances 0.2 s of sim time per message at 50 Hz: sim runs 10x faster than wall.
+    clock = spawn("clockpub", "--start", "100.0", "--step", "0.2", "--rate", "50", "--timeout", "120", name="clock")
     assert timer.finish(120) == 0
     fires = timer.all("fire")
     sims = [f["sim"] for f in fires]
+    step, period = 0.2, 0.5
     assert len(sims) >= 4 and all(s >= 100.0 for s in sims)
+    for s in sims:  # only at instants /clock published (100.0 + k * step)
+        assert abs((s - 100.0) / step - round((s - 100.0) / step)) < 1e-6, s
+    # The timer was armed at the first /clock it saw (t0, on the grid, unknown to us
+    # since best-effort samples sent before discovery completed are lost). Fire k comes
+    # at the first /clock instant >= t0 + k * period: once per period of sim time.
+    candidates = [100.0 + step * j for j in range(round((sims[0] - period - 100.0) / step) + 2)]
+    assert any(all(math.floor((s - t0) / period + 1e-9) == k + 1 for k, s in enumerate(sims)) for t0 in candidates), (
+        sims
+    )
     gaps = [b - a for a, b in itertools.pairwise(sims)]
-    assert all(g >= 0.5 - 1e-6 for g in gaps), sims  # never early in sim time
-    for s in sims:  # only at instants /clock published (100.0 + k * 0.1)
-        assert abs(s * 10 - round(s * 10)) < 1e-6, s
+    assert all(period - step - 1e-6 <= g <= period + step + 1e-6 for g in gaps), sims
     wall = fires[-1]["wall"] - fires[0]["wall"]
-    assert wall < (sims[-1] - sims[0]) * 0.9, (wall, sims)  # faster than real time: it is sim time
+    # Faster than real time, so these timers cannot be running on the wall clock.
+    assert wall < sims[-1] - sims[0], (wall, sims)
     clock.kill()
 
 

@@ -338,8 +338,13 @@ class DdsNode:
         self._guard = GuardCondition(self._ctx.participant)
         self._waitset.attach(self._guard)
         if self._clock.use_sim_time:
+            # rclpy's /clock QoS (best-effort, volatile) but a deeper reader cache: samples are
+            # handled one by one, so sim-time timers see every instant they are due at even
+            # when this process stalls for a moment (depth is not part of QoS matching).
             self._clock_sub = self._add_subscription(
-                _DdsSubscription(self, "rosgraph_msgs/msg/Clock", "/clock", self._on_clock, CLOCK, check=False)
+                _DdsSubscription(
+                    self, "rosgraph_msgs/msg/Clock", "/clock", self._on_clock, CLOCK.with_depth(100), check=False
+                )
             )
         self._ctx.add(self)
 
