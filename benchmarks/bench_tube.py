@@ -13,7 +13,9 @@ gains reaches, seed-facts.md), and for both readings of the safe box (``slab``, 
   (less sensitive to a busy machine);
 - the median number of boxes N+1 of (3.7) and of trajectory segments N, and the ratio of the
   boxes to the seed's 15 (the thesis counts 15 boxes and 15 Bezier segments);
-- the median path length, the median RRT size and the figures of the default seed 0;
+- the median path length, the median of the smallest box radius of each tube (ClosestPoint puts
+  new vertices on box faces, so vertices creep up to obstacles and some boxes are thin), the
+  median RRT size and the figures of the default seed 0;
 - the same with ``box_cost`` large (the path over the same tree with the fewest boxes).
 
 Not like with like: one MATLAB run (rng "default") against a distribution over seeds here, on
@@ -41,7 +43,7 @@ MARGINS = (0.2589, 0.212)
 
 def _run(name: str, margin: float, region: str, box_cost: float, seeds: int) -> dict[str, float]:
     scenario = load_scenario(name)
-    times, cpu, boxes, vertices, lengths = [], [], [], [], []
+    times, cpu, boxes, vertices, lengths, widths = [], [], [], [], [], []
     default: SafeTube | None = None
     for seed in range(seeds):
         cfg = replace(scenario.planner, seed=seed)
@@ -60,6 +62,7 @@ def _run(name: str, margin: float, region: str, box_cost: float, seeds: int) -> 
         boxes.append(tube.n_boxes)
         vertices.append(tube.vertices_explored)
         lengths.append(float(np.linalg.norm(np.diff(tube.waypoints, axis=0), axis=1).sum()))
+        widths.append(float(tube.radii.min()))
         if seed == 0:
             default = tube
     med_t = float(np.median(times))
@@ -72,6 +75,7 @@ def _run(name: str, margin: float, region: str, box_cost: float, seeds: int) -> 
         "max_boxes": float(max(boxes)) if boxes else float("nan"),
         "vertices": float(np.median(vertices)) if vertices else float("nan"),
         "length": float(np.median(lengths)) if lengths else float("nan"),
+        "width": float(np.median(widths)) if widths else float("nan"),
         "seed0_boxes": float(default.n_boxes) if default else float("nan"),
         "seed0_time": default.wall_time_s if default else float("nan"),
     }
@@ -102,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     safe_tube(scenario, MARGINS[0])  # warm-up (imports, caches)
     header = (
         f"  {'margin':>7} {'box':>5} {'path':>8} {'found':>7} {'wall ms':>8} {'x seed':>7} {'CPU ms':>7} "
-        f"{'boxes med [min-max]':>20} {'segments':>8} {'x seed':>7} {'length m':>8} {'RRT size':>8} {'seed 0':>15}"
+        f"{'boxes med [min-max]':>20} {'segments':>8} {'x seed':>7} {'length m':>8} {'min r mm':>8} {'RRT size':>8} {'seed 0':>15}"
     )
     print(header)
     cases = [("slab", "shortest", 0.0), ("slab", "fewest", 1e6), ("cube", "shortest", 0.0)]
@@ -118,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"  {margin:>7.4f} {region:>5} {path:>8} {r['found']:>3}/{seeds:<3} {r['time'] * 1e3:>8.2f} "
                 f"{r['time'] / SEED_TIME_S:>7.2f} {r['cpu'] * 1e3:>7.2f} {boxes:>20} {r['boxes'] - 1:>8.1f} "
-                f"{r['boxes'] / SEED_BOXES:>7.2f} {r['length']:>8.2f} {r['vertices']:>8.0f} {seed0:>15}"
+                f"{r['boxes'] / SEED_BOXES:>7.2f} {r['length']:>8.2f} {r['width'] * 1e3:>8.3f} {r['vertices']:>8.0f} {seed0:>15}"
             )
     print("  box: reading of the safe box R(y); path: shortest (box_cost 0, the default) or fewest boxes.")
     print("  x seed: ratio to the seed's figure (time / 0.06 s, boxes / 15); < 1 is better.")

@@ -76,7 +76,7 @@ Region = Literal["slab", "cube"]
 __all__ = ["NoPathFound", "SafeTube", "closest_point", "safe_radius", "safe_tube", "tube_invariants"]
 
 _AXES = np.arange(3)
-_BATCH = 64
+_BATCH = 64  # samples drawn per call to the generator (a constant, so results depend on the seed only)
 _PASS_MAX = 16  # samples per speculative pass of the RRT (see safe_tube)
 _EARLIER = np.tril(np.ones((_PASS_MAX, _PASS_MAX), dtype=bool), k=-1)  # [k, k']: k' before k
 
@@ -84,9 +84,7 @@ _EARLIER = np.tril(np.ones((_PASS_MAX, _PASS_MAX), dtype=bool), k=-1)  # [k, k']
 def _pass_size(n: int) -> int:
     """Samples per pass with n vertices: a sample picks a box made in the same pass with
     probability of about (pass size) / n, so passes grow like sqrt(n)."""
-    return max(
-        1, min(_PASS_MAX, math.isqrt(n))
-    )  # samples drawn per call to the generator (a constant, so results depend on the seed only)
+    return max(1, min(_PASS_MAX, math.isqrt(n)))
 
 
 @dataclass
@@ -152,10 +150,13 @@ class SafeTube:
             raise ParameterError(f"{where}.tube", "center and radius must have 3 values each")
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(r))) or np.any(r < 0):
             raise ParameterError(f"{where}.tube", "centers must be finite and radii finite and >= 0")
+        margin = data["margin"]
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < math.inf:
+            raise ParameterError(f"{where}.margin", f"must be a finite number >= 0, got {margin!r}")
         return cls(
             waypoints=p,
             radii=r,
-            margin=float(data["margin"]),
+            margin=float(margin),
             vertices_explored=int(data.get("vertices_explored", 0)),
             wall_time_s=float(data.get("wall_time_s", 0.0)),
         )
