@@ -434,7 +434,8 @@ def certify(
 
     ``seed`` seeds the initial-state sampler (numpy Generator); ``method``, ``dt``,
     ``record_dt`` and ``attitude`` go to the simulator; ``t_final`` defaults to the
-    trajectory's duration. ``progress`` shows a tqdm bar over runs; ``on_chunk(done,
+    trajectory's duration. ``progress`` shows tqdm bars (runs done, and simulated time of the
+    chunk in flight); ``on_chunk(done,
     total)`` is called after every chunk.
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
@@ -488,7 +489,7 @@ def certify(
             x0 = _stack(nominal, sample.states[start:stop])
             sim = simulate(
                 x0, trajectory, bounds.gains, bounds.vehicle,
-                t_final=T, method=method, dt=dt, record_dt=record_dt, attitude=attitude,
+                t_final=T, method=method, dt=dt, record_dt=record_dt, attitude=attitude, progress=progress,
             )  # fmt: skip
             keep = min(keep_left, stop - start)
             parts.append(_check_chunk(sim, bounds, rtol, floor_factor, keep))

@@ -1,0 +1,108 @@
+"""``quadsafe certify``: Monte Carlo certificate of the tracking bounds along a plan (thesis 5.1.4-5.1.5).
+
+    quadsafe certify PLAN.json [--gains GAINS.json] --runs N --seed S --out CERT.json
+                     [--method lie_rk4|rk45] [--plot DIR]
+
+Samples N certified initial states (4.62) around the plan's start, simulates the
+closed loop along the plan's trajectory and checks at every recorded step
+||e_p|| <= L_p, ||e_v|| <= L_v, ||kp e_p + kv e_v|| <= L_f, V2(t) <= V2(0) e^(-2 beta t)
+and sqrt(V(t)) <= L(V1(0), V2(0), t), and the assumptions (4.34) and Corollary 3
+along the trajectory (:mod:`quadsafe_ros.certificate`). Prints one line and writes
+CERT.json; ``--plot DIR`` also writes figures like the thesis's 5.4, 5.7 and 5.8.
+
+Exit status: 0 certified, 1 not certified (a violation, a failed run, a NaN, a
+broken assumption), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("plan", help="PLAN.json from `quadsafe plan`")
+    parser.add_argument("--gains", default=None, help="GAINS.json (default: the gains embedded in the plan)")
+    parser.add_argument("--runs", type=int, default=20, help="closed-loop runs (default 20, as thesis 5.1.4)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the initial-state sampler (default 0)")
+    parser.add_argument("--out", "-o", required=True, help="CERT.json to write")
+    parser.add_argument("--method", choices=("lie_rk4", "rk45"), default="lie_rk4", help="integrator (default lie_rk4)")
+    parser.add_argument("--dt", type=float, default=0.005, help="lie_rk4 step, s (default 0.005)")
+    parser.add_argument("--record-dt", type=float, default=None, help="check interval, s (default 0.05)")
+    parser.add_argument("--chunk", type=int, default=250, help="runs simulated together (memory; default 250)")
+    parser.add_argument(
+        "--t-final", type=float, default=None, help="stop after this many seconds (default: the plan's T)"
+    )
+    parser.add_argument("--plot", default=None, metavar="DIR", help="write figures 5.4, 5.7, 5.8 as PNG into DIR")
+    parser.add_argument("--plot-points", type=int, default=1_000_000, help="points of figure 5.7 (default 10^6)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _write_json(path: str, doc: dict[str, Any]) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=1, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..certificate import certify
+    from ..errors import QuadsafeError
+    from ..gains_file import load_gains
+    from ..plan import load_plan
+
+    plan = load_plan(args.plan)
+    scenario = plan.load_scenario()
+    vehicle = scenario.vehicle
+    planned = plan.gains_file(vehicle)
+    gains_file = planned if args.gains is None else load_gains(args.gains, vehicle)
+    b, pb = gains_file.bounds, planned.bounds
+    # The plan's obstacles were inflated by the L_p of its gains (3.1)-(3.4) and its derivative
+    # bounds use their L_v, L_f: a certificate for other gains would certify a different mission.
+    if (b.gains, b.gamma1, b.gamma2) != (pb.gains, pb.gamma1, pb.gamma2) or b.a_max != pb.a_max or b.cert != pb.cert:
+        raise QuadsafeError(
+            f"{args.gains}: these gains (L_p = {b.L_p:.4f} m) are not the gains {args.plan} was planned for "
+            f"(L_p = {pb.L_p:.4f} m, margin {plan.margin:.4f} m); re-plan with `quadsafe plan --gains {args.gains}`"
+        )
+    if b.L_p > plan.margin * (1 + 1e-9):
+        raise QuadsafeError(
+            f"{args.plan}: margin {plan.margin:.4f} m is smaller than the certified L_p = {b.L_p:.4f} m"
+        )
+
+    cert = certify(
+        plan.trajectory,
+        b,
+        runs=args.runs,
+        seed=args.seed,
+        method=args.method,
+        dt=args.dt,
+        record_dt=args.record_dt,
+        chunk=args.chunk,
+        t_final=args.t_final,
+        progress=not args.no_progress and sys.stderr.isatty(),
+    )
+    doc = cert.to_dict()
+    doc["plan"] = str(args.plan)
+    doc["gains_file"] = None if args.gains is None else str(args.gains)
+    doc["margin"] = plan.margin
+    path = _write_json(args.out, doc)
+    print(f"{cert.summary()}; wrote {path}")
+    if args.plot:
+        from ..plots.certificate_plots import save_certificate_plots
+
+        paths = save_certificate_plots(args.plot, cert, n_points=args.plot_points, seed=args.seed)
+        print("plots: " + ", ".join(str(p) for p in paths))
+    return 0 if cert.certified else 1
