@@ -116,26 +116,27 @@ _ERR[6, 1], _ERR[2, 1] = 0.5, -0.5
 _ERR[1, 2], _ERR[3, 2] = 0.5, -0.5
 _ERR[[0, 4, 8], 3] = -0.5
 
-# Minimal desired attitude (2.28, with b2d's misprint fixed). With s = 1 / (1 + u3) and the
-# features (s u1 u1, s u1 u2, s u2 u1, s u2 u2, u1, u2, u3), A = [b1d b2d b3d k] (3x4,
-# flattened row-major) is _MIN_A0 + features @ _MIN_A, where k = e3 x u = (-u2, u1, 0):
-#   b1d = (1 - s u1^2, -s u1 u2, -u1), b2d = (-s u1 u2, 1 - s u2^2, -u2), b3d = u.
-_MIN_A = np.zeros((7, 12))
-_MIN_A0 = np.zeros(12)
-_MIN_A0[[0, 5]] = 1.0
-for (_row, _col), (_feat, _coef) in {
-    (0, 0): (0, -1.0), (0, 1): (1, -1.0), (0, 2): (4, 1.0), (0, 3): (5, -1.0),
-    (1, 0): (2, -1.0), (1, 1): (3, -1.0), (1, 2): (5, 1.0), (1, 3): (4, 1.0),
-    (2, 0): (4, -1.0), (2, 1): (5, -1.0), (2, 2): (6, 1.0),
+# Minimal desired attitude (2.28, with b2d's misprint fixed), s = 1 / (1 + u3):
+#   b1d = (1 - s u1^2, -s u1 u2, -u1), b2d = (-s u1 u2, 1 - s u2^2, -u2), b3d = u,
+# next to k = e3 x u = (-u2, u1, 0) and e3: A = [b1d b2d b3d k e3] (3x5). Its part linear
+# in u, flattened row-major, is u @ _MIN_A + _MIN_A0; the -s u12 u12^T block is added after.
+_MIN_A = np.zeros((3, 15))
+_MIN_A0 = np.zeros(15)
+_MIN_A0[[0, 6, 14]] = 1.0
+for (_row, _col), (_comp, _coef) in {
+    (0, 2): (0, 1.0), (0, 3): (1, -1.0),
+    (1, 2): (1, 1.0), (1, 3): (0, 1.0),
+    (2, 0): (0, -1.0), (2, 1): (1, -1.0), (2, 2): (2, 1.0),
 }.items():  # fmt: skip
-    _MIN_A[_feat, 4 * _row + _col] = _coef
+    _MIN_A[_comp, 5 * _row + _col] = _coef
 
-# [e3, hat(w) e3] as the columns of a 3x2 matrix, flattened row-major = w @ _E3W + _E3W0,
-# since hat(w) e3 = w x e3 = (w2, -w1, 0).
-_E3W = np.zeros((3, 6))
-_E3W[1, 1], _E3W[0, 3] = 1.0, -1.0
-_E3W0 = np.zeros(6)
-_E3W0[4] = 1.0
+# K = [hat(w) | e3] (3x4) flattened row-major = w @ _HAT_E3 + _HAT_E3_0: hat(w) for the
+# cross products of (2.23), and K[:, 2:4] = [hat(w) e3, e3] so that R K[:, 2:4] = [b3_dot, b3].
+_HAT_E3 = np.zeros((3, 12))
+_HAT_E3_0 = np.zeros(12)
+for _i in range(3):
+    _HAT_E3[:, 4 * _i : 4 * _i + 3] = _HAT[:, 3 * _i : 3 * _i + 3]
+_HAT_E3_0[11] = 1.0
 
 
 class _Plan(NamedTuple):
@@ -306,15 +307,14 @@ def _desired_attitude(S: Array, attitude: str, yaw: tuple[Array, ...] | None, fo
                 "that keeps the thrust pointing up",
                 idx,
             )
-        s = 1.0 / margin
-        feat = np.empty(u.shape[:-1] + (7,))
-        su = u[..., :2] * s[..., None]
-        feat[..., :4] = (su[..., :, None] * u[..., None, :2]).reshape(u.shape[:-1] + (4,))
-        feat[..., 4:] = u
-        A = (feat @ _MIN_A + _MIN_A0).reshape(u.shape[:-1] + (3, 4))
-        Z = U2 @ A  # Z[k, i] = u^(k) . A_i
-        w3 = -s * Z[..., 0, 3]
-        w3_dot = -s * (Z[..., 1, 3] + Urows[..., 1, 2] * w3)
+        ms = -1.0 / margin  # -s
+        # A = [b1d b2d b3d k e3]: the part linear in u, then the top-left block's -s u12 u12^T.
+        A = (u @ _MIN_A + _MIN_A0).reshape(u.shape[:-1] + (3, 5))
+        u12 = u[..., :2]
+        A[..., :2, :2] += (u12 * ms[..., None])[..., :, None] * u12[..., None, :]
+        Z = U2 @ A  # Z[k, i] = u^(k) . A_i; Z[0, 4] = u3_dot
+        w3 = ms * Z[..., 0, 3]
+        w3_dot = ms * (Z[..., 1, 3] + Z[..., 0, 4] * w3)
         R_d = A[..., :3]
     elif attitude == "yaw":
         if yaw is None:
@@ -383,16 +383,17 @@ def geometric_controller(
     Y[..., 4, :] = desired.s
     X = c.M1 @ Y
     # B2 = [b3, b3_dot] with b3_dot = R hat(w) e3; XB[i, k] = X_i . B2_k.
-    B2 = R @ (w @ _E3W + _E3W0).reshape(w.shape + (2,))
-    XB = X @ B2
-    f = XB[..., 0, 0]
+    K = (w @ _HAT_E3 + _HAT_E3_0).reshape(w.shape + (4,))
+    B2 = R @ K[..., 2:]  # columns b3_dot, b3
+    XB = X @ B2  # XB[i, 0] = X_i . b3_dot, XB[i, 1] = X_i . b3
+    f = XB[..., 0, 1]
     c1 = f * c.kv_m
-    f_dot = XB[..., 1, 0] + XB[..., 0, 1] - c1
-    # S = X - Coef B2^T, Coef = [[0, 0], [c1, 0], [c2, c1]]: rows F_d, F_d_dot, F_d_ddot.
+    f_dot = XB[..., 1, 1] + XB[..., 0, 0] - c1
+    # S = X - Coef B2^T, Coef = [[0, 0], [0, c1], [c1, c2]]: rows F_d, F_d_dot, F_d_ddot.
     Coef = np.zeros(XB.shape)
-    Coef[..., 1, 0] = c1
-    Coef[..., 2, 0] = f * c.kp_m + f_dot * c.kv_m
-    Coef[..., 2, 1] = c1
+    Coef[..., 1, 1] = c1
+    Coef[..., 2, 0] = c1
+    Coef[..., 2, 1] = f * c.kp_m + f_dot * c.kv_m
     S = X - Coef @ B2.swapaxes(-1, -2)
     R_d, W = _desired_attitude(
         S, attitude, (desired.psi, desired.psi_dot, desired.psi_ddot) if attitude == "yaw" else None, c.force_tol2
@@ -404,7 +405,7 @@ def geometric_controller(
     q = Q[..., 0]
     e_w = w - q  # (2.20)
     # tau = -kR e_R - kw e_w + w x Jw - J (w x q) + J R^T R_d omega_d_dot   (2.23, hat(w) q = w x q)
-    H = (w @ _HAT).reshape(w.shape + (3,))
+    H = K[..., :3]  # hat(w)
     V = np.empty(w.shape + (2,))
     V[..., 0] = w @ c.J_T
     V[..., 1] = q
