@@ -151,7 +151,7 @@ class _Context:
         self.gid = self.participant.guid.bytes
         self._topics: dict[str, Any] = {}
         self.nodes: list[DdsNode] = []
-        graph_topic = Topic(self.participant, discovery.DISCOVERY_TOPIC, idl_class(discovery.DISCOVERY_TYPE))
+        graph_topic: Any = Topic(self.participant, discovery.DISCOVERY_TOPIC, idl_class(discovery.DISCOVERY_TYPE))
         self._graph_writer = DataWriter(self.participant, graph_topic, qos=discovery.discovery_qos(writer=True))
 
     def topic(self, dds_name: str, type_name: str) -> Any:
@@ -165,7 +165,7 @@ class _Context:
                     f"topic {dds_name}: already used with type {existing[1]} in this process, not {type_name}"
                 )
             return existing[0]
-        topic = Topic(self.participant, dds_name, idl_class(type_name))
+        topic: Any = Topic(self.participant, dds_name, idl_class(type_name))
         self._topics[key] = (topic, type_name)
         return topic
 
@@ -252,7 +252,7 @@ class _DdsSubscription:
         self.type_name = type_name
         self.topic = topic
         self.qos = qos
-        self.cls = idl_class(type_name)
+        self.cls: Any = idl_class(type_name)
         dds_topic = node._ctx.topic(dds_topic_name(topic), type_name)
         self.reader = DataReader(node._ctx.participant, dds_topic, qos=dds_qos(qos, type_name, writer=False))
         self.mask = SampleState.NotRead | ViewState.Any | InstanceState.Any

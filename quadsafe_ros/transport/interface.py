@@ -83,7 +83,11 @@ class Node(Protocol):
     namespace: str
     fully_qualified_name: str
     backend: str
-    logger: Logger
+
+    @property
+    def logger(self) -> Logger:
+        """info / warning / error / debug, in ROS's console format."""
+        ...
 
     def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
         """Declare a parameter typed by ``default``; returns the value in effect."""

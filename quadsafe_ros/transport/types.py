@@ -271,7 +271,9 @@ def to_dict(msg: Any) -> Any:
 
 
 def _idl_base(base: str, str_size: int) -> Any:
-    from cyclonedds.idl import types as t
+    from cyclonedds.idl import types
+
+    t: Any = types  # cyclonedds' type constructors are subscripted at runtime
 
     mapping: dict[str, Any] = {
         "bool": bool,
@@ -314,9 +316,10 @@ def idl_class(name: str) -> type:
 
 
 def _build_idl_class(name: str) -> type:
-    from cyclonedds.idl import IdlMeta, IdlStruct
-    from cyclonedds.idl import types as t
+    from cyclonedds.idl import IdlMeta, IdlStruct, types
     from rosbags.interfaces import Nodetype
+
+    t: Any = types  # cyclonedds' type constructors are subscripted at runtime
 
     constants, fields = _fielddefs(name)
     pkg, _, short = name.split("/")
@@ -357,8 +360,8 @@ def _build_idl_class(name: str) -> type:
     for cname, _ctype, cvalue in constants:
         # Plain (unannotated) class attributes: neither a dataclass field nor an IDL member.
         ns[cname] = cvalue
-    cls = IdlMeta(clsname, (IdlStruct,), ns)
-    return dataclasses.dataclass(cls)
+    cls: Any = IdlMeta(clsname, (IdlStruct,), ns)
+    return dataclasses.dataclass(cls)  # type: ignore[no-any-return]
 
 
 def _const(value: Any) -> Any:
@@ -377,7 +380,7 @@ def _idl_serialize(msg: Any) -> bytes:
 
 def idl_deserialize(data: bytes | bytearray | memoryview, name: str) -> Any:
     """CDR bytes (with header) -> an ``idl_class(name)`` instance; QuadsafeError on malformed data."""
-    cls = idl_class(name)
+    cls: Any = idl_class(name)
     try:
         return cls.deserialize(bytes(data), has_header=True)
     except Exception as exc:  # cyclonedds raises struct.error, IndexError, UnicodeDecodeError...
