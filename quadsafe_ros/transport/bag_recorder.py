@@ -263,6 +263,14 @@ class BagRecorder:
                 if topic is None or ros_type is None or not self._selected(topic, ros_type):
                     continue
                 pub = _Publication(topic, ros_type, offered_qos_from_dds(s.qos))
+                offered_hash = _user_data_type_hash(s.qos)
+                if offered_hash and offered_hash != type_hash(ros_type):
+                    self._warn_once(
+                        topic,
+                        "hash",
+                        f"{topic}: a publisher's {ros_type} has type hash {offered_hash}, ours is"
+                        f" {type_hash(ros_type)} (another version of the .msg?); recording its bytes as ours",
+                    )
                 self._publications[s.key] = pub
                 if topic in self._subs:
                     self._check_late_publisher(self._subs[topic], pub)
@@ -340,6 +348,18 @@ def _take_raw(reader: DataReader[Any], topic: str, ros_type: str) -> tuple[int, 
         return len(ret), [data for data, info in ret if info.valid_data]
     samples = reader.take(_TAKE_BATCH)  # pragma: no cover
     return len(samples), [serialize(s, ros_type) for s in samples if s.sample_info.valid_data]  # pragma: no cover
+
+
+def _user_data_type_hash(qos: Qos) -> str | None:
+    """The ``typehash=RIHS01_...;`` a ROS 2 endpoint announces in USER_DATA, if any."""
+    ud = qos[Policy.Userdata]
+    if ud is None:
+        return None
+    for item in ud.data.decode("utf-8", "replace").split(";"):
+        key, _, value = item.partition("=")
+        if key.strip() == "typehash" and value.startswith("RIHS01_"):
+            return value.strip()
+    return None
 
 
 def _domain_id(domain_id: int | None) -> int:
