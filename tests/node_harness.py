@@ -1,0 +1,139 @@
+"""Helpers for the node-level tests: real DDS nodes in this process, taps on their publishers.
+
+- ``in_process_domain()``: loopback Cyclone config and a private ROS_DOMAIN_ID (claimed as
+  in dds_helpers) set in *this* process's environment, so DdsNodes created here talk only
+  to each other (and to child processes given ``env``).
+- ``Tap``: wraps a node's real publisher; every message still goes out over DDS, and the
+  ones actually sent (not refused as non-finite) are kept for the test to inspect.
+- ``line_trajectory`` / ``trajectory_msg``: a short straight-line piecewise Bezier with the
+  seed's gains and the lab scenario's bounds, the input every node test starts from.
+- ``spin(nodes, until, timeout)``: run the nodes' callbacks until a condition holds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+from dds_helpers import dds_domain
+
+from quadsafe_ros.bezier import PiecewiseBezier
+from quadsafe_ros.gains import ControlGains
+from quadsafe_ros.scenario import load_scenario
+from quadsafe_ros.transport import convert
+from quadsafe_ros.transport.interface import create_node, finite_check
+from quadsafe_ros.uniform_bounds import UniformBounds, uniform_bounds
+
+SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2
+SEED_GAMMAS = (0.5468, 0.6124)
+LAB = load_scenario("lab")
+ENV_KEYS = ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT")
+
+
+@contextlib.contextmanager
+def in_process_domain() -> Iterator[dict[str, str]]:
+    with dds_domain() as env:
+        old = {k: os.environ.get(k) for k in ENV_KEYS}
+        os.environ.update({k: env[k] for k in ENV_KEYS})
+        try:
+            yield env
+        finally:
+            for k, v in old.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+
+def make_node(name: str, *ros_args: str, namespace: str = "/cf1") -> Any:
+    return create_node(name, argv=["test", "--ros-args", "-r", f"__ns:={namespace}", *ros_args], backend="dds")
+
+
+class Tap:
+    """A node's publisher, passed through: publishes for real and records what was sent."""
+
+    def __init__(self, pub: Any) -> None:
+        self.pub = pub
+        self.sent: list[Any] = []
+
+    def publish(self, msg: Any) -> bool:
+        ok = bool(self.pub.publish(msg))
+        if ok:
+            self.sent.append(msg)
+        return ok
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.pub, name)
+
+
+def tap(obj: Any, *names: str) -> dict[str, Tap]:
+    """Replace ``obj.<name>`` publishers by Taps; returns them by name."""
+    out = {}
+    for n in names:
+        t = Tap(getattr(obj, n))
+        setattr(obj, n, t)
+        out[n] = t
+    return out
+
+
+def all_finite(msgs: Sequence[Any]) -> bool:
+    return all(finite_check(m) is None for m in msgs)
+
+
+def lab_bounds(gains: ControlGains = SEED_GAINS) -> UniformBounds:
+    return uniform_bounds(LAB.vehicle, gains, *SEED_GAMMAS, LAB.limits.a_max, LAB.certificate)
+
+
+def line_trajectory(
+    p0: Sequence[float] = LAB.start, p1: Sequence[float] = (-0.3, -0.5, 1.0), duration: float = 3.0, psi: float = 0.0
+) -> PiecewiseBezier:
+    """One degree-9 segment from p0 to p1, at rest at both ends (snap-free start: 5 equal points)."""
+    a, b = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+    cp = np.array([a] * 5 + [b] * 5)[None]
+    return PiecewiseBezier(cp, [duration], psi=psi)
+
+
+def trajectory_msg(node: Any, curve: PiecewiseBezier | None = None, bounds: UniformBounds | None = None) -> Any:
+    return convert.trajectory_msg(
+        node, curve or line_trajectory(), bounds or lab_bounds(), stamp=node.now(), start_time=0.0, frame_id="world"
+    )
+
+
+def spin(nodes: Sequence[Any], until: Callable[[], bool] | None = None, timeout: float = 5.0) -> bool:
+    """Spin every node until ``until()`` holds (True) or ``timeout`` wall seconds pass (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for n in nodes:
+            n.spin_once(0.005)
+        if until is not None and until():
+            return True
+    return until is None
+
+
+class StderrCapture:
+    """Collect what the nodes log (they write ROS-style lines to sys.stderr)."""
+
+    def __init__(self) -> None:
+        self.buf = io.StringIO()
+        self._old: Any = None
+
+    def __enter__(self) -> StderrCapture:
+        self._old = sys.stderr
+        sys.stderr = self.buf
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        sys.stderr = self._old
+
+    @property
+    def text(self) -> str:
+        return self.buf.getvalue()
+
+    def lines(self, level: str) -> list[str]:
+        return [ln for ln in self.text.splitlines() if ln.startswith(f"[{level}]")]
