@@ -42,7 +42,6 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._vec3 import cross, dot, unit_with_derivatives
 from .errors import ParameterError, QuadsafeError
 from .flat_output import FlatOutput
 from .gains import ControlGains
@@ -130,6 +129,14 @@ for (_row, _col), (_comp, _coef) in {
 }.items():  # fmt: skip
     _MIN_A[_comp, 5 * _row + _col] = _coef
 
+# hat(x_C) and hat(y_C) flattened, from (cos psi, sin psi): x_C = (c, s, 0), y_C = (-s, c, 0).
+_HAT_XY = np.zeros((2, 9))
+_HAT_XY[0] = _HAT[0]
+_HAT_XY[1] = _HAT[1]
+_HAT_YX = np.zeros((2, 9))
+_HAT_YX[0] = _HAT[1]
+_HAT_YX[1] = -_HAT[0]
+
 # K = [hat(w) | e3] (3x4) flattened row-major = w @ _HAT_E3 + _HAT_E3_0: hat(w) for the
 # cross products of (2.23), and K[:, 2:4] = [hat(w) e3, e3] so that R K[:, 2:4] = [b3_dot, b3].
 _HAT_E3 = np.zeros((3, 12))
@@ -212,38 +219,50 @@ def _unit_rows(S: Array, G: Array) -> Array:
     return U
 
 
-def _yaw_frame(
-    u: Array, u_dot: Array, u_ddot: Array, psi: Array, psi_dot: Array, psi_ddot: Array
-) -> tuple[Array, Array, Array, Array]:
+def _yaw_frame(Urows: Array, psi: Array, psi_dot: Array, psi_ddot: Array) -> tuple[Array, Array, Array, Array]:
     """The yaw-following frame of (2.45): x_B = unit(y_C x u), y_B = u x x_B, z_B = u.
 
-    Returns (R_d, w3, b2 . b1_ddot, ||y_C x u||) with w3 = y_B . x_B_dot; the caller adds
-    -w1 w2 to b2 . b1_ddot to get w3_dot.
+    ``Urows`` holds the rows (u, u_dot, u_ddot). Returns (R_d, w3, y_B . x_B_ddot,
+    ||y_C x u||) with w3 = y_B . x_B_dot; the caller adds -w1 w2 to the third to get
+    w3_dot. With y_C_dot = -psi_dot x_C and y_C_ddot = -psi_ddot x_C - psi_dot^2 y_C (2.60),
+    x~ = y_C x u has  x~_dot = y_C x u_dot - psi_dot x_C x u,
+    x~_ddot = y_C x u_ddot - 2 psi_dot x_C x u_dot - (psi_ddot x_C + psi_dot^2 y_C) x u.
     """
-    c, s = np.cos(psi), np.sin(psi)
-    shape = np.broadcast_shapes(u.shape, c.shape + (3,))
-    x_c = np.zeros(shape)
-    x_c[..., 0] = c
-    x_c[..., 1] = s
-    y_c = np.zeros(shape)
-    y_c[..., 0] = -s
-    y_c[..., 1] = c
+    cs = np.empty(psi.shape + (2,))
+    cs[..., 0] = np.cos(psi)
+    cs[..., 1] = np.sin(psi)
+    # Rows (c, s, 0) = x_C and (-s, c, 0) = y_C; then the cross products of both with u, u_dot, u_ddot:
+    # row j of Urows @ hat(a)^T is a x u^(j).
+    hat_xc = (cs @ _HAT_XY).reshape(psi.shape + (3, 3))
+    hat_yc = (cs @ _HAT_YX).reshape(psi.shape + (3, 3))
+    Xc = Urows @ hat_xc.swapaxes(-1, -2)
+    Yc = Urows @ hat_yc.swapaxes(-1, -2)
     pd = psi_dot[..., None]
-    # y_C_dot = -psi_dot x_C (2.60), y_C_ddot = -psi_ddot x_C - psi_dot^2 y_C.
-    y_c_dot = -pd * x_c
-    y_c_ddot = -psi_ddot[..., None] * x_c - (pd * pd) * y_c
-    xt = cross(y_c, u)
-    xt_dot = cross(y_c_dot, u) + cross(y_c, u_dot)
-    xt_ddot = cross(y_c_ddot, u) + 2.0 * cross(y_c_dot, u_dot) + cross(y_c, u_ddot)
-    norm_xt = np.sqrt(dot(xt, xt))
-    safe = np.where((norm_xt > 0.0)[..., None], xt, 1.0)  # finite arithmetic; the caller refuses these runs
-    b1, b1_dot, b1_ddot, _ = unit_with_derivatives(safe, xt_dot, xt_ddot)
-    b2 = cross(u, b1)
-    R_d = np.empty(shape + (3,))
+    St = np.empty(Urows.shape)
+    St[..., 0, :] = Yc[..., 0, :]
+    St[..., 1, :] = Yc[..., 1, :] - pd * Xc[..., 0, :]
+    St[..., 2, :] = (
+        Yc[..., 2, :] - 2.0 * pd * Xc[..., 1, :] - psi_ddot[..., None] * Xc[..., 0, :] - (pd * pd) * Yc[..., 0, :]
+    )
+    G = St @ St.swapaxes(-1, -2)
+    norm_xt = np.sqrt(G[..., 0, 0])
+    # Keep the arithmetic finite where x~ = 0; the caller refuses those runs.
+    G[..., 0, 0] = np.where(norm_xt > 0.0, G[..., 0, 0], 1.0)
+    B1 = _unit_rows(St, G)  # rows x_B, x_B_dot, x_B_ddot
+    u = Urows[..., 0, :]
+    b1 = B1[..., 0, :]
+    b2 = (_hat(u) @ b1[..., None])[..., 0]  # y_B = z_B x x_B
+    R_d = np.empty(Urows.shape)
     R_d[..., :, 0] = b1
     R_d[..., :, 1] = b2
     R_d[..., :, 2] = u
-    return R_d, dot(b2, b1_dot), dot(b2, b1_ddot), norm_xt
+    proj = (B1[..., 1:, :] @ b2[..., None])[..., 0]  # (y_B . x_B_dot, y_B . x_B_ddot)
+    return R_d, proj[..., 0], proj[..., 1], norm_xt
+
+
+def _hat(x: Array) -> Array:
+    """hat(x) for (..., 3) arrays through the constant map _HAT (one product)."""
+    return (x @ _HAT).reshape(x.shape + (3,))  # type: ignore[no-any-return]
 
 
 def desired_attitude(
@@ -319,10 +338,9 @@ def _desired_attitude(S: Array, attitude: str, yaw: tuple[Array, ...] | None, fo
     elif attitude == "yaw":
         if yaw is None:
             raise ParameterError("psi", "attitude='yaw' needs psi, psi_dot and psi_ddot")
-        R_d, w3, b2_b1dd, norm_xt = _yaw_frame(u, U2[..., 0, :], U2[..., 1, :], *yaw)
-        bad = norm_xt <= SINGULAR_TOL
-        if bad.any():
-            idx, where = _runs(bad)
+        R_d, w3, b2_b1dd, norm_xt = _yaw_frame(Urows, *yaw)
+        if np.minimum.reduce(norm_xt, axis=None) <= SINGULAR_TOL:
+            idx, where = _runs(norm_xt <= SINGULAR_TOL)
             raise ControllerSingularity(
                 f"F_d is parallel to y_C = (-sin psi_d, cos psi_d, 0) at {where} (||y_C x b3d|| = "
                 f"{norm_xt[idx[0]]:.3g}): the yaw-following desired attitude (2.45) is undefined there",
