@@ -68,6 +68,38 @@ def mcap_channels(mcap: Path) -> tuple[dict[str, dict[str, str]], dict[str, str]
     return channels, schemas
 
 
+def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
+    """(opcode, start, end) of each top-level MCAP record after the magic."""
+    out, off = [], 8
+    while off + 9 <= len(data) - 8:
+        op, length = data[off], struct.unpack_from("<Q", data, off + 1)[0]
+        out.append((op, off, off + 9 + length))
+        off += 9 + length
+    return out
+
+
+def mcap_message_times(mcap: Path) -> list[tuple[int, int]]:
+    """(log_time, publish_time) of every message record, in file order (uncompressed chunks)."""
+    data = mcap.read_bytes()
+    out: list[tuple[int, int]] = []
+    for op, start, _end in mcap_records(data):
+        if op != 0x06:
+            continue
+        body = start + 9
+        clen = struct.unpack_from("<I", data, body + 28)[0]
+        assert data[body + 32 : body + 32 + clen] == b""  # neither rosbag2's default nor ours compresses
+        size = struct.unpack_from("<Q", data, body + 32 + clen)[0]
+        chunk = data[body + 40 + clen : body + 40 + clen + size]
+        off = 0
+        while off < len(chunk):
+            rop, rlen = chunk[off], struct.unpack_from("<Q", chunk, off + 1)[0]
+            if rop == 0x05:
+                log_time, publish_time = struct.unpack_from("<QQ", chunk, off + 9 + 6)
+                out.append((log_time, publish_time))
+            off += 9 + rlen
+    return out
+
+
 def pose_cdr(x: float, sec: int = 0) -> bytes:
     msg = from_dict(
         POSE,
@@ -170,11 +202,12 @@ def test_rewriting_the_jazzy_bag_gives_the_same_metadata(tmp_path: Path) -> None
     """Re-record the golden messages with our writer: metadata.yaml and MCAP channels match rosbag2's."""
     out = tmp_path / "copy"
     info = bag_info(GOLDEN_BAG)
+    gold_times = dict(mcap_message_times(GOLDEN_BAG / "bag_real_0.mcap"))  # log_time -> publish_time
     with BagWriter(out) as bag:
         for t in info.topics:
             bag.add_topic(t.name, t.type, t.offered_qos)  # hash from our typestore
         for m in read_bag(GOLDEN_BAG, decode=False):
-            bag.write(m.topic, m.timestamp, m.data)
+            bag.write(m.topic, m.timestamp, m.data, publish_time_ns=gold_times[m.timestamp])
 
     gold, ours = golden_meta(), our_meta(out)
     assert list(ours) == list(gold)  # same keys in rosbag2's order
@@ -194,6 +227,8 @@ def test_rewriting_the_jazzy_bag_gives_the_same_metadata(tmp_path: Path) -> None
         assert get_types_from_msg(our_schemas[name], name) == get_types_from_msg(text, name)
 
     assert [m.data for m in read_bag(out, decode=False)] == [m.data for m in read_bag(GOLDEN_BAG, decode=False)]
+    # rosbag2 keeps the sender's time as publish_time (the latched path was sent 3.9 s before recording).
+    assert sorted(mcap_message_times(mcap)) == sorted(gold_times.items())
 
 
 def test_written_bag_has_jazzy_layout_for_our_own_types(tmp_path: Path) -> None:
@@ -247,6 +282,8 @@ def test_writer_and_reader_refuse_bad_input(tmp_path: Path) -> None:
             bag.write("/y", 1, pose_cdr(0.0))
         with pytest.raises(QuadsafeError, match="timestamp"):
             bag.write(conn, -1, pose_cdr(0.0))
+        with pytest.raises(QuadsafeError, match="publish time"):
+            bag.write(conn, 1, pose_cdr(0.0), publish_time_ns=0)
         with pytest.raises(QuadsafeError, match="shorter than the CDR"):
             bag.write(conn, 1, b"\x00")
         bag.write(conn, 1, pose_cdr(1.0))
@@ -322,16 +359,6 @@ def test_a_killed_writer_loses_at_most_one_flush_interval(tmp_path: Path) -> Non
     assert info.topics[0].type_hash == type_hash(POSE)
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
     assert reindex(out) == recovered  # a complete bag is left alone
-
-
-def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
-    """(opcode, start, end) of each top-level MCAP record after the magic."""
-    out, off = [], 8
-    while off + 9 <= len(data) - 8:
-        op, length = data[off], struct.unpack_from("<Q", data, off + 1)[0]
-        out.append((op, off, off + 9 + length))
-        off += 9 + length
-    return out
 
 
 def test_reindex_recovers_a_file_cut_mid_record(tmp_path: Path) -> None:
@@ -429,6 +456,12 @@ def test_record_500hz_reliable_topic_loses_nothing(dds_env: dict[str, str], tmp_
     assert [m.message.pose.position.x for m in msgs] == [i / 2 for i in range(n)]
     stamps = [m.timestamp for m in msgs]
     assert stamps == sorted(stamps) and t_first - 10**9 < stamps[0] and stamps[-1] < t_last + 10**9
+    # publish_time is the writer's source timestamp: increasing, and before the receive time (one clock).
+    (mcap,) = out.glob("*.mcap")
+    times = sorted(mcap_message_times(mcap))
+    sent = [p for _, p in times]
+    assert sent == sorted(sent) and len(set(sent)) == n
+    assert all(-(10**7) < log - pub < 30 * 10**9 for log, pub in times)
     meta = our_meta(out)
     (topic,) = meta["topics_with_message_count"]
     assert (
@@ -508,7 +541,9 @@ def test_record_all_follows_publishers_qos_and_late_topics(dds_env: dict[str, st
     counts: dict[str, list[Any]] = {}
     for m in read_bag(out):
         counts.setdefault(m.topic, []).append(m.message)
-    assert set(counts) == {"/quadsafe/latched", "/late/pose", "/late/sensor"}, rec.output()
+    # Other topics our backend may announce (e.g. /rosout) are fine; the foreign type is not.
+    assert {"/quadsafe/latched", "/late/pose", "/late/sensor"} <= set(counts), rec.output()
+    assert "/foreign/bar" not in counts
     assert [m.header.stamp.sec for m in counts["/quadsafe/latched"]] == [0]
     assert [m.header.stamp.sec for m in counts["/late/pose"]] == list(range(200))
     sensor_seqs = [m.header.stamp.sec for m in counts["/late/sensor"]]

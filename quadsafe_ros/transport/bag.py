@@ -51,7 +51,14 @@ from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.errors import ReaderError, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
-from rosbags.rosbag2.storage_mcap import Channel, McapReader, McapWriter, write_channel, write_string
+from rosbags.rosbag2.storage_mcap import (
+    Channel,
+    McapReader,
+    McapWriter,
+    write_channel,
+    write_record,
+    write_string,
+)
 
 from ..errors import QuadsafeError
 from .types import normalize_type_name, typestore
@@ -246,6 +253,26 @@ class _McapStorage(McapWriter):
         self.channel_stats[connection.id] = 0
         write_channel(self.chunk.bio, self.channels[-1], self.schemas)
 
+    # rosbag2 (Jazzy) puts the publisher's send time in each MCAP message's publish_time and
+    # the receive time in log_time; rosbags writes the receive time twice. BagWriter sets this
+    # (under its lock) for the one write it is about to make.
+    publish_time: int | None = None
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        chunk = self.chunk
+        self.message_start_time = min(timestamp, self.message_start_time)
+        self.message_end_time = max(timestamp, self.message_end_time)
+        self.channel_stats[connection.id] += 1
+        chunk.message_start_time = min(timestamp, chunk.message_start_time)
+        chunk.message_end_time = max(timestamp, chunk.message_end_time)
+        chunk.msgs[connection.id].append((timestamp, chunk.bio.tell()))
+        rec = BytesIO()
+        rec.write(struct.pack("<HIQQ", connection.id, 0, timestamp, self.publish_time or timestamp))
+        rec.write(data)
+        write_record(chunk.bio, 0x05, rec)
+        if chunk.bio.tell() > 2**20:
+            self.close_chunk()
+
     def flush(self) -> None:
         """Write the pending chunk (if it holds messages) and push the file to the OS."""
         # A chunk with only schema/channel records would carry an empty time range; keep those
@@ -411,8 +438,19 @@ class BagWriter:
         """The handle of an added topic, or None."""
         return self._topics.get(name)
 
-    def write(self, connection: Connection | str, timestamp_ns: int, data: bytes | bytearray | memoryview) -> None:
-        """Append one serialised message with its receive time (ns since the epoch)."""
+    def write(
+        self,
+        connection: Connection | str,
+        timestamp_ns: int,
+        data: bytes | bytearray | memoryview,
+        *,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Append one serialised message with its receive time (ns since the epoch).
+
+        ``publish_time_ns`` is the sender's timestamp (DDS source timestamp), stored as the
+        MCAP message's publish_time as rosbag2 does; it defaults to the receive time.
+        """
         conn = self._topics.get(connection) if isinstance(connection, str) else connection
         if conn is None:
             raise QuadsafeError(f"topic {connection!r}: not added to bag {self.path}")
@@ -420,9 +458,19 @@ class BagWriter:
             raise QuadsafeError(f"{conn.topic}: timestamp {timestamp_ns!r} is not int nanoseconds in [0, 2^63)")
         if len(data) < 4:
             raise QuadsafeError(f"{conn.topic}: {len(data)} bytes is shorter than the CDR encapsulation header")
+        if publish_time_ns is not None and (
+            isinstance(publish_time_ns, bool) or not isinstance(publish_time_ns, int) or not 0 < publish_time_ns < 2**63
+        ):
+            raise QuadsafeError(f"{conn.topic}: publish time {publish_time_ns!r} is not int nanoseconds in (0, 2^63)")
         with self._lock:
             self._require_open()
-            self._writer.write(conn, timestamp_ns, bytes(data) if isinstance(data, bytearray) else data)
+            storage = self._writer.storage
+            assert isinstance(storage, _McapStorage)
+            storage.publish_time = publish_time_ns
+            try:
+                self._writer.write(conn, timestamp_ns, bytes(data) if isinstance(data, bytearray) else data)
+            finally:
+                storage.publish_time = None
             self._counts[conn.topic] += 1
             self._flush_if_due_locked()
 

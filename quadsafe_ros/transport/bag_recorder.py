@@ -329,15 +329,20 @@ class BagRecorder:
                 taken, batch = _take_raw(sub.reader, sub.topic, sub.ros_type)
                 if batch:
                     now = time.time_ns()
-                    for data in batch:
-                        self._writer.write(sub.connection, now, data)
+                    for data, sent in batch:
+                        # publish_time: the writer's source timestamp, as rosbag2 records it.
+                        self._writer.write(
+                            sub.connection, now, data, publish_time_ns=sent if 0 < sent < 2**63 else None
+                        )
                     sub.count += len(batch)
                 if taken < _TAKE_BATCH:
                     break
 
 
-def _take_raw(reader: DataReader[Any], topic: str, ros_type: str) -> tuple[int, list[bytes]]:
-    """Take up to a batch of samples: (how many were taken, the valid ones' CDR bytes), oldest first.
+def _take_raw(reader: DataReader[Any], topic: str, ros_type: str) -> tuple[int, list[tuple[bytes, int]]]:
+    """Take up to a batch of samples: (how many were taken, the valid ones' (CDR bytes, source timestamp)).
+
+    Oldest first.
 
     Invalid samples (a writer went away: instance state "no writers") carry no data.
     """
@@ -345,9 +350,11 @@ def _take_raw(reader: DataReader[Any], topic: str, ros_type: str) -> tuple[int, 
         ret = _ddspy_take(reader._ref, _ANY_STATE, _TAKE_BATCH)
         if isinstance(ret, int):
             raise QuadsafeError(f"{topic}: take failed with DDS return code {ret}")
-        return len(ret), [data for data, info in ret if info.valid_data]
+        return len(ret), [(data, info.source_timestamp) for data, info in ret if info.valid_data]
     samples = reader.take(_TAKE_BATCH)  # pragma: no cover
-    return len(samples), [serialize(s, ros_type) for s in samples if s.sample_info.valid_data]  # pragma: no cover
+    return len(samples), [  # pragma: no cover
+        (serialize(s, ros_type), s.sample_info.source_timestamp) for s in samples if s.sample_info.valid_data
+    ]
 
 
 def _user_data_type_hash(qos: Qos) -> str | None:
