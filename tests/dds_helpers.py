@@ -27,6 +27,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 TESTS_DIR = Path(__file__).resolve().parent
 REPO_ROOT = TESTS_DIR.parent
 GOLDEN_DIR = TESTS_DIR / "data" / "ros2_golden"
@@ -89,6 +91,13 @@ def dds_domain() -> Iterator[dict[str, str]]:
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join([str(REPO_ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
         env["QUADSAFE_TEST_TMP"] = tmp
+        yield env
+
+
+@pytest.fixture
+def dds_env() -> Iterator[dict[str, str]]:
+    """Pytest fixture: ``from dds_helpers import dds_env`` in a test module, then take ``dds_env``."""
+    with dds_domain() as env:
         yield env
 
 

@@ -56,6 +56,16 @@ def assert_values_equal(ours: object, theirs: object, where: str = "") -> None:
         assert ours == theirs and type(ours) is type(theirs), (where, ours, theirs)
 
 
+SHARED_GOLDEN = Path("/work/shared/ros2-golden")
+
+
+@pytest.mark.skipif(not SHARED_GOLDEN.is_dir(), reason="the shared ground-truth directory is not on this machine")
+def test_vendored_golden_data_is_identical_to_the_shared_copy() -> None:
+    for src in sorted((SHARED_GOLDEN / "cdr").iterdir()) + [SHARED_GOLDEN / "index.json"]:
+        dst = GOLDEN_DIR / src.relative_to(SHARED_GOLDEN)
+        assert dst.read_bytes() == src.read_bytes(), dst
+
+
 def test_the_golden_set_is_complete() -> None:
     """Every message listed in index.json has its bytes, and nothing is left unchecked."""
     assert {type_of(p) for p in GOLDEN_FILES} == set(INDEX["messages"])
