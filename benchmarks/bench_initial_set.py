@@ -25,17 +25,9 @@ import numpy as np
 
 from quadsafe_ros.autotune import autotune
 from quadsafe_ros.config import CertificateParams, Limits, TuningConfig
-from quadsafe_ros.flat_output import FlatOutput
 from quadsafe_ros.initial_set import classify_position_errors, sample_certified_initial_states
+from quadsafe_ros.reference_trajectories import Hover
 from quadsafe_ros.vehicle import VehicleParams
-
-
-class _Hover:
-    duration = 10.0
-
-    def flat_output(self, t: object) -> FlatOutput:
-        k = np.atleast_1d(np.asarray(t, dtype=float)).size
-        return FlatOutput.constant([0.5, 0.5, 1.0], 0.0, k)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     t0 = time.perf_counter()
-    sample = sample_certified_initial_states(_Hover(), bounds, n_samples, np.random.default_rng(0))
+    sample = sample_certified_initial_states(Hover([0.5, 0.5, 1.0]), bounds, n_samples, np.random.default_rng(0))
     wall = time.perf_counter() - t0
     print(
         f"5.1.4 sampler: {n_samples} certified initial states in {wall * 1e3:.1f} ms, "

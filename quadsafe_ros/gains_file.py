@@ -39,7 +39,16 @@ from .gains import ControlGains
 from .uniform_bounds import UniformBounds, uniform_bounds
 from .vehicle import VehicleParams
 
-__all__ = ["FORMAT", "VERSION", "GainsFile", "gains_document", "save_gains", "load_gains", "gains_from_document"]
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "GainsFile",
+    "gains_document",
+    "gains_from_document",
+    "load_gains",
+    "save_gains",
+    "write_json_atomic",
+]
 
 FORMAT = "quadsafe-gains"
 VERSION = 1
@@ -105,43 +114,38 @@ def gains_document(
     return doc
 
 
-def save_gains(path: str | os.PathLike[str], result: Any) -> Path:
-    """Write ``result`` (a :class:`~quadsafe_ros.autotune.TuneResult` or a :class:`GainsFile`) to ``path``.
+def write_json_atomic(path: str | os.PathLike[str], doc: Mapping[str, Any], indent: int = 2) -> Path:
+    """Write ``doc`` as JSON (NaN refused) to a temporary name and rename it over ``path``.
 
-    The file is written to a temporary name and renamed, so an interrupted write
-    never leaves a half file under the real name.
+    An interrupted write never leaves a half file under the real name.
     """
-    if isinstance(result, GainsFile):
-        doc = gains_document(
-            result.bounds,
-            method=result.method,
-            seed=result.seed,
-            wall_time_s=result.wall_time_s,
-            evaluations=result.evaluations,
-            weights=result.weights,
-        )
-    else:
-        doc = gains_document(
-            result.bounds,
-            method=result.method,
-            seed=result.seed,
-            wall_time_s=result.wall_time_s,
-            evaluations=result.evaluations,
-            weights=tuple(result.weights),
-        )
-    _check_finite(doc, "")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2, allow_nan=False)
+            json.dump(doc, fh, indent=indent, allow_nan=False)
             fh.write("\n")
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return out
+
+
+def save_gains(path: str | os.PathLike[str], result: Any) -> Path:
+    """Write ``result`` (a :class:`~quadsafe_ros.autotune.TuneResult` or a :class:`GainsFile`) to ``path`` atomically."""
+    weights = result.weights
+    doc = gains_document(
+        result.bounds,
+        method=result.method,
+        seed=result.seed,
+        wall_time_s=result.wall_time_s,
+        evaluations=result.evaluations,
+        weights=None if weights is None else tuple(weights),
+    )
+    _check_finite(doc, "")
+    return write_json_atomic(path, doc)
 
 
 def _check_finite(obj: Any, where: str) -> None:

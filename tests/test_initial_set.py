@@ -9,7 +9,6 @@ import pytest
 
 from quadsafe_ros.config import CertificateParams, Limits
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.flat_output import FlatOutput
 from quadsafe_ros.gains import ControlGains
 from quadsafe_ros.initial_set import (
     WEBOTS_GATE,
@@ -22,6 +21,7 @@ from quadsafe_ros.initial_set import (
     sample_certified_initial_states,
 )
 from quadsafe_ros.lyapunov import V2
+from quadsafe_ros.reference_trajectories import Circle, Hover
 from quadsafe_ros.so3 import log_so3
 from quadsafe_ros.tracking_errors import TrackingErrors
 from quadsafe_ros.uniform_bounds import uniform_bounds
@@ -34,35 +34,9 @@ TUNED = uniform_bounds(CRAZYFLIE_21, ControlGains(0.05, 0.0197, 0.0333, 0.001027
 SEED = uniform_bounds(CRAZYFLIE_21, ControlGains(0.05, 0.03, 0.005, 0.001), 0.5468, 0.6124, A_MAX, CERT)
 
 
-class Hover:
-    """Hold p0 with zero yaw (the seed's start, thesis 5.1.1)."""
-
-    duration = 10.0
-
-    def flat_output(self, t):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        return FlatOutput.constant([0.5, 0.5, 1.0], 0.0, t.size)
-
-
-class Circle:
-    """A horizontal circle of radius r at angular rate w, yaw following the heading: moving at t = 0."""
-
-    duration = 20.0
-
-    def __init__(self, r: float = 0.5, w: float = 0.4) -> None:
-        self.r, self.w = r, w
-
-    def flat_output(self, t):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        r, w = self.r, self.w
-        c, s = np.cos(w * t), np.sin(w * t)
-        z = np.zeros_like(t)
-        p = np.stack([r * c, r * s, z + 1.0], axis=1)
-        v = np.stack([-r * w * s, r * w * c, z], axis=1)
-        a = np.stack([-r * w**2 * c, -r * w**2 * s, z], axis=1)
-        j = np.stack([r * w**3 * s, -r * w**3 * c, z], axis=1)
-        sn = np.stack([r * w**4 * c, r * w**4 * s, z], axis=1)
-        return FlatOutput(p, v, a, j, sn, w * t, z + w, z.copy())
+# The seed's start (thesis 5.1.1), and a circle flown at constant speed from t = 0 (moving at the start).
+HOVER = Hover([0.5, 0.5, 1.0], duration=10.0)
+CIRCLE = Circle((0.0, 0.0, 1.0), radius=0.5, period=15.7, ramp=0.0)
 
 
 def _errors(e_p, e_v=None, e_R=None, e_w=None, Psi=None) -> TrackingErrors:
@@ -112,7 +86,7 @@ def test_mismatched_gains_or_vehicle_are_refused():
     assert certified_initial(errs, TUNED, gains=TUNED.gains, vehicle=CRAZYFLIE_21).tolist() == [True]
 
 
-@pytest.mark.parametrize("trajectory", [Hover(), Circle()], ids=["hover", "circle"])
+@pytest.mark.parametrize("trajectory", [HOVER, CIRCLE], ids=["hover", "circle"])
 def test_sampled_states_meet_4_62_and_lie_in_the_sampling_box(trajectory):
     sample = sample_certified_initial_states(trajectory, TUNED, 60, np.random.default_rng(1))
     s = sample.states
@@ -133,7 +107,7 @@ def test_sampled_states_meet_4_62_and_lie_in_the_sampling_box(trajectory):
     assert np.all(np.abs(rot) <= 0.05 + 1e-12)
 
 
-@pytest.mark.parametrize("trajectory", [Hover(), Circle()], ids=["hover", "circle"])
+@pytest.mark.parametrize("trajectory", [HOVER, CIRCLE], ids=["hover", "circle"])
 def test_nominal_state_has_zero_errors(trajectory):
     nominal, _, _ = nominal_initial_state(trajectory.flat_output(np.array([0.0])), TUNED)
     e = initial_errors(nominal, trajectory, TUNED)
@@ -143,9 +117,9 @@ def test_nominal_state_has_zero_errors(trajectory):
 
 
 def test_sampler_is_reproducible_and_seeded():
-    a = sample_certified_initial_states(Hover(), TUNED, 20, np.random.default_rng(7))
-    b = sample_certified_initial_states(Hover(), TUNED, 20, np.random.default_rng(7))
-    c = sample_certified_initial_states(Hover(), TUNED, 20, np.random.default_rng(8))
+    a = sample_certified_initial_states(HOVER, TUNED, 20, np.random.default_rng(7))
+    b = sample_certified_initial_states(HOVER, TUNED, 20, np.random.default_rng(7))
+    c = sample_certified_initial_states(HOVER, TUNED, 20, np.random.default_rng(8))
     np.testing.assert_array_equal(a.states.p, b.states.p)
     np.testing.assert_array_equal(a.states.R, b.states.R)
     assert not np.array_equal(a.states.p, c.states.p)
@@ -153,9 +127,9 @@ def test_sampler_is_reproducible_and_seeded():
 
 def test_sampler_gives_up_with_a_clear_error():
     with pytest.raises(QuadsafeError, match=r"meet \(4.62\)"):
-        sample_certified_initial_states(Hover(), TUNED, 50, np.random.default_rng(0), max_draws=1000, batch=500)
+        sample_certified_initial_states(HOVER, TUNED, 50, np.random.default_rng(0), max_draws=1000, batch=500)
     with pytest.raises(ParameterError, match="runs"):
-        sample_certified_initial_states(Hover(), TUNED, 0, np.random.default_rng(0))
+        sample_certified_initial_states(HOVER, TUNED, 0, np.random.default_rng(0))
 
 
 def test_figure_5_7_classification_is_the_exact_ball():

@@ -17,12 +17,7 @@ broken assumption), 2 bad input.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
-import tempfile
-from pathlib import Path
-from typing import Any
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,25 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _write_json(path: str, doc: dict[str, Any]) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     from ..certificate import certify
     from ..errors import QuadsafeError
-    from ..gains_file import load_gains
+    from ..gains_file import load_gains, write_json_atomic
     from ..plan import load_plan
 
     plan = load_plan(args.plan)
@@ -98,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     doc["plan"] = str(args.plan)
     doc["gains_file"] = None if args.gains is None else str(args.gains)
     doc["margin"] = plan.margin
-    path = _write_json(args.out, doc)
+    path = write_json_atomic(args.out, doc, indent=1)
     print(f"{cert.summary()}; wrote {path}")
     if args.plot:
         from ..plots.certificate_plots import save_certificate_plots
