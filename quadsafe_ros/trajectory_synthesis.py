@@ -100,12 +100,12 @@ __all__ = [
 WELL_DEFINED_EPS = 1e-4
 """epsilon of Corollary 3 (N): m p_dd_3 >= L_f - m g + eps keeps the thrust direction well defined."""
 
-BOX_TIGHTENING = 1e-6
-"""The LP keeps control points this far (m) inside each box, so that a solution within the
-solver's feasibility tolerance (1e-7 to 1e-8) still meets the exact constraints."""
-
-BOUND_TIGHTENING = 1e-6
-"""Relative tightening of the velocity and acceleration bounds, for the same reason."""
+BOUND_TIGHTENING = 1e-5
+"""Relative tightening of the velocity and acceleration bounds in the LP, so that a solution
+within the solver's tolerance, then polished onto the exact boxes and equalities
+(:meth:`BezierLP.polish`), still meets the exact bounds. The boxes are *not* tightened:
+the RRT places each waypoint on the boundary of the previous box (ClosestPoint, 3.8), so
+consecutive boxes may meet in a single face, and any shrinking would disconnect them."""
 
 MAX_GROWTH_STEPS = 200
 """Cap on k in T = T0 alpha_T^k."""
@@ -331,7 +331,7 @@ class _AxisProblems:
         Interior-point solvers meet the equalities (initial p0, final rest, junctions) to
         about 1e-10 m, which the r-th derivative scales by ~n^r / delta^r; this projection
         x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
-        smaller than the 1e-6 m / relative tightening of the inequalities.
+        smaller than the relative tightening of the derivative bounds.
         """
         S, Np, k = self._S, self._Np, self._rest
         N = S * Np
@@ -428,10 +428,9 @@ class BezierLP:
         self.solves = 0
         self._axis_order = [0, 1, 2]
 
-        # Containment (3.7 and the convex hull property): segment i (0-based) in box i, tightened.
-        tight = np.minimum(BOX_TIGHTENING, r)
-        lo_t = w - r + tight
-        hi_t = w + r - tight
+        # Containment (3.7 and the convex hull property): segment i (0-based) in box i.
+        lo_t = w - r
+        hi_t = w + r
         LO = np.repeat(lo_t[:S], Np, axis=0)
         HI = np.repeat(hi_t[:S], Np, axis=0)
         # The final point is also in the last box p_{N_s} +- r_{N_s}.
@@ -512,7 +511,7 @@ class BezierLP:
             ok = False
             for solver in [self.solver, *self.fallback_solvers]:
                 if self._run(P.effort, solver) and P.x.value is not None:
-                    x = P.project_on_equalities(np.asarray(P.x.value, dtype=float), float(self.waypoints[0, axis]), d)
+                    x = self.polish(np.asarray(P.x.value, dtype=float), axis, d)
                     out[:, :, axis] = x.reshape(self.S, self.Np)
                     if self.violation(out, d, axes=(axis,)) <= 0.0:
                         ok = True
@@ -522,6 +521,20 @@ class BezierLP:
             if not ok:
                 return None
         return out
+
+    def polish(self, x: ArrayLike, axis: int, durations: Array, rounds: int = 6) -> Array:
+        """Alternate projections onto the equalities and the exact boxes (ending in the boxes).
+
+        A solver's answer is within ~1e-9 of both convex sets; a few rounds bring it to
+        rounding on the equalities and exactly into the boxes (both sets contain the true
+        solution, so alternating projections converge to a point of their intersection).
+        """
+        v = np.asarray(x, dtype=float)
+        lo, hi = self._LO[:, axis], self._HI[:, axis]
+        p0 = float(self.waypoints[0, axis])
+        for _ in range(rounds):
+            v = np.clip(self._problems.project_on_equalities(v, p0, durations), lo, hi)
+        return v
 
     def minimum_time(self, durations: ArrayLike) -> MinimumTime | None:
         """The exact minimum total time for durations proportional to ``durations`` (one SOCP per axis).
@@ -560,7 +573,7 @@ class BezierLP:
     def violation(self, control_points: Array, durations: Array, axes: tuple[int, ...] = (0, 1, 2)) -> float:
         """Largest violation of the constraints by these control points beyond rounding (<= 0: none).
 
-        Boxes (the LP's tightened ones, so the exact boxes hold with 1e-6 m to spare) and end
+        Boxes and end
         conditions in metres with 1e-9 m slack; derivative bounds relative, with 1e-9 slack;
         junctions relative to the r-th differences, with 1e-8 slack. Used to accept a solver's
         answer without trusting it."""

@@ -197,3 +197,15 @@ def test_allocation_follows_segment_lengths() -> None:
     assert q[1] == pytest.approx(3 * q[0])
     assert q[2] > 0  # a repeated waypoint still gets a little time
     assert math.isclose(allocation_weights(w, 0.0)[0], 1 / 3)
+
+
+def test_boxes_that_meet_only_in_a_face_are_handled() -> None:
+    """ClosestPoint (3.8) puts p_{i+1} on the boundary of box i, and a box can be flat (zero radius
+    on an axis): consecutive boxes may then meet in a face only. The curve must pass through it."""
+    w = np.array([[0.0, 0.0, 0.0], [0.5, 0.2, 0.0], [0.5, 0.5, 0.3], [0.5, 0.55, 0.35]])
+    r = np.array([[0.5, 0.5, 0.5], [0.0, 0.4, 0.4], [0.1, 0.1, 0.1], [0.05, 0.05, 0.05]])
+    res = synthesize_trajectory((w, r), BOUNDS, CFG)
+    assert_meets_constraints(w, r, res.trajectory, BOUNDS)
+    # Segment 2 lies in the flat box: x is exactly 0.5 throughout, so x(t_1) = 0.5 with zero x-velocity.
+    c = res.trajectory.control_points
+    assert np.all(c[1, :, 0] == 0.5)
