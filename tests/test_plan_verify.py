@@ -101,7 +101,7 @@ def test_every_plan_the_planner_returns_passes(seed: int, n: int, search: bool) 
 
 # -- tampered plans fail with a specific message --------------------------------------------
 def test_control_point_moved_out_of_its_box_fails(seed_plan: Plan, seed_scenario) -> None:
-    lo, hi = seed_plan.tube_bounds()
+    _lo, hi = seed_plan.tube_bounds()
     cps = seed_plan.control_points.copy()
     cps[3, 7, 0] = hi[3, 0] + 0.05  # an interior point of segment 4: no junction is touched
     report = verify_plan(tampered(seed_plan, control_points=cps), seed_scenario)
