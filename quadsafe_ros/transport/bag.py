@@ -4,12 +4,14 @@ What a real Jazzy ``ros2 bag record -s mcap`` produces is our reference
 (``tests/data/ros2_golden/bag_real_jazzy``): a directory with one ``.mcap`` file
 and a ``metadata.yaml`` whose topics carry the publishers' offered QoS profiles and
 the RIHS01 ``type_description_hash``, ``ros_distro: jazzy``. ``rosbags.rosbag2.Writer``
-writes almost exactly that; this module adds the three things it leaves out:
+writes almost exactly that; this module adds what it leaves out:
 
 - ``ros_distro`` is ours to choose (``jazzy``) instead of ``rosbags``, in
-  ``metadata.yaml`` and in the copy rosbag2 keeps inside the MCAP file;
+  ``metadata.yaml`` and in the copy rosbag2 keeps inside the MCAP file, and both
+  list their keys in rosbag2's order;
 - each MCAP channel carries ``topic_type_hash`` next to ``offered_qos_profiles``,
-  as rosbag2's MCAP plugin writes it;
+  and each message the sender's time as ``publish_time`` (the receive time is the
+  ``log_time``), as rosbag2's MCAP plugin writes them;
 - periodic flushing: rosbags keeps messages in a 1 MiB in-memory chunk, which at
   500 Hz of PoseStamped is ~20 s of data. :meth:`BagWriter.flush` closes the
   chunk and hands it to the OS every ``flush_interval`` seconds, so a process that
@@ -772,7 +774,8 @@ def reindex(path: str | os.PathLike[str]) -> int:
 
     Keeps every record the writer had flushed (all messages up to the last
     ``flush_interval``), then rewrites the bag with a proper summary and
-    ``metadata.yaml``, topic QoS and type hashes taken from the MCAP channels. A bag
+    ``metadata.yaml``, topic QoS and type hashes taken from the MCAP channels (the
+    messages' publish_time is not carried over: it becomes the receive time). A bag
     that is already complete is left as it is.
     """
     path = Path(path)
