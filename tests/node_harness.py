@@ -13,9 +13,7 @@
 from __future__ import annotations
 
 import contextlib
-import io
 import os
-import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
@@ -116,24 +114,21 @@ def spin(nodes: Sequence[Any], until: Callable[[], bool] | None = None, timeout:
     return until is None
 
 
-class StderrCapture:
-    """Collect what the nodes log (they write ROS-style lines to sys.stderr)."""
+class LogCapture:
+    """What the nodes log (ROS-style lines on sys.stderr), read through pytest's ``capsys``.
 
-    def __init__(self) -> None:
-        self.buf = io.StringIO()
-        self._old: Any = None
+    pytest re-installs its own sys.stderr between the setup and call phases, so the
+    capture goes through its fixture rather than swapping sys.stderr here.
+    """
 
-    def __enter__(self) -> StderrCapture:
-        self._old = sys.stderr
-        sys.stderr = self.buf
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        sys.stderr = self._old
+    def __init__(self, capsys: Any) -> None:
+        self._capsys = capsys
+        self._text = ""
 
     @property
     def text(self) -> str:
-        return self.buf.getvalue()
+        self._text += self._capsys.readouterr().err
+        return self._text
 
     def lines(self, level: str) -> list[str]:
         return [ln for ln in self.text.splitlines() if ln.startswith(f"[{level}]")]

@@ -1,0 +1,333 @@
+"""controller_node: the arming gate, every failsafe and every rejection, on the real DDS backend.
+
+The ControllerNode runs on a DdsNode in this process (loopback, private domain); its
+publishers are tapped (messages still go out over DDS). Poses are handed to its
+callbacks with chosen stamps, so supervisor timing is exact; the transport paths
+(NaN drop, latched trajectory, SIGTERM) are exercised over the wire.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+from dds_helpers import REPO_ROOT, Peer
+from node_harness import (
+    LAB,
+    LogCapture,
+    all_finite,
+    in_process_domain,
+    line_trajectory,
+    make_node,
+    spin,
+    tap,
+    trajectory_msg,
+)
+
+from controller_node.node import ControllerNode, main
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.motor_mixing import pwm_to_wrench
+from quadsafe_ros.supervisor import FlightMode
+from quadsafe_ros.transport import convert
+from quadsafe_ros.transport import qos as presets
+
+pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
+
+M_G = LAB.vehicle.mass * LAB.vehicle.gravity
+START = np.asarray(LAB.start)
+
+
+@pytest.fixture
+def domain() -> Iterator[dict[str, str]]:
+    with in_process_domain() as env:
+        yield env
+
+
+@pytest.fixture
+def log(capsys: pytest.CaptureFixture[str]) -> LogCapture:
+    return LogCapture(capsys)
+
+
+def controller(*ros_args: str) -> tuple[ControllerNode, dict[str, Any]]:
+    node = make_node("controller", "-p", "failsafe_descent_s:=0.3", *ros_args)
+    c = ControllerNode(node)
+    return c, tap(c, "pub_tt", "pub_pwm", "pub_status")
+
+
+@pytest.fixture
+def ctl(domain: dict[str, str], log: LogCapture) -> Iterator[tuple[ControllerNode, dict[str, Any]]]:
+    c, taps = controller()
+    yield c, taps
+    assert_commands_safe(taps)
+    c.node.shutdown()
+
+
+def assert_commands_safe(taps: dict[str, Any]) -> None:
+    """Whatever happened: nothing non-finite left the node and every PWM is a valid uint16."""
+    for t in taps.values():
+        assert all_finite(t.sent)
+    for m in taps["pub_pwm"].sent:
+        assert all(0 <= int(x) <= 65535 for x in m.pwm)
+
+
+def pose(c: ControllerNode, t: float, p: Any = START, q: Any = (0.0, 0.0, 0.0, 1.0), frame: str = "world") -> Any:
+    msg = convert.pose_stamped_msg(c.node, t, p, np.eye(3), frame)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (float(x) for x in q)
+    return msg
+
+
+def feed(c: ControllerNode, t0: float, n: int, p: Any = START, dt: float = 0.01) -> float:
+    """n poses at p, stamped t0, t0 + dt, ...; returns the next stamp."""
+    for k in range(n):
+        c.on_pose(pose(c, t0 + k * dt, p))
+    return t0 + n * dt
+
+
+def states(taps: dict[str, Any]) -> list[int]:
+    return [int(m.state) for m in taps["pub_status"].sent]
+
+
+def thrust(m: Any) -> float:
+    return float(pwm_to_wrench(np.asarray(m.pwm, dtype=float), LAB.vehicle, frame="x")[0])
+
+
+def arm(c: ControllerNode, taps: dict[str, Any]) -> float:
+    """Trajectory, then hover poses at its start until tracking; returns the next stamp."""
+    c.on_trajectory(trajectory_msg(c.node))
+    t = c.node.now() - 2.0  # stamps in the recent past: the watchdog sees them age
+    for _ in range(100):
+        t = feed(c, t, 1)
+        if c.supervisor.mode == FlightMode.TRACKING:
+            return t
+    raise AssertionError(f"did not arm: {c.supervisor.reason}")
+
+
+def test_no_command_without_a_trajectory(ctl: tuple[ControllerNode, dict[str, Any]]) -> None:
+    c, taps = ctl
+    feed(c, c.node.now(), 20)
+    assert taps["pub_tt"].sent == [] and taps["pub_pwm"].sent == []
+    assert set(states(taps)) == {FlightMode.WAITING}
+
+
+def test_arming_gate_holds_tracking_until_certified_for_arm_hold(ctl: tuple[ControllerNode, dict[str, Any]]) -> None:
+    c, taps = ctl
+    c.on_trajectory(trajectory_msg(c.node))
+    t0 = c.node.now() - 5.0
+    # 10 cm off the start: V1 = kp |e_p|^2 / 2 = 2.5e-4 > V1_bar = 1e-4, so (4.62) fails: hover, never track.
+    t = feed(c, t0, 150, START + [0.1, 0.0, 0.0])
+    assert FlightMode.TRACKING not in states(taps) and c.supervisor.mode == FlightMode.ARMED
+    hover = taps["pub_pwm"].sent
+    assert len(hover) == 150
+    # The hover command pulls toward p_d(0) (it is the hover at the start, not the trajectory).
+    assert all(thrust(m) == pytest.approx(M_G, rel=0.02) for m in hover[5:])
+    # At the start: the gate holds once the velocity estimate has settled after the 10 cm step
+    # (V1 includes m |e_v|^2 / 2), and tracking starts arm_hold_s = 0.5 s (50 poses) after that.
+    n_before = len(taps["pub_status"].sent)
+    t_start = t
+    t = feed(c, t, 120)
+    s = states(taps)[n_before:]
+    first = s.index(FlightMode.TRACKING)
+    assert all(m == FlightMode.ARMED for m in s[:first])
+    v1 = [m.v1 for m in taps["pub_status"].sent[n_before : n_before + first]]
+    gate_from = max(k for k in range(first) if v1[k] > LAB.certificate.V1_bar) + 1
+    assert gate_from > 1  # the estimator's transient really held the gate shut
+    assert first - gate_from in (50, 51)  # held for arm_hold_s (float stamps: 50 or 51 poses)
+    armed_at = t_start + first * 0.01
+    msg = taps["pub_status"].sent[n_before + first]
+    assert msg.trajectory_time == 0.0 and convert.stamp_seconds(msg.header.stamp) == pytest.approx(armed_at)
+    # Commands answer poses: stamped with the pose's stamp (a lockstep sim waits for it).
+    assert convert.stamp_seconds(taps["pub_tt"].sent[-1].header.stamp) == pytest.approx(t - 0.01)
+    assert states(taps)[-1] == FlightMode.TRACKING and taps["pub_status"].sent[-1].trajectory_time > 0.0
+
+
+def test_stale_pose_goes_to_the_failsafe_descent_then_motors_off(
+    ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture
+) -> None:
+    c, taps = ctl
+    t_last = arm(c, taps) - 0.01  # poses stamped up to about 1.4 s ago: stale now
+    c.on_watchdog()
+    assert c.supervisor.mode == FlightMode.FAILSAFE and "stale pose" in c.supervisor.reason
+    assert any("FAILSAFE: stale pose" in ln for ln in log.lines("ERROR"))
+    fs = taps["pub_pwm"].sent[-1]
+    assert thrust(fs) == pytest.approx(0.8 * M_G, rel=0.01)  # descent at failsafe_thrust_ratio m g
+    _, tau = pwm_to_wrench(np.asarray(fs.pwm, dtype=float), LAB.vehicle, frame="x")
+    assert np.abs(tau).max() < 1e-5  # zero torque (PWM rounding only)
+    assert taps["pub_status"].sent[-1].state == FlightMode.FAILSAFE
+    assert "stale pose" in taps["pub_status"].sent[-1].detail
+    # failsafe_descent_s = 0.3 s later (watchdog on the node clock): motors off, still latched.
+    spin([c.node], lambda: list(taps["pub_pwm"].sent[-1].pwm) == [0, 0, 0, 0], timeout=2.0)
+    assert list(taps["pub_pwm"].sent[-1].pwm) == [0, 0, 0, 0]
+    feed(c, c.node.now(), 5)  # fresh poses do not un-latch the failsafe
+    assert c.supervisor.mode == FlightMode.FAILSAFE and t_last < c.node.now()
+
+
+def test_invalid_pose_while_armed_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture) -> None:
+    c, taps = ctl
+    c.on_trajectory(trajectory_msg(c.node))
+    t = feed(c, c.node.now(), 10)
+    assert c.supervisor.mode == FlightMode.ARMED
+    c.on_pose(pose(c, t, q=(0.0, 0.0, 0.0, 1.2)))
+    assert c.supervisor.mode == FlightMode.FAILSAFE
+    assert "invalid pose: pose.pose.orientation" in c.supervisor.reason
+    assert "norm 1.2" in taps["pub_status"].sent[-1].detail
+    assert thrust(taps["pub_pwm"].sent[-1]) == pytest.approx(0.8 * M_G, rel=0.01)
+    assert any("FAILSAFE: invalid pose" in ln for ln in log.lines("ERROR"))
+
+
+def test_wrong_frame_or_non_unit_pose_while_waiting_is_rejected_and_logged(
+    ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture
+) -> None:
+    c, taps = ctl
+    t = c.node.now()
+    c.on_pose(pose(c, t, frame="map"))
+    c.on_pose(pose(c, t + 0.01, q=(0.0, 0.0, 0.0, 0.5)))
+    errors = log.lines("ERROR")
+    assert any("rejected pose: pose.header.frame_id" in ln and "'map'" in ln for ln in errors)
+    assert any("rejected pose: pose.pose.orientation" in ln for ln in errors)
+    assert c.counts["invalid_poses"] == 2 and c.supervisor.mode == FlightMode.WAITING
+    assert taps["pub_pwm"].sent == []
+
+
+def test_controller_singularity_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]]) -> None:
+    c, taps = ctl
+    c.on_trajectory(trajectory_msg(c.node))
+    t = feed(c, c.node.now(), 10)
+    # 10 m above p_d(0): F_d = m g e3 - kp e_p - kv e_v points straight down, where (2.28) is singular.
+    c.on_pose(pose(c, t, START + [0.0, 0.0, 10.0]))
+    assert c.supervisor.mode == FlightMode.FAILSAFE
+    assert "controller singularity" in c.supervisor.reason and "straight down" in c.supervisor.reason
+    assert taps["pub_status"].sent[-1].state == FlightMode.FAILSAFE
+    assert thrust(taps["pub_pwm"].sent[-1]) == pytest.approx(0.8 * M_G, rel=0.01)
+
+
+def test_monitor_violation_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture) -> None:
+    c, taps = ctl
+    arm(c, taps)
+    ok = convert.tracking_status_msg(c.node, c.node.now(), frame_id="world", state=FlightMode.TRACKING, detail="")
+    c.on_tracking_status(ok)
+    assert c.supervisor.mode == FlightMode.TRACKING
+    bad = convert.tracking_status_msg(
+        c.node, c.node.now(), frame_id="world", state=FlightMode.VIOLATION, detail="||e_p|| = 0.4 m > L_p = 0.33 m"
+    )
+    c.on_tracking_status(bad)
+    assert c.supervisor.mode == FlightMode.FAILSAFE
+    assert c.supervisor.reason == "bound violation: monitor: ||e_p|| = 0.4 m > L_p = 0.33 m"
+    assert taps["pub_status"].sent[-1].state == FlightMode.FAILSAFE
+    assert thrust(taps["pub_pwm"].sent[-1]) == pytest.approx(0.8 * M_G, rel=0.01)
+    assert any("FAILSAFE: bound violation" in ln for ln in log.lines("ERROR"))
+
+
+def test_violation_without_failsafe_keeps_tracking_reported(domain: dict[str, str], log: LogCapture) -> None:
+    c, taps = controller("-p", "failsafe_on_violation:=false")
+    try:
+        t = arm(c, taps)
+        c.on_tracking_status(
+            convert.tracking_status_msg(c.node, t, frame_id="world", state=FlightMode.VIOLATION, detail="x")
+        )
+        t = feed(c, t, 3)
+        assert c.supervisor.mode == FlightMode.VIOLATION and states(taps)[-1] == FlightMode.VIOLATION
+        assert taps["pub_status"].sent[-1].trajectory_time > 0.0  # still flying the trajectory
+        assert thrust(taps["pub_pwm"].sent[-1]) == pytest.approx(M_G, rel=0.05)
+    finally:
+        c.node.shutdown()
+
+
+def test_nan_poses_over_dds_are_dropped_and_the_node_keeps_running(
+    ctl: tuple[ControllerNode, dict[str, Any]], domain: dict[str, str], log: LogCapture
+) -> None:
+    c, taps = ctl
+    peer = Peer(domain, "badpub", "--topic", "/cf1/pose", "--qos", "sensor", "--timeout", "20", name="badpub")
+    try:
+        assert spin([c.node], lambda: "non-finite value in field pose.position.x" in log.text, timeout=20)
+        assert spin([c.node], lambda: c.counts["invalid_poses"] > 0, timeout=10)
+    finally:
+        peer.kill()
+    assert "dropped message on /cf1/pose: non-finite value in field pose.position.x" in log.text
+    # The good samples of the foreign writer have no frame_id: rejected by name, not used.
+    assert "rejected pose: pose.header.frame_id: is '', expected 'world'" in log.text
+    feed(c, c.node.now(), 3)  # still responsive
+    assert taps["pub_status"].sent[-1].state == FlightMode.WAITING and taps["pub_pwm"].sent == []
+
+
+def test_invalid_trajectory_over_dds_is_rejected(
+    ctl: tuple[ControllerNode, dict[str, Any]], domain: dict[str, str], log: LogCapture
+) -> None:
+    c, taps = ctl
+    planner = make_node("planner")
+    try:
+        pub = planner.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
+        bad = trajectory_msg(planner)
+        bad.l_p = 0.05  # claims a tighter bound than its gains certify
+        pub.publish(bad)
+        assert spin([c.node, planner], lambda: c.counts["rejected_trajectories"] == 1, timeout=10)
+        assert "rejected trajectory: trajectory.l_p: is 0.05 but the gains give" in log.text
+        feed(c, c.node.now(), 5)
+        assert c.trajectory is None and taps["pub_pwm"].sent == []
+        # A valid one on the same topic is accepted (the latched sample is replaced).
+        pub.publish(trajectory_msg(planner, line_trajectory(duration=2.0)))
+        assert spin([c.node, planner], lambda: c.trajectory is not None, timeout=10)
+        assert c.trajectory.duration == 2.0
+    finally:
+        planner.shutdown()
+
+
+def test_wrong_type_parameter_is_named_and_the_controller_refuses_to_start(
+    domain: dict[str, str], log: LogCapture
+) -> None:
+    node = make_node("controller", "-p", "pose_timeout_s:=1")
+    try:
+        with pytest.raises(ParameterError, match="pose_timeout_s"):
+            ControllerNode(node)
+    finally:
+        node.shutdown()
+    assert main(["controller", "--ros-args", "-r", "__ns:=/cf1", "-p", "pose_timeout_s:=1"]) == 2
+    assert any("pose_timeout_s" in ln and "expects type double" in ln for ln in log.lines("ERROR"))
+    assert "cannot start" in log.text
+
+
+def test_out_of_range_parameters_are_named_and_defaulted(domain: dict[str, str], log: LogCapture) -> None:
+    c, taps = controller("-p", "pose_source:=gps", "-p", "arm_hold_s:=-1.0")
+    try:
+        assert c.pose_source == "pose" and c.supervisor.config.arm_hold_s == 0.5
+        errors = log.lines("ERROR")
+        assert any("rejected parameter 'pose_source': must be one of ['pose', 'odom']" in ln for ln in errors)
+        assert any("rejected parameter 'arm_hold_s': must be >= 0.0" in ln for ln in errors)
+        arm(c, taps)  # and it flies with the defaults
+    finally:
+        c.node.shutdown()
+
+
+def test_sigterm_publishes_the_stop_command_before_exiting(domain: dict[str, str]) -> None:
+    probe = make_node("probe")
+    got: dict[str, list[Any]] = {"pwm": [], "status": []}
+    probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, presets.DEFAULT)
+    probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, presets.DEFAULT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "quadsafe_ros", "node", "controller", "--ros-args", "-r", "__ns:=/cf1"],
+        env=domain, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    pose_pub = probe.create_publisher(convert.POSE, "pose", presets.DEFAULT)
+
+    def answered() -> bool:  # the controller spins (it answers poses) before we signal it
+        pose_pub.publish(convert.pose_stamped_msg(probe, probe.now(), START, np.eye(3), "world"))
+        return bool(got["status"])
+
+    try:
+        assert spin([probe], answered, timeout=30)
+        assert got["status"][-1].state == FlightMode.WAITING and got["pwm"] == []
+        proc.send_signal(signal.SIGTERM)
+        assert spin([probe], lambda: bool(got["pwm"]) and got["status"][-1].state == FlightMode.FAILSAFE, timeout=15)
+        assert proc.wait(timeout=15) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        probe.shutdown()
+    assert list(got["pwm"][-1].pwm) == [0, 0, 0, 0]
+    assert got["status"][-1].state == FlightMode.FAILSAFE and got["status"][-1].detail == "shutdown: motors stopped"
+    assert "published the stop command" in proc.stderr.read()
