@@ -211,6 +211,7 @@ class BagRecorder:
         self._publications: dict[Any, _Publication] = {}
         self._subs: dict[str, _Subscription] = {}
         self._warned: set[tuple[str, str]] = set()
+        self._failed: set[str] = set()
         self.stats = RecordStats()
 
     def stop(self) -> None:
@@ -278,7 +279,13 @@ class BagRecorder:
                     fresh.append(topic)
         # Subscribe after the whole batch: all publishers known so far decide the reader QoS.
         for topic in fresh:
-            self._subscribe(participant, waitset, topic)
+            if topic in self._failed:
+                continue
+            try:
+                self._subscribe(participant, waitset, topic)
+            except Exception as exc:  # one odd topic must not stop the recording of the others
+                self._failed.add(topic)
+                _log.warning("%s: cannot subscribe (%s), not recorded", topic, exc)
 
     def _selected(self, topic: str, ros_type: str) -> bool:
         if not self.all_topics and topic not in self.wanted:
@@ -296,11 +303,10 @@ class BagRecorder:
             _log.warning("%s: publishers disagree on the type %s; recording %s", topic, sorted(types), ros_type)
         offered = [p.qos for p in pubs if p.ros_type == ros_type]
         qos = reader_qos_for(offered, ros_type)
-        reader: DataReader[Any] = DataReader(
-            participant, Topic(participant, dds_topic_name(topic), idl_class(ros_type)), qos
-        )
-        waitset.attach(ReadCondition(reader, _ANY_STATE))
+        dds_type = idl_class(ros_type)  # what can fail for an odd type, before the bag has the topic
         conn = self._writer.add_topic(topic, ros_type, offered)
+        reader: DataReader[Any] = DataReader(participant, Topic(participant, dds_topic_name(topic), dds_type), qos)
+        waitset.attach(ReadCondition(reader, _ANY_STATE))
         reliable = qos[Policy.Reliability] != Policy.Reliability.BestEffort
         latched = qos[Policy.Durability] == Policy.Durability.TransientLocal
         self._subs[topic] = _Subscription(topic, ros_type, reader, conn, qos, reliable, latched)
