@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 
-__all__ = ["dot", "cross", "unit_with_derivatives"]
+__all__ = ["dot", "cross", "fast_hat", "HAT_MAP"]
 
 _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
@@ -30,19 +30,18 @@ def cross(a: Array, b: Array) -> Array:
     return a[..., _I1] * b[..., _I2] - a[..., _I2] * b[..., _I1]  # type: ignore[no-any-return]
 
 
-def unit_with_derivatives(x: Array, x_dot: Array, x_ddot: Array) -> tuple[Array, Array, Array, Array]:
-    """u = x / ||x|| and its first two time derivatives, plus ||x||.
+HAT_MAP = np.zeros((3, 9))
+"""hat(w) flattened row-major = w @ HAT_MAP (thesis 2.2, below 2.8)."""
+HAT_MAP[2, 1], HAT_MAP[1, 2], HAT_MAP[2, 3], HAT_MAP[0, 5], HAT_MAP[1, 6], HAT_MAP[0, 7] = (
+    -1.0,
+    1.0,
+    1.0,
+    -1.0,
+    -1.0,
+    1.0,
+)
 
-    With n = ||x||, x = n u, u . u_dot = 0 and u . u_ddot = -||u_dot||^2:
-        n_dot  = u . x_dot
-        u_dot  = (x_dot - n_dot u) / n
-        u_ddot = (x_ddot - (u . x_ddot) u - 2 n_dot u_dot) / n - ||u_dot||^2 u
-    The caller guarantees n > 0.
-    """
-    n = np.sqrt(dot(x, x))
-    inv = (1.0 / n)[..., None]
-    u = x * inv
-    n_dot = dot(u, x_dot)[..., None]
-    u_dot = (x_dot - n_dot * u) * inv
-    u_ddot = (x_ddot - dot(u, x_ddot)[..., None] * u - 2.0 * n_dot * u_dot) * inv - dot(u_dot, u_dot)[..., None] * u
-    return u, u_dot, u_ddot, n
+
+def fast_hat(x: Array) -> Array:
+    """hat(x) for (..., 3) arrays in one product (so3.hat builds it entry by entry)."""
+    return (x @ HAT_MAP).reshape(x.shape + (3,))  # type: ignore[no-any-return]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._vec3 import fast_hat
 from .errors import ParameterError
 from .state import STATE_DIM, QuadState
 from .vehicle import VehicleParams
@@ -26,26 +27,41 @@ __all__ = ["dynamics", "dynamics_state", "rotation_rate", "angular_acceleration"
 
 
 def rotation_rate(R: Array, w: Array) -> Array:
-    """R_dot = R hat(omega) (2.7) for R (N,3,3), omega (N,3).
+    """R_dot = R hat(omega) (2.7) for R (N,3,3), omega (N,3)."""
+    return R @ fast_hat(w)  # type: ignore[no-any-return]
 
-    Column k of R hat(w) is R (w x e_k); with r_i the columns of R this is
-    [w3 r2 - w2 r3, w1 r3 - w3 r1, w2 r1 - w1 r2], which avoids building hat(w)
-    and a batched 3x3 product.
-    """
-    r1, r2, r3 = R[..., :, 0], R[..., :, 1], R[..., :, 2]
-    w1, w2, w3 = w[..., 0:1], w[..., 1:2], w[..., 2:3]
-    out = np.empty(R.shape)
-    out[..., :, 0] = w3 * r2 - w2 * r3
-    out[..., :, 1] = w1 * r3 - w3 * r1
-    out[..., :, 2] = w2 * r1 - w1 * r2
-    return out
+
+_INERTIA: dict[int, tuple[VehicleParams, Array, Array]] = {}
+
+
+def _inertia(vehicle: VehicleParams) -> tuple[Array, Array]:
+    """(J^T, J^-T) for row-vector products, computed once per vehicle (VehicleParams.J_inv inverts per call)."""
+    hit = _INERTIA.get(id(vehicle))
+    if hit is not None and hit[0] is vehicle:
+        return hit[1], hit[2]
+    J = vehicle.J
+    if len(_INERTIA) > 64:
+        _INERTIA.clear()
+    _INERTIA[id(vehicle)] = (vehicle, np.ascontiguousarray(J.T), np.ascontiguousarray(np.linalg.inv(J).T))
+    return _INERTIA[id(vehicle)][1], _INERTIA[id(vehicle)][2]
 
 
 def angular_acceleration(w: Array, tau: Array, vehicle: VehicleParams) -> Array:
     """omega_dot = J^-1 (tau - omega x (J omega)) (2.8, i.e. 2.16) for w, tau (N,3)."""
-    J = vehicle.J
-    Jw = w @ J.T
-    return (tau - np.cross(w, Jw)) @ vehicle.J_inv.T
+    J_T, J_inv_T = _inertia(vehicle)
+    return (tau - (fast_hat(w) @ (w @ J_T)[..., None])[..., 0]) @ J_inv_T  # type: ignore[no-any-return]
+
+
+def _fill(v: Array, R: Array, w: Array, f: ArrayLike, tau: ArrayLike, vehicle: VehicleParams, out: Array) -> None:
+    """Write x_dot = (v, -g e3 + f R e3 / m, R hat(w), J^-1 (tau - w x Jw)) into out (N,18)."""
+    J_T, J_inv_T = _inertia(vehicle)
+    out[:, 0:3] = v  # (2.5)
+    # (2.6): f R e3 / m is the third column of R scaled by f / m.
+    np.multiply(R[:, :, 2], np.reshape(f, (-1, 1)) * (1.0 / vehicle.mass), out=out[:, 3:6])
+    out[:, 5] -= vehicle.gravity
+    H = fast_hat(w)
+    np.matmul(R, H, out=out[:, 6:15].reshape(-1, 3, 3))  # (2.7); a view: each row's 9 entries are contiguous
+    np.matmul(np.asarray(tau, dtype=float) - (H @ (w @ J_T)[:, :, None])[:, :, 0], J_inv_T, out=out[:, 15:18])  # (2.8)
 
 
 def dynamics_state(
@@ -56,16 +72,9 @@ def dynamics_state(
     ``f`` is the collective thrust (N,) in newtons along b3 = R e3, ``tau`` the
     body torque (N,3) in N m. Shapes: (N,3), (N,3), (N,3,3), (N,3).
     """
-    n = state.n
-    f_a = np.broadcast_to(np.asarray(f, dtype=float), (n,))
-    tau_a = np.broadcast_to(np.asarray(tau, dtype=float), (n, 3))
-    p_dot = state.v.copy()
-    # (2.6): f R e3 / m is the third column of R scaled by f / m.
-    v_dot = state.R[:, :, 2] * (f_a / vehicle.mass)[:, None]
-    v_dot[:, 2] -= vehicle.gravity
-    R_dot = rotation_rate(state.R, state.w)
-    w_dot = angular_acceleration(state.w, tau_a, vehicle)
-    return p_dot, v_dot, R_dot, w_dot
+    out = np.empty((state.n, STATE_DIM))
+    _fill(state.v, state.R, state.w, f, tau, vehicle, out)
+    return out[:, 0:3], out[:, 3:6], out[:, 6:15].reshape(-1, 3, 3), out[:, 15:18]
 
 
 def dynamics(x: ArrayLike, f: ArrayLike, tau: ArrayLike, vehicle: VehicleParams) -> Array:
@@ -81,10 +90,6 @@ def dynamics(x: ArrayLike, f: ArrayLike, tau: ArrayLike, vehicle: VehicleParams)
         xa = xa[None]
     if xa.ndim != 2 or xa.shape[1] != STATE_DIM:
         raise ParameterError("x", f"expected shape (N, {STATE_DIM}), got {np.shape(x)}")
-    pd, vd, Rd, wd = dynamics_state(QuadState.from_vector(xa), f, tau, vehicle)
-    out = np.empty_like(xa)
-    out[:, 0:3] = pd
-    out[:, 3:6] = vd
-    out[:, 6:15] = Rd.reshape(-1, 9)
-    out[:, 15:18] = wd
+    out = np.empty(xa.shape)
+    _fill(xa[:, 3:6], xa[:, 6:15].reshape(-1, 3, 3), xa[:, 15:18], f, tau, vehicle, out)
     return out

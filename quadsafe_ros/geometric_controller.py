@@ -42,11 +42,12 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._vec3 import HAT_MAP, fast_hat
 from .errors import ParameterError, QuadsafeError
 from .flat_output import FlatOutput
 from .gains import ControlGains
 from .state import QuadState
-from .tracking_errors import TrackingErrors
+from .tracking_errors import TrackingErrors, rotation_errors
 from .vehicle import VehicleParams
 
 Array = NDArray[np.float64]
@@ -103,17 +104,7 @@ class ControlOutput:
 # indexing, stacking, many element writes) are replaced by products with constant
 # matrices: one call each, and they vectorise over runs just as well.
 
-# hat(w) flattened row-major = w @ _HAT (2.2, below 2.8).
-_HAT = np.zeros((3, 9))
-_HAT[2, 1], _HAT[1, 2], _HAT[2, 3], _HAT[0, 5], _HAT[1, 6], _HAT[0, 7] = -1.0, 1.0, 1.0, -1.0, -1.0, 1.0
-
-# For Q = R^T R_d flattened: Q @ _ERR = (e_R, Psi - 3/2), with e_R = (Q^T - Q)^vee / 2 (2.19)
-# and Psi = (3 - tr Q) / 2 (2.39).
-_ERR = np.zeros((9, 4))
-_ERR[5, 0], _ERR[7, 0] = 0.5, -0.5
-_ERR[6, 1], _ERR[2, 1] = 0.5, -0.5
-_ERR[1, 2], _ERR[3, 2] = 0.5, -0.5
-_ERR[[0, 4, 8], 3] = -0.5
+_HAT = HAT_MAP  # hat(w) flattened row-major = w @ _HAT (2.2, below 2.8)
 
 # Minimal desired attitude (2.28, with b2d's misprint fixed), s = 1 / (1 + u3):
 #   b1d = (1 - s u1^2, -s u1 u2, -u1), b2d = (-s u1 u2, 1 - s u2^2, -u2), b3d = u,
@@ -251,18 +242,13 @@ def _yaw_frame(Urows: Array, psi: Array, psi_dot: Array, psi_ddot: Array) -> tup
     B1 = _unit_rows(St, G)  # rows x_B, x_B_dot, x_B_ddot
     u = Urows[..., 0, :]
     b1 = B1[..., 0, :]
-    b2 = (_hat(u) @ b1[..., None])[..., 0]  # y_B = z_B x x_B
+    b2 = (fast_hat(u) @ b1[..., None])[..., 0]  # y_B = z_B x x_B
     R_d = np.empty(Urows.shape)
     R_d[..., :, 0] = b1
     R_d[..., :, 1] = b2
     R_d[..., :, 2] = u
     proj = (B1[..., 1:, :] @ b2[..., None])[..., 0]  # (y_B . x_B_dot, y_B . x_B_ddot)
     return R_d, proj[..., 0], proj[..., 1], norm_xt
-
-
-def _hat(x: Array) -> Array:
-    """hat(x) for (..., 3) arrays through the constant map _HAT (one product)."""
-    return (x @ _HAT).reshape(x.shape + (3,))  # type: ignore[no-any-return]
 
 
 def desired_attitude(
@@ -417,8 +403,7 @@ def geometric_controller(
         S, attitude, (desired.psi, desired.psi_dot, desired.psi_ddot) if attitude == "yaw" else None, c.force_tol2
     )
     RtRd = R.swapaxes(-1, -2) @ R_d
-    E = RtRd.reshape(RtRd.shape[:-2] + (9,)) @ _ERR
-    e_R = E[..., :3]
+    e_R, Psi = rotation_errors(RtRd)  # (2.19), (2.39)
     Q = RtRd @ W  # columns R^T R_d omega_d, R^T R_d omega_d_dot
     q = Q[..., 0]
     e_w = w - q  # (2.20)
@@ -432,7 +417,7 @@ def geometric_controller(
     # A non-finite input makes tau non-finite (f enters it through R_d), so one sum checks all.
     if not math.isfinite(np.add.reduce(tau, None)):
         _raise_non_finite(state, desired)
-    errors = TrackingErrors(e_p, e_v, e_R, e_w, E[..., 3] + 1.5)
+    errors = TrackingErrors(e_p, e_v, e_R, e_w, Psi)
     return ControlOutput(f, tau, S[..., 0, :], R_d, W[..., 0], W[..., 1], errors)
 
 

@@ -40,17 +40,20 @@ class TrackingErrors:
         return TrackingErrors(self.e_p[idx], self.e_v[idx], self.e_R[idx], self.e_w[idx], self.Psi[idx])
 
 
-_SKEW_A = np.array([5, 6, 1])  # flat indices of (1,2), (2,0), (0,1) in a row-major 3x3
-_SKEW_B = np.array([7, 2, 3])  # flat indices of (2,1), (0,2), (1,0)
-_DIAG = np.array([0, 4, 8])
+# For Q = R^T R_d flattened row-major: Q @ _ERR = (e_R, Psi - 3/2), with e_R = (Q^T - Q)^vee / 2
+# (2.19) and Psi = (3 - tr Q) / 2 (2.39). One product instead of index gymnastics: the
+# controller runs this once per step on a single state.
+_ERR = np.zeros((9, 4))
+_ERR[5, 0], _ERR[7, 0] = 0.5, -0.5
+_ERR[6, 1], _ERR[2, 1] = 0.5, -0.5
+_ERR[1, 2], _ERR[3, 2] = 0.5, -0.5
+_ERR[[0, 4, 8], 3] = -0.5
 
 
 def rotation_errors(RtRd: Array) -> tuple[Array, Array]:
     """(e_R, Psi) from Q = R^T R_d (..., 3, 3): e_R = (Q^T - Q)^vee / 2 (2.19), Psi = (3 - tr Q) / 2 (2.39)."""
-    q = RtRd.reshape(RtRd.shape[:-2] + (9,))
-    e_R = 0.5 * (q[..., _SKEW_A] - q[..., _SKEW_B])
-    Psi = 1.5 - 0.5 * np.add.reduce(q[..., _DIAG], -1)
-    return e_R, Psi
+    E = RtRd.reshape(RtRd.shape[:-2] + (9,)) @ _ERR
+    return E[..., :3], E[..., 3] + 1.5
 
 
 def attitude_errors(R: Array, R_d: Array, w: Array, omega_d: Array) -> tuple[Array, Array, Array, Array]:
