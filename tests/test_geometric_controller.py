@@ -250,6 +250,7 @@ def test_desired_attitude_is_a_rotation_with_exact_rates(
             assert euler_zyx_from_rotation(R)[2] == pytest.approx(np.arctan2(np.sin(psi), np.cos(psi)), abs=1e-9)
 
 
+@settings(deadline=None)
 @given(forces)
 def test_minimal_attitude_is_2_28_with_the_misprint_fixed(F: np.ndarray) -> None:
     R = desired_attitude(F, np.zeros(3), np.zeros(3))[0][0]

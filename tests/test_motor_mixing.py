@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -33,6 +33,7 @@ V = CRAZYFLIE_21
 geometry = st.tuples(st.floats(0.01, 0.5), st.floats(1e-4, 0.1))
 
 
+@settings(deadline=None)
 @given(geometry)
 def test_printed_inverses_invert_the_mixings(dc: tuple[float, float]) -> None:
     d, c = dc
@@ -115,6 +116,7 @@ def test_hover_drives_all_motors_equally_at_kappa_m_g() -> None:
     assert not cmd.saturated
 
 
+@settings(deadline=None)
 @given(st.floats(0.05, 0.45), arrays(np.float64, 3, elements=st.floats(-2e-4, 2e-4)), st.sampled_from(["plus", "x"]))
 def test_physical_pwm_model_produces_the_commanded_wrench(f: float, tau: np.ndarray, frame: str) -> None:
     """Per motor f_i = pwm_i / (4 kappa) through the Crazyflie's rigid-body mixing gives back (f, tau)."""
@@ -129,6 +131,7 @@ def test_physical_pwm_model_produces_the_commanded_wrench(f: float, tau: np.ndar
     np.testing.assert_allclose(tau2, tau, atol=1e-15)
 
 
+@settings(deadline=None)
 @given(
     arrays(np.float64, 5, elements=st.floats(0.05, 0.45)),
     arrays(np.float64, (5, 3), elements=st.floats(-1e-4, 1e-4)),

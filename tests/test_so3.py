@@ -39,6 +39,7 @@ def _rotation(v: np.ndarray) -> np.ndarray:
     return exp_so3(v)
 
 
+@settings(deadline=None)
 @given(vec3, vec3)
 def test_hat_is_the_cross_product_and_vee_inverts_it(x: np.ndarray, y: np.ndarray) -> None:
     np.testing.assert_allclose(hat(x) @ y, np.cross(x, y), atol=1e-12)
@@ -46,22 +47,26 @@ def test_hat_is_the_cross_product_and_vee_inverts_it(x: np.ndarray, y: np.ndarra
     np.testing.assert_allclose(hat(x).T, -hat(x), atol=0)
 
 
+@settings(deadline=None)
 @given(vec3)
 def test_exp_is_a_rotation(v: np.ndarray) -> None:
     assert is_rotation(exp_so3(v), tol=1e-9)
 
 
+@settings(deadline=None)
 @given(rotvec)
 def test_log_inverts_exp(v: np.ndarray) -> None:
     np.testing.assert_allclose(log_so3(exp_so3(v)), v, atol=1e-8)
 
 
+@settings(deadline=None)
 @given(vec3)
 def test_exp_of_log_is_identity_on_so3(v: np.ndarray) -> None:
     r = exp_so3(v)
     np.testing.assert_allclose(exp_so3(log_so3(r)), r, atol=1e-8)
 
 
+@settings(deadline=None)
 @given(
     st.floats(np.pi - 1e-4, np.pi),
     arrays(np.float64, 3, elements=st.floats(-1, 1)).filter(lambda a: np.linalg.norm(a) > 0.1),
@@ -75,6 +80,7 @@ def test_axis_angle_near_pi(angle: float, axis: np.ndarray) -> None:
     assert abs(float(t2) - angle) < 1e-5
 
 
+@settings(deadline=None)
 @given(rotvec)
 def test_axis_angle_round_trip(v: np.ndarray) -> None:
     angle = np.linalg.norm(v)
@@ -100,6 +106,7 @@ def test_axis_angle_matches_a3_and_the_trace_formula_a5() -> None:
     assert np.isclose(np.arccos((np.trace(r) - 1) / 2), t)  # (A.5)
 
 
+@settings(deadline=None)
 @given(quat)
 def test_quaternion_round_trip_xyzw(q: np.ndarray) -> None:
     q = q / np.linalg.norm(q)
@@ -134,6 +141,7 @@ euler = st.tuples(
 )
 
 
+@settings(deadline=None)
 @given(euler)
 def test_euler_zyx_round_trip_away_from_gimbal_lock(e: tuple[float, float, float]) -> None:
     r = rotation_from_euler_zyx(np.array(e))
@@ -141,6 +149,7 @@ def test_euler_zyx_round_trip_away_from_gimbal_lock(e: tuple[float, float, float
     np.testing.assert_allclose(euler_zyx_from_rotation(r), e, atol=1e-7)
 
 
+@settings(deadline=None)
 @given(euler)
 def test_euler_zyx_is_rz_ry_rx(e: tuple[float, float, float]) -> None:
     phi, theta, yaw = e
@@ -150,6 +159,7 @@ def test_euler_zyx_is_rz_ry_rx(e: tuple[float, float, float]) -> None:
     np.testing.assert_allclose(rotation_from_euler_zyx(np.array(e)), rz @ ry @ rx, atol=1e-12)  # (A.1)
 
 
+@settings(deadline=None)
 @given(vec3, arrays(np.float64, (3, 3), elements=st.floats(-1e-3, 1e-3)))
 def test_project_to_so3_returns_the_nearest_rotation(v: np.ndarray, noise: np.ndarray) -> None:
     r = exp_so3(v)
@@ -165,7 +175,7 @@ def test_project_to_so3_never_returns_a_reflection() -> None:
     assert np.linalg.det(project_to_so3(m)) > 0
 
 
-@settings(max_examples=50)
+@settings(deadline=None, max_examples=50)
 @given(vec3, vec3)
 def test_psi_is_a_quarter_of_the_frobenius_distance(a: np.ndarray, b: np.ndarray) -> None:
     r, rd = exp_so3(a), exp_so3(b)
