@@ -185,8 +185,7 @@ class SimNode:
     def _place(self, p: np.ndarray, yaw: float) -> None:
         R = rotation_from_euler_zyx(np.array([0.0, 0.0, yaw]))
         state = QuadState(np.asarray(p, dtype=float).reshape(1, 3), np.zeros((1, 3)), R[None], np.zeros((1, 3)))
-        hook = self._saturate if (self.motor_saturation and self.command_source == "thrust_torque") else None
-        self.sim = RigidBodySim(state, self.vehicle, max_substep=self.dt, input_hook=hook)
+        self.sim = RigidBodySim(state, self.vehicle, max_substep=self.dt)
         self.t, self.step_index = 0.0, 0
         self._history.clear()
         self._history.append((0.0, self.sim.state))
@@ -217,10 +216,12 @@ class SimNode:
 
     # ------------------------------------------------------------------ commands
 
-    def _saturate(self, t: float, f: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """input_hook: what four clamped motors deliver of the commanded (f, tau)."""
+    def _saturate(self, f: float, tau: np.ndarray) -> tuple[float, np.ndarray]:
+        """What four clamped motors deliver of the commanded (f, tau): once per command, which
+        the zero-order hold then applies for as long as it is the latest."""
         cmd = pwm_command(f, tau, self.vehicle, frame=MIXING_FRAME)
-        return pwm_to_wrench(cmd.pwm, self.vehicle, frame=MIXING_FRAME)
+        f_out, tau_out = pwm_to_wrench(cmd.pwm, self.vehicle, frame=MIXING_FRAME)
+        return float(f_out), np.asarray(tau_out, dtype=float)
 
     def on_thrust_torque(self, msg: Any) -> None:
         try:
@@ -229,6 +230,8 @@ class SimNode:
             self.counts["rejected_commands"] += 1
             self.node.logger.error(f"rejected command: {exc}")
             return
+        if self.motor_saturation:
+            f, tau = self._saturate(f, tau)
         self._command(stamp, f, tau)
 
     def on_pwm(self, msg: Any) -> None:
