@@ -148,14 +148,16 @@ def test_pwm_source_flies_exactly_as_saturated_thrust_torque(make: Any, f_ratio:
     tt, tt_taps = make(*LOCKSTEP)
     pw, pw_taps = make(*LOCKSTEP, "-p", "command_source:=pwm")
     tau = (2e-6, -1e-6, 5e-7)
+    # (How many held poses each published before its first command depends on wall timing.)
+    n_tt, n_pw = len(tt_taps["pub_odom"].sent), len(pw_taps["pub_odom"].sent)
     answer(tt, tt_taps, f_ratio * M_G, tau, n=50)
     answer(pw, pw_taps, f_ratio * M_G, tau, n=50, pwm=True)
-    for a, b in zip(tt_taps["pub_odom"].sent, pw_taps["pub_odom"].sent, strict=True):
+    for a, b in zip(tt_taps["pub_odom"].sent[n_tt:], pw_taps["pub_odom"].sent[n_pw:], strict=True):
         assert convert.odometry_from_msg(a)[1].p.tolist() == convert.odometry_from_msg(b)[1].p.tolist()
     if f_ratio > 10:
         # 20 m g asked, four motors at 65535 deliver 65535 / kappa N in all: the clamp, not the command.
-        t0, _, v0 = odom_state(tt_taps["pub_odom"].sent[10])
-        t1, _, v1 = odom_state(tt_taps["pub_odom"].sent[40])
+        t0, _, v0 = odom_state(tt_taps["pub_odom"].sent[n_tt + 10])
+        t1, _, v1 = odom_state(tt_taps["pub_odom"].sent[n_tt + 40])
         f_max = CF.pwm_max / CF.kappa_pwm
         assert (v1[2] - v0[2]) / (t1 - t0) == pytest.approx((f_max - M_G) / CF.mass, rel=0.01)
 
