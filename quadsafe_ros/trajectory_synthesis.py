@@ -53,7 +53,7 @@ that structure:
    do not. Each segment's duration is multiplied by its usage u_i = max(|p_dot| / v,
    sqrt(p_dd / a)) over its derivative control points (so it would just saturate
    with the same shape), then step 1 is solved again; repeated while T drops by more
-   than 0.5 %. Then a budgeted pass shortens one segment at a time while the LP stays
+   than 1 %. Then a budgeted pass shortens one segment at a time while the LP stays
    feasible.
 3. The returned control points come from the effort LP at the durations found
    (stretched by 1e-4 so the LP has an interior), solved by a simplex solver whose
@@ -116,6 +116,9 @@ stop (monotonicity in T), and the loop jumps there instead of solving every step
 
 MAX_TIME_FACTOR = 1e5
 """A minimum time above MAX_TIME_FACTOR * T0 means the tube cannot host the curve at all."""
+
+REALLOCATION_GAIN = 0.01
+"""Usage re-allocation stops once a round shortens T by less than this fraction."""
 
 CONTINUITY_ORDER = 4
 """C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
@@ -275,8 +278,10 @@ class _AxisProblems:
                 e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
                 f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
             junctions.append((e_end.tocsr(), f_start.tocsr()))
-        self._junctions = junctions
+        self._junctions_dense = [(e.toarray(), f.toarray()) for e, f in junctions]
         self._S, self._Np, self._rest = S, Np, final_rest_order
+        self._proj_key: bytes | None = None
+        self._proj: tuple[Array, Array, Array] = (np.zeros(0), np.zeros(0), np.zeros(0))
 
         self.lo = cp.Parameter(S * Np, name="box_lower")
         self.hi = cp.Parameter(S * Np, name="box_upper")
@@ -312,18 +317,71 @@ class _AxisProblems:
             cons += [acc >= self.alo, acc <= self.ahi]
             return cons
 
+        self._common = common
+        self._D1, self._D2 = D1, D2
         self.x = cp.Variable(S * Np, name="control_points")
-        lp_cons = common(self.x, 1.0)
-        vel = cp.multiply(self.s1, D1 @ self.x)
-        lp_cons += [vel <= self.vb, -vel <= self.vb]
-        self.feasibility = cp.Problem(cp.Minimize(0), lp_cons)
-        self.effort = cp.Problem(cp.Minimize(self.weights @ cp.abs(D2 @ self.x)), lp_cons)
-
+        self._lp_cons: list[Any] | None = None
+        self._feasibility: cp.Problem | None = None
+        self._effort: cp.Problem | None = None
+        self._min_time: cp.Problem | None = None
         self.y = cp.Variable(S * Np, name="scaled_control_points")
         self.sigma = cp.Variable(nonneg=True, name="sigma")
-        socp_cons = common(self.y, self.sigma)
-        socp_cons.append(cp.abs(cp.multiply(self.s1, D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
-        self.min_time = cp.Problem(cp.Maximize(self.sigma), socp_cons)
+
+    # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
+    # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.
+    def _lp_constraints(self) -> list[Any]:
+        if self._lp_cons is None:
+            cons = self._common(self.x, 1.0)
+            vel = cp.multiply(self.s1, self._D1 @ self.x)
+            self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb]
+        return self._lp_cons
+
+    @property
+    def feasibility(self) -> cp.Problem:
+        if self._feasibility is None:
+            self._feasibility = cp.Problem(cp.Minimize(0), self._lp_constraints())
+        return self._feasibility
+
+    @property
+    def effort(self) -> cp.Problem:
+        if self._effort is None:
+            self._effort = cp.Problem(cp.Minimize(self.weights @ cp.abs(self._D2 @ self.x)), self._lp_constraints())
+        return self._effort
+
+    @property
+    def min_time(self) -> cp.Problem:
+        if self._min_time is None:
+            cons = self._common(self.y, self.sigma)
+            cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
+            self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
+        return self._min_time
+
+    def equality_projector(self, durations: Array) -> tuple[Array, Array, Array]:
+        """(A, A^T (A A^T)^-1, b without p0) of the equality constraints for these durations.
+
+        Rows: the first four control points equal p0 (b holds 1 there, scaled by p0 by the
+        caller), the last ``final_rest_order`` + 1 are equal, and the five junction orders.
+        Cached for the last durations (the three axes share them).
+        """
+        key = durations.tobytes()
+        if self._proj_key != key:
+            S, Np, k = self._S, self._Np, self._rest
+            N = S * Np
+            rows = [np.eye(4, N)]
+            last = N - 1
+            rows.append(np.eye(k, N, last - k) - np.eye(k, N, last - k + 1))
+            if S > 1:
+                rho = durations[1:] / durations[:-1]
+                for order, (e, f) in enumerate(self._junctions_dense):
+                    rows.append(rho[:, None] ** order * e - f)
+            A = np.vstack(rows)
+            b = np.zeros(A.shape[0])
+            b[:4] = 1.0
+            # Rows are independent (C^4 junctions touch 5 points at each end of a segment,
+            # the start 4, the end <= 4, and a segment has >= 10): A A^T is positive definite.
+            proj = A.T @ np.linalg.inv(A @ A.T)
+            self._proj_key, self._proj = key, (A, proj, b)
+        return self._proj
 
     def project_on_equalities(self, x: Array, p0: float, durations: Array) -> Array:
         """Least-norm correction of one axis's control points onto the equality constraints.
@@ -333,26 +391,8 @@ class _AxisProblems:
         x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
         smaller than the relative tightening of the derivative bounds.
         """
-        S, Np, k = self._S, self._Np, self._rest
-        N = S * Np
-        rows: list[sp.spmatrix] = []
-        rhs: list[Array] = []
-        rows.append(sp.eye(4, N, format="csr"))
-        rhs.append(np.full(4, p0))
-        last = N - 1
-        rows.append(sp.eye(k, N, last - k, format="csr") - sp.eye(k, N, last - k + 1, format="csr"))
-        rhs.append(np.zeros(k))
-        if S > 1:
-            rho = durations[1:] / durations[:-1]
-            for order, (e, f) in enumerate(self._junctions):
-                rows.append(sp.diags(rho**order) @ e - f)
-                rhs.append(np.zeros(S - 1))
-        A = sp.vstack(rows, format="csr")
-        b = np.concatenate(rhs)
-        residual = A @ x - b
-        Ad = A.toarray()
-        lam = np.linalg.lstsq(Ad @ Ad.T, residual, rcond=None)[0]
-        return np.asarray(x - Ad.T @ lam)
+        A, proj, b = self.equality_projector(durations)
+        return np.asarray(x - proj @ (A @ x - b * p0))
 
 
 @dataclass(frozen=True)
@@ -497,26 +537,29 @@ class BezierLP:
                 return False
         return True
 
-    def solve(self, durations: ArrayLike) -> Array | None:
+    def solve(self, durations: ArrayLike, *, effort: bool = True) -> Array | None:
         """Control points (S, Np, 3) minimising the acceleration effort, or None if infeasible.
 
-        A solution failing the exact constraint check (:meth:`violation`) is re-solved
-        with the fallback solvers before giving up.
+        ``effort=False`` takes the feasibility LP's solution instead (no objective; the
+        interior-point solver returns a point well inside the feasible set). A solution
+        failing the exact constraint check (:meth:`violation`) after :meth:`polish` is
+        re-solved with the fallback solvers before giving up.
         """
         d = self._check_durations(durations)
         out = np.empty((self.S, self.Np, 3))
         P = self._problems
+        problem = P.effort if effort else P.feasibility
         for axis in range(3):
             self._set(axis, d)
             ok = False
             for solver in [self.solver, *self.fallback_solvers]:
-                if self._run(P.effort, solver) and P.x.value is not None:
+                if self._run(problem, solver) and P.x.value is not None:
                     x = self.polish(np.asarray(P.x.value, dtype=float), axis, d)
                     out[:, :, axis] = x.reshape(self.S, self.Np)
                     if self.violation(out, d, axes=(axis,)) <= 0.0:
                         ok = True
                         break
-                elif P.effort.status == cp.INFEASIBLE:
+                elif problem.status == cp.INFEASIBLE:
                     return None
             if not ok:
                 return None
@@ -652,7 +695,7 @@ def synthesize_trajectory(
     or a ``(waypoints, radii)`` pair; segment i runs inside box i - 1. Growth rule:
     delta_i = q_i T with q_i = l_i / L and T = T0, alpha_T T0, ... until the LP is
     feasible. Search (``time_search``): the exact minimum time for that allocation, up to
-    ``reallocation_rounds`` usage-based re-allocations (while T drops by > 0.5 %), then
+    ``reallocation_rounds`` usage-based re-allocations (while T drops by > 1 %), then
     ``shrink_passes`` passes shortening one segment at a time by 15 % while the LP stays
     feasible. Deterministic: no time budgets, no randomness.
 
@@ -697,13 +740,15 @@ def synthesize_trajectory(
             )
     T_growth = cfg.T0 * cfg.alpha_T**k
     growth_d = q * T_growth
-    growth_cp = lp.solve(growth_d)
+    # The growth rule's curve: the effort LP when it is the result, else (the search result
+    # replaces it) the feasibility LP's solution, which needs no further compilation.
+    growth_cp = lp.solve(growth_d, effort=not time_search)
     for stretch in (1e-6, 1e-4, 1e-2):
         if growth_cp is not None:
             break
-        # Feasible for the feasibility LP, but no acceptable effort solution: a hair more time.
+        # Feasible for the oracle, but no solution passes the exact check: a hair more time.
         growth_d = q * T_growth * (1.0 + stretch)
-        growth_cp = lp.solve(growth_d)
+        growth_cp = lp.solve(growth_d, effort=not time_search)
     if growth_cp is None:
         raise TrajectoryInfeasibleError(
             f"trajectory: the LP at T = {T_growth:g} s is feasible but no solver returns a valid solution"
@@ -730,7 +775,7 @@ def synthesize_trajectory(
         for rnd in range(reallocation_rounds):
             usage = segment_usage(current.control_points, current.durations, bounds)
             trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0))
-            if trial is None or trial.T > current.T * (1.0 - 5e-3):
+            if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
                 break
             current = trial
             best_d = trial.durations

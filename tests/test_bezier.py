@@ -100,7 +100,8 @@ def test_scalar_and_vector_evaluation_agree_and_pick_the_right_segment(seed: int
     for k, tk in enumerate(t):
         one = curve.flat_output(float(tk))
         for name in ("p", "v", "a", "j", "s"):
-            np.testing.assert_allclose(getattr(one, name)[0], getattr(vec, name)[k], rtol=1e-12, atol=1e-12)
+            want = getattr(vec, name)[k]
+            np.testing.assert_allclose(getattr(one, name)[0], want, rtol=0, atol=1e-12 * (1 + np.abs(want).max()))
         # Segment i covers [t_{i-1}, t_i]: evaluate it directly through the basis (3.11).
         i = min(int(np.searchsorted(knots, tk, side="right")) - 1, segments - 1)
         eta = (tk - knots[i]) / d[i]
