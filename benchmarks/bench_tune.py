@@ -32,6 +32,7 @@ from scipy.optimize import dual_annealing
 
 from quadsafe_ros.autotune import GAMMA_EPS, METHODS, autotune, straightforward_objective
 from quadsafe_ros.config import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.uniform_bounds import theorem_421_bound
 from quadsafe_ros.vehicle import VehicleParams
 
 SEED_TIME_S = 0.8934  # thesis 5.1.2, i7-12700
@@ -108,6 +109,15 @@ def main(argv: list[str] | None = None) -> int:
         f"tuned (multistart, seed 0): kp={g.kp:.6g} kv={g.kv:.6g} kR={g.kR:.6g} kw={g.kw:.6g} "
         f"gamma1={best.gamma1:.4f} gamma2={best.gamma2:.4f}: L_p={best.bounds.L_p:.5f} m "
         f"L_v={best.bounds.L_v:.5f} m/s L_f={best.bounds.L_f:.5f} N V2_bar={best.bounds.V2_bar:.4e}"
+    )
+    b = best.bounds
+    old = theorem_421_bound(
+        vehicle, g, b.c1, b.c2, V0=b.V1_bar + b.V2_bar, B=vehicle.mass * float(np.linalg.norm(limits.a_max_arr)),
+        psi_bar=cert.psi_bar,
+    )  # fmt: skip
+    print(
+        f"older bound of Theorem 4.2.1 (4.14) at these gains, V(0) = V1_bar + V2_bar: {old.e_p_max:.4f} m "
+        f"(conditions {'hold' if old.conditions_hold else 'fail: ' + '; '.join(old.failed)})"
     )
     print("ratios > 1 mean quadsafe is faster; seed/ours compares different machines (indicative only)")
     return 0
