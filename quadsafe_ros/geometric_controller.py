@@ -105,6 +105,7 @@ class ControlOutput:
 # matrices: one call each, and they vectorise over runs just as well.
 
 _HAT = HAT_MAP  # hat(w) flattened row-major = w @ _HAT (2.2, below 2.8)
+_ROT90 = np.array([[0.0, 1.0], [-1.0, 0.0]])
 
 # Minimal desired attitude (2.28, with b2d's misprint fixed), s = 1 / (1 + u3):
 #   b1d = (1 - s u1^2, -s u1 u2, -u1), b2d = (-s u1 u2, 1 - s u2^2, -u2), b3d = u,
@@ -336,15 +337,13 @@ def _desired_attitude(S: Array, attitude: str, yaw: tuple[Array, ...] | None, fo
         w3_dot = b2_b1dd + Z[..., 0, 1] * Z[..., 0, 0]  # - w1 w2 with w1 = -Z01, w2 = Z00
     else:
         raise ParameterError("attitude", f"must be one of {ATTITUDE_MODES}, got {attitude!r}")
+    # With z_k = (b1d . u^(k), b2d . u^(k)) = Z[k, :2] and P = [[0, 1], [-1, 0]] (z P = (-z_2, z_1)):
+    # (w1, w2) = z_0 P and (w1_dot, w2_dot) = z_1 P + w3 z_0, the formulas above.
+    Wxy = Z[..., :, :2] @ _ROT90
+    Wxy[..., 1, :] += w3[..., None] * Z[..., 0, :2]
     W = np.empty(u.shape + (2,))
-    # (np.negative(x, out=view) with a strided x is wrong in numpy 2.4.6: plain assignment.)
-    W[..., 0, 0] = -Z[..., 0, 1]
-    w1 = W[..., 0, 0]
-    w2 = Z[..., 0, 0]
-    W[..., 1, 0] = w2
+    W[..., :2, :] = Wxy.swapaxes(-1, -2)
     W[..., 2, 0] = w3
-    W[..., 0, 1] = w2 * w3 - Z[..., 1, 1]
-    W[..., 1, 1] = Z[..., 1, 0] - w1 * w3
     W[..., 2, 1] = w3_dot
     return R_d, W
 
