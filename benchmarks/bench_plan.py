@@ -8,8 +8,9 @@ bench_tune). Then for planner seeds 0..N-1 it runs the pipeline of
 (and process CPU time, less sensitive to a busy machine) with its ratio to the seed:
 
 - tube (Algorithm 1 + shortest path): boxes and time, against 15 boxes / 0.06 s;
-- trajectory, Algorithm 2's growth rule T = T0 alpha_T^k (LP build, growth loop and the
-  effort LP at the final T): time and T, against 0.27 s / T = 146.1 s;
+- trajectory, Algorithm 2's growth rule T = T0 alpha_T^k alone (``time_search=False``: LP
+  build and compilation, growth loop, effort LP at the final T): time and T, against
+  0.27 s / T = 146.1 s;
 - the shorter-time search (exact time scale by SOCP, usage re-allocation, single-segment
   shortening, final effort LP): its extra time and T, against 146.1 s;
 - the independent check ``verify_plan`` on every plan (all claims must hold, else the
@@ -58,6 +59,10 @@ def _plan_once(scenario, bounds, gains_doc, margin: float, seed: int) -> dict[st
     except NoPathFound:
         return None
     tube_s, tube_cpu = time.perf_counter() - t0, time.process_time() - c0
+    # Algorithm 2 alone (what the seed's 0.27 s measures), then the full synthesis with the search.
+    t0, c0 = time.perf_counter(), time.process_time()
+    synthesize_trajectory(tube, db, sc.trajectory, time_search=False)
+    alg2_s, alg2_cpu = time.perf_counter() - t0, time.process_time() - c0
     c0 = time.process_time()
     res = synthesize_trajectory(tube, db, sc.trajectory)
     traj_cpu = time.process_time() - c0
@@ -82,6 +87,8 @@ def _plan_once(scenario, bounds, gains_doc, margin: float, seed: int) -> dict[st
         "boxes": float(tube.n_boxes),
         "tube_s": tube_s,
         "tube_cpu": tube_cpu,
+        "alg2_s": alg2_s,
+        "alg2_cpu": alg2_cpu,
         "growth_s": res.time_growth_s,
         "search_s": res.time_search_s,
         "traj_cpu": traj_cpu,
@@ -133,7 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  tube        {med('boxes'):5.0f} boxes (seed {SEED_BOXES})  {med('tube_s'):.4f} s wall "
               f"({ratio(med('tube_s'), SEED_TUBE_S)}), {med('tube_cpu'):.4f} s CPU")  # fmt: skip
         print(f"  growth rule T = {med('T_growth'):7.2f} s ({ratio(med('T_growth'), SEED_T)}, k = {med('steps'):.0f})  "
-              f"{med('growth_s'):.3f} s wall ({ratio(med('growth_s'), SEED_TRAJ_S)})")  # fmt: skip
+              f"Algorithm 2 alone {med('alg2_s'):.3f} s wall ({ratio(med('alg2_s'), SEED_TRAJ_S)}), "
+              f"{med('alg2_cpu'):.3f} s CPU ({ratio(med('alg2_cpu'), SEED_TRAJ_S)})")  # fmt: skip
         print(f"  exact scale T = {med('T_scale'):7.2f} s ({ratio(med('T_scale'), SEED_T)})")
         print(f"  search      T = {med('T_search'):7.2f} s ({ratio(med('T_search'), SEED_T)})  "
               f"+{med('search_s'):.3f} s wall; growth + search {med('growth_s') + med('search_s'):.3f} s "
