@@ -6,7 +6,7 @@
     body_name: ""                  # "" = the namespace's last token (cf1)
     frame_id: world
     child_frame_id: ""             # "" = body_name
-    up_axis: z                     # z (ENU) or y (Motive's default Y-up world)
+    up_axis: z_up                  # z_up (ENU) or y_up (Motive's default world; not 'y': YAML reads that as true)
     max_speed: 5.0                 # [m/s] faster apparent motion is a teleport: rejected
     reacquire_after_s: 0.5
     stamp_source: message          # message (the driver's stamp) or receipt (this node's clock)

@@ -146,7 +146,7 @@ class MocapBridge:
         self.frame_id: str = param("frame_id", "world", "world frame (ENU) of the output")
         child: str = param("child_frame_id", "", "body frame of the output ('' = body_name)")
         self.up_axis: str = param(
-            "up_axis", "z", "the source's up axis: 'z' (ENU) or 'y' (Motive's default)", choices=("z", "y")
+            "up_axis", "z_up", "the source's world: 'z_up' (ENU) or 'y_up' (Motive's default)", choices=("z_up", "y_up")
         )
         self.max_speed: float = param(
             "max_speed", 5.0, "faster apparent motion is a teleport [m/s]", exclusive_minimum=0.0

@@ -218,7 +218,7 @@ def test_y_up_mocap_frames_become_enu() -> None:
     # A body pitched nose-up in a Y-up world: Y-up x forward, y up; rotation about the Y-up z axis.
     R_yup = exp_so3(np.array([0.0, 0.0, 0.3]))
     q = np.r_[0.0, 0.0, math.sin(0.15), math.cos(0.15)]
-    p, R = convert.mocap_to_enu([1.0, 2.0, 3.0], q, "y")
+    p, R = convert.mocap_to_enu([1.0, 2.0, 3.0], q, "y_up")
     np.testing.assert_allclose(p, [1.0, -3.0, 2.0])  # height (Y-up y) becomes ENU z
     C = convert.Y_UP_TO_ENU
     np.testing.assert_allclose(R, C @ R_yup @ C.T, atol=1e-12)
@@ -226,7 +226,7 @@ def test_y_up_mocap_frames_become_enu() -> None:
     # Rotation about the Y-up z axis is rotation about the ENU -y axis: pitch, not yaw.
     np.testing.assert_allclose(R, exp_so3(np.array([0.0, -0.3, 0.0])), atol=1e-12)
     with pytest.raises(ParameterError, match="orientation"):
-        convert.mocap_to_enu([0, 0, 0], [0, 0, 0, 2.0], "z")
+        convert.mocap_to_enu([0, 0, 0], [0, 0, 0, 2.0], "z_up")
 
 
 def test_third_party_named_pose_array_is_registered_from_its_msg_files() -> None:

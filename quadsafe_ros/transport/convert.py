@@ -261,20 +261,24 @@ def odometry_from_msg(
 Y_UP_TO_ENU = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
-def mocap_to_enu(p: ArrayLike, q: ArrayLike, up_axis: str = "z", tol: float = QUATERNION_TOL) -> tuple[Array, Array]:
-    """A mocap pose (position, quaternion x, y, z, w) in a Z-up or Y-up world -> (p, R) in ENU."""
+def mocap_to_enu(p: ArrayLike, q: ArrayLike, up_axis: str = "z_up", tol: float = QUATERNION_TOL) -> tuple[Array, Array]:
+    """A mocap pose (position, quaternion x, y, z, w) in a Z-up or Y-up world -> (p, R) in ENU.
+
+    The values are 'z_up' / 'y_up', not 'z' / 'y': ROS parameters are typed as YAML, where
+    a bare y (like yes/on) is the boolean true.
+    """
     pa = np.asarray(p, dtype=float).reshape(3)
     qa = np.asarray(q, dtype=float).reshape(4)
     try:
         R = rotation_from_quaternion(qa, tol=tol)
     except ValueError as exc:
         raise ParameterError("pose.orientation", f"{exc} (x, y, z, w) = {qa.tolist()}") from None
-    if up_axis == "z":
+    if up_axis == "z_up":
         return pa, R
-    if up_axis == "y":
+    if up_axis == "y_up":
         C = Y_UP_TO_ENU
         return C @ pa, C @ R @ C.T
-    raise ParameterError("up_axis", f"must be 'z' or 'y', got {up_axis!r}")
+    raise ParameterError("up_axis", f"must be 'z_up' or 'y_up', got {up_axis!r}")
 
 
 def clock_msg(node: MessageFactory, t: float) -> Any:
