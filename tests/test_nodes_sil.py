@@ -1,0 +1,95 @@
+"""Closed loop over DDS: sim_node, controller_node and monitor_node as separate processes, in lockstep.
+
+The test process plays the planner (a latched BezierTrajectory with the lab scenario's
+bounds) and watches the graph. The guarantee checked is the thesis's: once armed from a
+certified initial state, the vehicle tracks the trajectory with ||e_p|| <= L_p at every
+pose (checked from the sim's ground-truth odometry against p_d, independently of the
+monitor), and the monitor reports no violation.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from typing import Any
+
+import numpy as np
+import pytest
+from dds_helpers import REPO_ROOT
+from node_harness import all_finite, in_process_domain, lab_bounds, line_trajectory, make_node, spin, trajectory_msg
+
+from quadsafe_ros.supervisor import FlightMode
+from quadsafe_ros.transport import convert
+from quadsafe_ros.transport import qos as presets
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(240)]
+
+CURVE = line_trajectory(p0=(-0.5, -0.5, 1.0), p1=(-0.2, -0.6, 1.1), duration=3.0)
+
+
+def start(env: dict[str, str], name: str, *params: str) -> subprocess.Popen[str]:
+    args = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", "__ns:=/cf1"]
+    for p in params:
+        args += ["-p", p]
+    return subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def test_sim_and_controller_in_lockstep_track_within_L_p() -> None:
+    bounds = lab_bounds()
+    with in_process_domain() as env:
+        probe = make_node("planner")
+        got: dict[str, list[Any]] = {"odom": [], "status": [], "monitor": [], "pwm": []}
+        probe.create_subscription(convert.ODOM, "odom", got["odom"].append, presets.DEFAULT)
+        probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, presets.DEFAULT)
+        probe.create_subscription(convert.TRACKING_STATUS, "tracking_status", got["monitor"].append, presets.DEFAULT)
+        probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, presets.DEFAULT)
+        traj = probe.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
+        traj.publish(trajectory_msg(probe, CURVE, bounds))
+        sim_time = "use_sim_time:=true"
+        procs = {
+            "sim": start(env, "sim", "publish_clock:=true", "lockstep:=true", "real_time_factor:=0.0",
+                         "position_noise_std:=0.0002", "attitude_noise_std:=0.0005", "latency_s:=0.01", "seed:=1"),
+            "controller": start(env, "controller", sim_time),
+            "monitor": start(env, "monitor", sim_time),
+        }  # fmt: skip
+        try:
+
+            def complete() -> bool:
+                s = got["status"]
+                return (
+                    bool(s) and "trajectory complete" in s[-1].detail and s[-1].trajectory_time > CURVE.duration + 0.5
+                )
+
+            assert spin([probe], complete, timeout=150), f"no completion; last status: {got['status'][-1:]}"
+            for p in procs.values():
+                p.send_signal(signal.SIGTERM)
+            codes = {n: p.wait(timeout=30) for n, p in procs.items()}
+            spin([probe], timeout=0.3)
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+            probe.shutdown()
+        logs = {n: p.stderr.read() for n, p in procs.items()}
+    assert codes == {"sim": 0, "controller": 0, "monitor": 0}, logs
+    assert "lockstep: no command" not in logs["sim"]  # every pose was answered in time
+
+    tracking = [s for s in got["status"] if s.state == FlightMode.TRACKING]
+    assert tracking and all(s.state != FlightMode.FAILSAFE for s in got["status"][:-1])
+    t0 = convert.stamp_seconds(tracking[0].header.stamp) - tracking[0].trajectory_time
+    # The ground truth against p_d(t - t0), at every pose from the arming instant on.
+    errors = []
+    for m in got["odom"]:
+        t, state = convert.odometry_from_msg(m)
+        if t0 <= t <= t0 + CURVE.duration + 0.5:
+            errors.append(float(np.linalg.norm(state.p[0] - CURVE.flat_output(t - t0).p[0])))
+    assert len(errors) >= 300
+    assert max(errors) < bounds.L_p
+    # ... and the monitor, on the same truth, saw the same and no violation.
+    mon = [s for s in got["monitor"] if s.trajectory_time >= 0.0]
+    assert mon and all(s.state == FlightMode.TRACKING for s in mon)
+    assert max(s.e_p for s in mon) < bounds.L_p and all(s.bound >= s.e_p for s in mon[:50])
+    assert all_finite(got["pwm"]) and all(0 <= int(x) <= 65535 for m in got["pwm"] for x in m.pwm)
+    # The shutdown of the controller ends with motors off.
+    assert list(got["pwm"][-1].pwm) == [0, 0, 0, 0]
