@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -60,7 +60,7 @@ __all__ = ["ControllerNode", "main"]
 
 # Motor frame of the commands: the Crazyflie's own body frame (x forward, arms at 45 deg),
 # the frame mocap reports the vehicle's attitude in (motor_mixing, "x").
-MIXING_FRAME = "x"
+MIXING_FRAME: Literal["x"] = "x"
 
 
 class ControllerNode:

@@ -49,7 +49,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -65,7 +65,7 @@ from quadsafe_ros.vehicle import VehicleParams
 
 __all__ = ["SimNode", "main"]
 
-MIXING_FRAME = "x"  # commands are in the Crazyflie's body frame (see controller_node)
+MIXING_FRAME: Literal["x"] = "x"  # commands are in the Crazyflie's body frame (see controller_node)
 MAX_CATCH_UP_STEPS = 50  # physics steps per timer tick when behind; beyond that the sim re-anchors (logged)
 STAMP_TOL = 1e-6  # s: stamps go through builtin_interfaces/Time (integer nanoseconds) and back
 
@@ -302,18 +302,17 @@ class SimNode:
 
     def _physics_step(self) -> None:
         assert self.sim is not None
-        if self._cmd_at is None:
-            f, tau = None, None  # no command yet: hold the initial state
-        elif self.t - self._cmd_at > self.command_timeout + 1e-9:
-            if not self._stale_logged:
-                self._stale_logged = True
-                self.node.logger.warning(
-                    f"no command for {self.t - self._cmd_at:.3f} s (timeout {self.command_timeout:g} s): motors off"
-                )
-            f, tau = 0.0, np.zeros(3)
-        else:
+        since = self._cmd_at
+        if since is not None:  # before the first command the initial state is held
             f, tau = self._cmd
-        if f is not None:
+            age = self.t - since
+            if age > self.command_timeout + 1e-9:
+                if not self._stale_logged:
+                    self._stale_logged = True
+                    self.node.logger.warning(
+                        f"no command for {age:.3f} s (timeout {self.command_timeout:g} s): motors off"
+                    )
+                f, tau = 0.0, np.zeros(3)
             try:
                 self.sim.step(f, tau, self.dt)
             except QuadsafeError as exc:

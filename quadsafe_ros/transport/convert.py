@@ -528,7 +528,7 @@ def _color(msg: Any, rgba: tuple[float, float, float, float]) -> None:
 
 
 def _cube_marker(node: MessageFactory, ns: str, idx: int, lo: Array, hi: Array, stamp: float, frame_id: str) -> Any:
-    cls = node.message(MARKER)
+    cls: Any = node.message(MARKER)
     m = cls()
     _header(node, m, stamp, frame_id)
     m.ns, m.id, m.type, m.action = ns, idx, cls.CUBE, cls.ADD
@@ -559,7 +559,7 @@ def plan_markers_msg(
     """MarkerArray of a plan: a DELETEALL first (stale markers of an earlier plan go), then
     namespaces ``tube``, ``obstacles``, ``inflated_obstacles`` (by ``margin``, the infinity-norm
     inflation of (3.2)), ``target``, ``domain`` (line list of its edges) and ``trajectory`` (line strip)."""
-    cls = node.message(MARKER)
+    cls: Any = node.message(MARKER)
     markers: list[Any] = []
     clear = cls()
     _header(node, clear, stamp, frame_id)
