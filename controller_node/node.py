@@ -306,14 +306,24 @@ class ControllerNode:
         self._publish_status(t, None)
 
     def publish_stop(self) -> None:
-        """Motors off (all four PWM 0), reported as FAILSAFE: the last command before the node exits."""
+        """Motors off (all four PWM 0), reported as FAILSAFE: the last command before the node exits.
+
+        Called once spin() has returned. The DDS backend keeps its writers until the node
+        is shut down; a backend that tears its publishers down inside spin() makes this
+        fail, which is logged (the vehicle's own watchdog then stops it: Crazyflie firmware
+        cuts the motors 2 s after the last setpoint).
+        """
         t = self.node.now()
         self.supervisor.trigger_failsafe(t, "shutdown: motors stopped")
-        self._publish_command(t, 0.0, np.zeros(3))
-        self._publish_status(t, None)
+        try:
+            self._publish_command(t, 0.0, np.zeros(3))
+            self._publish_status(t, None)
+            for pub in (self.pub_tt, self.pub_pwm, self.pub_status):
+                pub.wait_for_all_acked(0.5)
+        except Exception as exc:  # the transport is already gone: nothing else can be done here
+            self.node.logger.error(f"shutdown: could not publish the stop command: {exc}")
+            return
         self.node.logger.info("shutdown: published the stop command (all motors 0)")
-        for pub in (self.pub_tt, self.pub_pwm, self.pub_status):
-            pub.wait_for_all_acked(0.5)
 
     def _publish_status(self, t: float, out: ControlOutput | None) -> None:
         sup = self.supervisor

@@ -160,9 +160,12 @@ def ensure_message_type(node: MessageFactory, type_name: str) -> type:
         folder = THIRD_PARTY_MSG_DIR / pkg / "msg"
         if not (folder / f"{short}.msg").is_file():
             raise QuadsafeError(f"message type {type_name!r} is not available: {first}") from None
-        from rosbags.typesys import get_types_from_msg
+        try:
+            from rosbags.typesys import get_types_from_msg
 
-        from .types import typestore
+            from .types import typestore
+        except ImportError:  # a ROS machine without rosbags: the real package is the only source
+            raise QuadsafeError(f"message type {type_name!r} is not available: {first}") from None
 
         store = typestore()
         defs: dict[str, Any] = {}
