@@ -230,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rotorpy-seconds", type=float, default=None, help="RotorPy seconds per run (default 10)")
     parser.add_argument("--rotorpy-runs", type=int, default=None, help="RotorPy runs measured (default 2)")
     parser.add_argument("--no-rotorpy", action="store_true", help="skip the RotorPy peer")
-    parser.add_argument("--no-rk45-batch", action="store_true", help="skip the rk45 batch")
+    parser.add_argument("--rk45-batch", action="store_true", help="also time rk45 on the batch (minutes)")
     parser.add_argument("--seed", type=int, default=1, help="random seed of the initial states")
     args = parser.parse_args(argv)
 
@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
     lieN = run_ours(f"lie_rk4, {n_runs} runs", x0[0:n_runs], trajectory, t_final, "lie_rk4", dt)
     print(f"    recorded result {lieN['bytes'] / 1e6:.0f} MB; peak RSS so far {peak_rss_mb():.0f} MB")
     rkN = None
-    if not args.no_rk45_batch:
+    if args.rk45_batch:
         rkN = run_ours(f"rk45, {n_runs} runs", x0[0:n_runs], trajectory, t_final, "rk45", dt)
 
     print("\n(1) orthogonality drift over the flight, max_t ||R^T R - I||_F")
