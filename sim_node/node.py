@@ -150,7 +150,8 @@ class SimNode:
         self.sim: RigidBodySim | None = None
         self.t = 0.0  # sim time of the current state
         self.step_index = 0  # physics steps since start
-        self._history: deque[tuple[float, QuadState]] = deque(maxlen=self.latency_steps + 1)
+        # (physics step index, state) at the boundaries _step_to stops at: enough for the latency.
+        self._history: deque[tuple[int, QuadState]] = deque(maxlen=2 * (self.latency_steps // self.substeps) + 4)
         self._epoch = 0.0  # ROS time of sim time 0 when not publishing /clock
         self._cmd: tuple[float, np.ndarray] = (0.0, np.zeros(3))
         self._cmd_stamp = -math.inf
@@ -188,7 +189,7 @@ class SimNode:
         self.sim = RigidBodySim(state, self.vehicle, max_substep=self.dt)
         self.t, self.step_index = 0.0, 0
         self._history.clear()
-        self._history.append((0.0, self.sim.state))
+        self._history.append((0, self.sim.state))
         self._epoch = 0.0 if self.publish_clock else self.node.now()
         self._anchor_wall, self._anchor_step = time.monotonic(), 0
         self.node.logger.info(
@@ -277,7 +278,7 @@ class SimNode:
             self._engaged = False
             self._reanchor()
         if self.lockstep and self._engaged and self.rtf == 0.0:
-            self._advance_pose_period()  # unblocked by the timeout path above only when a command is overdue
+            self._advance_pose_period()  # after a dropped pose nothing is awaited: step on
             return
         pace = self.rtf if self.rtf > 0 else 1.0
         due = int((time.monotonic() - self._anchor_wall) * pace / self.dt) - (self.step_index - self._anchor_step)
@@ -285,46 +286,64 @@ class SimNode:
             self.node.logger.warning(f"sim is {due} physics steps behind wall time: re-anchoring (time runs slower)")
             self._reanchor()
             due = 1
-        for _ in range(max(0, due)):
-            if self._awaiting is not None:
-                return
-            self._physics_step()
+        if due > 0:
+            self._step_to(self.step_index + due)
 
     def _reanchor(self) -> None:
         self._anchor_wall, self._anchor_step = time.monotonic(), self.step_index
 
     def _advance_pose_period(self) -> None:
-        """Step to the next pose instant (lockstep), unless a wait starts on the way."""
-        for _ in range(self.substeps):
-            self._physics_step()
-            if self._awaiting is not None:
-                return
+        """Step to the next pose instant (lockstep)."""
+        self._step_to((self.step_index // self.substeps + 1) * self.substeps)
 
-    def _physics_step(self) -> None:
+    def _next_boundary(self, i: int) -> int:
+        """The next physics step index after i where a state is needed: a pose instant, or
+        ``latency`` before one (the state the delayed pose reports)."""
+        n = self.substeps
+        nxt = (i // n + 1) * n
+        offset = (-self.latency_steps) % n
+        if offset:
+            cand = (i // n) * n + offset
+            if cand <= i:
+                cand += n
+            nxt = min(nxt, cand)
+        return nxt
+
+    def _step_to(self, target: int) -> None:
+        """Advance to physics step ``target`` in as few integrator calls as the boundaries allow
+        (RigidBodySim sub-steps each call at 1/physics_rate), publishing at every pose instant
+        and stopping early when a lockstep wait starts."""
+        while self.step_index < target and self._awaiting is None:
+            end = min(target, self._next_boundary(self.step_index))
+            self._integrate(end - self.step_index)
+            self.step_index = end
+            self.t = end * self.dt
+            assert self.sim is not None
+            self._history.append((end, self.sim.state))
+            if end % self.substeps == 0:
+                self._publish_measurements()
+
+    def _integrate(self, steps: int) -> None:
+        """Hold the latest command for ``steps`` physics steps (the command's age is checked at the start)."""
         assert self.sim is not None
         since = self._cmd_at
-        if since is not None:  # before the first command the initial state is held
-            f, tau = self._cmd
-            age = self.t - since
-            if age > self.command_timeout + 1e-9:
-                if not self._stale_logged:
-                    self._stale_logged = True
-                    self.node.logger.warning(
-                        f"no command for {age:.3f} s (timeout {self.command_timeout:g} s): motors off"
-                    )
-                f, tau = 0.0, np.zeros(3)
-            try:
-                self.sim.step(f, tau, self.dt)
-            except QuadsafeError as exc:
-                self.node.logger.error(f"physics step refused ({exc}): motors off")
-                self._cmd = (0.0, np.zeros(3))
-                self.sim.step(0.0, np.zeros(3), self.dt)
-            self._ground()
-        self.step_index += 1
-        self.t = self.step_index * self.dt
-        self._history.append((self.t, self.sim.state))
-        if self.step_index % self.substeps == 0:
-            self._publish_measurements()
+        if since is None:
+            return  # before the first command the initial state is held
+        f, tau = self._cmd
+        age = self.t - since
+        if age > self.command_timeout + 1e-9:
+            if not self._stale_logged:
+                self._stale_logged = True
+                self.node.logger.warning(f"no command for {age:.3f} s (timeout {self.command_timeout:g} s): motors off")
+            f, tau = 0.0, np.zeros(3)
+        h = steps * self.dt
+        try:
+            self.sim.step(f, tau, h)
+        except QuadsafeError as exc:
+            self.node.logger.error(f"physics step refused ({exc}): motors off")
+            self._cmd = (0.0, np.zeros(3))
+            self.sim.step(0.0, np.zeros(3), h)
+        self._ground()
 
     def _ground(self) -> None:
         """Ground contact: below ground_z the vehicle rests on it, level with its yaw, at rest."""
@@ -355,7 +374,14 @@ class SimNode:
         if self.dropout > 0.0 and self.rng.random() < self.dropout:
             self.counts["dropped_poses"] += 1
             return
-        t_meas, measured = self._history[0]
+        want = self.step_index - self.latency_steps
+        if want < 0:
+            return  # the first latency_s: nothing measured yet (a mocap stream starts late, not stale)
+        k_meas, measured = self._history[0]
+        for k, state in self._history:  # the state latency_s ago (a boundary _step_to stopped at)
+            if k <= want:
+                k_meas, measured = k, state
+        t_meas = k_meas * self.dt
         p = measured.p[0]
         R = measured.R[0]
         if self.position_noise > 0.0:
