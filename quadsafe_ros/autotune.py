@@ -95,12 +95,19 @@ class TuningObjective:
         self.evaluations = 0
         self._log_ratio = math.log(self.hi / self.lo)
 
-    def decode(self, u: ArrayLike) -> Array:
-        """(..., 6) normalised -> (..., 6) physical (kp, kv, kR, kw, gamma1, gamma2)."""
-        ua = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    def decode(self, u: ArrayLike, *, extend_gains: bool = False) -> Array:
+        """(..., 6) normalised -> (..., 6) physical (kp, kv, kR, kw, gamma1, gamma2).
+
+        Normalised values are clipped to [0, 1], except the gains' with
+        ``extend_gains``: the bounds are smooth functions of any positive gains, so
+        finite-difference stencils may reach just past the box's faces (where the
+        optimum often lies) and still measure the derivatives there. gamma stays clipped.
+        """
+        ua = np.asarray(u, dtype=float)
         out = np.empty_like(ua)
-        out[..., :4] = self.lo * np.exp(self._log_ratio * ua[..., :4])
-        out[..., 4:] = GAMMA_EPS + (1.0 - 2.0 * GAMMA_EPS) * ua[..., 4:]
+        ug = ua[..., :4] if extend_gains else np.clip(ua[..., :4], 0.0, 1.0)
+        out[..., :4] = self.lo * np.exp(self._log_ratio * ug)
+        out[..., 4:] = GAMMA_EPS + (1.0 - 2.0 * GAMMA_EPS) * np.clip(ua[..., 4:], 0.0, 1.0)
         return out
 
     def encode(self, x: ArrayLike) -> Array:
@@ -111,9 +118,9 @@ class TuningObjective:
         out[..., 4:] = (np.clip(xa[..., 4:], GAMMA_EPS, 1.0 - GAMMA_EPS) - GAMMA_EPS) / (1.0 - 2.0 * GAMMA_EPS)
         return np.clip(out, 0.0, 1.0)
 
-    def batch(self, u: ArrayLike) -> Array:
+    def batch(self, u: ArrayLike, *, extend_gains: bool = False) -> Array:
         """log objective of every row of ``u`` (K, 6); PENALTY where invalid."""
-        x = self.decode(np.atleast_2d(u))
+        x = self.decode(np.atleast_2d(u), extend_gains=extend_gains)
         self.evaluations += x.shape[0]
         cf = closed_form_bounds(self.problem, x[:, 0], x[:, 1], x[:, 2], x[:, 3], x[:, 4], x[:, 5])
         f = cf.log_objective(self.weights)
@@ -136,6 +143,30 @@ class TuningObjective:
         width = np.diagonal(up - dn)
         g = np.where(width > 0, (f[1 : n + 1] - f[n + 1 :]) / np.where(width > 0, width, 1.0), 0.0)
         return float(f[0]), g
+
+    def value_grad_hessian(self, u: ArrayLike, h: float = 1e-4) -> tuple[float, Array, Array]:
+        """f, gradient and Hessian at ``u`` by central differences: one batched evaluation of 1 + 2n + 2n(n-1) points.
+
+        g_i = (f(+i) - f(-i)) / 2h, H_ii = (f(+i) - 2 f + f(-i)) / h^2,
+        H_ij = (f(+i+j) - f(+i-j) - f(-i+j) + f(-i-j)) / 4h^2. With h = 1e-4 the
+        truncation (~h^2) and rounding (~eps / h^2) errors are both about 1e-8.
+        """
+        u0 = np.asarray(u, dtype=float)
+        n = u0.size
+        eye = np.eye(n) * h
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        rows = [u0[None, :], u0 + eye, u0 - eye]
+        for si, sj in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            rows.append(np.array([u0 + si * eye[i] + sj * eye[j] for i, j in pairs]))
+        f = self.batch(np.vstack(rows), extend_gains=True)
+        f0, fp, fm = f[0], f[1 : n + 1], f[n + 1 : 2 * n + 1]
+        m = len(pairs)
+        q = f[2 * n + 1 :].reshape(4, m)
+        g = (fp - fm) / (2 * h)
+        H = np.diag((fp - 2 * f0 + fm) / h**2)
+        for k, (i, j) in enumerate(pairs):
+            H[i, j] = H[j, i] = (q[0, k] - q[1, k] - q[2, k] + q[3, k]) / (4 * h * h)
+        return float(f0), g, H
 
 
 def straightforward_objective(
@@ -176,6 +207,62 @@ def _local_lbfgsb(obj: TuningObjective, u0: Array, maxiter: int = 200) -> tuple[
     return np.clip(np.asarray(res.x, dtype=float), 0.0, 1.0), float(res.fun)
 
 
+def _local_newton(obj: TuningObjective, u0: Array, maxiter: int = 100, tol: float = 1e-12) -> tuple[Array, float]:
+    """Projected, damped Newton on the box with batched candidate steps (two batched calls per iteration).
+
+    Each iteration takes g and H from one stencil (:meth:`TuningObjective.value_grad_hessian`),
+    fixes the variables held at a face by the gradient, and evaluates in one batch
+    the steps (H_FF + lambda I)^-1 g_F for a ladder of damping values lambda (from
+    plain Newton, when H_FF is positive definite, to a short gradient step), each
+    at full and half length, projected onto the box; the best is taken if it lowers
+    f. The ladder makes one call do what a trust-region's rejected trials would do
+    in several. Stops when no candidate improves, or f has improved by less than
+    ``tol`` (log objective) three iterations running.
+    """
+    u = np.clip(np.asarray(u0, dtype=float), 0.0, 1.0)
+    f, g, H = obj.value_grad_hessian(u)
+    stalled = 0
+    for _ in range(maxiter):
+        at_lo = (u <= 0.0) & (g > 0.0)
+        at_hi = (u >= 1.0) & (g < 0.0)
+        free = ~(at_lo | at_hi)
+        if not np.any(free):
+            break
+        gF = g[free]
+        HF = 0.5 * (H[np.ix_(free, free)] + H[np.ix_(free, free)].T)
+        w, V = np.linalg.eigh(HF)
+        scale = max(float(np.max(np.abs(w))), 1e-12)
+        steps = []
+        for lam in (0.0, 1e-8, 1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
+            shifted = np.maximum(w, 0.0) + lam * scale
+            if np.any(shifted <= 1e-14 * scale):
+                continue  # not positive definite without more damping
+            dF = -(V @ ((V.T @ gF) / shifted))
+            for t in (1.0, 0.5):
+                d = np.zeros_like(u)
+                d[free] = t * dF
+                steps.append(np.clip(u + d, 0.0, 1.0))
+        # Projected gradient steps of lengths 1e-7 .. 0.1: where f has a kink (beta is a
+        # minimum over J's blocks, alpha_0 a minimum too) the quadratic model fails, a short
+        # descent step does not.
+        direction = np.zeros_like(u)
+        direction[free] = -gF / max(float(np.linalg.norm(gF)), 1e-300)
+        for length in 10.0 ** np.arange(-7.0, -0.5, 0.5):
+            steps.append(np.clip(u + length * direction, 0.0, 1.0))
+        cand = np.array(steps)
+        fc = obj.batch(cand)
+        k = int(np.argmin(fc))
+        if not fc[k] < f:
+            break
+        improvement = f - float(fc[k])
+        u = cand[k]
+        f, g, H = obj.value_grad_hessian(u)
+        stalled = stalled + 1 if improvement < tol else 0
+        if stalled >= 3:
+            break
+    return u, f
+
+
 def multistart(
     obj: TuningObjective,
     rng: np.random.Generator,
@@ -183,16 +270,21 @@ def multistart(
     n_samples: int = 4096,
     n_starts: int = 6,
     agree_starts: int = 2,
-    agree_tol: float = 1e-5,
+    agree_tol: float = 1e-4,
+    polish: bool = True,
 ) -> tuple[Array, float]:
-    """Random batch of ``n_samples`` candidates (one vectorised call), L-BFGS-B from the best ``n_starts``.
+    """Random batch of ``n_samples`` candidates (one vectorised call), local searches from the best ``n_starts``.
 
     Starts are taken best-first, skipping candidates within 0.05 (normalised,
-    infinity norm) of an earlier start, so they sample distinct basins. The
-    search stops early once ``agree_starts`` local searches have ended at the
-    same best value (within ``agree_tol`` in log objective, i.e. a relative
-    1e-5 in the bound): independent starts agreeing on the minimum is the usual
-    multistart stopping evidence.
+    infinity norm) of an earlier start, so they sample distinct basins. Each
+    local search is :func:`_local_newton` (a few batched calls). The search stops
+    early once ``agree_starts`` local searches have ended at the same best value
+    (within ``agree_tol`` in log objective, a relative 1e-4 in the bound):
+    independent starts agreeing on the minimum is the usual multistart stopping
+    evidence. ``polish`` then runs L-BFGS-B from the best point: at the optimum
+    the smallest eigenvalue of (4.53) typically becomes double, a kink where
+    Newton steps stall at a relative 1e-5 or so, and the quasi-Newton line
+    searches take the last digits.
     """
     if n_samples < 1 or n_starts < 1:
         raise ParameterError("tuning.multistart", f"n_samples and n_starts must be >= 1, got {n_samples}, {n_starts}")
@@ -208,7 +300,7 @@ def multistart(
     best_u, best_f = u[order[0]], float(f[order[0]])
     agree = 0
     for s in starts:
-        ul, fl = _local_lbfgsb(obj, s)
+        ul, fl = _local_newton(obj, s)
         if abs(fl - best_f) <= agree_tol:
             agree += 1  # another basin led to the same minimum
         elif fl < best_f:
@@ -217,6 +309,10 @@ def multistart(
             best_u, best_f = ul, fl
         if agree >= agree_starts:
             break
+    if polish:
+        up, fp = _local_lbfgsb(obj, best_u)
+        if fp < best_f:
+            best_u, best_f = up, fp
     return best_u, best_f
 
 

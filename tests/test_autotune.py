@@ -49,16 +49,22 @@ def test_closed_form_objective_equals_the_straightforward_one(lk, g, j, r, mass,
         raise
     cf = closed_form_bounds(BoundProblem.from_inputs(vehicle, A_MAX, CERT), *(math.exp(v) for v in lk), g[0], g[1])
     assert bool(cf.valid[()])
+    # Either computation of beta carries the rounding of an eigenvalue problem with
+    # condition number kappa (lambda_max / lambda_min of the pencil (W'_2, M'_22)): that
+    # sets how closely they can agree. It is 1e-12 or so in practice and 1e-8 in the
+    # corners of this domain.
+    lam = np.linalg.eigvals(np.linalg.solve(ref.M22p, ref.W2p)).real
+    rel = max(1e-10, 1e3 * float(lam.max() / lam.min()) * np.finfo(float).eps)
     for name in ("c1", "c2", "beta", "alpha_0", "alpha_1", "alpha_2", "V2_bar"):
-        assert float(getattr(cf, name)) == pytest.approx(getattr(ref, name), rel=1e-7), name
+        assert float(getattr(cf, name)) == pytest.approx(getattr(ref, name), rel=max(rel, 1e-9)), name
     # L spans hundreds of decades over this domain: compare its logarithm (rounding of
     # alpha_1 / beta is amplified by the exponential of (4.50)).
     for name in ("L_p", "L_v", "L_f"):
-        assert math.log(float(getattr(cf, name))) == pytest.approx(math.log(getattr(ref, name)), rel=1e-8, abs=1e-7)
+        assert math.log(float(getattr(cf, name))) == pytest.approx(math.log(getattr(ref, name)), rel=rel, abs=1e-9)
     assert float(cf.t_m) == pytest.approx(ref.t_m, rel=1e-7, abs=1e-12)
     objective = straightforward_objective(vehicle, A_MAX, CERT, w)
     expected = objective([*(math.exp(v) for v in lk), g[0], g[1]])
-    assert float(cf.log_objective(w)) == pytest.approx(math.log(expected), rel=1e-8, abs=1e-7)
+    assert float(cf.log_objective(w)) == pytest.approx(math.log(expected), rel=rel, abs=1e-9)
 
 
 def test_closed_form_is_vectorised_and_flags_invalid_candidates():
