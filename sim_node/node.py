@@ -11,13 +11,14 @@ torque by the inverse of the Crazyflie motor map, motor_mixing.pwm_to_wrench), a
 - ``odom`` (nav_msgs/Odometry): the true state (pose, body-frame velocity, body rates),
   never perturbed: the ground truth for the monitor and the bag;
 - ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the sim time, so that the other
-  nodes run on it with ``use_sim_time``.
+  nodes run on it with ``use_sim_time`` (reliable, depth 1: it serves the best-effort
+  readers of rclpy's/rclcpp's time source and reliable readers too).
 
 QoS: pose and odom are written reliable, keep-last 10. A reliable writer serves reliable
 and best-effort readers alike (a best-effort writer never reaches a reliable reader:
 RViz, ``ros2 topic echo`` and the bag recorder may ask for reliable), while the
 controller and monitor read best-effort (sensor data) so that they accept any mocap
-driver's writer too. ``/clock`` uses the QoS rclpy's time source subscribes with.
+driver's writer too.
 
 The physics: the latest command is held (zero-order hold) and integrated in steps of
 1/``physics_rate`` (>= 500 Hz) with the same Lie-group RK4 as the offline simulator.
@@ -67,6 +68,7 @@ __all__ = ["SimNode", "main"]
 
 MIXING_FRAME: Literal["x"] = "x"  # commands are in the Crazyflie's body frame (see controller_node)
 MAX_CATCH_UP_STEPS = 50  # physics steps per timer tick when behind; beyond that the sim re-anchors (logged)
+CLOCK_QOS = presets.QosProfile("reliable", "volatile", 1)
 STAMP_TOL = 1e-6  # s: stamps go through builtin_interfaces/Time (integer nanoseconds) and back
 
 
@@ -167,7 +169,9 @@ class SimNode:
 
         self.pub_pose = node.create_publisher(convert.POSE, "pose", presets.DEFAULT)
         self.pub_odom = node.create_publisher(convert.ODOM, "odom", presets.DEFAULT)
-        self.pub_clock = node.create_publisher(convert.CLOCK, "/clock", presets.CLOCK) if self.publish_clock else None
+        # /clock: reliable, depth 1. rclpy's and rclcpp's time sources read it best-effort depth 1;
+        # a reliable writer serves them and any reliable reader (a recorder) alike.
+        self.pub_clock = node.create_publisher(convert.CLOCK, "/clock", CLOCK_QOS) if self.publish_clock else None
         if self.command_source == "thrust_torque":
             node.create_subscription(convert.THRUST_TORQUE, "cmd_thrust_torque", self.on_thrust_torque, presets.DEFAULT)
         else:
