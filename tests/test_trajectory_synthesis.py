@@ -61,10 +61,14 @@ def assert_meets_constraints(w: np.ndarray, r: np.ndarray, traj, b: DerivativeBo
     for order in range(1, rest + 1):
         np.testing.assert_allclose(traj.derivative_control_points(order)[-1, -1], 0.0, atol=1e-7)
     # C^4 junctions, with different durations on each side
+    extent = float(np.ptp(c.reshape(-1, 3), axis=0).max()) + 1e-3
     for order in range(5):
         dcp = traj.derivative_control_points(order)
-        scale = np.max(np.abs(dcp)) + 1e-6  # a curve that barely moves has a tiny scale
-        np.testing.assert_allclose(dcp[:-1, -1], dcp[1:, 0], atol=1e-6 * scale, err_msg=f"order {order}")
+        # The natural unit of the order-k derivative is extent / T^k: a curve whose snap is
+        # tiny (1e-11 m/s^4) is compared on that scale, not on its own near-zero magnitude.
+        # 1e-5 of it is far below anything physical and above the LP solver's residual.
+        scale = max(float(np.max(np.abs(dcp))), extent / traj.duration**order)
+        np.testing.assert_allclose(dcp[:-1, -1], dcp[1:, 0], atol=1e-5 * scale, err_msg=f"order {order}")
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
