@@ -1,7 +1,7 @@
 # mocap_bridge parameters (relay of an existing ROS 2 mocap driver).
 /**:
   ros__parameters:
-    source: named_pose_array       # named_pose_array (motion_capture_tracking /poses) or pose_stamped (vrpn_mocap)
+    source: named_pose_array       # named_pose_array (motion_capture_tracking /poses), pose_stamped (vrpn_mocap) or natnet (Motive; natnet_* parameters)
     topic: ""                      # "" = /poses, or /vrpn_mocap/<body_name>/pose
     body_name: ""                  # "" = the namespace's last token (cf1)
     frame_id: world

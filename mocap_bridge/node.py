@@ -13,10 +13,11 @@ Sources (``source``), each a :class:`PoseSource` delivering :class:`RawPose` sam
   (motion_capture_tracking_interfaces/NamedPoseArray, sensor-data QoS); the body is picked
   by ``body_name``;
 - ``pose_stamped``: a relay of a PoseStamped topic such as vrpn_mocap's
-  ``/vrpn_mocap/<body>/pose``.
+  ``/vrpn_mocap/<body>/pose``;
+- ``natnet``: Motive's NatNet stream received directly (mocap_bridge/natnet_source.py).
 
-The seam for the hardware path (issue 7): a NatNet source is one more class with the
-same two methods, registered in :data:`SOURCES`. ``start`` receives the node (for its
+The seam: a source is a class with the two methods of :class:`PoseSource`, registered
+in :data:`SOURCES`. ``start`` receives the node (for its
 subscriptions and timers: a socket source polls non-blocking from a node timer, so every
 callback runs in the node's thread) and ``deliver``/``reject`` callbacks.
 
@@ -126,11 +127,20 @@ class NamedPoseArraySource:
         pass
 
 
+def _natnet_source(topic: str, body: str) -> PoseSource:
+    # Imported on demand: the NatNet parser and sockets are only needed for that source.
+    from .natnet_source import NatNetSource
+
+    return NatNetSource(topic, body)
+
+
 SOURCES: dict[str, tuple[Callable[[str, str], PoseSource], str]] = {
     "named_pose_array": (NamedPoseArraySource, "/poses"),
     "pose_stamped": (PoseStampedSource, "/vrpn_mocap/{body}/pose"),
+    "natnet": (_natnet_source, ""),
 }
-"""source name -> (factory(topic, body), default topic). Issue 7 adds ``natnet`` here."""
+"""source name -> (factory(topic, body), default topic). ``natnet`` (OptiTrack Motive directly,
+mocap_bridge/natnet_source.py) declares its own ``natnet_*`` parameters when selected."""
 
 
 class MocapBridge:

@@ -32,6 +32,9 @@ SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2
 SEED_GAMMAS = (0.5468, 0.6124)
 LAB = load_scenario("lab")
 ENV_KEYS = ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT")
+# The vehicle namespace of the tests: unique per test process, so that even a foreign graph on
+# the same domain id (a process that did not claim it) cannot cross-talk on our topics.
+NS = f"/cf{os.getpid()}"
 
 
 @contextlib.contextmanager
@@ -49,7 +52,7 @@ def in_process_domain() -> Iterator[dict[str, str]]:
                     os.environ[k] = v
 
 
-def make_node(name: str, *ros_args: str, namespace: str = "/cf1") -> Any:
+def make_node(name: str, *ros_args: str, namespace: str = NS) -> Any:
     return create_node(name, argv=["test", "--ros-args", "-r", f"__ns:={namespace}", *ros_args], backend="dds")
 
 

@@ -19,6 +19,7 @@ import pytest
 from dds_helpers import REPO_ROOT, Peer
 from node_harness import (
     LAB,
+    NS,
     LogCapture,
     all_finite,
     in_process_domain,
@@ -242,13 +243,13 @@ def test_nan_poses_over_dds_are_dropped_and_the_node_keeps_running(
     ctl: tuple[ControllerNode, dict[str, Any]], domain: dict[str, str], log: LogCapture
 ) -> None:
     c, taps = ctl
-    peer = Peer(domain, "badpub", "--topic", "/cf1/pose", "--qos", "sensor", "--timeout", "20", name="badpub")
+    peer = Peer(domain, "badpub", "--topic", f"{NS}/pose", "--qos", "sensor", "--timeout", "20", name="badpub")
     try:
         assert spin([c.node], lambda: "non-finite value in field pose.position.x" in log.text, timeout=20)
         assert spin([c.node], lambda: c.counts["invalid_poses"] > 0, timeout=10)
     finally:
         peer.kill()
-    assert "dropped message on /cf1/pose: non-finite value in field pose.position.x" in log.text
+    assert f"dropped message on {NS}/pose: non-finite value in field pose.position.x" in log.text
     # The good samples of the foreign writer have no frame_id: rejected by name, not used.
     assert "rejected pose: pose.header.frame_id: is '', expected 'world'" in log.text
     feed(c, c.node.now(), 3)  # still responsive
@@ -286,7 +287,7 @@ def test_wrong_type_parameter_is_named_and_the_controller_refuses_to_start(
             ControllerNode(node)
     finally:
         node.shutdown()
-    assert main(["controller", "--ros-args", "-r", "__ns:=/cf1", "-p", "pose_timeout_s:=1"]) == 2
+    assert main(["controller", "--ros-args", "-r", f"__ns:={NS}", "-p", "pose_timeout_s:=1"]) == 2
     assert any("pose_timeout_s" in ln and "expects type double" in ln for ln in log.lines("ERROR"))
     assert "cannot start" in log.text
 
@@ -309,7 +310,7 @@ def test_sigterm_publishes_the_stop_command_before_exiting(domain: dict[str, str
     probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, presets.DEFAULT)
     probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, presets.DEFAULT)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "quadsafe_ros", "node", "controller", "--ros-args", "-r", "__ns:=/cf1"],
+        [sys.executable, "-m", "quadsafe_ros", "node", "controller", "--ros-args", "-r", f"__ns:={NS}"],
         env=domain, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     pose_pub = probe.create_publisher(convert.POSE, "pose", presets.DEFAULT)

@@ -41,7 +41,7 @@ def make(domain: dict[str, str]) -> Iterator[Any]:
     made: list[MocapBridge] = []
 
     def build(*ros_args: str) -> tuple[MocapBridge, dict[str, Any]]:
-        b = MocapBridge(make_node("mocap_bridge", *ros_args))
+        b = MocapBridge(make_node("mocap_bridge", "-p", "body_name:=cf1", *ros_args))
         made.append(b)
         return b, tap(b, "pub_pose", "pub_odom")
 
@@ -169,6 +169,6 @@ def test_pose_stamped_relay_over_dds_uses_the_vrpn_topic(make: Any) -> None:
 
 
 def test_unknown_source_is_named_and_defaulted(make: Any, log: LogCapture) -> None:
-    b, _ = make("-p", "source:=natnet")
-    assert "rejected parameter 'source': must be one of ['named_pose_array', 'pose_stamped']" in log.text
+    b, _ = make("-p", "source:=optitrack7")
+    assert "rejected parameter 'source': must be one of ['named_pose_array', 'pose_stamped', 'natnet']" in log.text
     assert b.source.description.startswith("NamedPoseArray relay of /poses")

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from node_harness import LAB, LogCapture, all_finite, in_process_domain, make_node, spin
+from node_harness import LAB, NS, LogCapture, all_finite, in_process_domain, make_node, spin
 
 from planner_node.node import PlannerNode, main
 from quadsafe_ros.plan import Plan, save_plan
@@ -122,7 +122,7 @@ def test_an_unverified_plan_is_never_published(
     try:
         # The lab's plan checked against the seed's 5 m room: its boxes leave that domain.
         code = main(
-            ["planner", "--ros-args", "-r", "__ns:=/cf1", "-p", f"plan_file:={plan_file}", "-p", "scenario:=seed_5m"]
+            ["planner", "--ros-args", "-r", f"__ns:={NS}", "-p", f"plan_file:={plan_file}", "-p", "scenario:=seed_5m"]
         )
         spin([probe], timeout=0.5)
     finally:

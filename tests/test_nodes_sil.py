@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 from dds_helpers import REPO_ROOT
-from node_harness import all_finite, in_process_domain, lab_bounds, line_trajectory, make_node, spin, trajectory_msg
+from node_harness import NS, all_finite, in_process_domain, lab_bounds, line_trajectory, make_node, spin, trajectory_msg
 
 from quadsafe_ros.supervisor import FlightMode
 from quadsafe_ros.transport import convert
@@ -29,7 +29,7 @@ CURVE = line_trajectory(p0=(-0.5, -0.5, 1.0), p1=(-0.2, -0.6, 1.1), duration=3.0
 
 
 def start(env: dict[str, str], name: str, *params: str) -> subprocess.Popen[str]:
-    args = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", "__ns:=/cf1"]
+    args = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={NS}"]
     for p in params:
         args += ["-p", p]
     return subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
