@@ -31,7 +31,9 @@ track and the filter restarts). None of them reaches the controller.
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -194,6 +196,7 @@ class MocapBridge:
         self.counts = {"accepted": 0, **dict.fromkeys(REJECT_REASONS, 0)}
         self._last: tuple[float, np.ndarray] | None = None
         self._reported: dict[str, int] = {}
+        self._last_log: dict[str, float] = {}
         self.pub_pose = node.create_publisher(convert.POSE, "pose", presets.DEFAULT)
         self.pub_odom = node.create_publisher(convert.ODOM, "odom", presets.DEFAULT)
         source.start(node, self.on_raw, self.reject)
@@ -201,10 +204,14 @@ class MocapBridge:
         node.logger.info(f"mocap bridge up: {source.description} -> pose, odom (up axis {self.up_axis})")
 
     def reject(self, reason: str, detail: str) -> None:
+        """Count a rejected sample; log it, at most once per second per reason (the periodic
+        summary gives the totals), so a persistent fault at 100 Hz does not flood the log."""
         self.counts[reason] = self.counts.get(reason, 0) + 1
-        if reason in ("other_body",):
+        if reason == "other_body":
             return  # normal for a multi-body frame: counted, not logged
-        if self.counts[reason] == 1 or reason not in ("untracked",):
+        now = time.monotonic()
+        if now - self._last_log.get(reason, -math.inf) >= 1.0:
+            self._last_log[reason] = now
             self.node.logger.warning(f"rejected pose ({reason}): {detail}")
 
     def on_raw(self, raw: RawPose) -> None:
