@@ -97,11 +97,25 @@ def peak_rss_mb() -> float:
 
 
 def run_ours(
-    label: str, x0: QuadState, trajectory: DesiredTrajectory, t_final: float, method: str, dt: float
+    label: str,
+    x0: QuadState,
+    trajectory: DesiredTrajectory,
+    t_final: float,
+    method: str,
+    dt: float,
+    workers: int = 1,
 ) -> dict[str, Any]:
     cpu0 = time.process_time()
-    r = simulate(x0, trajectory, SEED_GAINS, VehicleParams(), t_final=t_final, method=method, dt=dt)
-    cpu = time.process_time() - cpu0
+    children0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    r = simulate(x0, trajectory, SEED_GAINS, VehicleParams(), t_final=t_final, method=method, dt=dt, workers=workers)
+    children1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # CPU seconds of this process and of its worker processes.
+    cpu = (
+        time.process_time()
+        - cpu0
+        + (children1.ru_utime - children0.ru_utime)
+        + (children1.ru_stime - children0.ru_stime)
+    )
     n = x0.n
     out = {
         "label": label,
@@ -119,7 +133,7 @@ def run_ours(
         "final_p": r.p[-1],
     }
     print(
-        f"  {label:<28s} runs={n:<5d} wall={r.wall_time:8.2f} s (cpu {cpu:8.2f} s)  sim s/wall s={out['sim_per_wall']:8.2f}"
+        f"  {label:<32s} runs={n:<5d} wall={r.wall_time:8.2f} s (cpu {cpu:8.2f} s)  sim s/wall s={out['sim_per_wall']:8.2f}"
         f"  run-s/wall s={out['run_seconds_per_wall']:9.1f}  max||R^T R-I||={out['drift']:.2e}"
         f"  max||e_p||={out['max_ep']:.3f} m  failed={out['failed']}  rhs evals={out['rhs']}",
         flush=True,
@@ -231,6 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rotorpy-runs", type=int, default=None, help="RotorPy runs measured (default 2)")
     parser.add_argument("--no-rotorpy", action="store_true", help="skip the RotorPy peer")
     parser.add_argument("--rk45-batch", action="store_true", help="also time rk45 on the batch (minutes)")
+    parser.add_argument(
+        "--workers", type=int, default=0, help="processes for the batch (default 0: one per CPU; see simulate)"
+    )
     parser.add_argument("--seed", type=int, default=1, help="random seed of the initial states")
     args = parser.parse_args(argv)
 
@@ -260,18 +277,29 @@ def main(argv: list[str] | None = None) -> int:
     rk1 = run_ours("rk45 (rtol 1e-6), 1 run", x0[0:1], trajectory, t_final, "rk45", dt)
     agree = float(np.linalg.norm(lie1["final_p"] - rk1["final_p"]))
     print(f"  lie_rk4 vs rk45 final position: {agree:.2e} m apart")
-    lieN = run_ours(f"lie_rk4, {n_runs} runs", x0[0:n_runs], trajectory, t_final, "lie_rk4", dt)
-    print(f"    recorded result {lieN['bytes'] / 1e6:.0f} MB; peak RSS so far {peak_rss_mb():.0f} MB")
+    workers = min(n_runs, args.workers or (os.cpu_count() or 1))
+    if workers > 1:
+        # The single-process batch over a tenth of the flight (cost per step is constant), for reference.
+        part = max(dt, round(0.1 * t_final / dt) * dt)
+        lieP = run_ours(f"lie_rk4, {n_runs} runs, 1 process", x0[0:n_runs], trajectory, part, "lie_rk4", dt)
+        print(
+            f"    1 process, extrapolated to {t_final:.1f} s: {lieP['wall'] * t_final / part:.0f} s wall "
+            f"({lieP['cpu'] * t_final / part:.0f} s cpu)"
+        )
+    lieN = run_ours(
+        f"lie_rk4, {n_runs} runs, {workers} proc", x0[0:n_runs], trajectory, t_final, "lie_rk4", dt, workers
+    )
+    print(f"    recorded result {lieN['bytes'] / 1e6:.0f} MB; peak RSS of this process {peak_rss_mb():.0f} MB")
     rkN = None
     if args.rk45_batch:
-        rkN = run_ours(f"rk45, {n_runs} runs", x0[0:n_runs], trajectory, t_final, "rk45", dt)
+        rkN = run_ours(f"rk45, {n_runs} runs, {workers} proc", x0[0:n_runs], trajectory, t_final, "rk45", dt, workers)
 
     print("\n(1) orthogonality drift over the flight, max_t ||R^T R - I||_F")
     print(f"  lie_rk4 (RKMK4, dt {dt}):  {lie1['drift']:.2e}  (batch max {lieN['drift']:.2e})")
     print(f"  rk45 (solve_ivp, rtol 1e-6, atol 1e-9):  {rk1['drift']:.2e}")
     target = "met" if lieN["wall"] < t_final else "NOT met"
     print(
-        f"\n    target: {n_runs} runs of {t_final:.1f} s in {lieN['wall']:.1f} s wall "
+        f"\n    target: {n_runs} runs of {t_final:.1f} s in {lieN['wall']:.1f} s wall with {workers} process(es) "
         f"({t_final / lieN['wall']:.2f} x real time for all of them together): {target}"
     )
 

@@ -53,7 +53,12 @@ larger batches; the integration itself only holds a few (N, 18) arrays.
 
 from __future__ import annotations
 
+import itertools
 import math
+import mmap
+import multiprocessing
+import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -277,25 +282,52 @@ class SimResult:
         return np.asarray(np.nanmax(np.linalg.norm(self.errors.e_p, axis=-1), axis=0))
 
 
+def _nan_array(shape: tuple[int, ...], shared: bool) -> Array:
+    if not shared:
+        return np.full(shape, np.nan)
+    # An anonymous mmap is shared with forked workers, which write their runs into it in place.
+    buf = mmap.mmap(-1, max(1, 8 * math.prod(shape)))
+    out = np.frombuffer(buf, dtype=np.float64, count=math.prod(shape)).reshape(shape)
+    out.fill(np.nan)
+    return out
+
+
+_RECORDED = ("p", "v", "R", "w", "e_p", "e_v", "e_R", "e_w", "Psi", "f", "tau")
+
+
 class _Recorder:
     """Preallocated (T, N, ...) buffers; NaN where nothing was recorded."""
 
-    def __init__(self, t_rec: Array, n: int) -> None:
+    t: Array
+    p: Array
+    v: Array
+    R: Array
+    w: Array
+    e_p: Array
+    e_v: Array
+    e_R: Array
+    e_w: Array
+    Psi: Array
+    f: Array
+    tau: Array
+    drift: Array
+
+    def __init__(self, t_rec: Array, n: int, *, shared: bool = False) -> None:
         T = t_rec.shape[0]
         self.t = t_rec
-        nan = np.nan
-        self.p = np.full((T, n, 3), nan)
-        self.v = np.full((T, n, 3), nan)
-        self.R = np.full((T, n, 3, 3), nan)
-        self.w = np.full((T, n, 3), nan)
-        self.e_p = np.full((T, n, 3), nan)
-        self.e_v = np.full((T, n, 3), nan)
-        self.e_R = np.full((T, n, 3), nan)
-        self.e_w = np.full((T, n, 3), nan)
-        self.Psi = np.full((T, n), nan)
-        self.f = np.full((T, n), nan)
-        self.tau = np.full((T, n, 3), nan)
+        shapes = {"R": (T, n, 3, 3), "Psi": (T, n), "f": (T, n)}
+        for name in _RECORDED:
+            setattr(self, name, _nan_array(shapes.get(name, (T, n, 3)), shared))
         self.drift = np.zeros(n)
+
+    def view(self, lo: int, hi: int) -> _Recorder:
+        """A recorder writing runs lo:hi of this one (its drift is its own)."""
+        sub = object.__new__(_Recorder)
+        sub.t = self.t
+        for name in _RECORDED:
+            setattr(sub, name, getattr(self, name)[:, lo:hi])
+        sub.drift = np.zeros(hi - lo)
+        return sub
 
     def state(self, j: int, s: QuadState) -> None:
         self.p[j], self.v[j], self.R[j], self.w[j] = s.p, s.v, s.R, s.w
@@ -357,7 +389,10 @@ def _control(
         mask[np.asarray(exc.runs, dtype=np.intp)] = True
         if not np.any(mask):
             raise
-        raise _RunsFailedError(mask, [f"controller singularity: {exc}"]) from exc
+        # The controller names runs by their index in the batch it was given, which is not the
+        # caller's once runs have dropped out or the batch is split: keep the reason, drop the index.
+        reason = re.sub(r" at (run \d+|\d+ runs \(first: run \d+\))", "", str(exc))
+        raise _RunsFailedError(mask, [f"controller singularity: {reason}"]) from exc
     except QuadsafeError as exc:
         mask, messages = _failing_runs(state, desired, gains, vehicle, attitude)
         if not np.any(mask):  # only jointly failing: cannot attribute it to a run
@@ -409,6 +444,7 @@ def simulate(
     atol: float = 1e-9,
     input_hook: InputHook | None = None,
     attitude: str = "minimal",
+    workers: int = 1,
     progress: bool = False,
 ) -> SimResult:
     """Integrate N closed-loop runs of (2.5)-(2.8) under the controller (2.23) tracking ``trajectory``.
@@ -419,7 +455,12 @@ def simulate(
     "rk45" (adaptive, ``rtol``/``atol``; ``dt`` unused). Records are taken every
     ``record_dt`` (default 0.05 s; for "lie_rk4" a multiple of ``dt``) and at
     ``t_final``. ``attitude`` selects the controller's R_d: "minimal" (2.28) or
-    "yaw" (2.45). See the module docstring for the integrators and failures.
+    "yaw" (2.45). ``workers`` > 1 splits the runs into that many contiguous
+    groups integrated in forked processes (0: one per CPU; POSIX only, else
+    one process), each group still vectorised; records land in shared memory,
+    so results equal the single-process ones for "lie_rk4" (for "rk45" each
+    group has its own step control). See the module docstring for the
+    integrators and failures.
     """
     x0 = _check_initial(initial)
     if not isinstance(trajectory, DesiredTrajectory):
@@ -436,6 +477,10 @@ def simulate(
         raise ParameterError("input_hook", "must be callable (t, f, tau) -> (f, tau)")
     if attitude not in ATTITUDE_MODES:
         raise ParameterError("attitude", f"must be one of {', '.join(ATTITUDE_MODES)}, got {attitude!r}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
+        raise ParameterError("workers", f"must be an integer >= 0 (0: one per CPU), got {workers!r}")
+    stride = 1
+    rdt = DEFAULT_RECORD_DT
     if method == "lie_rk4":
         if record_dt is None:
             stride = max(1, round(DEFAULT_RECORD_DT / h))
@@ -444,13 +489,126 @@ def simulate(
             stride = round(ratio)
             if stride < 1 or abs(ratio - stride) > 1e-6 * ratio:
                 raise ParameterError("record_dt", f"must be a positive multiple of dt = {h}, got {record_dt}")
-        # Overflow in a diverging run is detected (non-finite state) and reported per run; no warning spam.
-        with np.errstate(over="ignore", invalid="ignore"):
-            return _simulate_lie_rk4(x0, trajectory, gains, vehicle, attitude, tf, h, stride, input_hook, progress)
-    rdt = DEFAULT_RECORD_DT if record_dt is None else _positive("record_dt", record_dt)
+    elif record_dt is not None:
+        rdt = _positive("record_dt", record_dt)
     tols = (_positive("rtol", rtol), _positive("atol", atol))
+    job = _Job(method, x0, trajectory, gains, vehicle, attitude, tf, h, stride, rdt, tols, input_hook, progress)
+    n_workers = min(x0.n, int(workers) or (os.cpu_count() or 1))
+    if n_workers > 1 and "fork" in multiprocessing.get_all_start_methods():
+        return _run_parallel(job, n_workers)
+    return _run(job)
+
+
+@dataclass
+class _Job:
+    """The validated arguments of one simulate() call."""
+
+    method: str
+    x0: QuadState
+    trajectory: DesiredTrajectory
+    gains: ControlGains
+    vehicle: VehicleParams
+    attitude: str
+    tf: float
+    h: float
+    stride: int
+    rdt: float
+    tols: tuple[float, float]
+    hook: InputHook | None
+    progress: bool
+
+    def record_times(self) -> Array:
+        if self.method == "lie_rk4":
+            return _lie_grid(self.tf, self.h, self.stride)[1]
+        return _rk45_grid(self.tf, self.rdt)
+
+
+def _run(job: _Job, rec: _Recorder | None = None) -> SimResult:
+    # Overflow in a diverging run is detected (non-finite state) and reported per run; no warning spam.
     with np.errstate(over="ignore", invalid="ignore"):
-        return _simulate_rk45(x0, trajectory, gains, vehicle, attitude, tf, rdt, tols, input_hook, progress)
+        if job.method == "lie_rk4":
+            return _simulate_lie_rk4(
+                job.x0, job.trajectory, job.gains, job.vehicle, job.attitude,
+                job.tf, job.h, job.stride, job.hook, job.progress, rec,
+            )  # fmt: skip
+        return _simulate_rk45(
+            job.x0, job.trajectory, job.gains, job.vehicle, job.attitude,
+            job.tf, job.rdt, job.tols, job.hook, job.progress, rec,
+        )  # fmt: skip
+
+
+# The job of the parallel run in progress: forked workers inherit it (nothing is pickled on the way in).
+_PARALLEL: tuple[_Job, _Recorder] | None = None
+
+
+def _parallel_group(bounds: tuple[int, int]) -> tuple[str, Any]:
+    """Worker: integrate runs lo:hi of the inherited job into the shared recorder."""
+    assert _PARALLEL is not None
+    job, rec = _PARALLEL
+    lo, hi = bounds
+    sub_job = _Job(**{**job.__dict__, "x0": job.x0[lo:hi], "progress": False})
+    try:
+        r = _run(sub_job, rec.view(lo, hi))
+    except ParameterError as exc:
+        return "parameter", (exc.field, exc.problem)
+    except Exception as exc:
+        return "error", f"{type(exc).__name__}: {exc}"
+    return "ok", (r.orthogonality_drift, r.failed, r.failure_message, r.failure_time, r.stats)
+
+
+def _run_parallel(job: _Job, workers: int) -> SimResult:
+    global _PARALLEL
+    wall0 = time.perf_counter()
+    n = job.x0.n
+    rec = _Recorder(job.record_times(), n, shared=True)
+    edges = np.linspace(0, n, workers + 1).round().astype(int)
+    groups = [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
+    _PARALLEL = (job, rec)
+    try:
+        with multiprocessing.get_context("fork").Pool(len(groups)) as pool:
+            outs = pool.map(_parallel_group, groups)
+    finally:
+        _PARALLEL = None
+    fails = _Failures(n)
+    stats: dict[str, Any] = {"workers": len(groups)}
+    for (lo, hi), (kind, payload) in zip(groups, outs, strict=True):
+        if kind == "parameter":
+            raise ParameterError(*payload)
+        if kind == "error":
+            raise QuadsafeError(f"simulate worker (runs {lo}..{hi - 1}) failed: {payload}")
+        drift, failed, messages, times, sub_stats = payload
+        rec.drift[lo:hi] = drift
+        fails.failed[lo:hi] = failed
+        fails.message[lo:hi] = messages
+        fails.time[lo:hi] = times
+        for key, value in sub_stats.items():
+            if key == "rhs_evaluations" and job.method == "rk45":
+                stats[key] = stats.get(key, 0) + value  # each group has its own step control
+            elif key == "status":
+                stats[key] = min(stats.get(key, 0), value)
+            else:
+                stats.setdefault(key, value)
+    return _result(rec, job.trajectory, fails, wall0, job.method, job.h if job.method == "lie_rk4" else None, stats)
+
+
+def _lie_grid(tf: float, h: float, stride: int) -> tuple[int, Array]:
+    """Number of steps and record times of "lie_rk4".
+
+    Step k runs from k h to (k + 1) h, the last one to tf exactly (its length is
+    within (1e-6 h, (1 + 1e-6) h]); records at steps 0, stride, ... and at tf.
+    """
+    n_steps = max(1, math.ceil(tf / h - 1e-6))
+    return n_steps, np.append(np.arange(0, n_steps, stride) * h, tf)
+
+
+def _rk45_grid(tf: float, rdt: float) -> Array:
+    """Record times of "rk45": multiples of rdt, and tf."""
+    n_rec = math.floor(tf / rdt + 1e-9)
+    t_rec: Array = np.arange(n_rec + 1, dtype=float) * rdt
+    if tf - t_rec[-1] > 1e-9 * tf:
+        t_rec = np.append(t_rec, tf)
+    t_rec[-1] = tf
+    return t_rec
 
 
 def _progress_bar(enabled: bool, total: float, unit: str) -> Any:
@@ -472,15 +630,13 @@ def _simulate_lie_rk4(
     stride: int,
     hook: InputHook | None,
     progress: bool,
+    rec: _Recorder | None = None,
 ) -> SimResult:
     wall0 = time.perf_counter()
     n = x0.n
-    n_steps = max(1, math.ceil(tf / h - 1e-6))
-    # Step k runs from k h to (k + 1) h, the last one to tf exactly (its length is within
-    # (1e-6 h, (1 + 1e-6) h]); records at steps 0, stride, ... and at tf.
-    rec_steps = np.arange(0, n_steps, stride)
-    t_rec = np.append(rec_steps * h, tf)
-    rec = _Recorder(t_rec, n)
+    n_steps, t_rec = _lie_grid(tf, h, stride)
+    if rec is None:
+        rec = _Recorder(t_rec, n)
     fails = _Failures(n)
     state = x0
     active: NDArray[np.intp] = np.arange(n)
@@ -577,14 +733,11 @@ def _simulate_rk45(
     tols: tuple[float, float],
     hook: InputHook | None,
     progress: bool,
+    rec: _Recorder | None = None,
 ) -> SimResult:
     wall0 = time.perf_counter()
     n = x0.n
-    n_rec = math.floor(tf / rdt + 1e-9)
-    t_rec: Array = np.arange(n_rec + 1, dtype=float) * rdt
-    if tf - t_rec[-1] > 1e-9 * tf:
-        t_rec = np.append(t_rec, tf)
-    t_rec[-1] = tf
+    t_rec = _rk45_grid(tf, rdt)
     fails = _Failures(n)
     bar = _progress_bar(progress, tf, "s")
     last_t = [0.0]
@@ -629,7 +782,8 @@ def _simulate_rk45(
         fails.mark(np.flatnonzero(~fails.failed), stop_t, f"rk45 stopped: {sol.message}")
         last = Y[-1:] if reached else x0.to_vector()[None]
         Y = np.concatenate([Y, np.repeat(last, t_rec.shape[0] - reached, axis=0)], axis=0)
-    rec = _Recorder(t_rec, n)
+    if rec is None:
+        rec = _Recorder(t_rec, n)
     desired_rec = trajectory.flat_output(t_rec)
     for j in range(t_rec.shape[0]):
         s = QuadState.from_vector(Y[j])

@@ -355,3 +355,32 @@ def test_motor_saturation_caps_every_motor_at_full_pwm() -> None:
     # Run 1 needs f = m g (level, F_d horizontal part only): unsaturated, up to the PWM rounding of
     # half a unit per motor, 4 * 0.5 / (4 kappa) newtons.
     assert r.f[0, 1] == pytest.approx(VEHICLE.mass * VEHICLE.gravity, abs=0.5 / VEHICLE.kappa_pwm + 1e-12)
+
+
+def test_workers_split_the_batch_and_give_the_same_result() -> None:
+    target = np.array([0.0, 0.0, 1.0])
+    x0 = initial_states(target, 5, seed=7)
+    x0.p[3] = target + [0.0, 0.0, 10.0]  # singular from the start (see above), in the second group
+    x0.v[3] = 0.0
+    traj = Hover(target, duration=1.0)
+    one = simulate(x0, traj, SEED_GAINS, VEHICLE, dt=0.01)
+    two = simulate(x0, traj, SEED_GAINS, VEHICLE, dt=0.01, workers=2)
+    assert two.stats.get("workers") == 2
+    for name in ("p", "v", "R", "w", "f", "tau"):
+        np.testing.assert_array_equal(getattr(two, name), getattr(one, name))
+    np.testing.assert_array_equal(two.errors.Psi, one.errors.Psi)
+    np.testing.assert_array_equal(two.orthogonality_drift, one.orthogonality_drift)
+    assert two.failed.tolist() == one.failed.tolist() == [False, False, False, True, False]
+    assert two.failure_message == one.failure_message
+    rk = simulate(x0, traj, SEED_GAINS, VEHICLE, method="rk45", workers=2)
+    assert rk.failed.tolist() == [False, False, False, True, False]
+
+    def wrong_shape(t: float, f: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return f[:0], tau
+
+    with pytest.raises(ParameterError) as exc:  # an error inside a worker reaches the caller intact
+        simulate(x0, traj, SEED_GAINS, VEHICLE, input_hook=wrong_shape, workers=2)
+    assert exc.value.field == "input_hook"
+    with pytest.raises(ParameterError) as exc:
+        simulate(x0, traj, SEED_GAINS, VEHICLE, workers=-1)
+    assert exc.value.field == "workers"
