@@ -308,10 +308,11 @@ class ControllerNode:
     def publish_stop(self) -> None:
         """Motors off (all four PWM 0), reported as FAILSAFE: the last command before the node exits.
 
-        Called once spin() has returned. The DDS backend keeps its writers until the node
-        is shut down; a backend that tears its publishers down inside spin() makes this
-        fail, which is logged (the vehicle's own watchdog then stops it: Crazyflie firmware
-        cuts the motors 2 s after the last setpoint).
+        Called once spin() has returned: both backends keep their writers usable until
+        the node is shut down (the rclpy backend installs no rclpy signal handlers, so
+        Ctrl-C/SIGTERM do not invalidate the context first). Should publishing still fail,
+        it is logged (the vehicle's own watchdog then stops it: Crazyflie firmware cuts the
+        motors 2 s after the last setpoint).
         """
         t = self.node.now()
         self.supervisor.trigger_failsafe(t, "shutdown: motors stopped")

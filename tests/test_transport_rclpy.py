@@ -97,10 +97,12 @@ EXPECTED_IMPORTS = {
     "ParameterDescriptor": "rcl_interfaces.msg",
     "InvalidParameterTypeException": "rclpy.exceptions",
     "ExternalShutdownException": "rclpy.executors",
+    "SignalHandlerOptions": "rclpy.signals",
     "Time": "builtin_interfaces.msg",
     "get_message": "rosidl_runtime_py.utilities",
 }
 ENUM_MEMBERS = {
+    "SignalHandlerOptions": {"NO", "SIGINT", "SIGTERM", "ALL"},
     "HistoryPolicy": {"KEEP_LAST", "KEEP_ALL", "SYSTEM_DEFAULT"},
     "ReliabilityPolicy": {"RELIABLE", "BEST_EFFORT", "SYSTEM_DEFAULT"},
     "DurabilityPolicy": {"TRANSIENT_LOCAL", "VOLATILE", "SYSTEM_DEFAULT"},

@@ -360,8 +360,10 @@ class DdsNode:
 
     # ------------------------------------------------------------------ parameters
 
-    def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
-        return self._params.declare(name, default, description)
+    def declare_parameter(
+        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+    ) -> Any:
+        return self._params.declare(name, default, description, ignore_override=ignore_override)
 
     def get_parameter(self, name: str) -> Any:
         return self._params.get(name)

@@ -89,8 +89,15 @@ class Node(Protocol):
         """info / warning / error / debug, in ROS's console format."""
         ...
 
-    def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
-        """Declare a parameter typed by ``default``; returns the value in effect."""
+    def declare_parameter(
+        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+    ) -> Any:
+        """Declare a parameter typed by ``default``; returns the value in effect.
+
+        An override of the wrong type raises ParameterError naming both types; the caller
+        may then log it and declare again with ``ignore_override=True`` (rclpy's own
+        keyword) to keep running on the default.
+        """
         ...
 
     def get_parameter(self, name: str) -> Any: ...

@@ -392,8 +392,9 @@ class ParameterStore:
         self._overrides = dict(overrides)
         self._declared: dict[str, _Declared] = {}
 
-    def declare(self, name: str, default: Any, description: str = "") -> ParamValue:
-        """Declare ``name`` typed by ``default``; returns the override if given, else the default."""
+    def declare(self, name: str, default: Any, description: str = "", *, ignore_override: bool = False) -> ParamValue:
+        """Declare ``name`` typed by ``default``; returns the override if given (and not
+        ``ignore_override``, as in rclpy), else the default."""
         if not isinstance(name, str) or not name:
             raise ParameterError(f"parameter of {self.fqn}", f"name must be a non-empty string, got {name!r}")
         where = f"parameter '{name}' of {self.fqn}"
@@ -401,7 +402,7 @@ class ParameterStore:
             raise ParameterError(where, "declared twice")
         kind = param_type(default, where=where)
         value: Any = list(default) if isinstance(default, (list, tuple)) else default
-        if name in self._overrides:
+        if name in self._overrides and not ignore_override:
             given, source = self._overrides[name]
             given_kind = param_type(given, where=f"{where} ({source})")
             if given_kind != kind:

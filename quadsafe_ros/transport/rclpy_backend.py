@@ -31,6 +31,8 @@ NaN guards reuse the shared code so both backends behave the same.
 from __future__ import annotations
 
 import math
+import signal
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -112,6 +114,10 @@ class _RclpyTimer:
         self._timer.cancel()
 
 
+def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 class RclpyNode:
     """interface.Node on rclpy (a sourced ROS 2 Jazzy environment)."""
 
@@ -127,7 +133,13 @@ class RclpyNode:
         # section, and the overrides for the unknown-parameter check below.
         self._ros_args = parse_ros_args(args)
         if not rclpy.ok():
-            rclpy.init(args=args)
+            from rclpy.signals import SignalHandlerOptions
+
+            # No rclpy signal handlers: they shut the context down on Ctrl-C before spin()
+            # returns, after which nothing can be published - not even the controller's final
+            # stop command. Ctrl-C then surfaces as KeyboardInterrupt from spin(), and spin()
+            # turns SIGTERM into the same, as the DDS backend does.
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         self._node = Node(name, namespace=namespace or None)
         _live_nodes += 1
         self.name = self._node.get_name()
@@ -140,7 +152,9 @@ class RclpyNode:
 
     # ------------------------------------------------------------------ parameters
 
-    def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
+    def declare_parameter(
+        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+    ) -> Any:
         from rcl_interfaces.msg import ParameterDescriptor
         from rclpy.exceptions import InvalidParameterTypeException
 
@@ -153,7 +167,9 @@ class RclpyNode:
         if name == "use_sim_time" and self._node.has_parameter(name):
             return self._node.get_parameter(name).value  # declared by rclpy's TimeSource
         try:
-            param = self._node.declare_parameter(name, default, ParameterDescriptor(description=description))
+            param = self._node.declare_parameter(
+                name, default, ParameterDescriptor(description=description), ignore_override=ignore_override
+            )
         except InvalidParameterTypeException as exc:
             raise ParameterError(where, f"an override has the wrong type: {exc}") from None
         return param.value
@@ -223,12 +239,18 @@ class RclpyNode:
         from rclpy.executors import ExternalShutdownException
 
         self._check_unknown_parameters()
+        in_main = threading.current_thread() is threading.main_thread()
+        previous = signal.getsignal(signal.SIGTERM) if in_main else None
+        if in_main:
+            signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         try:
             rclpy.spin(self._node)
         except (KeyboardInterrupt, ExternalShutdownException):
+            # The node stays usable: the caller may publish a last command, then shutdown().
             self.logger.info("interrupted, shutting down")
         finally:
-            self.shutdown()
+            if in_main and previous is not None:
+                signal.signal(signal.SIGTERM, previous)
 
     def shutdown(self) -> None:
         global _live_nodes
