@@ -1,0 +1,488 @@
+"""``quadsafe sil``: fly a scenario in software-in-the-loop, the node suite as separate processes over DDS.
+
+    quadsafe sil SCENARIO.yaml|NAME --bag DIR [--namespace /cf1] [--domain N]
+                 [--gains GAINS.json] [--plan PLAN.json] [--real-time-factor X]
+                 [--timeout S] [--seed S] [--noise POS[,ATT]] [--latency S] [--dropout P]
+                 [--pose-rate HZ] [--hold S] [--log-dir DIR] [-p NODE:NAME:=VALUE ...]
+
+What runs (each node a process ``python -m quadsafe_ros node <name> --ros-args ...``, the
+command ``ros2 run`` takes, on Cyclone DDS pinned to loopback):
+
+1. the bag recorder (in this process: every topic, as ``ros2 bag record -a``, into an
+   MCAP rosbag2 at ``--bag``), and a small status listener;
+2. sim_node (publishes /clock, lockstep: each pose waits for the command answering it),
+   controller_node and monitor_node, all on sim time (``use_sim_time``); the planner
+   is started once the recorder has subscribed to their topics, so the bag holds the
+   flight from the first pose;
+3. planner_node: plans the scenario (or loads ``--plan``), verifies and publishes the
+   latched tube and trajectory; the sim places the vehicle at p_d(0), the controller
+   hovers there until the certified initial-state gate (4.62) holds, then tracks.
+
+Time: the graph runs on sim time as fast as the lockstep loop goes
+(``--real-time-factor 0``, the default) or paced at X sim seconds per wall second.
+Nothing of the mission is shortened: the whole trajectory is flown, then the final
+point is held for ``--hold`` sim seconds (the vehicle rests in the target).
+
+The end: when the controller's trajectory time reaches T + hold; after a failsafe,
+once its descent is over; when a node exits by itself (a crash: its last log lines are
+printed); on ``--timeout`` wall seconds; or on Ctrl-C / SIGTERM. Then the sim is stopped
+first (the flight record ends at rest), the other nodes next (SIGTERM; the controller
+publishes its stop command), stragglers killed, and the recorder closes the bag last,
+once every message the nodes sent has arrived. The summary (``quadsafe report`` prints
+the same) is computed from the bag.
+
+Exit status: 0 mission accomplished; 1 target not reached, a bound violated, a failsafe,
+a node crashed or the timeout; 2 bad input; 130 interrupted (the bag is complete).
+Node logs go to ``--log-dir`` (default: the bag's parent folder) as ``<node>.log``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError, QuadsafeError
+
+ROLES = ("sim", "controller", "monitor")  # started before the planner
+STATE_NAMES = {0: "WAITING", 1: "ARMED", 2: "TRACKING", 3: "VIOLATION", 4: "FAILSAFE"}
+FAILSAFE = 4
+FAILSAFE_RECORD_S = 3.0  # sim seconds recorded after a failsafe (the descent, default 2 s, and landing)
+NEVER_ARMED_S = 60.0  # sim seconds (beyond T) to wait for the arming gate before giving up
+SUBSCRIBE_TIMEOUT_S = 60.0  # wall: node start-up (imports) and discovery on a loaded machine
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario YAML file, or a shipped scenario name (seed_5m, lab)")
+    parser.add_argument("--bag", required=True, help="bag directory to create (must not exist)")
+    parser.add_argument("--namespace", default="/cf1", help="the vehicle's namespace (default /cf1)")
+    parser.add_argument("--domain", type=int, default=None, help="DDS domain id (default: $ROS_DOMAIN_ID or 0)")
+    parser.add_argument("--gains", default=None, help="GAINS.json to plan with (default: the planner tunes, 4.63)")
+    parser.add_argument("--plan", default=None, help="PLAN.json to fly (default: the planner plans now)")
+    parser.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=0.0,
+        help="sim seconds per wall second (default 0: as fast as the lockstep loop goes)",
+    )
+    parser.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of the run, s (default 600)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sim's noise and dropouts (default 0)")
+    parser.add_argument(
+        "--noise",
+        default=None,
+        metavar="POS[,ATT]",
+        help="mocap noise: position std [m] and attitude std [rad], e.g. 0.0005,0.001",
+    )
+    parser.add_argument("--latency", type=float, default=0.0, help="pose latency, s (default 0)")
+    parser.add_argument("--dropout", type=float, default=0.0, help="probability a pose is lost (default 0)")
+    parser.add_argument("--pose-rate", type=float, default=100.0, help="pose (mocap) rate, Hz (default 100)")
+    parser.add_argument(
+        "--hold", type=float, default=1.0, help="sim seconds to hold the final point after T (default 1)"
+    )
+    parser.add_argument("--log-dir", default=None, help="node logs (default: the bag's parent folder)")
+    parser.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NODE:NAME:=VALUE",
+        help="extra node parameter, e.g. controller:arm_hold_s:=1.0 (repeatable)",
+    )
+
+
+def _noise(text: str | None) -> tuple[float, float]:
+    if text is None:
+        return 0.0, 0.0
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise ParameterError("--noise", f"expected POS or POS,ATT (numbers), got {text!r}") from None
+    if len(values) not in (1, 2) or any(not (v >= 0.0 and v < 1.0) for v in values):
+        raise ParameterError("--noise", f"expected 1 or 2 standard deviations in [0, 1), got {text!r}")
+    return values[0], values[1] if len(values) == 2 else 0.0
+
+
+def _extra_params(items: list[str]) -> dict[str, list[str]]:
+    out: dict[str, list[str]] = {}
+    for item in items:
+        node, sep, rest = item.partition(":")
+        if not sep or node not in (*ROLES, "planner") or ":=" not in rest:
+            raise ParameterError(
+                "-p", f"expected NODE:NAME:=VALUE with NODE in planner, sim, controller, monitor; got {item!r}"
+            )
+        out.setdefault(node, []).extend(["-p", rest])
+    return out
+
+
+def _abs(path: str | None) -> str:
+    return "" if not path else str(Path(path).resolve())
+
+
+def _check_positive(name: str, value: float, *, zero: bool = False) -> None:
+    if not (value == value and value != float("inf")) or value < 0.0 or (value == 0.0 and not zero):
+        raise ParameterError(name, f"must be {'>= 0' if zero else '> 0'} and finite, got {value!r}")
+
+
+class _Stop:
+    """SIGINT/SIGTERM on ``quadsafe sil``: the first asks for a clean stop, the next hurries it."""
+
+    def __init__(self) -> None:
+        self.requested = threading.Event()
+        self.hurry = threading.Event()
+        self.signal_name = ""
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Stop:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, _frame: FrameType | None) -> None:
+        if self.requested.is_set():
+            self.hurry.set()
+        self.signal_name = signal.Signals(signum).name
+        self.requested.set()
+
+
+class _StatusListener:
+    """Follows the controller's status and the trajectory over DDS to decide when the mission ends."""
+
+    def __init__(self, namespace: str) -> None:
+        from ..transport import qos as presets
+        from ..transport.interface import create_node
+
+        self.node = create_node("sil_status", namespace=namespace, argv=["quadsafe-sil"], backend="dds")
+        self.duration: float | None = None
+        self.stamp: float | None = None  # latest controller status stamp (sim time)
+        self.state: int | None = None
+        self.trajectory_time = -1.0
+        self.tracking_since: float | None = None
+        self.failsafe_at: float | None = None
+        self.failsafe_detail = ""
+        self.first_stamp: float | None = None
+        self.transitions: list[tuple[float, int, str]] = []
+        # Best effort: this listener must never slow the graph down (no acknowledgements).
+        self.node.create_subscription(
+            "quadsafe_msgs/msg/TrackingStatus", "controller_status", self._on_status, presets.SENSOR_DATA
+        )
+        self.node.create_subscription(
+            "quadsafe_msgs/msg/BezierTrajectory", "trajectory", self._on_trajectory, presets.LATCHED
+        )
+
+    def _on_trajectory(self, msg: Any) -> None:
+        self.duration = float(sum(float(d) for d in msg.durations))
+
+    def _on_status(self, msg: Any) -> None:
+        stamp = float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
+        state = int(msg.state)
+        if self.first_stamp is None:
+            self.first_stamp = stamp
+        if state != self.state:
+            self.transitions.append((stamp, state, str(msg.detail)))
+        self.stamp, self.state = stamp, state
+        self.trajectory_time = float(msg.trajectory_time)
+        if self.tracking_since is None and self.trajectory_time >= 0.0:
+            self.tracking_since = stamp - self.trajectory_time
+        if state == FAILSAFE and self.failsafe_at is None:
+            self.failsafe_at, self.failsafe_detail = stamp, str(msg.detail)
+
+    def spin_once(self, timeout_s: float) -> None:
+        self.node.spin_once(timeout_s)
+
+    def shutdown(self) -> None:
+        self.node.shutdown()
+
+
+class _RecorderThread:
+    """The BagRecorder (every topic) in a thread of this process; knows which topics it subscribed."""
+
+    def __init__(self, bag: Path, domain_id: int) -> None:
+        from ..transport.bag_recorder import BagRecorder
+
+        self.subscribed: set[str] = set()
+        self._lock = threading.Lock()
+        self.recorder = BagRecorder(bag, all_topics=True, domain_id=domain_id, on_subscribed=self._on_subscribed)
+        self.error: BaseException | None = None
+        self.stats: Any = None
+        self.thread = threading.Thread(target=self._run, name="bag-recorder", daemon=True)
+
+    def _on_subscribed(self, topic: str, _type: str) -> None:
+        with self._lock:
+            self.subscribed.add(topic)
+
+    def _run(self) -> None:
+        try:
+            self.stats = self.recorder.run()
+        except BaseException as exc:  # reported by the main thread; the bag is closed by run()'s finally
+            self.error = exc
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def has(self, topics: set[str]) -> bool:
+        with self._lock:
+            return topics <= self.subscribed
+
+    def message_count(self) -> int | None:
+        # TODO(lead): a public BagRecorder.message_count would avoid reaching into the writer.
+        writer = getattr(self.recorder, "_writer", None)
+        count = getattr(writer, "message_count", None)
+        return int(count) if isinstance(count, int) else None
+
+    def settle_and_stop(self, quiet_s: float = 0.5, limit_s: float = 5.0) -> None:
+        """Stop once no message arrived for ``quiet_s`` (at most ``limit_s``), then join (bag closed)."""
+        deadline = time.monotonic() + limit_s
+        last = self.message_count()
+        if last is None:
+            time.sleep(1.0)  # no count to watch: give in-flight samples a second on loopback
+        else:
+            since = time.monotonic()
+            while time.monotonic() < deadline and self.thread.is_alive():
+                time.sleep(0.05)
+                now = self.message_count()
+                if now != last:
+                    last, since = now, time.monotonic()
+                elif time.monotonic() - since >= quiet_s:
+                    break
+        self.recorder.stop()
+        self.thread.join(timeout=60.0)
+
+
+def _say(text: str) -> None:
+    print(f"[quadsafe sil] {text}", flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..scenario import load_scenario
+    from ..transport.dds_backend import domain_id_from_env
+    from ._processes import NodeProcess, loopback_environment, node_command, stop_all
+
+    scenario = load_scenario(args.scenario)
+    for name in ("real_time_factor", "latency", "dropout", "hold"):
+        _check_positive(f"--{name.replace('_', '-')}", getattr(args, name), zero=True)
+    for name in ("timeout", "pose_rate"):
+        _check_positive(f"--{name.replace('_', '-')}", getattr(args, name))
+    pos_noise, att_noise = _noise(args.noise)
+    extra = _extra_params(args.param)
+    for flag, path in (("--gains", args.gains), ("--plan", args.plan)):
+        if path and not Path(path).is_file():
+            raise ParameterError(flag, f"{path}: no such file")
+    bag = Path(args.bag)
+    if bag.exists():
+        raise ParameterError("--bag", f"{bag} already exists (choose another directory)")
+    log_dir = Path(args.log_dir) if args.log_dir else bag.resolve().parent
+    log_dir.mkdir(parents=True, exist_ok=True)
+    domain = args.domain if args.domain is not None else domain_id_from_env()
+    env, dds_where = loopback_environment(domain, log_dir)
+    # This process records and listens on the same graph: the same configuration and domain.
+    for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
+        os.environ[key] = env[key]
+    ns = "/" + args.namespace.strip("/")
+    v = scenario.vehicle
+    J = np.asarray(v.J, dtype=float)
+    if np.any(np.diag(np.diag(J)) != J):
+        raise ParameterError(
+            "scenario.vehicle.inertia", "sim_node simulates a diagonal inertia only (its inertia_diagonal)"
+        )
+    scenario_arg = scenario.source if Path(scenario.source).is_file() else args.scenario
+    sim_time = {"use_sim_time": True}
+    params: dict[str, dict[str, Any]] = {
+        "planner": {**sim_time, "scenario": scenario_arg, "gains_file": _abs(args.gains), "plan_file": _abs(args.plan)},
+        "sim": {
+            "publish_clock": True, "lockstep": True, "real_time_factor": float(args.real_time_factor),
+            "pose_rate": float(args.pose_rate), "mass": v.mass, "inertia_diagonal": [float(x) for x in J.diagonal()],
+            "gravity": v.gravity, "arm_length": v.arm_length, "torque_to_thrust": v.torque_to_thrust,
+            "kappa_pwm": v.kappa_pwm, "position_noise_std": pos_noise, "attitude_noise_std": att_noise,
+            "latency_s": float(args.latency), "dropout_probability": float(args.dropout), "seed": int(args.seed),
+        },
+        "controller": {**sim_time, "scenario": scenario_arg},
+        "monitor": {**sim_time, "scenario": scenario_arg},
+    }  # fmt: skip
+    procs = {
+        name: NodeProcess(name, node_command(name, ns, params[name], extra.get(name, ())), log_dir / f"{name}.log")
+        for name in (*ROLES, "planner")
+    }
+    _say(f"scenario {scenario.name} ({scenario.source}), namespace {ns}, DDS domain {domain}, {dds_where}")
+    _say(f"bag {bag}, node logs {log_dir}/<node>.log")
+    with _Stop() as stop:
+        return _fly(args, scenario, bag, ns, env, procs, stop, stop_all)
+
+
+def _fly(
+    args: argparse.Namespace,
+    scenario: Any,
+    bag: Path,
+    ns: str,
+    env: dict[str, str],
+    procs: dict[str, Any],
+    stop: _Stop,
+    stop_all: Callable[..., dict[str, int | None]],
+) -> int:
+    wall0 = time.monotonic()
+    recorder = _RecorderThread(bag, int(env["ROS_DOMAIN_ID"]))
+    recorder.start()
+    listener = _StatusListener(ns)
+    crashed: list[str] = []
+    outcome = ""
+    flight_wall: tuple[float, float] | None = None
+    try:
+        group = 0
+        for name in ROLES:
+            procs[name].start(env, process_group=group)
+            group = group or procs[name].pid
+        needed = {
+            f"{ns}/{t}"
+            for t in ("pose", "odom", "cmd_thrust_torque", "cmd_pwm", "controller_status", "tracking_status")
+        }
+        needed.add("/clock")
+        deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
+        while not recorder.has(needed):
+            listener.spin_once(0.05)
+            crashed = [n for n in ROLES if procs[n].poll() is not None]
+            if crashed or stop.requested.is_set() or time.monotonic() > deadline or recorder.error is not None:
+                break
+        if not (crashed or stop.requested.is_set() or recorder.error):
+            if not recorder.has(needed):
+                outcome = f"the recorder did not see every node's topics within {SUBSCRIBE_TIMEOUT_S:g} s"
+            else:
+                procs["planner"].start(env, process_group=group)
+                _say(
+                    f"sim, controller and monitor up, recorder subscribed ({time.monotonic() - wall0:.1f} s); planner started"
+                )
+                outcome, crashed, flight_wall = _wait_for_mission(args, listener, procs, recorder, stop, wall0)
+        elif crashed:
+            outcome = "a node exited during start-up"
+        elif recorder.error is not None:
+            outcome = f"the recorder failed: {recorder.error}"
+    finally:
+        # Stop order: the sim first (the record ends with the vehicle at rest and the other
+        # nodes' clocks stop), then the rest (the controller publishes its stop command).
+        if stop.hurry.is_set():
+            codes = stop_all(list(procs.values()), timeout=2.0)
+        else:
+            codes = {"sim": procs["sim"].stop(10.0)}
+            codes.update(stop_all([p for n, p in procs.items() if n != "sim"], timeout=10.0))
+        listener.shutdown()
+        recorder.settle_and_stop()
+    wall = time.monotonic() - wall0
+    if stop.requested.is_set() and not outcome:
+        outcome = f"interrupted ({stop.signal_name})"
+    return _report(args, scenario, bag, ns, procs, codes, crashed, outcome, recorder, listener, wall, flight_wall)
+
+
+def _wait_for_mission(
+    args: argparse.Namespace,
+    listener: _StatusListener,
+    procs: dict[str, Any],
+    recorder: _RecorderThread,
+    stop: _Stop,
+    wall0: float,
+) -> tuple[str, list[str], tuple[float, float] | None]:
+    """Spin the listener until the mission ends; returns (why it ended, crashed nodes, wall span of the flight)."""
+    hold = float(args.hold)
+    last_state: int | None = None
+    flight_start: float | None = None
+    while True:
+        listener.spin_once(0.05)
+        now = time.monotonic()
+        crashed = [n for n, p in procs.items() if p.proc is not None and p.poll() is not None]
+        if crashed:
+            return "a node exited by itself", crashed, None
+        if recorder.error is not None:
+            return f"the recorder failed: {recorder.error}", [], None
+        if stop.requested.is_set():
+            return f"interrupted ({stop.signal_name})", [], None
+        if now - wall0 > args.timeout:
+            return f"wall-clock timeout ({args.timeout:g} s)", [], None
+        if listener.state != last_state and listener.state is not None:
+            last_state = listener.state
+            _say(
+                f"controller {STATE_NAMES.get(listener.state, listener.state)} at sim time {listener.stamp:.2f} s"
+                f" (wall {now - wall0:.1f} s)"
+            )
+            if listener.state == 2 and flight_start is None:
+                flight_start = now
+        T = listener.duration
+        if listener.failsafe_at is not None and listener.stamp is not None:
+            if listener.stamp >= listener.failsafe_at + FAILSAFE_RECORD_S:
+                return f"failsafe: {listener.failsafe_detail}", [], None
+        elif T is not None and listener.trajectory_time >= T + hold:
+            return "", [], (flight_start or now, now)
+        # A gate that never admits the start would otherwise run at full speed until the timeout.
+        started = listener.stamp is not None and listener.first_stamp is not None
+        if T is not None and started and listener.tracking_since is None:
+            assert listener.stamp is not None and listener.first_stamp is not None
+            if listener.stamp - listener.first_stamp > NEVER_ARMED_S + T:
+                return (
+                    f"never armed: the certified initial-state gate did not hold within {NEVER_ARMED_S:g} s + T of sim time",
+                    [],
+                    None,
+                )
+
+
+def _report(
+    args: argparse.Namespace,
+    scenario: Any,
+    bag: Path,
+    ns: str,
+    procs: dict[str, Any],
+    codes: dict[str, int | None],
+    crashed: list[str],
+    outcome: str,
+    recorder: _RecorderThread,
+    listener: _StatusListener,
+    wall: float,
+    flight_wall: tuple[float, float] | None,
+) -> int:
+    from ..sil_summary import format_summary, summarize
+    from .report import load_flight
+
+    for name in crashed:
+        p = procs[name]
+        _say(f"{name} exited by itself with code {p.poll()}; last lines of {p.log_path}:")
+        for line in p.tail(15):
+            print(f"    {line}", flush=True)
+    unclean = {n: c for n, c in codes.items() if procs[n].proc is not None and c not in (0, None) and n not in crashed}
+    if unclean:
+        _say(f"nodes that did not stop cleanly (exit codes): {unclean}")
+    if recorder.error is not None:
+        _say(f"the recorder failed: {recorder.error}")
+    if not (bag / "metadata.yaml").exists():
+        _say(f"no complete bag at {bag}")
+        return 1
+    _say(
+        f"bag closed: {bag} ({recorder.stats.total if recorder.stats else '?'} messages), total wall time {wall:.1f} s"
+    )
+    try:
+        flight = load_flight(bag, namespace=ns, scenario=scenario)
+    except QuadsafeError as exc:
+        _say(f"cannot summarise the bag: {exc}")
+        return 1
+    summary = summarize(flight.log, flight.mission)
+    print(format_summary(summary), flush=True)
+    T = flight.mission.duration
+    pace = "as fast as the lockstep loop goes" if args.real_time_factor == 0 else f"paced at {args.real_time_factor:g}x"
+    if summary.speedup is not None:
+        pace += f"; {summary.speedup:.2f}x real time over the recorded flight"
+    print(
+        f"  time                sim time, {pace}. Nothing shortened: the whole trajectory (T = {T:.2f} s) was flown"
+        f" and its end held {args.hold:g} s" + ("" if not outcome else f" (run ended early: {outcome})"),
+        flush=True,
+    )
+    del flight_wall, listener
+    if outcome.startswith("interrupted"):
+        return 130
+    return 0 if summary.ok and not outcome and not crashed and not unclean else 1
