@@ -30,8 +30,7 @@ from node_harness import (
     trajectory_msg,
 )
 
-from controller_node.node import ControllerNode, main
-from quadsafe_ros.errors import ParameterError
+from controller_node.node import ControllerNode
 from quadsafe_ros.motor_mixing import pwm_to_wrench
 from quadsafe_ros.supervisor import FlightMode
 from quadsafe_ros.transport import convert
@@ -278,18 +277,19 @@ def test_invalid_trajectory_over_dds_is_rejected(
         planner.shutdown()
 
 
-def test_wrong_type_parameter_is_named_and_the_controller_refuses_to_start(
+def test_wrong_type_parameter_is_named_and_the_controller_keeps_its_default(
     domain: dict[str, str], log: LogCapture
 ) -> None:
-    node = make_node("controller", "-p", "pose_timeout_s:=1")
+    """Issue 6: a parameter of the wrong type is rejected with a log line naming it; the node
+    keeps running (on the declared default) and still flies."""
+    c, taps = controller("-p", "pose_timeout_s:=1")
     try:
-        with pytest.raises(ParameterError, match="pose_timeout_s"):
-            ControllerNode(node)
+        assert c.supervisor.config.pose_timeout_s == 0.1
+        errors = log.lines("ERROR")
+        assert any("pose_timeout_s" in ln and "expects type double" in ln for ln in errors), errors
+        arm(c, taps)
     finally:
-        node.shutdown()
-    assert main(["controller", "--ros-args", "-r", f"__ns:={NS}", "-p", "pose_timeout_s:=1"]) == 2
-    assert any("pose_timeout_s" in ln and "expects type double" in ln for ln in log.lines("ERROR"))
-    assert "cannot start" in log.text
+        c.node.shutdown()
 
 
 def test_out_of_range_parameters_are_named_and_defaulted(domain: dict[str, str], log: LogCapture) -> None:
