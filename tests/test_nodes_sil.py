@@ -40,10 +40,13 @@ def test_sim_and_controller_in_lockstep_track_within_L_p() -> None:
     with in_process_domain() as env:
         probe = make_node("planner")
         got: dict[str, list[Any]] = {"odom": [], "status": [], "monitor": [], "pwm": []}
-        probe.create_subscription(convert.ODOM, "odom", got["odom"].append, presets.DEFAULT)
-        probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, presets.DEFAULT)
-        probe.create_subscription(convert.TRACKING_STATUS, "tracking_status", got["monitor"].append, presets.DEFAULT)
-        probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, presets.DEFAULT)
+        # The graph runs faster than real time: a deep reader history keeps a loaded test
+        # process from losing samples it has not taken yet (keep-last overwrites).
+        deep = presets.DEFAULT.with_depth(100_000)
+        probe.create_subscription(convert.ODOM, "odom", got["odom"].append, deep)
+        probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, deep)
+        probe.create_subscription(convert.TRACKING_STATUS, "tracking_status", got["monitor"].append, deep)
+        probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, deep)
         traj = probe.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
         traj.publish(trajectory_msg(probe, CURVE, bounds))
         sim_time = "use_sim_time:=true"
