@@ -22,7 +22,7 @@ $(VENV)/.installed: pyproject.toml
 setup: $(VENV)/.installed
 
 demo: $(VENV)/.installed
-	$(VENV)/bin/quadsafe demo --out $(DEMO_OUT)
+	$(VENV)/bin/quadsafe demo seed_5m --out $(DEMO_OUT) --force
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .
