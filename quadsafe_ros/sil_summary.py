@@ -163,7 +163,10 @@ def box_distances(points: ArrayLike, boxes: Sequence[Box]) -> Array:
     lo = np.array([b.lo for b in boxes])  # (K, 3)
     hi = np.array([b.hi for b in boxes])
     gap = np.maximum(np.maximum(lo[None] - p[:, None], p[:, None] - hi[None]), 0.0)  # (N, K, 3)
-    return np.asarray(np.linalg.norm(gap, axis=2))
+    # Scaled by the largest component so that a tiny gap does not underflow to 0 (inside).
+    scale = gap.max(axis=2)
+    safe = np.where(scale > 0.0, scale, 1.0)
+    return np.asarray(scale * np.linalg.norm(gap / safe[..., None], axis=2))
 
 
 @dataclass(frozen=True)

@@ -337,7 +337,6 @@ def _fly(
     listener = _StatusListener(ns)
     crashed: list[str] = []
     outcome = ""
-    flight_wall: tuple[float, float] | None = None
     try:
         group = 0
         for name in ROLES:
@@ -362,7 +361,7 @@ def _fly(
                 _say(
                     f"sim, controller and monitor up, recorder subscribed ({time.monotonic() - wall0:.1f} s); planner started"
                 )
-                outcome, crashed, flight_wall = _wait_for_mission(args, listener, procs, recorder, stop, wall0)
+                outcome, crashed = _wait_for_mission(args, listener, procs, recorder, stop, wall0)
         elif crashed:
             outcome = "a node exited during start-up"
         elif recorder.error is not None:
@@ -380,7 +379,7 @@ def _fly(
     wall = time.monotonic() - wall0
     if stop.requested.is_set() and not outcome:
         outcome = f"interrupted ({stop.signal_name})"
-    return _report(args, scenario, bag, ns, procs, codes, crashed, outcome, recorder, listener, wall, flight_wall)
+    return _report(args, scenario, bag, ns, procs, codes, crashed, outcome, recorder, listener, wall)
 
 
 def _wait_for_mission(
@@ -390,37 +389,34 @@ def _wait_for_mission(
     recorder: _RecorderThread,
     stop: _Stop,
     wall0: float,
-) -> tuple[str, list[str], tuple[float, float] | None]:
-    """Spin the listener until the mission ends; returns (why it ended, crashed nodes, wall span of the flight)."""
+) -> tuple[str, list[str]]:
+    """Spin the listener until the mission ends; returns (why it ended, "" when complete; crashed nodes)."""
     hold = float(args.hold)
     last_state: int | None = None
-    flight_start: float | None = None
     while True:
         listener.spin_once(0.05)
         now = time.monotonic()
         crashed = [n for n, p in procs.items() if p.proc is not None and p.poll() is not None]
         if crashed:
-            return "a node exited by itself", crashed, None
+            return "a node exited by itself", crashed
         if recorder.error is not None:
-            return f"the recorder failed: {recorder.error}", [], None
+            return f"the recorder failed: {recorder.error}", []
         if stop.requested.is_set():
-            return f"interrupted ({stop.signal_name})", [], None
+            return f"interrupted ({stop.signal_name})", []
         if now - wall0 > args.timeout:
-            return f"wall-clock timeout ({args.timeout:g} s)", [], None
+            return f"wall-clock timeout ({args.timeout:g} s)", []
         if listener.state != last_state and listener.state is not None:
             last_state = listener.state
             _say(
                 f"controller {STATE_NAMES.get(listener.state, listener.state)} at sim time {listener.stamp:.2f} s"
                 f" (wall {now - wall0:.1f} s)"
             )
-            if listener.state == 2 and flight_start is None:
-                flight_start = now
         T = listener.duration
         if listener.failsafe_at is not None and listener.stamp is not None:
             if listener.stamp >= listener.failsafe_at + FAILSAFE_RECORD_S:
-                return f"failsafe: {listener.failsafe_detail}", [], None
+                return f"failsafe: {listener.failsafe_detail}", []
         elif T is not None and listener.trajectory_time >= T + hold:
-            return "", [], (flight_start or now, now)
+            return "", []
         # A gate that never admits the start would otherwise run at full speed until the timeout.
         started = listener.stamp is not None and listener.first_stamp is not None
         if T is not None and started and listener.tracking_since is None:
@@ -429,7 +425,6 @@ def _wait_for_mission(
                 return (
                     f"never armed: the certified initial-state gate did not hold within {NEVER_ARMED_S:g} s + T of sim time",
                     [],
-                    None,
                 )
 
 
@@ -445,7 +440,6 @@ def _report(
     recorder: _RecorderThread,
     listener: _StatusListener,
     wall: float,
-    flight_wall: tuple[float, float] | None,
 ) -> int:
     from ..sil_summary import format_summary, summarize
     from .report import load_flight
@@ -476,13 +470,12 @@ def _report(
     T = flight.mission.duration
     pace = "as fast as the lockstep loop goes" if args.real_time_factor == 0 else f"paced at {args.real_time_factor:g}x"
     if summary.speedup is not None:
-        pace += f"; {summary.speedup:.2f}x real time over the recorded flight"
-    print(
-        f"  time                sim time, {pace}. Nothing shortened: the whole trajectory (T = {T:.2f} s) was flown"
-        f" and its end held {args.hold:g} s" + ("" if not outcome else f" (run ended early: {outcome})"),
-        flush=True,
-    )
-    del flight_wall, listener
+        pace += f", {summary.speedup:.2f}x real time over the recorded flight"
+    if outcome:
+        what = f"the run ended early ({outcome}) at trajectory time {max(listener.trajectory_time, 0.0):.2f} s of T = {T:.2f} s"
+    else:
+        what = f"nothing shortened: the whole trajectory (T = {T:.2f} s) was flown and its end held {args.hold:g} s"
+    print(f"  time                sim time ({pace}); {what}", flush=True)
     if outcome.startswith("interrupted"):
         return 130
     return 0 if summary.ok and not outcome and not crashed and not unclean else 1
