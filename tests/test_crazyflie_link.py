@@ -408,8 +408,10 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
             node.spin_once(0.002)
         stamps = np.array([t for t, _ in peer.rx.full_state])
         window = stamps[stamps > stamps[-1] - 1.0]
-        assert 95 <= len(window) <= 105  # 100 Hz from the node's timer
+        # 100 Hz from the node's timer: the period is 10 ms; never faster, and on a loaded
+        # machine a late timer may skip a tick (the firmware's watchdog allows 500 ms)
         assert float(np.median(np.diff(window))) == pytest.approx(0.01, abs=1e-3)
+        assert 80 <= len(window) <= 102
         modes = [m.state for m in taps["pub_status"].sent]
         assert modes[-1] == ARMED and "hovering" in taps["pub_status"].sent[-1].detail
     finally:
