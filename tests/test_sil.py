@@ -256,6 +256,7 @@ def test_a_node_that_cannot_start_is_reported_with_its_log(env: dict[str, str], 
         (["--plan", "no/such/plan.json"], "--plan"),
         (["--real-time-factor", "-1"], "--real-time-factor"),
         (["--timeout", "0"], "--timeout"),
+        (["--domain", "233"], "--domain"),
     ],
 )
 def test_bad_input_exits_2_naming_it(
@@ -271,5 +272,9 @@ def test_an_existing_bag_is_never_overwritten(tmp_path: Path, capsys: pytest.Cap
     (tmp_path / "bag" / "keep.txt").write_text("earlier flight")
     assert cli_main(["sil", "lab", "--bag", str(tmp_path / "bag")]) == 2
     assert "already exists" in capsys.readouterr().err
+    assert (tmp_path / "bag" / "keep.txt").read_text() == "earlier flight"
+    # --overwrite replaces a bag, never a folder holding anything else.
+    assert cli_main(["sil", "lab", "--bag", str(tmp_path / "bag"), "--overwrite"]) == 2
+    assert "holds more than a bag" in capsys.readouterr().err
     assert (tmp_path / "bag" / "keep.txt").read_text() == "earlier flight"
     assert cli_main(["sil", "no_such_scenario", "--bag", str(tmp_path / "b2")]) == 2

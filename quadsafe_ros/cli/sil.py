@@ -63,6 +63,9 @@ SUBSCRIBE_TIMEOUT_S = 60.0  # wall: node start-up (imports) and discovery on a l
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML file, or a shipped scenario name (seed_5m, lab)")
     parser.add_argument("--bag", required=True, help="bag directory to create (must not exist)")
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace an existing bag directory (only one holding just a bag)"
+    )
     parser.add_argument("--namespace", default="/cf1", help="the vehicle's namespace (default /cf1)")
     parser.add_argument("--domain", type=int, default=None, help="DDS domain id (default: $ROS_DOMAIN_ID or 0)")
     parser.add_argument("--gains", default=None, help="GAINS.json to plan with (default: the planner tunes, 4.63)")
@@ -121,6 +124,19 @@ def _extra_params(items: list[str]) -> dict[str, list[str]]:
             )
         out.setdefault(node, []).extend(["-p", rest])
     return out
+
+
+def _remove_old_bag(bag: Path) -> None:
+    """Delete ``bag`` if it holds a rosbag2 bag and nothing else (never a folder of other files)."""
+    import shutil
+
+    if not bag.is_dir():
+        raise ParameterError("--bag", f"{bag} exists and is not a bag directory: not overwriting it")
+    files = list(bag.iterdir())
+    others = sorted(f.name for f in files if not (f.is_file() and (f.name == "metadata.yaml" or f.suffix == ".mcap")))
+    if others:
+        raise ParameterError("--bag", f"{bag} holds more than a bag ({others[:3]}): not overwriting it")
+    shutil.rmtree(bag)
 
 
 def _abs(path: str | None) -> str:
@@ -280,12 +296,16 @@ def run(args: argparse.Namespace) -> int:
     for flag, path in (("--gains", args.gains), ("--plan", args.plan)):
         if path and not Path(path).is_file():
             raise ParameterError(flag, f"{path}: no such file")
+    domain = args.domain if args.domain is not None else domain_id_from_env()
+    if not 0 <= domain <= 232:
+        raise ParameterError("--domain", f"must be a DDS domain id in 0..232, got {domain}")
     bag = Path(args.bag)
+    if bag.exists() and args.overwrite:
+        _remove_old_bag(bag)
     if bag.exists():
-        raise ParameterError("--bag", f"{bag} already exists (choose another directory)")
+        raise ParameterError("--bag", f"{bag} already exists (choose another directory, or --overwrite)")
     log_dir = Path(args.log_dir) if args.log_dir else bag.resolve().parent
     log_dir.mkdir(parents=True, exist_ok=True)
-    domain = args.domain if args.domain is not None else domain_id_from_env()
     env, dds_where = loopback_environment(domain, log_dir)
     # This process records and listens on the same graph: the same configuration and domain.
     for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):

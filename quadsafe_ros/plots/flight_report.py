@@ -72,7 +72,8 @@ def plot_flight(
             top.plot(xs, ys, **kw)  # type: ignore[arg-type]
 
     for i, o in enumerate(obstacles):
-        rect(o.lo, o.hi, fill=True, color="0.45", alpha=0.8, label="obstacles" if i == 0 else None)
+        # Seen from above, an obstacle under or over the path looks crossed: hence "any height".
+        rect(o.lo, o.hi, fill=True, color="0.45", alpha=0.5, label="obstacles (any height)" if i == 0 else None)
         if margin:
             rect(
                 o.lo - margin,
