@@ -45,6 +45,9 @@ becomes non-finite is treated the same way.
 it advances a vehicle under a constant (f, tau) with the same
 :func:`lie_rk4_step`.
 
+``workers`` > 1 splits the runs into groups integrated in forked processes
+(each group vectorised as above) that write their records into shared memory.
+
 Memory: a record holds 35 float64 per run (p, v, w, R, e_p, e_v, e_R, e_w, Psi,
 f, tau), i.e. 5.6 kB per run and simulated second at the default record_dt of
 0.05 s; 1000 runs of the 146 s mission take about 0.82 GB. Raise record_dt for

@@ -57,17 +57,37 @@ def vee(m: ArrayLike) -> Array:
 
 
 def exp_so3(w: ArrayLike) -> Array:
-    """Exponential map so(3) -> SO(3) by Rodrigues' formula (appendix A.1.5)."""
+    """Exponential map so(3) -> SO(3) by Rodrigues' formula (appendix A.1.5).
+
+    R = I + a hat(w) + b hat(w)^2 with a = sin(t)/t, b = (1 - cos t)/t^2, t = |w|,
+    written entry by entry (hat(w)^2 = w w^T - t^2 I): the simulator calls this
+    four times per step on thousands of runs. b is evaluated as 2 sin^2(t/2)/t^2,
+    free of the cancellation in 1 - cos t at small t.
+    """
     w = np.asarray(w, dtype=float)
-    theta = np.linalg.norm(w, axis=-1)[..., None, None]
-    k = hat(w)
-    small = theta < 1e-8
-    safe = np.where(small, 1.0, theta)
-    # Taylor expansions near 0 keep the map smooth and exact to machine precision.
-    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + a * k + b * (k @ k)
+    x, y, z = w[..., 0], w[..., 1], w[..., 2]
+    t2 = x * x + y * y + z * z
+    t = np.sqrt(t2)
+    small = t < 1e-4
+    safe = np.where(small, 1.0, t)
+    half = np.sin(0.5 * safe) / safe
+    # Taylor expansions below 1e-4 (truncation error < 1e-22) keep the map smooth and exact.
+    a = np.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * half * half)
+    out = np.empty(w.shape[:-1] + (3, 3))
+    bx, by = b * x, b * y
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    ax, ay, az = a * x, a * y, a * z
+    out[..., 0, 0] = 1.0 - b * (y * y + z * z)
+    out[..., 1, 1] = 1.0 - b * (x * x + z * z)
+    out[..., 2, 2] = 1.0 - b * (x * x + y * y)
+    out[..., 0, 1] = bxy - az
+    out[..., 1, 0] = bxy + az
+    out[..., 0, 2] = bxz + ay
+    out[..., 2, 0] = bxz - ay
+    out[..., 1, 2] = byz - ax
+    out[..., 2, 1] = byz + ax
+    return out
 
 
 def log_so3(r: ArrayLike) -> Array:
