@@ -197,6 +197,9 @@ class MissionSummary:
     pwm_commands: int  # commands of the flight (the final stop at shutdown excluded)
     pwm_saturated: int
     counts: Mapping[str, int]
+    odom_samples: int
+    odom_period: float | None  # median interval between true-state samples [s]
+    odom_max_gap: float | None  # the largest interval: a lost sample shows here
     sim_duration: float
     wall_duration: float | None
     problems: tuple[str, ...]
@@ -323,6 +326,9 @@ def summarize(log: FlightLog, mission: Mission) -> MissionSummary:
         pwm_commands=n_pwm,
         pwm_saturated=int(np.count_nonzero(log.pwm_saturated[:n_pwm])),
         counts=dict(log.counts),
+        odom_samples=len(log.odom_t),
+        odom_period=float(np.median(np.diff(log.odom_t))) if len(log.odom_t) > 1 else None,
+        odom_max_gap=float(np.max(np.diff(log.odom_t))) if len(log.odom_t) > 1 else None,
         sim_duration=float(log.odom_t[-1] - log.odom_t[0]) if len(log.odom_t) > 1 else 0.0,
         wall_duration=log.wall_duration,
         problems=tuple(problems),
@@ -360,6 +366,10 @@ def format_summary(s: MissionSummary) -> str:
             f"M{i + 1} {int(lo)}..{int(hi)}" for i, (lo, hi) in enumerate(zip(s.pwm_min, s.pwm_max, strict=True))
         )
         lines.append(f"  PWM                 {motors}; saturated {s.pwm_saturated} of {s.pwm_commands} commands")
+    if s.odom_period is not None and s.odom_max_gap is not None and s.odom_period > 0:
+        lines.append(
+            f"  state samples       {s.odom_samples} at {1.0 / s.odom_period:.0f} Hz, largest gap {s.odom_max_gap:.3f} s"
+        )
     speed = "" if s.speedup is None else f", {s.speedup:.2f}x real time"
     wall = "unknown" if s.wall_duration is None else f"{s.wall_duration:.2f} s"
     lines.append(f"  duration            sim {s.sim_duration:.2f} s, wall {wall}{speed}")

@@ -163,6 +163,7 @@ def test_a_good_flight_reaches_the_target_within_the_bounds() -> None:
     # The final stop at shutdown (all motors 0) is not part of the flight's PWM range.
     assert s.pwm_min is not None and s.pwm_min.min() >= 39000 and s.pwm_commands == len(f["t"])
     assert s.speedup == pytest.approx(s.sim_duration / 2.0)
+    assert s.odom_period == pytest.approx(1.0 / RATE) and s.odom_max_gap == pytest.approx(1.0 / RATE)
     text = format_summary(s)
     assert "mission lab: OK" in text and f"(ratio {s.ratio_p:.3f})" in text
 
@@ -209,6 +210,16 @@ def test_a_failsafe_fails_the_mission_but_the_shutdown_stop_does_not() -> None:
     assert summarize(as_log(flight()), MISSION).failsafe is None
     s = summarize(as_log(flight(failsafe_at=5.0)), MISSION)
     assert s.failsafe == "stale pose" and not s.ok
+
+
+def test_a_lost_state_sample_shows_as_a_gap() -> None:
+    f = flight()
+    keep = np.ones(len(f["t"]), dtype=bool)
+    keep[[400, 401, 402]] = False  # three samples lost in a row: a 40 ms hole
+    log = as_log(f, odom_t=f["t"][keep], position=f["p"][keep], speed=f["speed"][keep])
+    s = summarize(log, MISSION)
+    assert s.odom_max_gap == pytest.approx(4.0 / RATE) and s.odom_period == pytest.approx(1.0 / RATE)
+    assert "largest gap 0.040 s" in format_summary(s)
 
 
 def test_never_tracking_is_a_failure() -> None:

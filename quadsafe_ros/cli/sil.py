@@ -31,6 +31,11 @@ publishes its stop command), stragglers killed, and the recorder closes the bag 
 once every message the nodes sent has arrived. The summary (``quadsafe report`` prints
 the same) is computed from the bag.
 
+DDS: the processes talk over Cyclone DDS pinned to loopback (127.0.0.1, no multicast),
+on ``--domain`` (default $ROS_DOMAIN_ID or 0). With CYCLONEDDS_URI set, that configuration
+is used instead, e.g. to watch the flight from ``ros2 topic echo`` on a ROS 2 machine
+whose rmw_cyclonedds uses the same file.
+
 Exit status: 0 mission accomplished; 1 target not reached, a bound violated, a failsafe,
 a node crashed or the timeout; 2 bad input; 130 interrupted (the bag is complete).
 Node logs go to ``--log-dir`` (default: the bag's parent folder) as ``<node>.log``.
