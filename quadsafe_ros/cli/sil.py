@@ -62,7 +62,8 @@ STATE_NAMES = {0: "WAITING", 1: "ARMED", 2: "TRACKING", 3: "VIOLATION", 4: "FAIL
 FAILSAFE = 4
 FAILSAFE_RECORD_S = 3.0  # sim seconds recorded after a failsafe (the descent, default 2 s, and landing)
 NEVER_ARMED_S = 60.0  # sim seconds (beyond T) to wait for the arming gate before giving up
-SUBSCRIBE_TIMEOUT_S = 60.0  # wall: node start-up (imports) and discovery on a loaded machine
+SUBSCRIBE_TIMEOUT_S = 60.0
+LOCKSTEP_TIMEOUT_S = 5.0  # wall seconds the sim waits for the command answering a pose  # wall: node start-up (imports) and discovery on a loaded machine
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -328,6 +329,9 @@ def run(args: argparse.Namespace) -> int:
         "planner": {**sim_time, "scenario": scenario_arg, "gains_file": _abs(args.gains), "plan_file": _abs(args.plan)},
         "sim": {
             "publish_clock": True, "lockstep": True, "real_time_factor": float(args.real_time_factor),
+            # Sim time stands still while the sim waits, so a long wait costs nothing but wall
+            # time; a short one would let a starved controller (a loaded machine) miss poses.
+            "lockstep_timeout_s": LOCKSTEP_TIMEOUT_S,
             "pose_rate": float(args.pose_rate), "mass": v.mass, "inertia_diagonal": [float(x) for x in J.diagonal()],
             "gravity": v.gravity, "arm_length": v.arm_length, "torque_to_thrust": v.torque_to_thrust,
             "kappa_pwm": v.kappa_pwm, "position_noise_std": pos_noise, "attitude_noise_std": att_noise,
