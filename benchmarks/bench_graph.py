@@ -260,9 +260,11 @@ def sil_cpu(scenario: str, env: dict[str, str], work: Path) -> dict[str, Any]:
             cpu = _proc_cpu(pid)
             if cpu is None:
                 continue
-            row = seen.setdefault(
-                pid, {"role": "sil (recorder, listener)" if pid == proc.pid else _role(pid), "first": now}
-            )
+            row = seen.setdefault(pid, {"role": "sil (recorder, listener)" if pid == proc.pid else "?", "first": now})
+            if row["role"] == "?":
+                # Right after fork the child's cmdline is still the parent's: resolve it once exec'd.
+                role = _role(pid)
+                row["role"] = role if role in ("planner", "sim", "controller", "monitor") else "?"
             row["cpu"], row["last"] = cpu, now
             if "tracking" in marks and pid not in at_tracking:
                 at_tracking[pid] = cpu
