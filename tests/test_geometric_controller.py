@@ -245,8 +245,9 @@ def test_desired_attitude_is_a_rotation_with_exact_rates(
         Rm, wm, _ = at(-h)
         np.testing.assert_allclose(w[0], vee(R.T @ (Rp[0] - Rm[0]) / (2 * h)), atol=1e-5)  # (2.26)
         np.testing.assert_allclose(wd[0], (wp[0] - wm[0]) / (2 * h), atol=1e-4)  # (2.27)
-        if attitude == "yaw" and F[2] > 0.0:
-            # Upright, the ZYX yaw of (2.45) is psi_d (upside down it is psi_d + pi).
+        if attitude == "yaw" and F[2] > 0.1 * np.linalg.norm(F):
+            # Upright, the ZYX yaw of (2.45) is psi_d (upside down it is psi_d + pi). With b3d
+            # nearly horizontal the ZYX angles are in gimbal lock and yaw is not defined.
             assert euler_zyx_from_rotation(R)[2] == pytest.approx(np.arctan2(np.sin(psi), np.cos(psi)), abs=1e-9)
 
 
