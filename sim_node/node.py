@@ -290,8 +290,14 @@ class SimNode:
             self.node.logger.warning(f"sim is {due} physics steps behind wall time: re-anchoring (time runs slower)")
             self._reanchor()
             due = 1
-        if due > 0:
-            self._step_to(self.step_index + due)
+        target = self.step_index + due
+        if self._cmd_at is None:
+            # Holding before the first command: move on whole pose periods only, so the first
+            # command always finds the sim on a pose instant and lockstep is deterministic
+            # (no wall-timing-dependent partial period flown with it).
+            target = (target // self.substeps) * self.substeps
+        if target > self.step_index:
+            self._step_to(target)
 
     def _reanchor(self) -> None:
         self._anchor_wall, self._anchor_step = time.monotonic(), self.step_index
