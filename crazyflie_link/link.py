@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import queue
 import struct
 import threading
 import time
@@ -175,7 +176,16 @@ class Radio(Protocol):
 
 
 class CflibRadio:
-    """A cflib ``Crazyflie`` on ``uri``: connection with full parameter download, and the sends the modes use."""
+    """A cflib ``Crazyflie`` on ``uri``: connection with full parameter download, and the sends the modes use.
+
+    Packets go out from one sender thread (a FIFO queue), never from the caller: cflib 0.1.34
+    deadlocks when a send fails inside ``Crazyflie.send_packet`` (it holds its send lock, runs
+    the disconnect callbacks, and those join the latency-ping thread, which waits for that
+    lock; seen with the udp:// driver). With the sender apart, the node keeps running and its
+    radio-silence check still fires; ``close`` gives up on a stuck cflib after a timeout.
+    """
+
+    QUEUE = 64
 
     def __init__(self, uri: str, clock: Callable[[], float] = time.monotonic) -> None:
         try:
@@ -189,9 +199,14 @@ class CflibRadio:
         self.lost_reason: str | None = None
         self.last_rx = clock()
         self.link_quality: float | None = None
+        self.dropped = 0  # sends refused because the sender is stuck (queue full)
+        self.send_errors: list[str] = []
         self.cf = Crazyflie(rw_cache=None)
         self._connected = threading.Event()
         self._failed: str | None = None
+        self._queue: queue.Queue[Callable[[], None] | None] = queue.Queue(maxsize=self.QUEUE)
+        self._sender = threading.Thread(target=self._send_loop, name="crazyflie-link-sender", daemon=True)
+        self._sender.start()
         self.cf.fully_connected.add_callback(lambda uri: self._connected.set())
         self.cf.connection_failed.add_callback(self._on_failed)
         self.cf.connection_lost.add_callback(self._on_lost)
@@ -211,6 +226,26 @@ class CflibRadio:
 
     def _on_quality(self, quality: float) -> None:
         self.link_quality = float(quality)
+
+    def _send_loop(self) -> None:
+        while True:
+            job = self._queue.get()
+            if job is None:
+                return
+            try:
+                job()
+            except Exception as exc:
+                self.send_errors.append(str(exc))
+
+    def _submit(self, job: Callable[[], None]) -> None:
+        try:
+            self._queue.put_nowait(job)
+        except queue.Full:
+            self.dropped += 1
+
+    def pending(self) -> int:
+        """Packets queued for the sender thread and not yet handed to cflib."""
+        return self._queue.qsize()
 
     def connect(self, timeout: float) -> None:
         self.cf.open_link(self.uri)
@@ -245,24 +280,24 @@ class CflibRadio:
         return got
 
     def write_param_async(self, name: str, value: float) -> None:
-        self.cf.param.set_value(name, value)
+        self.cf.param.set_value(name, value)  # queued by cflib's own parameter thread
 
     def send_full_state(self, sp: FullStateSetpoint) -> None:
-        self.cf.commander.send_full_state_setpoint(*sp.cflib_args())
+        args = sp.cflib_args()
+        self._submit(lambda: self.cf.commander.send_full_state_setpoint(*args))
 
     def send_stop(self) -> None:
-        self.cf.commander.send_stop_setpoint()
+        self._submit(self.cf.commander.send_stop_setpoint)
 
     def notify_stop(self) -> None:
-        self.cf.commander.send_notify_setpoint_stop()
+        self._submit(self.cf.commander.send_notify_setpoint_stop)
 
     def land(self, height: float, duration: float) -> None:
-        self.cf.high_level_commander.land(height, duration)
+        self._submit(lambda: self.cf.high_level_commander.land(height, duration))
 
     def send_extpose(self, p: NDArray[np.float64], q: NDArray[np.float64]) -> None:
-        self.cf.extpos.send_extpose(
-            float(p[0]), float(p[1]), float(p[2]), float(q[0]), float(q[1]), float(q[2]), float(q[3])
-        )
+        v = [float(x) for x in (*p[:3], *q[:4])]
+        self._submit(lambda: self.cf.extpos.send_extpose(*v))
 
     def send_generic(self, payload: bytes) -> None:
         from cflib.crtp.crtpstack import CRTPPacket, CRTPPort
@@ -271,9 +306,18 @@ class CflibRadio:
         pk.port = CRTPPort.COMMANDER_GENERIC
         pk.channel = 0
         pk.data = payload
-        self.cf.send_packet(pk)
+        self._submit(lambda: self.cf.send_packet(pk))
 
-    def close(self) -> None:
+    def close(self, timeout: float = 2.0) -> None:
+        """Flush the queued packets, then close the cflib link (both bounded by ``timeout``)."""
+        with contextlib.suppress(queue.Full):
+            self._queue.put(None, timeout=timeout)
+        self._sender.join(timeout)
+        closer = threading.Thread(target=self._close_link, name="crazyflie-link-close", daemon=True)
+        closer.start()
+        closer.join(timeout)
+
+    def _close_link(self) -> None:
         with contextlib.suppress(Exception):
             self.cf.close_link()
 
@@ -350,15 +394,14 @@ class CrazyflieLink:
             for name, value in params.items():
                 if not math.isclose(confirmed[name], value, rel_tol=1e-6, abs_tol=1e-12):
                     raise LinkError(f"{name}: the vehicle reports {confirmed[name]!r}, {value!r} was written")
-            extra = {"stabilizer.controller": float(LEE_CONTROLLER)}
-            if self.radio.has_param("commander.enHighLevel"):  # firmware before 2023 needs it for landing
-                extra["commander.enHighLevel"] = 1.0
-            confirmed.update(self.radio.write_params(extra, 5.0))
+            confirmed.update(self._estimator_and_commander({"stabilizer.controller": float(LEE_CONTROLLER)}))
             if int(confirmed["stabilizer.controller"]) != LEE_CONTROLLER:
                 raise LinkError(
                     f"stabilizer.controller is {confirmed['stabilizer.controller']}, not {LEE_CONTROLLER} (Lee)"
                 )
             self._log("info", f"ctrlLee written and confirmed ({len(params)} values), stabilizer.controller = 5")
+        elif cfg.mode == "pwm":
+            confirmed = self._estimator_and_commander({})
         elif cfg.mode == "motor_power_set":
             names = ["motorPowerSet.enable", *(f"motorPowerSet.m{i}" for i in range(1, 5))]
             if not all(self.radio.has_param(n) for n in names):
@@ -368,6 +411,18 @@ class CrazyflieLink:
             confirmed = {}
         self.gains = gains
         self.configured = confirmed
+        return confirmed
+
+    def _estimator_and_commander(self, extra: dict[str, float]) -> dict[str, float]:
+        """The Kalman estimator (it fuses extpose; without a positioning deck the firmware picks the
+        complementary filter, which ignores it), reset; the high-level commander where it is a switch."""
+        values = {"stabilizer.estimator": 2.0, **extra}
+        if self.radio.has_param("commander.enHighLevel"):  # firmware before 2023 needs it for landing
+            values["commander.enHighLevel"] = 1.0
+        confirmed = self.radio.write_params(values, 5.0)
+        if self.radio.has_param("kalman.resetEstimation"):
+            confirmed.update(self.radio.write_params({"kalman.resetEstimation": 1.0}, 5.0))
+            confirmed.update(self.radio.write_params({"kalman.resetEstimation": 0.0}, 5.0))
         return confirmed
 
     # ------------------------------------------------------------------ events (node thread)

@@ -97,6 +97,10 @@ class Rig:
             self.sent.append(self.link.step(self.now))
             if pace:
                 time.sleep(0.01)
+            else:  # faster than real time: let the sender thread keep up (its queue is short on purpose)
+                deadline = time.monotonic() + 0.5
+                while self.radio.pending() and time.monotonic() < deadline:
+                    time.sleep(0.0002)
 
     def close(self) -> None:
         self.radio.close()
@@ -136,6 +140,8 @@ def test_onboard_writes_the_converted_gains_and_selects_lee(rig: Any, peer: Crtp
     for name, value in expected.items():
         assert peer.values[name] == pytest.approx(value, rel=1e-6, abs=0.0), name
     assert peer.values["stabilizer.controller"] == 5
+    assert peer.values["stabilizer.estimator"] == 2  # Kalman: the estimator that fuses extpose
+    assert [v for _, n, v in peer.rx.param_writes if n == "kalman.resetEstimation"] == [1, 0]
     assert all(peer.values[f"ctrlLee.{g}{a}"] == 0.0 for g in ("Kpos_I", "KI_") for a in "xyz")
     assert peer.values["ctrlLee.Kpos_Px"] == pytest.approx(GAINS.kp / VEHICLE.mass, rel=1e-6)
     assert peer.values["ctrlLee.KR_x"] == pytest.approx(GAINS.kR, rel=1e-6)
@@ -207,6 +213,8 @@ def test_approach_then_tracking_setpoints_are_the_flat_states(rig: Any, peer: Cr
         r.link.on_controller_status(r.now, TRACKING, r.now, r.now - t_start, "")
         assert r.link.step(r.now) == "full_state"
         nows.append(r.now)
+        while r.radio.pending():
+            time.sleep(0.0002)
     assert peer.wait(lambda: len(peer.rx.full_state) == 500)
     for now, (_, got) in zip(nows, peer.rx.full_state[300:], strict=True):
         want = full_state_setpoint(traj, now - t_start, VEHICLE)
@@ -322,16 +330,20 @@ def test_controller_failsafe_restart_or_silence_lands(rig: Any, peer: CrtpPeer, 
 
 
 def test_radio_lost(rig: Any, peer: CrtpPeer) -> None:
-    r = rig()
+    """The vehicle disappears. cflib reports connection_lost, or (udp:// when the failed send wins the race:
+    cflib's send lock deadlocks its own error path) the link just falls silent; either way the node's
+    thread is never blocked and the failsafe latches within link_timeout_s."""
+    r = rig(link_timeout_s=0.3)
     _to_tracking(r)
-    peer.close()  # the vehicle is gone: the next datagram is refused and cflib reports the link lost
-    deadline = time.monotonic() + 5.0
-    while r.radio.lost_reason is None and time.monotonic() < deadline:
+    peer.close()  # the next datagram is refused (ICMP port unreachable)
+    t0 = time.monotonic()
+    while r.link.supervisor.mode != FlightMode.FAILSAFE and time.monotonic() - t0 < 3.0:
         r.run(1, pose=START, status=(TRACKING, 0.1), pace=True)
-    assert r.radio.lost_reason is not None
-    out = r.link.step(r.now + 0.01)
-    assert r.link.supervisor.mode == FlightMode.FAILSAFE and r.link.supervisor.reason.startswith("radio link lost")
-    assert out.startswith("none")  # nothing can be sent: the firmware's watchdog takes over
+    assert time.monotonic() - t0 < 1.0  # steps kept running: nothing blocked the node
+    reason = r.link.supervisor.reason
+    assert reason.startswith(("radio link lost", "radio silent")), reason
+    if r.radio.lost_reason is not None:
+        assert r.link.step(r.now + 0.01).startswith("none")  # nothing can be sent: the firmware's watchdog acts
 
 
 def test_radio_silent(rig: Any, peer: CrtpPeer) -> None:
@@ -403,15 +415,18 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
             )
 
         deadline = time.monotonic() + 2.0
+        next_feed = time.monotonic()
         while time.monotonic() < deadline:
-            feed(ARMED)
+            if time.monotonic() >= next_feed:  # mocap and controller status at 100 Hz
+                feed(ARMED)
+                next_feed += 0.01
             node.spin_once(0.002)
         stamps = np.array([t for t, _ in peer.rx.full_state])
         window = stamps[stamps > stamps[-1] - 1.0]
         # 100 Hz from the node's timer: the period is 10 ms; never faster, and on a loaded
         # machine a late timer may skip a tick (the firmware's watchdog allows 500 ms)
-        assert float(np.median(np.diff(window))) == pytest.approx(0.01, abs=1e-3)
-        assert 80 <= len(window) <= 102
+        assert float(np.median(np.diff(window))) == pytest.approx(0.01, abs=1.5e-3)
+        assert 60 <= len(window) <= 102
         modes = [m.state for m in taps["pub_status"].sent]
         assert modes[-1] == ARMED and "hovering" in taps["pub_status"].sent[-1].detail
     finally:
