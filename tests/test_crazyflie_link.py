@@ -427,6 +427,15 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
         # machine a late timer may skip a tick (the firmware's watchdog allows 500 ms)
         assert float(np.median(np.diff(window))) == pytest.approx(0.01, abs=1.5e-3)
         assert 60 <= len(window) <= 102
+        # bad input: a pose in another frame or with a non-unit quaternion is refused, counted, not forwarded
+        n_ext = len(peer.rx.extpose)
+        ln.on_pose(convert.pose_stamped_msg(node, node.now(), START, np.eye(3), "map"))
+        bad = convert.pose_stamped_msg(node, node.now(), START, np.eye(3), "world")
+        bad.pose.orientation.w = 1.5
+        ln.on_pose(bad)
+        assert ln.counts["invalid_poses"] == 2
+        time.sleep(0.05)
+        assert len(peer.rx.extpose) == n_ext
         modes = [m.state for m in taps["pub_status"].sent]
         assert modes[-1] == ARMED and "hovering" in taps["pub_status"].sent[-1].detail
     finally:
