@@ -7,4 +7,5 @@
     attitude: minimal              # must equal the controller's
     violation_tolerance: 0.0       # relative slack on every bound
     time_varying_slack: 0.01       # [m] absolute slack on norm_p L(V1(0), V2(0), t) only
+    enforce_time_varying_bound: false  # true: ||e_p|| > norm_p L(t) + slack is a VIOLATION (failsafe); false: a warning
     quaternion_tolerance: 1.0e-3

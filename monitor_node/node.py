@@ -16,7 +16,8 @@ For every state sample it computes, with the core and nothing of its own:
 
 It publishes ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable) at the pose rate:
 the controller's mode, or VIOLATION when, while tracking, ||e_p|| > L_p, ||e_v|| > L_v or
-||e_p|| > norm_p L(t) (beyond ``violation_tolerance``, relative; the time-varying bound also
+||e_p|| > norm_p L(t) (the last only with ``enforce_time_varying_bound``; by default it is
+logged as a warning) (beyond ``violation_tolerance``, relative; the time-varying bound also
 beyond ``time_varying_slack``, absolute: L(t) holds for the continuous-time closed loop,
 and from a state armed at V(0) ~ 0 it is smaller than the error a 100 Hz zero-order-hold
 loop or a millimetre-accurate mocap can hold, so a sampled loop needs that much room; the
@@ -72,6 +73,11 @@ class MonitorNode:
         self.tv_slack: float = param(
             "time_varying_slack", 0.01, "absolute slack on the time-varying bound norm_p L(t) [m]", minimum=0.0
         )
+        self.enforce_tv: bool = param(
+            "enforce_time_varying_bound",
+            False,
+            "count ||e_p|| > norm_p L(t) as a VIOLATION (false: log it as a warning; L_p, L_v always count)",
+        )
         self.quat_tol: float = param("quaternion_tolerance", convert.QUATERNION_TOL, "| ||q|| - 1 | above this is invalid", exclusive_minimum=0.0)  # fmt: skip
         self.scenario = load_scenario(scenario_name)
         self.estimator = VelocityEstimator()
@@ -87,6 +93,8 @@ class MonitorNode:
         self._in_violation = False
         self._last_violation_log = -float("inf")
         self.violations = 0
+        self.tv_exceedances = 0
+        self._last_tv_log = -float("inf")
         self.samples = 0
         self.max_ratio = 0.0  # max over tracking of ||e_p|| / L_p
 
@@ -219,7 +227,11 @@ class MonitorNode:
             if ev > b.L_v * slack:
                 broken.append(f"||e_v|| = {ev:.4f} m/s > L_v = {b.L_v:.4f} m/s (4.59)")
             if self.x0y0 is not None and ep > bound * slack + self.tv_slack:
-                broken.append(f"||e_p|| = {ep:.4f} m > norm_p L(V1(0), V2(0), t) = {bound:.4f} m (4.48)")
+                text = f"||e_p|| = {ep:.4f} m > norm_p L(V1(0), V2(0), t) = {bound:.4f} m (4.48)"
+                if self.enforce_tv:
+                    broken.append(text)
+                else:
+                    self._note_time_varying(tt, text)
             if broken:
                 self.violations += 1
                 mode = FlightMode.VIOLATION
@@ -241,6 +253,23 @@ class MonitorNode:
                         f"trajectory complete (T = {traj.duration:.3f} s); max ||e_p|| / L_p = {self.max_ratio:.3f}"
                     )
         self._publish(t, mode, detail, tt, values)
+
+    def _note_time_varying(self, tt: float, text: str) -> None:
+        """An exceedance of the continuous-time L(t) alone: reported, not a VIOLATION.
+
+        Safety rests on the uniform bound L_p (the obstacles are inflated by it); L(t) is a
+        sharper continuous-time statement that a sampled loop with mocap latency can exceed by
+        millimetres (see the module docstring), so by default it warns instead of triggering
+        the controller's failsafe (``enforce_time_varying_bound`` makes it count).
+        """
+        self.tv_exceedances += 1
+        now = time.monotonic()
+        if now - self._last_tv_log >= 1.0:
+            self.node.logger.warning(
+                f"time-varying bound exceeded at t = {tt:.3f} s ({self.tv_exceedances} samples so far; "
+                f"not enforced, L_p still holds): {text}"
+            )
+            self._last_tv_log = now
 
     def _publish(
         self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None

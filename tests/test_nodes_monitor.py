@@ -133,10 +133,32 @@ def test_a_violation_is_reported_logged_loudly_and_counted(mon: tuple[MonitorNod
     assert f"> L_p = {BOUNDS.L_p:.4f} m (4.58)" in s.detail and "violation #3" in s.detail
     errors = [ln for ln in log.lines("ERROR") if "BOUND VIOLATION" in ln]
     assert len(errors) == 1  # the first sample of the episode (then once per second)
-    assert "||e_p|| = " in errors[0] and "L(V1(0), V2(0), t)" in errors[0]
+    assert "||e_p|| = " in errors[0] and "> L_p" in errors[0]
     m.on_odom(odom(m, 10.6, on_curve(0.6), CURVE.flat_output(0.6).v[0]))
     assert out.sent[-1].state == FlightMode.TRACKING
     assert any("back within the bounds" in ln for ln in log.lines("WARN"))
+
+
+def test_the_time_varying_bound_alone_warns_unless_enforced(log: LogCapture) -> None:
+    """Safety rests on L_p (the tube's margin): an error within L_p but beyond the
+    continuous-time L(t) + slack is a warning by default, a VIOLATION when enforced."""
+    for enforce in (False, True):
+        with in_process_domain():
+            node = make_node("monitor", "-p", f"enforce_time_varying_bound:={str(enforce).lower()}")
+            m = MonitorNode(node)
+            out = tap(m, "pub")["pub"]
+            try:
+                start_tracking(m, 10.0)
+                off = on_curve(0.5) + [0.5 * BOUNDS.L_p, 0.0, 0.0]  # inside L_p, far beyond L(t) + 1 cm
+                m.on_odom(odom(m, 10.5, off, CURVE.flat_output(0.5).v[0]))
+                s = out.sent[-1]
+                if enforce:
+                    assert s.state == FlightMode.VIOLATION and "L(V1(0), V2(0), t)" in s.detail
+                else:
+                    assert s.state == FlightMode.TRACKING and m.violations == 0 and m.tv_exceedances == 1
+                    assert any("time-varying bound exceeded" in ln and "not enforced" in ln for ln in log.lines("WARN"))
+            finally:
+                node.shutdown()
 
 
 def test_velocity_bound_is_checked_too(mon: tuple[MonitorNode, Any]) -> None:
