@@ -21,7 +21,7 @@ from launch_ros.substitutions import FindPackageShare
 from launch import LaunchDescription
 
 PACKAGE = "quadsafe_ros"
-NODES = ("planner", "sim", "controller", "monitor", "mocap_bridge")
+NODES = ("planner", "sim", "controller", "monitor", "mocap_bridge", "crazyflie_link")
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -42,6 +42,11 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("namespace", default_value="cf1", description="the vehicle's namespace"),
         DeclareLaunchArgument(
             "scenario", default_value="lab", description="scenario file or shipped name (lab, seed_5m)"
+        ),
+        DeclareLaunchArgument(
+            "uri",
+            default_value="radio://0/80/2M/E7E7E7E7E7",
+            description="the Crazyflie's cflib URI (backend:=mocap: crazyflie_link sends the commands)",
         ),
         DeclareLaunchArgument(
             "real_time_factor",
@@ -88,6 +93,15 @@ def generate_launch_description() -> LaunchDescription:
             name="mocap_bridge",
             namespace=namespace,
             parameters=params("mocap_bridge"),
+            condition=IfCondition(EqualsSubstitution(backend, "mocap")),
+            output="screen",
+        ),
+        Node(
+            package=PACKAGE,
+            executable="crazyflie_link",
+            name="crazyflie_link",
+            namespace=namespace,
+            parameters=params("crazyflie_link", scenario=scenario, uri=LaunchConfiguration("uri")),
             condition=IfCondition(EqualsSubstitution(backend, "mocap")),
             output="screen",
         ),

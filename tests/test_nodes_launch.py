@@ -30,6 +30,7 @@ NODE_FILES = {
     "controller": REPO / "controller_node" / "node.py",
     "monitor": REPO / "monitor_node" / "node.py",
     "mocap_bridge": REPO / "mocap_bridge" / "node.py",
+    "crazyflie_link": REPO / "crazyflie_link" / "node.py",
 }
 
 
@@ -78,6 +79,12 @@ def declared(path: Path) -> dict[str, Any]:
                     out[first.value] = ast.literal_eval(call.args[1])
                 except ValueError:
                     out[first.value] = ...
+    if path == NODE_FILES["crazyflie_link"]:
+        # The link declares one parameter per LinkConfig field (read_config), with its default.
+        from crazyflie_link.link import LinkConfig
+
+        defaults = LinkConfig()
+        out.update({name: getattr(defaults, name) for name in LinkConfig.__dataclass_fields__})
     return out
 
 
@@ -92,7 +99,7 @@ def test_the_launch_file_starts_only_installed_executables_with_their_params_fil
     scripts = console_scripts()
     nodes = launch_nodes(LAUNCH / "quadsafe.launch.py")
     assert {n["executable"] for n in nodes} == {
-        "planner_node", "sim_node", "controller_node", "monitor_node", "mocap_bridge"
+        "planner_node", "sim_node", "controller_node", "monitor_node", "mocap_bridge", "crazyflie_link"
     }  # fmt: skip
     for n in nodes:
         assert n["package"] == "quadsafe_ros" and n["executable"] in scripts
@@ -136,7 +143,9 @@ def test_ros2_run_finds_the_scripts_and_the_package_reaches_the_sources_through_
         assert link.resolve() == (REPO / name).resolve()
     # The data_files globs of setup.py (run from ros/quadsafe_ros) find every launch and params file.
     assert len(list((PKG / "launch").glob("*.launch.py"))) == 3
-    assert sorted(p.stem for p in (PKG / "config").glob("*.yaml")) == sorted(NODE_FILES)
+    # One params file per node, plus the lab's combined example (docs/hardware.md).
+    configs = sorted(p.stem for p in (PKG / "config").glob("*.yaml") if p.stem != "hardware_example")
+    assert configs == sorted(NODE_FILES)
     # colcon stops at the first package.xml: the repository root must not be one.
     assert not (REPO / "package.xml").exists() and not (REPO / "setup.py").exists()
 

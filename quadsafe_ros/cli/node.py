@@ -18,6 +18,7 @@ NODES: dict[str, str] = {
     "controller": "controller_node.node",
     "monitor": "monitor_node.node",
     "mocap_bridge": "mocap_bridge.node",
+    "crazyflie_link": "crazyflie_link.node",
 }
 
 

@@ -11,7 +11,7 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "quadsafe_ros"
-NODE_PACKAGES = ["planner_node", "sim_node", "controller_node", "monitor_node", "mocap_bridge"]
+NODE_PACKAGES = ["planner_node", "sim_node", "controller_node", "monitor_node", "mocap_bridge", "crazyflie_link"]
 
 setup(
     name=PACKAGE,
@@ -40,6 +40,7 @@ setup(
             "controller_node = controller_node.node:main",
             "monitor_node = monitor_node.node:main",
             "mocap_bridge = mocap_bridge.node:main",
+            "crazyflie_link = crazyflie_link.node:main",
             "quadsafe = quadsafe_ros.cli:main",
         ],
     },
