@@ -42,20 +42,7 @@ WARMUP_S = 0.5
 # Clear of the test suite's domains (30..99) and of a user's default graph (0).
 DEFAULT_DOMAIN = 29
 
-LOOPBACK_XML = """<?xml version="1.0" encoding="UTF-8"?>
-<CycloneDDS xmlns="https://cdds.io/config">
-  <Domain Id="any">
-    <General>
-      <Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-      <AllowMulticast>false</AllowMulticast>
-    </General>
-    <Discovery>
-      <ParticipantIndex>auto</ParticipantIndex>
-      <Peers><Peer address="127.0.0.1"/></Peers>
-    </Discovery>
-  </Domain>
-</CycloneDDS>
-"""
+from quadsafe_ros.transport.loopback import CYCLONE_LOOPBACK_XML as LOOPBACK_XML  # noqa: E402
 
 
 def _profile(name: str) -> Any:

@@ -38,21 +38,7 @@ PEER_SCRIPT = TESTS_DIR / "dds_peer.py"
 # so domains up to ~100 stay clear of them. The low ones are left to users' ROS graphs.
 DOMAIN_RANGE = range(30, 100)
 
-CYCLONE_LOOPBACK_XML = """<?xml version="1.0" encoding="UTF-8"?>
-<CycloneDDS xmlns="https://cdds.io/config">
-  <Domain Id="any">
-    <General>
-      <Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-      <AllowMulticast>false</AllowMulticast>
-    </General>
-    <Discovery>
-      <ParticipantIndex>auto</ParticipantIndex>
-      <MaxAutoParticipantIndex>40</MaxAutoParticipantIndex>
-      <Peers><Peer address="127.0.0.1"/></Peers>
-    </Discovery>
-  </Domain>
-</CycloneDDS>
-"""
+from quadsafe_ros.transport.loopback import CYCLONE_LOOPBACK_XML  # noqa: E402 - one configuration for every local graph
 
 
 @contextlib.contextmanager

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
+from ..transport.loopback import CYCLONE_LOOPBACK_XML, loopback_environment
 
 __all__ = [
     "CYCLONE_LOOPBACK_XML",
@@ -37,47 +38,6 @@ __all__ = [
     "node_command",
     "stop_all",
 ]
-
-# TODO(lead): the same configuration lives in tests/dds_helpers.py and benchmarks/bench_dds.py;
-# move it into quadsafe_ros/transport (e.g. dds_backend.loopback_config()) and use it from there.
-CYCLONE_LOOPBACK_XML = """<?xml version="1.0" encoding="UTF-8"?>
-<CycloneDDS xmlns="https://cdds.io/config">
-  <Domain Id="any">
-    <General>
-      <Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-      <AllowMulticast>false</AllowMulticast>
-    </General>
-    <Discovery>
-      <ParticipantIndex>auto</ParticipantIndex>
-      <MaxAutoParticipantIndex>40</MaxAutoParticipantIndex>
-      <Peers><Peer address="127.0.0.1"/></Peers>
-    </Discovery>
-  </Domain>
-</CycloneDDS>
-"""
-
-
-def loopback_environment(domain_id: int, config_dir: str | os.PathLike[str]) -> tuple[dict[str, str], str]:
-    """(environment for the graph's processes, where its Cyclone configuration comes from).
-
-    A CYCLONEDDS_URI already set is the user's choice and is kept; otherwise the loopback
-    configuration is written into ``config_dir``.
-    """
-    if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= 232:
-        raise ParameterError("domain", f"must be a DDS domain id in 0..232, got {domain_id!r}")
-    env = dict(os.environ)
-    if env.get("CYCLONEDDS_URI"):
-        where = f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']}"
-    else:
-        cfg = Path(config_dir) / "cyclonedds_loopback.xml"
-        cfg.parent.mkdir(parents=True, exist_ok=True)
-        cfg.write_text(CYCLONE_LOOPBACK_XML, encoding="utf-8")
-        env["CYCLONEDDS_URI"] = cfg.resolve().as_uri()
-        where = f"loopback (127.0.0.1, no multicast; {cfg})"
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["QUADSAFE_TRANSPORT"] = "dds"
-    env["PYTHONUNBUFFERED"] = "1"
-    return env, where
 
 
 def format_param(value: Any) -> str:
