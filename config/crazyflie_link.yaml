@@ -1,4 +1,4 @@
-# crazyflie_link parameters (crazyflie_link/link.py; docs/hardware.md explains each mode).
+# crazyflie_link parameters (crazyflie_link/link.py; README.md "Flying a real Crazyflie" explains each mode).
 /**:
   ros__parameters:
     uri: radio://0/80/2M/E7E7E7E7E7   # cflib URI: radio://<dongle>/<channel>/<rate>/<address>, usb://0, udp://127.0.0.1:19850

@@ -1,4 +1,4 @@
-# A lab's parameters for flying one Crazyflie with OptiTrack (docs/hardware.md).
+# A lab's parameters for flying one Crazyflie with OptiTrack (README.md, "Flying a real Crazyflie").
 # Use it as the params file of every node:
 #   ros2 launch quadsafe_ros quadsafe.launch.py backend:=mocap \
 #     mocap_bridge_params:=hardware_example.yaml controller_params:=hardware_example.yaml ...

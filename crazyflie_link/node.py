@@ -15,7 +15,7 @@ failsafe fired and why), ``trajectory_time`` while tracking.
 
 A timer at ``rate_hz`` (100 Hz) runs :meth:`CrazyflieLink.step`; Ctrl-C / SIGTERM runs the
 failsafe (land or stop) before the radio is closed. See crazyflie_link/link.py for the
-modes and failsafes, docs/hardware.md for the firmware settings each mode needs.
+modes and failsafes, README.md "Flying a real Crazyflie" for the firmware settings each mode needs.
 """
 
 from __future__ import annotations

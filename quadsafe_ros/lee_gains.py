@@ -30,7 +30,7 @@ multiply by the inertia). Matching the two term by term:
 The same value goes to the x, y and z entries (the thesis's gains are scalars).
 
 What the onboard controller does *not* reproduce of (2.23), so the certificate of
-Theorem 4.3.1 holds for it only approximately (see docs/hardware.md):
+Theorem 4.3.1 holds for it only approximately (see README.md, "Flying a real Crazyflie"):
 
 - the feed-forward ``-J (hat(w) R^T R_d w_d - R^T R_d w_d_dot)`` is absent;
 - omega_des has only the yaw-rate component of the setpoint plus a jerk term, and the

@@ -143,7 +143,7 @@ def test_ros2_run_finds_the_scripts_and_the_package_reaches_the_sources_through_
         assert link.resolve() == (REPO / name).resolve()
     # The data_files globs of setup.py (run from ros/quadsafe_ros) find every launch and params file.
     assert len(list((PKG / "launch").glob("*.launch.py"))) == 3
-    # One params file per node, plus the lab's combined example (docs/hardware.md).
+    # One params file per node, plus the lab's combined example (README.md, "Flying a real Crazyflie").
     configs = sorted(p.stem for p in (PKG / "config").glob("*.yaml") if p.stem != "hardware_example")
     assert configs == sorted(NODE_FILES)
     # colcon stops at the first package.xml: the repository root must not be one.
