@@ -100,9 +100,11 @@ class MonitorNode:
 
         self.pub = node.create_publisher(convert.TRACKING_STATUS, "tracking_status", presets.DEFAULT)
         if self.pose_source == "odom":
-            node.create_subscription(convert.ODOM, "odom", self.on_odom, presets.SENSOR_DATA)
+            # Best-effort (matches any writer) with a deeper queue than sensor-data's 5: the
+            # graph may run faster than real time and a loaded monitor must not drop states.
+            node.create_subscription(convert.ODOM, "odom", self.on_odom, presets.SENSOR_DATA.with_depth(100))
         else:
-            node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA)
+            node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA.with_depth(100))
         node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
         node.create_subscription(
             convert.TRACKING_STATUS, "controller_status", self.on_controller_status, presets.DEFAULT

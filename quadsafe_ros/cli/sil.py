@@ -259,10 +259,7 @@ class _RecorderThread:
             return topics <= self.subscribed
 
     def message_count(self) -> int | None:
-        # TODO(lead): a public BagRecorder.message_count would avoid reaching into the writer.
-        writer = getattr(self.recorder, "_writer", None)
-        count = getattr(writer, "message_count", None)
-        return int(count) if isinstance(count, int) else None
+        return self.recorder.message_count
 
     def settle_and_stop(self, quiet_s: float = 0.5, limit_s: float = 5.0) -> None:
         """Stop once no message arrived for ``quiet_s`` (at most ``limit_s``), then join (bag closed)."""

@@ -27,7 +27,7 @@ from ..sil_summary import FlightLog, Mission
 from ..supervisor import FlightMode
 
 # The box drawing of the plan figure (thesis 5.1-5.3), shared so both figures look alike.
-from .plan_plot import _solid, _wire
+from .plan_plot import draw_solid_boxes, draw_wire_boxes
 
 __all__ = ["plot_errors", "plot_flight", "plot_pwm", "save_flight_report"]
 
@@ -54,13 +54,13 @@ def plot_flight(
     top = fig.add_subplot(1, 2, 2)
     obstacles = list(mission.obstacles)
     margin = mission.margin
-    _solid(ax, [(o.lo, o.hi) for o in obstacles], "0.45", 0.55, edge="0.3")
+    draw_solid_boxes(ax, [(o.lo, o.hi) for o in obstacles], "0.45", 0.55, edge="0.3")
     if margin:
-        _wire(ax, [(o.lo - margin, o.hi + margin) for o in obstacles], "0.4", 0.25, lw=0.4)
-    _solid(ax, [(mission.target.lo, mission.target.hi)], "tab:green", 0.15)
+        draw_wire_boxes(ax, [(o.lo - margin, o.hi + margin) for o in obstacles], "0.4", 0.25, lw=0.4)
+    draw_solid_boxes(ax, [(mission.target.lo, mission.target.hi)], "tab:green", 0.15)
     lo = np.zeros((0, 3)) if tube_lower is None else np.asarray(tube_lower, dtype=float).reshape(-1, 3)
     hi = np.zeros((0, 3)) if tube_upper is None else np.asarray(tube_upper, dtype=float).reshape(-1, 3)
-    _solid(ax, list(zip(lo, hi, strict=True)), "tab:blue", 0.06, edge="tab:blue")
+    draw_solid_boxes(ax, list(zip(lo, hi, strict=True)), "tab:blue", 0.06, edge="tab:blue")
 
     def rect(a: ArrayLike, b: ArrayLike, **kw: object) -> None:
         a_, b_ = np.asarray(a, dtype=float), np.asarray(b, dtype=float)

@@ -36,7 +36,7 @@ def _corners(lo: ArrayLike, hi: ArrayLike) -> NDArray[np.float64]:
     return np.array([[(hi_a if k & (1 << a) else lo_a)[a] for a in range(3)] for k in range(8)])
 
 
-def _solid(ax: Any, boxes: list[tuple[Any, Any]], color: str, alpha: float, edge: str | None = None) -> None:
+def draw_solid_boxes(ax: Any, boxes: list[tuple[Any, Any]], color: str, alpha: float, edge: str | None = None) -> None:
     faces = []
     for lo, hi in boxes:
         c = _corners(lo, hi)
@@ -47,7 +47,7 @@ def _solid(ax: Any, boxes: list[tuple[Any, Any]], color: str, alpha: float, edge
         )
 
 
-def _wire(ax: Any, boxes: list[tuple[Any, Any]], color: str, alpha: float, lw: float = 0.5) -> None:
+def draw_wire_boxes(ax: Any, boxes: list[tuple[Any, Any]], color: str, alpha: float, lw: float = 0.5) -> None:
     segs = []
     for lo, hi in boxes:
         c = _corners(lo, hi)
@@ -62,11 +62,13 @@ def plot_plan(plan: Plan, scenario: Any | None = None, *, title: str | None = No
     fig = plt.figure(figsize=(9, 8))
     ax = fig.add_subplot(projection="3d")
     obstacles: list[Box] = list(sc.obstacles)
-    _solid(ax, [(o.lo, o.hi) for o in obstacles], "0.45", 0.55, edge="0.3")
-    _wire(ax, [(o.inflate(plan.margin).lo, o.inflate(plan.margin).hi) for o in obstacles], "0.4", 0.25, lw=0.4)
-    _solid(ax, [(sc.target.lo, sc.target.hi)], "tab:green", 0.12)
+    draw_solid_boxes(ax, [(o.lo, o.hi) for o in obstacles], "0.45", 0.55, edge="0.3")
+    draw_wire_boxes(
+        ax, [(o.inflate(plan.margin).lo, o.inflate(plan.margin).hi) for o in obstacles], "0.4", 0.25, lw=0.4
+    )
+    draw_solid_boxes(ax, [(sc.target.lo, sc.target.hi)], "tab:green", 0.12)
     lo, hi = plan.tube_bounds()
-    _solid(ax, list(zip(lo, hi, strict=True)), "tab:blue", 0.08, edge="tab:blue")
+    draw_solid_boxes(ax, list(zip(lo, hi, strict=True)), "tab:blue", 0.08, edge="tab:blue")
     traj = plan.trajectory
     _t, p = traj.sample(samples)
     ax.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:red", lw=2.0, label=f"trajectory (T = {traj.duration:.1f} s)")

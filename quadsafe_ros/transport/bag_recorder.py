@@ -222,6 +222,11 @@ class BagRecorder:
     def stopping(self) -> bool:
         return self._stop.is_set()
 
+    @property
+    def message_count(self) -> int:
+        """Messages written to the bag so far (thread-safe: the writer counts under its lock)."""
+        return int(self._writer.message_count)
+
     def run(self, duration_s: float | None = None) -> RecordStats:
         """Record until :meth:`stop` (or for ``duration_s`` seconds); always leaves a closed bag."""
         participant = DomainParticipant(self.domain_id)
