@@ -6,7 +6,12 @@
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
-PINNED_PYTHON ?= $(shell command -v python3.12 || command -v python3)
+# A Python 3.12 that runs (a pyenv shim may exist without the version being active), else python3.
+PINNED_PYTHON ?= $(shell for p in python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12 /usr/bin/python3.12; do \
+	$$p -c 'import sys' >/dev/null 2>&1 && { echo $$p; break; }; done)
+ifeq ($(strip $(PINNED_PYTHON)),)
+PINNED_PYTHON := python3
+endif
 PINNED_VENV ?= .venv-pinned
 PINNED_PY := $(PINNED_VENV)/bin/python
 DEMO_OUT ?= out/seed
