@@ -45,7 +45,8 @@ $(PINNED_VENV)/.installed: pyproject.toml
 	$(PINNED_PYTHON) -m venv $(PINNED_VENV)
 	$(PINNED_PY) -m pip install -q --upgrade pip
 	$(PINNED_PY) -m pip install -q 'numpy==1.26.4' 'scipy==1.11.4'
-	$(PINNED_PY) -m pip install -q -e '.[all,dev]' 'numpy==1.26.4' 'scipy==1.11.4'
+	# No [hardware]: cflib >= 0.1.28 cannot be installed beside numpy 1.26 / scipy 1.11 (its tests skip here).
+	$(PINNED_PY) -m pip install -q -e '.[dds,plot,dev]' 'numpy==1.26.4' 'scipy==1.11.4'
 	touch $@
 
 test-pinned: $(PINNED_VENV)/.installed
