@@ -53,7 +53,7 @@ from quadsafe_ros.state import QuadState
 from quadsafe_ros.supervisor import FlightMode, Supervisor, SupervisorConfig
 from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.transport.interface import Node, run_node
 from quadsafe_ros.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
 
 __all__ = ["ControllerNode", "main"]
@@ -372,19 +372,7 @@ class ControllerNode:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros controller_node [--ros-args ...]`` / ``quadsafe node controller``."""
-    node = create_node("controller", argv=argv)
-    try:
-        controller = ControllerNode(node)
-    except QuadsafeError as exc:
-        node.logger.error(f"cannot start: {exc}")
-        node.shutdown()
-        return 2
-    try:
-        node.spin()
-    finally:
-        controller.publish_stop()
-        node.shutdown()
-    return 0
+    return run_node("controller", ControllerNode, argv, on_exit=ControllerNode.publish_stop)
 
 
 if __name__ == "__main__":

@@ -25,12 +25,12 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.scenario import load_scenario
 from quadsafe_ros.so3 import quaternion_from_rotation
 from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.transport.interface import Node, run_node
 
 from .link import CflibRadio, CrazyflieLink, LinkConfig, Radio
 
@@ -196,21 +196,7 @@ class CrazyflieLinkNode:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros crazyflie_link [--ros-args ...]`` / ``quadsafe node crazyflie_link``."""
-    node = create_node("crazyflie_link", argv=argv)
-    try:
-        link_node = CrazyflieLinkNode(node)
-    except QuadsafeError as exc:
-        node.logger.error(f"cannot start: {exc}")
-        node.shutdown()
-        return 2
-    try:
-        node.spin()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        link_node.shutdown()
-        node.shutdown()
-    return 0
+    return run_node("crazyflie_link", CrazyflieLinkNode, argv, on_exit=CrazyflieLinkNode.shutdown)
 
 
 if __name__ == "__main__":

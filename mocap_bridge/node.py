@@ -40,11 +40,11 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.state import QuadState
 from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.transport.interface import Node, run_node
 from quadsafe_ros.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
 
 __all__ = ["SOURCES", "MocapBridge", "NamedPoseArraySource", "PoseSource", "PoseStampedSource", "RawPose", "main"]
@@ -257,19 +257,7 @@ class MocapBridge:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros mocap_bridge [--ros-args ...]`` / ``quadsafe node mocap_bridge``."""
-    node = create_node("mocap_bridge", argv=argv)
-    try:
-        bridge = MocapBridge(node)
-    except QuadsafeError as exc:
-        node.logger.error(f"cannot start: {exc}")
-        node.shutdown()
-        return 2
-    try:
-        node.spin()
-    finally:
-        bridge.source.close()
-        node.shutdown()
-    return 0
+    return run_node("mocap_bridge", MocapBridge, argv, on_exit=lambda bridge: bridge.source.close())
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ from quadsafe_ros.state import QuadState
 from quadsafe_ros.supervisor import FlightMode
 from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.transport.interface import Node, run_node
 from quadsafe_ros.velocity_estimator import VelocityEstimator
 
 __all__ = ["MonitorNode", "main"]
@@ -273,6 +273,12 @@ class MonitorNode:
             )
             self._last_tv_log = now
 
+    def log_totals(self) -> None:
+        """At exit: what was checked, for the record (and the SIL test's count check)."""
+        self.node.logger.info(
+            f"monitor: {self.samples} tracked samples, {self.violations} violating, max ||e_p|| / L_p = {self.max_ratio:.3f}"
+        )
+
     def _publish(
         self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None
     ) -> None:
@@ -285,21 +291,7 @@ class MonitorNode:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros monitor_node [--ros-args ...]`` / ``quadsafe node monitor``."""
-    node = create_node("monitor", argv=argv)
-    try:
-        monitor = MonitorNode(node)
-    except QuadsafeError as exc:
-        node.logger.error(f"cannot start: {exc}")
-        node.shutdown()
-        return 2
-    try:
-        node.spin()
-    finally:
-        node.logger.info(
-            f"monitor: {monitor.samples} tracked samples, {monitor.violations} violating, max ||e_p|| / L_p = {monitor.max_ratio:.3f}"
-        )
-        node.shutdown()
-    return 0
+    return run_node("monitor", MonitorNode, argv, on_exit=MonitorNode.log_totals)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from quadsafe_ros.planning import plan_mission
 from quadsafe_ros.scenario import Scenario, load_scenario
 from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.transport.interface import Node, run_node
 from quadsafe_ros.uniform_bounds import UniformBounds
 
 __all__ = ["PlannerNode", "PlanRefused", "main"]
@@ -129,22 +129,12 @@ class PlannerNode:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros planner_node [--ros-args ...]`` / ``quadsafe node planner``."""
-    node = create_node("planner", argv=argv)
-    try:
-        PlannerNode(node)
-    except PlanRefused as exc:
-        node.logger.error(f"refusing to publish: {exc}")
-        node.shutdown()
-        return 3
-    except QuadsafeError as exc:
-        node.logger.error(f"cannot plan: {exc}")
-        node.shutdown()
-        return 2
-    try:
-        node.spin()
-    finally:
-        node.shutdown()
-    return 0
+    return run_node(
+        "planner",
+        PlannerNode,
+        argv,
+        refusals=((PlanRefused, 3, "refusing to publish"), (QuadsafeError, 2, "cannot plan")),
+    )
 
 
 if __name__ == "__main__":

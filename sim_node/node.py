@@ -61,7 +61,7 @@ from quadsafe_ros.so3 import euler_zyx_from_rotation, exp_so3, rotation_from_eul
 from quadsafe_ros.state import QuadState
 from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, create_node
+from quadsafe_ros.transport.interface import Node, run_node
 from quadsafe_ros.vehicle import VehicleParams
 
 __all__ = ["SimNode", "main"]
@@ -409,18 +409,7 @@ class SimNode:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros sim_node [--ros-args ...]`` / ``quadsafe node sim``."""
-    node = create_node("sim", argv=argv)
-    try:
-        SimNode(node)
-    except QuadsafeError as exc:
-        node.logger.error(f"cannot start: {exc}")
-        node.shutdown()
-        return 2
-    try:
-        node.spin()
-    finally:
-        node.shutdown()
-    return 0
+    return run_node("sim", SimNode, argv)
 
 
 if __name__ == "__main__":

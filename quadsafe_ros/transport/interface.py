@@ -24,7 +24,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, TypeVar
 
 import numpy as np
 
@@ -38,11 +38,13 @@ __all__ = [
     "Subscription",
     "Timer",
     "create_node",
+    "run_node",
     "finite_check",
     "rclpy_available",
 ]
 
 BackendName = Literal["auto", "rclpy", "dds"]
+T = TypeVar("T")
 
 
 class Logger(Protocol):
@@ -177,6 +179,41 @@ def create_node(
 
         return DdsNode(name, namespace=namespace, argv=argv)
     raise ParameterError("backend", f"must be 'auto', 'rclpy' or 'dds', got {backend!r}")
+
+
+def run_node(
+    name: str,
+    build: Callable[[Node], T],
+    argv: Sequence[str] | None = None,
+    *,
+    on_exit: Callable[[T], None] | None = None,
+    refusals: Sequence[tuple[type[QuadsafeError], int, str]] = (),
+) -> int:
+    """The life of a node process, shared by every node's ``main()``.
+
+    Creates the node, builds the node object with ``build(node)``, spins until Ctrl-C /
+    SIGTERM / shutdown, then calls ``on_exit(obj)`` (e.g. the controller's final stop
+    command) while the node can still publish, and shuts down. A QuadsafeError while
+    building is logged and gives exit status 2 ("cannot start"), or the status and words
+    of the first matching ``refusals`` entry (exception type, status, what).
+    """
+    node = create_node(name, argv=argv)
+    try:
+        obj = build(node)
+    except QuadsafeError as exc:
+        code, what = next(((c, w) for kind, c, w in refusals if isinstance(exc, kind)), (2, "cannot start"))
+        node.logger.error(f"{what}: {exc}")
+        node.shutdown()
+        return code
+    try:
+        node.spin()
+    except KeyboardInterrupt:
+        pass  # a backend that lets Ctrl-C through: the same orderly exit
+    finally:
+        if on_exit is not None:
+            on_exit(obj)
+        node.shutdown()
+    return 0
 
 
 # ------------------------------------------------------------------ shared behaviour
