@@ -295,9 +295,12 @@ class _AxisProblems:
         self.alo = cp.Parameter(nonpos=True, name="a_lower")
         self.ahi = cp.Parameter(nonneg=True, name="a_upper")
         self.weights = cp.Parameter(S * (Np - 2), nonneg=True, name="effort_weights")
-        self.rho = [cp.Parameter(S - 1, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)]
-        if S <= 1:
-            self.rho = []
+        # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters.
+        self.rho = (
+            [cp.Parameter(S - 1, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)]
+            if S > 1
+            else []
+        )
 
         def common(x: cp.Variable, scale: cp.Expression | float) -> list[Any]:
             last = S * Np - 1
