@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -35,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from benchmarks._machine import describe_run
 
 POSE = "geometry_msgs/msg/PoseStamped"
 TOPIC = "/bench/pose"
@@ -196,17 +197,6 @@ def run_case(qos: str, rate: float, duration: float, env: dict[str, str]) -> dic
     return {"qos": qos, "target": rate, "sent": done["sent"], "pub_rate": done["rate"], **result}
 
 
-def _environment(env: dict[str, str]) -> str:
-    from importlib.metadata import version
-
-    where = "loopback config" if env.get("_BENCH_LOOPBACK") else f"CYCLONEDDS_URI={env.get('CYCLONEDDS_URI')}"
-    return (
-        f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs), Python {platform.python_version()}, "
-        f"cyclonedds {version('cyclonedds')}, {where}, domain {env['ROS_DOMAIN_ID']}, "
-        f"load average {os.getloadavg()[0]:.1f}"
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.bench_dds", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="3 s per case instead of 10")
@@ -236,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
             env["CYCLONEDDS_URI"] = cfg.as_uri()
             env["_BENCH_LOOPBACK"] = "1"
         print("DDS transport: PoseStamped one-way latency publish() -> callback, two processes")
-        print(f"  {_environment(env)}; {duration:g} s per case")
+        where = "loopback config" if env.get("_BENCH_LOOPBACK") else f"CYCLONEDDS_URI={env.get('CYCLONEDDS_URI')}"
+        print(f"  {describe_run(env, where)}; {duration:g} s per case")
         rows = []
         for qos in a.qos:
             for rate in a.rates:

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import pstats
 import subprocess
 import sys
@@ -39,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from benchmarks._machine import describe_run
 
 # Clear of the test suite's domains (30..99), bench_dds (29) and a user's default graph (0).
 DEFAULT_DOMAIN = 28
@@ -317,16 +318,6 @@ NS_SIL = "/cf1"
 # --------------------------------------------------------------------------- main
 
 
-def _environment(env: dict[str, str], where: str) -> str:
-    from importlib.metadata import version
-
-    return (
-        f"{platform.node()} ({platform.machine()}, {os.cpu_count()} CPUs), Python {platform.python_version()}, "
-        f"numpy {np.__version__}, cyclonedds {version('cyclonedds')}, DDS {where}, domain {env['ROS_DOMAIN_ID']}, "
-        f"load average {os.getloadavg()[0]:.1f}"
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.bench_graph", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="3 s per rate instead of 10")
@@ -350,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
         for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
             os.environ[key] = env[key]  # this process is the mocap/planner end of the graph
         print("Node graph over DDS: pose -> controller_node (own process) -> MotorPwm, and CPU per node in SIL")
-        print(f"  {_environment(env, where)}")
+        print(f"  {describe_run(env, where)}")
         print(f"\n1. pose-in to PWM-out latency, {duration:g} s per rate (publish() to the MotorPwm callback)")
         rows = []
         for rate in a.rates:
