@@ -28,13 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.geometric_controller import geometric_controller
-from quadsafe_ros.motor_mixing import pwm_command
-from quadsafe_ros.so3 import exp_so3, quaternion_from_rotation
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import CRAZYFLIE_21
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.geometric_controller import geometric_controller
+from quadsafe_ros.geometry.so3 import exp_so3, quaternion_from_rotation
+from quadsafe_ros.model.motor_mixing import pwm_command
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21
+from quadsafe_ros.trajectories.flat_output import FlatOutput
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)
 

@@ -57,9 +57,9 @@ def role_echo() -> int:
     Same reader and writer QoS as controller_node (pose best-effort, commands reliable),
     so the difference to the controller case is the controller's own work.
     """
-    from quadsafe_ros.transport import convert
     from quadsafe_ros.transport import qos as presets
     from quadsafe_ros.transport.interface import create_node
+    from quadsafe_ros.transport.messages import convert
 
     node = create_node("bench_echo", namespace=NAMESPACE, argv=["bench_echo"], backend="dds")
     pub = node.create_publisher(convert.MOTOR_PWM, "cmd_pwm", presets.DEFAULT)
@@ -74,7 +74,7 @@ def role_echo() -> int:
 
 
 def _line_trajectory(p0: np.ndarray, p1: np.ndarray, duration: float) -> Any:
-    from quadsafe_ros.bezier import PiecewiseBezier
+    from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 
     # At rest at both ends (five equal control points: zero velocity to snap), as a plan starts.
     return PiecewiseBezier(np.array([[p0] * 5 + [p1] * 5], dtype=float), [duration])
@@ -84,14 +84,14 @@ def latency_case(
     rate: float, duration: float, env: dict[str, str], log_dir: Path, profile: Path | None, *, echo: bool = False
 ) -> dict[str, Any]:
     """One rate: start the controller (or the echo), arm it, stream poses for ``duration`` s, match commands."""
+    from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
     from quadsafe_ros.cli._processes import NodeProcess, node_command
-    from quadsafe_ros.gains import ControlGains
-    from quadsafe_ros.scenario import load_scenario
-    from quadsafe_ros.so3 import rotation_from_euler_zyx
-    from quadsafe_ros.transport import convert
+    from quadsafe_ros.control.gains import ControlGains
+    from quadsafe_ros.files.scenario import load_scenario
+    from quadsafe_ros.geometry.so3 import rotation_from_euler_zyx
     from quadsafe_ros.transport import qos as presets
     from quadsafe_ros.transport.interface import create_node
-    from quadsafe_ros.uniform_bounds import uniform_bounds
+    from quadsafe_ros.transport.messages import convert
 
     lab = load_scenario("lab")
     bounds = uniform_bounds(
@@ -292,7 +292,7 @@ def sil_cpu(scenario: str, env: dict[str, str], work: Path) -> dict[str, Any]:
 
 def lockstep_split(bag: Path) -> dict[str, np.ndarray] | None:
     """Receive-time gaps in the recorder: pose -> command (controller), command -> next pose (sim)."""
-    from quadsafe_ros.transport.bag import read_bag
+    from quadsafe_ros.transport.bags.bag import read_bag
 
     recv: dict[str, dict[int, int]] = {"pose": {}, "cmd": {}}
     topic = {f"{NS_SIL}/pose": "pose", f"{NS_SIL}/cmd_pwm": "cmd"}

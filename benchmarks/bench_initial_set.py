@@ -23,11 +23,11 @@ import time
 
 import numpy as np
 
-from quadsafe_ros.autotune import autotune
-from quadsafe_ros.config import CertificateParams, Limits, TuningConfig
-from quadsafe_ros.initial_set import classify_position_errors, sample_certified_initial_states
-from quadsafe_ros.reference_trajectories import Hover
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.bounds.autotune import autotune
+from quadsafe_ros.bounds.initial_set import classify_position_errors, sample_certified_initial_states
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.trajectories.reference import Hover
 
 
 def main(argv: list[str] | None = None) -> int:

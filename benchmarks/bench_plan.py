@@ -4,7 +4,7 @@
 
 The gains are tuned once (the scenario's tuning section, 4.63; not timed here, see
 bench_tune). Then for planner seeds 0..N-1 it runs the pipeline of
-``quadsafe_ros.planning`` step by step and prints, per step, the median wall time
+``quadsafe_ros.planning.pipeline`` step by step and prints, per step, the median wall time
 (and process CPU time, less sensitive to a busy machine) with its ratio to the seed:
 
 - tube (Algorithm 1 + shortest path): boxes and time, against 15 boxes / 0.06 s;
@@ -34,13 +34,13 @@ from dataclasses import replace
 import cvxpy as cp
 import numpy as np
 
-from quadsafe_ros.autotune import autotune
-from quadsafe_ros.plan import Plan
-from quadsafe_ros.plan_verification import verify_plan
-from quadsafe_ros.planning import bounds_for
-from quadsafe_ros.safe_tube import NoPathFound, safe_tube
-from quadsafe_ros.scenario import check_margin, load_scenario
-from quadsafe_ros.trajectory_synthesis import derivative_bounds, synthesize_trajectory
+from quadsafe_ros.bounds.autotune import autotune
+from quadsafe_ros.files.plan_file import Plan
+from quadsafe_ros.files.scenario import check_margin, load_scenario
+from quadsafe_ros.planning.bezier_lp import derivative_bounds, synthesize_trajectory
+from quadsafe_ros.planning.pipeline import bounds_for
+from quadsafe_ros.planning.safe_tube import NoPathFound, safe_tube
+from quadsafe_ros.planning.verifier import verify_plan
 
 SEED_TUBE_S = 0.06  # thesis 5.1.3
 SEED_BOXES = 15

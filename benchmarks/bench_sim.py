@@ -35,12 +35,12 @@ from typing import Any
 import numpy as np
 import scipy
 
-from quadsafe_ros.flat_output import DesiredTrajectory, FlatOutput
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.simulate import SimResult, simulate
-from quadsafe_ros.so3 import exp_so3, quaternion_from_rotation
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.geometry.so3 import exp_so3, quaternion_from_rotation
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.sim.closed_loop import SimResult, simulate
+from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)
 SEED_DURATION = 146.1  # s, thesis 5.1.3 / seed-facts.md
@@ -53,17 +53,19 @@ GOAL = (4.5, 4.5, 4.5)
 
 def stand_in_trajectory(duration: float = SEED_DURATION) -> DesiredTrajectory:
     """A smooth rest-to-rest polynomial START -> GOAL over ``duration``, standing in for the plan."""
-    from quadsafe_ros.reference_trajectories import Polynomial
+    from quadsafe_ros.trajectories.reference import Polynomial
 
     return Polynomial.rest_to_rest(START, GOAL, duration)
 
 
 def plan_trajectory(path: str) -> DesiredTrajectory:
-    """The trajectory of a saved plan (quadsafe_ros.plan.load_plan), for --plan."""
+    """The trajectory of a saved plan (quadsafe_ros.files.plan_file.load_plan), for --plan."""
     try:
-        plan_mod = importlib.import_module("quadsafe_ros.plan")
+        plan_mod = importlib.import_module("quadsafe_ros.files.plan_file")
     except ImportError as exc:
-        raise SystemExit(f"--plan needs quadsafe_ros.plan.load_plan, which is not available: {exc}") from None
+        raise SystemExit(
+            f"--plan needs quadsafe_ros.files.plan_file.load_plan, which is not available: {exc}"
+        ) from None
     plan = plan_mod.load_plan(path)
     traj = getattr(plan, "trajectory", plan)
     if not isinstance(traj, DesiredTrajectory):

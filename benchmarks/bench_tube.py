@@ -33,8 +33,8 @@ from dataclasses import replace
 import numpy as np
 import scipy
 
-from quadsafe_ros.safe_tube import NoPathFound, SafeTube, safe_tube, tube_invariants
-from quadsafe_ros.scenario import load_scenario
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.planning.safe_tube import NoPathFound, SafeTube, safe_tube, tube_invariants
 
 SEED_TIME_S = 0.06  # thesis 5.1.3
 SEED_BOXES = 15

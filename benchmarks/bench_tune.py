@@ -33,10 +33,10 @@ import numpy as np
 import scipy
 from scipy.optimize import dual_annealing
 
-from quadsafe_ros.autotune import GAMMA_EPS, METHODS, autotune, straightforward_objective
-from quadsafe_ros.config import CertificateParams, Limits, TuningConfig
-from quadsafe_ros.uniform_bounds import theorem_421_bound
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.bounds.autotune import GAMMA_EPS, METHODS, autotune, straightforward_objective
+from quadsafe_ros.bounds.uniform_bounds import theorem_421_bound
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
 
 SEED_TIME_S = 0.8934  # thesis 5.1.2, i7-12700
 SEED_L_P = 0.2589

@@ -42,19 +42,19 @@ from typing import Any, Literal
 
 import numpy as np
 
+from quadsafe_ros.bounds.initial_set import ArmingGate, certified_initial
+from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
-from quadsafe_ros.initial_set import ArmingGate, certified_initial
-from quadsafe_ros.lyapunov import V1, V2
-from quadsafe_ros.motor_mixing import pwm_command, pwm_to_wrench
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.supervisor import FlightMode, Supervisor, SupervisorConfig
-from quadsafe_ros.transport import convert
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["ControllerNode", "main"]
 

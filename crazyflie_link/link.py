@@ -4,9 +4,9 @@ Modes (``mode``):
 
 - ``onboard`` (default, stock firmware): on the first certified trajectory the certified
   gains are written into the firmware's Lee controller (``ctrlLee``, converted by
-  :mod:`quadsafe_ros.lee_gains`, read back and checked) and ``stabilizer.controller`` is set
+  :mod:`quadsafe_ros.crazyflie.firmware_gains`, read back and checked) and ``stabilizer.controller`` is set
   to 5; then full-state setpoints from differential flatness
-  (:mod:`quadsafe_ros.setpoint_packing`) stream at ``rate_hz`` (100 Hz) with cflib's
+  (:mod:`quadsafe_ros.crazyflie.setpoint_packing`) stream at ``rate_hz`` (100 Hz) with cflib's
   ``Commander.send_full_state_setpoint``. The mocap pose goes to the Crazyflie's
   estimator with ``Extpos.send_extpose`` as Crazyswarm2 does.
 - ``pwm`` (modified firmware only, refuses to start without ``i_have_modified_firmware``):
@@ -22,7 +22,7 @@ Modes (``mode``):
   ``bench_max_lift_m`` seen by the mocap stops the motors.
 
 Arming and failsafes use the project's one state machine,
-:class:`quadsafe_ros.supervisor.Supervisor`:
+:class:`quadsafe_ros.control.supervisor.Supervisor`:
 
 - WAITING: nothing is sent (motors stay off) until a certified trajectory is known **and**
   the controller node reports ARMED or TRACKING, i.e. its certified-initial-state gate
@@ -64,16 +64,16 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
+from quadsafe_ros.crazyflie.firmware_gains import LEE_CONTROLLER, lee_firmware_gains
+from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint, full_state_setpoint
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.flat_output import DesiredTrajectory
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.lee_gains import LEE_CONTROLLER, lee_firmware_gains
-from quadsafe_ros.motor_mixing import LEGACY_MIX
-from quadsafe_ros.reference_trajectories import Polynomial
-from quadsafe_ros.setpoint_packing import FullStateSetpoint, full_state_setpoint
-from quadsafe_ros.so3 import euler_zyx_from_rotation, rotation_from_quaternion
-from quadsafe_ros.supervisor import FlightMode, Supervisor, SupervisorConfig
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, rotation_from_quaternion
+from quadsafe_ros.model.motor_mixing import LEGACY_MIX
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
+from quadsafe_ros.trajectories.reference import Polynomial
 
 __all__ = ["MODES", "FAILSAFE_ACTIONS", "LinkConfig", "LinkError", "Radio", "CflibRadio", "CrazyflieLink"]
 

@@ -25,14 +25,13 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, Radio
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.so3 import quaternion_from_rotation
-from quadsafe_ros.transport import convert
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
-
-from .link import CflibRadio, CrazyflieLink, LinkConfig, Radio
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["CrazyflieLinkNode", "main"]
 

@@ -34,11 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.transport import convert
-from quadsafe_ros.transport.interface import Node
-
-from .natnet import (
+from mocap_bridge.natnet import (
     DEFAULT_COMMAND_PORT,
     DEFAULT_DATA_PORT,
     DEFAULT_MULTICAST_GROUP,
@@ -51,6 +47,9 @@ from .natnet import (
     ServerInfo,
     StampMapper,
 )
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.transport.interface import Node
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["NatNetSource"]
 
@@ -169,7 +168,7 @@ class NatNetSource:
             if not rb.tracking_valid:
                 self._reject("untracked", f"frame {frame.frame_number}: rigid body {target} flagged untracked")
                 continue
-            from .node import RawPose  # lazily: node.py imports this module to register the source
+            from mocap_bridge.node import RawPose  # lazily: node.py imports this module to register the source
 
             self._deliver(
                 RawPose(t, self.body or str(target), np.asarray(rb.position) * self._scale, np.asarray(rb.quaternion))

@@ -40,12 +40,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.transport import convert
+from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["SOURCES", "MocapBridge", "NamedPoseArraySource", "PoseSource", "PoseStampedSource", "RawPose", "main"]
 
@@ -131,7 +131,7 @@ class NamedPoseArraySource:
 
 def _natnet_source(topic: str, body: str) -> PoseSource:
     # Imported on demand: the NatNet parser and sockets are only needed for that source.
-    from .natnet_source import NatNetSource
+    from mocap_bridge.natnet_source import NatNetSource
 
     return NatNetSource(topic, body)
 

@@ -36,17 +36,17 @@ from typing import Any
 
 import numpy as np
 
+from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, geometric_controller
+from quadsafe_ros.control.supervisor import FlightMode
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.geometric_controller import ATTITUDE_MODES, geometric_controller
-from quadsafe_ros.lyapunov import V1, V2
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.supervisor import FlightMode
-from quadsafe_ros.transport import convert
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.velocity_estimator import VelocityEstimator
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["MonitorNode", "main"]
 

@@ -27,16 +27,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import QuadsafeError
-from quadsafe_ros.gains_file import load_gains
-from quadsafe_ros.plan import Plan, load_plan
-from quadsafe_ros.plan_verification import VerificationReport, verify_plan
-from quadsafe_ros.planning import plan_mission
-from quadsafe_ros.scenario import Scenario, load_scenario
-from quadsafe_ros.transport import convert
+from quadsafe_ros.files.gains_file import load_gains
+from quadsafe_ros.files.plan_file import Plan, load_plan
+from quadsafe_ros.files.scenario import Scenario, load_scenario
+from quadsafe_ros.planning.pipeline import plan_mission
+from quadsafe_ros.planning.verifier import VerificationReport, verify_plan
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.uniform_bounds import UniformBounds
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["PlannerNode", "PlanRefused", "main"]
 

@@ -55,14 +55,14 @@ from typing import Any, Literal
 import numpy as np
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.motor_mixing import pwm_command, pwm_to_wrench
-from quadsafe_ros.simulate import RigidBodySim
-from quadsafe_ros.so3 import euler_zyx_from_rotation, exp_so3, rotation_from_euler_zyx
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.transport import convert
+from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3, rotation_from_euler_zyx
+from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.sim.closed_loop import RigidBodySim
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.transport.messages import convert
 
 __all__ = ["SimNode", "main"]
 

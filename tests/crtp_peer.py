@@ -23,7 +23,7 @@ import zlib
 from dataclasses import dataclass, field
 from typing import Any
 
-from quadsafe_ros.setpoint_packing import FULL_STATE_TYPE, FullStateSetpoint, decode_full_state
+from quadsafe_ros.crazyflie.setpoint_packing import FULL_STATE_TYPE, FullStateSetpoint, decode_full_state
 
 PARAM, COMMANDER, MEM, LOG, LOC, GENERIC, HL, PLATFORM, LINK = 2, 3, 4, 5, 6, 7, 8, 13, 15
 # ParamTocElement.types: code -> struct format

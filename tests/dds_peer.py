@@ -29,7 +29,7 @@ from typing import Any
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import create_node
-from quadsafe_ros.transport.types import to_dict
+from quadsafe_ros.transport.messages.types import to_dict
 
 POSE = "geometry_msgs/msg/PoseStamped"
 
@@ -149,8 +149,8 @@ def role_badpub(a: argparse.Namespace, ros: list[str]) -> int:
     from cyclonedds.pub import DataWriter
     from cyclonedds.topic import Topic
 
-    from quadsafe_ros.transport.dds_backend import dds_qos, domain_id_from_env
-    from quadsafe_ros.transport.types import idl_class
+    from quadsafe_ros.transport.backends.dds_backend import dds_qos, domain_id_from_env
+    from quadsafe_ros.transport.messages.types import idl_class
 
     class BadStr(str):
         """A str whose UTF-8 encoding is invalid: the reader's decode must fail."""
@@ -226,7 +226,7 @@ def role_inspect(a: argparse.Namespace, ros: list[str]) -> int:
     from cyclonedds.domain import DomainParticipant
     from cyclonedds.util import duration
 
-    from quadsafe_ros.transport.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
 
     dp = DomainParticipant(domain_id_from_env())
     reader = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
@@ -254,8 +254,8 @@ def role_graph(a: argparse.Namespace, ros: list[str]) -> int:
     from cyclonedds.topic import Topic
 
     from quadsafe_ros.transport import discovery
-    from quadsafe_ros.transport.dds_backend import domain_id_from_env
-    from quadsafe_ros.transport.types import idl_class
+    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport.messages.types import idl_class
 
     dp = DomainParticipant(domain_id_from_env())
     topic = Topic(dp, discovery.DISCOVERY_TOPIC, idl_class(discovery.DISCOVERY_TYPE))

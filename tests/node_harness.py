@@ -21,12 +21,12 @@ from typing import Any
 import numpy as np
 from dds_helpers import dds_domain
 
-from quadsafe_ros.bezier import PiecewiseBezier
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.transport import convert
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 from quadsafe_ros.transport.interface import create_node, finite_check
-from quadsafe_ros.uniform_bounds import UniformBounds, uniform_bounds
+from quadsafe_ros.transport.messages import convert
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2
 SEED_GAMMAS = (0.5468, 0.6124)

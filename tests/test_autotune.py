@@ -10,14 +10,20 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.autotune import METHODS, TuningObjective, autotune, simulated_annealing, straightforward_objective
-from quadsafe_ros.config import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.bounds.autotune import (
+    METHODS,
+    TuningObjective,
+    autotune,
+    simulated_annealing,
+    straightforward_objective,
+)
+from quadsafe_ros.bounds.uniform_bounds import BoundProblem, closed_form_bounds, uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.gains_file import load_gains, save_gains
-from quadsafe_ros.so3 import exp_so3
-from quadsafe_ros.uniform_bounds import BoundProblem, closed_form_bounds, uniform_bounds
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.files.gains_file import load_gains, save_gains
+from quadsafe_ros.geometry.so3 import exp_so3
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
 
 CERT = CertificateParams()
 A_MAX = Limits().a_max

@@ -28,7 +28,7 @@ from rosbags.typesys import get_types_from_msg
 
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.bag import (
+from quadsafe_ros.transport.bags.bag import (
     BagWriter,
     _channel_metadata,
     bag_info,
@@ -38,7 +38,7 @@ from quadsafe_ros.transport.bag import (
     read_bag,
     reindex,
 )
-from quadsafe_ros.transport.types import from_dict, serialize, type_hash
+from quadsafe_ros.transport.messages.types import from_dict, serialize, type_hash
 
 GOLDEN_BAG = GOLDEN_DIR / "bag_real_jazzy"
 POSE = "geometry_msgs/msg/PoseStamped"
@@ -317,8 +317,8 @@ def test_a_corrupt_message_is_reported_or_skipped(tmp_path: Path) -> None:
 CRASHING_WRITER = textwrap.dedent(
     """
     import os, sys, time
-    from quadsafe_ros.transport.bag import BagWriter
-    from quadsafe_ros.transport.types import from_dict, serialize
+    from quadsafe_ros.transport.bags.bag import BagWriter
+    from quadsafe_ros.transport.messages.types import from_dict, serialize
     out, n, rate, interval = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
     bag = BagWriter(out, flush_interval=interval).open()
     conn = bag.add_topic("/crash/pose", "geometry_msgs/msg/PoseStamped")
@@ -483,7 +483,7 @@ FOREIGN_PUBLISHER = textwrap.dedent(
     from cyclonedds.idl.types import int32
     from cyclonedds.pub import DataWriter
     from cyclonedds.topic import Topic
-    from quadsafe_ros.transport.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
 
     @dataclass
     @annotate.final
@@ -587,7 +587,7 @@ def test_info_cli_prints_like_ros2_bag_info(capsys: pytest.CaptureFixture[str]) 
 
 
 def test_env_domain_is_validated(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    from quadsafe_ros.transport.bag_recorder import BagRecorder
+    from quadsafe_ros.transport.bags.recorder import BagRecorder
 
     monkeypatch.setitem(os.environ, "ROS_DOMAIN_ID", "abc")
     with pytest.raises(QuadsafeError, match="ROS_DOMAIN_ID"):

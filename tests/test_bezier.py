@@ -10,14 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.polynomial import polynomial as npoly
 
-from quadsafe_ros.bezier import (
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.trajectories.bezier import (
     PiecewiseBezier,
     bernstein_basis,
     derivative_control_points,
     difference_matrix,
 )
-from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.flat_output import DesiredTrajectory
+from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
 
 seeds = st.integers(0, 2**32 - 1)
 

@@ -9,14 +9,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from quadsafe_ros.certificate import CHECKS, certify, check_assumptions
-from quadsafe_ros.config import CertificateParams, Limits
+from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.reference_trajectories import Circle, Hover, Polynomial
-from quadsafe_ros.uniform_bounds import uniform_bounds
-from quadsafe_ros.vehicle import CRAZYFLIE_21
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21
+from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.trajectories.flat_output import FlatOutput
+from quadsafe_ros.trajectories.reference import Circle, Hover, Polynomial
+from quadsafe_ros.validation.monte_carlo import CHECKS, certify, check_assumptions
 
 CERT = CertificateParams()
 A_MAX = Limits().a_max

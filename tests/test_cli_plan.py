@@ -10,12 +10,12 @@ from pathlib import Path
 import pytest
 import yaml
 
+from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
 from quadsafe_ros.cli import main
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.gains_file import GainsFile, save_gains
-from quadsafe_ros.plan import load_plan
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.uniform_bounds import uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.files.gains_file import GainsFile, save_gains
+from quadsafe_ros.files.plan_file import load_plan
+from quadsafe_ros.files.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from quadsafe_ros.cli import main
-from quadsafe_ros.gains_file import load_gains
-from quadsafe_ros.vehicle import CRAZYFLIE_21
+from quadsafe_ros.files.gains_file import load_gains
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21
 
 
 @pytest.fixture(scope="module")

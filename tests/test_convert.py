@@ -1,4 +1,4 @@
-"""Message <-> core conversions (quadsafe_ros.transport.convert), on the DDS backend's message classes.
+"""Message <-> core conversions (quadsafe_ros.transport.messages.convert), on the DDS backend's message classes.
 
 Specification: every conversion is exact (round trips), follows the frame conventions
 (REP 103/105; nav_msgs twist in the child frame), and refuses bad input naming the field.
@@ -15,14 +15,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from node_harness import LAB, SEED_GAINS, SEED_GAMMAS, lab_bounds, line_trajectory
 
-from quadsafe_ros.config import CertificateParams
+from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.so3 import exp_so3, is_rotation
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.transport import convert, types
+from quadsafe_ros.geometry.so3 import exp_so3, is_rotation
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.parameters import CertificateParams
 from quadsafe_ros.transport.clock import seconds_to_stamp
 from quadsafe_ros.transport.interface import finite_check
-from quadsafe_ros.uniform_bounds import uniform_bounds
+from quadsafe_ros.transport.messages import convert, types
 
 
 class Factory:

@@ -30,14 +30,14 @@ pytest.importorskip("cflib", reason="cflib (extra 'hardware') is not installed")
 from crtp_peer import CrtpPeer, firmware_params
 
 from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, LinkError, legacy_pwm_packet
-from quadsafe_ros.bezier import PiecewiseBezier
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.supervisor import FlightMode
+from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
+from quadsafe_ros.crazyflie.setpoint_packing import full_state_setpoint
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.lee_gains import lee_firmware_gains
-from quadsafe_ros.motor_mixing import LEGACY_MIX
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.setpoint_packing import full_state_setpoint
-from quadsafe_ros.supervisor import FlightMode
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.model.motor_mixing import LEGACY_MIX
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -397,7 +397,7 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
     from node_harness import make_node, tap, trajectory_msg
 
     from crazyflie_link.node import CrazyflieLinkNode
-    from quadsafe_ros.transport import convert
+    from quadsafe_ros.transport.messages import convert
 
     node = make_node("crazyflie_link", "-p", f"uri:={peer.uri}", "-p", "land_duration_s:=0.5")
     radio = CflibRadio(peer.uri)

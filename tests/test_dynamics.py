@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from quadsafe_ros.dynamics import dynamics, dynamics_state
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.so3 import exp_so3, hat
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.geometry.so3 import exp_so3, hat
+from quadsafe_ros.model.dynamics import dynamics, dynamics_state
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
 
 V = CRAZYFLIE_21
 E3 = np.array([0.0, 0.0, 1.0])

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from quadsafe_ros.dynamics import dynamics
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.flatness import FlatnessSingularity, flat_states
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.geometric_controller import geometric_controller
-from quadsafe_ros.reference_trajectories import Circle, Polynomial
-from quadsafe_ros.so3 import euler_zyx_from_rotation, vee
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.geometric_controller import geometric_controller
+from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, vee
+from quadsafe_ros.model.dynamics import dynamics
+from quadsafe_ros.model.flatness import FlatnessSingularity, flat_states
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.trajectories.flat_output import FlatOutput
+from quadsafe_ros.trajectories.reference import Circle, Polynomial
 
 V = CRAZYFLIE_21
 GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)

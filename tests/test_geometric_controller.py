@@ -18,20 +18,20 @@ from hypothesis.extra.numpy import arrays
 from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 
-from quadsafe_ros.dynamics import dynamics
-from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.geometric_controller import (
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.geometric_controller import (
     ControllerSingularity,
     ControlOutput,
     desired_attitude,
     geometric_controller,
 )
-from quadsafe_ros.reference_trajectories import Circle, Hover
-from quadsafe_ros.so3 import euler_zyx_from_rotation, exp_so3, hat, rotation_from_axis_angle, vee
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import CRAZYFLIE_21
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3, hat, rotation_from_axis_angle, vee
+from quadsafe_ros.model.dynamics import dynamics
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21
+from quadsafe_ros.trajectories.flat_output import FlatOutput
+from quadsafe_ros.trajectories.reference import Circle, Hover
 
 V = CRAZYFLIE_21
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)

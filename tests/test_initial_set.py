@@ -7,10 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from quadsafe_ros.config import CertificateParams, Limits
-from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.initial_set import (
+from quadsafe_ros.bounds.initial_set import (
     WEBOTS_GATE,
     ArmingGate,
     certified_initial,
@@ -20,12 +17,15 @@ from quadsafe_ros.initial_set import (
     nominal_initial_state,
     sample_certified_initial_states,
 )
-from quadsafe_ros.lyapunov import V2
-from quadsafe_ros.reference_trajectories import Circle, Hover
-from quadsafe_ros.so3 import log_so3
-from quadsafe_ros.tracking_errors import TrackingErrors
-from quadsafe_ros.uniform_bounds import uniform_bounds
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.bounds.lyapunov import V2
+from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.tracking_errors import TrackingErrors
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.geometry.so3 import log_so3
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.trajectories.reference import Circle, Hover
 
 CERT = CertificateParams()
 A_MAX = Limits().a_max

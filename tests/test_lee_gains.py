@@ -2,7 +2,7 @@
 
 The reference for the firmware is lee_firmware_control, a transcription of
 bitcraze/crazyflie-firmware src/modules/src/controller/controller_lee.c; the reference
-for the thesis is quadsafe_ros.geometric_controller (2.23).
+for the thesis is quadsafe_ros.control.geometric_controller (2.23).
 """
 
 from __future__ import annotations
@@ -14,19 +14,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.flat_output import FlatOutput
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.geometric_controller import geometric_controller
-from quadsafe_ros.lee_gains import (
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.geometric_controller import geometric_controller
+from quadsafe_ros.crazyflie.firmware_gains import (
     LEE_CONTROLLER,
     certified_gains_from_lee,
     lee_firmware_control,
     lee_firmware_gains,
 )
-from quadsafe_ros.so3 import exp_so3
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.geometry.so3 import exp_so3
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.trajectories.flat_output import FlatOutput
 
 # The parameter names of PARAM_GROUP_START(ctrlLee) in controller_lee.c (firmware master).
 FIRMWARE_CTRLLEE_PARAMS = {

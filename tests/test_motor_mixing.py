@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.motor_mixing import (
+from quadsafe_ros.model.motor_mixing import (
     LEGACY_MIX,
     crazyflie_mixing,
     crazyflie_mixing_inverse,
@@ -27,7 +27,7 @@ from quadsafe_ros.motor_mixing import (
     pwm_to_wrench,
     wrench_from_motor_forces,
 )
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
 
 V = CRAZYFLIE_21
 geometry = st.tuples(st.floats(0.01, 0.5), st.floats(1e-4, 0.1))

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from msg_defs import MSG_DIR, PACKAGE_DIR
 from quadsafe_ros.errors import QuadsafeError
-from quadsafe_ros.transport import types
+from quadsafe_ros.transport.messages import types
 
 INDEX = json.loads((GOLDEN_DIR / "index.json").read_text())
 GOLDEN_FILES = sorted((GOLDEN_DIR / "cdr").glob("*.cdr"))

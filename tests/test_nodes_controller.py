@@ -31,10 +31,10 @@ from node_harness import (
 )
 
 from controller_node.node import ControllerNode
-from quadsafe_ros.motor_mixing import pwm_to_wrench
-from quadsafe_ros.supervisor import FlightMode
-from quadsafe_ros.transport import convert
+from quadsafe_ros.control.supervisor import FlightMode
+from quadsafe_ros.model.motor_mixing import pwm_to_wrench
 from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.messages import convert
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 

@@ -17,8 +17,8 @@ import pytest
 from node_harness import LogCapture, all_finite, in_process_domain, make_node, spin, tap
 
 from mocap_bridge.node import NAMED_POSE_ARRAY, MocapBridge, RawPose
-from quadsafe_ros.transport import convert
 from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.messages import convert
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 

@@ -26,12 +26,12 @@ from node_harness import (
 from node_harness import trajectory_msg as make_trajectory_msg
 
 from monitor_node.node import MonitorNode
-from quadsafe_ros.geometric_controller import geometric_controller
-from quadsafe_ros.lyapunov import V1, V2
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.supervisor import FlightMode
-from quadsafe_ros.transport import convert
+from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.control.geometric_controller import geometric_controller
+from quadsafe_ros.control.supervisor import FlightMode
+from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.messages import convert
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 

@@ -17,10 +17,10 @@ import pytest
 from node_harness import LAB, NS, LogCapture, all_finite, in_process_domain, make_node, spin
 
 from planner_node.node import PlannerNode, main
-from quadsafe_ros.plan import Plan, save_plan
-from quadsafe_ros.planning import plan_mission
-from quadsafe_ros.transport import convert
+from quadsafe_ros.files.plan_file import Plan, save_plan
+from quadsafe_ros.planning.pipeline import plan_mission
 from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.messages import convert
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(180)]
 

@@ -19,9 +19,9 @@ import pytest
 from dds_helpers import REPO_ROOT
 from node_harness import NS, all_finite, in_process_domain, lab_bounds, line_trajectory, make_node, spin, trajectory_msg
 
-from quadsafe_ros.supervisor import FlightMode
-from quadsafe_ros.transport import convert
+from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.transport import qos as presets
+from quadsafe_ros.transport.messages import convert
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(240)]
 

@@ -23,10 +23,10 @@ from node_harness import (
     trajectory_msg,
 )
 
-from quadsafe_ros.motor_mixing import pwm_command
-from quadsafe_ros.so3 import log_so3
-from quadsafe_ros.transport import convert
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.geometry.so3 import log_so3
+from quadsafe_ros.model.motor_mixing import pwm_command
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.transport.messages import convert
 from sim_node.node import SimNode
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]

@@ -20,6 +20,7 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.transport import qos
 from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp, stamp_to_seconds
 from quadsafe_ros.transport.interface import DropLog, finite_check, guarded_subscription_callback
+from quadsafe_ros.transport.messages.types import idl_class, idl_from_dict
 from quadsafe_ros.transport.names import dds_topic_name, fully_qualified_node_name, resolve_topic
 from quadsafe_ros.transport.params import (
     ParameterStore,
@@ -32,7 +33,6 @@ from quadsafe_ros.transport.params import (
     parse_scalar,
     remove_ros_args,
 )
-from quadsafe_ros.transport.types import idl_class, idl_from_dict
 
 # ------------------------------------------------------------------ value typing (rcl)
 

@@ -11,14 +11,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.plan import Plan, PlanError, load_plan, save_plan
-from quadsafe_ros.plan_verification import VerificationReport, verify_plan
-from quadsafe_ros.planning import plan_mission
-from quadsafe_ros.safe_tube import NoPathFound
-from quadsafe_ros.scenario import ScenarioError, load_scenario, scenario_from_mapping
-from quadsafe_ros.trajectory_synthesis import TrajectoryInfeasibleError
-from quadsafe_ros.uniform_bounds import uniform_bounds
+from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.files.plan_file import Plan, PlanError, load_plan, save_plan
+from quadsafe_ros.files.scenario import ScenarioError, load_scenario, scenario_from_mapping
+from quadsafe_ros.planning.bezier_lp import TrajectoryInfeasibleError
+from quadsafe_ros.planning.pipeline import plan_mission
+from quadsafe_ros.planning.safe_tube import NoPathFound
+from quadsafe_ros.planning.verifier import VerificationReport, verify_plan
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2 (rounded)
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.flat_output import DesiredTrajectory
-from quadsafe_ros.reference_trajectories import Circle, Hover, Polynomial
+from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
+from quadsafe_ros.trajectories.reference import Circle, Hover, Polynomial
 
 TRAJECTORIES = {
     "hover": Hover([1.0, 2.0, 1.0], psi=0.3, duration=5.0),

@@ -17,20 +17,20 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from quadsafe_ros.bezier import PiecewiseBezier
-from quadsafe_ros.boxes import Box
+from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
 from quadsafe_ros.cli import main as cli_main
 from quadsafe_ros.cli.report import load_flight
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.sil_summary import FlightLog, Mission, box_distances, format_summary, summarize
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.supervisor import FlightMode
-from quadsafe_ros.transport import convert
-from quadsafe_ros.transport.bag import BagWriter
-from quadsafe_ros.transport.types import from_dict, normalize_type_name, serialize, typestore
-from quadsafe_ros.uniform_bounds import uniform_bounds
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.geometry.boxes import Box
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier
+from quadsafe_ros.transport.bags.bag import BagWriter
+from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport.messages.types import from_dict, normalize_type_name, serialize, typestore
+from quadsafe_ros.validation.flight_verdict import FlightLog, Mission, box_distances, format_summary, summarize
 
 LAB = load_scenario("lab")
 BOUNDS = uniform_bounds(

@@ -15,8 +15,9 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.config import PlannerConfig
-from quadsafe_ros.safe_tube import (
+from quadsafe_ros.files.scenario import Scenario, ScenarioError, check_margin, load_scenario, scenario_from_mapping
+from quadsafe_ros.parameters import PlannerConfig
+from quadsafe_ros.planning.safe_tube import (
     NoPathFound,
     SafeTube,
     _box_samples,
@@ -27,7 +28,6 @@ from quadsafe_ros.safe_tube import (
     safe_tube,
     tube_invariants,
 )
-from quadsafe_ros.scenario import Scenario, ScenarioError, check_margin, load_scenario, scenario_from_mapping
 
 SEED_LP = 0.2589  # the seed's uniform bound L_p (thesis 5.1.2)
 GOOD_LP = 0.212  # what a global optimiser reaches over the same gain box (seed-facts.md)

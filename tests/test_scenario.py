@@ -14,10 +14,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.boxes import Box
-from quadsafe_ros.config import CertificateParams, Limits, PlannerConfig, TrajectoryConfig, TuningConfig
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.scenario import (
+from quadsafe_ros.files.scenario import (
     Scenario,
     ScenarioError,
     check_margin,
@@ -25,7 +23,9 @@ from quadsafe_ros.scenario import (
     scenario_from_mapping,
     shipped_scenarios,
 )
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.geometry.boxes import Box
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.parameters import CertificateParams, Limits, PlannerConfig, TrajectoryConfig, TuningConfig
 
 # The obstacle list of ../shared/reference/seed-facts.md, as (lower, upper).
 SEED_OBSTACLES = [

@@ -16,10 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.flatness import flat_states
-from quadsafe_ros.reference_trajectories import Circle
-from quadsafe_ros.setpoint_packing import (
+from quadsafe_ros.crazyflie.setpoint_packing import (
     FULL_STATE_FORMAT,
     FullStateSetpoint,
     SetpointRangeError,
@@ -28,8 +25,11 @@ from quadsafe_ros.setpoint_packing import (
     full_state_setpoint,
     packed_values,
 )
-from quadsafe_ros.so3 import exp_so3, quaternion_from_rotation, rotation_from_quaternion
-from quadsafe_ros.vehicle import CRAZYFLIE_21
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.geometry.so3 import exp_so3, quaternion_from_rotation, rotation_from_quaternion
+from quadsafe_ros.model.flatness import flat_states
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21
+from quadsafe_ros.trajectories.reference import Circle
 
 
 class _CapturingCf:

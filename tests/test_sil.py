@@ -35,10 +35,10 @@ import pytest
 from dds_helpers import REPO_ROOT, dds_domain
 
 from quadsafe_ros.cli import main as cli_main
-from quadsafe_ros.scenario import load_scenario
-from quadsafe_ros.supervisor import FlightMode
-from quadsafe_ros.transport import convert
-from quadsafe_ros.transport.bag import bag_info, read_bag
+from quadsafe_ros.control.supervisor import FlightMode
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.transport.bags.bag import bag_info, read_bag
+from quadsafe_ros.transport.messages import convert
 
 LAB = load_scenario("lab")
 PERIOD = 0.01  # the sim's default pose rate, 100 Hz

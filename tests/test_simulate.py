@@ -1,4 +1,4 @@
-"""Specification of the simulator: quadsafe_ros.simulate.
+"""Specification of the simulator: quadsafe_ros.sim.closed_loop.
 
 The integrator is checked against the closed-form torque-free motion of an
 axisymmetric rigid body (order 4, R on SO(3)); the closed loop against what the
@@ -13,13 +13,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.reference_trajectories import Circle, Hover
-from quadsafe_ros.simulate import RigidBodySim, SimResult, lie_rk4_step, motor_saturation, simulate
-from quadsafe_ros.so3 import exp_so3, orthogonality_error
-from quadsafe_ros.state import QuadState
-from quadsafe_ros.vehicle import VehicleParams
+from quadsafe_ros.geometry.so3 import exp_so3, orthogonality_error
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.sim.closed_loop import RigidBodySim, SimResult, lie_rk4_step, motor_saturation, simulate
+from quadsafe_ros.trajectories.reference import Circle, Hover
 
 VEHICLE = VehicleParams()
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)
@@ -104,7 +104,7 @@ def test_rigid_body_sim_substeps_are_the_shared_integrator() -> None:
     s = sim.step(f, tau, 0.02)  # four sub-steps of 0.005
 
     def field(node: int, st_: QuadState) -> tuple[np.ndarray, np.ndarray, None]:
-        from quadsafe_ros.dynamics import dynamics_state
+        from quadsafe_ros.model.dynamics import dynamics_state
 
         _, v_dot, _, w_dot = dynamics_state(st_, np.array([f]), tau[None], VEHICLE)
         return v_dot, w_dot, None

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from quadsafe_ros.so3 import (
+from quadsafe_ros.geometry.so3 import (
     axis_angle_from_rotation,
     euler_zyx_from_rotation,
     exp_so3,

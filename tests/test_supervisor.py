@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.supervisor import FlightMode, Supervisor, SupervisorConfig
 
 
 def armed(config: SupervisorConfig | None = None) -> Supervisor:

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.config import Limits, TrajectoryConfig
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.trajectory_synthesis import (
+from quadsafe_ros.parameters import Limits, TrajectoryConfig
+from quadsafe_ros.planning.bezier_lp import (
     BezierLP,
     DerivativeBounds,
     TrajectoryInfeasibleError,

@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 
-import quadsafe_ros.transport.rclpy_backend as adapter
+import quadsafe_ros.transport.backends.rclpy_backend as adapter
 
 SOURCE = Path(adapter.__file__).read_text()
 TREE = ast.parse(SOURCE)

@@ -10,18 +10,13 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.config import CertificateParams, Limits
+from quadsafe_ros.bounds.lyapunov import V1, V2, V, V1_from_arrays, ew_energy
+from quadsafe_ros.bounds.uniform_bounds import bound_L, bound_t_m, theorem_421_bound, uniform_bounds
+from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.gains import ControlGains
-from quadsafe_ros.lyapunov import V1, V2, V, V1_from_arrays, ew_energy
-from quadsafe_ros.so3 import exp_so3, psi, vee
-from quadsafe_ros.uniform_bounds import (
-    bound_L,
-    bound_t_m,
-    theorem_421_bound,
-    uniform_bounds,
-)
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.geometry.so3 import exp_so3, psi, vee
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.parameters import CertificateParams, Limits
 
 CERT = CertificateParams()  # the seed's Psi_bar = 0.005, alpha_psi = 0.4, V1_bar = 1e-4
 A_MAX = Limits().a_max  # the seed's [0.1, 0.1, 9.9]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.vehicle import CRAZYFLIE_21, VehicleParams
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
 
 
 def test_crazyflie_defaults_are_the_thesis_values() -> None:

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.so3 import exp_so3
-from quadsafe_ros.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+from quadsafe_ros.geometry.so3 import exp_so3
 
 
 @settings(max_examples=30, deadline=None)

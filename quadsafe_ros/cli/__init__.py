@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from ..errors import QuadsafeError
+from quadsafe_ros.errors import QuadsafeError
 
 # name -> (module, one-line help). The order is the order of ``quadsafe --help``.
 COMMANDS: dict[str, tuple[str, str]] = {

@@ -27,8 +27,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterError
-from ..transport.loopback import CYCLONE_LOOPBACK_XML, loopback_environment
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.transport.loopback import CYCLONE_LOOPBACK_XML, loopback_environment
 
 __all__ = [
     "CYCLONE_LOOPBACK_XML",

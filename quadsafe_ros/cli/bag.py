@@ -46,12 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.action == "info":
-        from ..transport.bag import bag_info, format_bag_info
+        from quadsafe_ros.transport.bags.bag import bag_info, format_bag_info
 
         print(format_bag_info(bag_info(args.bag), qos=not args.no_qos))
         return 0
     if args.action == "reindex":
-        from ..transport.bag import reindex
+        from quadsafe_ros.transport.bags.bag import reindex
 
         count = reindex(args.bag)
         print(f"{args.bag}: {count} messages")
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from ..transport.bag_recorder import BagRecorder
+    from quadsafe_ros.transport.bags.recorder import BagRecorder
 
     logging.basicConfig(
         level=logging.WARNING if args.quiet else logging.INFO,

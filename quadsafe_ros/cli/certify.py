@@ -7,7 +7,7 @@ Samples N certified initial states (4.62) around the plan's start, simulates the
 closed loop along the plan's trajectory and checks at every recorded step
 ||e_p|| <= L_p, ||e_v|| <= L_v, ||kp e_p + kv e_v|| <= L_f, V2(t) <= V2(0) e^(-2 beta t)
 and sqrt(V(t)) <= L(V1(0), V2(0), t), and the assumptions (4.34) and Corollary 3
-along the trajectory (:mod:`quadsafe_ros.certificate`). Prints one line and writes
+along the trajectory (:mod:`quadsafe_ros.validation.monte_carlo`). Prints one line and writes
 CERT.json; ``--plot DIR`` also writes figures like the thesis's 5.4, 5.7 and 5.8.
 
 Exit status: 0 certified, 1 not certified (a violation, a failed run, a NaN, a
@@ -39,10 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..certificate import certify
-    from ..errors import QuadsafeError
-    from ..gains_file import load_gains, write_json_atomic
-    from ..plan import load_plan
+    from quadsafe_ros.errors import QuadsafeError
+    from quadsafe_ros.files.gains_file import load_gains, write_json_atomic
+    from quadsafe_ros.files.plan_file import load_plan
+    from quadsafe_ros.validation.monte_carlo import certify
 
     plan = load_plan(args.plan)
     scenario = plan.load_scenario()
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     path = write_json_atomic(args.out, doc, indent=1)
     print(f"{cert.summary()}; wrote {path}")
     if args.plot:
-        from ..plots.certificate_plots import save_certificate_plots
+        from quadsafe_ros.plots.certificate_plots import save_certificate_plots
 
         paths = save_certificate_plots(args.plot, cert, n_points=args.plot_points, seed=args.seed)
         print("plots: " + ", ".join(str(p) for p in paths))

@@ -22,7 +22,7 @@ import shutil
 import time
 from pathlib import Path
 
-from ..errors import ParameterError
+from quadsafe_ros.errors import ParameterError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from . import main
+    from quadsafe_ros.cli import main
 
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):

@@ -27,11 +27,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..gains_file import load_gains
-    from ..plan import save_plan
-    from ..plan_verification import verify_plan
-    from ..planning import plan_mission
-    from ..scenario import load_scenario
+    from quadsafe_ros.files.gains_file import load_gains
+    from quadsafe_ros.files.plan_file import save_plan
+    from quadsafe_ros.files.scenario import load_scenario
+    from quadsafe_ros.planning.pipeline import plan_mission
+    from quadsafe_ros.planning.verifier import verify_plan
 
     scenario = load_scenario(args.scenario)
     gains = load_gains(args.gains, scenario.vehicle) if args.gains else None
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"           T = {plan.duration:.2f} s ({plan.allocation})")
     print(f"wrote      {path}")
     if args.plot:
-        from ..plots.plan_plot import save_plan_plot
+        from quadsafe_ros.plots.plan_plot import save_plan_plot
 
         print(f"plot       {save_plan_plot(args.plot, plan, scenario)}")
     if not args.no_verify:

@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from ..bezier import PiecewiseBezier
-from ..boxes import Box
-from ..errors import QuadsafeError
-from ..sil_summary import FlightLog, Mission
+from quadsafe_ros.errors import QuadsafeError
+from quadsafe_ros.geometry.boxes import Box
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier
+from quadsafe_ros.validation.flight_verdict import FlightLog, Mission
 
 __all__ = ["RecordedFlight", "add_arguments", "load_flight", "run"]
 
@@ -116,7 +116,7 @@ def load_flight(
     come from the planner's markers. ``counts`` overrides the messages per topic (default:
     the bag's metadata).
     """
-    from ..transport.bag import bag_info, read_bag
+    from quadsafe_ros.transport.bags.bag import bag_info, read_bag
 
     info = bag_info(bag)
     topics = {t.name: t.type for t in info.topics}
@@ -206,7 +206,7 @@ def load_flight(
 
 def draw(flight: RecordedFlight, out: str | Path, *, t_show: float | None = None) -> list[Path]:
     """Write the report's figures into ``out``; returns their paths."""
-    from ..plots.flight_report import save_flight_report
+    from quadsafe_ros.plots.flight_report import save_flight_report
 
     return save_flight_report(
         out, flight.log, flight.mission, flight.trajectory, flight.tube_lower, flight.tube_upper, t_show=t_show
@@ -214,8 +214,8 @@ def draw(flight: RecordedFlight, out: str | Path, *, t_show: float | None = None
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..scenario import load_scenario
-    from ..sil_summary import format_summary, summarize
+    from quadsafe_ros.files.scenario import load_scenario
+    from quadsafe_ros.validation.flight_verdict import format_summary, summarize
 
     scenario = load_scenario(args.scenario) if args.scenario else None
     flight = load_flight(args.bag, namespace=args.namespace, scenario=scenario)

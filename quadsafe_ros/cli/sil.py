@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import ParameterError, QuadsafeError
 
 ROLES = ("sim", "controller", "monitor")  # started before the planner
 STATE_NAMES = {0: "WAITING", 1: "ARMED", 2: "TRACKING", 3: "VIOLATION", 4: "FAILSAFE"}
@@ -183,8 +183,8 @@ class _StatusListener:
     """Follows the controller's status and the trajectory over DDS to decide when the mission ends."""
 
     def __init__(self, namespace: str) -> None:
-        from ..transport import qos as presets
-        from ..transport.interface import create_node
+        from quadsafe_ros.transport import qos as presets
+        from quadsafe_ros.transport.interface import create_node
 
         self.node = create_node("sil_status", namespace=namespace, argv=["quadsafe-sil"], backend="dds")
         self.duration: float | None = None
@@ -232,7 +232,7 @@ class _RecorderThread:
     """The BagRecorder (every topic) in a thread of this process; knows which topics it subscribed."""
 
     def __init__(self, bag: Path, domain_id: int) -> None:
-        from ..transport.bag_recorder import BagRecorder
+        from quadsafe_ros.transport.bags.recorder import BagRecorder
 
         self.subscribed: set[str] = set()
         self._lock = threading.Lock()
@@ -285,9 +285,9 @@ def _say(text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..scenario import load_scenario
-    from ..transport.dds_backend import domain_id_from_env
-    from ._processes import NodeProcess, loopback_environment, node_command, stop_all
+    from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command, stop_all
+    from quadsafe_ros.files.scenario import load_scenario
+    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
 
     scenario = load_scenario(args.scenario)
     for name in ("real_time_factor", "latency", "dropout", "hold"):
@@ -467,8 +467,8 @@ def _report(
     listener: _StatusListener,
     wall: float,
 ) -> int:
-    from ..sil_summary import format_summary, summarize
-    from .report import load_flight
+    from quadsafe_ros.cli.report import load_flight
+    from quadsafe_ros.validation.flight_verdict import format_summary, summarize
 
     for name in crashed:
         p = procs[name]

@@ -5,7 +5,7 @@
 Minimises w1 L_p + w2 L_v + w3 L_f (the scenario's ``tuning`` section: gain box,
 weights, method, seed) for the scenario's vehicle, a_max and certificate
 parameters, prints one line with the gains and the certified bounds, and writes
-the gains file (:mod:`quadsafe_ros.gains_file`).
+the gains file (:mod:`quadsafe_ros.files.gains_file`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import replace
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..autotune import METHODS
+    from quadsafe_ros.bounds.autotune import METHODS
 
     parser.add_argument("scenario", help="scenario YAML file, or a shipped scenario name (seed_5m, lab)")
     parser.add_argument("--out", "-o", required=True, help="GAINS.json to write")
@@ -26,9 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..autotune import autotune
-    from ..gains_file import save_gains
-    from ..scenario import load_scenario
+    from quadsafe_ros.bounds.autotune import autotune
+    from quadsafe_ros.files.gains_file import save_gains
+    from quadsafe_ros.files.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     tuning = scenario.tuning if args.seed is None else replace(scenario.tuning, seed=args.seed)

@@ -21,9 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..plan import load_plan
-    from ..plan_verification import verify_plan
-    from ..scenario import load_scenario
+    from quadsafe_ros.files.plan_file import load_plan
+    from quadsafe_ros.files.scenario import load_scenario
+    from quadsafe_ros.planning.verifier import verify_plan
 
     plan = load_plan(args.plan)
     scenario = load_scenario(args.scenario) if args.scenario else None

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..certificate import Certificate
-from ..initial_set import classify_position_errors
-from ..uniform_bounds import UniformBounds
+from quadsafe_ros.bounds.initial_set import classify_position_errors
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+from quadsafe_ros.validation.monte_carlo import Certificate
 
 __all__ = ["plot_initial_points", "plot_initial_set", "plot_errors", "save_certificate_plots"]
 

@@ -22,12 +22,12 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
-from ..bezier import PiecewiseBezier
-from ..sil_summary import FlightLog, Mission
-from ..supervisor import FlightMode
+from quadsafe_ros.control.supervisor import FlightMode
 
 # The box drawing of the plan figure (thesis 5.1-5.3), shared so both figures look alike.
-from .plan_plot import draw_solid_boxes, draw_wire_boxes
+from quadsafe_ros.plots.plan_plot import draw_solid_boxes, draw_wire_boxes
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier
+from quadsafe_ros.validation.flight_verdict import FlightLog, Mission
 
 __all__ = ["plot_errors", "plot_flight", "plot_pwm", "save_flight_report"]
 

@@ -21,8 +21,8 @@ import numpy as np
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from numpy.typing import ArrayLike, NDArray
 
-from ..boxes import Box
-from ..plan import Plan
+from quadsafe_ros.files.plan_file import Plan
+from quadsafe_ros.geometry.boxes import Box
 
 __all__ = ["plot_plan", "save_plan_plot"]
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 
-from ..errors import ParameterError
+from quadsafe_ros.errors import ParameterError
 
 __all__ = ["RosClock", "TimerSchedule", "seconds_to_stamp", "stamp_to_seconds"]
 

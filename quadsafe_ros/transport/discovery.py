@@ -18,7 +18,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from .types import idl_class, type_hash
+from quadsafe_ros.transport.messages.types import idl_class, type_hash
 
 __all__ = ["DISCOVERY_TOPIC", "DISCOVERY_TYPE", "NodeEntities", "discovery_qos", "participant_entities_info"]
 

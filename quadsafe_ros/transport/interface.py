@@ -28,8 +28,8 @@ from typing import Any, Literal, Protocol, TypeVar
 
 import numpy as np
 
-from ..errors import ParameterError, QuadsafeError
-from .qos import QosProfile
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.transport.qos import QosProfile
 
 __all__ = [
     "Logger",
@@ -171,11 +171,11 @@ def create_node(
         else:
             chosen = "rclpy" if rclpy_available() else "dds"
     if chosen == "rclpy":
-        from .rclpy_backend import RclpyNode
+        from quadsafe_ros.transport.backends.rclpy_backend import RclpyNode
 
         return RclpyNode(name, namespace=namespace, argv=argv)
     if chosen == "dds":
-        from .dds_backend import DdsNode
+        from quadsafe_ros.transport.backends.dds_backend import DdsNode
 
         return DdsNode(name, namespace=namespace, argv=argv)
     raise ParameterError("backend", f"must be 'auto', 'rclpy' or 'dds', got {backend!r}")

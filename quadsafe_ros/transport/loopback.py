@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..errors import ParameterError
+from quadsafe_ros.errors import ParameterError
 
 __all__ = ["CYCLONE_LOOPBACK_XML", "loopback_environment", "write_loopback_config"]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 
-from ..errors import ParameterError
+from quadsafe_ros.errors import ParameterError
 
 __all__ = [
     "dds_topic_name",

@@ -29,8 +29,13 @@ from typing import Any
 
 import yaml
 
-from ..errors import ParameterError
-from .names import fully_qualified_node_name, normalize_namespace, resolve_topic, validate_node_name
+from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.transport.names import (
+    fully_qualified_node_name,
+    normalize_namespace,
+    resolve_topic,
+    validate_node_name,
+)
 
 __all__ = [
     "ParameterStore",

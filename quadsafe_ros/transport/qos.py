@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Literal
 
-from ..errors import ParameterError
+from quadsafe_ros.errors import ParameterError
 
 __all__ = ["CLOCK", "DEFAULT", "LATCHED", "SENSOR_DATA", "QosProfile"]
 

@@ -1,0 +1,350 @@
+"""PLAN.json: a self-contained mission plan (safe tube, Bezier trajectory, certificate inputs).
+
+A plan records everything needed to fly the mission and to re-check its claims
+without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
+
+    {"format": "quadsafe-plan", "version": 1,
+     "scenario": {"source": "seed_5m.yaml", "content": {...the scenario as a mapping...}},
+     "margin": 0.2121,                      # p_safe of (3.1)-(3.4), normally L_p
+     "tube": [{"center": [x, y, z], "radius": [rx, ry, rz]}, ...],        # (3.7)
+     "trajectory": {"durations": [...], "control_points": [[[x, y, z], ...], ...],
+                    "psi": 0.0, "final_rest_order": 3, "well_defined_eps": 1e-4},   # (3.11)
+     "duration": 33.4,                      # T of the trajectory above
+     "time_search": {"T_growth": 100.0, "T_scale": 54.2, "T_search": 33.4,
+                     "growth_steps": 0, "allocation": "...", "log": [[stage, T], ...]},
+     "derivative_bounds": {"v_bound": [...], "a_lower": [...], "a_upper": [...]},
+     "gains": {...the GAINS.json document: gains, gamma1, gamma2, a_max, certificate,
+               c1, c2, V2_bar, ..., L_p, L_v, L_f, method, seed...},
+     "timing": {"tune_s": 0.2, "tube_s": 0.03, "trajectory_s": 0.7, ...},
+     "planner": {"solver": "CLARABEL", "lp_solves": 67, "vertices_explored": 123}}
+
+The scenario is stored as content (not only its path) so the plan stays meaningful
+when the file changes or moves; the gains are the same document ``quadsafe tune``
+writes, so the bounds are recomputed from them, never trusted. Loading checks the
+structure (types, shapes, finiteness, consistent lengths) and names the key of any
+problem; whether the claims hold is :func:`verify_plan`'s job.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier
+
+Array = NDArray[np.float64]
+
+__all__ = ["FORMAT", "VERSION", "Plan", "PlanError", "load_plan", "save_plan"]
+
+FORMAT = "quadsafe-plan"
+VERSION = 1
+
+
+class PlanError(ParameterError):
+    """A malformed plan; ``field`` is the JSON key (dotted path) at fault."""
+
+
+def _finite_number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PlanError(key, f"must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise PlanError(key, f"must be finite, got {v}")
+    if positive and v <= 0:
+        raise PlanError(key, f"must be > 0, got {v}")
+    if nonneg and v < 0:
+        raise PlanError(key, f"must be >= 0, got {v}")
+    return v
+
+
+def _array(value: Any, key: str, shape_desc: str, ndim: int) -> Array:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanError(key, f"must be numbers shaped {shape_desc}") from None
+    if a.ndim != ndim or a.dtype == object:
+        raise PlanError(key, f"must be shaped {shape_desc}, got {a.ndim} dimension(s) {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise PlanError(key, "contains a non-finite value")
+    return a
+
+
+def _mapping(value: Any, key: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise PlanError(key, f"must be a JSON object, got {type(value).__name__}")
+    return value
+
+
+def _vec3(value: Any, key: str) -> tuple[float, float, float]:
+    a = _array(value, key, "(3,)", 1)
+    if a.shape != (3,):
+        raise PlanError(key, f"must have 3 values, got {a.shape[0]}")
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+@dataclass
+class Plan:
+    """A mission plan; see the module docstring for the JSON layout.
+
+    ``tube_centers`` / ``tube_radii`` are the waypoints p_i and radii r_i (N_s + 1, 3) of (3.7);
+    ``control_points`` (S, Np, 3) and ``durations`` (S,) define the curve (3.11);
+    ``gains`` is the GAINS.json document the margin and derivative bounds were derived from.
+    """
+
+    scenario_source: str
+    scenario: dict[str, Any]
+    margin: float
+    tube_centers: Array
+    tube_radii: Array
+    control_points: Array
+    durations: Array
+    gains: dict[str, Any]
+    psi: float = 0.0
+    final_rest_order: int = 3
+    well_defined_eps: float = 1e-4
+    T_growth: float | None = None
+    T_scale: float | None = None
+    T_search: float | None = None
+    growth_steps: int | None = None
+    allocation: str = ""
+    search_log: list[tuple[str, float]] = field(default_factory=list)
+    derivative_bounds: dict[str, list[float]] = field(default_factory=dict)
+    timing: dict[str, float] = field(default_factory=dict)
+    planner: dict[str, Any] = field(default_factory=dict)
+    version: int = VERSION
+
+    def __post_init__(self) -> None:
+        self._validate()
+
+    # -- derived views ------------------------------------------------------------------
+    @property
+    def duration(self) -> float:
+        """Total time T = sum of the segment durations (s)."""
+        return float(np.sum(self.durations))
+
+    @property
+    def trajectory(self) -> PiecewiseBezier:
+        """The desired trajectory p_d (3.11) for the controller."""
+        return PiecewiseBezier(self.control_points, self.durations, psi=self.psi)
+
+    @property
+    def n_segments(self) -> int:
+        return int(self.control_points.shape[0])
+
+    @property
+    def n_boxes(self) -> int:
+        return int(self.tube_centers.shape[0])
+
+    def tube_bounds(self) -> tuple[Array, Array]:
+        """Lower and upper corners p_i -+ r_i of the tube boxes, (N_s + 1, 3) each."""
+        return self.tube_centers - self.tube_radii, self.tube_centers + self.tube_radii
+
+    def load_scenario(self) -> Any:
+        """The embedded scenario, validated again (a :class:`~quadsafe_ros.files.scenario.Scenario`)."""
+        from quadsafe_ros.files.scenario import scenario_from_mapping
+
+        return scenario_from_mapping(self.scenario, f"{self.scenario_source} (embedded in the plan)")
+
+    def gains_file(self, vehicle: Any = None) -> Any:
+        """The embedded gains document re-verified (bounds recomputed): a
+        :class:`~quadsafe_ros.files.gains_file.GainsFile`. Raises if the figures disagree."""
+        from quadsafe_ros.files.gains_file import gains_from_document
+
+        return gains_from_document(self.gains, vehicle)
+
+    # -- validation ---------------------------------------------------------------------
+    def _validate(self) -> None:
+        if not isinstance(self.scenario_source, str):
+            raise PlanError("scenario.source", f"must be a string, got {self.scenario_source!r}")
+        _mapping(self.scenario, "scenario.content")
+        self.margin = _finite_number(self.margin, "margin", nonneg=True)
+        self.tube_centers = _array(self.tube_centers, "tube[].center", "(boxes, 3)", 2)
+        self.tube_radii = _array(self.tube_radii, "tube[].radius", "(boxes, 3)", 2)
+        if self.tube_centers.shape[1:] != (3,) or self.tube_centers.shape[0] < 1:
+            raise PlanError("tube", f"needs at least one box with 3-vector centers, got {self.tube_centers.shape}")
+        if self.tube_radii.shape != self.tube_centers.shape:
+            raise PlanError("tube[].radius", f"shape {self.tube_radii.shape} != centers {self.tube_centers.shape}")
+        if np.any(self.tube_radii < 0):
+            raise PlanError(
+                "tube[].radius", f"negative radius in box {int(np.argmax(np.any(self.tube_radii < 0, axis=1)))}"
+            )
+        self.control_points = _array(self.control_points, "trajectory.control_points", "(segments, points, 3)", 3)
+        S, Np, three = self.control_points.shape
+        if three != 3 or S < 1 or Np < 2:
+            raise PlanError(
+                "trajectory.control_points",
+                f"must be shaped (segments >= 1, points >= 2, 3), got {self.control_points.shape}",
+            )
+        self.durations = _array(self.durations, "trajectory.durations", "(segments,)", 1)
+        if self.durations.shape != (S,):
+            raise PlanError("trajectory.durations", f"has {self.durations.shape[0]} entries for {S} segments")
+        if np.any(self.durations <= 0):
+            raise PlanError(
+                "trajectory.durations", f"segment {int(np.argmax(self.durations <= 0))} has a duration <= 0"
+            )
+        boxes = self.tube_centers.shape[0]
+        if boxes not in (S + 1, 1) or (boxes == 1 and S != 1):
+            raise PlanError("tube", f"has {boxes} boxes for {S} segments (expected segments + 1)")
+        self.psi = _finite_number(self.psi, "trajectory.psi")
+        if self.final_rest_order not in (1, 2, 3):
+            raise PlanError("trajectory.final_rest_order", f"must be 1, 2 or 3, got {self.final_rest_order!r}")
+        self.well_defined_eps = _finite_number(self.well_defined_eps, "trajectory.well_defined_eps", nonneg=True)
+        _mapping(self.gains, "gains")
+        for name in ("T_growth", "T_scale", "T_search"):
+            v = getattr(self, name)
+            if v is not None:
+                setattr(self, name, _finite_number(v, f"time_search.{name}", positive=True))
+        for key, value in self.timing.items():
+            _finite_number(value, f"timing.{key}", nonneg=True)
+
+    # -- JSON -----------------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        """The JSON document (plain lists and numbers)."""
+        return {
+            "format": FORMAT,
+            "version": self.version,
+            "scenario": {"source": self.scenario_source, "content": self.scenario},
+            "margin": self.margin,
+            "tube": [
+                {"center": [float(x) for x in c], "radius": [float(x) for x in r]}
+                for c, r in zip(self.tube_centers, self.tube_radii, strict=True)
+            ],
+            "trajectory": {
+                "durations": [float(x) for x in self.durations],
+                "control_points": self.control_points.tolist(),
+                "psi": self.psi,
+                "final_rest_order": self.final_rest_order,
+                "well_defined_eps": self.well_defined_eps,
+            },
+            "duration": self.duration,
+            "time_search": {
+                "T_growth": self.T_growth,
+                "T_scale": self.T_scale,
+                "T_search": self.T_search,
+                "growth_steps": self.growth_steps,
+                "allocation": self.allocation,
+                "log": [[stage, float(T)] for stage, T in self.search_log],
+            },
+            "derivative_bounds": self.derivative_bounds,
+            "gains": self.gains,
+            "timing": dict(self.timing),
+            "planner": dict(self.planner),
+        }
+
+    @classmethod
+    def from_json(cls, doc: Any) -> Plan:
+        """Parse and structurally validate a plan document; errors name the key."""
+        d = _mapping(doc, "(document)")
+        if d.get("format") != FORMAT:
+            raise PlanError("format", f"must be {FORMAT!r}, got {d.get('format')!r}")
+        if d.get("version") != VERSION:
+            raise PlanError("version", f"unsupported version {d.get('version')!r} (this build reads {VERSION})")
+        for key in ("scenario", "margin", "tube", "trajectory", "gains"):
+            if key not in d:
+                raise PlanError(key, "missing")
+        sc = _mapping(d["scenario"], "scenario")
+        if "content" not in sc:
+            raise PlanError("scenario.content", "missing")
+        tube = d["tube"]
+        if not isinstance(tube, list) or not tube:
+            raise PlanError("tube", "must be a non-empty list of {center, radius}")
+        centers, radii = [], []
+        for i, row in enumerate(tube):
+            r = _mapping(row, f"tube[{i}]")
+            for k in ("center", "radius"):
+                if k not in r:
+                    raise PlanError(f"tube[{i}].{k}", "missing")
+            centers.append(_vec3(r["center"], f"tube[{i}].center"))
+            radii.append(_vec3(r["radius"], f"tube[{i}].radius"))
+        traj = _mapping(d["trajectory"], "trajectory")
+        for k in ("durations", "control_points"):
+            if k not in traj:
+                raise PlanError(f"trajectory.{k}", "missing")
+        ts = d.get("time_search") or {}
+        _mapping(ts, "time_search")
+        log_raw = ts.get("log") or []
+        if not isinstance(log_raw, list) or not all(isinstance(e, list) and len(e) == 2 for e in log_raw):
+            raise PlanError("time_search.log", "must be a list of [stage, T] pairs")
+        search_log = [(str(e[0]), _finite_number(e[1], f"time_search.log[{i}]")) for i, e in enumerate(log_raw)]
+        timing = dict(_mapping(d.get("timing") or {}, "timing"))
+        planner = dict(_mapping(d.get("planner") or {}, "planner"))
+        bounds = dict(_mapping(d.get("derivative_bounds") or {}, "derivative_bounds"))
+        fro = traj.get("final_rest_order", 3)
+        if isinstance(fro, bool) or not isinstance(fro, int):
+            raise PlanError("trajectory.final_rest_order", f"must be an integer, got {fro!r}")
+        gs = ts.get("growth_steps")
+        if gs is not None and (isinstance(gs, bool) or not isinstance(gs, int)):
+            raise PlanError("time_search.growth_steps", f"must be an integer, got {gs!r}")
+        plan = cls(
+            scenario_source=sc.get("source", "(unknown)"),
+            scenario=dict(_mapping(sc["content"], "scenario.content")),
+            margin=d["margin"],
+            tube_centers=np.asarray(centers),
+            tube_radii=np.asarray(radii),
+            control_points=traj["control_points"],
+            durations=traj["durations"],
+            gains=dict(_mapping(d["gains"], "gains")),
+            psi=traj.get("psi", 0.0),
+            final_rest_order=fro,
+            well_defined_eps=traj.get("well_defined_eps", 1e-4),
+            T_growth=ts.get("T_growth"),
+            T_scale=ts.get("T_scale"),
+            T_search=ts.get("T_search"),
+            growth_steps=gs,
+            allocation=str(ts.get("allocation", "")),
+            search_log=search_log,
+            derivative_bounds=bounds,
+            timing=timing,
+            planner=planner,
+        )
+        if "duration" in d:
+            T = _finite_number(d["duration"], "duration", positive=True)
+            if not math.isclose(T, plan.duration, rel_tol=1e-9, abs_tol=1e-12):
+                raise PlanError("duration", f"{T} is not the sum of trajectory.durations ({plan.duration})")
+        return plan
+
+
+def save_plan(path: str | os.PathLike[str], plan: Plan) -> Path:
+    """Write ``plan`` as JSON to ``path`` atomically (temporary file, then rename)."""
+    doc = plan.to_json()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=1, allow_nan=False)
+            fh.write("\n")
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _reject_constant(name: str) -> float:
+    raise PlanError("(document)", f"non-finite number {name} (JSON has no NaN or Infinity)")
+
+
+def load_plan(path: str | os.PathLike[str]) -> Plan:
+    """Read and structurally validate a PLAN.json; errors start with the file name and name the key."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise QuadsafeError(f"{p}: cannot read the plan ({exc.strerror or exc})") from None
+    try:
+        return Plan.from_json(json.loads(text, parse_constant=_reject_constant))
+    except json.JSONDecodeError as exc:
+        raise QuadsafeError(f"{p}: not valid JSON ({exc})") from None
+    except PlanError as exc:
+        raise PlanError(f"{p}: {exc.field}", exc.problem) from None

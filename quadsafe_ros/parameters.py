@@ -1,0 +1,189 @@
+"""Plain-data parameters of the method (RotorPy-style), with the seed's values as defaults.
+
+Each section mirrors a section of a scenario file (see ``scenario.py``):
+``limits``, ``certificate``, ``tuning``, ``planner`` and ``trajectory``.
+Validation runs on construction and names the field.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quadsafe_ros.errors import ParameterError
+
+__all__ = ["CertificateParams", "Limits", "PlannerConfig", "TrajectoryConfig", "TuningConfig", "from_section"]
+
+
+def _num(field: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(field, f"must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(field, f"must be finite, got {v}")
+    return v
+
+
+def _vec3(field: str, value: Any) -> tuple[float, float, float]:
+    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
+        raise ParameterError(field, f"must be a list of 3 numbers, got {value!r}")
+    a, b, c = (_num(f"{field}[{i}]", x) for i, x in enumerate(value))
+    return (a, b, c)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """v_max (m/s) and a_max (m/s^2), componentwise (thesis 5.1.1; a_max bounds |g e3 + p_dd|, 4.34)."""
+
+    v_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    a_max: tuple[float, float, float] = (0.1, 0.1, 9.9)
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "a_max"):
+            v = _vec3(f"limits.{name}", getattr(self, name))
+            if min(v) <= 0:
+                raise ParameterError(f"limits.{name}", f"every component must be > 0, got {list(v)}")
+            object.__setattr__(self, name, v)
+
+    @property
+    def v_max_arr(self) -> NDArray[np.float64]:
+        return np.asarray(self.v_max, dtype=float)
+
+    @property
+    def a_max_arr(self) -> NDArray[np.float64]:
+        return np.asarray(self.a_max, dtype=float)
+
+
+@dataclass(frozen=True)
+class CertificateParams:
+    """Psi_bar in (0, 2), alpha_psi in (0, 1) and V1_bar > 0 of Theorem 4.3.1 / Corollary 3."""
+
+    psi_bar: float = 0.005
+    alpha_psi: float = 0.4
+    V1_bar: float = 1e-4
+
+    def __post_init__(self) -> None:
+        pb = _num("certificate.psi_bar", self.psi_bar)
+        ap = _num("certificate.alpha_psi", self.alpha_psi)
+        v1 = _num("certificate.V1_bar", self.V1_bar)
+        if not 0.0 < pb < 2.0:
+            raise ParameterError("certificate.psi_bar", f"must be in (0, 2), got {pb}")
+        if not 0.0 < ap < 1.0:
+            raise ParameterError("certificate.alpha_psi", f"must be in (0, 1), got {ap}")
+        if v1 <= 0.0:
+            raise ParameterError("certificate.V1_bar", f"must be > 0, got {v1}")
+        object.__setattr__(self, "psi_bar", pb)
+        object.__setattr__(self, "alpha_psi", ap)
+        object.__setattr__(self, "V1_bar", v1)
+
+
+@dataclass(frozen=True)
+class TuningConfig:
+    """Gain box [gain_lower, gain_upper] and weights (w1, w2, w3) of L_p, L_v, L_f in (4.63)."""
+
+    gain_lower: float = 0.001
+    gain_upper: float = 0.05
+    weights: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    method: str = "multistart"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        lo = _num("tuning.gain_lower", self.gain_lower)
+        hi = _num("tuning.gain_upper", self.gain_upper)
+        if lo <= 0:
+            raise ParameterError("tuning.gain_lower", f"must be > 0, got {lo}")
+        if hi <= lo:
+            raise ParameterError("tuning.gain_upper", f"must be > gain_lower ({lo}), got {hi}")
+        w = _vec3("tuning.weights", self.weights)
+        if min(w) < 0 or sum(w) <= 0:
+            raise ParameterError("tuning.weights", f"must be >= 0 and not all zero, got {list(w)}")
+        if not isinstance(self.method, str):
+            raise ParameterError("tuning.method", f"must be a string, got {self.method!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ParameterError("tuning.seed", f"must be an integer, got {self.seed!r}")
+        object.__setattr__(self, "gain_lower", lo)
+        object.__setattr__(self, "gain_upper", hi)
+        object.__setattr__(self, "weights", w)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Modified RRT (Algorithm 1): alpha in [0, 1), N_sample max vertices, C_sample in (0, 1], seed."""
+
+    alpha: float = 0.9
+    max_vertices: int = 400
+    c_sample: float = 0.9
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        a = _num("planner.alpha", self.alpha)
+        if not 0.0 <= a < 1.0:
+            raise ParameterError("planner.alpha", f"must be in [0, 1), got {a}")
+        c = _num("planner.c_sample", self.c_sample)
+        if not 0.0 < c <= 1.0:
+            raise ParameterError("planner.c_sample", f"must be in (0, 1], got {c}")
+        for name in ("max_vertices", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ParameterError(f"planner.{name}", f"must be an integer, got {v!r}")
+        if self.max_vertices < 2:
+            raise ParameterError("planner.max_vertices", f"must be >= 2, got {self.max_vertices}")
+        object.__setattr__(self, "alpha", a)
+        object.__setattr__(self, "c_sample", c)
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """Piecewise Bezier synthesis (Algorithm 2): control points per segment, T0 (s), alpha_T > 1."""
+
+    control_points: int = 15
+    T0: float = 100.0
+    alpha_T: float = 1.1
+
+    def __post_init__(self) -> None:
+        n = self.control_points
+        if isinstance(n, bool) or not isinstance(n, int):
+            raise ParameterError("trajectory.control_points", f"must be an integer, got {n!r}")
+        # C^4 junctions plus fixed initial (p, v, a, j) need degree >= 9 in general; 10 is a hard floor.
+        if n < 10:
+            raise ParameterError("trajectory.control_points", f"must be >= 10 for C^4 junctions, got {n}")
+        t0 = _num("trajectory.T0", self.T0)
+        if t0 <= 0:
+            raise ParameterError("trajectory.T0", f"must be > 0, got {t0}")
+        at = _num("trajectory.alpha_T", self.alpha_T)
+        if at <= 1.0:
+            raise ParameterError("trajectory.alpha_T", f"must be > 1, got {at}")
+        object.__setattr__(self, "T0", t0)
+        object.__setattr__(self, "alpha_T", at)
+
+
+T = TypeVar("T")
+
+
+def from_section(cls: type[T], data: Any, where: str) -> T:
+    """Build a config dataclass from a mapping; unknown keys and wrong types name ``where.key``."""
+    if data is None:
+        return cls()
+    if not isinstance(data, Mapping):
+        raise ParameterError(where, f"must be a mapping, got {type(data).__name__}")
+    names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
+    for key in data:
+        if key not in names:
+            raise ParameterError(f"{where}.{key}", f"unknown key (allowed: {', '.join(sorted(names))})")
+    kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        section = exc.field.split(".", 1)
+        field = f"{where}.{section[1]}" if len(section) == 2 else where
+        raise ParameterError(field, exc.problem) from None
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    """Plain-JSON dict of a config dataclass (tuples as lists)."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(obj).items()}

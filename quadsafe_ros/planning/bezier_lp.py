@@ -1,0 +1,833 @@
+"""Desired-trajectory synthesis through the safe tube: the iterative LP of Algorithm 2 (thesis 3.2).
+
+The unknowns are the control points c_i^k (i in [1; N_s], k in [0; n], Np = n + 1
+points per segment) of the piecewise Bezier curve (3.11). Given the segment
+durations delta_i, every constraint of thesis 3.2 (as pinned down in
+seed-facts.md, "Trajectory constraints") is linear in the control points:
+
+* initial (p, v, a, jerk) = (p_0, 0, 0, 0): c_1^0 = c_1^1 = c_1^2 = c_1^3 = p_0;
+* C^4 junctions: for r = 0..4 the r-th derivative at the end of segment i equals
+  the one at the start of segment i + 1. With the derivative control points
+  n!/(n - r)! Delta^r c / delta^r (see :mod:`quadsafe_ros.trajectories.bezier`) this reads
+  Delta^r c_i^{end} (delta_{i+1} / delta_i)^r = Delta^r c_{i+1}^{start},
+  so different durations are accounted for;
+* containment: every control point of segment i in box i - 1 (p_{i-1} +- r_{i-1}),
+  so the segment lies in that box (convex hull property of Bezier curves);
+* acceleration (4.34) and well-definedness (Corollary 3):
+  -a_max - g e3 <= p_dd <= a_max - g e3 and m p_dd_3 >= L_f - m g + eps, imposed on
+  the second-difference control points n (n - 1) Delta^2 c / delta_i^2;
+* velocity: |p_dot| <= v_max - L_v componentwise, on the first-difference control
+  points n Delta c / delta_i, so that the real velocity (within L_v of p_dot_d)
+  stays under v_max;
+* final point in the last box (p_{N_s} +- r_{N_s}) and final velocity zero. We also
+  set the final acceleration and jerk to zero, mirroring the initial conditions:
+  the curve then ends at rest to third order, so holding the final point after T
+  (as :class:`~quadsafe_ros.trajectories.bezier.PiecewiseBezier` does) keeps p_d C^3 and the
+  controller's feed-forward does not jump when the mission ends. ``final_rest_order``
+  selects 1 (the thesis: velocity only), 2 or 3 (the default).
+
+Every constraint acts on one axis at a time, so the LP splits into three
+independent LPs (x, y, z) that share the durations; feasibility is checked axis by
+axis and stops at the first infeasible one.
+
+Objective: minimise sum_i (n / delta_i) sum_k |Delta^2 c_i^k|, the convex-hull upper
+bound of the acceleration effort integral of |p_dd| dt (each Bernstein polynomial of
+degree n - 2 integrates to delta_i / (n - 1)). It stays an LP (cvxpy adds the
+epigraph variables of |.|) and gives gentle solutions instead of an arbitrary vertex.
+
+Durations. Algorithm 2 sets delta_i = q_i T with q_i = l_i / L, l_i = ||p_i - p_{i-1}||,
+and grows T <- alpha_T T from T_0 until the LP is feasible (:func:`synthesize_trajectory`
+runs exactly that loop). For fixed q the feasible set only grows with T: the same
+control points stretched over a longer time have velocities scaled by T/T' and
+accelerations by (T/T')^2, and every bound contains 0. The shorter-time search uses
+that structure:
+
+1. *Exact time scale.* With sigma = (T_ref / T)^2 and y = sigma c, the minimum-time
+   problem for fixed q is convex: the boxes become lo sigma <= y <= hi sigma, the
+   accelerations a_lo d_i^2 <= n (n - 1) Delta^2 y <= a_hi d_i^2 (d = q T_ref) stay
+   linear, the velocities |n Delta y| <= v d_i sqrt(sigma) are second-order-cone
+   constraints, and the junctions stay homogeneous. Maximising sigma gives the
+   minimal T of the allocation in one SOCP per axis (what a bisection on T between
+   the last infeasible and the first feasible growth value converges to).
+2. *Time re-allocation.* At that minimum some segments saturate a bound and others
+   do not. Each segment's duration is multiplied by its usage u_i = max(|p_dot| / v,
+   sqrt(p_dd / a)) over its derivative control points (so it would just saturate
+   with the same shape), then step 1 is solved again; repeated while T drops by more
+   than 1 %. Then a budgeted pass shortens one segment at a time while the LP stays
+   feasible.
+3. The returned control points come from the effort LP at the durations found
+   (stretched by 1e-4 so the LP has an interior), solved by a simplex solver whose
+   equalities hold to rounding.
+
+The problems are built once per tube with cvxpy Parameters (DPP): the boxes of the
+axis, the duration-dependent bounds and the junction ratios are parameters, so each
+re-solve for new durations or another axis only re-fills numbers.
+cvxpy is imported here only (DEVELOPERS.md architecture rules).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.parameters import Limits, TrajectoryConfig
+from quadsafe_ros.trajectories.bezier import PiecewiseBezier, difference_matrix, falling_factorial
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "WELL_DEFINED_EPS",
+    "BezierLP",
+    "DerivativeBounds",
+    "MinimumTime",
+    "TrajectoryInfeasibleError",
+    "TrajectoryResult",
+    "allocation_weights",
+    "derivative_bounds",
+    "segment_usage",
+    "synthesize_trajectory",
+]
+
+WELL_DEFINED_EPS = 1e-4
+"""epsilon of Corollary 3 (N): m p_dd_3 >= L_f - m g + eps keeps the thrust direction well defined."""
+
+BOUND_TIGHTENING = 1e-5
+"""Relative tightening of the velocity and acceleration bounds in the LP, so that a solution
+within the solver's tolerance, then polished onto the exact boxes and equalities
+(:meth:`BezierLP.polish`), still meets the exact bounds. The boxes are *not* tightened:
+the RRT places each waypoint on the boundary of the previous box (ClosestPoint, 3.8), so
+consecutive boxes may meet in a single face, and any shrinking would disconnect them."""
+
+MAX_GROWTH_STEPS = 200
+"""Cap on k in T = T0 alpha_T^k."""
+
+GROWTH_STEPS_BEFORE_JUMP = 10
+"""After this many infeasible growth steps the exact minimum time tells where the loop will
+stop (monotonicity in T), and the loop jumps there instead of solving every step."""
+
+MAX_TIME_FACTOR = 1e5
+"""A minimum time above MAX_TIME_FACTOR * T0 means the tube cannot host the curve at all."""
+
+REALLOCATION_GAIN = 0.01
+"""Usage re-allocation stops once a round shortens T by less than this fraction."""
+
+CONTINUITY_ORDER = 4
+"""C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
+
+
+class TrajectoryInfeasibleError(QuadsafeError):
+    """No trajectory meets the constraints of thesis 3.2 (for any T, or up to the cap)."""
+
+
+class TubeLike(Protocol):
+    """What the synthesis needs from a safe tube: waypoints p_i and radii r_i of (3.7)."""
+
+    @property
+    def waypoints(self) -> Array: ...
+
+    @property
+    def radii(self) -> Array: ...
+
+
+@dataclass(frozen=True)
+class DerivativeBounds:
+    """Componentwise bounds on p_dot_d and p_dd_d imposed by the LP.
+
+    ``v_bound`` = v_max - L_v; ``a_lower`` / ``a_upper`` combine (4.34)
+    |g e3 + p_dd| <= a_max with Corollary 3's m p_dd_3 >= L_f - m g + eps.
+    """
+
+    v_bound: tuple[float, float, float]
+    a_lower: tuple[float, float, float]
+    a_upper: tuple[float, float, float]
+
+    @property
+    def v(self) -> Array:
+        return np.asarray(self.v_bound, dtype=float)
+
+    @property
+    def lo(self) -> Array:
+        return np.asarray(self.a_lower, dtype=float)
+
+    @property
+    def hi(self) -> Array:
+        return np.asarray(self.a_upper, dtype=float)
+
+
+def derivative_bounds(
+    limits: Limits,
+    L_v: float,
+    L_f: float,
+    mass: float,
+    gravity: float = 9.81,
+    eps: float = WELL_DEFINED_EPS,
+) -> DerivativeBounds:
+    """The LP's derivative bounds from the limits and the uniform bounds L_v, L_f (4.59)-(4.60).
+
+    Raises :class:`TrajectoryInfeasibleError` when no trajectory can meet them for any T:
+    v_max <= L_v on some axis (no speed left for p_d), or zero acceleration (hover,
+    which p_d has at t = 0) not strictly inside the acceleration interval of some axis,
+    e.g. a_max_3 <= g (4.34) or L_f + eps >= m g (Corollary 3).
+    """
+    for name, value in (("L_v", L_v), ("L_f", L_f), ("mass", mass), ("gravity", gravity), ("eps", eps)):
+        positive = name in ("mass", "gravity")
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (positive and value == 0):
+            raise ParameterError(f"bounds.{name}", f"must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
+    v_max = limits.v_max_arr
+    a_max = limits.a_max_arr
+    vb = v_max - L_v
+    if np.any(vb <= 0):
+        ax = int(np.argmin(vb))
+        raise TrajectoryInfeasibleError(
+            f"limits.v_max: v_max[{'xyz'[ax]}] = {v_max[ax]:g} m/s <= L_v = {L_v:g} m/s, so no desired velocity "
+            "keeps the real one under v_max (|p_dot_d| <= v_max - L_v); use a larger v_max or gains with a smaller L_v"
+        )
+    g3 = np.array([0.0, 0.0, gravity])
+    lo = -a_max - g3
+    hi = a_max - g3
+    lo[2] = max(lo[2], (L_f + eps) / mass - gravity)
+    for ax in range(3):
+        if not lo[ax] < 0.0 < hi[ax]:
+            if ax == 2 and hi[2] <= 0.0:
+                why = (
+                    f"a_max[z] = {a_max[2]:g} m/s^2 <= g = {gravity:g}: hovering violates |g e3 + p_dd| <= a_max (4.34)"
+                )
+            elif ax == 2:
+                why = (
+                    f"L_f + eps = {L_f + eps:g} N >= m g = {mass * gravity:g} N: the well-definedness condition of "
+                    "Corollary 3 (m p_dd_3 >= L_f - m g + eps) excludes hovering"
+                )
+            else:
+                why = f"the acceleration interval [{lo[ax]:g}, {hi[ax]:g}] of axis {'xyz'[ax]} does not contain 0"
+            raise TrajectoryInfeasibleError(f"limits.a_max: no trajectory for any T: {why}")
+    return DerivativeBounds(
+        (float(vb[0]), float(vb[1]), float(vb[2])),
+        (float(lo[0]), float(lo[1]), float(lo[2])),
+        (float(hi[0]), float(hi[1]), float(hi[2])),
+    )
+
+
+def allocation_weights(waypoints: ArrayLike, beta: float = 1.0) -> Array:
+    """Time fractions q_i of Algorithm 2, step 1: q_i = l_i^beta / sum_j l_j^beta.
+
+    beta = 1 is the thesis's allocation (proportional to the length l_i = ||p_i - p_{i-1}||).
+    Lengths are floored at 1e-3 of their mean so that a repeated waypoint still gets time.
+    """
+    w = np.asarray(waypoints, dtype=float)
+    lengths = np.linalg.norm(np.diff(w, axis=0), axis=1)
+    floor = 1e-3 * max(float(lengths.mean()), 1e-9)
+    weights = np.maximum(lengths, floor) ** beta
+    return np.asarray(weights / weights.sum())
+
+
+def segment_usage(control_points: Array, durations: Array, bounds: DerivativeBounds) -> Array:
+    """Per segment, the largest fraction of the derivative bounds its control points use, as a time scale.
+
+    u_i = max over axes and derivative control points of max(|p_dot| / v_bound,
+    sqrt(p_dd / a_upper or p_dd / a_lower)): stretching segment i alone by u_i (< 1)
+    would make it just saturate. Shape (S,).
+    """
+    c = np.asarray(control_points, dtype=float)
+    d = np.asarray(durations, dtype=float)[:, None, None]
+    n = c.shape[1] - 1
+    vel = np.abs(np.diff(c, axis=1)) * n / d / bounds.v
+    acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d**2
+    acc_ratio = np.where(acc > 0, acc / bounds.hi, acc / bounds.lo)
+    return np.asarray(np.maximum(vel.max(axis=(1, 2)), np.sqrt(np.maximum(acc_ratio.max(axis=(1, 2)), 0.0))))
+
+
+def _pick(preferences: tuple[str, ...]) -> str:
+    installed = cp.installed_solvers()
+    for name in preferences:
+        if name in installed:
+            return name
+    raise QuadsafeError(f"cvxpy has none of the solvers {', '.join(preferences)} installed (found {installed})")
+
+
+class _AxisProblems:
+    """The per-axis problems of one tube shape (S segments, Np points), sharing their Parameters.
+
+    * ``feasibility``: the constraints of thesis 3.2 for one axis with zero objective;
+    * ``effort``: the same with the acceleration-effort objective;
+    * ``min_time``: the SOCP of the module docstring (variables y, sigma) for the
+      reference durations whose bounds fill the same parameters.
+    """
+
+    def __init__(self, S: int, Np: int, final_rest_order: int) -> None:
+        n = Np - 1
+        eye_s = sp.identity(S, format="csr")
+        D1 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 1)), format="csr")
+        D2 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 2)), format="csr")
+        # Junction maps: row j of E_r takes the r-th difference at the end of segment j,
+        # row j of F_r the one at the start of segment j + 1.
+        junctions: list[tuple[sp.csr_matrix, sp.csr_matrix]] = []
+        for order in range(CONTINUITY_ORDER + 1):
+            dm = difference_matrix(Np, order)
+            e_end = sp.lil_matrix((max(S - 1, 0), S * Np))
+            f_start = sp.lil_matrix((max(S - 1, 0), S * Np))
+            for j in range(S - 1):
+                e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
+                f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
+            junctions.append((e_end.tocsr(), f_start.tocsr()))
+        self._junctions_dense = [(e.toarray(), f.toarray()) for e, f in junctions]
+        self._S, self._Np, self._rest = S, Np, final_rest_order
+        self._proj_key: bytes | None = None
+        self._proj: tuple[Array, Array, Array] = (np.zeros(0), np.zeros(0), np.zeros(0))
+
+        self.lo = cp.Parameter(S * Np, name="box_lower")
+        self.hi = cp.Parameter(S * Np, name="box_upper")
+        self.p0 = cp.Parameter(name="p0")
+        # Derivative bounds in physical units (m/s, m/s^2): the rows are scaled by n / delta_i
+        # and n (n - 1) / delta_i^2 so the solver's absolute tolerances mean the same on
+        # every segment, however short.
+        self.s1 = cp.Parameter(S * (Np - 1), nonneg=True, name="velocity_scale")
+        self.s2 = cp.Parameter(S * (Np - 2), nonneg=True, name="acceleration_scale")
+        self.vb = cp.Parameter(nonneg=True, name="v_bound")
+        self.alo = cp.Parameter(nonpos=True, name="a_lower")
+        self.ahi = cp.Parameter(nonneg=True, name="a_upper")
+        self.weights = cp.Parameter(S * (Np - 2), nonneg=True, name="effort_weights")
+        # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters.
+        self.rho = (
+            [cp.Parameter(S - 1, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)]
+            if S > 1
+            else []
+        )
+
+        def common(x: cp.Variable, scale: cp.Expression | float) -> list[Any]:
+            last = S * Np - 1
+            cons: list[Any] = [
+                x >= self.lo * scale if not isinstance(scale, float) else x >= self.lo,
+                x <= self.hi * scale if not isinstance(scale, float) else x <= self.hi,
+                x[0:4] == (self.p0 * scale if not isinstance(scale, float) else self.p0),
+                x[last - final_rest_order : last] == x[last - final_rest_order + 1 : last + 1],
+            ]
+            if S > 1:
+                e0, f0 = junctions[0]
+                cons.append(e0 @ x == f0 @ x)
+                for k, rho in enumerate(self.rho, start=1):
+                    ek, fk = junctions[k]
+                    cons.append(cp.multiply(rho, ek @ x) == fk @ x)
+            acc = cp.multiply(self.s2, D2 @ x)
+            cons += [acc >= self.alo, acc <= self.ahi]
+            return cons
+
+        self._common = common
+        self._D1, self._D2 = D1, D2
+        self.x = cp.Variable(S * Np, name="control_points")
+        self._lp_cons: list[Any] | None = None
+        self._feasibility: cp.Problem | None = None
+        self._effort: cp.Problem | None = None
+        self._min_time: cp.Problem | None = None
+        self.y = cp.Variable(S * Np, name="scaled_control_points")
+        self.sigma = cp.Variable(nonneg=True, name="sigma")
+
+    # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
+    # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.
+    def _lp_constraints(self) -> list[Any]:
+        if self._lp_cons is None:
+            cons = self._common(self.x, 1.0)
+            vel = cp.multiply(self.s1, self._D1 @ self.x)
+            self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb]
+        return self._lp_cons
+
+    @property
+    def feasibility(self) -> cp.Problem:
+        if self._feasibility is None:
+            self._feasibility = cp.Problem(cp.Minimize(0), self._lp_constraints())
+        return self._feasibility
+
+    @property
+    def effort(self) -> cp.Problem:
+        if self._effort is None:
+            self._effort = cp.Problem(cp.Minimize(self.weights @ cp.abs(self._D2 @ self.x)), self._lp_constraints())
+        return self._effort
+
+    @property
+    def min_time(self) -> cp.Problem:
+        if self._min_time is None:
+            cons = self._common(self.y, self.sigma)
+            cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
+            self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
+        return self._min_time
+
+    def equality_projector(self, durations: Array) -> tuple[Array, Array, Array]:
+        """(A, A^T (A A^T)^-1, b without p0) of the equality constraints for these durations.
+
+        Rows: the first four control points equal p0 (b holds 1 there, scaled by p0 by the
+        caller), the last ``final_rest_order`` + 1 are equal, and the five junction orders.
+        Cached for the last durations (the three axes share them).
+        """
+        key = durations.tobytes()
+        if self._proj_key != key:
+            S, Np, k = self._S, self._Np, self._rest
+            N = S * Np
+            rows = [np.eye(4, N)]
+            last = N - 1
+            rows.append(np.eye(k, N, last - k) - np.eye(k, N, last - k + 1))
+            if S > 1:
+                rho = durations[1:] / durations[:-1]
+                for order, (e, f) in enumerate(self._junctions_dense):
+                    rows.append(rho[:, None] ** order * e - f)
+            A = np.vstack(rows)
+            b = np.zeros(A.shape[0])
+            b[:4] = 1.0
+            # Rows are independent (C^4 junctions touch 5 points at each end of a segment,
+            # the start 4, the end <= 4, and a segment has >= 10): A A^T is positive definite.
+            proj = A.T @ np.linalg.inv(A @ A.T)
+            self._proj_key, self._proj = key, (A, proj, b)
+        return self._proj
+
+    def project_on_equalities(self, x: Array, p0: float, durations: Array) -> Array:
+        """Least-norm correction of one axis's control points onto the equality constraints.
+
+        Interior-point solvers meet the equalities (initial p0, final rest, junctions) to
+        about 1e-10 m, which the r-th derivative scales by ~n^r / delta^r; this projection
+        x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
+        smaller than the relative tightening of the derivative bounds.
+        """
+        A, proj, b = self.equality_projector(durations)
+        return np.asarray(x - proj @ (A @ x - b * p0))
+
+
+@dataclass(frozen=True)
+class MinimumTime:
+    """Exact minimum total time for one allocation shape (step 1 of the search).
+
+    ``durations`` sum to ``T``; ``axis_T`` is each axis's own minimum; ``control_points``
+    (S, Np, 3) is feasible at ``durations`` (each axis's minimiser, stretched).
+    """
+
+    T: float
+    durations: Array
+    axis_T: tuple[float, float, float]
+    control_points: Array
+
+
+class BezierLP:
+    """The LP of Algorithm 2, step 4, for one tube: built once (cvxpy DPP), re-solved per durations.
+
+    * ``feasible(durations)``: do the constraints of thesis 3.2 admit a curve (axis by axis)?
+    * ``solve(durations)``: the control points (S, Np, 3) minimising the acceleration
+      effort, or None when infeasible;
+    * ``minimum_time(durations)``: the exact minimum T for the shape of ``durations``.
+
+    One solver serves every problem (CLARABEL by default: the fastest here on these small
+    LPs, and it also solves the SOCP), because cvxpy recompiles a problem whenever its
+    solver changes. Every answer that is used is re-checked by :meth:`violation`; one
+    that fails is re-solved with HIGHS (simplex) or SciPy's HiGHS.
+    """
+
+    def __init__(
+        self,
+        waypoints: ArrayLike,
+        radii: ArrayLike,
+        bounds: DerivativeBounds,
+        control_points: int = 15,
+        *,
+        final_rest_order: int = 3,
+        solver: str | None = None,
+    ) -> None:
+        w = np.asarray(waypoints, dtype=float)
+        r = np.asarray(radii, dtype=float)
+        if w.ndim != 2 or w.shape[1] != 3 or w.shape[0] < 2:
+            raise ParameterError("tube.waypoints", f"must have shape (N_s + 1 >= 2, 3), got {w.shape}")
+        if r.shape != w.shape:
+            raise ParameterError("tube.radii", f"must have the shape of the waypoints {w.shape}, got {r.shape}")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(r))) or np.any(r < 0):
+            raise ParameterError("tube", "waypoints and radii must be finite, radii >= 0")
+        if isinstance(control_points, bool) or not isinstance(control_points, int):
+            raise ParameterError("trajectory.control_points", f"must be an integer, got {control_points!r}")
+        if control_points < 2 * (CONTINUITY_ORDER + 1):
+            raise ParameterError(
+                "trajectory.control_points",
+                f"must be >= {2 * (CONTINUITY_ORDER + 1)} (C^4 junctions and fixed initial p, v, a, j), got {control_points}",
+            )
+        if final_rest_order not in (1, 2, 3):
+            raise ParameterError("final_rest_order", f"must be 1, 2 or 3, got {final_rest_order}")
+        self.waypoints = w
+        self.radii = r
+        self.bounds = bounds
+        self.final_rest_order = final_rest_order
+        self.solver = solver or _pick(("CLARABEL", "ECOS", "HIGHS", "SCIPY"))
+        # The SOCP needs a conic solver; LP-only solvers (HiGHS) hand it to Clarabel or ECOS.
+        self.socp_solver = (
+            self.solver if self.solver in ("CLARABEL", "ECOS", "SCS") else _pick(("CLARABEL", "ECOS", "SCS"))
+        )
+        self.fallback_solvers = [
+            s for s in ("HIGHS", "SCIPY", "CLARABEL") if s != self.solver and s in cp.installed_solvers()
+        ]
+        S = w.shape[0] - 1
+        Np = control_points
+        self.S, self.Np, self.n = S, Np, Np - 1
+        self.solves = 0
+        self._axis_order = [0, 1, 2]
+
+        # Containment (3.7 and the convex hull property): segment i (0-based) in box i.
+        lo_t = w - r
+        hi_t = w + r
+        LO = np.repeat(lo_t[:S], Np, axis=0)
+        HI = np.repeat(hi_t[:S], Np, axis=0)
+        # The final point is also in the last box p_{N_s} +- r_{N_s}.
+        LO[-1] = np.maximum(LO[-1], lo_t[S])
+        HI[-1] = np.minimum(HI[-1], hi_t[S])
+        if np.any(LO[-1] > HI[-1]):
+            raise TrajectoryInfeasibleError(
+                f"tube: boxes {S - 1} and {S} do not intersect, so the final point cannot lie in both (check 3.7)"
+            )
+        p0 = w[0]
+        if np.any(p0 < LO[0]) or np.any(p0 > HI[0]):
+            raise TrajectoryInfeasibleError(f"tube: the start {p0.tolist()} is not inside box 0 (check 3.7)")
+        self._LO, self._HI = LO, HI
+        self._problems = _AxisProblems(S, Np, final_rest_order)
+
+    # -- parameters ---------------------------------------------------------------------
+    def _check_durations(self, durations: ArrayLike) -> Array:
+        d = np.asarray(durations, dtype=float)
+        if d.shape != (self.S,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise ParameterError("durations", f"must be {self.S} finite positive values, got {d}")
+        return d
+
+    def _set(self, axis: int, d: Array) -> None:
+        P = self._problems
+        n, Np = self.n, self.Np
+        b = self.bounds
+        shrink = 1.0 - BOUND_TIGHTENING
+        P.lo.value = self._LO[:, axis]
+        P.hi.value = self._HI[:, axis]
+        P.p0.value = float(self.waypoints[0, axis])
+        P.s1.value = np.repeat(n / d, Np - 1)
+        P.s2.value = np.repeat(falling_factorial(n, 2) / d**2, Np - 2)
+        P.vb.value = b.v[axis] * shrink
+        P.alo.value = b.lo[axis] * shrink
+        P.ahi.value = b.hi[axis] * shrink
+        P.weights.value = np.repeat(n / d, Np - 2)
+        if self.S > 1:
+            rho = d[1:] / d[:-1]
+            for k, par in enumerate(P.rho, start=1):
+                par.value = rho**k
+
+    def _run(self, problem: cp.Problem, solver: str) -> bool:
+        """Solve; True only for a status of OPTIMAL (an inaccurate answer counts as a failure)."""
+        self.solves += 1
+        with warnings.catch_warnings():
+            # cvxpy warns on inaccurate solutions; those are treated as failures here.
+            warnings.simplefilter("ignore", UserWarning)
+            try:
+                problem.solve(solver=solver)
+            except cp.error.SolverError:
+                return False
+        return problem.status == cp.OPTIMAL
+
+    # -- public -------------------------------------------------------------------------
+    def feasible(self, durations: ArrayLike) -> bool:
+        """Whether every axis's LP is feasible for these durations (stops at the first failing axis)."""
+        d = self._check_durations(durations)
+        for axis in list(self._axis_order):
+            self._set(axis, d)
+            if not self._run(self._problems.feasibility, self.solver):
+                # Check the failing axis first next time: it is usually the binding one.
+                self._axis_order.remove(axis)
+                self._axis_order.insert(0, axis)
+                return False
+        return True
+
+    def solve(self, durations: ArrayLike, *, effort: bool = True) -> Array | None:
+        """Control points (S, Np, 3) minimising the acceleration effort, or None if infeasible.
+
+        ``effort=False`` takes the feasibility LP's solution instead (no objective; the
+        interior-point solver returns a point well inside the feasible set). A solution
+        failing the exact constraint check (:meth:`violation`) after :meth:`polish` is
+        re-solved with the fallback solvers before giving up.
+        """
+        d = self._check_durations(durations)
+        out = np.empty((self.S, self.Np, 3))
+        P = self._problems
+        problem = P.effort if effort else P.feasibility
+        for axis in range(3):
+            self._set(axis, d)
+            ok = False
+            for solver in [self.solver, *self.fallback_solvers]:
+                if self._run(problem, solver) and P.x.value is not None:
+                    x = self.polish(np.asarray(P.x.value, dtype=float), axis, d)
+                    out[:, :, axis] = x.reshape(self.S, self.Np)
+                    if self.violation(out, d, axes=(axis,)) <= 0.0:
+                        ok = True
+                        break
+                elif problem.status == cp.INFEASIBLE:
+                    return None
+            if not ok:
+                return None
+        return out
+
+    def polish(self, x: ArrayLike, axis: int, durations: Array, rounds: int = 6) -> Array:
+        """Alternate projections onto the equalities and the exact boxes (ending in the boxes).
+
+        A solver's answer is within ~1e-9 of both convex sets; a few rounds bring it to
+        rounding on the equalities and exactly into the boxes (both sets contain the true
+        solution, so alternating projections converge to a point of their intersection).
+        """
+        v = np.asarray(x, dtype=float)
+        lo, hi = self._LO[:, axis], self._HI[:, axis]
+        p0 = float(self.waypoints[0, axis])
+        for _ in range(rounds):
+            v = np.clip(self._problems.project_on_equalities(v, p0, durations), lo, hi)
+        return v
+
+    def minimum_time(self, durations: ArrayLike) -> MinimumTime | None:
+        """The exact minimum total time for durations proportional to ``durations`` (one SOCP per axis).
+
+        An axis on which the start lies in every box needs no motion (the constant curve is
+        feasible for any T, and its SOCP would be unbounded): its minimum is 0. Returns None
+        when no axis needs motion (no positive minimum), when the tube cannot host the
+        curve for any T (sigma* = 0) or when the solver fails.
+        """
+        d_ref = self._check_durations(durations)
+        P = self._problems
+        sigmas = np.full(3, np.inf)
+        cps = np.empty((self.S, self.Np, 3))
+        p0 = self.waypoints[0]
+        for axis in range(3):
+            if np.all(self._LO[:, axis] <= p0[axis]) and np.all(p0[axis] <= self._HI[:, axis]):
+                cps[:, :, axis] = p0[axis]
+                continue
+            self._set(axis, d_ref)
+            if not self._run(P.min_time, self.socp_solver):
+                return None
+            s = float(P.sigma.value) if P.sigma.value is not None else 0.0
+            if not s > 0.0 or P.y.value is None:
+                return None
+            sigmas[axis] = s
+            cps[:, :, axis] = np.asarray(P.y.value).reshape(self.S, self.Np) / s
+        if np.all(np.isinf(sigmas)):
+            return None
+        T_ref = float(d_ref.sum())
+        axis_T = T_ref / np.sqrt(sigmas)
+        T = float(axis_T.max())
+        if not (math.isfinite(T) and T > 0.0):
+            return None
+        return MinimumTime(T, d_ref * (T / T_ref), (float(axis_T[0]), float(axis_T[1]), float(axis_T[2])), cps)
+
+    def violation(self, control_points: Array, durations: Array, axes: tuple[int, ...] = (0, 1, 2)) -> float:
+        """Largest violation of the constraints by these control points beyond rounding (<= 0: none).
+
+        Boxes and end
+        conditions in metres with 1e-9 m slack; derivative bounds relative, with 1e-9 slack;
+        junctions relative to the r-th differences, with 1e-8 slack. Used to accept a solver's
+        answer without trusting it."""
+        ax = list(axes)
+        c = np.asarray(control_points, dtype=float)[:, :, ax]
+        d = np.asarray(durations, dtype=float)
+        flat = c.reshape(-1, len(ax))
+        tol_m, tol_rel = 1e-9, 1e-9
+        worst = [float(np.max(self._LO[:, ax] - flat)) - tol_m, float(np.max(flat - self._HI[:, ax])) - tol_m]
+        worst.append(float(np.max(np.abs(c[0, :4] - self.waypoints[0, ax]))) - tol_m)
+        k = self.final_rest_order
+        worst.append(float(np.max(np.abs(np.diff(c[-1, -(k + 1) :], axis=0)))) - tol_m)
+        n = self.n
+        b = self.bounds
+        vel = np.abs(np.diff(c, axis=1)) * n / d[:, None, None]
+        worst.append(float(np.max(vel / b.v[ax])) - 1.0 - tol_rel)
+        acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d[:, None, None] ** 2
+        worst.append(float(np.max(acc / b.hi[ax])) - 1.0 - tol_rel)
+        worst.append(float(np.max(acc / b.lo[ax])) - 1.0 - tol_rel)
+        for order in range(CONTINUITY_ORDER + 1):
+            if self.S < 2:
+                break
+            end = np.diff(c[:-1], n=order, axis=1)[:, -1] if order else c[:-1, -1]
+            start = np.diff(c[1:], n=order, axis=1)[:, 0] if order else c[1:, 0]
+            rho = (d[1:] / d[:-1])[:, None] ** order
+            scale = 1.0 + np.abs(start)
+            worst.append(float(np.max(np.abs(end * rho - start) / scale)) - 1e-8)
+        return max(worst)
+
+
+@dataclass
+class TrajectoryResult:
+    """Outcome of :func:`synthesize_trajectory`.
+
+    ``T_growth`` is the total time of Algorithm 2's growth rule (T0 alpha_T^k, k =
+    ``growth_steps``); ``T_scale`` the exact minimum for the thesis's allocation;
+    ``T_search`` the shortest time found with re-allocation (None without search).
+    ``trajectory`` has duration ``T_search`` when the search ran, else ``T_growth``;
+    ``growth_trajectory`` is the growth rule's curve.
+    """
+
+    trajectory: PiecewiseBezier
+    growth_trajectory: PiecewiseBezier
+    T_growth: float
+    T_scale: float | None
+    T_search: float | None
+    growth_steps: int
+    lp_solves: int
+    time_growth_s: float
+    time_search_s: float
+    allocation: str
+    solver: str
+    final_rest_order: int
+    search_log: list[tuple[str, float]] = field(default_factory=list)
+
+    @property
+    def duration(self) -> float:
+        return self.trajectory.duration
+
+
+def synthesize_trajectory(
+    tube: TubeLike | tuple[ArrayLike, ArrayLike],
+    bounds: DerivativeBounds,
+    config: TrajectoryConfig | None = None,
+    *,
+    time_search: bool = True,
+    final_rest_order: int = 3,
+    reallocation_rounds: int = 6,
+    shrink_passes: int = 1,
+    solver: str | None = None,
+    psi: float = 0.0,
+) -> TrajectoryResult:
+    """Algorithm 2 (thesis 3.2), then a search for a shorter total time (module docstring).
+
+    ``tube`` is a safe tube (``waypoints`` and ``radii`` of shape (N_s + 1, 3) meeting 3.7)
+    or a ``(waypoints, radii)`` pair; segment i runs inside box i - 1. Growth rule:
+    delta_i = q_i T with q_i = l_i / L and T = T0, alpha_T T0, ... until the LP is
+    feasible. Search (``time_search``): the exact minimum time for that allocation, up to
+    ``reallocation_rounds`` usage-based re-allocations (while T drops by > 1 %), then
+    ``shrink_passes`` passes shortening one segment at a time by 15 % while the LP stays
+    feasible. Deterministic: no time budgets, no randomness.
+
+    Raises :class:`TrajectoryInfeasibleError` when the tube cannot host a C^4 curve with these
+    end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS works.
+    """
+    cfg = config or TrajectoryConfig()
+    for name, value in (("reallocation_rounds", reallocation_rounds), ("shrink_passes", shrink_passes)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ParameterError(name, f"must be an integer >= 0, got {value!r}")
+    if isinstance(tube, tuple):
+        waypoints, radii = np.asarray(tube[0], dtype=float), np.asarray(tube[1], dtype=float)
+    else:
+        waypoints, radii = np.asarray(tube.waypoints, dtype=float), np.asarray(tube.radii, dtype=float)
+    if waypoints.ndim == 2 and waypoints.shape[0] == 1 and waypoints.shape[1] == 3:
+        # The start already lies in the shrunk target: a single stationary segment.
+        c = np.repeat(waypoints[None, :1, :], cfg.control_points, axis=1)
+        traj = PiecewiseBezier(c, [cfg.T0], psi=psi)
+        return TrajectoryResult(traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)",
+                                "none", final_rest_order)  # fmt: skip
+    t_start = time.perf_counter()
+    lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    q = allocation_weights(waypoints, 1.0)
+    no_curve = (
+        f"tube: no C^4 piecewise Bezier curve ({lp.S} segments, {lp.Np} control points each) with the initial "
+        "and final conditions fits in these boxes for any T; consecutive boxes must overlap with room to turn"
+    )
+
+    # Algorithm 2, steps 3-6: T <- alpha_T T until the LP is feasible.
+    k = 0
+    while not lp.feasible(q * cfg.T0 * cfg.alpha_T**k):
+        k += 1
+        if k == GROWTH_STEPS_BEFORE_JUMP:
+            # Monotonicity in T: the loop stops at the first T0 alpha^k >= T*; jump close to it.
+            exact = lp.minimum_time(q * cfg.T0 * cfg.alpha_T**k)
+            if exact is None or exact.T > MAX_TIME_FACTOR * cfg.T0:
+                raise TrajectoryInfeasibleError(no_curve)
+            k = max(k, math.floor(math.log(exact.T / cfg.T0) / math.log(cfg.alpha_T)) - 1)
+        if k > MAX_GROWTH_STEPS:
+            raise TrajectoryInfeasibleError(
+                f"trajectory: no feasible T up to T0 alpha_T^{MAX_GROWTH_STEPS} = {cfg.T0 * cfg.alpha_T**MAX_GROWTH_STEPS:g} s"
+            )
+    T_growth = cfg.T0 * cfg.alpha_T**k
+    growth_d = q * T_growth
+    # The growth rule's curve: the effort LP when it is the result, else (the search result
+    # replaces it) the feasibility LP's solution, which needs no further compilation.
+    growth_cp = lp.solve(growth_d, effort=not time_search)
+    for stretch in (1e-6, 1e-4, 1e-2):
+        if growth_cp is not None:
+            break
+        # Feasible for the oracle, but no solution passes the exact check: a hair more time.
+        growth_d = q * T_growth * (1.0 + stretch)
+        growth_cp = lp.solve(growth_d, effort=not time_search)
+    if growth_cp is None:
+        raise TrajectoryInfeasibleError(
+            f"trajectory: the LP at T = {T_growth:g} s is feasible but no solver returns a valid solution"
+        )
+    growth_traj = PiecewiseBezier(growth_cp, growth_d, psi=psi)
+    time_growth = time.perf_counter() - t_start
+    thesis = "thesis allocation (q ~ length), growth rule"
+    if not time_search:
+        return TrajectoryResult(growth_traj, growth_traj, growth_traj.duration, None, None, k, lp.solves, time_growth,
+                                0.0, thesis, lp.solver, final_rest_order, [("growth rule", growth_traj.duration)])  # fmt: skip
+
+    t_search = time.perf_counter()
+    log: list[tuple[str, float]] = [("growth rule", growth_traj.duration)]
+    best_d = growth_d
+    allocation = thesis
+    T_scale: float | None = None
+    exact = lp.minimum_time(growth_d)
+    if exact is not None and growth_traj.duration > exact.T:
+        T_scale = exact.T
+        best_d = exact.durations
+        allocation = "thesis allocation (q ~ length), exact time scale"
+        log.append(("exact time scale", exact.T))
+        current = exact
+        for rnd in range(reallocation_rounds):
+            usage = segment_usage(current.control_points, current.durations, bounds)
+            trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0))
+            if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
+                break
+            current = trial
+            best_d = trial.durations
+            allocation = f"usage re-allocation ({rnd + 1} rounds)"
+            log.append((f"re-allocation {rnd + 1}", trial.T))
+    # Shorten one segment at a time while the LP stays feasible (longest segments first).
+    stretch = 1.0 + 1e-4  # the effort LP gets a hair of interior
+    d_work = best_d * stretch
+    if shrink_passes and lp.feasible(d_work):
+        shortened = False
+        for _ in range(shrink_passes):
+            improved = False
+            for i in np.argsort(-d_work):
+                trial_d = d_work.copy()
+                trial_d[i] *= 0.85
+                if lp.feasible(trial_d):
+                    d_work, improved, shortened = trial_d, True, True
+            if not improved:
+                break
+        if shortened:
+            best_d = d_work / stretch
+            allocation += " + single-segment shortening"
+            log.append(("single-segment shortening", float(best_d.sum())))
+
+    # Control points at the best durations from the effort LP (stretched for an interior).
+    final_cp: Array | None = None
+    final_d = best_d
+    for extra in (1e-4, 1e-3, 1e-2):
+        final_d = best_d * (1.0 + extra)
+        final_cp = lp.solve(final_d)
+        if final_cp is not None:
+            break
+    if final_cp is None:
+        final_cp, final_d = growth_cp, growth_d
+        allocation = thesis + " (the search result had no valid effort solution)"
+    traj = PiecewiseBezier(final_cp, final_d, psi=psi)
+    time_search = time.perf_counter() - t_search
+    return TrajectoryResult(
+        trajectory=traj,
+        growth_trajectory=growth_traj,
+        T_growth=growth_traj.duration,
+        T_scale=T_scale,
+        T_search=traj.duration,
+        growth_steps=k,
+        lp_solves=lp.solves,
+        time_growth_s=time_growth,
+        time_search_s=time_search,
+        allocation=allocation,
+        solver=lp.solver if lp.socp_solver == lp.solver else f"{lp.solver} (SOCP: {lp.socp_solver})",
+        final_rest_order=final_rest_order,
+        search_log=log,
+    )

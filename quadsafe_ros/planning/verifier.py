@@ -1,0 +1,279 @@
+"""Independent certificate check of a plan: every claim of (3.7), thesis 3.2 and Corollary 3, re-derived.
+
+:func:`verify_plan` takes a :class:`~quadsafe_ros.files.plan_file.Plan` and a scenario and
+re-checks, from those two alone, what the guarantee of the thesis rests on:
+
+* the margin: the bounds are recomputed from the recorded gains (Theorem 4.3.1,
+  Corollaries 1-3) for the scenario's vehicle, a_max and certificate parameters,
+  and margin = p_safe >= L_p;
+* the tube (3.7): p_0 = start, p_{i+1} in box i, every box inside the shrunk domain
+  X_o - p_safe B (3.1) and meeting no inflated obstacle X_u^(i) + p_safe B (3.2) in its
+  interior, the last box inside the shrunk target X_t - p_safe B (3.4);
+* the trajectory (3.11) and the constraints of thesis 3.2 (seed-facts.md): control
+  points of segment i in box i - 1, and the curve itself sampled densely; C^4
+  junctions evaluated from both sides; |p_dot| <= v_max - L_v, |g e3 + p_dd| <= a_max
+  (4.34) and m p_dd_3 >= L_f - m g + eps (Corollary 3) on the derivative control
+  points (which bounds the curve, by the convex hull property) and on the samples;
+  p(0) = start with zero velocity, acceleration and jerk; the final point in the
+  last box and in the shrunk target with zero velocity (and zero acceleration and
+  jerk if the plan says it ends at rest to that order).
+
+None of the planner's code is used: curves are evaluated here by de Casteljau's
+algorithm on the difference control points, the sets are rebuilt from the
+scenario with :class:`~quadsafe_ros.geometry.boxes.Box`, and the bounds come from
+:func:`~quadsafe_ros.bounds.uniform_bounds.uniform_bounds` via the gains document.
+Tolerances are for rounding only: 1e-9 m for containment, a relative 1e-9 for the
+derivative bounds and 1e-6 of each derivative's scale at the junctions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quadsafe_ros.errors import QuadsafeError
+from quadsafe_ros.files.plan_file import Plan
+from quadsafe_ros.geometry.boxes import Box
+
+Array = NDArray[np.float64]
+
+__all__ = ["Claim", "VerificationReport", "verify_plan"]
+
+POSITION_TOL = 1e-9
+"""Metres of rounding allowed on containment claims."""
+BOUND_RTOL = 1e-9
+"""Relative rounding allowed on the derivative bounds."""
+JUNCTION_RTOL = 1e-6
+"""Jumps at the junctions, relative to the scale of that derivative over the whole curve."""
+SAMPLES_PER_SEGMENT = 200
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One checked claim: its name, whether it holds, and the evidence."""
+
+    name: str
+    ok: bool
+    detail: str
+
+    def __str__(self) -> str:
+        return f"{'PASS' if self.ok else 'FAIL'}  {self.name}: {self.detail}"
+
+
+@dataclass
+class VerificationReport:
+    """Every claim checked, in order; ``ok`` when all hold."""
+
+    claims: list[Claim] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.claims)
+
+    @property
+    def failed(self) -> list[Claim]:
+        return [c for c in self.claims if not c.ok]
+
+    def add(self, name: str, ok: bool, detail: str) -> None:
+        self.claims.append(Claim(name, bool(ok), detail))
+
+    def __str__(self) -> str:
+        lines = [str(c) for c in self.claims]
+        n_fail = len(self.failed)
+        lines.append(
+            f"{len(self.claims) - n_fail}/{len(self.claims)} claims hold"
+            + ("" if n_fail == 0 else f", {n_fail} FAILED")
+        )
+        return "\n".join(lines)
+
+
+# -- curve evaluation, independent of quadsafe_ros.trajectories.bezier -----------------------------------
+def _de_casteljau(points: Array, eta: Array) -> Array:
+    """Bezier curve with control points (M, 3) at parameters eta (K,), by repeated interpolation."""
+    b = np.broadcast_to(points, (eta.shape[0], *points.shape)).copy()
+    e = eta[:, None, None]
+    for m in range(points.shape[0] - 1, 0, -1):
+        b = (1.0 - e) * b[:, :m] + e * b[:, 1 : m + 1]
+    return np.asarray(b[:, 0])
+
+
+def _hodograph(points: Array, duration: float, order: int) -> Array:
+    """Control points of the order-th time derivative: n!/(n-r)!/delta^r times r-th differences."""
+    n = points.shape[0] - 1
+    d = points
+    scale = 1.0
+    for k in range(order):
+        d = d[1:] - d[:-1]
+        scale *= (n - k) / duration
+    return np.asarray(d * scale)
+
+
+def _fmt(v: Any) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v, dtype=float).ravel()) + "]"
+
+
+def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
+    """Re-check every claim of ``plan`` against ``scenario`` (default: the one embedded in the plan).
+
+    Returns a :class:`VerificationReport`; it never raises for a wrong plan (each
+    problem is a failed claim), only for a scenario that cannot be loaded.
+    """
+    rep = VerificationReport()
+    sc = plan.load_scenario() if scenario is None else scenario
+    vehicle = sc.vehicle
+    m, g = vehicle.mass, vehicle.gravity
+    margin = plan.margin
+
+    # -- certificate inputs ----------------------------------------------------------------
+    bounds = None
+    try:
+        gf = plan.gains_file(vehicle)
+        bounds = gf.bounds
+        rep.add("gains: bounds recomputed", True,
+                f"kp={bounds.gains.kp:.6g} kv={bounds.gains.kv:.6g} kR={bounds.gains.kR:.6g} kw={bounds.gains.kw:.6g} "
+                f"gamma1={bounds.gamma1:.6g} gamma2={bounds.gamma2:.6g}: L_p={bounds.L_p:.6g} m, "
+                f"L_v={bounds.L_v:.6g} m/s, L_f={bounds.L_f:.6g} N")  # fmt: skip
+    except QuadsafeError as exc:
+        rep.add("gains: bounds recomputed", False, f"the recorded gains do not reproduce their bounds: {exc}")
+    if bounds is not None:
+        same_a = np.allclose(bounds.a_max, sc.limits.a_max, rtol=1e-12, atol=0.0)
+        rep.add("gains: tuned for the scenario's a_max", same_a,
+                f"gains a_max {_fmt(bounds.a_max)}, scenario limits.a_max {_fmt(sc.limits.a_max)}")  # fmt: skip
+        c_plan = (bounds.cert.psi_bar, bounds.cert.alpha_psi, bounds.cert.V1_bar)
+        c_sc = (sc.certificate.psi_bar, sc.certificate.alpha_psi, sc.certificate.V1_bar)
+        rep.add("gains: tuned for the scenario's certificate", np.allclose(c_plan, c_sc, rtol=1e-12, atol=0.0),
+                f"(psi_bar, alpha_psi, V1_bar) gains {_fmt(c_plan)}, scenario {_fmt(c_sc)}")  # fmt: skip
+        rep.add("margin >= L_p", margin >= bounds.L_p,
+                f"p_safe = {margin:.9g} m, L_p = {bounds.L_p:.9g} m" + ("" if margin >= bounds.L_p else
+                " (the inflation does not cover the certified tracking error)"))  # fmt: skip
+
+    # -- sets (3.1)-(3.4) -------------------------------------------------------------------
+    dom = sc.domain.shrink(margin)
+    tgt = sc.target.shrink(margin)
+    rep.add("shrunk domain (3.1) non-empty", dom is not None, f"domain shrunk by {margin:.6g} m")
+    rep.add("shrunk target (3.4) non-empty", tgt is not None, f"target shrunk by {margin:.6g} m")
+    inflated = [o.inflate(margin) for o in sc.obstacles]
+    lo, hi = plan.tube_bounds()
+    P = plan.tube_centers
+    nb = P.shape[0]
+
+    # -- tube (3.7) -------------------------------------------------------------------------
+    start = np.asarray(sc.start, dtype=float)
+    err0 = float(np.max(np.abs(P[0] - start)))
+    rep.add("tube: p_0 = start", err0 <= POSITION_TOL, f"p_0 = {_fmt(P[0])}, start = {_fmt(start)}")
+    bad = [i for i in range(nb - 1) if not Box(tuple(lo[i]), tuple(hi[i])).contains(P[i + 1], POSITION_TOL)]  # type: ignore[arg-type]
+    rep.add("tube: p_{i+1} in box i", not bad, f"{nb} boxes" if not bad else f"fails for i = {bad}")
+    if dom is not None:
+        bad = [
+            i
+            for i in range(nb)
+            if not (np.all(lo[i] >= dom.lo - POSITION_TOL) and np.all(hi[i] <= dom.hi + POSITION_TOL))
+        ]
+        rep.add("tube: boxes inside the shrunk domain", not bad, "all boxes" if not bad else f"boxes {bad} stick out")
+    hits = []
+    for i in range(nb):
+        for k, ob in enumerate(inflated):
+            overlap = np.minimum(hi[i], ob.hi) - np.maximum(lo[i], ob.lo)
+            if np.all(overlap > POSITION_TOL):
+                hits.append(f"box {i} x obstacles[{k}] (overlap {_fmt(overlap)} m)")
+    rep.add("tube: boxes avoid the inflated obstacles (3.2)", not hits,
+            f"{nb} boxes x {len(inflated)} obstacles" if not hits else "; ".join(hits[:5]))  # fmt: skip
+    if tgt is not None:
+        ok = bool(np.all(lo[-1] >= tgt.lo - POSITION_TOL) and np.all(hi[-1] <= tgt.hi + POSITION_TOL))
+        rep.add("tube: last box inside the shrunk target", ok, f"last box [{_fmt(lo[-1])}, {_fmt(hi[-1])}]")
+
+    # -- trajectory -------------------------------------------------------------------------
+    C = plan.control_points
+    D = plan.durations
+    S = C.shape[0]
+    rep.add("trajectory: one segment per box", nb == S + 1 or (nb == 1 and S == 1), f"{S} segments, {nb} boxes")
+    seg_box = [min(i, nb - 1) for i in range(S)]  # segment i (0-based) lies in box i
+    worst_cp = [(float(np.max(np.maximum(lo[b] - C[i], C[i] - hi[b]))), i) for i, b in enumerate(seg_box)]
+    bad = [i for w, i in worst_cp if w > POSITION_TOL]
+    rep.add("trajectory: control points of segment i in box i-1", not bad,
+            f"worst margin {-max(w for w, _ in worst_cp):.3g} m inside" if not bad else
+            "; ".join(f"segment {i + 1} outside box {seg_box[i]} by {w:.3g} m" for w, i in worst_cp if w > POSITION_TOL)[:500])  # fmt: skip
+
+    eta = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
+    samples: list[list[Array]] = [[_de_casteljau(_hodograph(C[i], D[i], r), eta) for i in range(S)] for r in range(3)]
+    bad_s = []
+    for i, b in enumerate(seg_box):
+        out = float(np.max(np.maximum(lo[b] - samples[0][i], samples[0][i] - hi[b])))
+        if out > POSITION_TOL:
+            bad_s.append(f"segment {i + 1} leaves box {b} by {out:.3g} m")
+    rep.add("trajectory: sampled curve inside the tube", not bad_s,
+            f"{S * SAMPLES_PER_SEGMENT} samples" if not bad_s else "; ".join(bad_s[:5]))  # fmt: skip
+
+    # Initial and final conditions. Derivatives are compared with the scale of that
+    # derivative over the whole curve (a jump of 1e-6 of it is rounding, not motion).
+    scales = [max(float(np.max(np.abs(_hodograph(C[i], D[i], r)))) for i in range(S)) for r in range(4)]
+
+    def small(value: Array, r: int) -> bool:
+        return float(np.max(np.abs(value))) <= JUNCTION_RTOL * (1.0 + scales[r])
+
+    init = [_hodograph(C[0], D[0], r)[0] for r in range(4)]
+    err_p0 = float(np.max(np.abs(init[0] - start)))
+    ok = err_p0 <= POSITION_TOL and all(small(init[r], r) for r in (1, 2, 3))
+    rep.add("trajectory: p(0) = start, v(0) = a(0) = j(0) = 0", ok,
+            f"|p(0) - start| = {err_p0:.3g} m, |v(0)| = {np.max(np.abs(init[1])):.3g} m/s, "
+            f"|a(0)| = {np.max(np.abs(init[2])):.3g} m/s^2, |j(0)| = {np.max(np.abs(init[3])):.3g} m/s^3")  # fmt: skip
+
+    pT = C[-1, -1]
+    in_last = bool(np.all(pT >= lo[-1] - POSITION_TOL) and np.all(pT <= hi[-1] + POSITION_TOL))
+    in_tgt = tgt is not None and bool(tgt.contains(pT, POSITION_TOL))
+    rep.add("trajectory: p(T) in the last box and the shrunk target", in_last and in_tgt,
+            f"p(T) = {_fmt(pT)}, last box {'contains' if in_last else 'does NOT contain'} it, "
+            f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it")  # fmt: skip
+    order = plan.final_rest_order
+    final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, order + 1)]
+    names = ["|v(T)|", "|a(T)|", "|j(T)|"]
+    label = {1: "v(T) = 0", 2: "v(T) = a(T) = 0", 3: "v(T) = a(T) = j(T) = 0"}[order]
+    rep.add(f"trajectory: at rest at T, {label}",
+            all(small(x, r + 1) for r, x in enumerate(final)),
+            ", ".join(f"{nm} = {float(np.max(np.abs(x))):.3g}" for nm, x in zip(names, final, strict=False)))  # fmt: skip
+
+    # C^4 junctions, evaluated from both sides.
+    if S > 1:
+        jumps = []
+        for r in range(5):
+            hod = [_hodograph(C[i], D[i], r) for i in range(S)]
+            scale = max(float(np.max(np.abs(h))) for h in hod) + 1e-12
+            for i in range(S - 1):
+                left = _de_casteljau(hod[i], np.array([1.0]))[0]
+                right = _de_casteljau(hod[i + 1], np.array([0.0]))[0]
+                gap = float(np.max(np.abs(left - right)))
+                if gap > JUNCTION_RTOL * scale:
+                    jumps.append(
+                        f"order {r} at junction {i + 1} (t = {float(np.sum(D[: i + 1])):.4g} s): jump {gap:.3g} (scale {scale:.3g})"
+                    )
+        rep.add("trajectory: C^4 at every junction", not jumps,
+                f"{S - 1} junctions, orders 0-4" if not jumps else "; ".join(jumps[:5]))  # fmt: skip
+
+    # Derivative bounds on the control points and the samples.
+    if bounds is not None:
+        vb = sc.limits.v_max_arr - bounds.L_v
+        a_max = sc.limits.a_max_arr
+        g3 = np.array([0.0, 0.0, g])
+        eps = plan.well_defined_eps
+        rep.add("trajectory: eps of Corollary 3 > 0", eps > 0, f"eps = {eps:.3g} N")
+        vel_cp = np.concatenate([_hodograph(C[i], D[i], 1) for i in range(S)])
+        acc_cp = np.concatenate([_hodograph(C[i], D[i], 2) for i in range(S)])
+        vel_s = np.concatenate(samples[1])
+        acc_s = np.concatenate(samples[2])
+        for label, vel, acc in (("control points", vel_cp, acc_cp), ("samples", vel_s, acc_s)):
+            v_use = float(np.max(np.abs(vel) / vb)) if np.all(vb > 0) else math.inf
+            rep.add(f"trajectory: |p_dot| <= v_max - L_v ({label})", v_use <= 1 + BOUND_RTOL,
+                    f"max |p_dot| / (v_max - L_v) = {v_use:.6g}, v_max - L_v = {_fmt(vb)} m/s")  # fmt: skip
+            a_use = float(np.max(np.abs(acc + g3) / a_max))
+            rep.add(f"trajectory: |g e3 + p_dd| <= a_max (4.34) ({label})", a_use <= 1 + BOUND_RTOL,
+                    f"max |g e3 + p_dd| / a_max = {a_use:.6g}")  # fmt: skip
+            need = bounds.L_f - m * g + eps
+            worst = float(np.min(m * acc[:, 2]))
+            rep.add(f"trajectory: m p_dd_3 >= L_f - m g + eps (Corollary 3) ({label})",
+                    worst >= need - BOUND_RTOL * m * g,
+                    f"min m p_dd_3 = {worst:.6g} N, L_f - m g + eps = {need:.6g} N")  # fmt: skip
+    return rep

@@ -1,0 +1,530 @@
+"""Cyclone DDS backend: ROS 2 nodes without ROS, on the ROS 2 wire format.
+
+What makes a plain-DDS process indistinguishable from an rmw_cyclonedds one (see
+../shared/reference/ros2-wire-facts.md, verified against a real Jazzy graph):
+
+- domain id from ROS_DOMAIN_ID; one DDS participant per process and domain, with
+  USER_DATA ``enclave=/;`` like rmw_cyclonedds, shared by every node in the process;
+- topic ``rt/<fully qualified ROS name>``; type ``<pkg>::msg::dds_::<Name>_`` as a final
+  (XCDR1), keyless struct generated from the .msg definitions (``types.idl_class``);
+- explicit QoS on both sides equal to the ROS profiles in ``qos.py``: reliability,
+  durability, keep-last depth, and for transient-local writers a DurabilityService with
+  the same history depth (otherwise late joiners get one old sample); USER_DATA
+  ``typehash=RIHS01_<hex>;`` so ROS does not warn; XCDR1 data representation;
+- samples are taken as raw CDR and filtered on ``valid_data`` (a writer leaving produces
+  an invalid "no writers" sample), then deserialised one by one: a sample that fails to
+  deserialise, or holds a non-finite float, is dropped with a warning naming the topic;
+- the process appears in ``ros2 node list`` through ``ros_discovery_info`` (discovery.py).
+
+Callbacks and timers run from ``spin()``/``spin_once()`` in the caller's thread: a
+WaitSet with one ReadCondition per reader and a GuardCondition for shutdown blocks until
+data arrives or the next timer is due, so delivery latency is one wake-up, not a poll.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
+
+from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.transport import discovery
+from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp
+from quadsafe_ros.transport.interface import (
+    DropLog,
+    guarded_subscription_callback,
+    guarded_timer_callback,
+    refuse_non_finite,
+)
+from quadsafe_ros.transport.messages.types import idl_class, normalize_type_name, type_hash
+from quadsafe_ros.transport.names import dds_topic_name, resolve_topic
+from quadsafe_ros.transport.params import ParameterStore, node_identity, parse_ros_args
+from quadsafe_ros.transport.qos import CLOCK, QosProfile
+
+__all__ = ["DdsNode", "dds_qos", "domain_id_from_env"]
+
+# A WaitSet wait is capped so Ctrl-C (delivered between bytecodes) stays responsive.
+_MAX_WAIT_S = 0.2
+_TAKE_BATCH = 32
+_LEVELS = {"debug": 10, "info": 20, "warn": 30, "error": 40, "fatal": 50}
+
+
+def domain_id_from_env() -> int:
+    """ROS_DOMAIN_ID (default 0), validated as ROS does (0..232)."""
+    raw = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not raw:
+        return 0
+    try:
+        value = int(raw)
+    except ValueError:
+        raise ParameterError("ROS_DOMAIN_ID", f"must be an integer, got {raw!r}") from None
+    if not 0 <= value <= 232:
+        raise ParameterError("ROS_DOMAIN_ID", f"must be in 0..232, got {value}")
+    return value
+
+
+def dds_qos(profile: QosProfile, type_name: str, *, writer: bool) -> Any:
+    """The Cyclone QoS for a ROS profile, as rmw_cyclonedds sets it (see module docstring)."""
+    from cyclonedds.qos import Policy, Qos
+    from cyclonedds.util import duration
+
+    infinite = duration(infinite=True)
+    policies: list[Any] = [
+        Policy.Reliability.Reliable(max_blocking_time=infinite)
+        if profile.reliability == "reliable"
+        else Policy.Reliability.BestEffort,
+        Policy.Durability.TransientLocal if profile.durability == "transient_local" else Policy.Durability.Volatile,
+        Policy.History.KeepLast(profile.depth),
+        Policy.Deadline(deadline=infinite),
+        Policy.Lifespan(lifespan=infinite),
+        Policy.Liveliness.Automatic(lease_duration=infinite),
+        Policy.Userdata(data=f"typehash={type_hash(type_name)};".encode()),
+        Policy.DataRepresentation(use_cdrv0_representation=True),
+    ]
+    if writer and profile.durability == "transient_local":
+        policies.append(
+            Policy.DurabilityService(
+                cleanup_delay=0,
+                history=Policy.History.KeepLast(profile.depth),
+                max_samples=-1,
+                max_instances=-1,
+                max_samples_per_instance=-1,
+            )
+        )
+    return Qos(*policies)
+
+
+class StderrLogger:
+    """ROS-style console logging: ``[INFO] [<unix time>] [<logger name>]: message`` on stderr."""
+
+    def __init__(self, name: str, level: str = "info") -> None:
+        self.name = name
+        self.level = _LEVELS.get(level, 20)
+
+    def _log(self, level: int, tag: str, msg: str) -> None:
+        if level < self.level:
+            return
+        t = time.time_ns()
+        sys.stderr.write(f"[{tag}] [{t // 1_000_000_000}.{t % 1_000_000_000:09d}] [{self.name}]: {msg}\n")
+        sys.stderr.flush()
+
+    def debug(self, msg: str) -> None:
+        self._log(10, "DEBUG", msg)
+
+    def info(self, msg: str) -> None:
+        self._log(20, "INFO", msg)
+
+    def warning(self, msg: str) -> None:
+        self._log(30, "WARN", msg)
+
+    def error(self, msg: str) -> None:
+        self._log(40, "ERROR", msg)
+
+
+class _Context:
+    """One DDS participant per process and domain, the topics, and the graph announcement."""
+
+    _instances: ClassVar[dict[int, _Context]] = {}
+    _lock: ClassVar[threading.Lock] = threading.Lock()
+
+    @classmethod
+    def get(cls) -> _Context:
+        domain = domain_id_from_env()
+        with cls._lock:
+            if domain not in cls._instances:
+                cls._instances[domain] = cls(domain)
+            return cls._instances[domain]
+
+    def __init__(self, domain_id: int) -> None:
+        from cyclonedds.domain import DomainParticipant
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.qos import Policy, Qos
+        from cyclonedds.topic import Topic
+
+        self.domain_id = domain_id
+        self.participant = DomainParticipant(domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;")))
+        self.gid = self.participant.guid.bytes
+        self._topics: dict[str, Any] = {}
+        self.nodes: list[DdsNode] = []
+        graph_topic: Any = Topic(self.participant, discovery.DISCOVERY_TOPIC, idl_class(discovery.DISCOVERY_TYPE))
+        self._graph_writer = DataWriter(self.participant, graph_topic, qos=discovery.discovery_qos(writer=True))
+
+    def topic(self, dds_name: str, type_name: str) -> Any:
+        from cyclonedds.topic import Topic
+
+        key = dds_name
+        existing = self._topics.get(key)
+        if existing is not None:
+            if existing[1] != type_name:
+                raise QuadsafeError(
+                    f"topic {dds_name}: already used with type {existing[1]} in this process, not {type_name}"
+                )
+            return existing[0]
+        topic: Any = Topic(self.participant, dds_name, idl_class(type_name))
+        self._topics[key] = (topic, type_name)
+        return topic
+
+    def publish_graph(self) -> None:
+        nodes = [n.entities() for n in self.nodes]
+        self._graph_writer.write(discovery.participant_entities_info(self.gid, nodes))
+
+    def add(self, node: DdsNode) -> None:
+        self.nodes.append(node)
+        self.publish_graph()
+
+    def remove(self, node: DdsNode) -> None:
+        if node in self.nodes:
+            self.nodes.remove(node)
+            self.publish_graph()
+
+
+def _raw_take(reader: Any, mask: int, n: int) -> list[tuple[bytes, Any]]:
+    """Take up to n samples as (raw CDR with header, SampleInfo), without deserialising.
+
+    DataReader.take() deserialises a whole batch and one malformed sample would lose
+    the others, so we use the same C call it uses and deserialise sample by sample.
+    """
+    from cyclonedds._clayer import ddspy_take
+
+    ret = ddspy_take(reader._ref, mask, n)
+    if isinstance(ret, int):
+        from cyclonedds.core import DDSException
+
+        raise DDSException(ret, "Occurred while taking data")
+    return ret
+
+
+class _DdsPublisher:
+    def __init__(self, node: DdsNode, type_name: str, topic: str, qos: QosProfile) -> None:
+        from cyclonedds.pub import DataWriter
+
+        self._node = node
+        self.type_name = type_name
+        self.topic = topic
+        self.qos = qos
+        self.cls = idl_class(type_name)
+        dds_topic = node._ctx.topic(dds_topic_name(topic), type_name)
+        self.writer = DataWriter(node._ctx.participant, dds_topic, qos=dds_qos(qos, type_name, writer=True))
+
+    def publish(self, msg: Any) -> bool:
+        if not isinstance(msg, self.cls):
+            raise QuadsafeError(
+                f"publish on {self.topic}: expected a {self.type_name} message (node.message('{self.type_name}')),"
+                f" got {type(msg).__name__}"
+            )
+        if not refuse_non_finite(self.topic, msg, self._node.logger):
+            return False
+        try:
+            self.writer.write(msg)
+        except Exception as exc:  # struct.error / OverflowError / string bound from the serialiser
+            raise QuadsafeError(f"publish on {self.topic}: cannot serialise the {self.type_name}: {exc}") from exc
+        return True
+
+    def get_subscription_count(self) -> int:
+        return len(self.writer.get_matched_subscriptions())
+
+    def wait_for_all_acked(self, timeout_s: float) -> bool:
+        from cyclonedds.util import duration
+
+        return bool(self.writer.wait_for_acks(duration(seconds=max(0.0, timeout_s))))
+
+
+class _DdsSubscription:
+    def __init__(
+        self,
+        node: DdsNode,
+        type_name: str,
+        topic: str,
+        callback: Callable[[Any], None],
+        qos: QosProfile,
+        *,
+        check: bool = True,
+    ) -> None:
+        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState
+        from cyclonedds.sub import DataReader
+
+        self._node = node
+        self.type_name = type_name
+        self.topic = topic
+        self.qos = qos
+        self.cls: Any = idl_class(type_name)
+        dds_topic = node._ctx.topic(dds_topic_name(topic), type_name)
+        self.reader = DataReader(node._ctx.participant, dds_topic, qos=dds_qos(qos, type_name, writer=False))
+        self.mask = SampleState.NotRead | ViewState.Any | InstanceState.Any
+        self.condition = ReadCondition(self.reader, self.mask)
+        self._deliver = guarded_subscription_callback(topic, callback, node.logger, node._drops) if check else callback
+        self.received = 0
+
+    def get_publisher_count(self) -> int:
+        return len(self.reader.get_matched_publications())
+
+    def dispatch(self, one_at_a_time: bool = False) -> int:
+        """Take what is waiting and run the callback per valid sample; returns how many ran."""
+        ran = 0
+        while True:
+            batch = _raw_take(self.reader, self.mask, 1 if one_at_a_time else _TAKE_BATCH)
+            if not batch:
+                return ran
+            for data, info in batch:
+                if not info.valid_data:
+                    continue  # "no writers"/disposed notifications carry no message
+                try:
+                    msg = self.cls.deserialize(data)
+                except Exception as exc:  # malformed CDR: struct.error, UnicodeDecodeError, IndexError...
+                    self._node._drops.drop(
+                        self.topic, f"cannot deserialise {len(data)} bytes as {self.type_name}: {exc}", "malformed"
+                    )
+                    continue
+                self.received += 1
+                ran += 1
+                self._deliver(msg)
+            if self._node._shutdown:
+                return ran
+
+
+class _DdsTimer:
+    def __init__(self, node: DdsNode, period_s: float, callback: Callable[[], None]) -> None:
+        clock = node._clock
+        start = clock.timer_now_ns() if clock.timers_can_run() else None
+        self.schedule = TimerSchedule(period_s, start)
+        self.period_s = float(period_s)
+        self._fire = guarded_timer_callback(f"{period_s:g} s on {node.fully_qualified_name}", callback, node.logger)
+        self.cancelled = False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+    def run_if_due(self, now_ns: int) -> bool:
+        if self.cancelled or not self.schedule.due(now_ns):
+            return False
+        self._fire()
+        return True
+
+
+class DdsNode:
+    """A ROS 2 node on Cyclone DDS; see the module docstring and interface.Node."""
+
+    backend = "dds"
+
+    def __init__(self, name: str, *, namespace: str = "", argv: Sequence[str] | None = None) -> None:
+        ros_args = parse_ros_args(argv)
+        self._ros_args = ros_args
+        self.name, self.namespace, self.fully_qualified_name = node_identity(name, namespace, ros_args)
+        logger_name = ".".join([*self.namespace.strip("/").split("/"), self.name]).strip(".")
+        self.logger = StderrLogger(logger_name, ros_args.log_level or "info")
+        self._drops = DropLog(self.logger)
+        self._params = ParameterStore(self.fully_qualified_name, ros_args.overrides_for(self.fully_qualified_name))
+        use_sim_time = self._params.declare(
+            "use_sim_time", False, "Follow /clock (rosgraph_msgs/Clock) instead of the system clock"
+        )
+        self._clock = RosClock(bool(use_sim_time))
+        self._shutdown = False
+        self._spinning = False
+        self._left = False
+        self._params_checked = False
+        self._publishers: list[_DdsPublisher] = []
+        self._subscriptions: list[_DdsSubscription] = []
+        self._timers: list[_DdsTimer] = []
+        self._ctx = _Context.get()
+
+        from cyclonedds.core import GuardCondition, WaitSet
+
+        self._waitset = WaitSet(self._ctx.participant)
+        self._guard = GuardCondition(self._ctx.participant)
+        self._waitset.attach(self._guard)
+        if self._clock.use_sim_time:
+            # rclpy's /clock QoS (best-effort, volatile) but a deeper reader cache: samples are
+            # handled one by one, so sim-time timers see every instant they are due at even
+            # when this process stalls for a moment (depth is not part of QoS matching).
+            self._clock_sub = self._add_subscription(
+                _DdsSubscription(
+                    self, "rosgraph_msgs/msg/Clock", "/clock", self._on_clock, CLOCK.with_depth(100), check=False
+                )
+            )
+        self._ctx.add(self)
+
+    # ------------------------------------------------------------------ graph
+
+    def entities(self) -> discovery.NodeEntities:
+        return discovery.NodeEntities(
+            namespace=self.namespace,
+            name=self.name,
+            reader_gids=[s.reader.guid.bytes for s in self._subscriptions],
+            writer_gids=[p.writer.guid.bytes for p in self._publishers],
+        )
+
+    # ------------------------------------------------------------------ parameters
+
+    def declare_parameter(
+        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+    ) -> Any:
+        return self._params.declare(name, default, description, ignore_override=ignore_override)
+
+    def get_parameter(self, name: str) -> Any:
+        return self._params.get(name)
+
+    # ------------------------------------------------------------------ endpoints
+
+    def _resolve(self, topic: str) -> str:
+        fqn = resolve_topic(topic, self.namespace, self.name)
+        return self._ros_args.remap_topic(fqn, self.name, self.namespace)
+
+    def create_publisher(self, type_name: str, topic: str, qos: QosProfile) -> _DdsPublisher:
+        self._check_alive()
+        pub = _DdsPublisher(self, normalize_type_name(type_name), self._resolve(topic), qos)
+        self._publishers.append(pub)
+        self._ctx.publish_graph()
+        return pub
+
+    def _add_subscription(self, sub: _DdsSubscription) -> _DdsSubscription:
+        self._subscriptions.append(sub)
+        self._waitset.attach(sub.condition)
+        return sub
+
+    def create_subscription(
+        self, type_name: str, topic: str, callback: Callable[[Any], None], qos: QosProfile
+    ) -> _DdsSubscription:
+        self._check_alive()
+        sub = self._add_subscription(
+            _DdsSubscription(self, normalize_type_name(type_name), self._resolve(topic), callback, qos)
+        )
+        self._ctx.publish_graph()
+        return sub
+
+    def create_timer(self, period_s: float, callback: Callable[[], None]) -> _DdsTimer:
+        self._check_alive()
+        timer = _DdsTimer(self, period_s, callback)
+        self._timers.append(timer)
+        return timer
+
+    def message(self, type_name: str) -> type:
+        return idl_class(type_name)
+
+    # ------------------------------------------------------------------ time
+
+    def now(self) -> float:
+        return self._clock.now()
+
+    def time_msg(self, t: float) -> Any:
+        sec, nanosec = seconds_to_stamp(t)
+        return idl_class("builtin_interfaces/msg/Time")(sec=sec, nanosec=nanosec)
+
+    def now_msg(self) -> Any:
+        ns = self._clock.now_ns()
+        return idl_class("builtin_interfaces/msg/Time")(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def _on_clock(self, msg: Any) -> None:
+        self._clock.set_sim_time(msg.clock.sec, msg.clock.nanosec)
+        # Sim-time timers fire per /clock step, so they see every sim instant they are due at.
+        self._run_timers()
+
+    def _run_timers(self) -> int:
+        """Fire every due timer once; returns how many fired."""
+        if not self._clock.timers_can_run():
+            return 0
+        now = self._clock.timer_now_ns()
+        fired = 0
+        for timer in list(self._timers):
+            if self._shutdown:
+                break
+            fired += timer.run_if_due(now)
+        self._timers = [t for t in self._timers if not t.cancelled]
+        return fired
+
+    # ------------------------------------------------------------------ executor
+
+    def ok(self) -> bool:
+        return not self._shutdown
+
+    def _check_alive(self) -> None:
+        if self._shutdown:
+            raise QuadsafeError(f"node {self.fully_qualified_name} is shut down")
+
+    def _wait_budget(self, timeout_s: float) -> float:
+        budget = max(0.0, timeout_s)
+        if not self._clock.use_sim_time and self._timers:
+            now = self._clock.timer_now_ns()
+            for t in self._timers:
+                w = t.schedule.wait_ns(now)
+                if w is not None:
+                    budget = min(budget, w / 1e9)
+        return min(budget, _MAX_WAIT_S)
+
+    def spin_once(self, timeout_s: float = 0.1) -> None:
+        """Wait up to ``timeout_s`` for work, then run every ready callback and due timer."""
+        from cyclonedds.util import duration
+
+        if self._shutdown:
+            return
+        if not self._params_checked:
+            # All parameters are declared by the time a node first spins: any override left
+            # over names a parameter that does not exist (a typo in a file or on the command line).
+            self._params_checked = True
+            self._params.check_unknown()
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        while True:
+            budget = self._wait_budget(deadline - time.monotonic())
+            triggered = self._waitset.wait(duration(seconds=budget)) if budget > 0 else 1
+            if self._shutdown:
+                return
+            ran = 0
+            if triggered:
+                self._guard.take()
+                for sub in list(self._subscriptions):
+                    ran += sub.dispatch(one_at_a_time=sub is getattr(self, "_clock_sub", None))
+                    if self._shutdown:
+                        return
+            if not self._clock.use_sim_time:
+                ran += self._run_timers()
+            if ran or time.monotonic() >= deadline:
+                return
+
+    def spin(self) -> None:
+        """Run callbacks and timers until shutdown(), Ctrl-C or SIGTERM; then return."""
+        previous = None
+        in_main = threading.current_thread() is threading.main_thread()
+        if in_main:
+            previous = signal.getsignal(signal.SIGTERM)
+            signal.signal(signal.SIGTERM, lambda *_: self.shutdown())
+        self._spinning = True
+        try:
+            while not self._shutdown:
+                self.spin_once(_MAX_WAIT_S)
+        except KeyboardInterrupt:
+            self.logger.info("interrupted, shutting down")
+        finally:
+            self._spinning = False
+            if in_main and previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+            self.shutdown()
+            self._leave()
+
+    def shutdown(self) -> None:
+        """Stop spinning, leave the graph and release the endpoints (idempotent, signal-safe)."""
+        if self._shutdown:
+            return
+        self._shutdown = True
+        # The participant may already be gone at interpreter exit.
+        with contextlib.suppress(Exception):
+            self._guard.set(True)
+        if not self._spinning:
+            # From a signal handler during spin() only the flag is set; spin() then leaves.
+            self._leave()
+
+    def _leave(self) -> None:
+        if self._left:
+            return
+        self._left = True
+        with contextlib.suppress(Exception):
+            self._ctx.remove(self)
+        for sub in self._subscriptions:
+            with contextlib.suppress(Exception):
+                self._waitset.detach(sub.condition)
+        self._subscriptions.clear()
+        self._publishers.clear()
+        self._timers.clear()
