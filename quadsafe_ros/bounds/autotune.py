@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.optimize import dual_annealing, minimize
 
 from quadsafe_ros.bounds.uniform_bounds import BoundProblem, UniformBounds, closed_form_bounds, uniform_bounds
@@ -42,8 +42,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "METHODS",

@@ -44,8 +44,7 @@ from quadsafe_ros.geometry.so3 import exp_so3
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "InitialSetMargins",

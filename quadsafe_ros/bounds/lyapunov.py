@@ -17,11 +17,10 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["ErrorsLike", "V1", "V2", "V", "V1_from_arrays", "V2_from_arrays", "ew_energy"]
 

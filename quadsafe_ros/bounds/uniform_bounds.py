@@ -40,8 +40,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import CertificateParams, Limits
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "UniformBounds",

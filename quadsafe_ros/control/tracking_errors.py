@@ -18,8 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.model.state import QuadState
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["TrackingErrors", "tracking_errors", "attitude_errors", "rotation_errors"]
 

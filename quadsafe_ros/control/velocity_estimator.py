@@ -21,12 +21,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import log_so3
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["PoseSample", "VelocityEstimate", "VelocityEstimator", "VelocityEstimatorConfig"]
 

@@ -35,15 +35,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.model.flatness import flat_states
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
-
-Array = NDArray[np.float64]
 
 __all__ = [
     "INT16_MIN",

@@ -37,12 +37,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["FORMAT", "VERSION", "Plan", "PlanError", "load_plan", "save_plan"]
 

@@ -10,8 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.errors import ParameterError
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["Box"]
 

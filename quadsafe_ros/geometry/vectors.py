@@ -9,9 +9,8 @@ these helpers use the cheapest primitives that still vectorise over runs.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["dot", "cross", "fast_hat", "HAT_MAP"]
 

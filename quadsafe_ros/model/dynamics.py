@@ -14,14 +14,13 @@ Python loop over runs. The flat layout is :meth:`QuadState.to_vector`: p, v, R
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.vectors import fast_hat
 from quadsafe_ros.model.state import STATE_DIM, QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["dynamics", "dynamics_state", "rotation_rate", "angular_acceleration"]
 

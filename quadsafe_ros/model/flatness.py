@@ -40,8 +40,7 @@ from quadsafe_ros.geometry.vectors import cross, dot
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import FlatOutput
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["FlatStates", "FlatnessSingularity", "flat_states", "THRUST_TOL", "HEADING_TOL"]
 

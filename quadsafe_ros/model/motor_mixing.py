@@ -61,8 +61,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.vehicle import VehicleParams
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "mixing_plus",

@@ -14,8 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import orthogonality_error, project_to_so3
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["QuadState", "STATE_DIM"]
 

@@ -76,13 +76,12 @@ from typing import Any, Protocol
 import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.parameters import Limits, TrajectoryConfig
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier, difference_matrix, falling_factorial
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "WELL_DEFINED_EPS",

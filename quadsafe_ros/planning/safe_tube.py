@@ -69,8 +69,8 @@ from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import Scenario, check_margin
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.parameters import PlannerConfig
+from quadsafe_ros.values import Array
 
-Array = NDArray[np.float64]
 Region = Literal["slab", "cube"]
 
 __all__ = ["NoPathFound", "SafeTube", "closest_point", "safe_radius", "safe_tube", "tube_invariants"]

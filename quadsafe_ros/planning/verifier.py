@@ -33,13 +33,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.files.plan_file import Plan
 from quadsafe_ros.geometry.boxes import Box
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["Claim", "VerificationReport", "verify_plan"]
 

@@ -87,8 +87,8 @@ from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import STATE_DIM, QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
+from quadsafe_ros.values import Array
 
-Array = NDArray[np.float64]
 A = TypeVar("A")
 
 __all__ = [

@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["FlatOutput", "DesiredTrajectory"]
 

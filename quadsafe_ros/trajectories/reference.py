@@ -25,8 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.trajectories.flat_output import FlatOutput
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["Hover", "Circle", "Polynomial", "smoothstep9"]
 

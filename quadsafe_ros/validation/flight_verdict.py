@@ -36,8 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.boxes import Box
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "FlightLog",

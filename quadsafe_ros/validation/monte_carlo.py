@@ -74,8 +74,7 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.sim.closed_loop import INTEGRATORS, SimResult, simulate
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = ["CHECKS", "AssumptionReport", "Certificate", "CertificateSeries", "check_assumptions", "certify"]
 

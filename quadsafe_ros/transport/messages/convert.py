@@ -48,8 +48,7 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import CertificateParams
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
-
-Array = NDArray[np.float64]
+from quadsafe_ros.values import Array
 
 __all__ = [
     "BOUND_RTOL",
