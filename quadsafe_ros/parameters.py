@@ -7,8 +7,7 @@ Validation runs on construction and names the field.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any, TypeVar
 
@@ -16,24 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.values import finite_number, integer, vec3
 
 __all__ = ["CertificateParams", "Limits", "PlannerConfig", "TrajectoryConfig", "TuningConfig", "from_section"]
-
-
-def _num(field: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(field, f"must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(field, f"must be finite, got {v}")
-    return v
-
-
-def _vec3(field: str, value: Any) -> tuple[float, float, float]:
-    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
-        raise ParameterError(field, f"must be a list of 3 numbers, got {value!r}")
-    a, b, c = (_num(f"{field}[{i}]", x) for i, x in enumerate(value))
-    return (a, b, c)
 
 
 @dataclass(frozen=True)
@@ -45,7 +29,7 @@ class Limits:
 
     def __post_init__(self) -> None:
         for name in ("v_max", "a_max"):
-            v = _vec3(f"limits.{name}", getattr(self, name))
+            v = vec3(f"limits.{name}", getattr(self, name))
             if min(v) <= 0:
                 raise ParameterError(f"limits.{name}", f"every component must be > 0, got {list(v)}")
             object.__setattr__(self, name, v)
@@ -68,9 +52,9 @@ class CertificateParams:
     V1_bar: float = 1e-4
 
     def __post_init__(self) -> None:
-        pb = _num("certificate.psi_bar", self.psi_bar)
-        ap = _num("certificate.alpha_psi", self.alpha_psi)
-        v1 = _num("certificate.V1_bar", self.V1_bar)
+        pb = finite_number("certificate.psi_bar", self.psi_bar)
+        ap = finite_number("certificate.alpha_psi", self.alpha_psi)
+        v1 = finite_number("certificate.V1_bar", self.V1_bar)
         if not 0.0 < pb < 2.0:
             raise ParameterError("certificate.psi_bar", f"must be in (0, 2), got {pb}")
         if not 0.0 < ap < 1.0:
@@ -93,19 +77,18 @@ class TuningConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        lo = _num("tuning.gain_lower", self.gain_lower)
-        hi = _num("tuning.gain_upper", self.gain_upper)
+        lo = finite_number("tuning.gain_lower", self.gain_lower)
+        hi = finite_number("tuning.gain_upper", self.gain_upper)
         if lo <= 0:
             raise ParameterError("tuning.gain_lower", f"must be > 0, got {lo}")
         if hi <= lo:
             raise ParameterError("tuning.gain_upper", f"must be > gain_lower ({lo}), got {hi}")
-        w = _vec3("tuning.weights", self.weights)
+        w = vec3("tuning.weights", self.weights)
         if min(w) < 0 or sum(w) <= 0:
             raise ParameterError("tuning.weights", f"must be >= 0 and not all zero, got {list(w)}")
         if not isinstance(self.method, str):
             raise ParameterError("tuning.method", f"must be a string, got {self.method!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ParameterError("tuning.seed", f"must be an integer, got {self.seed!r}")
+        integer("tuning.seed", self.seed)
         object.__setattr__(self, "gain_lower", lo)
         object.__setattr__(self, "gain_upper", hi)
         object.__setattr__(self, "weights", w)
@@ -121,18 +104,14 @@ class PlannerConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        a = _num("planner.alpha", self.alpha)
+        a = finite_number("planner.alpha", self.alpha)
         if not 0.0 <= a < 1.0:
             raise ParameterError("planner.alpha", f"must be in [0, 1), got {a}")
-        c = _num("planner.c_sample", self.c_sample)
+        c = finite_number("planner.c_sample", self.c_sample)
         if not 0.0 < c <= 1.0:
             raise ParameterError("planner.c_sample", f"must be in (0, 1], got {c}")
-        for name in ("max_vertices", "seed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ParameterError(f"planner.{name}", f"must be an integer, got {v!r}")
-        if self.max_vertices < 2:
-            raise ParameterError("planner.max_vertices", f"must be >= 2, got {self.max_vertices}")
+        integer("planner.seed", self.seed)
+        integer("planner.max_vertices", self.max_vertices, minimum=2)
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "c_sample", c)
 
@@ -146,16 +125,14 @@ class TrajectoryConfig:
     alpha_T: float = 1.1
 
     def __post_init__(self) -> None:
-        n = self.control_points
-        if isinstance(n, bool) or not isinstance(n, int):
-            raise ParameterError("trajectory.control_points", f"must be an integer, got {n!r}")
+        n = integer("trajectory.control_points", self.control_points)
         # C^4 junctions plus fixed initial (p, v, a, j) need degree >= 9 in general; 10 is a hard floor.
         if n < 10:
             raise ParameterError("trajectory.control_points", f"must be >= 10 for C^4 junctions, got {n}")
-        t0 = _num("trajectory.T0", self.T0)
+        t0 = finite_number("trajectory.T0", self.T0)
         if t0 <= 0:
             raise ParameterError("trajectory.T0", f"must be > 0, got {t0}")
-        at = _num("trajectory.alpha_T", self.alpha_T)
+        at = finite_number("trajectory.alpha_T", self.alpha_T)
         if at <= 1.0:
             raise ParameterError("trajectory.alpha_T", f"must be > 1, got {at}")
         object.__setattr__(self, "T0", t0)

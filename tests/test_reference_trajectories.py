@@ -74,7 +74,7 @@ def test_circle_geometry_and_turns() -> None:
     ("make", "field"),
     [
         (lambda: Hover([0, 0]), "hover.p"),
-        (lambda: Hover([0, 0, np.nan]), "hover.p"),
+        (lambda: Hover([0, 0, np.nan]), "hover.p[2]"),
         (lambda: Circle((0, 0), radius=-1, period=2, height=1), "circle.radius"),
         (lambda: Circle((0, 0), radius=1, period=0, height=1), "circle.period"),
         (lambda: Circle((0, 0), radius=1, period=2), "circle.height"),

@@ -149,8 +149,8 @@ BAD_EDITS = [
     ("start: [0.5, 0.5, 1.0]", "start: [0.5, 0.5, 1.0]\nvehicle: {mas: 0.03}", "vehicle.mas", "unknown key"),
     ("start: [0.5, 0.5, 1.0]", "start: here", "start", "must be a list of 3 numbers"),
     ("start: [0.5, 0.5, 1.0]", "start: [0.5, 0.5]", "start", "must be a list of 3 numbers"),
-    ("start: [0.5, 0.5, 1.0]", "start: [0.5, true, 1.0]", "start", "must be a list of 3 numbers"),
-    ("start: [0.5, 0.5, 1.0]", "start: [.nan, 0.5, 1.0]", "start", "must be finite"),
+    ("start: [0.5, 0.5, 1.0]", "start: [0.5, true, 1.0]", "start[1]", "must be a number"),
+    ("start: [0.5, 0.5, 1.0]", "start: [.nan, 0.5, 1.0]", "start[0]", "must be finite"),
     ("upper: [5, 5, 5]}\nstart", "upper: [5, .inf, 5]}\nstart", "domain", "finite"),
     (
         "start: [0.5, 0.5, 1.0]",
@@ -320,8 +320,8 @@ def test_check_margin_agrees_with_the_geometry(margin):
             "start",
             "inside obstacles[0] [-0.2, -0.2, 0]-[0, 0, 1.5] inflated by the margin 0.2 m",
         ),
-        ({}, -0.1, "margin", "must be finite and >= 0"),
-        ({}, float("nan"), "margin", "must be finite and >= 0"),
+        ({}, -0.1, "margin", "must be >= 0"),
+        ({}, float("nan"), "margin", "must be finite"),
         ({}, "0.2", "margin", "must be a number"),
     ],
 )

@@ -40,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.errors import QuadsafeError
-    from quadsafe_ros.files.gains_file import load_gains, write_json_atomic
+    from quadsafe_ros.files.atomic import write_json_atomic
+    from quadsafe_ros.files.gains_file import load_gains
     from quadsafe_ros.files.plan_file import load_plan
     from quadsafe_ros.validation.monte_carlo import certify
 

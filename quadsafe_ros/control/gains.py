@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 
-from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.values import finite_number
 
 __all__ = ["ControlGains"]
 
@@ -21,12 +20,7 @@ class ControlGains:
 
     def __post_init__(self) -> None:
         for name in ("kp", "kv", "kR", "kw"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-                raise ParameterError(f"gains.{name}", f"must be a finite number, got {v!r}")
-            if v <= 0.0:
-                raise ParameterError(f"gains.{name}", f"must be > 0, got {v}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, finite_number(f"gains.{name}", getattr(self, name), positive=True))
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)

@@ -58,7 +58,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.values import Array
+from quadsafe_ros.values import Array, finite_number
 
 __all__ = [
     "LEE_CONTROLLER",
@@ -132,13 +132,6 @@ class LeeFirmwareGains:
         return out
 
 
-def _positive(name: str, value: float) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise ParameterError(name, f"must be a finite number > 0, got {value!r}")
-    return v
-
-
 def lee_firmware_gains(
     gains: ControlGains,
     vehicle: VehicleParams,
@@ -169,10 +162,10 @@ def lee_firmware_gains(
             "vehicle.gravity",
             f"the firmware adds g = {FIRMWARE_GRAVITY} m/s^2 onboard; certified for {vehicle.gravity} m/s^2",
         )
-    p_lim = _positive("position_error_limit", position_error_limit)
-    v_lim = _positive("velocity_error_limit", velocity_error_limit)
+    p_lim = finite_number("position_error_limit", position_error_limit, positive=True)
+    v_lim = finite_number("velocity_error_limit", velocity_error_limit, positive=True)
     for name, lim, bound in (("position_error_limit", p_lim, L_p), ("velocity_error_limit", v_lim, L_v)):
-        if bound is not None and not lim > _positive(name.replace("error_limit", "bound"), bound):
+        if bound is not None and not lim > finite_number(name.replace("error_limit", "bound"), bound, positive=True):
             raise ParameterError(
                 name, f"{lim:g} would clamp errors inside the certified bound {bound:g}: the clamp changes (2.23)"
             )

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,8 +35,10 @@ import numpy as np
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.files.atomic import write_json_atomic
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import CertificateParams
+from quadsafe_ros.values import finite_number
 
 __all__ = [
     "FORMAT",
@@ -47,7 +48,6 @@ __all__ = [
     "gains_from_document",
     "load_gains",
     "save_gains",
-    "write_json_atomic",
 ]
 
 FORMAT = "quadsafe-gains"
@@ -114,25 +114,6 @@ def gains_document(
     return doc
 
 
-def write_json_atomic(path: str | os.PathLike[str], doc: Mapping[str, Any], indent: int = 2) -> Path:
-    """Write ``doc`` as JSON (NaN refused) to a temporary name and rename it over ``path``.
-
-    An interrupted write never leaves a half file under the real name.
-    """
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=indent, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
-
-
 def save_gains(path: str | os.PathLike[str], result: Any) -> Path:
     """Write ``result`` (a :class:`~quadsafe_ros.bounds.autotune.TuneResult` or a :class:`GainsFile`) to ``path`` atomically."""
     weights = result.weights
@@ -166,12 +147,7 @@ def _reject_constant(name: str) -> float:
 def _number(doc: Mapping[str, Any], key: str, where: str) -> float:
     if key not in doc:
         raise ParameterError(f"{where}{key}", "is missing")
-    v = doc[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ParameterError(f"{where}{key}", f"must be a number, got {v!r}")
-    if not math.isfinite(float(v)):
-        raise ParameterError(f"{where}{key}", f"is not finite ({v})")
-    return float(v)
+    return finite_number(f"{where}{key}", doc[key])
 
 
 def _mapping(doc: Mapping[str, Any], key: str) -> Mapping[str, Any]:

@@ -30,7 +30,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,8 +38,9 @@ from typing import Any
 import numpy as np
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.files.atomic import write_json_atomic
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
-from quadsafe_ros.values import Array
+from quadsafe_ros.values import Array, finite_array, finite_number, vec3
 
 __all__ = ["FORMAT", "VERSION", "Plan", "PlanError", "load_plan", "save_plan"]
 
@@ -52,42 +52,10 @@ class PlanError(ParameterError):
     """A malformed plan; ``field`` is the JSON key (dotted path) at fault."""
 
 
-def _finite_number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PlanError(key, f"must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise PlanError(key, f"must be finite, got {v}")
-    if positive and v <= 0:
-        raise PlanError(key, f"must be > 0, got {v}")
-    if nonneg and v < 0:
-        raise PlanError(key, f"must be >= 0, got {v}")
-    return v
-
-
-def _array(value: Any, key: str, shape_desc: str, ndim: int) -> Array:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlanError(key, f"must be numbers shaped {shape_desc}") from None
-    if a.ndim != ndim or a.dtype == object:
-        raise PlanError(key, f"must be shaped {shape_desc}, got {a.ndim} dimension(s) {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise PlanError(key, "contains a non-finite value")
-    return a
-
-
 def _mapping(value: Any, key: str) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise PlanError(key, f"must be a JSON object, got {type(value).__name__}")
     return value
-
-
-def _vec3(value: Any, key: str) -> tuple[float, float, float]:
-    a = _array(value, key, "(3,)", 1)
-    if a.shape != (3,):
-        raise PlanError(key, f"must have 3 values, got {a.shape[0]}")
-    return (float(a[0]), float(a[1]), float(a[2]))
 
 
 @dataclass
@@ -165,9 +133,9 @@ class Plan:
         if not isinstance(self.scenario_source, str):
             raise PlanError("scenario.source", f"must be a string, got {self.scenario_source!r}")
         _mapping(self.scenario, "scenario.content")
-        self.margin = _finite_number(self.margin, "margin", nonneg=True)
-        self.tube_centers = _array(self.tube_centers, "tube[].center", "(boxes, 3)", 2)
-        self.tube_radii = _array(self.tube_radii, "tube[].radius", "(boxes, 3)", 2)
+        self.margin = finite_number("margin", self.margin, error=PlanError, nonneg=True)
+        self.tube_centers = finite_array("tube[].center", self.tube_centers, (None, 3), error=PlanError)
+        self.tube_radii = finite_array("tube[].radius", self.tube_radii, (None, 3), error=PlanError)
         if self.tube_centers.shape[1:] != (3,) or self.tube_centers.shape[0] < 1:
             raise PlanError("tube", f"needs at least one box with 3-vector centers, got {self.tube_centers.shape}")
         if self.tube_radii.shape != self.tube_centers.shape:
@@ -176,14 +144,16 @@ class Plan:
             raise PlanError(
                 "tube[].radius", f"negative radius in box {int(np.argmax(np.any(self.tube_radii < 0, axis=1)))}"
             )
-        self.control_points = _array(self.control_points, "trajectory.control_points", "(segments, points, 3)", 3)
+        self.control_points = finite_array(
+            "trajectory.control_points", self.control_points, (None, None, 3), error=PlanError
+        )
         S, Np, three = self.control_points.shape
         if three != 3 or S < 1 or Np < 2:
             raise PlanError(
                 "trajectory.control_points",
                 f"must be shaped (segments >= 1, points >= 2, 3), got {self.control_points.shape}",
             )
-        self.durations = _array(self.durations, "trajectory.durations", "(segments,)", 1)
+        self.durations = finite_array("trajectory.durations", self.durations, (None,), error=PlanError)
         if self.durations.shape != (S,):
             raise PlanError("trajectory.durations", f"has {self.durations.shape[0]} entries for {S} segments")
         if np.any(self.durations <= 0):
@@ -193,17 +163,19 @@ class Plan:
         boxes = self.tube_centers.shape[0]
         if boxes not in (S + 1, 1) or (boxes == 1 and S != 1):
             raise PlanError("tube", f"has {boxes} boxes for {S} segments (expected segments + 1)")
-        self.psi = _finite_number(self.psi, "trajectory.psi")
+        self.psi = finite_number("trajectory.psi", self.psi, error=PlanError)
         if self.final_rest_order not in (1, 2, 3):
             raise PlanError("trajectory.final_rest_order", f"must be 1, 2 or 3, got {self.final_rest_order!r}")
-        self.well_defined_eps = _finite_number(self.well_defined_eps, "trajectory.well_defined_eps", nonneg=True)
+        self.well_defined_eps = finite_number(
+            "trajectory.well_defined_eps", self.well_defined_eps, error=PlanError, nonneg=True
+        )
         _mapping(self.gains, "gains")
         for name in ("T_growth", "T_scale", "T_search"):
             v = getattr(self, name)
             if v is not None:
-                setattr(self, name, _finite_number(v, f"time_search.{name}", positive=True))
+                setattr(self, name, finite_number(f"time_search.{name}", v, error=PlanError, positive=True))
         for key, value in self.timing.items():
-            _finite_number(value, f"timing.{key}", nonneg=True)
+            finite_number(f"timing.{key}", value, error=PlanError, nonneg=True)
 
     # -- JSON -----------------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
@@ -262,8 +234,8 @@ class Plan:
             for k in ("center", "radius"):
                 if k not in r:
                     raise PlanError(f"tube[{i}].{k}", "missing")
-            centers.append(_vec3(r["center"], f"tube[{i}].center"))
-            radii.append(_vec3(r["radius"], f"tube[{i}].radius"))
+            centers.append(vec3(f"tube[{i}].center", r["center"], error=PlanError))
+            radii.append(vec3(f"tube[{i}].radius", r["radius"], error=PlanError))
         traj = _mapping(d["trajectory"], "trajectory")
         for k in ("durations", "control_points"):
             if k not in traj:
@@ -273,7 +245,9 @@ class Plan:
         log_raw = ts.get("log") or []
         if not isinstance(log_raw, list) or not all(isinstance(e, list) and len(e) == 2 for e in log_raw):
             raise PlanError("time_search.log", "must be a list of [stage, T] pairs")
-        search_log = [(str(e[0]), _finite_number(e[1], f"time_search.log[{i}]")) for i, e in enumerate(log_raw)]
+        search_log = [
+            (str(e[0]), finite_number(f"time_search.log[{i}]", e[1], error=PlanError)) for i, e in enumerate(log_raw)
+        ]
         timing = dict(_mapping(d.get("timing") or {}, "timing"))
         planner = dict(_mapping(d.get("planner") or {}, "planner"))
         bounds = dict(_mapping(d.get("derivative_bounds") or {}, "derivative_bounds"))
@@ -306,7 +280,7 @@ class Plan:
             planner=planner,
         )
         if "duration" in d:
-            T = _finite_number(d["duration"], "duration", positive=True)
+            T = finite_number("duration", d["duration"], error=PlanError, positive=True)
             if not math.isclose(T, plan.duration, rel_tol=1e-9, abs_tol=1e-12):
                 raise PlanError("duration", f"{T} is not the sum of trajectory.durations ({plan.duration})")
         return plan
@@ -314,19 +288,7 @@ class Plan:
 
 def save_plan(path: str | os.PathLike[str], plan: Plan) -> Path:
     """Write ``plan`` as JSON to ``path`` atomically (temporary file, then rename)."""
-    doc = plan.to_json()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return write_json_atomic(path, plan.to_json(), indent=1)
 
 
 def _reject_constant(name: str) -> float:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import difflib
 import importlib.resources
-import math
 import os
 import re
 from collections.abc import Mapping, Sequence
@@ -52,6 +51,7 @@ from quadsafe_ros.parameters import (
     from_section,
     to_dict,
 )
+from quadsafe_ros.values import finite_number, is_number, vec3
 
 __all__ = [
     "Scenario",
@@ -234,19 +234,8 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 # Validation
 
 
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
 def _vec3(file: str, key: str, value: Any) -> tuple[float, float, float]:
-    if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 3:
-        raise ScenarioError(file, key, f"must be a list of 3 numbers, got {value!r}")
-    if not all(_is_number(x) for x in value):
-        raise ScenarioError(file, key, f"must be a list of 3 numbers, got {value!r}")
-    v = tuple(float(x) for x in value)
-    if not all(math.isfinite(x) for x in v):
-        raise ScenarioError(file, key, f"must be finite, got {list(v)}")
-    return (v[0], v[1], v[2])
+    return vec3(key, value, error=lambda field, problem: ScenarioError(file, field, problem))
 
 
 def _box(file: str, key: str, value: Any) -> Box:
@@ -274,9 +263,9 @@ def _is_inertia(v: Any) -> bool:
     """3 numbers (the diagonal of J) or 3 rows of 3 numbers."""
     if not isinstance(v, (list, tuple)) or len(v) != 3:
         return False
-    if all(_is_number(x) for x in v):
+    if all(is_number(x) for x in v):
         return True
-    return all(isinstance(r, (list, tuple)) and len(r) == 3 and all(_is_number(x) for x in r) for r in v)
+    return all(isinstance(r, (list, tuple)) and len(r) == 3 and all(is_number(x) for x in r) for r in v)
 
 
 def _vehicle(file: str, data: Any) -> VehicleParams:
@@ -288,7 +277,7 @@ def _vehicle(file: str, data: Any) -> VehicleParams:
     for key, value in data.items():
         k = f"vehicle.{key}"
         if key in _VEHICLE_NUMBERS or (key == "f_max" and value is not None):
-            if not _is_number(value):
+            if not is_number(value):
                 raise ScenarioError(file, k, f"must be a number, got {value!r}")
         elif key == "pwm_max":
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
@@ -391,11 +380,7 @@ def check_margin(scenario: Scenario, margin: float) -> None:
     avoid the obstacles' interiors.
     """
     file = scenario.source
-    if not _is_number(margin) and not isinstance(margin, np.floating):
-        raise ScenarioError(file, "margin", f"must be a number, got {margin!r}")
-    m = float(margin)
-    if not math.isfinite(m) or m < 0:
-        raise ScenarioError(file, "margin", f"must be finite and >= 0, got {m}")
+    m = finite_number("margin", margin, nonneg=True, error=lambda field, problem: ScenarioError(file, field, problem))
     shrunk_domain = scenario.domain.shrink(m)
     if shrunk_domain is None:
         raise ScenarioError(

@@ -11,7 +11,6 @@ Sources of every constant:
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,20 +19,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.values import finite_number
 
 __all__ = ["VehicleParams", "CRAZYFLIE_21"]
-
-
-def _finite_positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ParameterError(name, f"must be finite, got {v}")
-    if v <= 0.0:
-        raise ParameterError(name, f"must be > 0, got {v}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -61,13 +49,13 @@ class VehicleParams:
     name: str = field(default="crazyflie21", compare=False)
 
     def __post_init__(self) -> None:
-        _finite_positive("vehicle.mass", self.mass)
-        _finite_positive("vehicle.gravity", self.gravity)
-        _finite_positive("vehicle.arm_length", self.arm_length)
-        _finite_positive("vehicle.torque_to_thrust", self.torque_to_thrust)
-        _finite_positive("vehicle.kappa_pwm", self.kappa_pwm)
+        finite_number("vehicle.mass", self.mass, positive=True)
+        finite_number("vehicle.gravity", self.gravity, positive=True)
+        finite_number("vehicle.arm_length", self.arm_length, positive=True)
+        finite_number("vehicle.torque_to_thrust", self.torque_to_thrust, positive=True)
+        finite_number("vehicle.kappa_pwm", self.kappa_pwm, positive=True)
         if self.f_max is not None:
-            _finite_positive("vehicle.f_max", self.f_max)
+            finite_number("vehicle.f_max", self.f_max, positive=True)
         j = np.asarray(self.inertia, dtype=float)
         if j.shape == (3,):
             j = np.diag(j)

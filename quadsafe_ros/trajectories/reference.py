@@ -25,35 +25,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.trajectories.flat_output import FlatOutput
-from quadsafe_ros.values import Array
+from quadsafe_ros.values import Array, finite_number, vec3
 
 __all__ = ["Hover", "Circle", "Polynomial", "smoothstep9"]
-
-
-def _vec3(name: str, value: ArrayLike) -> Array:
-    try:
-        a = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be 3 numbers, got {value!r}") from None
-    if a.shape != (3,):
-        raise ParameterError(name, f"must be 3 numbers, got {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(name, "contains a non-finite value")
-    return a
-
-
-def _finite(name: str, value: float, *, positive: bool = False, nonneg: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ParameterError(name, f"must be finite, got {v}")
-    if positive and v <= 0.0:
-        raise ParameterError(name, f"must be > 0, got {v}")
-    if nonneg and v < 0.0:
-        raise ParameterError(name, f"must be >= 0, got {v}")
-    return v
 
 
 def _times(t: ArrayLike) -> Array:
@@ -79,9 +53,9 @@ class Hover:
     """Hold position ``p`` and yaw ``psi`` for ``duration`` seconds."""
 
     def __init__(self, p: ArrayLike, psi: float = 0.0, duration: float = 10.0) -> None:
-        self.p = _vec3("hover.p", p)
-        self.psi = _finite("hover.psi", psi)
-        self._duration = _finite("hover.duration", duration, nonneg=True)
+        self.p = np.array(vec3("hover.p", p))
+        self.psi = finite_number("hover.psi", psi)
+        self._duration = finite_number("hover.duration", duration, nonneg=True)
 
     @property
     def duration(self) -> float:
@@ -139,15 +113,15 @@ class Circle:
             if height is None:
                 raise ParameterError("circle.height", "needed when center is (x, y)")
             c = np.array([c[0], c[1], 0.0])
-        self.center = _vec3("circle.center", c)
+        self.center = np.array(vec3("circle.center", c))
         if height is not None:
-            self.center[2] = _finite("circle.height", height)
-        self.radius = _finite("circle.radius", radius, positive=True)
-        self.period = _finite("circle.period", period, positive=True)
-        self.psi = _finite("circle.psi", psi)
-        self.turns = _finite("circle.turns", turns, positive=True)
-        self.ramp = _finite("circle.ramp", ramp, nonneg=True)
-        self.phase = _finite("circle.phase", phase)
+            self.center[2] = finite_number("circle.height", height)
+        self.radius = finite_number("circle.radius", radius, positive=True)
+        self.period = finite_number("circle.period", period, positive=True)
+        self.psi = finite_number("circle.psi", psi)
+        self.turns = finite_number("circle.turns", turns, positive=True)
+        self.ramp = finite_number("circle.ramp", ramp, nonneg=True)
+        self.phase = finite_number("circle.phase", phase)
         if 2.0 * self.ramp > self.turns * self.period + self.ramp:
             raise ParameterError("circle.ramp", "the two ramps overlap: ramp must be <= turns * period")
         self._duration = self.turns * self.period + self.ramp
@@ -246,7 +220,7 @@ class Polynomial:
             raise ParameterError("polynomial.axes", f"needs one polynomial per axis (3), got {len(axes)}")
         self.axes = [self._poly(f"polynomial.axes[{i}]", a) for i, a in enumerate(axes)]
         self.yaw = self._poly("polynomial.yaw", [0.0] if yaw is None else yaw)
-        self._duration = _finite("polynomial.duration", duration, nonneg=True)
+        self._duration = finite_number("polynomial.duration", duration, nonneg=True)
         # Derivatives once: p, v, a, j, s per axis; psi, psi_dot, psi_ddot.
         self._derivs = [[a.deriv(k) if k else a for k in range(5)] for a in self.axes]
         self._yaw_derivs = [self.yaw.deriv(k) if k else self.yaw for k in range(3)]
@@ -266,10 +240,10 @@ class Polynomial:
         cls, p0: ArrayLike, p1: ArrayLike, duration: float, psi0: float = 0.0, psi1: float | None = None
     ) -> Polynomial:
         """p0 -> p1 (and psi0 -> psi1) along p0 + (p1 - p0) S(t / duration), S = :func:`smoothstep9`."""
-        a, b = _vec3("polynomial.p0", p0), _vec3("polynomial.p1", p1)
-        T = _finite("polynomial.duration", duration, positive=True)
-        y0 = _finite("polynomial.psi0", psi0)
-        y1 = y0 if psi1 is None else _finite("polynomial.psi1", psi1)
+        a, b = np.array(vec3("polynomial.p0", p0)), np.array(vec3("polynomial.p1", p1))
+        T = finite_number("polynomial.duration", duration, positive=True)
+        y0 = finite_number("polynomial.psi0", psi0)
+        y1 = y0 if psi1 is None else finite_number("polynomial.psi1", psi1)
         # S(t/T) as a polynomial in t.
         s = _NpPoly([0, 0, 0, 0, 0, 126.0, -420.0, 540.0, -315.0, 70.0])
         coef = np.asarray(s.coef, dtype=float)
