@@ -1,1 +1,56 @@
-"""crazyflie."""
+"""The Crazyflie firmware's side of the interface (bitcraze/crazyflie-firmware), as pure functions.
+
+Firmware gain mapping (:mod:`~quadsafe_ros.crazyflie.firmware_gains`)
+    lee_firmware_gains, LeeFirmwareGains     certified SI gains (2.23) -> ``ctrlLee.*`` parameters
+    certified_gains_from_lee                 the inverse, to check a vehicle's parameters
+    lee_firmware_control, LeeFirmwareOutput  the firmware's Lee controller (controller_lee.c), for checks
+    LEE_CONTROLLER, FIRMWARE_GRAVITY
+Full-state setpoints (:mod:`~quadsafe_ros.crazyflie.setpoint_packing`)
+    full_state_from_flat, full_state_setpoint, FullStateSetpoint   from differential flatness
+    packed_values, decode_full_state, decompress_quaternion         the radio packing (int16 mm, ...)
+    SetpointRangeError, FULL_STATE_TYPE, FULL_STATE_FORMAT, INT16_MIN, INT16_MAX
+"""
+
+from quadsafe_ros.crazyflie.firmware_gains import (
+    FIRMWARE_GRAVITY,
+    LEE_CONTROLLER,
+    LeeFirmwareGains,
+    LeeFirmwareOutput,
+    certified_gains_from_lee,
+    lee_firmware_control,
+    lee_firmware_gains,
+)
+from quadsafe_ros.crazyflie.setpoint_packing import (
+    FULL_STATE_FORMAT,
+    FULL_STATE_TYPE,
+    INT16_MAX,
+    INT16_MIN,
+    FullStateSetpoint,
+    SetpointRangeError,
+    decode_full_state,
+    decompress_quaternion,
+    full_state_from_flat,
+    full_state_setpoint,
+    packed_values,
+)
+
+__all__ = [
+    "FIRMWARE_GRAVITY",
+    "FULL_STATE_FORMAT",
+    "FULL_STATE_TYPE",
+    "INT16_MAX",
+    "INT16_MIN",
+    "LEE_CONTROLLER",
+    "FullStateSetpoint",
+    "LeeFirmwareGains",
+    "LeeFirmwareOutput",
+    "SetpointRangeError",
+    "certified_gains_from_lee",
+    "decode_full_state",
+    "decompress_quaternion",
+    "full_state_from_flat",
+    "full_state_setpoint",
+    "lee_firmware_control",
+    "lee_firmware_gains",
+    "packed_values",
+]

@@ -1,1 +1,42 @@
-"""validation."""
+"""Validation (thesis 5.1.4-5.1.5 and the flights): does the guarantee hold where it is claimed?
+
+Monte Carlo certificate (:mod:`~quadsafe_ros.validation.monte_carlo`)
+    certify, Certificate, CertificateSeries   runs from the certified initial set along a plan,
+                                              every sample checked against L_p, L_v, L_f, L(t)
+    check_assumptions, AssumptionReport, CHECKS   the theorem's hypotheses on the trajectory
+Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdict`)
+    summarize, MissionSummary, Mission, FlightLog, format_summary, box_distances
+                                              reach-avoid verdict of any recorded flight (SIL or hardware)
+"""
+
+from quadsafe_ros.validation.flight_verdict import (
+    FlightLog,
+    Mission,
+    MissionSummary,
+    box_distances,
+    format_summary,
+    summarize,
+)
+from quadsafe_ros.validation.monte_carlo import (
+    CHECKS,
+    AssumptionReport,
+    Certificate,
+    CertificateSeries,
+    certify,
+    check_assumptions,
+)
+
+__all__ = [
+    "CHECKS",
+    "AssumptionReport",
+    "Certificate",
+    "CertificateSeries",
+    "FlightLog",
+    "Mission",
+    "MissionSummary",
+    "box_distances",
+    "certify",
+    "check_assumptions",
+    "format_summary",
+    "summarize",
+]
