@@ -34,7 +34,7 @@ lint: $(VENV)/.installed
 	$(VENV)/bin/ruff format --check .
 
 typecheck: $(VENV)/.installed
-	$(VENV)/bin/mypy quadsafe_ros --exclude 'quadsafe_ros/(transport|cli)/'
+	$(VENV)/bin/mypy quadsafe_ros planner_node sim_node controller_node monitor_node mocap_bridge crazyflie_link benchmarks tests/test_layers.py
 
 pytest: $(VENV)/.installed
 	$(PY) -m pytest -q

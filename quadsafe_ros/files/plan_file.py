@@ -39,6 +39,9 @@ import numpy as np
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.atomic import write_json_atomic
+from quadsafe_ros.files.gains_file import GainsFile, gains_from_document
+from quadsafe_ros.files.scenario import Scenario, scenario_from_mapping
+from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 from quadsafe_ros.values import Array, finite_array, finite_number, vec3
 
@@ -115,17 +118,12 @@ class Plan:
         """Lower and upper corners p_i -+ r_i of the tube boxes, (N_s + 1, 3) each."""
         return self.tube_centers - self.tube_radii, self.tube_centers + self.tube_radii
 
-    def load_scenario(self) -> Any:
-        """The embedded scenario, validated again (a :class:`~quadsafe_ros.files.scenario.Scenario`)."""
-        from quadsafe_ros.files.scenario import scenario_from_mapping
-
+    def load_scenario(self) -> Scenario:
+        """The embedded scenario, validated again."""
         return scenario_from_mapping(self.scenario, f"{self.scenario_source} (embedded in the plan)")
 
-    def gains_file(self, vehicle: Any = None) -> Any:
-        """The embedded gains document re-verified (bounds recomputed): a
-        :class:`~quadsafe_ros.files.gains_file.GainsFile`. Raises if the figures disagree."""
-        from quadsafe_ros.files.gains_file import gains_from_document
-
+    def gains_file(self, vehicle: VehicleParams | None = None) -> GainsFile:
+        """The embedded gains document re-verified (bounds recomputed); raises if the figures disagree."""
         return gains_from_document(self.gains, vehicle)
 
     # -- validation ---------------------------------------------------------------------
