@@ -61,7 +61,7 @@ def _emit(**data: Any) -> None:
 
 
 def role_pub(a: argparse.Namespace) -> int:
-    from quadsafe_ros.transport.interface import create_node
+    from quadsafe_ros.transport import create_node
 
     node = create_node("bench_pub", argv=["bench_pub"], backend="dds")
     pub = node.create_publisher(POSE, TOPIC, _profile(a.profile))
@@ -102,7 +102,7 @@ def role_pub(a: argparse.Namespace) -> int:
 
 
 def role_sub(a: argparse.Namespace) -> int:
-    from quadsafe_ros.transport.interface import create_node
+    from quadsafe_ros.transport import create_node
 
     node = create_node("bench_sub", argv=["bench_sub"], backend="dds")
     seqs: list[int] = []

@@ -57,18 +57,16 @@ def role_echo() -> int:
     Same reader and writer QoS as controller_node (pose best-effort, commands reliable),
     so the difference to the controller case is the controller's own work.
     """
-    from quadsafe_ros.transport import qos as presets
-    from quadsafe_ros.transport.interface import create_node
-    from quadsafe_ros.transport.messages import convert
+    from quadsafe_ros.transport import create_node, messages, qos
 
     node = create_node("bench_echo", namespace=NAMESPACE, argv=["bench_echo"], backend="dds")
-    pub = node.create_publisher(convert.MOTOR_PWM, "cmd_pwm", presets.DEFAULT)
+    pub = node.create_publisher(messages.MOTOR_PWM, "cmd_pwm", qos.DEFAULT)
     zero = np.zeros(4, dtype=np.int64)
 
     def on_pose(msg: Any) -> None:
-        pub.publish(convert.motor_pwm_msg(node, convert.stamp_seconds(msg.header.stamp), zero, False, "bench"))
+        pub.publish(messages.motor_pwm_msg(node, messages.stamp_seconds(msg.header.stamp), zero, False, "bench"))
 
-    node.create_subscription(convert.POSE, "pose", on_pose, presets.SENSOR_DATA)
+    node.create_subscription(messages.POSE, "pose", on_pose, qos.SENSOR_DATA)
     node.spin()
     return 0
 
@@ -89,9 +87,7 @@ def latency_case(
     from quadsafe_ros.control.gains import ControlGains
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.geometry.so3 import rotation_from_euler_zyx
-    from quadsafe_ros.transport import qos as presets
-    from quadsafe_ros.transport.interface import create_node
-    from quadsafe_ros.transport.messages import convert
+    from quadsafe_ros.transport import create_node, messages, qos
 
     lab = load_scenario("lab")
     bounds = uniform_bounds(
@@ -119,21 +115,21 @@ def latency_case(
 
     def on_pwm(msg: Any) -> None:
         now = time.monotonic_ns()
-        t0 = sent.pop(round(convert.stamp_seconds(msg.header.stamp) * 1e5), None)
+        t0 = sent.pop(round(messages.stamp_seconds(msg.header.stamp) * 1e5), None)
         if t0 is not None:
             latencies.append(now - t0)
 
     def on_status(msg: Any) -> None:
         if msg.trajectory_time >= 0.0 and "tracking_start" not in status:
-            status["tracking_start"] = convert.stamp_seconds(msg.header.stamp) - float(msg.trajectory_time)
+            status["tracking_start"] = messages.stamp_seconds(msg.header.stamp) - float(msg.trajectory_time)
 
     try:
-        pose_pub = node.create_publisher(convert.POSE, "pose", presets.DEFAULT)
-        traj_pub = node.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
-        node.create_subscription(convert.MOTOR_PWM, "cmd_pwm", on_pwm, presets.DEFAULT)
-        node.create_subscription(convert.TRACKING_STATUS, "controller_status", on_status, presets.DEFAULT)
+        pose_pub = node.create_publisher(messages.POSE, "pose", qos.DEFAULT)
+        traj_pub = node.create_publisher(messages.TRAJECTORY, "trajectory", qos.LATCHED)
+        node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", on_pwm, qos.DEFAULT)
+        node.create_subscription(messages.TRACKING_STATUS, "controller_status", on_status, qos.DEFAULT)
         traj_pub.publish(
-            convert.trajectory_msg(node, curve, bounds, stamp=node.now(), start_time=0.0, frame_id="world")
+            messages.trajectory_msg(node, curve, bounds, stamp=node.now(), start_time=0.0, frame_id="world")
         )
         R = rotation_from_euler_zyx(np.zeros(3))
         p0 = curve.flat_output(0.0).p[0]
@@ -162,7 +158,7 @@ def latency_case(
             t = node.now()
             tt = t - status["tracking_start"] if "tracking_start" in status else None
             p = p0 if tt is None or tt < 0 else curve.flat_output(tt).p[0]
-            msg = convert.pose_stamped_msg(node, t, p, R, "world")
+            msg = messages.pose_stamped_msg(node, t, p, R, "world")
             sent[round(t * 1e5)] = time.monotonic_ns()
             pose_pub.publish(msg)
             if measuring_from is not None:
@@ -292,7 +288,7 @@ def sil_cpu(scenario: str, env: dict[str, str], work: Path) -> dict[str, Any]:
 
 def lockstep_split(bag: Path) -> dict[str, np.ndarray] | None:
     """Receive-time gaps in the recorder: pose -> command (controller), command -> next pose (sim)."""
-    from quadsafe_ros.transport.bags.bag import read_bag
+    from quadsafe_ros.transport.bags import read_bag
 
     recv: dict[str, dict[int, int]] = {"pose": {}, "cmd": {}}
     topic = {f"{NS_SIL}/pose": "pose", f"{NS_SIL}/cmd_pwm": "cmd"}

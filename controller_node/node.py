@@ -52,9 +52,7 @@ from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 
 __all__ = ["ControllerNode", "main"]
 
@@ -69,7 +67,7 @@ class ControllerNode:
     def __init__(self, node: Node) -> None:
         self.node = node
         log = node.logger
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         self.params = param
         scenario_name = param(
             "scenario",
@@ -103,7 +101,7 @@ class ControllerNode:
         )
         self.quat_tol: float = param(
             "quaternion_tolerance",
-            convert.QUATERNION_TOL,
+            messages.QUATERNION_TOL,
             "| ||q|| - 1 | above this is an invalid pose",
             exclusive_minimum=0.0,
         )
@@ -115,7 +113,7 @@ class ControllerNode:
 
         self.scenario = load_scenario(scenario_name)
         self.vehicle = self.scenario.vehicle
-        self.body_frame = self.child_frame_id or convert.default_child_frame(node.namespace)
+        self.body_frame = self.child_frame_id or default_child_frame(node.namespace)
         self.supervisor = Supervisor(
             SupervisorConfig(
                 pose_timeout_s=pose_timeout, arm_hold_s=arm_hold, arm_timeout_s=arm_timeout,
@@ -124,7 +122,7 @@ class ControllerNode:
         )  # fmt: skip
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
         self.estimator = VelocityEstimator(est)
-        self.trajectory: convert.TrajectoryCommand | None = None
+        self.trajectory: messages.TrajectoryCommand | None = None
         self._hover: FlatOutput | None = None
         self._last_pose_t: float | None = None
         self._last_cmd_t: float | None = None
@@ -133,15 +131,15 @@ class ControllerNode:
         self.counts = {"poses": 0, "invalid_poses": 0, "out_of_order": 0, "rejected_trajectories": 0, "commands": 0}
         self._watchdog_period = 1.0 / watchdog_hz
 
-        self.pub_tt = node.create_publisher(convert.THRUST_TORQUE, "cmd_thrust_torque", presets.DEFAULT)
-        self.pub_pwm = node.create_publisher(convert.MOTOR_PWM, "cmd_pwm", presets.DEFAULT)
-        self.pub_status = node.create_publisher(convert.TRACKING_STATUS, "controller_status", presets.DEFAULT)
+        self.pub_tt = node.create_publisher(messages.THRUST_TORQUE, "cmd_thrust_torque", qos.DEFAULT)
+        self.pub_pwm = node.create_publisher(messages.MOTOR_PWM, "cmd_pwm", qos.DEFAULT)
+        self.pub_status = node.create_publisher(messages.TRACKING_STATUS, "controller_status", qos.DEFAULT)
         if self.pose_source == "pose":
-            node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA)
+            node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA)
         else:
-            node.create_subscription(convert.ODOM, "odom", self.on_odom, presets.SENSOR_DATA)
-        node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
-        node.create_subscription(convert.TRACKING_STATUS, "tracking_status", self.on_tracking_status, presets.DEFAULT)
+            node.create_subscription(messages.ODOM, "odom", self.on_odom, qos.SENSOR_DATA)
+        node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
+        node.create_subscription(messages.TRACKING_STATUS, "tracking_status", self.on_tracking_status, qos.DEFAULT)
         node.create_timer(self._watchdog_period, self.on_watchdog)
         log.info(
             f"controller up: scenario {self.scenario.name}, pose from '{self.pose_source}', attitude {self.attitude}, "
@@ -153,7 +151,7 @@ class ControllerNode:
 
     def on_trajectory(self, msg: Any) -> None:
         try:
-            cmd = convert.trajectory_from_msg(
+            cmd = messages.trajectory_from_msg(
                 msg, self.vehicle, self.scenario.limits.a_max, self.scenario.certificate, expected_frame=self.frame_id
             )
         except ParameterError as exc:
@@ -179,7 +177,7 @@ class ControllerNode:
 
     def on_pose(self, msg: Any) -> None:
         try:
-            meas = convert.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+            meas = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
             self._invalid_pose(str(exc))
             return
@@ -190,7 +188,7 @@ class ControllerNode:
 
     def on_odom(self, msg: Any) -> None:
         try:
-            t, state = convert.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+            t, state = messages.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
             self._invalid_pose(str(exc))
             return
@@ -295,8 +293,8 @@ class ControllerNode:
     def _publish_command(self, t: float, f: float, tau: Any) -> None:
         cmd = pwm_command(f, tau, self.vehicle, frame=MIXING_FRAME, cap=self.pwm_cap)  # type: ignore[arg-type]
         f_out, tau_out = pwm_to_wrench(cmd.pwm, self.vehicle, frame=MIXING_FRAME)
-        self.pub_tt.publish(convert.thrust_torque_msg(self.node, t, float(f_out), tau_out, self.body_frame))
-        self.pub_pwm.publish(convert.motor_pwm_msg(self.node, t, cmd.pwm, bool(cmd.saturated), self.body_frame))
+        self.pub_tt.publish(messages.thrust_torque_msg(self.node, t, float(f_out), tau_out, self.body_frame))
+        self.pub_pwm.publish(messages.motor_pwm_msg(self.node, t, cmd.pwm, bool(cmd.saturated), self.body_frame))
         self._last_cmd_t = t
         self.counts["commands"] += 1
 
@@ -350,7 +348,7 @@ class ControllerNode:
         if traj is not None:
             # The controller reports the uniform bound; the monitor the time-varying one (4.57).
             values.update(l_p=traj.bounds.L_p, l_v=traj.bounds.L_v, bound=traj.bounds.L_p)
-        msg = convert.tracking_status_msg(
+        msg = messages.tracking_status_msg(
             self.node, t, frame_id=self.frame_id, state=int(sup.mode), detail=detail,
             trajectory_time=-1.0 if tt is None else tt, **values,
         )  # fmt: skip

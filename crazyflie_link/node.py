@@ -29,14 +29,12 @@ from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, Radio
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 
 __all__ = ["CrazyflieLinkNode", "main"]
 
 
-def read_config(param: convert.ParameterReader) -> LinkConfig:
+def read_config(param: ParameterReader) -> LinkConfig:
     """Every LinkConfig field as a parameter with its default (refusals name the parameter)."""
     d = LinkConfig()
     docs = {
@@ -77,14 +75,14 @@ class CrazyflieLinkNode:
 
     def __init__(self, node: Node, radio: Radio | None = None) -> None:
         self.node = node
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         self.config = read_config(param)
         scenario_name = param(
             "scenario", "lab", "scenario: the vehicle model and certificate the trajectory must match"
         )
         self.frame_id: str = param("frame_id", "world", "world frame (ENU) of poses and trajectory")
         self.quat_tol: float = param(
-            "quaternion_tolerance", convert.QUATERNION_TOL, "| ||q|| - 1 | above this is refused"
+            "quaternion_tolerance", messages.QUATERNION_TOL, "| ||q|| - 1 | above this is refused"
         )
         self.scenario = load_scenario(scenario_name)
         log = node.logger
@@ -98,15 +96,13 @@ class CrazyflieLinkNode:
         self.link = CrazyflieLink(self.config, self.scenario.vehicle, radio, clock=time.monotonic,
                                   log=lambda level, text: levels[level](text))  # fmt: skip
         self._reported = (self.link.supervisor.mode, self.link.supervisor.reason)
-        self.pub_status = node.create_publisher(convert.TRACKING_STATUS, "link_status", presets.DEFAULT)
-        node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA)
-        node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
-        node.create_subscription(
-            convert.TRACKING_STATUS, "controller_status", self.on_controller_status, presets.DEFAULT
-        )
-        node.create_subscription(convert.TRACKING_STATUS, "tracking_status", self.on_monitor_status, presets.DEFAULT)
+        self.pub_status = node.create_publisher(messages.TRACKING_STATUS, "link_status", qos.DEFAULT)
+        node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA)
+        node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
+        node.create_subscription(messages.TRACKING_STATUS, "controller_status", self.on_controller_status, qos.DEFAULT)
+        node.create_subscription(messages.TRACKING_STATUS, "tracking_status", self.on_monitor_status, qos.DEFAULT)
         if self.config.mode != "onboard":
-            node.create_subscription(convert.MOTOR_PWM, "cmd_pwm", self.on_pwm, presets.DEFAULT)
+            node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", self.on_pwm, qos.DEFAULT)
         node.create_timer(1.0 / self.config.rate_hz, self.on_timer)
         log.info(
             f"crazyflie_link up: {self.config.uri}, mode {self.config.mode}, {self.config.rate_hz:g} Hz, "
@@ -117,7 +113,7 @@ class CrazyflieLinkNode:
 
     def on_pose(self, msg: Any) -> None:
         try:
-            meas = convert.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+            meas = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
             self.counts["invalid_poses"] += 1
             self.node.logger.error(f"rejected pose: {exc}")
@@ -128,7 +124,7 @@ class CrazyflieLinkNode:
     def on_trajectory(self, msg: Any) -> None:
         sc = self.scenario
         try:
-            cmd = convert.trajectory_from_msg(
+            cmd = messages.trajectory_from_msg(
                 msg, sc.vehicle, sc.limits.a_max, sc.certificate, expected_frame=self.frame_id
             )
         except ParameterError as exc:
@@ -144,7 +140,7 @@ class CrazyflieLinkNode:
         self.link.on_controller_status(
             self.node.now(),
             int(msg.state),
-            convert.stamp_seconds(msg.header.stamp),
+            messages.stamp_seconds(msg.header.stamp),
             float(msg.trajectory_time),
             msg.detail,
         )
@@ -154,7 +150,7 @@ class CrazyflieLinkNode:
 
     def on_pwm(self, msg: Any) -> None:
         try:
-            _, pwm, _ = convert.motor_pwm_from_msg(msg)
+            _, pwm, _ = messages.motor_pwm_from_msg(msg)
         except ParameterError as exc:
             self.counts["invalid_commands"] += 1
             self.node.logger.error(f"rejected motor command: {exc}")
@@ -172,7 +168,7 @@ class CrazyflieLinkNode:
         now = self.node.now()
         tt = sup.trajectory_time(now)
         self.pub_status.publish(
-            convert.tracking_status_msg(
+            messages.tracking_status_msg(
                 self.node,
                 now,
                 frame_id=self.frame_id,

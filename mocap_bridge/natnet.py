@@ -26,7 +26,7 @@ A body with a non-finite value is not returned (its id goes to ``non_finite_ids`
 parser never returns NaN.
 
 Frames: Motive's default streaming frame is Y up (x, y up, z towards the viewer). The
-bridge converts with ``up_axis:=y_up`` (``quadsafe_ros.transport.messages.convert.mocap_to_enu``:
+bridge converts with ``up_axis:=y_up`` (``quadsafe_ros.geometry.frames.mocap_to_enu``:
 ENU (x, y, z) = (x, -z, y)); with Motive's "Up Axis" set to Z, use ``z_up``. Units are
 metres (Motive's streaming default); ``position_scale`` in the source handles other
 settings.

@@ -48,8 +48,7 @@ from mocap_bridge.natnet import (
     StampMapper,
 )
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.transport.interface import Node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader
 
 __all__ = ["NatNetSource"]
 
@@ -72,7 +71,7 @@ class NatNetSource:
         self._announced_model = False
 
     def start(self, node: Node, deliver: Any, reject: Any) -> None:
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         server = param("natnet_server_address", "127.0.0.1", "Motive's IPv4 address (its command port answers)")
         local = param("natnet_local_address", "0.0.0.0", "this machine's IPv4 address on the mocap network")
         multicast = param("natnet_multicast", True, "multicast (Motive's default) or unicast streaming")

@@ -42,10 +42,9 @@ import numpy as np
 
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
 from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.geometry.frames import mocap_to_enu
 from quadsafe_ros.model.state import QuadState
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 
 __all__ = ["SOURCES", "MocapBridge", "NamedPoseArraySource", "PoseSource", "PoseStampedSource", "RawPose", "main"]
 
@@ -93,9 +92,9 @@ class PoseStampedSource:
 
     def start(self, node: Node, deliver: Deliver, reject: Reject) -> None:
         def on_msg(msg: Any) -> None:
-            deliver(_raw(convert.stamp_seconds(msg.header.stamp), self.body, msg.pose))
+            deliver(_raw(messages.stamp_seconds(msg.header.stamp), self.body, msg.pose))
 
-        node.create_subscription(convert.POSE, self.topic, on_msg, presets.SENSOR_DATA)
+        node.create_subscription(messages.POSE, self.topic, on_msg, qos.SENSOR_DATA)
 
     def close(self) -> None:
         pass
@@ -109,10 +108,10 @@ class NamedPoseArraySource:
         self.description = f"NamedPoseArray relay of {topic}, body {body!r}"
 
     def start(self, node: Node, deliver: Deliver, reject: Reject) -> None:
-        convert.ensure_message_type(node, NAMED_POSE_ARRAY)
+        messages.ensure_message_type(node, NAMED_POSE_ARRAY)
 
         def on_msg(msg: Any) -> None:
-            t = convert.stamp_seconds(msg.header.stamp)
+            t = messages.stamp_seconds(msg.header.stamp)
             found = False
             for named in msg.poses:
                 if named.name == self.body:
@@ -123,7 +122,7 @@ class NamedPoseArraySource:
             if not found:
                 reject("untracked", f"frame at {t:.6f} s has no pose of {self.body!r}")
 
-        node.create_subscription(NAMED_POSE_ARRAY, self.topic, on_msg, presets.SENSOR_DATA)
+        node.create_subscription(NAMED_POSE_ARRAY, self.topic, on_msg, qos.SENSOR_DATA)
 
     def close(self) -> None:
         pass
@@ -150,7 +149,7 @@ class MocapBridge:
 
     def __init__(self, node: Node, source: PoseSource | None = None) -> None:
         self.node = node
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         self.params = param
         kind: str = param("source", "named_pose_array", f"one of {sorted(SOURCES)}", choices=tuple(SOURCES))
         topic: str = param("topic", "", "source topic ('' = the source's default)")
@@ -174,7 +173,7 @@ class MocapBridge:
         )
         self.quat_tol: float = param(
             "quaternion_tolerance",
-            convert.QUATERNION_TOL,
+            messages.QUATERNION_TOL,
             "| ||q|| - 1 | above this is rejected",
             exclusive_minimum=0.0,
         )
@@ -186,7 +185,7 @@ class MocapBridge:
             accel_noise=param("estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0),
             rate_time_constant=param("estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0),
         )  # fmt: skip
-        self.body = body or convert.default_child_frame(node.namespace)
+        self.body = body or default_child_frame(node.namespace)
         self.child_frame_id = child or self.body
         if source is None:
             factory, default_topic = SOURCES[kind]
@@ -197,8 +196,8 @@ class MocapBridge:
         self._last: tuple[float, np.ndarray] | None = None
         self._reported: dict[str, int] = {}
         self._last_log: dict[str, float] = {}
-        self.pub_pose = node.create_publisher(convert.POSE, "pose", presets.DEFAULT)
-        self.pub_odom = node.create_publisher(convert.ODOM, "odom", presets.DEFAULT)
+        self.pub_pose = node.create_publisher(messages.POSE, "pose", qos.DEFAULT)
+        self.pub_odom = node.create_publisher(messages.ODOM, "odom", qos.DEFAULT)
         source.start(node, self.on_raw, self.reject)
         node.create_timer(stats_period, self.log_stats)
         node.logger.info(f"mocap bridge up: {source.description} -> pose, odom (up axis {self.up_axis})")
@@ -220,7 +219,7 @@ class MocapBridge:
             self.reject("non_finite", f"NaN/Inf in the pose of {raw.body!r} at {t}")
             return
         try:
-            p, R = convert.mocap_to_enu(raw.p, raw.q, self.up_axis, tol=self.quat_tol)
+            p, R = mocap_to_enu(raw.p, raw.q, self.up_axis, tol=self.quat_tol)
         except ParameterError as exc:
             self.reject("non_unit_quaternion", str(exc))
             return
@@ -244,9 +243,9 @@ class MocapBridge:
         self._last = (t, p)
         self.counts["accepted"] += 1
         e = self.estimator.update(t, p, R)
-        self.pub_pose.publish(convert.pose_stamped_msg(self.node, t, p, R, self.frame_id))
+        self.pub_pose.publish(messages.pose_stamped_msg(self.node, t, p, R, self.frame_id))
         state = QuadState(e.p[None], e.v[None], e.R[None], e.w[None])
-        self.pub_odom.publish(convert.odometry_msg(self.node, t, state, self.frame_id, self.child_frame_id))
+        self.pub_odom.publish(messages.odometry_msg(self.node, t, state, self.frame_id, self.child_frame_id))
 
     def log_stats(self) -> None:
         if self.counts != self._reported:

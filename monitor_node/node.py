@@ -44,9 +44,7 @@ from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 
 __all__ = ["MonitorNode", "main"]
 
@@ -59,7 +57,7 @@ class MonitorNode:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         self.params = param
         scenario_name = param("scenario", "lab", "scenario: the vehicle model, a_max and certificate of the bounds")
         self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
@@ -78,10 +76,10 @@ class MonitorNode:
             False,
             "count ||e_p|| > norm_p L(t) as a VIOLATION (false: log it as a warning; L_p, L_v always count)",
         )
-        self.quat_tol: float = param("quaternion_tolerance", convert.QUATERNION_TOL, "| ||q|| - 1 | above this is invalid", exclusive_minimum=0.0)  # fmt: skip
+        self.quat_tol: float = param("quaternion_tolerance", messages.QUATERNION_TOL, "| ||q|| - 1 | above this is invalid", exclusive_minimum=0.0)  # fmt: skip
         self.scenario = load_scenario(scenario_name)
         self.estimator = VelocityEstimator()
-        self.trajectory: convert.TrajectoryCommand | None = None
+        self.trajectory: messages.TrajectoryCommand | None = None
         self._hover: FlatOutput | None = None
         self.controller_mode = FlightMode.WAITING
         self.controller_detail = "no controller status yet"
@@ -98,24 +96,22 @@ class MonitorNode:
         self.samples = 0
         self.max_ratio = 0.0  # max over tracking of ||e_p|| / L_p
 
-        self.pub = node.create_publisher(convert.TRACKING_STATUS, "tracking_status", presets.DEFAULT)
+        self.pub = node.create_publisher(messages.TRACKING_STATUS, "tracking_status", qos.DEFAULT)
         if self.pose_source == "odom":
             # Best-effort (matches any writer) with a deeper queue than sensor-data's 5: the
             # graph may run faster than real time and a loaded monitor must not drop states.
-            node.create_subscription(convert.ODOM, "odom", self.on_odom, presets.SENSOR_DATA.with_depth(100))
+            node.create_subscription(messages.ODOM, "odom", self.on_odom, qos.SENSOR_DATA.with_depth(100))
         else:
-            node.create_subscription(convert.POSE, "pose", self.on_pose, presets.SENSOR_DATA.with_depth(100))
-        node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
-        node.create_subscription(
-            convert.TRACKING_STATUS, "controller_status", self.on_controller_status, presets.DEFAULT
-        )
+            node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA.with_depth(100))
+        node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
+        node.create_subscription(messages.TRACKING_STATUS, "controller_status", self.on_controller_status, qos.DEFAULT)
         node.logger.info(f"monitor up: scenario {self.scenario.name}, state from '{self.pose_source}'")
 
     # ------------------------------------------------------------------ inputs
 
     def on_trajectory(self, msg: Any) -> None:
         try:
-            cmd = convert.trajectory_from_msg(
+            cmd = messages.trajectory_from_msg(
                 msg,
                 self.scenario.vehicle,
                 self.scenario.limits.a_max,
@@ -143,12 +139,12 @@ class MonitorNode:
         self.controller_detail = str(msg.detail)
         tt = float(msg.trajectory_time)
         if self.tracking_start is None and self.controller_mode in _TRACKING and tt >= 0.0:
-            self.tracking_start = convert.stamp_seconds(msg.header.stamp) - tt
+            self.tracking_start = messages.stamp_seconds(msg.header.stamp) - tt
             self._find_x0y0(controller_values=(float(msg.v1), float(msg.v2)) if tt < 1e-9 else None)
 
     def on_odom(self, msg: Any) -> None:
         try:
-            t, state = convert.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+            t, state = messages.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
             self.node.logger.error(f"rejected odom: {exc}")
             return
@@ -156,7 +152,7 @@ class MonitorNode:
 
     def on_pose(self, msg: Any) -> None:
         try:
-            m = convert.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
+            m = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
             self.node.logger.error(f"rejected pose: {exc}")
             return
@@ -282,7 +278,7 @@ class MonitorNode:
     def _publish(
         self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None
     ) -> None:
-        msg = convert.tracking_status_msg(
+        msg = messages.tracking_status_msg(
             self.node, t, frame_id=self.frame_id, state=int(mode), detail=detail,
             trajectory_time=-1.0 if tt is None else tt, **(values or {}),
         )  # fmt: skip

@@ -34,9 +34,7 @@ from quadsafe_ros.files.plan_file import Plan, load_plan
 from quadsafe_ros.files.scenario import Scenario, load_scenario
 from quadsafe_ros.planning.pipeline import plan_mission
 from quadsafe_ros.planning.verifier import VerificationReport, verify_plan
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 
 __all__ = ["PlannerNode", "PlanRefused", "main"]
 
@@ -55,7 +53,7 @@ class PlannerNode:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         self.params = param
         scenario_name: str = param(
             "scenario", "lab", "scenario file or shipped name (the room the plan is verified against)"
@@ -92,10 +90,10 @@ class PlannerNode:
             f"{self.plan.n_boxes} boxes, {self.plan.n_segments} segments, T = {self.plan.duration:.2f} s, "
             f"margin {self.plan.margin:.4f} m, L_p = {self.bounds.L_p:.4f} m"
         )
-        self.pub_tube = node.create_publisher(convert.SAFE_TUBE, "safe_tube", presets.LATCHED)
-        self.pub_traj = node.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
-        self.pub_path = node.create_publisher(convert.PATH, "path", presets.LATCHED)
-        self.pub_markers = node.create_publisher(convert.MARKER_ARRAY, "markers", presets.LATCHED)
+        self.pub_tube = node.create_publisher(messages.SAFE_TUBE, "safe_tube", qos.LATCHED)
+        self.pub_traj = node.create_publisher(messages.TRAJECTORY, "trajectory", qos.LATCHED)
+        self.pub_path = node.create_publisher(messages.PATH, "path", qos.LATCHED)
+        self.pub_markers = node.create_publisher(messages.MARKER_ARRAY, "markers", qos.LATCHED)
         self.publish()
 
     def publish(self) -> None:
@@ -107,17 +105,17 @@ class PlannerNode:
         sc = self.scenario
         olo, ohi = sc.obstacle_bounds()
         self.pub_tube.publish(
-            convert.safe_tube_msg(node, plan.tube_centers, plan.tube_radii, plan.margin, stamp=stamp, frame_id=frame)
+            messages.safe_tube_msg(node, plan.tube_centers, plan.tube_radii, plan.margin, stamp=stamp, frame_id=frame)
         )
         self.pub_traj.publish(
-            convert.trajectory_msg(node, curve, self.bounds, stamp=stamp, start_time=start, frame_id=frame)
+            messages.trajectory_msg(node, curve, self.bounds, stamp=stamp, start_time=start, frame_id=frame)
         )
         self.pub_path.publish(
-            convert.path_msg(node, curve, stamp=stamp, start_time=start, frame_id=frame, per_segment=self.per_segment)
+            messages.path_msg(node, curve, stamp=stamp, start_time=start, frame_id=frame, per_segment=self.per_segment)
         )
         _, points = curve.sample(self.per_segment)
         self.pub_markers.publish(
-            convert.plan_markers_msg(
+            messages.plan_markers_msg(
                 node, stamp=stamp, frame_id=frame, tube_lower=lo, tube_upper=hi, obstacles_lower=olo,
                 obstacles_upper=ohi, margin=plan.margin, target_lower=np.asarray(sc.target.lower),
                 target_upper=np.asarray(sc.target.upper), trajectory_points=points,

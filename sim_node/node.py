@@ -60,15 +60,13 @@ from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.sim.closed_loop import RigidBodySim
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import Node, run_node
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 
 __all__ = ["SimNode", "main"]
 
 MIXING_FRAME: Literal["x"] = "x"  # commands are in the Crazyflie's body frame (see controller_node)
 MAX_CATCH_UP_STEPS = 50  # physics steps per timer tick when behind; beyond that the sim re-anchors (logged)
-CLOCK_QOS = presets.QosProfile("reliable", "volatile", 1)
+CLOCK_QOS = qos.QosProfile("reliable", "volatile", 1)
 STAMP_TOL = 1e-6  # s: stamps go through builtin_interfaces/Time (integer nanoseconds) and back
 
 
@@ -77,7 +75,7 @@ class SimNode:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        param = convert.ParameterReader(node)
+        param = ParameterReader(node)
         self.params = param
         self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
         child = param("child_frame_id", "", "body frame name ('' = namespace name)")
@@ -146,7 +144,7 @@ class SimNode:
         self.pose_period = 1.0 / pose_rate
         self.dt = self.pose_period / self.substeps
         self.latency_steps = round(latency / self.dt)
-        self.child_frame_id = child or convert.default_child_frame(node.namespace)
+        self.child_frame_id = child or default_child_frame(node.namespace)
         self.rng = np.random.default_rng(seed)
 
         self.sim: RigidBodySim | None = None
@@ -167,17 +165,17 @@ class SimNode:
         self.counts = {"poses": 0, "dropped_poses": 0, "commands": 0, "rejected_commands": 0, "lockstep_timeouts": 0}
         self.landed = False
 
-        self.pub_pose = node.create_publisher(convert.POSE, "pose", presets.DEFAULT)
-        self.pub_odom = node.create_publisher(convert.ODOM, "odom", presets.DEFAULT)
+        self.pub_pose = node.create_publisher(messages.POSE, "pose", qos.DEFAULT)
+        self.pub_odom = node.create_publisher(messages.ODOM, "odom", qos.DEFAULT)
         # /clock: reliable, depth 1. rclpy's and rclcpp's time sources read it best-effort depth 1;
         # a reliable writer serves them and any reliable reader (a recorder) alike.
-        self.pub_clock = node.create_publisher(convert.CLOCK, "/clock", CLOCK_QOS) if self.publish_clock else None
+        self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS) if self.publish_clock else None
         if self.command_source == "thrust_torque":
-            node.create_subscription(convert.THRUST_TORQUE, "cmd_thrust_torque", self.on_thrust_torque, presets.DEFAULT)
+            node.create_subscription(messages.THRUST_TORQUE, "cmd_thrust_torque", self.on_thrust_torque, qos.DEFAULT)
         else:
-            node.create_subscription(convert.MOTOR_PWM, "cmd_pwm", self.on_pwm, presets.DEFAULT)
+            node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", self.on_pwm, qos.DEFAULT)
         if self.start_at_trajectory:
-            node.create_subscription(convert.TRAJECTORY, "trajectory", self.on_trajectory, presets.LATCHED)
+            node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
             node.logger.info("waiting for a trajectory to place the vehicle at its start")
         else:
             self._place(self.initial_position, self.initial_yaw)
@@ -230,7 +228,7 @@ class SimNode:
 
     def on_thrust_torque(self, msg: Any) -> None:
         try:
-            stamp, f, tau = convert.thrust_torque_from_msg(msg)
+            stamp, f, tau = messages.thrust_torque_from_msg(msg)
         except ParameterError as exc:
             self.counts["rejected_commands"] += 1
             self.node.logger.error(f"rejected command: {exc}")
@@ -241,7 +239,7 @@ class SimNode:
 
     def on_pwm(self, msg: Any) -> None:
         try:
-            stamp, pwm, _ = convert.motor_pwm_from_msg(msg)
+            stamp, pwm, _ = messages.motor_pwm_from_msg(msg)
         except ParameterError as exc:
             self.counts["rejected_commands"] += 1
             self.node.logger.error(f"rejected command: {exc}")
@@ -378,9 +376,9 @@ class SimNode:
         t = self.t
         stamp_now = self._epoch + t
         if self.pub_clock is not None:
-            self.pub_clock.publish(convert.clock_msg(self.node, t))
+            self.pub_clock.publish(messages.clock_msg(self.node, t))
         truth = self._history[-1][1]
-        self.pub_odom.publish(convert.odometry_msg(self.node, stamp_now, truth, self.frame_id, self.child_frame_id))
+        self.pub_odom.publish(messages.odometry_msg(self.node, stamp_now, truth, self.frame_id, self.child_frame_id))
         if self.dropout > 0.0 and self.rng.random() < self.dropout:
             self.counts["dropped_poses"] += 1
             return
@@ -398,7 +396,7 @@ class SimNode:
             p = p + self.rng.normal(0.0, self.position_noise, 3)
         if self.attitude_noise > 0.0:
             R = R @ exp_so3(self.rng.normal(0.0, self.attitude_noise, 3))
-        self.pub_pose.publish(convert.pose_stamped_msg(self.node, self._epoch + t_meas, p, R, self.frame_id))
+        self.pub_pose.publish(messages.pose_stamped_msg(self.node, self._epoch + t_meas, p, R, self.frame_id))
         self.counts["poses"] += 1
         if self.lockstep and self._engaged:
             self._awaiting = self._epoch + t_meas

@@ -27,8 +27,7 @@ import time
 from typing import Any
 
 from quadsafe_ros.errors import QuadsafeError
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.interface import create_node
+from quadsafe_ros.transport import create_node, qos
 from quadsafe_ros.transport.messages.types import to_dict
 
 POSE = "geometry_msgs/msg/PoseStamped"
@@ -39,12 +38,12 @@ def emit(event: str, **data: Any) -> None:
     sys.stdout.flush()
 
 
-def profile(name: str, depth: int | None) -> presets.QosProfile:
+def profile(name: str, depth: int | None) -> qos.QosProfile:
     base = {
-        "default": presets.DEFAULT,
-        "sensor": presets.SENSOR_DATA,
-        "latched": presets.LATCHED,
-        "clock": presets.CLOCK,
+        "default": qos.DEFAULT,
+        "sensor": qos.SENSOR_DATA,
+        "latched": qos.LATCHED,
+        "clock": qos.CLOCK,
     }[name]
     return base.with_depth(depth) if depth else base
 
@@ -149,7 +148,8 @@ def role_badpub(a: argparse.Namespace, ros: list[str]) -> int:
     from cyclonedds.pub import DataWriter
     from cyclonedds.topic import Topic
 
-    from quadsafe_ros.transport.backends.dds_backend import dds_qos, domain_id_from_env
+    from quadsafe_ros.transport.backends.dds_backend import dds_qos
+    from quadsafe_ros.transport.domain import domain_id_from_env
     from quadsafe_ros.transport.messages.types import idl_class
 
     class BadStr(str):
@@ -226,7 +226,7 @@ def role_inspect(a: argparse.Namespace, ros: list[str]) -> int:
     from cyclonedds.domain import DomainParticipant
     from cyclonedds.util import duration
 
-    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport.domain import domain_id_from_env
 
     dp = DomainParticipant(domain_id_from_env())
     reader = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
@@ -254,7 +254,7 @@ def role_graph(a: argparse.Namespace, ros: list[str]) -> int:
     from cyclonedds.topic import Topic
 
     from quadsafe_ros.transport import discovery
-    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport.domain import domain_id_from_env
     from quadsafe_ros.transport.messages.types import idl_class
 
     dp = DomainParticipant(domain_id_from_env())
@@ -307,7 +307,7 @@ def role_params(a: argparse.Namespace, ros: list[str]) -> int:
 
 def role_clockpub(a: argparse.Namespace, ros: list[str]) -> int:
     node = create_node(a.name, argv=["peer", *ros])
-    pub = node.create_publisher("rosgraph_msgs/msg/Clock", "/clock", presets.DEFAULT.with_depth(1))
+    pub = node.create_publisher("rosgraph_msgs/msg/Clock", "/clock", qos.DEFAULT.with_depth(1))
     emit("ready")
     deadline = time.monotonic() + a.timeout
     while pub.get_subscription_count() < 1:

@@ -25,8 +25,8 @@ from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
-from quadsafe_ros.transport.interface import create_node, finite_check
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import create_node, messages
+from quadsafe_ros.transport.guards import finite_check
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2
 SEED_GAMMAS = (0.5468, 0.6124)
@@ -101,7 +101,7 @@ def line_trajectory(
 
 
 def trajectory_msg(node: Any, curve: PiecewiseBezier | None = None, bounds: UniformBounds | None = None) -> Any:
-    return convert.trajectory_msg(
+    return messages.trajectory_msg(
         node, curve or line_trajectory(), bounds or lab_bounds(), stamp=node.now(), start_time=0.0, frame_id="world"
     )
 

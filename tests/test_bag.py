@@ -27,10 +27,9 @@ from rosbags.rosbag2.storage_mcap import McapReader
 from rosbags.typesys import get_types_from_msg
 
 from quadsafe_ros.errors import QuadsafeError
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.bags.bag import (
+from quadsafe_ros.transport import qos
+from quadsafe_ros.transport.bags import (
     BagWriter,
-    _channel_metadata,
     bag_info,
     format_bag_info,
     make_qos,
@@ -38,6 +37,7 @@ from quadsafe_ros.transport.bags.bag import (
     read_bag,
     reindex,
 )
+from quadsafe_ros.transport.bags.reindex import _channel_metadata
 from quadsafe_ros.transport.messages.types import from_dict, serialize, type_hash
 
 GOLDEN_BAG = GOLDEN_DIR / "bag_real_jazzy"
@@ -257,9 +257,9 @@ def test_written_bag_has_jazzy_layout_for_our_own_types(tmp_path: Path) -> None:
 
 def test_presets_convert_to_the_profiles_real_publishers_offer() -> None:
     for preset, topic in (
-        (presets.DEFAULT, "/cf1/odom"),
-        (presets.SENSOR_DATA, "/cf1/pose"),
-        (presets.LATCHED, "/quadsafe/path"),
+        (qos.DEFAULT, "/cf1/odom"),
+        (qos.SENSOR_DATA, "/cf1/pose"),
+        (qos.LATCHED, "/quadsafe/path"),
     ):
         q = make_qos(reliability=preset.reliability, durability=preset.durability, depth=preset.depth)
         (gold,) = bag_info(GOLDEN_BAG).topics[[t.name for t in bag_info(GOLDEN_BAG).topics].index(topic)].offered_qos
@@ -274,7 +274,7 @@ def test_writer_and_reader_refuse_bad_input(tmp_path: Path) -> None:
         with pytest.raises(QuadsafeError, match="absolute ROS name"):
             bag.add_topic("x", POSE)
         with pytest.raises(QuadsafeError, match="offered_qos"):
-            bag.add_topic("/x", POSE, [presets.DEFAULT])  # type: ignore[list-item]
+            bag.add_topic("/x", POSE, [qos.DEFAULT])  # type: ignore[list-item]
         conn = bag.add_topic("/x", POSE)
         with pytest.raises(QuadsafeError, match="already added"):
             bag.add_topic("/x", POSE)
@@ -317,7 +317,7 @@ def test_a_corrupt_message_is_reported_or_skipped(tmp_path: Path) -> None:
 CRASHING_WRITER = textwrap.dedent(
     """
     import os, sys, time
-    from quadsafe_ros.transport.bags.bag import BagWriter
+    from quadsafe_ros.transport.bags import BagWriter
     from quadsafe_ros.transport.messages.types import from_dict, serialize
     out, n, rate, interval = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
     bag = BagWriter(out, flush_interval=interval).open()
@@ -483,7 +483,7 @@ FOREIGN_PUBLISHER = textwrap.dedent(
     from cyclonedds.idl.types import int32
     from cyclonedds.pub import DataWriter
     from cyclonedds.topic import Topic
-    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport.domain import domain_id_from_env
 
     @dataclass
     @annotate.final

@@ -1,4 +1,4 @@
-"""Message <-> core conversions (quadsafe_ros.transport.messages.convert), on the DDS backend's message classes.
+"""Message <-> core conversions (quadsafe_ros.transport.messages), on the DDS backend's message classes.
 
 Specification: every conversion is exact (round trips), follows the frame conventions
 (REP 103/105; nav_msgs twist in the child frame), and refuses bad input naming the field.
@@ -17,12 +17,15 @@ from node_harness import LAB, SEED_GAINS, SEED_GAMMAS, lab_bounds, line_trajecto
 
 from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.geometry.frames import Y_UP_TO_ENU, mocap_to_enu
 from quadsafe_ros.geometry.so3 import exp_so3, is_rotation
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.parameters import CertificateParams
+from quadsafe_ros.transport import messages
 from quadsafe_ros.transport.clock import seconds_to_stamp
-from quadsafe_ros.transport.interface import finite_check
-from quadsafe_ros.transport.messages import convert, types
+from quadsafe_ros.transport.guards import finite_check
+from quadsafe_ros.transport.messages import types
+from quadsafe_ros.transport.parameter_reader import ParameterReader, default_child_frame
 
 
 class Factory:
@@ -51,8 +54,8 @@ def wire(msg: Any, name: str) -> Any:
 @given(t=stamp, p=vec3, w=rotvec)
 def test_pose_round_trip_is_exact(t: float, p: np.ndarray, w: np.ndarray) -> None:
     R = exp_so3(w)
-    msg = wire(convert.pose_stamped_msg(F, t, p, R, "world"), convert.POSE)
-    m = convert.pose_stamped_from_msg(msg, expected_frame="world")
+    msg = wire(messages.pose_stamped_msg(F, t, p, R, "world"), messages.POSE)
+    m = messages.pose_stamped_from_msg(msg, expected_frame="world")
     assert m.t == pytest.approx(t, abs=1e-9 * max(1.0, t))
     np.testing.assert_allclose(m.p, p, rtol=0, atol=0)
     np.testing.assert_allclose(m.R, R, atol=1e-12)
@@ -65,11 +68,11 @@ def test_pose_round_trip_is_exact(t: float, p: np.ndarray, w: np.ndarray) -> Non
 def test_odometry_twist_is_in_the_child_frame(p: np.ndarray, v: np.ndarray, w: np.ndarray, rates: np.ndarray) -> None:
     R = exp_so3(w)
     state = QuadState(p[None], v[None], R[None], rates[None])
-    msg = wire(convert.odometry_msg(F, 12.5, state, "world", "cf1"), convert.ODOM)
+    msg = wire(messages.odometry_msg(F, 12.5, state, "world", "cf1"), messages.ODOM)
     assert msg.child_frame_id == "cf1" and msg.header.frame_id == "world"
     lin = np.array([msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z])
     np.testing.assert_allclose(lin, R.T @ v, atol=1e-9)  # body-frame velocity (nav_msgs convention)
-    t, back = convert.odometry_from_msg(msg, expected_frame="world")
+    t, back = messages.odometry_from_msg(msg, expected_frame="world")
     assert t == 12.5
     np.testing.assert_allclose(back.v[0], v, atol=1e-9)
     np.testing.assert_allclose(back.w[0], rates, atol=0)
@@ -77,25 +80,25 @@ def test_odometry_twist_is_in_the_child_frame(p: np.ndarray, v: np.ndarray, w: n
 
 
 def test_non_unit_quaternion_and_wrong_frame_are_refused_by_name() -> None:
-    msg = convert.pose_stamped_msg(F, 1.0, np.zeros(3), np.eye(3), "world")
+    msg = messages.pose_stamped_msg(F, 1.0, np.zeros(3), np.eye(3), "world")
     msg.pose.orientation.w = 1.01
     with pytest.raises(ParameterError, match=r"pose\.pose\.orientation.*norm 1\.01"):
-        convert.pose_stamped_from_msg(msg)
+        messages.pose_stamped_from_msg(msg)
     msg.pose.orientation.w = 1.0005  # within the tolerance: a rounding, not a corruption
-    assert is_rotation(convert.pose_stamped_from_msg(msg).R)
+    assert is_rotation(messages.pose_stamped_from_msg(msg).R)
     msg.header.frame_id = "map"
     with pytest.raises(ParameterError, match=r"pose\.header\.frame_id.*'map'.*'world'"):
-        convert.pose_stamped_from_msg(msg, expected_frame="world")
+        messages.pose_stamped_from_msg(msg, expected_frame="world")
 
 
 def _traj_msg(curve: Any = None, bounds: Any = None, start: float = 0.0) -> Any:
-    return convert.trajectory_msg(
+    return messages.trajectory_msg(
         F, curve or line_trajectory(), bounds or lab_bounds(), stamp=5.0, start_time=start, frame_id="world"
     )
 
 
-def _from(msg: Any, **kw: Any) -> convert.TrajectoryCommand:
-    return convert.trajectory_from_msg(
+def _from(msg: Any, **kw: Any) -> messages.TrajectoryCommand:
+    return messages.trajectory_from_msg(
         msg, LAB.vehicle, kw.pop("a_max", LAB.limits.a_max), kw.pop("cert", LAB.certificate), **kw
     )
 
@@ -103,7 +106,7 @@ def _from(msg: Any, **kw: Any) -> convert.TrajectoryCommand:
 @pytest.mark.parametrize("psi", [0.0, 0.7])
 def test_trajectory_round_trip_rebuilds_curve_and_bounds(psi: float) -> None:
     curve = line_trajectory(duration=4.0, psi=psi)
-    msg = wire(_traj_msg(curve, start=7.25), convert.TRAJECTORY)
+    msg = wire(_traj_msg(curve, start=7.25), messages.TRAJECTORY)
     assert msg.dimension == (4 if psi else 3)
     cmd = _from(msg, expected_frame="world")
     np.testing.assert_array_equal(cmd.trajectory.control_points, curve.control_points)
@@ -155,54 +158,54 @@ def test_time_varying_yaw_and_foreign_certificate_are_refused() -> None:
 
 
 def test_commands_round_trip_and_refuse_impossible_values() -> None:
-    msg = wire(convert.thrust_torque_msg(F, 2.0, 0.3, [1e-4, -2e-4, 3e-5], "cf1"), convert.THRUST_TORQUE)
-    t, f, tau = convert.thrust_torque_from_msg(msg)
+    msg = wire(messages.thrust_torque_msg(F, 2.0, 0.3, [1e-4, -2e-4, 3e-5], "cf1"), messages.THRUST_TORQUE)
+    t, f, tau = messages.thrust_torque_from_msg(msg)
     assert (t, f) == (2.0, 0.3) and tau.tolist() == [1e-4, -2e-4, 3e-5]
     msg.thrust = -0.01
     with pytest.raises(ParameterError, match=r"thrust.*>= 0"):
-        convert.thrust_torque_from_msg(msg)
+        messages.thrust_torque_from_msg(msg)
     pwm = wire(
-        convert.motor_pwm_msg(F, 3.0, np.array([0, 1, 65535, 30000], dtype=np.uint16), True, "cf1"), convert.MOTOR_PWM
+        messages.motor_pwm_msg(F, 3.0, np.array([0, 1, 65535, 30000], dtype=np.uint16), True, "cf1"), messages.MOTOR_PWM
     )
-    t, values, sat = convert.motor_pwm_from_msg(pwm)
+    t, values, sat = messages.motor_pwm_from_msg(pwm)
     assert t == 3.0 and values.tolist() == [0, 1, 65535, 30000] and sat
     with pytest.raises(ParameterError, match="0..65535"):
-        convert.motor_pwm_msg(F, 3.0, [0, 1, 65536, 2], False, "cf1")
+        messages.motor_pwm_msg(F, 3.0, [0, 1, 65536, 2], False, "cf1")
     with pytest.raises(ParameterError, match="0..65535"):
-        convert.motor_pwm_msg(F, 3.0, [-1, 1, 2, 2], False, "cf1")
+        messages.motor_pwm_msg(F, 3.0, [-1, 1, 2, 2], False, "cf1")
 
 
 def test_safe_tube_round_trip_and_validation() -> None:
     c = np.array([[0.0, 0.0, 1.0], [0.5, 0.2, 1.0]])
     h = np.array([[0.2, 0.3, 0.4], [0.1, 0.1, 0.1]])
-    msg = wire(convert.safe_tube_msg(F, c, h, 0.25, stamp=1.0, frame_id="world"), convert.SAFE_TUBE)
-    c2, h2, margin = convert.safe_tube_from_msg(msg)
+    msg = wire(messages.safe_tube_msg(F, c, h, 0.25, stamp=1.0, frame_id="world"), messages.SAFE_TUBE)
+    c2, h2, margin = messages.safe_tube_from_msg(msg)
     np.testing.assert_array_equal(c2, c)
     np.testing.assert_array_equal(h2, h)
     assert margin == 0.25
     msg.half_sizes = msg.half_sizes[:1]
     with pytest.raises(ParameterError, match="half_sizes"):
-        convert.safe_tube_from_msg(msg)
+        messages.safe_tube_from_msg(msg)
 
 
 def test_path_and_markers_show_the_plan() -> None:
     curve = line_trajectory(duration=2.0)
-    path = wire(convert.path_msg(F, curve, stamp=1.0, start_time=10.0, frame_id="world", per_segment=8), convert.PATH)
+    path = wire(messages.path_msg(F, curve, stamp=1.0, start_time=10.0, frame_id="world", per_segment=8), messages.PATH)
     assert len(path.poses) == 9
     first, last = path.poses[0], path.poses[-1]
-    assert convert.stamp_seconds(first.header.stamp) == 10.0 and convert.stamp_seconds(last.header.stamp) == 12.0
-    np.testing.assert_allclose(convert.pose_from_msg(last.pose)[0], curve.flat_output(2.0).p[0])
+    assert messages.stamp_seconds(first.header.stamp) == 10.0 and messages.stamp_seconds(last.header.stamp) == 12.0
+    np.testing.assert_allclose(messages.pose_from_msg(last.pose)[0], curve.flat_output(2.0).p[0])
     olo, ohi = LAB.obstacle_bounds()
     lo, hi = np.array([[-1.0, -1.0, 0.5]]), np.array([[-0.1, -0.2, 1.2]])
     arr = wire(
-        convert.plan_markers_msg(
+        messages.plan_markers_msg(
             F, stamp=1.0, frame_id="world", tube_lower=lo, tube_upper=hi, obstacles_lower=olo, obstacles_upper=ohi,
             margin=0.2, target_lower=LAB.target.lower, target_upper=LAB.target.upper,
             trajectory_points=curve.sample(8)[1], domain_lower=LAB.domain.lower, domain_upper=LAB.domain.upper,
         ),
-        convert.MARKER_ARRAY,
+        messages.MARKER_ARRAY,
     )  # fmt: skip
-    M = types.idl_class(convert.MARKER)
+    M = types.idl_class(messages.MARKER)
     assert arr.markers[0].action == M.DELETEALL  # a new plan clears the old one in RViz
     by_ns = {m.ns: m for m in arr.markers[1:]}
     assert set(by_ns) == {"tube", "obstacles", "inflated_obstacles", "target", "domain", "trajectory"}
@@ -218,21 +221,21 @@ def test_y_up_mocap_frames_become_enu() -> None:
     # A body pitched nose-up in a Y-up world: Y-up x forward, y up; rotation about the Y-up z axis.
     R_yup = exp_so3(np.array([0.0, 0.0, 0.3]))
     q = np.r_[0.0, 0.0, math.sin(0.15), math.cos(0.15)]
-    p, R = convert.mocap_to_enu([1.0, 2.0, 3.0], q, "y_up")
+    p, R = mocap_to_enu([1.0, 2.0, 3.0], q, "y_up")
     np.testing.assert_allclose(p, [1.0, -3.0, 2.0])  # height (Y-up y) becomes ENU z
-    C = convert.Y_UP_TO_ENU
+    C = Y_UP_TO_ENU
     np.testing.assert_allclose(R, C @ R_yup @ C.T, atol=1e-12)
     assert is_rotation(R)
     # Rotation about the Y-up z axis is rotation about the ENU -y axis: pitch, not yaw.
     np.testing.assert_allclose(R, exp_so3(np.array([0.0, -0.3, 0.0])), atol=1e-12)
     with pytest.raises(ParameterError, match="orientation"):
-        convert.mocap_to_enu([0, 0, 0], [0, 0, 0, 2.0], "z_up")
+        mocap_to_enu([0, 0, 0], [0, 0, 0, 2.0], "z_up")
 
 
 def test_third_party_named_pose_array_is_registered_from_its_msg_files() -> None:
-    cls = convert.ensure_message_type(F, "motion_capture_tracking_interfaces/msg/NamedPoseArray")
+    cls = messages.ensure_message_type(F, "motion_capture_tracking_interfaces/msg/NamedPoseArray")
     msg = cls()
-    pose_cls = convert.ensure_message_type(F, "motion_capture_tracking_interfaces/msg/NamedPose")
+    pose_cls = messages.ensure_message_type(F, "motion_capture_tracking_interfaces/msg/NamedPose")
     entry = pose_cls(name="cf1")
     entry.pose.orientation.w = 1.0
     msg.poses = [entry]
@@ -240,7 +243,7 @@ def test_third_party_named_pose_array_is_registered_from_its_msg_files() -> None
     assert back.poses[0].name == "cf1" and back.poses[0].pose.orientation.w == 1.0
     assert types.type_hash("motion_capture_tracking_interfaces/msg/NamedPoseArray").startswith("RIHS01_")
     with pytest.raises(QuadsafeError, match="not available"):
-        convert.ensure_message_type(F, "no_such_pkg/msg/Nothing")
+        messages.ensure_message_type(F, "no_such_pkg/msg/Nothing")
 
 
 class FakeParamNode:
@@ -266,7 +269,7 @@ class FakeParamNode:
 
 def test_parameter_reader_rejects_out_of_range_values_and_uses_the_default() -> None:
     node = FakeParamNode({"rate": -5.0, "mode": "sideways", "xyz": [1.0, 2.0], "ok": 3.0})
-    read = convert.ParameterReader(node)
+    read = ParameterReader(node)
     assert read("rate", 100.0, exclusive_minimum=0.0) == 100.0
     assert read("mode", "pose", choices=("pose", "odom")) == "pose"
     assert read("xyz", [0.0, 0.0, 0.0], length=3) == [0.0, 0.0, 0.0]
@@ -278,16 +281,16 @@ def test_parameter_reader_rejects_out_of_range_values_and_uses_the_default() -> 
 
 def test_wrong_type_parameter_is_logged_and_fails_closed() -> None:
     node = FakeParamNode({"pose_timeout_s": 1})
-    read = convert.ParameterReader(node)
+    read = ParameterReader(node)
     with pytest.raises(ParameterError, match=r"pose_timeout_s.*expects type double"):
         read("pose_timeout_s", 0.1)
     assert "rejected parameter override" in node.errors[0] and "pose_timeout_s" in node.errors[0]
 
 
 def test_default_child_frame_is_the_vehicle_name() -> None:
-    assert convert.default_child_frame("/cf1") == "cf1"
-    assert convert.default_child_frame("/lab/cf7") == "cf7"
-    assert convert.default_child_frame("/") == "base_link"
+    assert default_child_frame("/cf1") == "cf1"
+    assert default_child_frame("/lab/cf7") == "cf7"
+    assert default_child_frame("/") == "base_link"
 
 
 def test_uniform_bounds_helper_matches_the_seed_gains() -> None:

@@ -397,7 +397,7 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
     from node_harness import make_node, tap, trajectory_msg
 
     from crazyflie_link.node import CrazyflieLinkNode
-    from quadsafe_ros.transport.messages import convert
+    from quadsafe_ros.transport import messages
 
     node = make_node("crazyflie_link", "-p", f"uri:={peer.uri}", "-p", "land_duration_s:=0.5")
     radio = CflibRadio(peer.uri)
@@ -409,9 +409,9 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
         assert peer.values["stabilizer.controller"] == 5
 
         def feed(state: int) -> None:
-            ln.on_pose(convert.pose_stamped_msg(node, node.now(), START, np.eye(3), "world"))
+            ln.on_pose(messages.pose_stamped_msg(node, node.now(), START, np.eye(3), "world"))
             ln.on_controller_status(
-                convert.tracking_status_msg(node, node.now(), frame_id="world", state=state, detail="")
+                messages.tracking_status_msg(node, node.now(), frame_id="world", state=state, detail="")
             )
 
         deadline = time.monotonic() + 2.0
@@ -429,8 +429,8 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
         assert 60 <= len(window) <= 102
         # bad input: a pose in another frame or with a non-unit quaternion is refused, counted, not forwarded
         n_ext = len(peer.rx.extpose)
-        ln.on_pose(convert.pose_stamped_msg(node, node.now(), START, np.eye(3), "map"))
-        bad = convert.pose_stamped_msg(node, node.now(), START, np.eye(3), "world")
+        ln.on_pose(messages.pose_stamped_msg(node, node.now(), START, np.eye(3), "map"))
+        bad = messages.pose_stamped_msg(node, node.now(), START, np.eye(3), "world")
         bad.pose.orientation.w = 1.5
         ln.on_pose(bad)
         assert ln.counts["invalid_poses"] == 2

@@ -403,11 +403,11 @@ def test_bridge_relays_only_the_chosen_tracked_body(motive: FakeMotive, bridge_e
         assert c["accepted"] == 35 and len(taps["pub_pose"].sent) == 35
         assert c["other_body"] == 31 and c["untracked"] == 2 and c["non_finite"] == 1
         assert c.get("truncated", 0) + c.get("malformed", 0) == 2 and c["out_of_order"] == 1 and c["teleport"] == 1
-        from quadsafe_ros.transport.messages import convert
+        from quadsafe_ros.transport import messages
 
-        last = convert.pose_stamped_from_msg(taps["pub_pose"].sent[-1], expected_frame="world")
+        last = messages.pose_stamped_from_msg(taps["pub_pose"].sent[-1], expected_frame="world")
         np.testing.assert_allclose(last.p, [0.034, 0.5, 1.0], atol=1e-6)  # Y up -> ENU: (x, -z, y)
-        stamps = [convert.pose_stamped_from_msg(m, expected_frame="world").t for m in taps["pub_pose"].sent]
+        stamps = [messages.pose_stamped_from_msg(m, expected_frame="world").t for m in taps["pub_pose"].sent]
         # Motive's frame spacing on our clock (receipt times would jitter): the offset only
         # steps down when a datagram arrives with a new lowest latency and otherwise creeps up by
         # at most the drift allowance (1e-3 s/s), so the median spacing is 10 ms to 1e-5 s.

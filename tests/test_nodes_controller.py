@@ -33,8 +33,7 @@ from node_harness import (
 from controller_node.node import ControllerNode
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.model.motor_mixing import pwm_to_wrench
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages, qos
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 
@@ -76,7 +75,7 @@ def assert_commands_safe(taps: dict[str, Any]) -> None:
 
 
 def pose(c: ControllerNode, t: float, p: Any = START, q: Any = (0.0, 0.0, 0.0, 1.0), frame: str = "world") -> Any:
-    msg = convert.pose_stamped_msg(c.node, t, p, np.eye(3), frame)
+    msg = messages.pose_stamped_msg(c.node, t, p, np.eye(3), frame)
     o = msg.pose.orientation
     o.x, o.y, o.z, o.w = (float(x) for x in q)
     return msg
@@ -140,9 +139,9 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(ctl: tuple[Cont
     assert first - gate_from in (50, 51)  # held for arm_hold_s (float stamps: 50 or 51 poses)
     armed_at = t_start + first * 0.01
     msg = taps["pub_status"].sent[n_before + first]
-    assert msg.trajectory_time == 0.0 and convert.stamp_seconds(msg.header.stamp) == pytest.approx(armed_at)
+    assert msg.trajectory_time == 0.0 and messages.stamp_seconds(msg.header.stamp) == pytest.approx(armed_at)
     # Commands answer poses: stamped with the pose's stamp (a lockstep sim waits for it).
-    assert convert.stamp_seconds(taps["pub_tt"].sent[-1].header.stamp) == pytest.approx(t - 0.01)
+    assert messages.stamp_seconds(taps["pub_tt"].sent[-1].header.stamp) == pytest.approx(t - 0.01)
     assert states(taps)[-1] == FlightMode.TRACKING and taps["pub_status"].sent[-1].trajectory_time > 0.0
 
 
@@ -209,10 +208,10 @@ def test_controller_singularity_is_a_failsafe(ctl: tuple[ControllerNode, dict[st
 def test_monitor_violation_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture) -> None:
     c, taps = ctl
     arm(c, taps)
-    ok = convert.tracking_status_msg(c.node, c.node.now(), frame_id="world", state=FlightMode.TRACKING, detail="")
+    ok = messages.tracking_status_msg(c.node, c.node.now(), frame_id="world", state=FlightMode.TRACKING, detail="")
     c.on_tracking_status(ok)
     assert c.supervisor.mode == FlightMode.TRACKING
-    bad = convert.tracking_status_msg(
+    bad = messages.tracking_status_msg(
         c.node, c.node.now(), frame_id="world", state=FlightMode.VIOLATION, detail="||e_p|| = 0.4 m > L_p = 0.33 m"
     )
     c.on_tracking_status(bad)
@@ -228,7 +227,7 @@ def test_violation_without_failsafe_keeps_tracking_reported(domain: dict[str, st
     try:
         t = arm(c, taps)
         c.on_tracking_status(
-            convert.tracking_status_msg(c.node, t, frame_id="world", state=FlightMode.VIOLATION, detail="x")
+            messages.tracking_status_msg(c.node, t, frame_id="world", state=FlightMode.VIOLATION, detail="x")
         )
         t = feed(c, t, 3)
         assert c.supervisor.mode == FlightMode.VIOLATION and states(taps)[-1] == FlightMode.VIOLATION
@@ -261,7 +260,7 @@ def test_invalid_trajectory_over_dds_is_rejected(
     c, taps = ctl
     planner = make_node("planner")
     try:
-        pub = planner.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
+        pub = planner.create_publisher(messages.TRAJECTORY, "trajectory", qos.LATCHED)
         bad = trajectory_msg(planner)
         bad.l_p = 0.05  # claims a tighter bound than its gains certify
         pub.publish(bad)
@@ -307,16 +306,16 @@ def test_out_of_range_parameters_are_named_and_defaulted(domain: dict[str, str],
 def test_sigterm_publishes_the_stop_command_before_exiting(domain: dict[str, str]) -> None:
     probe = make_node("probe")
     got: dict[str, list[Any]] = {"pwm": [], "status": []}
-    probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, presets.DEFAULT)
-    probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, presets.DEFAULT)
+    probe.create_subscription(messages.MOTOR_PWM, "cmd_pwm", got["pwm"].append, qos.DEFAULT)
+    probe.create_subscription(messages.TRACKING_STATUS, "controller_status", got["status"].append, qos.DEFAULT)
     proc = subprocess.Popen(
         [sys.executable, "-m", "quadsafe_ros", "node", "controller", "--ros-args", "-r", f"__ns:={NS}"],
         env=domain, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    pose_pub = probe.create_publisher(convert.POSE, "pose", presets.DEFAULT)
+    pose_pub = probe.create_publisher(messages.POSE, "pose", qos.DEFAULT)
 
     def answered() -> bool:  # the controller spins (it answers poses) before we signal it
-        pose_pub.publish(convert.pose_stamped_msg(probe, probe.now(), START, np.eye(3), "world"))
+        pose_pub.publish(messages.pose_stamped_msg(probe, probe.now(), START, np.eye(3), "world"))
         return bool(got["status"])
 
     try:

@@ -17,8 +17,7 @@ import pytest
 from node_harness import LogCapture, all_finite, in_process_domain, make_node, spin, tap
 
 from mocap_bridge.node import NAMED_POSE_ARRAY, MocapBridge, RawPose
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages, qos
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 
@@ -64,10 +63,10 @@ def test_constant_velocity_is_relayed_with_a_converging_velocity_estimate(make: 
     assert b.counts["accepted"] == 100 and len(taps["pub_pose"].sent) == 100
     last = taps["pub_odom"].sent[-1]
     assert last.header.frame_id == "world" and last.child_frame_id == "cf1"
-    t, state = convert.odometry_from_msg(last)
+    t, state = messages.odometry_from_msg(last)
     assert t == pytest.approx(10.99)
     np.testing.assert_allclose(state.v[0], v, atol=2e-3)  # the filter has converged to the true velocity
-    m = convert.pose_stamped_from_msg(taps["pub_pose"].sent[-1], expected_frame="world")
+    m = messages.pose_stamped_from_msg(taps["pub_pose"].sent[-1], expected_frame="world")
     np.testing.assert_allclose(m.p, [1.0, 2.0, 0.5] + v * 0.99, atol=1e-12)
 
 
@@ -97,20 +96,20 @@ def test_a_track_lost_for_long_is_reacquired(make: Any, log: LogCapture) -> None
     b.on_raw(raw(1.4, [3.0, 0.0, 1.0]))  # 7.5 m/s > max_speed, but after 0.4 s without a pose: a new track
     assert b.counts["accepted"] == 2 and b.counts["teleport"] == 0
     assert "track re-acquired" in log.text
-    _, state = convert.odometry_from_msg(taps["pub_odom"].sent[-1])
+    _, state = messages.odometry_from_msg(taps["pub_odom"].sent[-1])
     assert state.v[0].tolist() == [0.0, 0.0, 0.0]  # the filter restarted: no velocity from the jump
 
 
 def test_y_up_sources_are_converted_to_enu(make: Any) -> None:
     b, taps = make("-p", "up_axis:=y_up")
     b.on_raw(raw(1.0, [1.0, 1.5, -2.0]))  # Y-up: 1.5 m high, z toward the viewer
-    m = convert.pose_stamped_from_msg(taps["pub_pose"].sent[-1])
+    m = messages.pose_stamped_from_msg(taps["pub_pose"].sent[-1])
     np.testing.assert_allclose(m.p, [1.0, 2.0, 1.5])
 
 
 def named_pose_array(node: Any, t: float, bodies: dict[str, Any]) -> Any:
-    arr_cls = convert.ensure_message_type(node, NAMED_POSE_ARRAY)
-    pose_cls = convert.ensure_message_type(node, "motion_capture_tracking_interfaces/msg/NamedPose")
+    arr_cls = messages.ensure_message_type(node, NAMED_POSE_ARRAY)
+    pose_cls = messages.ensure_message_type(node, "motion_capture_tracking_interfaces/msg/NamedPose")
     msg = arr_cls()
     msg.header.stamp = node.time_msg(t)
     msg.header.frame_id = "world"
@@ -128,7 +127,7 @@ def test_named_pose_array_relay_over_dds_picks_the_body(make: Any, log: LogCaptu
     b, taps = make()
     probe = make_node("mocap", namespace="/")
     try:
-        pub = probe.create_publisher(NAMED_POSE_ARRAY, "/poses", presets.SENSOR_DATA)
+        pub = probe.create_publisher(NAMED_POSE_ARRAY, "/poses", qos.SENSOR_DATA)
         assert spin([b.node, probe], lambda: pub.get_subscription_count() > 0, timeout=10)
         frames = [
             {"cf2": [5.0, 5.0, 1.0], "cf1": [0.1, 0.2, 1.0]},
@@ -141,7 +140,7 @@ def test_named_pose_array_relay_over_dds_picks_the_body(make: Any, log: LogCaptu
     finally:
         probe.shutdown()
     assert b.counts["other_body"] == 2
-    got = [convert.pose_stamped_from_msg(m).p.tolist() for m in taps["pub_pose"].sent]
+    got = [messages.pose_stamped_from_msg(m).p.tolist() for m in taps["pub_pose"].sent]
     assert got == [[0.1, 0.2, 1.0], [0.11, 0.2, 1.0]]
     assert "rejected pose (untracked): frame at 3.010000 s has no pose of 'cf1'" in log.text
 
@@ -150,16 +149,16 @@ def test_pose_stamped_relay_over_dds_uses_the_vrpn_topic(make: Any) -> None:
     b, taps = make("-p", "source:=pose_stamped")
     probe = make_node("vrpn", namespace="/")
     try:
-        pub = probe.create_publisher(convert.POSE, "/vrpn_mocap/cf1/pose", presets.SENSOR_DATA)
+        pub = probe.create_publisher(messages.POSE, "/vrpn_mocap/cf1/pose", qos.SENSOR_DATA)
         assert spin([b.node, probe], lambda: pub.get_subscription_count() > 0, timeout=10)
         for k in range(5):
             pub.publish(
-                convert.pose_stamped_msg(probe, 7.0 + 0.01 * k, [0.0, 0.0, 1.0 + 0.001 * k], np.eye(3), "world")
+                messages.pose_stamped_msg(probe, 7.0 + 0.01 * k, [0.0, 0.0, 1.0 + 0.001 * k], np.eye(3), "world")
             )
         assert spin([b.node, probe], lambda: b.counts["accepted"] == 5, timeout=10)
     finally:
         probe.shutdown()
-    assert [round(convert.stamp_seconds(m.header.stamp), 6) for m in taps["pub_odom"].sent] == [
+    assert [round(messages.stamp_seconds(m.header.stamp), 6) for m in taps["pub_odom"].sent] == [
         7.0,
         7.01,
         7.02,

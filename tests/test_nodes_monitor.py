@@ -30,8 +30,7 @@ from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.geometric_controller import geometric_controller
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.model.state import QuadState
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages, qos
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 
@@ -57,11 +56,11 @@ def mon(log: LogCapture) -> Iterator[tuple[MonitorNode, Any]]:
 
 def odom(m: MonitorNode, t: float, p: Any, v: Any = (0.0, 0.0, 0.0)) -> Any:
     state = QuadState(np.asarray(p, float)[None], np.asarray(v, float)[None], np.eye(3)[None], np.zeros((1, 3)))
-    return convert.odometry_msg(m.node, t, state, "world", "cf1")
+    return messages.odometry_msg(m.node, t, state, "world", "cf1")
 
 
 def status(m: MonitorNode, t: float, mode: FlightMode, tt: float = -1.0, v1: float = 0.0, v2: float = 0.0) -> Any:
-    return convert.tracking_status_msg(
+    return messages.tracking_status_msg(
         m.node, t, frame_id="world", state=int(mode), detail=mode.name, trajectory_time=tt, v1=v1, v2=v2
     )
 
@@ -208,8 +207,8 @@ def test_publishes_tracking_status_over_dds(mon: tuple[MonitorNode, Any]) -> Non
     probe = make_node("probe")
     try:
         got: list[Any] = []
-        probe.create_subscription(convert.TRACKING_STATUS, "tracking_status", got.append, presets.DEFAULT)
-        pub = probe.create_publisher(convert.ODOM, "odom", presets.DEFAULT)
+        probe.create_subscription(messages.TRACKING_STATUS, "tracking_status", got.append, qos.DEFAULT)
+        pub = probe.create_publisher(messages.ODOM, "odom", qos.DEFAULT)
 
         def delivered() -> bool:
             pub.publish(odom(m, probe.now(), LAB.start))

@@ -19,16 +19,15 @@ from node_harness import LAB, NS, LogCapture, all_finite, in_process_domain, mak
 from planner_node.node import PlannerNode, main
 from quadsafe_ros.files.plan_file import Plan, save_plan
 from quadsafe_ros.planning.pipeline import plan_mission
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages, qos
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(180)]
 
 TOPICS = {
-    "safe_tube": convert.SAFE_TUBE,
-    "trajectory": convert.TRAJECTORY,
-    "path": convert.PATH,
-    "markers": convert.MARKER_ARRAY,
+    "safe_tube": messages.SAFE_TUBE,
+    "trajectory": messages.TRAJECTORY,
+    "path": messages.PATH,
+    "markers": messages.MARKER_ARRAY,
 }
 
 
@@ -59,7 +58,7 @@ def late_joiner(planner: PlannerNode) -> dict[str, list[Any]]:
     got: dict[str, list[Any]] = {k: [] for k in TOPICS}
     try:
         for topic, type_name in TOPICS.items():
-            probe.create_subscription(type_name, topic, got[topic].append, presets.LATCHED)
+            probe.create_subscription(type_name, topic, got[topic].append, qos.LATCHED)
         assert spin([planner.node, probe], lambda: all(got.values()), timeout=15)
     finally:
         probe.shutdown()
@@ -78,19 +77,19 @@ def test_publishes_the_loaded_plan_latched_and_exactly(
         node.shutdown()
     for msgs in got.values():
         assert len(msgs) == 1 and all_finite(msgs)
-    cmd = convert.trajectory_from_msg(
+    cmd = messages.trajectory_from_msg(
         got["trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.certificate, expected_frame="world"
     )
     np.testing.assert_array_equal(cmd.trajectory.control_points, plan.control_points)
     np.testing.assert_array_equal(cmd.trajectory.durations, plan.durations)
     assert cmd.bounds.L_p == plan.gains["L_p"] and cmd.start_time == 0.0
-    centers, halves, margin = convert.safe_tube_from_msg(got["safe_tube"][0])
+    centers, halves, margin = messages.safe_tube_from_msg(got["safe_tube"][0])
     np.testing.assert_array_equal(centers, plan.tube_centers)
     np.testing.assert_array_equal(halves, plan.tube_radii)
     assert margin == plan.margin
     path = got["path"][0]
     assert len(path.poses) == plan.n_segments * 20 + 1
-    np.testing.assert_allclose(convert.pose_from_msg(path.poses[-1].pose)[0], plan.control_points[-1, -1])
+    np.testing.assert_allclose(messages.pose_from_msg(path.poses[-1].pose)[0], plan.control_points[-1, -1])
     namespaces = {m.ns for m in got["markers"][0].markers[1:]}
     assert namespaces == {"tube", "obstacles", "inflated_obstacles", "target", "domain", "trajectory"}
 
@@ -108,8 +107,8 @@ def test_plans_with_a_gains_file_and_verifies(
     assert "plan verified" in log.text and f"with the gains of {gains_file}" in log.text
     msg = got["trajectory"][0]
     assert msg.kp == plan.gains["gains"]["kp"] and msg.l_p == plan.gains["L_p"]
-    stamp = convert.stamp_seconds(msg.header.stamp)
-    assert convert.stamp_seconds(msg.start_time) == pytest.approx(stamp + 2.0)
+    stamp = messages.stamp_seconds(msg.header.stamp)
+    assert messages.stamp_seconds(msg.start_time) == pytest.approx(stamp + 2.0)
 
 
 def test_an_unverified_plan_is_never_published(
@@ -118,7 +117,7 @@ def test_an_unverified_plan_is_never_published(
     _, plan_file, _ = lab_plan
     probe = make_node("rviz")
     got: list[Any] = []
-    probe.create_subscription(convert.TRAJECTORY, "trajectory", got.append, presets.LATCHED)
+    probe.create_subscription(messages.TRAJECTORY, "trajectory", got.append, qos.LATCHED)
     try:
         # The lab's plan checked against the seed's 5 m room: its boxes leave that domain.
         code = main(

@@ -20,8 +20,7 @@ from dds_helpers import REPO_ROOT
 from node_harness import NS, all_finite, in_process_domain, lab_bounds, line_trajectory, make_node, spin, trajectory_msg
 
 from quadsafe_ros.control.supervisor import FlightMode
-from quadsafe_ros.transport import qos as presets
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages, qos
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -42,12 +41,12 @@ def test_sim_and_controller_in_lockstep_track_within_L_p() -> None:
         got: dict[str, list[Any]] = {"odom": [], "status": [], "monitor": [], "pwm": []}
         # The graph runs faster than real time: a deep reader history keeps a loaded test
         # process from losing samples it has not taken yet (keep-last overwrites).
-        deep = presets.DEFAULT.with_depth(100_000)
-        probe.create_subscription(convert.ODOM, "odom", got["odom"].append, deep)
-        probe.create_subscription(convert.TRACKING_STATUS, "controller_status", got["status"].append, deep)
-        probe.create_subscription(convert.TRACKING_STATUS, "tracking_status", got["monitor"].append, deep)
-        probe.create_subscription(convert.MOTOR_PWM, "cmd_pwm", got["pwm"].append, deep)
-        traj = probe.create_publisher(convert.TRAJECTORY, "trajectory", presets.LATCHED)
+        deep = qos.DEFAULT.with_depth(100_000)
+        probe.create_subscription(messages.ODOM, "odom", got["odom"].append, deep)
+        probe.create_subscription(messages.TRACKING_STATUS, "controller_status", got["status"].append, deep)
+        probe.create_subscription(messages.TRACKING_STATUS, "tracking_status", got["monitor"].append, deep)
+        probe.create_subscription(messages.MOTOR_PWM, "cmd_pwm", got["pwm"].append, deep)
+        traj = probe.create_publisher(messages.TRAJECTORY, "trajectory", qos.LATCHED)
         traj.publish(trajectory_msg(probe, CURVE, bounds))
         sim_time = "use_sim_time:=true"
         procs = {
@@ -80,11 +79,11 @@ def test_sim_and_controller_in_lockstep_track_within_L_p() -> None:
 
     tracking = [s for s in got["status"] if s.state == FlightMode.TRACKING]
     assert tracking and all(s.state != FlightMode.FAILSAFE for s in got["status"][:-1])
-    t0 = convert.stamp_seconds(tracking[0].header.stamp) - tracking[0].trajectory_time
+    t0 = messages.stamp_seconds(tracking[0].header.stamp) - tracking[0].trajectory_time
     # The ground truth against p_d(t - t0), at every pose from the arming instant on.
     errors = []
     for m in got["odom"]:
-        t, state = convert.odometry_from_msg(m)
+        t, state = messages.odometry_from_msg(m)
         if t0 <= t <= t0 + CURVE.duration + 0.5:
             errors.append(float(np.linalg.norm(state.p[0] - CURVE.flat_output(t - t0).p[0])))
     assert len(errors) >= 300

@@ -26,7 +26,7 @@ from node_harness import (
 from quadsafe_ros.geometry.so3 import log_so3
 from quadsafe_ros.model.motor_mixing import pwm_command
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages
 from sim_node.node import SimNode
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
@@ -69,7 +69,7 @@ def make(domain: dict[str, str]) -> Iterator[Any]:
 
 
 def odom_state(msg: Any) -> tuple[float, np.ndarray, np.ndarray]:
-    t, s = convert.odometry_from_msg(msg)
+    t, s = messages.odometry_from_msg(msg)
     return t, s.p[0], s.v[0]
 
 
@@ -79,12 +79,12 @@ def answer(
     """Answer the last published pose n times, like a controller in lockstep."""
     for _ in range(n):
         before = len(taps["pub_odom"].sent)
-        stamp = convert.stamp_seconds(taps["pub_odom"].sent[-1].header.stamp)
+        stamp = messages.stamp_seconds(taps["pub_odom"].sent[-1].header.stamp)
         if pwm:
             cmd = pwm_command(f, np.asarray(tau, dtype=float), sim.vehicle, frame="x")
-            sim.on_pwm(convert.motor_pwm_msg(sim.node, stamp, cmd.pwm, bool(cmd.saturated), "cf1"))
+            sim.on_pwm(messages.motor_pwm_msg(sim.node, stamp, cmd.pwm, bool(cmd.saturated), "cf1"))
         else:
-            sim.on_thrust_torque(convert.thrust_torque_msg(sim.node, stamp, f, tau, "cf1"))
+            sim.on_thrust_torque(messages.thrust_torque_msg(sim.node, stamp, f, tau, "cf1"))
         if len(taps["pub_odom"].sent) == before:
             sim.on_tick()  # the first command engages lockstep; the timer then steps
         assert len(taps["pub_odom"].sent) == before + 1
@@ -94,7 +94,7 @@ def test_holds_the_vehicle_until_the_first_command(make: Any) -> None:
     sim, taps = make(*LOCKSTEP)
     spin([sim.node], lambda: len(taps["pub_pose"].sent) >= 20, timeout=5)
     # Time runs (paced at real time before lockstep engages), the vehicle does not move.
-    stamps = [convert.stamp_seconds(m.header.stamp) for m in taps["pub_odom"].sent]
+    stamps = [messages.stamp_seconds(m.header.stamp) for m in taps["pub_odom"].sent]
     assert stamps[-1] >= 0.19 and np.allclose(np.diff(stamps), 0.01)
     for m in taps["pub_odom"].sent:
         _, p, v = odom_state(m)
@@ -105,9 +105,9 @@ def test_lockstep_answers_every_pose_once_and_hovers(make: Any) -> None:
     sim, taps = make(*LOCKSTEP, "-p", "motor_saturation:=false")
     answer(sim, taps, M_G, n=200)
     poses, clocks, odom = taps["pub_pose"].sent, taps["pub_clock"].sent, taps["pub_odom"].sent
-    stamps = np.array([convert.stamp_seconds(m.header.stamp) for m in poses])
+    stamps = np.array([messages.stamp_seconds(m.header.stamp) for m in poses])
     np.testing.assert_allclose(np.diff(stamps), 0.01, atol=1e-9)  # one pose per period, none skipped
-    assert [convert.stamp_seconds(c.clock) for c in clocks] == pytest.approx(stamps.tolist())  # /clock then pose
+    assert [messages.stamp_seconds(c.clock) for c in clocks] == pytest.approx(stamps.tolist())  # /clock then pose
     assert sim.counts["lockstep_timeouts"] == 0
     _, p, v = odom_state(odom[-1])
     assert np.abs(p - [0.0, 0.0, 1.0]).max() < 1e-9 and np.abs(v).max() < 1e-9  # m g exactly balances
@@ -153,7 +153,7 @@ def test_pwm_source_flies_exactly_as_saturated_thrust_torque(make: Any, f_ratio:
     answer(tt, tt_taps, f_ratio * M_G, tau, n=50)
     answer(pw, pw_taps, f_ratio * M_G, tau, n=50, pwm=True)
     for a, b in zip(tt_taps["pub_odom"].sent[n_tt:], pw_taps["pub_odom"].sent[n_pw:], strict=True):
-        assert convert.odometry_from_msg(a)[1].p.tolist() == convert.odometry_from_msg(b)[1].p.tolist()
+        assert messages.odometry_from_msg(a)[1].p.tolist() == messages.odometry_from_msg(b)[1].p.tolist()
     if f_ratio > 10:
         # 20 m g asked, four motors at 65535 deliver 65535 / kappa N in all: the clamp, not the command.
         t0, _, v0 = odom_state(tt_taps["pub_odom"].sent[n_tt + 10])
@@ -170,8 +170,8 @@ def test_noise_perturbs_the_pose_only_and_odom_is_the_truth(make: Any) -> None:
     dp, angles = [], []
     for m in poses:
         truth = odom[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec]
-        meas = convert.pose_stamped_from_msg(m)
-        _, s = convert.odometry_from_msg(truth)
+        meas = messages.pose_stamped_from_msg(m)
+        _, s = messages.odometry_from_msg(truth)
         dp.append(meas.p - s.p[0])
         angles.append(log_so3(s.R[0].T @ meas.R))
     assert np.std(dp, axis=0) == pytest.approx([0.01] * 3, rel=0.15)
@@ -186,7 +186,7 @@ def test_latency_delays_the_pose_by_whole_physics_steps(make: Any) -> None:
     odom = [odom_state(m) for m in taps["pub_odom"].sent]
     heights = {round(t, 6): p[2] for t, p, _ in odom}
     pose = taps["pub_pose"].sent[-1]
-    m = convert.pose_stamped_from_msg(pose)
+    m = messages.pose_stamped_from_msg(pose)
     t_pub = odom[-1][0]
     assert t_pub - m.t == pytest.approx(0.03)  # stamped at measurement, published 30 ms later
     assert m.p[2] == heights[round(m.t, 6)] and m.p[2] < odom[-1][1][2]
@@ -198,8 +198,8 @@ def test_dropouts_lose_poses_not_time(make: Any) -> None:
     for _ in range(400):
         # A controller answers the poses it gets; after a dropped one the sim does not wait.
         before = len(taps["pub_odom"].sent)
-        last_pose = convert.stamp_seconds(taps["pub_pose"].sent[-1].header.stamp)
-        sim.on_thrust_torque(convert.thrust_torque_msg(sim.node, last_pose, M_G, (0.0, 0.0, 0.0), "cf1"))
+        last_pose = messages.stamp_seconds(taps["pub_pose"].sent[-1].header.stamp)
+        sim.on_thrust_torque(messages.thrust_torque_msg(sim.node, last_pose, M_G, (0.0, 0.0, 0.0), "cf1"))
         while len(taps["pub_odom"].sent) == before or sim._awaiting is None:
             sim.on_tick()
             if len(taps["pub_odom"].sent) > before + 50:
@@ -213,8 +213,8 @@ def test_dropouts_lose_poses_not_time(make: Any) -> None:
 def test_bad_commands_are_rejected_and_the_sim_keeps_running(make: Any, log: LogCapture) -> None:
     sim, taps = make(*LOCKSTEP)
     answer(sim, taps, M_G, n=2)
-    stamp = convert.stamp_seconds(taps["pub_pose"].sent[-1].header.stamp)
-    sim.on_thrust_torque(convert.thrust_torque_msg(sim.node, stamp, -1.0, (0.0, 0.0, 0.0), "cf1"))
+    stamp = messages.stamp_seconds(taps["pub_pose"].sent[-1].header.stamp)
+    sim.on_thrust_torque(messages.thrust_torque_msg(sim.node, stamp, -1.0, (0.0, 0.0, 0.0), "cf1"))
     assert any(
         "rejected command: cmd_thrust_torque.thrust: must be >= 0 N, got -1.0" in ln for ln in log.lines("ERROR")
     )
@@ -242,7 +242,7 @@ def test_vehicle_starts_at_the_first_trajectory(domain: dict[str, str]) -> None:
         assert sim.sim is None and taps["pub_pose"].sent == []  # nothing to fly yet: nothing published
         curve = line_trajectory(p0=(0.2, 0.1, 0.8))
         sim.on_trajectory(trajectory_msg(node, curve))
-        assert convert.pose_stamped_from_msg(taps["pub_pose"].sent[0]).p.tolist() == [0.2, 0.1, 0.8]
+        assert messages.pose_stamped_from_msg(taps["pub_pose"].sent[0]).p.tolist() == [0.2, 0.1, 0.8]
         sim.on_trajectory(trajectory_msg(node, line_trajectory(p0=(0.0, 0.0, 1.0))))  # no teleport later
         assert sim.sim.state.p[0].tolist() == [0.2, 0.1, 0.8]
     finally:

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.transport import qos
 from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp, stamp_to_seconds
-from quadsafe_ros.transport.interface import DropLog, finite_check, guarded_subscription_callback
+from quadsafe_ros.transport.guards import DropLog, finite_check, guarded_subscription_callback
 from quadsafe_ros.transport.messages.types import idl_class, idl_from_dict
 from quadsafe_ros.transport.names import dds_topic_name, fully_qualified_node_name, resolve_topic
 from quadsafe_ros.transport.params import (

@@ -2,7 +2,7 @@
 
 No DDS here: the summary is checked on flight logs built in the test, and the report
 on bags written with BagWriter from messages built by the same converters the nodes
-publish with (transport.convert), so the bag layout is the nodes' own.
+publish with (transport.messages), so the bag layout is the nodes' own.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
-from quadsafe_ros.transport.bags.bag import BagWriter
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages
+from quadsafe_ros.transport.bags import BagWriter
 from quadsafe_ros.transport.messages.types import from_dict, normalize_type_name, serialize, typestore
 from quadsafe_ros.validation.flight_verdict import FlightLog, Mission, box_distances, format_summary, summarize
 
@@ -261,7 +261,7 @@ class _Type:
 
 
 class Messages:
-    """The MessageFactory convert's builders need, on rosbags messages."""
+    """The MessageFactory the messages builders need, on rosbags messages."""
 
     def message(self, name: str) -> Any:
         return _Type(name)
@@ -282,36 +282,36 @@ def write_bag(path: Path, f: dict[str, Any], namespaces: tuple[str, ...] = ("/cf
         for ns in namespaces:
             msgs: list[tuple[str, str, float, Any]] = []
             if trajectory:
-                traj = convert.trajectory_msg(m, TRAJ, BOUNDS, stamp=0.0, start_time=0.0, frame_id="world")
+                traj = messages.trajectory_msg(m, TRAJ, BOUNDS, stamp=0.0, start_time=0.0, frame_id="world")
                 traj.durations = np.asarray(traj.durations, dtype=float)
                 traj.control_points = np.asarray(traj.control_points, dtype=float)
-                msgs.append(("trajectory", convert.TRAJECTORY, 0.0, traj))
+                msgs.append(("trajectory", messages.TRAJECTORY, 0.0, traj))
             c, h = 0.5 * (tube_lo + tube_hi), 0.5 * (tube_hi - tube_lo)
-            msgs.append(("safe_tube", convert.SAFE_TUBE, 0.0, convert.safe_tube_msg(m, c, h, BOUNDS.L_p, stamp=0.0, frame_id="world")))  # fmt: skip
-            markers = convert.plan_markers_msg(
+            msgs.append(("safe_tube", messages.SAFE_TUBE, 0.0, messages.safe_tube_msg(m, c, h, BOUNDS.L_p, stamp=0.0, frame_id="world")))  # fmt: skip
+            markers = messages.plan_markers_msg(
                 m, stamp=0.0, frame_id="world", tube_lower=tube_lo, tube_upper=tube_hi, obstacles_lower=olo,
                 obstacles_upper=ohi, margin=BOUNDS.L_p, target_lower=LAB.target.lo, target_upper=LAB.target.hi,
                 trajectory_points=TRAJ.sample(10)[1], domain_lower=LAB.domain.lo, domain_upper=LAB.domain.hi,
             )  # fmt: skip
-            msgs.append(("markers", convert.MARKER_ARRAY, 0.0, markers))
+            msgs.append(("markers", messages.MARKER_ARRAY, 0.0, markers))
             for k, t in enumerate(f["t"]):
                 state = QuadState(f["p"][k][None], np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, 3)))
-                odom = convert.odometry_msg(m, t, state, "world", ns.strip("/"))
+                odom = messages.odometry_msg(m, t, state, "world", ns.strip("/"))
                 odom.twist.twist.linear.x = float(f["speed"][k])
-                msgs.append(("odom", convert.ODOM, t, odom))
-                msgs.append(("tracking_status", convert.TRACKING_STATUS, t, convert.tracking_status_msg(
+                msgs.append(("odom", messages.ODOM, t, odom))
+                msgs.append(("tracking_status", messages.TRACKING_STATUS, t, messages.tracking_status_msg(
                     m, t, frame_id="world", state=int(f["state"][k]), detail="", trajectory_time=float(f["tt"][k]),
                     e_p=float(f["e_p"][k]), e_v=float(f["e_v"][k]), l_p=BOUNDS.L_p, l_v=BOUNDS.L_v,
                     bound=float(f["bound"][k]),
                 )))  # fmt: skip
             for k, t in enumerate(f["c_t"]):
-                msgs.append(("controller_status", convert.TRACKING_STATUS, t, convert.tracking_status_msg(
+                msgs.append(("controller_status", messages.TRACKING_STATUS, t, messages.tracking_status_msg(
                     m, t, frame_id="world", state=int(f["c_state"][k]), detail=f["c_detail"][k],
                     trajectory_time=float(f["c_tt"][k]),
                 )))  # fmt: skip
-                pwm = convert.motor_pwm_msg(m, t, f["pwm"][k], False, ns.strip("/"))
+                pwm = messages.motor_pwm_msg(m, t, f["pwm"][k], False, ns.strip("/"))
                 pwm.pwm = np.asarray(pwm.pwm, dtype=np.uint16)
-                msgs.append(("cmd_pwm", convert.MOTOR_PWM, t, pwm))
+                msgs.append(("cmd_pwm", messages.MOTOR_PWM, t, pwm))
             conns: dict[str, Any] = {}
             for topic, type_name, t, msg in msgs:
                 name = f"{ns}/{topic}"

@@ -37,8 +37,8 @@ from dds_helpers import REPO_ROOT, dds_domain
 from quadsafe_ros.cli import main as cli_main
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.files.scenario import load_scenario
-from quadsafe_ros.transport.bags.bag import bag_info, read_bag
-from quadsafe_ros.transport.messages import convert
+from quadsafe_ros.transport import messages
+from quadsafe_ros.transport.bags import bag_info, read_bag
 
 LAB = load_scenario("lab")
 PERIOD = 0.01  # the sim's default pose rate, 100 Hz
@@ -97,7 +97,7 @@ class Sil:
 
 
 def stamp(msg: Any) -> float:
-    return convert.stamp_seconds(msg.header.stamp)
+    return messages.stamp_seconds(msg.header.stamp)
 
 
 def read_all(bag: Path) -> dict[str, list[Any]]:
@@ -123,7 +123,7 @@ def assert_complete_bag(bag: Path) -> dict[str, list[Any]]:
     pose = ticks([stamp(m) for m in msgs["/cf1/pose"]])
     assert np.array_equal(pose, np.arange(pose[0], pose[0] + len(pose))), "a pose is missing from the bag"
     assert np.array_equal(ticks([stamp(m) for m in msgs["/cf1/odom"]]), pose)
-    assert np.array_equal(ticks([convert.stamp_seconds(m.clock) for m in msgs["/clock"]]), pose)
+    assert np.array_equal(ticks([messages.stamp_seconds(m.clock) for m in msgs["/clock"]]), pose)
     return msgs
 
 
@@ -151,7 +151,7 @@ def test_the_lab_mission_arms_tracks_within_L_p_reaches_the_target_and_is_record
     print(f"lab SIL mission: {wall:.1f} s wall in all\n{sil.output}")
 
     # The plan the planner published, validated as the controller does (bounds recomputed).
-    traj = convert.trajectory_from_msg(msgs["/cf1/trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.certificate)
+    traj = messages.trajectory_from_msg(msgs["/cf1/trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.certificate)
     L_p = traj.bounds.L_p
     assert [len(msgs[f"/cf1/{t}"]) for t in ("trajectory", "safe_tube", "path", "markers")] == [1, 1, 1, 1]
 
@@ -168,7 +168,7 @@ def test_the_lab_mission_arms_tracks_within_L_p_reaches_the_target_and_is_record
     # Tracking within L_p, from the ground truth against p_d(t - start), at every pose of the flight.
     errors, final = [], None
     for m in msgs["/cf1/odom"]:
-        t, state = convert.odometry_from_msg(m, expected_frame="world")
+        t, state = messages.odometry_from_msg(m, expected_frame="world")
         if t >= start:
             tt = min(t - start, traj.duration)
             errors.append(float(np.linalg.norm(state.p[0] - traj.trajectory.flat_output(tt).p[0])))

@@ -214,9 +214,9 @@ def test_use_sim_time_is_not_declared_twice() -> None:
 
 @pytest.mark.skipif(importlib.util.find_spec("rclpy") is not None, reason="rclpy present: the real thing runs")
 def test_auto_backend_falls_back_to_dds_without_rclpy(monkeypatch: pytest.MonkeyPatch) -> None:
-    from quadsafe_ros.transport import interface
+    from quadsafe_ros.transport import factory
 
     monkeypatch.delenv("QUADSAFE_TRANSPORT", raising=False)
-    assert interface.rclpy_available() is False
+    assert factory.rclpy_available() is False
     with pytest.raises(ModuleNotFoundError, match="rclpy"):
-        interface.create_node("x", argv=["prog"], backend="rclpy")
+        factory.create_node("x", argv=["prog"], backend="rclpy")

@@ -46,12 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.action == "info":
-        from quadsafe_ros.transport.bags.bag import bag_info, format_bag_info
+        from quadsafe_ros.transport.bags import bag_info, format_bag_info
 
         print(format_bag_info(bag_info(args.bag), qos=not args.no_qos))
         return 0
     if args.action == "reindex":
-        from quadsafe_ros.transport.bags.bag import reindex
+        from quadsafe_ros.transport.bags import reindex
 
         count = reindex(args.bag)
         print(f"{args.bag}: {count} messages")

@@ -116,7 +116,7 @@ def load_flight(
     come from the planner's markers. ``counts`` overrides the messages per topic (default:
     the bag's metadata).
     """
-    from quadsafe_ros.transport.bags.bag import bag_info, read_bag
+    from quadsafe_ros.transport.bags import bag_info, read_bag
 
     info = bag_info(bag)
     topics = {t.name: t.type for t in info.topics}

@@ -183,8 +183,7 @@ class _StatusListener:
     """Follows the controller's status and the trajectory over DDS to decide when the mission ends."""
 
     def __init__(self, namespace: str) -> None:
-        from quadsafe_ros.transport import qos as presets
-        from quadsafe_ros.transport.interface import create_node
+        from quadsafe_ros.transport import create_node, qos
 
         self.node = create_node("sil_status", namespace=namespace, argv=["quadsafe-sil"], backend="dds")
         self.duration: float | None = None
@@ -198,10 +197,10 @@ class _StatusListener:
         self.transitions: list[tuple[float, int, str]] = []
         # Best effort: this listener must never slow the graph down (no acknowledgements).
         self.node.create_subscription(
-            "quadsafe_msgs/msg/TrackingStatus", "controller_status", self._on_status, presets.SENSOR_DATA
+            "quadsafe_msgs/msg/TrackingStatus", "controller_status", self._on_status, qos.SENSOR_DATA
         )
         self.node.create_subscription(
-            "quadsafe_msgs/msg/BezierTrajectory", "trajectory", self._on_trajectory, presets.LATCHED
+            "quadsafe_msgs/msg/BezierTrajectory", "trajectory", self._on_trajectory, qos.LATCHED
         )
 
     def _on_trajectory(self, msg: Any) -> None:
@@ -287,7 +286,7 @@ def _say(text: str) -> None:
 def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command, stop_all
     from quadsafe_ros.files.scenario import load_scenario
-    from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
+    from quadsafe_ros.transport import domain_id_from_env
 
     scenario = load_scenario(args.scenario)
     for name in ("real_time_factor", "latency", "dropout", "hold"):

@@ -24,7 +24,6 @@ data arrives or the next timer is due, so delivery latency is one wake-up, not a
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import sys
 import threading
@@ -32,10 +31,11 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
-from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport import discovery
 from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp
-from quadsafe_ros.transport.interface import (
+from quadsafe_ros.transport.domain import domain_id_from_env
+from quadsafe_ros.transport.guards import (
     DropLog,
     guarded_subscription_callback,
     guarded_timer_callback,
@@ -46,26 +46,12 @@ from quadsafe_ros.transport.names import dds_topic_name, resolve_topic
 from quadsafe_ros.transport.params import ParameterStore, node_identity, parse_ros_args
 from quadsafe_ros.transport.qos import CLOCK, QosProfile
 
-__all__ = ["DdsNode", "dds_qos", "domain_id_from_env"]
+__all__ = ["DdsNode", "dds_qos"]
 
 # A WaitSet wait is capped so Ctrl-C (delivered between bytecodes) stays responsive.
 _MAX_WAIT_S = 0.2
 _TAKE_BATCH = 32
 _LEVELS = {"debug": 10, "info": 20, "warn": 30, "error": 40, "fatal": 50}
-
-
-def domain_id_from_env() -> int:
-    """ROS_DOMAIN_ID (default 0), validated as ROS does (0..232)."""
-    raw = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    if not raw:
-        return 0
-    try:
-        value = int(raw)
-    except ValueError:
-        raise ParameterError("ROS_DOMAIN_ID", f"must be an integer, got {raw!r}") from None
-    if not 0 <= value <= 232:
-        raise ParameterError("ROS_DOMAIN_ID", f"must be in 0..232, got {value}")
-    return value
 
 
 def dds_qos(profile: QosProfile, type_name: str, *, writer: bool) -> Any:

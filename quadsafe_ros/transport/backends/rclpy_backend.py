@@ -38,7 +38,7 @@ from typing import Any
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.transport.clock import seconds_to_stamp
-from quadsafe_ros.transport.interface import (
+from quadsafe_ros.transport.guards import (
     DropLog,
     guarded_subscription_callback,
     guarded_timer_callback,

@@ -44,8 +44,9 @@ from rosbags.interfaces import Qos as BagQos
 from rosbags.interfaces import QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from quadsafe_ros.errors import QuadsafeError
-from quadsafe_ros.transport.backends.dds_backend import domain_id_from_env
-from quadsafe_ros.transport.bags.bag import INFINITE, BagWriter
+from quadsafe_ros.transport.bags.qos import INFINITE
+from quadsafe_ros.transport.bags.writer import BagWriter
+from quadsafe_ros.transport.domain import domain_id_from_env
 from quadsafe_ros.transport.messages.types import idl_class, serialize, type_hash, typestore
 from quadsafe_ros.transport.names import dds_topic_name, resolve_topic
 
