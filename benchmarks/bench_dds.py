@@ -43,7 +43,7 @@ WARMUP_S = 0.5
 # Clear of the test suite's domains (30..99) and of a user's default graph (0).
 DEFAULT_DOMAIN = 29
 
-from quadsafe_ros.transport.loopback import CYCLONE_LOOPBACK_XML as LOOPBACK_XML  # noqa: E402
+from quadsafe_ros.transport.loopback import CYCLONE_LOOPBACK_XML  # noqa: E402
 
 
 def _profile(name: str) -> Any:
@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-dds-") as tmp:
         if not env.get("CYCLONEDDS_URI"):
             cfg = Path(tmp) / "cyclonedds.xml"
-            cfg.write_text(LOOPBACK_XML)
+            cfg.write_text(CYCLONE_LOOPBACK_XML)
             env["CYCLONEDDS_URI"] = cfg.as_uri()
             env["_BENCH_LOOPBACK"] = "1"
         print("DDS transport: PoseStamped one-way latency publish() -> callback, two processes")

@@ -1,6 +1,6 @@
 """The OptiTrack NatNet source of the mocap bridge (``source:=natnet``).
 
-A :class:`mocap_bridge.node.PoseSource`: it receives Motive's stream directly
+A :class:`mocap_bridge.sources.PoseSource`: it receives Motive's stream directly
 (:mod:`mocap_bridge.natnet`), picks the rigid body by name (``body_name``, resolved through
 the model definitions) or by streaming id (``natnet_body_id``), and hands every pose of
 that body to the bridge, which owns the one rejection filter (non-finite, non-unit
@@ -47,6 +47,7 @@ from mocap_bridge.natnet import (
     ServerInfo,
     StampMapper,
 )
+from mocap_bridge.sources import Deliver, RawPose, Reject
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.transport import Node, ParameterReader
 
@@ -70,7 +71,7 @@ class NatNetSource:
         self._stamp = "motive"
         self._announced_model = False
 
-    def start(self, node: Node, deliver: Any, reject: Any) -> None:
+    def start(self, node: Node, deliver: Deliver, reject: Reject) -> None:
         param = ParameterReader(node)
         server = param("natnet_server_address", "127.0.0.1", "Motive's IPv4 address (its command port answers)")
         local = param("natnet_local_address", "0.0.0.0", "this machine's IPv4 address on the mocap network")
@@ -167,8 +168,6 @@ class NatNetSource:
             if not rb.tracking_valid:
                 self._reject("untracked", f"frame {frame.frame_number}: rigid body {target} flagged untracked")
                 continue
-            from mocap_bridge.node import RawPose  # lazily: node.py imports this module to register the source
-
             self._deliver(
                 RawPose(t, self.body or str(target), np.asarray(rb.position) * self._scale, np.asarray(rb.quaternion))
             )

@@ -16,17 +16,19 @@ Sources (``source``), each a :class:`PoseSource` delivering :class:`RawPose` sam
   ``/vrpn_mocap/<body>/pose``;
 - ``natnet``: Motive's NatNet stream received directly (mocap_bridge/natnet_source.py).
 
-The seam: a source is a class with the two methods of :class:`PoseSource`, registered
-in :data:`SOURCES`. ``start`` receives the node (for its
-subscriptions and timers: a socket source polls non-blocking from a node timer, so every
-callback runs in the node's thread) and ``deliver``/``reject`` callbacks.
+The seam: a source is a class with the two methods of :class:`PoseSource`
+(mocap_bridge/sources.py, the contract every source and this node import), registered
+in :data:`SOURCES`. ``start`` receives the node (for its subscriptions and timers: a
+socket source polls non-blocking from a node timer, so every callback runs in the node's
+thread) and ``deliver``/``reject`` callbacks.
 
-Rejected and counted (``counts``; logged, and summarised every ``stats_period_s``):
+Rejected and counted (``counts``; logged, and summarised every ``stats_period_s``), by the
+core's :class:`~quadsafe_ros.control.pose_filter.PoseFilter` which this node wires:
 frames without the body (``untracked``), poses of other bodies (``other_body``), NaN/Inf
 (``non_finite``), non-unit quaternions (``non_unit_quaternion``), out-of-order or repeated
 stamps (``out_of_order``), and jumps faster than ``max_speed`` (``teleport``; after
 ``reacquire_after_s`` without an accepted pose the next one is accepted as a re-acquired
-track and the filter restarts). None of them reaches the controller.
+track and the velocity estimator restarts). None of them reaches the controller.
 """
 
 from __future__ import annotations
@@ -35,97 +37,26 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
 
 import numpy as np
 
+from mocap_bridge.sources import NAMED_POSE_ARRAY, NamedPoseArraySource, PoseSource, PoseStampedSource, RawPose
+from quadsafe_ros.control.pose_filter import REJECT_REASONS, PoseFilter, PoseFilterConfig, RejectedPose
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
-from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.geometry.frames import mocap_to_enu
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 
-__all__ = ["SOURCES", "MocapBridge", "NamedPoseArraySource", "PoseSource", "PoseStampedSource", "RawPose", "main"]
-
-NAMED_POSE_ARRAY = "motion_capture_tracking_interfaces/msg/NamedPoseArray"
-REJECT_REASONS = ("untracked", "other_body", "non_finite", "non_unit_quaternion", "out_of_order", "teleport")
-
-
-@dataclass(frozen=True)
-class RawPose:
-    """One pose from a source: stamp t (s), body name, position (3,) and quaternion (x, y, z, w) in the
-    source's world frame (converted to ENU by the bridge according to ``up_axis``)."""
-
-    t: float
-    body: str
-    p: np.ndarray
-    q: np.ndarray
-
-
-Deliver = Callable[[RawPose], None]
-Reject = Callable[[str, str], None]  # (reason, detail)
-
-
-class PoseSource(Protocol):
-    """Where poses come from; see the module docstring."""
-
-    description: str
-
-    def start(self, node: Node, deliver: Deliver, reject: Reject) -> None: ...
-
-    def close(self) -> None: ...
-
-
-def _raw(t: float, body: str, pose: Any) -> RawPose:
-    o = pose.orientation
-    return RawPose(t, body, np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float),
-                   np.array([o.x, o.y, o.z, o.w], dtype=float))  # fmt: skip
-
-
-class PoseStampedSource:
-    """A PoseStamped topic that carries one body (vrpn_mocap: ``/vrpn_mocap/<body>/pose``)."""
-
-    def __init__(self, topic: str, body: str) -> None:
-        self.topic, self.body = topic, body
-        self.description = f"PoseStamped relay of {topic}"
-
-    def start(self, node: Node, deliver: Deliver, reject: Reject) -> None:
-        def on_msg(msg: Any) -> None:
-            deliver(_raw(messages.stamp_seconds(msg.header.stamp), self.body, msg.pose))
-
-        node.create_subscription(messages.POSE, self.topic, on_msg, qos.SENSOR_DATA)
-
-    def close(self) -> None:
-        pass
-
-
-class NamedPoseArraySource:
-    """motion_capture_tracking's NamedPoseArray (every tracked body of a frame); picks ``body``."""
-
-    def __init__(self, topic: str, body: str) -> None:
-        self.topic, self.body = topic, body
-        self.description = f"NamedPoseArray relay of {topic}, body {body!r}"
-
-    def start(self, node: Node, deliver: Deliver, reject: Reject) -> None:
-        messages.ensure_message_type(node, NAMED_POSE_ARRAY)
-
-        def on_msg(msg: Any) -> None:
-            t = messages.stamp_seconds(msg.header.stamp)
-            found = False
-            for named in msg.poses:
-                if named.name == self.body:
-                    found = True
-                    deliver(_raw(t, self.body, named.pose))
-                else:
-                    reject("other_body", f"pose of {named.name!r}")
-            if not found:
-                reject("untracked", f"frame at {t:.6f} s has no pose of {self.body!r}")
-
-        node.create_subscription(NAMED_POSE_ARRAY, self.topic, on_msg, qos.SENSOR_DATA)
-
-    def close(self) -> None:
-        pass
+__all__ = [
+    "NAMED_POSE_ARRAY",
+    "REJECT_REASONS",
+    "SOURCES",
+    "MocapBridge",
+    "NamedPoseArraySource",
+    "PoseSource",
+    "PoseStampedSource",
+    "RawPose",
+    "main",
+]
 
 
 def _natnet_source(topic: str, body: str) -> PoseSource:
@@ -192,8 +123,15 @@ class MocapBridge:
             source = factory(topic or default_topic.format(body=self.body), self.body)
         self.source = source
         self.estimator = VelocityEstimator(est)
+        self.filter = PoseFilter(
+            PoseFilterConfig(
+                max_speed=self.max_speed,
+                reacquire_after=self.reacquire_after,
+                quaternion_tol=self.quat_tol,
+                up_axis=self.up_axis,
+            )
+        )
         self.counts = {"accepted": 0, **dict.fromkeys(REJECT_REASONS, 0)}
-        self._last: tuple[float, np.ndarray] | None = None
         self._reported: dict[str, int] = {}
         self._last_log: dict[str, float] = {}
         self.pub_pose = node.create_publisher(messages.POSE, "pose", qos.DEFAULT)
@@ -215,32 +153,17 @@ class MocapBridge:
 
     def on_raw(self, raw: RawPose) -> None:
         t = self.node.now() if self.stamp_source == "receipt" else raw.t
-        if not (np.all(np.isfinite(raw.p)) and np.all(np.isfinite(raw.q)) and np.isfinite(t)):
-            self.reject("non_finite", f"NaN/Inf in the pose of {raw.body!r} at {t}")
+        verdict = self.filter.judge(t, raw.p, raw.q, raw.body)
+        if isinstance(verdict, RejectedPose):
+            self.reject(verdict.reason, verdict.detail)
             return
-        try:
-            p, R = mocap_to_enu(raw.p, raw.q, self.up_axis, tol=self.quat_tol)
-        except ParameterError as exc:
-            self.reject("non_unit_quaternion", str(exc))
-            return
-        if self._last is not None:
-            t_last, p_last = self._last
-            dt = t - t_last
-            if dt <= 0.0:
-                self.reject("out_of_order", f"stamp {t:.6f} s is not after {t_last:.6f} s")
-                return
-            speed = float(np.linalg.norm(p - p_last)) / dt
-            if speed > self.max_speed:
-                if dt <= self.reacquire_after:
-                    self.reject(
-                        "teleport", f"{speed:.2f} m/s over {dt * 1e3:.1f} ms > max_speed {self.max_speed:g} m/s"
-                    )
-                    return
-                self.node.logger.warning(
-                    f"track re-acquired after {dt:.3f} s at {np.round(p, 3).tolist()}: filter restarted"
-                )
-                self.estimator.reset()
-        self._last = (t, p)
+        p, R = verdict.p, verdict.R
+        if verdict.reacquired_after is not None:
+            self.node.logger.warning(
+                f"track re-acquired after {verdict.reacquired_after:.3f} s at {np.round(p, 3).tolist()}: "
+                "filter restarted"
+            )
+            self.estimator.reset()
         self.counts["accepted"] += 1
         e = self.estimator.update(t, p, R)
         self.pub_pose.publish(messages.pose_stamped_msg(self.node, t, p, R, self.frame_id))
