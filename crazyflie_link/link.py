@@ -54,7 +54,6 @@ from __future__ import annotations
 import contextlib
 import math
 import queue
-import struct
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -67,10 +66,10 @@ from numpy.typing import NDArray
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
 from quadsafe_ros.crazyflie.firmware_gains import LEE_CONTROLLER, lee_firmware_gains
+from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint, full_state_setpoint
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, rotation_from_quaternion
-from quadsafe_ros.model.motor_mixing import LEGACY_MIX
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
 from quadsafe_ros.trajectories.reference import Polynomial
@@ -79,7 +78,6 @@ __all__ = ["MODES", "FAILSAFE_ACTIONS", "LinkConfig", "LinkError", "Radio", "Cfl
 
 MODES = ("onboard", "pwm", "motor_power_set")
 FAILSAFE_ACTIONS = ("land", "stop")
-_LEGACY_UNMIX = np.linalg.inv(LEGACY_MIX)
 _SMOOTHSTEP9_PEAK = 315.0 / 128.0  # max of S'(x) for the degree-9 smoothstep (at x = 1/2)
 
 
@@ -320,17 +318,6 @@ class CflibRadio:
     def _close_link(self) -> None:
         with contextlib.suppress(Exception):
             self.cf.close_link()
-
-
-def legacy_pwm_packet(pwm: NDArray[np.float64] | list[float], packet_type: int) -> tuple[bytes, bool]:
-    """(payload, saturated): M1..M4 PWM -> the legacy input (thrust, roll, pitch, yaw) = LEGACY_MIX^-1 pwm,
-    as ``<BHhhh``; values the packet cannot carry are clipped (reported), never wrapped."""
-    legacy = _LEGACY_UNMIX @ np.asarray(pwm, dtype=float)
-    lo = np.array([0, -32768, -32768, -32768], dtype=float)
-    hi = np.array([65535, 32767, 32767, 32767], dtype=float)
-    r = np.rint(legacy)
-    clipped = np.clip(r, lo, hi)
-    return struct.pack("<BHhhh", packet_type, *(int(v) for v in clipped)), bool(np.any(clipped != r))
 
 
 class CrazyflieLink:

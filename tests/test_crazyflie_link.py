@@ -29,10 +29,11 @@ pytest.importorskip("cflib", reason="cflib (extra 'hardware') is not installed")
 
 from crtp_peer import CrtpPeer, firmware_params
 
-from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, LinkError, legacy_pwm_packet
+from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, LinkError
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
+from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import full_state_setpoint
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
