@@ -6,30 +6,63 @@ Importing this package is cheap: no rclpy, cyclonedds or rosbags (the backends a
 imported by ``factory.py`` when a node is created; ``messages``, ``bags`` and
 ``backends`` are subpackages imported on demand).
 
-The map (names re-exported here are marked *):
+The map: every public name, by module (``*`` = re-exported here).
 
-- ``interface.py``: Protocols ``Logger``*, ``Publisher``*, ``Subscription``*, ``Timer``*, ``Node``*
-- ``factory.py``: ``create_node``* a node on the chosen backend; ``run_node``* a node
-  process's life; ``rclpy_available``*; ``BackendName``* (the only module importing the backends)
-- ``guards.py``: what both backends share: ``finite_check``*, ``DropLog``*,
-  ``guarded_subscription_callback``*, ``guarded_timer_callback``*, ``refuse_non_finite``*
-- ``qos.py``*: ``QosProfile`` and the presets ``DEFAULT``, ``SENSOR_DATA``, ``LATCHED``, ``CLOCK``
-- ``parameter_reader.py``: ``ParameterReader``* validated parameter declaration;
-  ``default_child_frame``* the vehicle's frame name from the namespace
-- ``domain.py``: ``domain_id_from_env``* ROS_DOMAIN_ID, validated
-- ``names.py``: ``resolve_topic``*, ``fully_qualified_node_name``*, ``normalize_namespace``*,
-  ``validate_node_name``*, ``dds_topic_name``*
-- ``clock.py``: ``seconds_to_stamp``*, ``stamp_to_seconds``*; ``RosClock``, ``TimerSchedule`` (DDS time)
-- ``params.py``: ``--ros-args`` and parameter files parsed as rcl does: ``parse_ros_args``,
-  ``RosArgs``, ``ParameterStore``, ``load_params_file``, ``param_type``, ``parse_param_value``,
-  ``remove_ros_args``
-- ``loopback.py``: Cyclone pinned to 127.0.0.1: ``CYCLONE_LOOPBACK_XML``, ``loopback_environment``,
-  ``write_loopback_config``
-- ``discovery.py``: ``ros_discovery_info`` (what ``ros2 node list`` reads) for the DDS backend
-- ``messages/``: message types (``types.py``) and every message <-> core conversion
-  (``from quadsafe_ros.transport import messages``; see its docstring)
-- ``bags/``: rosbag2 (MCAP) writer, reader, info, reindex, and the DDS recorder (see its docstring)
-- ``backends/``: ``rclpy_backend.RclpyNode``, ``dds_backend.DdsNode`` (used by ``factory.py`` only)
+interface.py, the Protocols nodes program against:
+    Logger*                          debug / info / warning / error, ROS console format
+    Publisher*                       publish (refuses non-finite), subscription count, acks
+    Subscription*                    publisher count
+    Timer*                           cancel
+    Node*                            parameters, endpoints, messages, time, spin, shutdown
+factory.py, the only module that imports the backends (lazily):
+    create_node*                     a node on rclpy or DDS ("auto", QUADSAFE_TRANSPORT)
+    run_node*                        a node process's life: build, spin, on_exit, exit status
+    rclpy_available*                 rclpy importable (a sourced ROS 2 environment)
+    BackendName*                     "auto" | "rclpy" | "dds"
+guards.py, the behaviour both backends share:
+    finite_check*                    path of the first NaN/Inf float in a message, or None
+    DropLog*                         rate-limited "dropped message on <topic>" warnings
+    guarded_subscription_callback*   drop non-finite messages, log QuadsafeErrors, keep spinning
+    guarded_timer_callback*          log a timer's QuadsafeErrors, keep spinning
+    refuse_non_finite*               the publishers' NaN check
+qos.py* (the module is re-exported: ``qos.LATCHED``):
+    QosProfile                       reliability, durability, keep-last depth
+    DEFAULT, SENSOR_DATA             rclpy's default and sensor-data profiles
+    LATCHED, CLOCK                   transient-local depth 1; rclpy's /clock subscription
+parameter_reader.py:
+    ParameterReader*                 declare a node's parameters with validation
+    default_child_frame*             the vehicle's frame name from the namespace
+domain.py:
+    domain_id_from_env*              ROS_DOMAIN_ID, validated (0..232)
+names.py:
+    resolve_topic*                   a topic name expanded as rcl does
+    fully_qualified_node_name*       '/cf1' + 'controller' -> '/cf1/controller'
+    normalize_namespace*             '' -> '/', 'cf1' -> '/cf1'
+    validate_node_name*              letters, digits, '_'
+    dds_topic_name*                  '/cf1/pose' -> 'rt/cf1/pose'
+clock.py:
+    seconds_to_stamp*                s -> (sec, nanosec)
+    stamp_to_seconds*                (sec, nanosec) -> s
+    RosClock, TimerSchedule          the DDS backend's clock and timers
+params.py, ``--ros-args`` and parameter files parsed as rcl does:
+    parse_ros_args, RosArgs          the command line
+    ParameterStore                   declared parameters and their overrides
+    load_params_file                 a ROS parameter YAML file
+    param_type, parse_param_value    rcl's typing of values
+    remove_ros_args                  argv without its ROS section
+loopback.py, Cyclone DDS pinned to 127.0.0.1:
+    CYCLONE_LOOPBACK_XML             the configuration
+    loopback_environment             the environment of a local graph's processes
+    write_loopback_config            the configuration as a file
+discovery.py, the graph on plain DDS (what ``ros2 node list`` reads):
+    DISCOVERY_TOPIC, DISCOVERY_TYPE  ``ros_discovery_info``, rmw_dds_common/ParticipantEntitiesInfo
+    NodeEntities                     one node: namespace, name, reader and writer GUIDs
+    participant_entities_info        the sample for a participant and its nodes
+    discovery_qos                    the QoS rmw_cyclonedds gives it
+messages/                            message types and every message <-> core conversion
+                                     (``from quadsafe_ros.transport import messages``)
+bags/                                rosbag2 (MCAP) writer, reader, info, reindex, recorder
+backends/                            RclpyNode, DdsNode (for factory.py and their tests)
 """
 
 from quadsafe_ros.transport import qos

@@ -1,9 +1,11 @@
 """The two implementations of ``interface.Node``; only ``transport/factory.py`` imports them.
 
-- ``rclpy_backend.py``: ``RclpyNode`` a thin adapter onto real rclpy (ROS 2 Jazzy);
-  ``to_rclpy_qos`` our QosProfile as rclpy's
-- ``dds_backend.py``: ``DdsNode`` a ROS 2 node on Cyclone DDS speaking the ROS 2 wire
-  format; ``dds_qos`` a QosProfile as rmw_cyclonedds sets it
+rclpy_backend.py:
+    RclpyNode                        interface.Node on real rclpy (ROS 2 Jazzy)
+    to_rclpy_qos                     a QosProfile as rclpy's QoSProfile
+dds_backend.py:
+    DdsNode                          interface.Node on Cyclone DDS, on the ROS 2 wire format
+    dds_qos                          a QosProfile as rmw_cyclonedds sets it
 
 Both import without their libraries (rclpy and cyclonedds are imported inside the
 functions that need them), so importing this package needs neither.

@@ -19,18 +19,31 @@ writes almost exactly that; ``writer.py`` adds what it leaves out:
   :func:`reindex` turns what it left behind into a complete bag again (the
   analogue of ``ros2 bag reindex``).
 
-The map (importing this package imports ``rosbags``, not ``cyclonedds``):
+The map: every public name, by module (importing this package imports ``rosbags``, not
+``cyclonedds``; all re-exported here except the recorder's).
 
-- ``qos.py``: ``INFINITE`` rmw's infinite duration; ``make_qos`` a profile in bag form;
-  ``qos_summary`` one line per profile; ``offered_qos_yaml`` profiles as metadata.yaml has them
-- ``writer.py``: ``BagWriter`` a bag being written; ``ROS_DISTRO``, ``BAG_VERSION``
-- ``reader.py``: ``BagMessage`` one message; ``read_bag`` iterate a bag's messages
-- ``info.py``: ``TopicInfo``, ``BagInfo``; ``bag_info`` parse metadata.yaml;
-  ``format_bag_info`` the ``ros2 bag info`` report
-- ``reindex.py``: ``reindex`` recover a bag whose writer was killed
-- ``recorder.py`` (talks DDS, imports ``cyclonedds``: import it from its module):
-  ``BagRecorder`` ``quadsafe bag record``; ``RecordStats``; ``offered_qos_from_dds``,
-  ``dds_to_ros_topic``, ``dds_to_ros_type``
+qos.py, QoS in bag form:
+    INFINITE                         rmw's infinite duration as rosbag2 writes it
+    make_qos                         a profile as ``offered_qos_profiles`` stores it
+    qos_summary                      one line per profile
+    offered_qos_yaml                 profiles exactly as metadata.yaml (v9) has them
+writer.py:
+    BagWriter                        a bag being written: topics, CDR messages, flushing
+    ROS_DISTRO, BAG_VERSION          'jazzy', metadata version 9
+reader.py:
+    BagMessage                       topic, type, receive time, CDR bytes, decoded message
+    read_bag                         a bag's messages in timestamp order
+info.py:
+    TopicInfo, BagInfo               metadata.yaml parsed
+    bag_info                         parse a bag's metadata.yaml
+    format_bag_info                  the ``ros2 bag info`` report
+reindex.py:
+    reindex                          complete a bag whose writer was killed
+recorder.py (talks DDS, imports ``cyclonedds``: import it from its module):
+    BagRecorder                      ``quadsafe bag record``
+    RecordStats                      what a recording counted
+    offered_qos_from_dds             a discovered writer's QoS in bag form
+    dds_to_ros_topic, dds_to_ros_type  DDS names -> ROS names
 """
 
 from quadsafe_ros.transport.bags.info import BagInfo, TopicInfo, bag_info, format_bag_info

@@ -6,26 +6,49 @@ live in one place, on any backend's message classes. Bad input raises
 :class:`~quadsafe_ros.errors.ParameterError` naming the field; the transport logs it with
 the topic and the node keeps running.
 
-The map:
+The map: every public name, by module (all re-exported here except ``types``).
 
-- ``common.py``: type names ``POSE``, ``ODOM``, ``PATH``, ``MARKER``, ``MARKER_ARRAY``,
-  ``POINT``, ``VECTOR3``, ``CLOCK``, ``THRUST_TORQUE``, ``MOTOR_PWM``, ``SAFE_TUBE``,
-  ``TRAJECTORY``, ``TRACKING_STATUS``; ``QUATERNION_TOL`` (from geometry.frames);
-  ``MessageFactory`` what conversions need of a node; ``stamp_seconds`` Time -> s;
-  ``ensure_message_type`` a third-party type from msg_defs/third_party
-- ``poses.py``: ``PoseMeasurement``; ``pose_from_msg``, ``pose_stamped_from_msg``,
-  ``pose_stamped_msg``; ``odometry_msg``, ``odometry_from_msg``
-- ``commands.py``: ``thrust_torque_msg``, ``thrust_torque_from_msg``; ``motor_pwm_msg``,
-  ``motor_pwm_from_msg``
-- ``trajectory.py``: ``TrajectoryCommand`` a validated trajectory; ``BOUND_RTOL``;
-  ``trajectory_msg``, ``trajectory_from_msg`` (bounds recomputed and compared); ``path_msg``
-- ``tube.py``: ``safe_tube_msg``, ``safe_tube_from_msg``
-- ``markers.py``: ``plan_markers_msg`` the plan for RViz/Foxglove
-- ``status.py``: ``tracking_status_msg``
-- ``clock.py``: ``clock_msg``
-- ``types.py`` (not re-exported, import it as ``messages.types``): the message types
-  generated from the ``.msg`` files (``idl_class``, ``typestore``, ``type_hash``,
-  ``serialize``, ``to_dict``/``from_dict``...), for the DDS backend and the bags
+common.py:
+    POSE, ODOM, PATH                 geometry_msgs/PoseStamped, nav_msgs/Odometry, nav_msgs/Path
+    POINT, VECTOR3                   geometry_msgs/Point, geometry_msgs/Vector3
+    MARKER, MARKER_ARRAY             visualization_msgs/Marker, MarkerArray
+    CLOCK                            rosgraph_msgs/Clock
+    THRUST_TORQUE, MOTOR_PWM         quadsafe_msgs/ThrustTorque, MotorPwm
+    SAFE_TUBE, TRAJECTORY            quadsafe_msgs/SafeTube, BezierTrajectory
+    TRACKING_STATUS                  quadsafe_msgs/TrackingStatus
+    QUATERNION_TOL                   | ||q|| - 1 | refused above this (geometry.frames)
+    MessageFactory                   what conversions need of a node
+    stamp_seconds                    builtin_interfaces/Time -> s
+    ensure_message_type              a third-party type from msg_defs/third_party
+poses.py:
+    PoseMeasurement                  t, p, R, frame_id of a PoseStamped
+    pose_from_msg                    geometry_msgs/Pose -> (p, R)
+    pose_stamped_from_msg            PoseStamped -> PoseMeasurement
+    pose_stamped_msg                 (t, p, R) -> PoseStamped
+    odometry_msg                     QuadState -> Odometry (twist in the body frame)
+    odometry_from_msg                Odometry -> (t, QuadState)
+commands.py:
+    thrust_torque_msg                (t, f, tau) -> ThrustTorque
+    thrust_torque_from_msg           ThrustTorque -> (t, f, tau)
+    motor_pwm_msg                    (t, pwm, saturated) -> MotorPwm
+    motor_pwm_from_msg               MotorPwm -> (t, pwm, saturated)
+trajectory.py:
+    TrajectoryCommand                a validated trajectory, its bounds and start time
+    BOUND_RTOL                       agreement required of carried and recomputed bounds
+    trajectory_msg                   PiecewiseBezier + bounds -> BezierTrajectory
+    trajectory_from_msg              BezierTrajectory -> TrajectoryCommand (bounds recomputed)
+    path_msg                         the trajectory sampled as nav_msgs/Path
+tube.py:
+    safe_tube_msg                    boxes -> SafeTube
+    safe_tube_from_msg               SafeTube -> (centers, half_sizes, margin)
+markers.py:
+    plan_markers_msg                 the plan as a MarkerArray for RViz/Foxglove
+status.py:
+    tracking_status_msg              TrackingStatus of errors, Lyapunov values, bounds
+clock.py:
+    clock_msg                        rosgraph_msgs/Clock of sim time
+types.py (import it as ``messages.types``), the types generated from the ``.msg`` files:
+    idl_class, typestore, type_hash, serialize, to_dict, from_dict, normalize_type_name, ...
 """
 
 from quadsafe_ros.transport.messages.clock import clock_msg
