@@ -15,6 +15,8 @@ sees what ``import`` would do without running anything.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -307,3 +309,14 @@ def test_no_big_files_outside_tests() -> None:
         if (n := len(p.read_text(encoding="utf-8").splitlines())) > 650 and m not in allowed
     )
     assert not big, big
+
+
+def _loaded_after(statement: str, libraries: tuple[str, ...]) -> str:
+    code = f"import sys\n{statement}\nprint(','.join(m for m in {libraries!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    return out.stdout.strip()
+
+
+def test_importing_the_transport_loads_no_backend_library() -> None:
+    """A node pays for rclpy or cyclonedds only when the factory picks that backend."""
+    assert _loaded_after("import quadsafe_ros.transport", ("rclpy", "cyclonedds", "rosbags")) == ""

@@ -1,1 +1,137 @@
-"""messages."""
+"""Messages: the types from the ``.msg`` files, and every message <-> core conversion the nodes use.
+
+Callers write ``from quadsafe_ros.transport import messages`` and then
+``messages.pose_stamped_from_msg(...)``: the conventions (frames, units, what is refused)
+live in one place, on any backend's message classes. Bad input raises
+:class:`~quadsafe_ros.errors.ParameterError` naming the field; the transport logs it with
+the topic and the node keeps running.
+
+The map: every public name, by module (all re-exported here except ``types``).
+
+common.py:
+    POSE, ODOM, PATH                 geometry_msgs/PoseStamped, nav_msgs/Odometry, nav_msgs/Path
+    POINT, VECTOR3                   geometry_msgs/Point, geometry_msgs/Vector3
+    MARKER, MARKER_ARRAY             visualization_msgs/Marker, MarkerArray
+    CLOCK                            rosgraph_msgs/Clock
+    THRUST_TORQUE, MOTOR_PWM         quadsafe_msgs/ThrustTorque, MotorPwm
+    SAFE_TUBE, TRAJECTORY            quadsafe_msgs/SafeTube, BezierTrajectory
+    TRACKING_STATUS                  quadsafe_msgs/TrackingStatus
+    QUATERNION_TOL                   | ||q|| - 1 | refused above this (geometry.frames)
+    MessageFactory                   what conversions need of a node
+    stamp_seconds                    builtin_interfaces/Time -> s
+    ensure_message_type              a third-party type from msg_defs/third_party
+poses.py:
+    PoseMeasurement                  t, p, R, frame_id of a PoseStamped
+    pose_from_msg                    geometry_msgs/Pose -> (p, R)
+    pose_stamped_from_msg            PoseStamped -> PoseMeasurement
+    pose_stamped_msg                 (t, p, R) -> PoseStamped
+    odometry_msg                     QuadState -> Odometry (twist in the body frame)
+    odometry_from_msg                Odometry -> (t, QuadState)
+commands.py:
+    thrust_torque_msg                (t, f, tau) -> ThrustTorque
+    thrust_torque_from_msg           ThrustTorque -> (t, f, tau)
+    motor_pwm_msg                    (t, pwm, saturated) -> MotorPwm
+    motor_pwm_from_msg               MotorPwm -> (t, pwm, saturated)
+trajectory.py:
+    TrajectoryCommand                a validated trajectory, its bounds and start time
+    BOUND_RTOL                       agreement required of carried and recomputed bounds
+    trajectory_msg                   PiecewiseBezier + bounds -> BezierTrajectory
+    trajectory_from_msg              BezierTrajectory -> TrajectoryCommand (bounds recomputed)
+    path_msg                         the trajectory sampled as nav_msgs/Path
+tube.py:
+    safe_tube_msg                    boxes -> SafeTube
+    safe_tube_from_msg               SafeTube -> (centers, half_sizes, margin)
+markers.py:
+    plan_markers_msg                 the plan as a MarkerArray for RViz/Foxglove
+status.py:
+    tracking_status_msg              TrackingStatus of errors, Lyapunov values, bounds
+clock.py:
+    clock_msg                        rosgraph_msgs/Clock of sim time
+types.py (import it as ``messages.types``), the types generated from the ``.msg`` files:
+    idl_class, typestore, type_hash, serialize, to_dict, from_dict, normalize_type_name, ...
+"""
+
+from quadsafe_ros.transport.messages.clock import clock_msg
+from quadsafe_ros.transport.messages.commands import (
+    motor_pwm_from_msg,
+    motor_pwm_msg,
+    thrust_torque_from_msg,
+    thrust_torque_msg,
+)
+from quadsafe_ros.transport.messages.common import (
+    CLOCK,
+    MARKER,
+    MARKER_ARRAY,
+    MOTOR_PWM,
+    ODOM,
+    PATH,
+    POINT,
+    POSE,
+    QUATERNION_TOL,
+    SAFE_TUBE,
+    THRUST_TORQUE,
+    TRACKING_STATUS,
+    TRAJECTORY,
+    VECTOR3,
+    MessageFactory,
+    ensure_message_type,
+    stamp_seconds,
+)
+from quadsafe_ros.transport.messages.markers import plan_markers_msg
+from quadsafe_ros.transport.messages.poses import (
+    PoseMeasurement,
+    odometry_from_msg,
+    odometry_msg,
+    pose_from_msg,
+    pose_stamped_from_msg,
+    pose_stamped_msg,
+)
+from quadsafe_ros.transport.messages.status import tracking_status_msg
+from quadsafe_ros.transport.messages.trajectory import (
+    BOUND_RTOL,
+    TrajectoryCommand,
+    path_msg,
+    trajectory_from_msg,
+    trajectory_msg,
+)
+from quadsafe_ros.transport.messages.tube import safe_tube_from_msg, safe_tube_msg
+
+__all__ = [
+    "BOUND_RTOL",
+    "CLOCK",
+    "MARKER",
+    "MARKER_ARRAY",
+    "MOTOR_PWM",
+    "ODOM",
+    "PATH",
+    "POINT",
+    "POSE",
+    "QUATERNION_TOL",
+    "SAFE_TUBE",
+    "THRUST_TORQUE",
+    "TRACKING_STATUS",
+    "TRAJECTORY",
+    "VECTOR3",
+    "MessageFactory",
+    "PoseMeasurement",
+    "TrajectoryCommand",
+    "clock_msg",
+    "ensure_message_type",
+    "motor_pwm_from_msg",
+    "motor_pwm_msg",
+    "odometry_from_msg",
+    "odometry_msg",
+    "path_msg",
+    "plan_markers_msg",
+    "pose_from_msg",
+    "pose_stamped_from_msg",
+    "pose_stamped_msg",
+    "safe_tube_from_msg",
+    "safe_tube_msg",
+    "stamp_seconds",
+    "thrust_torque_from_msg",
+    "thrust_torque_msg",
+    "tracking_status_msg",
+    "trajectory_from_msg",
+    "trajectory_msg",
+]
