@@ -9,6 +9,8 @@ The geometric controller on SO(3) (:mod:`~quadsafe_ros.control.geometric_control
     ControllerSingularity, ATTITUDE_MODES, FORCE_TOL, SINGULAR_TOL
 Estimation from motion capture (:mod:`~quadsafe_ros.control.velocity_estimator`)
     VelocityEstimator, VelocityEstimatorConfig, PoseSample, VelocityEstimate
+Judging mocap poses (:mod:`~quadsafe_ros.control.pose_filter`)
+    PoseFilter, PoseFilterConfig, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
     Supervisor, SupervisorConfig, FlightMode     the arming gate of thesis 5.2 and the failsafes
 """
@@ -23,6 +25,15 @@ from quadsafe_ros.control.geometric_controller import (
     desired_attitude,
     geometric_controller,
 )
+from quadsafe_ros.control.pose_filter import (
+    REJECT_REASONS,
+    UP_AXES,
+    AcceptedPose,
+    PoseFilter,
+    PoseFilterConfig,
+    RejectedPose,
+    select_body,
+)
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
 from quadsafe_ros.control.tracking_errors import TrackingErrors, attitude_errors, rotation_errors, tracking_errors
 from quadsafe_ros.control.velocity_estimator import (
@@ -33,6 +44,13 @@ from quadsafe_ros.control.velocity_estimator import (
 )
 
 __all__ = [
+    "REJECT_REASONS",
+    "UP_AXES",
+    "AcceptedPose",
+    "PoseFilter",
+    "PoseFilterConfig",
+    "RejectedPose",
+    "select_body",
     "ATTITUDE_MODES",
     "FORCE_TOL",
     "SINGULAR_TOL",

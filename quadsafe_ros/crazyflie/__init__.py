@@ -5,6 +5,8 @@ Firmware gain mapping (:mod:`~quadsafe_ros.crazyflie.firmware_gains`)
     certified_gains_from_lee                 the inverse, to check a vehicle's parameters
     lee_firmware_control, LeeFirmwareOutput  the firmware's Lee controller (controller_lee.c), for checks
     LEE_CONTROLLER, FIRMWARE_GRAVITY
+Legacy PWM packets (:mod:`~quadsafe_ros.crazyflie.pwm_packet`)
+    legacy_pwm_packet                        four motor PWMs in the modified firmware's packet
 Full-state setpoints (:mod:`~quadsafe_ros.crazyflie.setpoint_packing`)
     full_state_from_flat, full_state_setpoint, FullStateSetpoint   from differential flatness
     packed_values, decode_full_state, decompress_quaternion         the radio packing (int16 mm, ...)
@@ -20,6 +22,7 @@ from quadsafe_ros.crazyflie.firmware_gains import (
     lee_firmware_control,
     lee_firmware_gains,
 )
+from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FULL_STATE_FORMAT,
     FULL_STATE_TYPE,
@@ -52,5 +55,6 @@ __all__ = [
     "full_state_setpoint",
     "lee_firmware_control",
     "lee_firmware_gains",
+    "legacy_pwm_packet",
     "packed_values",
 ]

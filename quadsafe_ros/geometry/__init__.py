@@ -14,11 +14,15 @@ SO(3) (:mod:`~quadsafe_ros.geometry.so3`)
                                 the conversions of appendix A
 Batched 3-vectors (:mod:`~quadsafe_ros.geometry.vectors`)
     dot, cross, fast_hat, HAT_MAP
+Frames (:mod:`~quadsafe_ros.geometry.frames`)
+    mocap_to_enu, Y_UP_TO_ENU   a mocap system's frame (Z up or Y up) -> the world's ENU
+    QUATERNION_TOL              how far from unit norm a measured quaternion may be
 Boxes (:mod:`~quadsafe_ros.geometry.boxes`)
     Box                         [[a, b]] with shrink, inflate, intersection (3.1)-(3.6)
 """
 
 from quadsafe_ros.geometry.boxes import Box
+from quadsafe_ros.geometry.frames import QUATERNION_TOL, Y_UP_TO_ENU, mocap_to_enu
 from quadsafe_ros.geometry.so3 import (
     axis_angle_from_rotation,
     euler_zyx_from_rotation,
@@ -38,6 +42,9 @@ from quadsafe_ros.geometry.so3 import (
 from quadsafe_ros.geometry.vectors import HAT_MAP, cross, dot, fast_hat
 
 __all__ = [
+    "QUATERNION_TOL",
+    "Y_UP_TO_ENU",
+    "mocap_to_enu",
     "Box",
     "HAT_MAP",
     "axis_angle_from_rotation",
