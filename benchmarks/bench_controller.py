@@ -43,9 +43,15 @@ def _desired(k: int = 1) -> FlatOutput:
     """A desired point with every derivative nonzero (so omega_d, omega_d_dot are exercised)."""
     row = lambda *x: np.tile(np.array(x, dtype=float), (k, 1))  # noqa: E731
     return FlatOutput(
-        row(1.0, 2.0, 1.5), row(0.3, -0.2, 0.1), row(0.4, 0.2, -0.3), row(-0.5, 0.3, 0.2), row(0.2, -0.4, 0.1),
-        np.full(k, 0.4), np.full(k, 0.1), np.full(k, -0.05),
-    )  # fmt: skip
+        row(1.0, 2.0, 1.5),
+        row(0.3, -0.2, 0.1),
+        row(0.4, 0.2, -0.3),
+        row(-0.5, 0.3, 0.2),
+        row(0.2, -0.4, 0.1),
+        np.full(k, 0.4),
+        np.full(k, 0.1),
+        np.full(k, -0.05),
+    )
 
 
 def _states(n: int, seed: int = 0) -> QuadState:
@@ -89,9 +95,14 @@ def _rotorpy_step() -> Callable[[], object] | None:
     d = _desired()
     state: dict[str, Any] = {"x": s.p[0], "v": s.v[0], "q": quaternion_from_rotation(s.R[0]), "w": s.w[0]}
     flat = {
-        "x": d.p[0], "x_dot": d.v[0], "x_ddot": d.a[0], "x_dddot": d.j[0], "x_ddddot": d.s[0],
-        "yaw": float(d.psi[0]), "yaw_dot": float(d.psi_dot[0]),
-    }  # fmt: skip
+        "x": d.p[0],
+        "x_dot": d.v[0],
+        "x_ddot": d.a[0],
+        "x_dddot": d.j[0],
+        "x_ddddot": d.s[0],
+        "yaw": float(d.psi[0]),
+        "yaw_dot": float(d.psi_dot[0]),
+    }
     return lambda: ctrl.update(0.0, state, flat)
 
 

@@ -175,12 +175,16 @@ def latency_case(
         ctl.stop(10.0)
     lat = np.asarray(latencies, dtype=float) / 1e6
     return {
-        "case": name, "rate": rate, "achieved": achieved, "sent": n_sent, "answered": int(lat.size),
+        "case": name,
+        "rate": rate,
+        "achieved": achieved,
+        "sent": n_sent,
+        "answered": int(lat.size),
         "median": float(np.median(lat)) if lat.size else float("nan"),
         "p90": float(np.percentile(lat, 90)) if lat.size else float("nan"),
         "p99": float(np.percentile(lat, 99)) if lat.size else float("nan"),
         "max": float(lat.max()) if lat.size else float("nan"),
-    }  # fmt: skip
+    }
 
 
 def print_profile(path: Path, top: int = 22) -> None:
@@ -194,9 +198,26 @@ def print_profile(path: Path, top: int = 22) -> None:
     for tt, ct, nc, name in sorted(rows, reverse=True)[:top]:
         print(f"  {tt:7.3f} {ct:7.3f} {nc:8d}  {name}")
     print(f"  {'cum s':>7} {'calls':>8}  function (by cumulative time, callbacks and below)")
-    keys = ("on_pose", "_control", "geometric_controller", "update", "pose_stamped_from_msg", "_publish_command",
-            "_publish_status", "publish", "finite_check", "deserialize", "dispatch", "flat_output", "pwm_command",
-            "pwm_to_wrench", "serialize", "tracking_status_msg", "thrust_torque_msg", "motor_pwm_msg")  # fmt: skip
+    keys = (
+        "on_pose",
+        "_control",
+        "geometric_controller",
+        "update",
+        "pose_stamped_from_msg",
+        "_publish_command",
+        "_publish_status",
+        "publish",
+        "finite_check",
+        "deserialize",
+        "dispatch",
+        "flat_output",
+        "pwm_command",
+        "pwm_to_wrench",
+        "serialize",
+        "tracking_status_msg",
+        "thrust_torque_msg",
+        "motor_pwm_msg",
+    )
     cum = [(ct, nc, name) for _tt, ct, nc, name in rows if name.split("(")[-1].rstrip(")") in keys]
     for ct, nc, name in sorted(cum, reverse=True)[:top]:
         print(f"  {ct:7.3f} {nc:8d}  {name}")
@@ -234,8 +255,11 @@ def sil_cpu(scenario: str, env: dict[str, str], work: Path) -> dict[str, Any]:
     bag = work / f"sil_{scenario}" / "bag"
     proc = subprocess.Popen(
         [sys.executable, "-m", "quadsafe_ros", "sil", scenario, "--bag", str(bag)],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     lines: list[str] = []
     marks: dict[str, float] = {}
 

@@ -68,18 +68,28 @@ def _plan_once(scenario, bounds, gains_doc, margin: float, seed: int) -> dict[st
     traj_cpu = time.process_time() - c0
     traj = res.trajectory
     plan = Plan(
-        scenario_source=sc.source, scenario=sc.to_dict(), margin=margin,
-        tube_centers=tube.waypoints, tube_radii=tube.radii,
-        control_points=traj.control_points, durations=traj.durations, gains=gains_doc,
+        scenario_source=sc.source,
+        scenario=sc.to_dict(),
+        margin=margin,
+        tube_centers=tube.waypoints,
+        tube_radii=tube.radii,
+        control_points=traj.control_points,
+        durations=traj.durations,
+        gains=gains_doc,
         final_rest_order=res.final_rest_order,
-    )  # fmt: skip
+    )
     t0 = time.perf_counter()
     report = verify_plan(plan, sc)
     verify_s = time.perf_counter() - t0
     if not report.ok:
         raise AssertionError(f"seed {seed}: the plan fails the independent check:\n{report}")
-    growth = Plan(**{**plan.__dict__, "control_points": res.growth_trajectory.control_points,
-                     "durations": res.growth_trajectory.durations})  # fmt: skip
+    growth = Plan(
+        **{
+            **plan.__dict__,
+            "control_points": res.growth_trajectory.control_points,
+            "durations": res.growth_trajectory.durations,
+        }
+    )
     if not verify_plan(growth, sc).ok:
         raise AssertionError(f"seed {seed}: the growth-rule trajectory fails the independent check")
     return {
@@ -112,13 +122,17 @@ def main(argv: list[str] | None = None) -> int:
     seeds = args.seeds or (2 if args.quick else 5)
     scenario = load_scenario(args.scenario)
     print(f"bench_plan: {scenario.name} ({scenario.source})")
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; "
-          f"Python {platform.python_version()}, numpy {np.__version__}, cvxpy {cp.__version__}")  # fmt: skip
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; "
+        f"Python {platform.python_version()}, numpy {np.__version__}, cvxpy {cp.__version__}"
+    )
     t0 = time.perf_counter()
     tuned = autotune(scenario.vehicle, scenario.limits, scenario.certificate, scenario.tuning)
     bounds, gains_doc, _ = bounds_for(scenario, tuned)
-    print(f"gains tuned in {time.perf_counter() - t0:.2f} s: L_p = {bounds.L_p:.4f} m, L_v = {bounds.L_v:.4f} m/s, "
-          f"L_f = {bounds.L_f:.4g} N")  # fmt: skip
+    print(
+        f"gains tuned in {time.perf_counter() - t0:.2f} s: L_p = {bounds.L_p:.4f} m, L_v = {bounds.L_v:.4f} m/s, "
+        f"L_f = {bounds.L_f:.4g} N"
+    )
     margins = (
         [args.margin] if args.margin else ([bounds.L_p] if args.quick else [bounds.L_p, max(SEED_L_P, bounds.L_p)])
     )
@@ -137,22 +151,30 @@ def main(argv: list[str] | None = None) -> int:
         def ratio(x: float, ref: float) -> str:
             return f"{x / ref:.2f}x seed"
 
-        print(f"  tube        {med('boxes'):5.0f} boxes (seed {SEED_BOXES})  {med('tube_s'):.4f} s wall "
-              f"({ratio(med('tube_s'), SEED_TUBE_S)}), {med('tube_cpu'):.4f} s CPU")  # fmt: skip
-        print(f"  growth rule T = {med('T_growth'):7.2f} s ({ratio(med('T_growth'), SEED_T)}, k = {med('steps'):.0f})  "
-              f"Algorithm 2 alone {med('alg2_s'):.3f} s wall ({ratio(med('alg2_s'), SEED_TRAJ_S)}), "
-              f"{med('alg2_cpu'):.3f} s CPU ({ratio(med('alg2_cpu'), SEED_TRAJ_S)})")  # fmt: skip
+        print(
+            f"  tube        {med('boxes'):5.0f} boxes (seed {SEED_BOXES})  {med('tube_s'):.4f} s wall "
+            f"({ratio(med('tube_s'), SEED_TUBE_S)}), {med('tube_cpu'):.4f} s CPU"
+        )
+        print(
+            f"  growth rule T = {med('T_growth'):7.2f} s ({ratio(med('T_growth'), SEED_T)}, k = {med('steps'):.0f})  "
+            f"Algorithm 2 alone {med('alg2_s'):.3f} s wall ({ratio(med('alg2_s'), SEED_TRAJ_S)}), "
+            f"{med('alg2_cpu'):.3f} s CPU ({ratio(med('alg2_cpu'), SEED_TRAJ_S)})"
+        )
         print(f"  exact scale T = {med('T_scale'):7.2f} s ({ratio(med('T_scale'), SEED_T)})")
-        print(f"  search      T = {med('T_search'):7.2f} s ({ratio(med('T_search'), SEED_T)})  "
-              f"+{med('search_s'):.3f} s wall; growth + search {med('growth_s') + med('search_s'):.3f} s "
-              f"({ratio(med('growth_s') + med('search_s'), SEED_TRAJ_S)}), {med('traj_cpu'):.3f} s CPU, "
-              f"{med('solves'):.0f} solves")  # fmt: skip
+        print(
+            f"  search      T = {med('T_search'):7.2f} s ({ratio(med('T_search'), SEED_T)})  "
+            f"+{med('search_s'):.3f} s wall; growth + search {med('growth_s') + med('search_s'):.3f} s "
+            f"({ratio(med('growth_s') + med('search_s'), SEED_TRAJ_S)}), {med('traj_cpu'):.3f} s CPU, "
+            f"{med('solves'):.0f} solves"
+        )
         print(
             f"  verify_plan {med('claims'):.0f} claims hold on every plan (growth and search), {med('verify_s'):.3f} s"
         )
         for r in rows[:5]:
-            print(f"    seed {r['seed']:.0f}: {r['boxes']:.0f} boxes {r['tube_s']:.3f} s | T {r['T_growth']:.1f} -> {r['T_scale']:.1f} "
-                  f"-> {r['T_search']:.1f} s | {r['growth_s']:.3f} + {r['search_s']:.3f} s")  # fmt: skip
+            print(
+                f"    seed {r['seed']:.0f}: {r['boxes']:.0f} boxes {r['tube_s']:.3f} s | T {r['T_growth']:.1f} -> {r['T_scale']:.1f} "
+                f"-> {r['T_search']:.1f} s | {r['growth_s']:.3f} + {r['search_s']:.3f} s"
+            )
     return 0
 
 

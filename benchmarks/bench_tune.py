@@ -82,8 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{statistics.fmean(p[3] for p in peer):.0f} evaluations"
     )
 
-    print(f"{'method':<21}{'wall s':>8}{'CPU s':>8}{'min CPU':>9}{'L_p best':>10}{'L_p worst':>10}{'evals':>7}"
-          f"{'seed/ours':>11}{'peer/ours':>11}")  # fmt: skip
+    print(
+        f"{'method':<21}{'wall s':>8}{'CPU s':>8}{'min CPU':>9}{'L_p best':>10}{'L_p worst':>10}{'evals':>7}"
+        f"{'seed/ours':>11}{'peer/ours':>11}"
+    )
     for method in METHODS:
         walls: list[float] = []
         cpus: list[float] = []
@@ -112,9 +114,14 @@ def main(argv: list[str] | None = None) -> int:
         f"L_v={b.L_v:.5f} m/s L_f={b.L_f:.5f} N V2_bar={b.V2_bar:.4e}"
     )
     old = theorem_421_bound(
-        vehicle, g, b.c1, b.c2, V0=b.V1_bar + b.V2_bar, B=vehicle.mass * float(np.linalg.norm(limits.a_max_arr)),
+        vehicle,
+        g,
+        b.c1,
+        b.c2,
+        V0=b.V1_bar + b.V2_bar,
+        B=vehicle.mass * float(np.linalg.norm(limits.a_max_arr)),
         psi_bar=cert.psi_bar,
-    )  # fmt: skip
+    )
     print(
         f"older bound of Theorem 4.2.1 (4.14) at these gains, V(0) = V1_bar + V2_bar: {old.e_p_max:.4f} m "
         f"(conditions {'hold' if old.conditions_hold else 'fail: ' + '; '.join(old.failed)})"

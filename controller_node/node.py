@@ -106,20 +106,30 @@ class ControllerNode:
             exclusive_minimum=0.0,
         )
         est = VelocityEstimatorConfig(
-            position_noise=param("estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0),
-            accel_noise=param("estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0),
-            rate_time_constant=param("estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0),
-        )  # fmt: skip
+            position_noise=param(
+                "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
+            ),
+            accel_noise=param(
+                "estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0
+            ),
+            rate_time_constant=param(
+                "estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0
+            ),
+        )
 
         self.scenario = load_scenario(scenario_name)
         self.vehicle = self.scenario.vehicle
         self.body_frame = self.child_frame_id or default_child_frame(node.namespace)
         self.supervisor = Supervisor(
             SupervisorConfig(
-                pose_timeout_s=pose_timeout, arm_hold_s=arm_hold, arm_timeout_s=arm_timeout,
-                failsafe_on_violation=on_violation, failsafe_thrust_ratio=fs_ratio, failsafe_descent_s=fs_descent,
+                pose_timeout_s=pose_timeout,
+                arm_hold_s=arm_hold,
+                arm_timeout_s=arm_timeout,
+                failsafe_on_violation=on_violation,
+                failsafe_thrust_ratio=fs_ratio,
+                failsafe_descent_s=fs_descent,
             )
-        )  # fmt: skip
+        )
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
         self.estimator = VelocityEstimator(est)
         self.trajectory: messages.TrajectoryCommand | None = None
@@ -349,9 +359,14 @@ class ControllerNode:
             # The controller reports the uniform bound; the monitor the time-varying one (4.57).
             values.update(l_p=traj.bounds.L_p, l_v=traj.bounds.L_v, bound=traj.bounds.L_p)
         msg = messages.tracking_status_msg(
-            self.node, t, frame_id=self.frame_id, state=int(sup.mode), detail=detail,
-            trajectory_time=-1.0 if tt is None else tt, **values,
-        )  # fmt: skip
+            self.node,
+            t,
+            frame_id=self.frame_id,
+            state=int(sup.mode),
+            detail=detail,
+            trajectory_time=-1.0 if tt is None else tt,
+            **values,
+        )
         self.pub_status.publish(msg)
 
     def _report_mode(self) -> None:

@@ -121,9 +121,21 @@ class LinkConfig:
             raise ParameterError(
                 "failsafe_action", f"must be one of {list(FAILSAFE_ACTIONS)}, got {self.failsafe_action!r}"
             )
-        for name in ("rate_hz", "pose_timeout_s", "status_timeout_s", "command_timeout_s", "link_timeout_s",
-                     "land_duration_s", "approach_speed", "approach_min_s", "position_error_limit",
-                     "velocity_error_limit", "bench_max_lift_m", "motor_power_rate_hz", "connect_timeout_s"):  # fmt: skip
+        for name in (
+            "rate_hz",
+            "pose_timeout_s",
+            "status_timeout_s",
+            "command_timeout_s",
+            "link_timeout_s",
+            "land_duration_s",
+            "approach_speed",
+            "approach_min_s",
+            "position_error_limit",
+            "velocity_error_limit",
+            "bench_max_lift_m",
+            "motor_power_rate_hz",
+            "connect_timeout_s",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise ParameterError(name, f"must be a finite number > 0, got {v!r}")
@@ -339,15 +351,23 @@ class CrazyflieLink:
         self._log = log or (lambda level, text: None)
         self.supervisor = Supervisor(
             SupervisorConfig(
-                pose_timeout_s=config.pose_timeout_s, arm_hold_s=0.0, failsafe_on_violation=config.failsafe_on_violation,
+                pose_timeout_s=config.pose_timeout_s,
+                arm_hold_s=0.0,
+                failsafe_on_violation=config.failsafe_on_violation,
                 failsafe_descent_s=config.land_duration_s,
             )
-        )  # fmt: skip
+        )
         self.trajectory: DesiredTrajectory | None = None
         self.gains: ControlGains | None = None
         self.configured: dict[str, float] = {}
-        self.counts = {"setpoints": 0, "extposes": 0, "pwm_packets": 0, "pwm_saturated": 0, "motor_writes": 0,
-                       "ignored_trajectories": 0}  # fmt: skip
+        self.counts = {
+            "setpoints": 0,
+            "extposes": 0,
+            "pwm_packets": 0,
+            "pwm_saturated": 0,
+            "motor_writes": 0,
+            "ignored_trajectories": 0,
+        }
         self._pose: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self._first_z: float | None = None
         self._status: tuple[float, int] | None = None  # (receipt time, controller state)
@@ -368,9 +388,13 @@ class CrazyflieLink:
         cfg = self.config
         if cfg.mode == "onboard":
             fw = lee_firmware_gains(
-                gains, self.vehicle, position_error_limit=cfg.position_error_limit,
-                velocity_error_limit=cfg.velocity_error_limit, L_p=L_p, L_v=L_v,
-            )  # fmt: skip
+                gains,
+                self.vehicle,
+                position_error_limit=cfg.position_error_limit,
+                velocity_error_limit=cfg.velocity_error_limit,
+                L_p=L_p,
+                L_v=L_v,
+            )
             params = fw.parameters()
             missing = [n for n in params if not self.radio.has_param(n)]
             if missing:
@@ -414,8 +438,14 @@ class CrazyflieLink:
 
     # ------------------------------------------------------------------ events (node thread)
 
-    def on_trajectory(self, now: float, trajectory: DesiredTrajectory, gains: ControlGains,
-                      L_p: float | None = None, L_v: float | None = None) -> bool:  # fmt: skip
+    def on_trajectory(
+        self,
+        now: float,
+        trajectory: DesiredTrajectory,
+        gains: ControlGains,
+        L_p: float | None = None,
+        L_v: float | None = None,
+    ) -> bool:
         """A validated, certified trajectory. Accepted only while WAITING (configures the firmware once)."""
         if self.supervisor.mode != FlightMode.WAITING:
             self.counts["ignored_trajectories"] += 1
@@ -436,8 +466,11 @@ class CrazyflieLink:
         if self.config.forward_pose and self.config.mode != "motor_power_set" and self.radio.lost_reason is None:
             self.radio.send_extpose(self._pose[1], self._pose[2])
             self.counts["extposes"] += 1
-        if (self.config.mode == "motor_power_set" and self.supervisor.mode != FlightMode.FAILSAFE
-                and float(p[2]) - self._first_z > self.config.bench_max_lift_m):  # fmt: skip
+        if (
+            self.config.mode == "motor_power_set"
+            and self.supervisor.mode != FlightMode.FAILSAFE
+            and float(p[2]) - self._first_z > self.config.bench_max_lift_m
+        ):
             self.failsafe(now, f"bench test: the vehicle rose {float(p[2]) - self._first_z:.3f} m (> bench_max_lift_m)")
 
     def on_controller_status(self, now: float, state: int, stamp: float, trajectory_time: float, detail: str) -> None:

@@ -93,8 +93,9 @@ class CrazyflieLinkNode:
             cflib_radio.connect(self.config.connect_timeout_s)
             radio = cflib_radio
         levels = {"info": log.info, "warning": log.warning, "error": log.error}
-        self.link = CrazyflieLink(self.config, self.scenario.vehicle, radio, clock=time.monotonic,
-                                  log=lambda level, text: levels[level](text))  # fmt: skip
+        self.link = CrazyflieLink(
+            self.config, self.scenario.vehicle, radio, clock=time.monotonic, log=lambda level, text: levels[level](text)
+        )
         self._reported = (self.link.supervisor.mode, self.link.supervisor.reason)
         self.pub_status = node.create_publisher(messages.TRACKING_STATUS, "link_status", qos.DEFAULT)
         node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA)

@@ -609,8 +609,16 @@ class NatNetReceiver:
 
     def __post_init__(self) -> None:
         self.version = self.config.version
-        for k in ("frames", "model_definitions", "server_info", "other", "truncated", "malformed", "unsupported",
-                  "no_version"):  # fmt: skip
+        for k in (
+            "frames",
+            "model_definitions",
+            "server_info",
+            "other",
+            "truncated",
+            "malformed",
+            "unsupported",
+            "no_version",
+        ):
             self.counts.setdefault(k, 0)
 
     @property

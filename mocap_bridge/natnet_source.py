@@ -90,11 +90,15 @@ class NatNetSource:
         )
         self.receiver = NatNetReceiver(
             NatNetConfig(
-                server_address=server, local_address=local, multicast=bool(multicast), multicast_group=group,
-                command_port=int(cmd_port), data_port=int(data_port),
+                server_address=server,
+                local_address=local,
+                multicast=bool(multicast),
+                multicast_group=group,
+                command_port=int(cmd_port),
+                data_port=int(data_port),
                 version=NatNetVersion.parse(version) if version else None,
             )
-        )  # fmt: skip
+        )
         self._body_id = int(body_id) if int(body_id) >= 0 else None
         if self._body_id is None and not self.body:
             raise ParameterError("body_name", "empty: set body_name (Motive's rigid body name) or natnet_body_id")

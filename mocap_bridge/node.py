@@ -112,10 +112,16 @@ class MocapBridge:
             "stats_period_s", 5.0, "period of the rejection summary log [s]", exclusive_minimum=0.0
         )
         est = VelocityEstimatorConfig(
-            position_noise=param("estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0),
-            accel_noise=param("estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0),
-            rate_time_constant=param("estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0),
-        )  # fmt: skip
+            position_noise=param(
+                "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
+            ),
+            accel_noise=param(
+                "estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0
+            ),
+            rate_time_constant=param(
+                "estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0
+            ),
+        )
         self.body = body or default_child_frame(node.namespace)
         self.child_frame_id = child or self.body
         if source is None:

@@ -67,8 +67,12 @@ class PoseSource(Protocol):
 
 def _raw(t: float, body: str, pose: Any) -> RawPose:
     o = pose.orientation
-    return RawPose(t, body, np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float),
-                   np.array([o.x, o.y, o.z, o.w], dtype=float))  # fmt: skip
+    return RawPose(
+        t,
+        body,
+        np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float),
+        np.array([o.x, o.y, o.z, o.w], dtype=float),
+    )
 
 
 class PoseStampedSource:

@@ -76,7 +76,12 @@ class MonitorNode:
             False,
             "count ||e_p|| > norm_p L(t) as a VIOLATION (false: log it as a warning; L_p, L_v always count)",
         )
-        self.quat_tol: float = param("quaternion_tolerance", messages.QUATERNION_TOL, "| ||q|| - 1 | above this is invalid", exclusive_minimum=0.0)  # fmt: skip
+        self.quat_tol: float = param(
+            "quaternion_tolerance",
+            messages.QUATERNION_TOL,
+            "| ||q|| - 1 | above this is invalid",
+            exclusive_minimum=0.0,
+        )
         self.scenario = load_scenario(scenario_name)
         self.estimator = VelocityEstimator()
         self.trajectory: messages.TrajectoryCommand | None = None
@@ -205,9 +210,15 @@ class MonitorNode:
             self.node.logger.info(f"V1(0), V2(0) taken {tt:.4f} s after the tracking start: {v1:.4g}, {v2:.4g}")
         ep, ev = float(np.linalg.norm(e.e_p[0])), float(np.linalg.norm(e.e_v[0]))
         values = {
-            "e_p": ep, "e_v": ev, "e_r": float(np.linalg.norm(e.e_R[0])), "e_w": float(np.linalg.norm(e.e_w[0])),
-            "v1": v1, "v2": v2, "l_p": b.L_p, "l_v": b.L_v,
-        }  # fmt: skip
+            "e_p": ep,
+            "e_v": ev,
+            "e_r": float(np.linalg.norm(e.e_R[0])),
+            "e_w": float(np.linalg.norm(e.e_w[0])),
+            "v1": v1,
+            "v2": v2,
+            "l_p": b.L_p,
+            "l_v": b.L_v,
+        }
         bound = b.L_p
         if tt is not None and self.x0y0 is not None:
             bound = float(b.norm_p * b.L(self.x0y0[0], self.x0y0[1], tt))
@@ -279,9 +290,14 @@ class MonitorNode:
         self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None
     ) -> None:
         msg = messages.tracking_status_msg(
-            self.node, t, frame_id=self.frame_id, state=int(mode), detail=detail,
-            trajectory_time=-1.0 if tt is None else tt, **(values or {}),
-        )  # fmt: skip
+            self.node,
+            t,
+            frame_id=self.frame_id,
+            state=int(mode),
+            detail=detail,
+            trajectory_time=-1.0 if tt is None else tt,
+            **(values or {}),
+        )
         self.pub.publish(msg)
 
 

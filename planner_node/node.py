@@ -64,7 +64,9 @@ class PlannerNode:
         self.per_segment: int = param(
             "path_samples_per_segment", 20, "nav_msgs/Path samples per Bezier segment", minimum=1
         )
-        self.start_delay: float = param("start_delay_s", 0.0, "earliest tracking start after publishing [s] (0: when armed)", minimum=0.0)  # fmt: skip
+        self.start_delay: float = param(
+            "start_delay_s", 0.0, "earliest tracking start after publishing [s] (0: when armed)", minimum=0.0
+        )
 
         log = node.logger
         self.scenario: Scenario = load_scenario(scenario_name)
@@ -116,12 +118,21 @@ class PlannerNode:
         _, points = curve.sample(self.per_segment)
         self.pub_markers.publish(
             messages.plan_markers_msg(
-                node, stamp=stamp, frame_id=frame, tube_lower=lo, tube_upper=hi, obstacles_lower=olo,
-                obstacles_upper=ohi, margin=plan.margin, target_lower=np.asarray(sc.target.lower),
-                target_upper=np.asarray(sc.target.upper), trajectory_points=points,
-                domain_lower=np.asarray(sc.domain.lower), domain_upper=np.asarray(sc.domain.upper),
+                node,
+                stamp=stamp,
+                frame_id=frame,
+                tube_lower=lo,
+                tube_upper=hi,
+                obstacles_lower=olo,
+                obstacles_upper=ohi,
+                margin=plan.margin,
+                target_lower=np.asarray(sc.target.lower),
+                target_upper=np.asarray(sc.target.upper),
+                trajectory_points=points,
+                domain_lower=np.asarray(sc.domain.lower),
+                domain_upper=np.asarray(sc.domain.upper),
             )
-        )  # fmt: skip
+        )
         node.logger.info("published safe_tube, trajectory, path and markers (latched)")
 
 

@@ -438,9 +438,23 @@ def test_record_500hz_reliable_topic_loses_nothing(dds_env: dict[str, str], tmp_
     try:
         with peers() as running:
             pub = Peer(
-                dds_env, "pub", "--topic", "/bench/pose", "--qos", "default", "--count", str(n), "--rate", "500",
-                "--wait-match", "1", "--until-unmatched", "--timeout", "240", name="pub",
-            )  # fmt: skip
+                dds_env,
+                "pub",
+                "--topic",
+                "/bench/pose",
+                "--qos",
+                "default",
+                "--count",
+                str(n),
+                "--rate",
+                "500",
+                "--wait-match",
+                "1",
+                "--until-unmatched",
+                "--timeout",
+                "240",
+                name="pub",
+            )
             running.append(pub)
             pub.wait_event("matched", timeout=120)  # the recorder discovered it and subscribed
             t_first = time.time_ns()
@@ -512,22 +526,60 @@ def test_record_all_follows_publishers_qos_and_late_topics(dds_env: dict[str, st
         with peers() as running:
             # Latched before the recorder exists: it must still get the sample (transient local).
             latched = Peer(
-                dds_env, "pub", "--topic", "/quadsafe/latched", "--qos", "latched", "--count", "1",
-                "--until-unmatched", "--timeout", "240", name="latched",
-            )  # fmt: skip
+                dds_env,
+                "pub",
+                "--topic",
+                "/quadsafe/latched",
+                "--qos",
+                "latched",
+                "--count",
+                "1",
+                "--until-unmatched",
+                "--timeout",
+                "240",
+                name="latched",
+            )
             running.append(latched)
             latched.wait_event("done", timeout=120)
             assert foreign.stdout is not None and foreign.stdout.readline().strip() == "ready"
             rec = Recorder(dds_env, out, "-a")
             # Topics that appear while recording; each waits until the recorder subscribed.
             reliable = Peer(
-                dds_env, "pub", "--topic", "/late/pose", "--qos", "default", "--count", "200", "--rate", "200",
-                "--wait-match", "1", "--until-unmatched", "--timeout", "240", name="reliable",
-            )  # fmt: skip
+                dds_env,
+                "pub",
+                "--topic",
+                "/late/pose",
+                "--qos",
+                "default",
+                "--count",
+                "200",
+                "--rate",
+                "200",
+                "--wait-match",
+                "1",
+                "--until-unmatched",
+                "--timeout",
+                "240",
+                name="reliable",
+            )
             sensor = Peer(
-                dds_env, "pub", "--topic", "/late/sensor", "--qos", "sensor", "--count", "200", "--rate", "200",
-                "--wait-match", "1", "--until-unmatched", "--timeout", "240", name="sensor",
-            )  # fmt: skip
+                dds_env,
+                "pub",
+                "--topic",
+                "/late/sensor",
+                "--qos",
+                "sensor",
+                "--count",
+                "200",
+                "--rate",
+                "200",
+                "--wait-match",
+                "1",
+                "--until-unmatched",
+                "--timeout",
+                "240",
+                name="sensor",
+            )
             running += [reliable, sensor]
             assert reliable.wait_event("done", timeout=180)["acked"]
             sensor.wait_event("done", timeout=180)

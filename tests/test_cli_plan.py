@@ -30,10 +30,23 @@ def planned(tmp_path_factory: pytest.TempPathFactory, gains_path: Path) -> tuple
     out = tmp_path_factory.mktemp("plan")
     plan, png = out / "PLAN.json", out / "plan.png"
     proc = subprocess.run(
-        [sys.executable, "-m", "quadsafe_ros", "plan", "seed_5m", "--gains", str(gains_path), "--out", str(plan),
-         "--plot", str(png)],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "quadsafe_ros",
+            "plan",
+            "seed_5m",
+            "--gains",
+            str(gains_path),
+            "--out",
+            str(plan),
+            "--plot",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     return plan, png, proc.stdout
 

@@ -59,10 +59,26 @@ def test_tune_bad_scenario_exits_2_naming_the_key(workdir, capsys):
 def test_certify_a_plan_writes_cert_and_plots(workdir, gains_path, plan_path, capsys):
     cert = workdir / "CERT.json"
     plots = workdir / "plots"
-    rc = main([
-        "certify", str(plan_path), "--gains", str(gains_path), "--runs", "3", "--seed", "2", "--out", str(cert),
-        "--t-final", "3", "--plot", str(plots), "--plot-points", "20000",
-    ])  # fmt: skip
+    rc = main(
+        [
+            "certify",
+            str(plan_path),
+            "--gains",
+            str(gains_path),
+            "--runs",
+            "3",
+            "--seed",
+            "2",
+            "--out",
+            str(cert),
+            "--t-final",
+            "3",
+            "--plot",
+            str(plots),
+            "--plot-points",
+            "20000",
+        ]
+    )
     out = capsys.readouterr().out
     assert rc == 0, out
     assert out.splitlines()[0].startswith("CERTIFIED: 3/3 runs")

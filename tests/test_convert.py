@@ -199,12 +199,22 @@ def test_path_and_markers_show_the_plan() -> None:
     lo, hi = np.array([[-1.0, -1.0, 0.5]]), np.array([[-0.1, -0.2, 1.2]])
     arr = wire(
         messages.plan_markers_msg(
-            F, stamp=1.0, frame_id="world", tube_lower=lo, tube_upper=hi, obstacles_lower=olo, obstacles_upper=ohi,
-            margin=0.2, target_lower=LAB.target.lower, target_upper=LAB.target.upper,
-            trajectory_points=curve.sample(8)[1], domain_lower=LAB.domain.lower, domain_upper=LAB.domain.upper,
+            F,
+            stamp=1.0,
+            frame_id="world",
+            tube_lower=lo,
+            tube_upper=hi,
+            obstacles_lower=olo,
+            obstacles_upper=ohi,
+            margin=0.2,
+            target_lower=LAB.target.lower,
+            target_upper=LAB.target.upper,
+            trajectory_points=curve.sample(8)[1],
+            domain_lower=LAB.domain.lower,
+            domain_upper=LAB.domain.upper,
         ),
         messages.MARKER_ARRAY,
-    )  # fmt: skip
+    )
     M = types.idl_class(messages.MARKER)
     assert arr.markers[0].action == M.DELETEALL  # a new plan clears the old one in RViz
     by_ns = {m.ns: m for m in arr.markers[1:]}

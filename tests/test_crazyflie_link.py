@@ -78,8 +78,9 @@ class Rig:
         self.now = 1000.0
         self.sent: list[str] = []
 
-    def run(self, n: int, pose: Any = None, status: tuple[int, float] | None = None, pace: bool = False,
-            pwm: Any = None) -> None:  # fmt: skip
+    def run(
+        self, n: int, pose: Any = None, status: tuple[int, float] | None = None, pace: bool = False, pwm: Any = None
+    ) -> None:
         """n periods of 10 ms: a pose (unless None), the controller status (state, trajectory time),
         a motor command (pwm modes), then a step."""
         for _ in range(n):
@@ -448,8 +449,12 @@ def test_sigterm_runs_the_failsafe_and_exits(peer: CrtpPeer, dds_domain_env: dic
     env = {**os.environ, **dds_domain_env}
     proc = subprocess.Popen(
         [sys.executable, "-m", "crazyflie_link.node", "--ros-args", "-r", "__ns:=/cf1", "-p", f"uri:={peer.uri}"],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO,
-    )  # fmt: skip
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=REPO,
+    )
     try:
         assert peer.wait(lambda: peer.param_reads >= len(peer.names), 30.0)  # fully connected
         time.sleep(1.0)  # node set up and spinning

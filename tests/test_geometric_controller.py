@@ -53,9 +53,15 @@ class Wiggle:
         d = [self.amp * self.w**k * np.sin(arg + k * np.pi / 2) for k in range(5)]
         ts = t[:, 0]
         return FlatOutput(
-            d[0] + self.c, d[1], d[2], d[3], d[4],
-            0.6 * np.sin(0.8 * ts), 0.48 * np.cos(0.8 * ts), -0.384 * np.sin(0.8 * ts),
-        )  # fmt: skip
+            d[0] + self.c,
+            d[1],
+            d[2],
+            d[3],
+            d[4],
+            0.6 * np.sin(0.8 * ts),
+            0.48 * np.cos(0.8 * ts),
+            -0.384 * np.sin(0.8 * ts),
+        )
 
 
 def _perturbed_states(traj: Wiggle, t: float, n: int, seed: int) -> QuadState:

@@ -30,10 +30,32 @@ from quadsafe_ros.trajectories.flat_output import FlatOutput
 
 # The parameter names of PARAM_GROUP_START(ctrlLee) in controller_lee.c (firmware master).
 FIRMWARE_CTRLLEE_PARAMS = {
-    "KR_x", "KR_y", "KR_z", "KI_x", "KI_y", "KI_z", "Kw_x", "Kw_y", "Kw_z", "J_x", "J_y", "J_z",
-    "Kpos_Px", "Kpos_Py", "Kpos_Pz", "Kpos_P_limit", "Kpos_Dx", "Kpos_Dy", "Kpos_Dz", "Kpos_D_limit",
-    "Kpos_Ix", "Kpos_Iy", "Kpos_Iz", "Kpos_I_limit", "mass",
-}  # fmt: skip
+    "KR_x",
+    "KR_y",
+    "KR_z",
+    "KI_x",
+    "KI_y",
+    "KI_z",
+    "Kw_x",
+    "Kw_y",
+    "Kw_z",
+    "J_x",
+    "J_y",
+    "J_z",
+    "Kpos_Px",
+    "Kpos_Py",
+    "Kpos_Pz",
+    "Kpos_P_limit",
+    "Kpos_Dx",
+    "Kpos_Dy",
+    "Kpos_Dz",
+    "Kpos_D_limit",
+    "Kpos_Ix",
+    "Kpos_Iy",
+    "Kpos_Iz",
+    "Kpos_I_limit",
+    "mass",
+}
 
 gain = st.floats(1e-4, 1.0)
 mass = st.floats(0.02, 2.0)

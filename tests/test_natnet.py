@@ -233,8 +233,9 @@ def _pump(rx: NatNetReceiver, motive: FakeMotive | None, until: Any, timeout: fl
 
 
 def test_unicast_stream_with_bad_packets_keeps_running(motive: FakeMotive) -> None:
-    rx = NatNetReceiver(NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False,
-                                     command_port=motive.port))  # fmt: skip
+    rx = NatNetReceiver(
+        NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False, command_port=motive.port)
+    )
     rx.open()
     try:
         ev = _pump(rx, motive, lambda e: any(isinstance(x, ModelDefinitions) for x in e))
@@ -262,8 +263,9 @@ def test_unicast_stream_with_bad_packets_keeps_running(motive: FakeMotive) -> No
 
 
 def test_frames_before_the_version_is_known_are_counted(motive: FakeMotive) -> None:
-    rx = NatNetReceiver(NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False,
-                                     command_port=motive.port))  # fmt: skip
+    rx = NatNetReceiver(
+        NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False, command_port=motive.port)
+    )
     rx.open()
     try:
         rx.poll(time.monotonic())
@@ -319,8 +321,16 @@ def test_multicast_stream_on_loopback(motive: FakeMotive) -> None:
     group, port = "239.255.42.99", 21511 + (int(time.time() * 1000) % 1000)
     if not _loopback_multicast_works(group, port + 1):
         pytest.skip("this machine does not route multicast on the loopback interface")
-    rx = NatNetReceiver(NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=True,
-                                     multicast_group=group, data_port=port, command_port=motive.port))  # fmt: skip
+    rx = NatNetReceiver(
+        NatNetConfig(
+            server_address="127.0.0.1",
+            local_address="127.0.0.1",
+            multicast=True,
+            multicast_group=group,
+            data_port=port,
+            command_port=motive.port,
+        )
+    )
     rx.open()
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
@@ -354,8 +364,17 @@ def _bridge(motive: FakeMotive, *params: str) -> tuple[Any, Any, dict[str, Any]]
     from mocap_bridge.natnet_source import NatNetSource
     from mocap_bridge.node import MocapBridge
 
-    args = ["-p", "natnet_server_address:=127.0.0.1", "-p", "natnet_local_address:=127.0.0.1",
-            "-p", "natnet_multicast:=false", "-p", f"natnet_command_port:={motive.port}", *params]  # fmt: skip
+    args = [
+        "-p",
+        "natnet_server_address:=127.0.0.1",
+        "-p",
+        "natnet_local_address:=127.0.0.1",
+        "-p",
+        "natnet_multicast:=false",
+        "-p",
+        f"natnet_command_port:={motive.port}",
+        *params,
+    ]
     node = make_node("mocap_bridge", *args)
     source = NatNetSource("", "cf1")
     bridge = MocapBridge(node, source=source)
@@ -385,8 +404,10 @@ def test_bridge_relays_only_the_chosen_tracked_body(motive: FakeMotive, bridge_e
     bridge, source, taps = _bridge(motive, "-p", "up_axis:=y_up")
     try:
         assert spin_until_model(bridge, motive, source)
-        good = [_frame(number=k, t=1.0 + 0.01 * k, bodies=[Body(2), Body(1, (0.001 * k, 1.0, -0.5))]).packet((3, 1))
-                for k in range(30)]  # fmt: skip
+        good = [
+            _frame(number=k, t=1.0 + 0.01 * k, bodies=[Body(2), Body(1, (0.001 * k, 1.0, -0.5))]).packet((3, 1))
+            for k in range(30)
+        ]
         bad = [  # one 10 ms slot each, as the good frames: Motive's clock and ours advance together
             _frame(number=30, t=1.30, bodies=[Body(2)]).packet((3, 1)),  # body missing
             _frame(number=31, t=1.31, bodies=[Body(1, valid=False)]).packet((3, 1)),  # untracked
@@ -396,8 +417,10 @@ def test_bridge_relays_only_the_chosen_tracked_body(motive: FakeMotive, bridge_e
             _frame(number=33, t=1.20, bodies=[Body(1, (0.02, 1.0, -0.5))]).packet((3, 1)),  # older stamp
             _frame(number=34, t=1.36, bodies=[Body(1, (9.0, 1.0, -0.5))]).packet((3, 1)),  # teleport
         ]
-        after = [_frame(number=40 + k, t=1.37 + 0.01 * k, bodies=[Body(1, (0.030 + 0.001 * k, 1.0, -0.5))]).packet((3, 1))
-                 for k in range(5)]  # fmt: skip
+        after = [
+            _frame(number=40 + k, t=1.37 + 0.01 * k, bodies=[Body(1, (0.030 + 0.001 * k, 1.0, -0.5))]).packet((3, 1))
+            for k in range(5)
+        ]
         assert _stream(bridge, motive, good + bad + after, lambda: bridge.counts["accepted"] >= 35)
         c = bridge.counts
         assert c["accepted"] == 35 and len(taps["pub_pose"].sent) == 35
@@ -421,8 +444,10 @@ def test_bridge_relays_only_the_chosen_tracked_body(motive: FakeMotive, bridge_e
 def test_bridge_by_id_and_unknown_name(motive: FakeMotive, bridge_env: None) -> None:
     bridge, source, _ = _bridge(motive, "-p", "natnet_body_id:=2", "-p", "natnet_version:='3.1'")
     try:
-        frames = [_frame(number=k, t=0.01 * k, bodies=[Body(1), Body(2, (0.0, 0.0, 1.0 + 0.001 * k))]).packet((3, 1))
-                  for k in range(10)]  # fmt: skip
+        frames = [
+            _frame(number=k, t=0.01 * k, bodies=[Body(1), Body(2, (0.0, 0.0, 1.0 + 0.001 * k))]).packet((3, 1))
+            for k in range(10)
+        ]
         assert _stream(bridge, motive, [b"x"] + frames, lambda: bridge.counts["accepted"] >= 10)
         assert bridge.counts["other_body"] == 10
     finally:

@@ -310,8 +310,12 @@ def test_sigterm_publishes_the_stop_command_before_exiting(domain: dict[str, str
     probe.create_subscription(messages.TRACKING_STATUS, "controller_status", got["status"].append, qos.DEFAULT)
     proc = subprocess.Popen(
         [sys.executable, "-m", "quadsafe_ros", "node", "controller", "--ros-args", "-r", f"__ns:={NS}"],
-        env=domain, cwd=REPO_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        env=domain,
+        cwd=REPO_ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     pose_pub = probe.create_publisher(messages.POSE, "pose", qos.DEFAULT)
 
     def answered() -> bool:  # the controller spins (it answers poses) before we signal it

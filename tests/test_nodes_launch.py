@@ -99,8 +99,13 @@ def test_the_launch_file_starts_only_installed_executables_with_their_params_fil
     scripts = console_scripts()
     nodes = launch_nodes(LAUNCH / "quadsafe.launch.py")
     assert {n["executable"] for n in nodes} == {
-        "planner_node", "sim_node", "controller_node", "monitor_node", "mocap_bridge", "crazyflie_link"
-    }  # fmt: skip
+        "planner_node",
+        "sim_node",
+        "controller_node",
+        "monitor_node",
+        "mocap_bridge",
+        "crazyflie_link",
+    }
     for n in nodes:
         assert n["package"] == "quadsafe_ros" and n["executable"] in scripts
         assert (CONFIG / f"{n['name']}.yaml").is_file()  # config/<node name>.yaml is its default params file
@@ -125,8 +130,17 @@ def test_package_xml_is_format_3_ament_python_with_the_runtime_dependencies() ->
     root = ET.parse(PKG / "package.xml").getroot()
     assert root.get("format") == "3" and root.findtext("name") == "quadsafe_ros"
     deps = {e.text for e in root.findall("exec_depend")}
-    for dep in ("rclpy", "quadsafe_msgs", "geometry_msgs", "nav_msgs", "visualization_msgs", "rosgraph_msgs",
-                "python3-numpy", "python3-scipy", "python3-yaml"):  # fmt: skip
+    for dep in (
+        "rclpy",
+        "quadsafe_msgs",
+        "geometry_msgs",
+        "nav_msgs",
+        "visualization_msgs",
+        "rosgraph_msgs",
+        "python3-numpy",
+        "python3-scipy",
+        "python3-yaml",
+    ):
         assert dep in deps
     assert root.find("export/build_type").text == "ament_python"
     msgs = ET.parse(REPO / "msg_defs" / "quadsafe_msgs" / "package.xml").getroot()

@@ -80,9 +80,14 @@ def test_bad_samples_are_rejected_counted_and_never_relayed(make: Any, log: LogC
     b.on_raw(raw(1.03, [0.5, 0.0, 1.0]))  # 0.5 m in 30 ms = 16.7 m/s > 3 m/s: a teleport
     b.on_raw(raw(1.04, [0.01, 0.0, 1.0]))  # a plausible next sample is accepted
     assert b.counts == {
-        "accepted": 2, "untracked": 0, "other_body": 0, "non_finite": 1, "non_unit_quaternion": 1,
-        "out_of_order": 2, "teleport": 1,
-    }  # fmt: skip
+        "accepted": 2,
+        "untracked": 0,
+        "other_body": 0,
+        "non_finite": 1,
+        "non_unit_quaternion": 1,
+        "out_of_order": 2,
+        "teleport": 1,
+    }
     assert len(taps["pub_pose"].sent) == 2 == len(taps["pub_odom"].sent)
     warns = "\n".join(log.lines("WARN"))
     for reason in ("non_finite", "non_unit_quaternion", "out_of_order", "teleport"):

@@ -50,11 +50,20 @@ def test_sim_and_controller_in_lockstep_track_within_L_p() -> None:
         traj.publish(trajectory_msg(probe, CURVE, bounds))
         sim_time = "use_sim_time:=true"
         procs = {
-            "sim": start(env, "sim", "publish_clock:=true", "lockstep:=true", "real_time_factor:=0.0",
-                         "position_noise_std:=0.0002", "attitude_noise_std:=0.0005", "latency_s:=0.01", "seed:=1"),
+            "sim": start(
+                env,
+                "sim",
+                "publish_clock:=true",
+                "lockstep:=true",
+                "real_time_factor:=0.0",
+                "position_noise_std:=0.0002",
+                "attitude_noise_std:=0.0005",
+                "latency_s:=0.01",
+                "seed:=1",
+            ),
             "controller": start(env, "controller", sim_time),
             "monitor": start(env, "monitor", sim_time),
-        }  # fmt: skip
+        }
         try:
 
             def complete() -> bool:

@@ -53,9 +53,13 @@ def make(domain: dict[str, str]) -> Iterator[Any]:
 
     def build(*ros_args: str, start: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> tuple[SimNode, dict[str, Any]]:
         node = make_node(
-            "sim", "-p", "start_at_trajectory:=false", "-p", f"initial_position:=[{start[0]}, {start[1]}, {start[2]}]",
+            "sim",
+            "-p",
+            "start_at_trajectory:=false",
+            "-p",
+            f"initial_position:=[{start[0]}, {start[1]}, {start[2]}]",
             *ros_args,
-        )  # fmt: skip
+        )
         sim = SimNode(node)
         made.append(sim)
         taps = tap(sim, "pub_pose", "pub_odom", *(["pub_clock"] if sim.pub_clock is not None else []))

@@ -40,14 +40,35 @@ from quadsafe_ros.transport.params import (
 @pytest.mark.parametrize(
     ("text", "value"),
     [
-        ("true", True), ("True", True), ("yes", True), ("on", True), ("Y", True),
-        ("false", False), ("NO", False), ("off", False), ("n", False),
-        ("42", 42), ("-7", -7), ("+5", 5), ("0x1F", 31), ("010", 8), ("0", 0),
-        ("1.5", 1.5), ("1e3", 1000.0), ("-2.5E-1", -0.25), (".5", 0.5), ("5.", 5.0), ("08", 8.0),
-        (".inf", math.inf), ("-.Inf", -math.inf),
-        ("hello", "hello"), ("1_000", "1_000"), ("/cf1/pose", "/cf1/pose"), ("1.2.3", "1.2.3"),
+        ("true", True),
+        ("True", True),
+        ("yes", True),
+        ("on", True),
+        ("Y", True),
+        ("false", False),
+        ("NO", False),
+        ("off", False),
+        ("n", False),
+        ("42", 42),
+        ("-7", -7),
+        ("+5", 5),
+        ("0x1F", 31),
+        ("010", 8),
+        ("0", 0),
+        ("1.5", 1.5),
+        ("1e3", 1000.0),
+        ("-2.5E-1", -0.25),
+        (".5", 0.5),
+        ("5.", 5.0),
+        ("08", 8.0),
+        (".inf", math.inf),
+        ("-.Inf", -math.inf),
+        ("hello", "hello"),
+        ("1_000", "1_000"),
+        ("/cf1/pose", "/cf1/pose"),
+        ("1.2.3", "1.2.3"),
     ],
-)  # fmt: skip
+)
 def test_scalars_are_typed_as_rcl_types_them(text: str, value: object) -> None:
     got = parse_scalar(text)
     assert got == value and type(got) is type(value)
@@ -214,11 +235,17 @@ def test_malformed_params_files_are_clear_errors(tmp_path: Path, text: str, matc
 @pytest.mark.parametrize(
     ("pattern", "fqn", "hit"),
     [
-        ("/**", "/a/b/c", True), ("/**", "/c", True), ("/**/c", "/a/b/c", True), ("/**/c", "/c", True),
-        ("/*/c", "/a/c", True), ("/*/c", "/c", False), ("/a/*", "/a/c", True), ("/c", "/a/c", False),
+        ("/**", "/a/b/c", True),
+        ("/**", "/c", True),
+        ("/**/c", "/a/b/c", True),
+        ("/**/c", "/c", True),
+        ("/*/c", "/a/c", True),
+        ("/*/c", "/c", False),
+        ("/a/*", "/a/c", True),
+        ("/c", "/a/c", False),
         ("/a/c", "/a/c", True),
     ],
-)  # fmt: skip
+)
 def test_node_key_patterns(pattern: str, fqn: str, hit: bool) -> None:
     assert node_pattern_matches(pattern, fqn) is hit
 
@@ -263,8 +290,15 @@ def test_untypable_defaults_are_rejected(default: object) -> None:
 
 def test_param_type_names() -> None:
     assert [param_type(v) for v in (True, 1, 1.0, "s", [True], [1], [1.0], ["s"])] == [
-        "bool", "integer", "double", "string", "bool_array", "integer_array", "double_array", "string_array",
-    ]  # fmt: skip
+        "bool",
+        "integer",
+        "double",
+        "string",
+        "bool_array",
+        "integer_array",
+        "double_array",
+        "string_array",
+    ]
 
 
 # ------------------------------------------------------------------ names
@@ -273,10 +307,14 @@ def test_param_type_names() -> None:
 @pytest.mark.parametrize(
     ("topic", "ns", "expected"),
     [
-        ("pose", "/cf1", "/cf1/pose"), ("pose", "", "/pose"), ("/clock", "/cf1", "/clock"),
-        ("~/status", "/cf1", "/cf1/ctl/status"), ("~", "/", "/ctl"), ("a/b", "cf1", "/cf1/a/b"),
+        ("pose", "/cf1", "/cf1/pose"),
+        ("pose", "", "/pose"),
+        ("/clock", "/cf1", "/clock"),
+        ("~/status", "/cf1", "/cf1/ctl/status"),
+        ("~", "/", "/ctl"),
+        ("a/b", "cf1", "/cf1/a/b"),
     ],
-)  # fmt: skip
+)
 def test_topic_expansion(topic: str, ns: str, expected: str) -> None:
     assert resolve_topic(topic, ns, "ctl") == expected
     assert dds_topic_name(expected) == "rt" + expected

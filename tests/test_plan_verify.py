@@ -54,8 +54,12 @@ def test_seed_plan_passes_every_claim(seed_plan: Plan, seed_scenario) -> None:
     report = verify_plan(seed_plan, seed_scenario)
     assert report.ok, str(report)
     names = {c.name for c in report.claims}
-    for must in ("margin >= L_p", "tube: p_{i+1} in box i", "trajectory: C^4 at every junction",
-                 "trajectory: control points of segment i in box i-1"):  # fmt: skip
+    for must in (
+        "margin >= L_p",
+        "tube: p_{i+1} in box i",
+        "trajectory: C^4 at every junction",
+        "trajectory: control points of segment i in box i-1",
+    ):
         assert must in names
     assert seed_plan.margin == pytest.approx(seed_bounds(seed_scenario).L_p)
     assert seed_plan.T_search is not None and seed_plan.T_search < seed_plan.T_growth

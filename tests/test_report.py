@@ -79,33 +79,60 @@ def flight(
     pwm = np.full((len(t), 4), 39000, dtype=np.int64) + (np.arange(len(t)) % 7)[:, None]
     # The controller's stop at shutdown: one more status (FAILSAFE "shutdown") and PWM all 0.
     return {
-        "t": t, "tt": tt, "p": p, "speed": speed, "e_p": e_p, "e_v": 0.5 * e_p,
-        "bound": np.full(len(t), BOUNDS.L_p), "state": state,
-        "c_t": np.r_[t, t[-1]], "c_state": np.r_[state, int(FlightMode.FAILSAFE)],
-        "c_tt": np.r_[tt, tt[-1]], "c_detail": [*detail, "shutdown: motors stopped"],
+        "t": t,
+        "tt": tt,
+        "p": p,
+        "speed": speed,
+        "e_p": e_p,
+        "e_v": 0.5 * e_p,
+        "bound": np.full(len(t), BOUNDS.L_p),
+        "state": state,
+        "c_t": np.r_[t, t[-1]],
+        "c_state": np.r_[state, int(FlightMode.FAILSAFE)],
+        "c_tt": np.r_[tt, tt[-1]],
+        "c_detail": [*detail, "shutdown: motors stopped"],
         "pwm": np.vstack([pwm, np.zeros((1, 4), dtype=np.int64)]),
-    }  # fmt: skip
+    }
 
 
 def as_log(f: dict[str, Any], **overrides: Any) -> FlightLog:
     n = len(f["t"])
     fields: dict[str, Any] = {
-        "odom_t": f["t"], "position": f["p"], "speed": f["speed"],
-        "monitor_t": f["t"], "monitor_state": f["state"], "e_p": f["e_p"], "e_v": f["e_v"],
-        "l_p": np.full(n, BOUNDS.L_p), "l_v": np.full(n, BOUNDS.L_v), "bound": f["bound"], "monitor_tt": f["tt"],
-        "controller_t": f["c_t"], "controller_state": f["c_state"], "controller_tt": f["c_tt"],
+        "odom_t": f["t"],
+        "position": f["p"],
+        "speed": f["speed"],
+        "monitor_t": f["t"],
+        "monitor_state": f["state"],
+        "e_p": f["e_p"],
+        "e_v": f["e_v"],
+        "l_p": np.full(n, BOUNDS.L_p),
+        "l_v": np.full(n, BOUNDS.L_v),
+        "bound": f["bound"],
+        "monitor_tt": f["tt"],
+        "controller_t": f["c_t"],
+        "controller_state": f["c_state"],
+        "controller_tt": f["c_tt"],
         "controller_detail": tuple(f["c_detail"]),
-        "pwm_t": f["c_t"], "pwm": f["pwm"], "pwm_saturated": np.zeros(n + 1, dtype=bool),
-        "counts": {"/cf1/odom": n}, "wall_duration": 2.0,
-    }  # fmt: skip
+        "pwm_t": f["c_t"],
+        "pwm": f["pwm"],
+        "pwm_saturated": np.zeros(n + 1, dtype=bool),
+        "counts": {"/cf1/odom": n},
+        "wall_duration": 2.0,
+    }
     fields.update(overrides)
     return FlightLog(**fields)
 
 
 MISSION = Mission(
-    target=LAB.target, obstacles=LAB.obstacles, duration=TRAJ.duration, L_p=BOUNDS.L_p, L_v=BOUNDS.L_v,
-    domain=LAB.domain, margin=BOUNDS.L_p, name="lab",
-)  # fmt: skip
+    target=LAB.target,
+    obstacles=LAB.obstacles,
+    duration=TRAJ.duration,
+    L_p=BOUNDS.L_p,
+    L_v=BOUNDS.L_v,
+    domain=LAB.domain,
+    margin=BOUNDS.L_p,
+    name="lab",
+)
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -287,28 +314,71 @@ def write_bag(path: Path, f: dict[str, Any], namespaces: tuple[str, ...] = ("/cf
                 traj.control_points = np.asarray(traj.control_points, dtype=float)
                 msgs.append(("trajectory", messages.TRAJECTORY, 0.0, traj))
             c, h = 0.5 * (tube_lo + tube_hi), 0.5 * (tube_hi - tube_lo)
-            msgs.append(("safe_tube", messages.SAFE_TUBE, 0.0, messages.safe_tube_msg(m, c, h, BOUNDS.L_p, stamp=0.0, frame_id="world")))  # fmt: skip
+            msgs.append(
+                (
+                    "safe_tube",
+                    messages.SAFE_TUBE,
+                    0.0,
+                    messages.safe_tube_msg(m, c, h, BOUNDS.L_p, stamp=0.0, frame_id="world"),
+                )
+            )
             markers = messages.plan_markers_msg(
-                m, stamp=0.0, frame_id="world", tube_lower=tube_lo, tube_upper=tube_hi, obstacles_lower=olo,
-                obstacles_upper=ohi, margin=BOUNDS.L_p, target_lower=LAB.target.lo, target_upper=LAB.target.hi,
-                trajectory_points=TRAJ.sample(10)[1], domain_lower=LAB.domain.lo, domain_upper=LAB.domain.hi,
-            )  # fmt: skip
+                m,
+                stamp=0.0,
+                frame_id="world",
+                tube_lower=tube_lo,
+                tube_upper=tube_hi,
+                obstacles_lower=olo,
+                obstacles_upper=ohi,
+                margin=BOUNDS.L_p,
+                target_lower=LAB.target.lo,
+                target_upper=LAB.target.hi,
+                trajectory_points=TRAJ.sample(10)[1],
+                domain_lower=LAB.domain.lo,
+                domain_upper=LAB.domain.hi,
+            )
             msgs.append(("markers", messages.MARKER_ARRAY, 0.0, markers))
             for k, t in enumerate(f["t"]):
                 state = QuadState(f["p"][k][None], np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, 3)))
                 odom = messages.odometry_msg(m, t, state, "world", ns.strip("/"))
                 odom.twist.twist.linear.x = float(f["speed"][k])
                 msgs.append(("odom", messages.ODOM, t, odom))
-                msgs.append(("tracking_status", messages.TRACKING_STATUS, t, messages.tracking_status_msg(
-                    m, t, frame_id="world", state=int(f["state"][k]), detail="", trajectory_time=float(f["tt"][k]),
-                    e_p=float(f["e_p"][k]), e_v=float(f["e_v"][k]), l_p=BOUNDS.L_p, l_v=BOUNDS.L_v,
-                    bound=float(f["bound"][k]),
-                )))  # fmt: skip
+                msgs.append(
+                    (
+                        "tracking_status",
+                        messages.TRACKING_STATUS,
+                        t,
+                        messages.tracking_status_msg(
+                            m,
+                            t,
+                            frame_id="world",
+                            state=int(f["state"][k]),
+                            detail="",
+                            trajectory_time=float(f["tt"][k]),
+                            e_p=float(f["e_p"][k]),
+                            e_v=float(f["e_v"][k]),
+                            l_p=BOUNDS.L_p,
+                            l_v=BOUNDS.L_v,
+                            bound=float(f["bound"][k]),
+                        ),
+                    )
+                )
             for k, t in enumerate(f["c_t"]):
-                msgs.append(("controller_status", messages.TRACKING_STATUS, t, messages.tracking_status_msg(
-                    m, t, frame_id="world", state=int(f["c_state"][k]), detail=f["c_detail"][k],
-                    trajectory_time=float(f["c_tt"][k]),
-                )))  # fmt: skip
+                msgs.append(
+                    (
+                        "controller_status",
+                        messages.TRACKING_STATUS,
+                        t,
+                        messages.tracking_status_msg(
+                            m,
+                            t,
+                            frame_id="world",
+                            state=int(f["c_state"][k]),
+                            detail=f["c_detail"][k],
+                            trajectory_time=float(f["c_tt"][k]),
+                        ),
+                    )
+                )
                 pwm = messages.motor_pwm_msg(m, t, f["pwm"][k], False, ns.strip("/"))
                 pwm.pwm = np.asarray(pwm.pwm, dtype=np.uint16)
                 msgs.append(("cmd_pwm", messages.MOTOR_PWM, t, pwm))

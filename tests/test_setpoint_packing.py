@@ -126,13 +126,19 @@ def test_any_packable_setpoint_arrives_to_half_a_unit(vals: list[float], rot: li
 
 
 @settings(max_examples=100, deadline=None)
-@given(field=st.sampled_from(["position", "velocity", "acceleration", "body_rate"]), axis=st.integers(0, 2),
-       value=st.one_of(st.floats(32.768, 1e300), st.floats(-1e300, -32.769), st.just(math.nan), st.just(math.inf)))  # fmt: skip
+@given(
+    field=st.sampled_from(["position", "velocity", "acceleration", "body_rate"]),
+    axis=st.integers(0, 2),
+    value=st.one_of(st.floats(32.768, 1e300), st.floats(-1e300, -32.769), st.just(math.nan), st.just(math.inf)),
+)
 def test_unpackable_values_are_refused_never_wrapped(field: str, axis: int, value: float) -> None:
     kwargs: dict[str, Any] = {
-        "position": [0.0, 0.0, 1.0], "velocity": [0.0] * 3, "acceleration": [0.0] * 3, "body_rate": [0.0] * 3,
+        "position": [0.0, 0.0, 1.0],
+        "velocity": [0.0] * 3,
+        "acceleration": [0.0] * 3,
+        "body_rate": [0.0] * 3,
         "quaternion": (0.0, 0.0, 0.0, 1.0),
-    }  # fmt: skip
+    }
     kwargs[field][axis] = value
     kwargs = {k: tuple(v) for k, v in kwargs.items()}
     with pytest.raises(SetpointRangeError, match=rf"setpoint\.{field}\.{'xyz'[axis]}"):

@@ -82,8 +82,21 @@ def assert_wire_qos_matches_golden(publication: dict, golden_file: str) -> None:
 )
 def test_presets_on_the_wire_equal_real_rclpy_publishers(spawn, qos: str, golden: str) -> None:
     """What our writer offers in DDS discovery is what `ros2 topic info -v` showed for rclpy."""
-    pub = spawn("pub", "--topic", "pose", "--qos", qos, "--count", "1", "--timeout", "90",
-                "--ros-args", "-r", "__ns:=/cf1", name="pub")  # fmt: skip
+    pub = spawn(
+        "pub",
+        "--topic",
+        "pose",
+        "--qos",
+        qos,
+        "--count",
+        "1",
+        "--timeout",
+        "90",
+        "--ros-args",
+        "-r",
+        "__ns:=/cf1",
+        name="pub",
+    )
     inspect = spawn("inspect", "--topic", "rt/cf1/pose", name="inspect")
     assert_wire_qos_matches_golden(inspect.wait_event("publication"), golden)
     pub.kill()
@@ -96,14 +109,45 @@ def test_reliable_delivery_is_complete_and_in_order(spawn, env) -> None:
     semantics too, so the guarantee tested here needs the depth to cover the burst.)
     """
     go = Path(env["QUADSAFE_TEST_TMP"]) / "go"
-    sub = spawn("sub", "--topic", "/cf1/odom_test", "--depth", "64", "--count", "40", "--timeout", "150",
-                "--name", "listener", name="sub")  # fmt: skip
+    sub = spawn(
+        "sub",
+        "--topic",
+        "/cf1/odom_test",
+        "--depth",
+        "64",
+        "--count",
+        "40",
+        "--timeout",
+        "150",
+        "--name",
+        "listener",
+        name="sub",
+    )
     sub.wait_event("ready")
     pub = spawn(
-        "pub", "--topic", "odom_test", "--depth", "64", "--count", "40", "--rate", "200", "--wait-match", "1",
-        "--start-file", str(go), "--until-unmatched", "--timeout", "150", "--name", "talker",
-        "--ros-args", "-r", "__ns:=/cf1", name="pub",
-    )  # fmt: skip
+        "pub",
+        "--topic",
+        "odom_test",
+        "--depth",
+        "64",
+        "--count",
+        "40",
+        "--rate",
+        "200",
+        "--wait-match",
+        "1",
+        "--start-file",
+        str(go),
+        "--until-unmatched",
+        "--timeout",
+        "150",
+        "--name",
+        "talker",
+        "--ros-args",
+        "-r",
+        "__ns:=/cf1",
+        name="pub",
+    )
     pub.wait_event("matched")
     sub.wait_event("matched")
     go.touch()
@@ -117,8 +161,19 @@ def test_reliable_delivery_is_complete_and_in_order(spawn, env) -> None:
 
 def test_a_writer_leaving_delivers_no_phantom_message(spawn) -> None:
     """DDS hands the reader an invalid "no writers" sample when the writer goes: filtered out."""
-    sub = spawn("sub", "--topic", "/cf1/pose", "--count", "5", "--wait-unmatched", "--grace", "0.5",
-                "--timeout", "150", name="sub")  # fmt: skip
+    sub = spawn(
+        "sub",
+        "--topic",
+        "/cf1/pose",
+        "--count",
+        "5",
+        "--wait-unmatched",
+        "--grace",
+        "0.5",
+        "--timeout",
+        "150",
+        name="sub",
+    )
     sub.wait_event("ready")
     pub = spawn("pub", "--topic", "/cf1/pose", "--count", "5", "--wait-match", "1", "--timeout", "3", name="pub")
     assert pub.finish(120) == 0
@@ -132,9 +187,22 @@ def test_sensor_data_profile_is_best_effort_and_ordered(spawn) -> None:
     sub = spawn("sub", "--topic", "/cf1/pose", "--qos", "sensor", "--count", "20", "--timeout", "150", name="sub")
     sub.wait_event("ready")
     pub = spawn(
-        "pub", "--topic", "/cf1/pose", "--qos", "sensor", "--count", "100000", "--rate", "100",
-        "--wait-match", "1", "--until-unmatched", "--timeout", "150", name="pub",
-    )  # fmt: skip
+        "pub",
+        "--topic",
+        "/cf1/pose",
+        "--qos",
+        "sensor",
+        "--count",
+        "100000",
+        "--rate",
+        "100",
+        "--wait-match",
+        "1",
+        "--until-unmatched",
+        "--timeout",
+        "150",
+        name="pub",
+    )
     assert sub.finish(180) == 0
     got = seqs(sub)
     assert len(got) >= 20
@@ -145,14 +213,35 @@ def test_sensor_data_profile_is_best_effort_and_ordered(spawn) -> None:
 def test_best_effort_writer_never_reaches_a_reliable_reader(spawn) -> None:
     """The DDS request/offered rule ROS reports as "incompatible QoS: RELIABILITY"."""
     pub = spawn(
-        "pub", "--topic", "/cf1/pose", "--qos", "sensor", "--count", "100000", "--rate", "50", "--timeout", "90",
+        "pub",
+        "--topic",
+        "/cf1/pose",
+        "--qos",
+        "sensor",
+        "--count",
+        "100000",
+        "--rate",
+        "50",
+        "--timeout",
+        "90",
         name="pub",
-    )  # fmt: skip
+    )
     pub.wait_event("ready")
     sub = spawn(
-        "sub", "--topic", "/cf1/pose", "--qos", "default", "--count", "0", "--grace", "1.0", "--timeout", "90",
-        "--expect-incompatible", name="sub",
-    )  # fmt: skip
+        "sub",
+        "--topic",
+        "/cf1/pose",
+        "--qos",
+        "default",
+        "--count",
+        "0",
+        "--grace",
+        "1.0",
+        "--timeout",
+        "90",
+        "--expect-incompatible",
+        name="sub",
+    )
     ev = sub.wait_event("incompatible", 90)
     assert ev["matched"] == 0
     sub.finish(60)
@@ -162,11 +251,32 @@ def test_best_effort_writer_never_reaches_a_reliable_reader(spawn) -> None:
 
 def test_latched_topic_serves_the_last_sample_to_a_late_joiner(spawn) -> None:
     pub = spawn(
-        "pub", "--topic", "/quadsafe/path", "--qos", "latched", "--count", "3", "--timeout", "120", name="pub",
-    )  # fmt: skip
+        "pub",
+        "--topic",
+        "/quadsafe/path",
+        "--qos",
+        "latched",
+        "--count",
+        "3",
+        "--timeout",
+        "120",
+        name="pub",
+    )
     pub.wait_event("done")  # all three published before anyone listened
-    late = spawn("sub", "--topic", "/quadsafe/path", "--qos", "latched", "--count", "1", "--grace", "1.5",
-                 "--timeout", "150", name="late")  # fmt: skip
+    late = spawn(
+        "sub",
+        "--topic",
+        "/quadsafe/path",
+        "--qos",
+        "latched",
+        "--count",
+        "1",
+        "--grace",
+        "1.5",
+        "--timeout",
+        "150",
+        name="late",
+    )
     assert late.finish(120) == 0
     assert seqs(late) == [2]  # exactly the last one, nothing older
     pub.kill()
@@ -174,14 +284,36 @@ def test_latched_topic_serves_the_last_sample_to_a_late_joiner(spawn) -> None:
 
 def test_latched_depth_is_honoured_by_the_durability_service(spawn) -> None:
     pub = spawn(
-        "pub", "--topic", "/quadsafe/tube", "--qos", "latched", "--depth", "3", "--count", "5",
-        "--timeout", "120", name="pub",
-    )  # fmt: skip
+        "pub",
+        "--topic",
+        "/quadsafe/tube",
+        "--qos",
+        "latched",
+        "--depth",
+        "3",
+        "--count",
+        "5",
+        "--timeout",
+        "120",
+        name="pub",
+    )
     pub.wait_event("done")
     late = spawn(
-        "sub", "--topic", "/quadsafe/tube", "--qos", "latched", "--depth", "3", "--count", "3", "--grace", "1.5",
-        "--timeout", "150", name="late",
-    )  # fmt: skip
+        "sub",
+        "--topic",
+        "/quadsafe/tube",
+        "--qos",
+        "latched",
+        "--depth",
+        "3",
+        "--count",
+        "3",
+        "--grace",
+        "1.5",
+        "--timeout",
+        "150",
+        name="late",
+    )
     assert late.finish(120) == 0
     assert seqs(late) == [2, 3, 4]
     pub.kill()
@@ -211,10 +343,26 @@ def test_parameter_file_overrides_and_remaps_reach_the_node(spawn, env, tmp_path
     )
     declare = json.dumps({"rate": 10, "gains.kp": 0.01, "frame": "world", "limits": [0.0], "armed": False})
     node = spawn(
-        "params", "--name", "controller", "--declare", declare, "--timeout", "90",
-        "--ros-args", "-r", "__ns:=/cf1", "-r", "__node:=ctl", "--params-file", str(params),
-        "-p", "armed:=true", "-p", "use_sim_time:=false", name="params",
-    )  # fmt: skip
+        "params",
+        "--name",
+        "controller",
+        "--declare",
+        declare,
+        "--timeout",
+        "90",
+        "--ros-args",
+        "-r",
+        "__ns:=/cf1",
+        "-r",
+        "__node:=ctl",
+        "--params-file",
+        str(params),
+        "-p",
+        "armed:=true",
+        "-p",
+        "use_sim_time:=false",
+        name="params",
+    )
     assert node.wait_event("node") == {"event": "node", "fqn": "/cf1/ctl", "name": "ctl", "namespace": "/cf1"}
     assert node.wait_event("values")["values"] == {
         "rate": 50,
@@ -247,9 +395,18 @@ def test_bad_parameters_stop_the_node_with_a_clear_error(spawn, ros_args: list[s
 def test_sim_time_timers_follow_clock(spawn) -> None:
     """With use_sim_time a 0.5 s timer fires every 0.5 s of /clock time, not of wall time."""
     timer = spawn(
-        "simtimer", "--period", "0.5", "--fires", "4", "--timeout", "120", "--ros-args", "-p", "use_sim_time:=true",
+        "simtimer",
+        "--period",
+        "0.5",
+        "--fires",
+        "4",
+        "--timeout",
+        "120",
+        "--ros-args",
+        "-p",
+        "use_sim_time:=true",
         name="simtimer",
-    )  # fmt: skip
+    )
     assert timer.wait_event("ready")["use_sim_time"] is True
     # /clock advances 0.2 s of sim time per message at 50 Hz: sim runs 10x faster than wall.
     clock = spawn("clockpub", "--start", "100.0", "--step", "0.2", "--rate", "50", "--timeout", "120", name="clock")

@@ -31,17 +31,44 @@ def ok(*, context=None): ...
 def try_shutdown(*, context=None, uninstall_handlers=None): ...
 def spin(node, executor=None): ...
 def spin_once(node, *, executor=None, timeout_sec=None): ...
-def Node(node_name, *, context=None, cli_args=None, namespace=None, use_global_arguments=True,
-         enable_rosout=True, start_parameter_services=True, parameter_overrides=None,
-         allow_undeclared_parameters=False, automatically_declare_parameters_from_overrides=False,
-         enable_logger_service=False): ...  # fmt: skip
+def Node(
+    node_name,
+    *,
+    context=None,
+    cli_args=None,
+    namespace=None,
+    use_global_arguments=True,
+    enable_rosout=True,
+    start_parameter_services=True,
+    parameter_overrides=None,
+    allow_undeclared_parameters=False,
+    automatically_declare_parameters_from_overrides=False,
+    enable_logger_service=False,
+): ...
 def declare_parameter(name, value=None, descriptor=None, ignore_override=False): ...
 def has_parameter(name): ...
 def get_parameter(name): ...
-def create_publisher(msg_type, topic, qos_profile, *, callback_group=None, event_callbacks=None,
-                     qos_overriding_options=None, publisher_class=None): ...  # fmt: skip
-def create_subscription(msg_type, topic, callback, qos_profile, *, callback_group=None,
-                        event_callbacks=None, qos_overriding_options=None, raw=False): ...  # fmt: skip
+def create_publisher(
+    msg_type,
+    topic,
+    qos_profile,
+    *,
+    callback_group=None,
+    event_callbacks=None,
+    qos_overriding_options=None,
+    publisher_class=None,
+): ...
+def create_subscription(
+    msg_type,
+    topic,
+    callback,
+    qos_profile,
+    *,
+    callback_group=None,
+    event_callbacks=None,
+    qos_overriding_options=None,
+    raw=False,
+): ...
 def create_timer(timer_period_sec, callback, callback_group=None, clock=None, autostart=True): ...
 def count_publishers(topic_name): ...
 def resolve_topic_name(topic, *, only_expand=False): ...
@@ -55,12 +82,30 @@ def publish(msg): ...
 def get_subscription_count(): ...
 def wait_for_all_acked(timeout=None): ...
 def cancel(): ...
-def QoSProfile(*, history=None, depth=None, reliability=None, durability=None, lifespan=None,
-               deadline=None, liveliness=None, liveliness_lease_duration=None,
-               avoid_ros_namespace_conventions=None): ...  # fmt: skip
+def QoSProfile(
+    *,
+    history=None,
+    depth=None,
+    reliability=None,
+    durability=None,
+    lifespan=None,
+    deadline=None,
+    liveliness=None,
+    liveliness_lease_duration=None,
+    avoid_ros_namespace_conventions=None,
+): ...
 def Duration(*, seconds=0, nanoseconds=0): ...
-def ParameterDescriptor(*, name="", type=0, description="", additional_constraints="", read_only=False,
-                        dynamic_typing=False, floating_point_range=None, integer_range=None): ...  # fmt: skip
+def ParameterDescriptor(
+    *,
+    name="",
+    type=0,
+    description="",
+    additional_constraints="",
+    read_only=False,
+    dynamic_typing=False,
+    floating_point_range=None,
+    integer_range=None,
+): ...
 def Time(*, sec=0, nanosec=0): ...
 def get_message(identifier): ...
 
@@ -76,15 +121,33 @@ CONSTRUCTORS = {
 }
 NODE_METHODS = {
     f.__name__: f
-    for f in (declare_parameter, has_parameter, get_parameter, create_publisher, create_subscription, create_timer,
-              count_publishers, resolve_topic_name, destroy_node, get_name, get_namespace,
-              get_fully_qualified_name, get_logger, get_clock)
-}  # fmt: skip
+    for f in (
+        declare_parameter,
+        has_parameter,
+        get_parameter,
+        create_publisher,
+        create_subscription,
+        create_timer,
+        count_publishers,
+        resolve_topic_name,
+        destroy_node,
+        get_name,
+        get_namespace,
+        get_fully_qualified_name,
+        get_logger,
+        get_clock,
+    )
+}
 PUBLISHER_METHODS = {f.__name__: f for f in (publish, get_subscription_count, wait_for_all_acked)}
 TIMER_METHODS = {"cancel": cancel}
 # Where the adapter keeps each rclpy object.
-RECEIVERS = {"self._node": NODE_METHODS, "owner._node": NODE_METHODS, "self._owner._node": NODE_METHODS,
-             "self._pub": PUBLISHER_METHODS, "self._timer": TIMER_METHODS}  # fmt: skip
+RECEIVERS = {
+    "self._node": NODE_METHODS,
+    "owner._node": NODE_METHODS,
+    "self._owner._node": NODE_METHODS,
+    "self._pub": PUBLISHER_METHODS,
+    "self._timer": TIMER_METHODS,
+}
 
 # Names the adapter imports from rclpy & co., and from where they must come.
 EXPECTED_IMPORTS = {
@@ -160,9 +223,18 @@ def test_every_rclpy_call_matches_the_documented_signature() -> None:
                 checked += 1
     # Every kind of call the adapter needs is actually present (the check is not vacuous).
     assert checked >= 25
-    for needed in ("rclpy.init", "rclpy.spin", "rclpy.spin_once", "self._node.declare_parameter",
-                   "owner._node.create_publisher", "owner._node.create_subscription", "owner._node.create_timer",
-                   "QoSProfile", "self._pub.wait_for_all_acked", "get_message"):  # fmt: skip
+    for needed in (
+        "rclpy.init",
+        "rclpy.spin",
+        "rclpy.spin_once",
+        "self._node.declare_parameter",
+        "owner._node.create_publisher",
+        "owner._node.create_subscription",
+        "owner._node.create_timer",
+        "QoSProfile",
+        "self._pub.wait_for_all_acked",
+        "get_message",
+    ):
         assert any(f == needed for f, _ in _calls()), needed
 
 

@@ -43,17 +43,23 @@ def run(args: argparse.Namespace) -> int:
     bounds = plan.gains
     print(f"scenario   {scenario.name} ({scenario.source})")
     if gains is None:
-        print(f"tuning     {t.get('tune_s', 0.0):.3f} s: L_p = {bounds['L_p']:.4f} m, L_v = {bounds['L_v']:.4f} m/s, "
-              f"L_f = {bounds['L_f']:.4g} N")  # fmt: skip
+        print(
+            f"tuning     {t.get('tune_s', 0.0):.3f} s: L_p = {bounds['L_p']:.4f} m, L_v = {bounds['L_v']:.4f} m/s, "
+            f"L_f = {bounds['L_f']:.4g} N"
+        )
     print(f"margin     p_safe = {plan.margin:.4f} m")
     print(
         f"tube       {plan.n_boxes} boxes, {t['tube_s']:.3f} s ({plan.planner.get('vertices_explored')} RRT vertices)"
     )
-    print(f"trajectory {plan.n_segments} segments x {plan.control_points.shape[1]} control points, {t['trajectory_s']:.3f} s "
-          f"(growth rule {t['trajectory_growth_s']:.3f} s, search {t['trajectory_search_s']:.3f} s)")  # fmt: skip
-    print(f"           T growth rule = {plan.T_growth:.2f} s" + (
-          f", exact time scale = {plan.T_scale:.2f} s" if plan.T_scale else "") + (
-          f", shorter search = {plan.T_search:.2f} s" if plan.T_search else ""))  # fmt: skip
+    print(
+        f"trajectory {plan.n_segments} segments x {plan.control_points.shape[1]} control points, {t['trajectory_s']:.3f} s "
+        f"(growth rule {t['trajectory_growth_s']:.3f} s, search {t['trajectory_search_s']:.3f} s)"
+    )
+    print(
+        f"           T growth rule = {plan.T_growth:.2f} s"
+        + (f", exact time scale = {plan.T_scale:.2f} s" if plan.T_scale else "")
+        + (f", shorter search = {plan.T_search:.2f} s" if plan.T_search else "")
+    )
     print(f"           T = {plan.duration:.2f} s ({plan.allocation})")
     print(f"wrote      {path}")
     if args.plot:

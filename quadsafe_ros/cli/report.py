@@ -121,7 +121,10 @@ def load_flight(
     info = bag_info(bag)
     topics = {t.name: t.type for t in info.topics}
     ns = _namespace(topics, namespace)
-    names = {k: f"{ns}/{k}" for k in ("odom", "tracking_status", "controller_status", "cmd_pwm", "trajectory", "safe_tube", "markers")}  # fmt: skip
+    names = {
+        k: f"{ns}/{k}"
+        for k in ("odom", "tracking_status", "controller_status", "cmd_pwm", "trajectory", "safe_tube", "markers")
+    }
     for key in ("odom", "trajectory"):
         if names[key] not in topics:
             raise QuadsafeError(f"bag {bag}: no {names[key]} topic (it has {sorted(topics)})")
@@ -184,21 +187,34 @@ def load_flight(
         odom_t=np.array([o[0] for o in odom]),
         position=np.array([o[1] for o in odom]).reshape(-1, 3),
         speed=np.linalg.norm(np.array([o[2] for o in odom]).reshape(-1, 3), axis=1),
-        monitor_t=np.array(ms["t"]), monitor_state=np.array(ms["state"], dtype=np.int64),
-        e_p=np.array(ms["e_p"]), e_v=np.array(ms["e_v"]), l_p=np.array(ms["l_p"]), l_v=np.array(ms["l_v"]),
-        bound=np.array(ms["bound"]), monitor_tt=np.array(ms["tt"]),
-        controller_t=np.array(cs["t"]), controller_state=np.array(cs["state"], dtype=np.int64),
-        controller_tt=np.array(cs["tt"]), controller_detail=cs["detail"],
+        monitor_t=np.array(ms["t"]),
+        monitor_state=np.array(ms["state"], dtype=np.int64),
+        e_p=np.array(ms["e_p"]),
+        e_v=np.array(ms["e_v"]),
+        l_p=np.array(ms["l_p"]),
+        l_v=np.array(ms["l_v"]),
+        bound=np.array(ms["bound"]),
+        monitor_tt=np.array(ms["tt"]),
+        controller_t=np.array(cs["t"]),
+        controller_state=np.array(cs["state"], dtype=np.int64),
+        controller_tt=np.array(cs["tt"]),
+        controller_detail=cs["detail"],
         pwm_t=np.array([_stamp(p.header) for p in pwm]),
         pwm=np.array([np.asarray(p.pwm, dtype=np.int64) for p in pwm], dtype=np.int64).reshape(-1, 4),
         pwm_saturated=np.array([bool(p.saturated) for p in pwm], dtype=bool),
         counts=counts if counts is not None else {t.name: t.message_count for t in info.topics},
         wall_duration=(recv[-1] - recv[0]) / 1e9 if len(recv) > 1 else None,
-    )  # fmt: skip
+    )
     mission = Mission(
-        target=target, obstacles=obstacles, duration=curve.duration, L_p=float(traj_msg.l_p),
-        L_v=float(traj_msg.l_v), domain=domain, margin=margin, name=name,
-    )  # fmt: skip
+        target=target,
+        obstacles=obstacles,
+        duration=curve.duration,
+        L_p=float(traj_msg.l_p),
+        L_v=float(traj_msg.l_v),
+        domain=domain,
+        margin=margin,
+        name=name,
+    )
     tracking = log.controller_tt >= 0.0
     start = float(log.controller_t[tracking][0] - log.controller_tt[tracking][0]) if tracking.any() else float("nan")
     return RecordedFlight(log, mission, curve, tube_lo, tube_hi, start)

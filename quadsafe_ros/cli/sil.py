@@ -324,18 +324,28 @@ def run(args: argparse.Namespace) -> int:
     params: dict[str, dict[str, Any]] = {
         "planner": {**sim_time, "scenario": scenario_arg, "gains_file": _abs(args.gains), "plan_file": _abs(args.plan)},
         "sim": {
-            "publish_clock": True, "lockstep": True, "real_time_factor": float(args.real_time_factor),
+            "publish_clock": True,
+            "lockstep": True,
+            "real_time_factor": float(args.real_time_factor),
             # Sim time stands still while the sim waits, so a long wait costs nothing but wall
             # time; a short one would let a starved controller (a loaded machine) miss poses.
             "lockstep_timeout_s": LOCKSTEP_TIMEOUT_S,
-            "pose_rate": float(args.pose_rate), "mass": v.mass, "inertia_diagonal": [float(x) for x in J.diagonal()],
-            "gravity": v.gravity, "arm_length": v.arm_length, "torque_to_thrust": v.torque_to_thrust,
-            "kappa_pwm": v.kappa_pwm, "position_noise_std": pos_noise, "attitude_noise_std": att_noise,
-            "latency_s": float(args.latency), "dropout_probability": float(args.dropout), "seed": int(args.seed),
+            "pose_rate": float(args.pose_rate),
+            "mass": v.mass,
+            "inertia_diagonal": [float(x) for x in J.diagonal()],
+            "gravity": v.gravity,
+            "arm_length": v.arm_length,
+            "torque_to_thrust": v.torque_to_thrust,
+            "kappa_pwm": v.kappa_pwm,
+            "position_noise_std": pos_noise,
+            "attitude_noise_std": att_noise,
+            "latency_s": float(args.latency),
+            "dropout_probability": float(args.dropout),
+            "seed": int(args.seed),
         },
         "controller": {**sim_time, "scenario": scenario_arg},
         "monitor": {**sim_time, "scenario": scenario_arg},
-    }  # fmt: skip
+    }
     procs = {
         name: NodeProcess(name, node_command(name, ns, params[name], extra.get(name, ())), log_dir / f"{name}.log")
         for name in (*ROLES, "planner")

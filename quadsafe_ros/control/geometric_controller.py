@@ -114,10 +114,14 @@ _MIN_A = np.zeros((3, 15))
 _MIN_A0 = np.zeros(15)
 _MIN_A0[[0, 6, 14]] = 1.0
 for (_row, _col), (_comp, _coef) in {
-    (0, 2): (0, 1.0), (0, 3): (1, -1.0),
-    (1, 2): (1, 1.0), (1, 3): (0, 1.0),
-    (2, 0): (0, -1.0), (2, 1): (1, -1.0), (2, 2): (2, 1.0),
-}.items():  # fmt: skip
+    (0, 2): (0, 1.0),
+    (0, 3): (1, -1.0),
+    (1, 2): (1, 1.0),
+    (1, 3): (0, 1.0),
+    (2, 0): (0, -1.0),
+    (2, 1): (1, -1.0),
+    (2, 2): (2, 1.0),
+}.items():
     _MIN_A[_comp, 5 * _row + _col] = _coef
 
 # hat(x_C) and hat(y_C) flattened, from (cos psi, sin psi): x_C = (c, s, 0), y_C = (-s, c, 0).
@@ -172,9 +176,16 @@ def _plan(vehicle: VehicleParams, gains: ControlGains) -> _Plan:
     M_tau[9:12] = -gains.kw * np.eye(3)
     M_tau[12:15] = J_T
     plan = _Plan(
-        np.array(kp / m), np.array(kv / m), np.array(gains.kR), np.array(gains.kw),
-        J_T, np.array([0.0, 0.0, float(vehicle.gravity)]), M1, M_tau, _force_tol(vehicle) ** 2,
-    )  # fmt: skip
+        np.array(kp / m),
+        np.array(kv / m),
+        np.array(gains.kR),
+        np.array(gains.kw),
+        J_T,
+        np.array([0.0, 0.0, float(vehicle.gravity)]),
+        M1,
+        M_tau,
+        _force_tol(vehicle) ** 2,
+    )
     if len(_PLANS) > 64:  # gains change during tuning: keep the cache small
         _PLANS.clear()
     _PLANS[(id(vehicle), id(gains))] = (vehicle, gains, plan)

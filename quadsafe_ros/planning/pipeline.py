@@ -43,8 +43,14 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
     tune_s = time.perf_counter() - t0 if tune_result_or_gains is None else 0.0
     if isinstance(src, (TuneResult, GainsFile)):
         b = src.bounds
-        doc = gains_document(b, method=src.method, seed=src.seed, wall_time_s=src.wall_time_s,
-                             evaluations=src.evaluations, weights=src.weights)  # fmt: skip
+        doc = gains_document(
+            b,
+            method=src.method,
+            seed=src.seed,
+            wall_time_s=src.wall_time_s,
+            evaluations=src.evaluations,
+            weights=src.weights,
+        )
     elif isinstance(src, UniformBounds):
         b = src
         doc = gains_document(b, method="given", seed=None, wall_time_s=None)

@@ -131,23 +131,35 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
     try:
         gf = plan.gains_file(vehicle)
         bounds = gf.bounds
-        rep.add("gains: bounds recomputed", True,
-                f"kp={bounds.gains.kp:.6g} kv={bounds.gains.kv:.6g} kR={bounds.gains.kR:.6g} kw={bounds.gains.kw:.6g} "
-                f"gamma1={bounds.gamma1:.6g} gamma2={bounds.gamma2:.6g}: L_p={bounds.L_p:.6g} m, "
-                f"L_v={bounds.L_v:.6g} m/s, L_f={bounds.L_f:.6g} N")  # fmt: skip
+        rep.add(
+            "gains: bounds recomputed",
+            True,
+            f"kp={bounds.gains.kp:.6g} kv={bounds.gains.kv:.6g} kR={bounds.gains.kR:.6g} kw={bounds.gains.kw:.6g} "
+            f"gamma1={bounds.gamma1:.6g} gamma2={bounds.gamma2:.6g}: L_p={bounds.L_p:.6g} m, "
+            f"L_v={bounds.L_v:.6g} m/s, L_f={bounds.L_f:.6g} N",
+        )
     except QuadsafeError as exc:
         rep.add("gains: bounds recomputed", False, f"the recorded gains do not reproduce their bounds: {exc}")
     if bounds is not None:
         same_a = np.allclose(bounds.a_max, sc.limits.a_max, rtol=1e-12, atol=0.0)
-        rep.add("gains: tuned for the scenario's a_max", same_a,
-                f"gains a_max {_fmt(bounds.a_max)}, scenario limits.a_max {_fmt(sc.limits.a_max)}")  # fmt: skip
+        rep.add(
+            "gains: tuned for the scenario's a_max",
+            same_a,
+            f"gains a_max {_fmt(bounds.a_max)}, scenario limits.a_max {_fmt(sc.limits.a_max)}",
+        )
         c_plan = (bounds.cert.psi_bar, bounds.cert.alpha_psi, bounds.cert.V1_bar)
         c_sc = (sc.certificate.psi_bar, sc.certificate.alpha_psi, sc.certificate.V1_bar)
-        rep.add("gains: tuned for the scenario's certificate", np.allclose(c_plan, c_sc, rtol=1e-12, atol=0.0),
-                f"(psi_bar, alpha_psi, V1_bar) gains {_fmt(c_plan)}, scenario {_fmt(c_sc)}")  # fmt: skip
-        rep.add("margin >= L_p", margin >= bounds.L_p,
-                f"p_safe = {margin:.9g} m, L_p = {bounds.L_p:.9g} m" + ("" if margin >= bounds.L_p else
-                " (the inflation does not cover the certified tracking error)"))  # fmt: skip
+        rep.add(
+            "gains: tuned for the scenario's certificate",
+            np.allclose(c_plan, c_sc, rtol=1e-12, atol=0.0),
+            f"(psi_bar, alpha_psi, V1_bar) gains {_fmt(c_plan)}, scenario {_fmt(c_sc)}",
+        )
+        rep.add(
+            "margin >= L_p",
+            margin >= bounds.L_p,
+            f"p_safe = {margin:.9g} m, L_p = {bounds.L_p:.9g} m"
+            + ("" if margin >= bounds.L_p else " (the inflation does not cover the certified tracking error)"),
+        )
 
     # -- sets (3.1)-(3.4) -------------------------------------------------------------------
     dom = sc.domain.shrink(margin)
@@ -178,8 +190,11 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
             overlap = np.minimum(hi[i], ob.hi) - np.maximum(lo[i], ob.lo)
             if np.all(overlap > POSITION_TOL):
                 hits.append(f"box {i} x obstacles[{k}] (overlap {_fmt(overlap)} m)")
-    rep.add("tube: boxes avoid the inflated obstacles (3.2)", not hits,
-            f"{nb} boxes x {len(inflated)} obstacles" if not hits else "; ".join(hits[:5]))  # fmt: skip
+    rep.add(
+        "tube: boxes avoid the inflated obstacles (3.2)",
+        not hits,
+        f"{nb} boxes x {len(inflated)} obstacles" if not hits else "; ".join(hits[:5]),
+    )
     if tgt is not None:
         ok = bool(np.all(lo[-1] >= tgt.lo - POSITION_TOL) and np.all(hi[-1] <= tgt.hi + POSITION_TOL))
         rep.add("tube: last box inside the shrunk target", ok, f"last box [{_fmt(lo[-1])}, {_fmt(hi[-1])}]")
@@ -192,9 +207,15 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
     seg_box = [min(i, nb - 1) for i in range(S)]  # segment i (0-based) lies in box i
     worst_cp = [(float(np.max(np.maximum(lo[b] - C[i], C[i] - hi[b]))), i) for i, b in enumerate(seg_box)]
     bad = [i for w, i in worst_cp if w > POSITION_TOL]
-    rep.add("trajectory: control points of segment i in box i-1", not bad,
-            f"worst margin {-max(w for w, _ in worst_cp):.3g} m inside" if not bad else
-            "; ".join(f"segment {i + 1} outside box {seg_box[i]} by {w:.3g} m" for w, i in worst_cp if w > POSITION_TOL)[:500])  # fmt: skip
+    rep.add(
+        "trajectory: control points of segment i in box i-1",
+        not bad,
+        f"worst margin {-max(w for w, _ in worst_cp):.3g} m inside"
+        if not bad
+        else "; ".join(
+            f"segment {i + 1} outside box {seg_box[i]} by {w:.3g} m" for w, i in worst_cp if w > POSITION_TOL
+        )[:500],
+    )
 
     eta = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
     samples: list[list[Array]] = [[_de_casteljau(_hodograph(C[i], D[i], r), eta) for i in range(S)] for r in range(3)]
@@ -203,8 +224,11 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
         out = float(np.max(np.maximum(lo[b] - samples[0][i], samples[0][i] - hi[b])))
         if out > POSITION_TOL:
             bad_s.append(f"segment {i + 1} leaves box {b} by {out:.3g} m")
-    rep.add("trajectory: sampled curve inside the tube", not bad_s,
-            f"{S * SAMPLES_PER_SEGMENT} samples" if not bad_s else "; ".join(bad_s[:5]))  # fmt: skip
+    rep.add(
+        "trajectory: sampled curve inside the tube",
+        not bad_s,
+        f"{S * SAMPLES_PER_SEGMENT} samples" if not bad_s else "; ".join(bad_s[:5]),
+    )
 
     # Initial and final conditions. Derivatives are compared with the scale of that
     # derivative over the whole curve (a jump of 1e-6 of it is rounding, not motion).
@@ -216,23 +240,31 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
     init = [_hodograph(C[0], D[0], r)[0] for r in range(4)]
     err_p0 = float(np.max(np.abs(init[0] - start)))
     ok = err_p0 <= POSITION_TOL and all(small(init[r], r) for r in (1, 2, 3))
-    rep.add("trajectory: p(0) = start, v(0) = a(0) = j(0) = 0", ok,
-            f"|p(0) - start| = {err_p0:.3g} m, |v(0)| = {np.max(np.abs(init[1])):.3g} m/s, "
-            f"|a(0)| = {np.max(np.abs(init[2])):.3g} m/s^2, |j(0)| = {np.max(np.abs(init[3])):.3g} m/s^3")  # fmt: skip
+    rep.add(
+        "trajectory: p(0) = start, v(0) = a(0) = j(0) = 0",
+        ok,
+        f"|p(0) - start| = {err_p0:.3g} m, |v(0)| = {np.max(np.abs(init[1])):.3g} m/s, "
+        f"|a(0)| = {np.max(np.abs(init[2])):.3g} m/s^2, |j(0)| = {np.max(np.abs(init[3])):.3g} m/s^3",
+    )
 
     pT = C[-1, -1]
     in_last = bool(np.all(pT >= lo[-1] - POSITION_TOL) and np.all(pT <= hi[-1] + POSITION_TOL))
     in_tgt = tgt is not None and bool(tgt.contains(pT, POSITION_TOL))
-    rep.add("trajectory: p(T) in the last box and the shrunk target", in_last and in_tgt,
-            f"p(T) = {_fmt(pT)}, last box {'contains' if in_last else 'does NOT contain'} it, "
-            f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it")  # fmt: skip
+    rep.add(
+        "trajectory: p(T) in the last box and the shrunk target",
+        in_last and in_tgt,
+        f"p(T) = {_fmt(pT)}, last box {'contains' if in_last else 'does NOT contain'} it, "
+        f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it",
+    )
     order = plan.final_rest_order
     final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, order + 1)]
     names = ["|v(T)|", "|a(T)|", "|j(T)|"]
     label = {1: "v(T) = 0", 2: "v(T) = a(T) = 0", 3: "v(T) = a(T) = j(T) = 0"}[order]
-    rep.add(f"trajectory: at rest at T, {label}",
-            all(small(x, r + 1) for r, x in enumerate(final)),
-            ", ".join(f"{nm} = {float(np.max(np.abs(x))):.3g}" for nm, x in zip(names, final, strict=False)))  # fmt: skip
+    rep.add(
+        f"trajectory: at rest at T, {label}",
+        all(small(x, r + 1) for r, x in enumerate(final)),
+        ", ".join(f"{nm} = {float(np.max(np.abs(x))):.3g}" for nm, x in zip(names, final, strict=False)),
+    )
 
     # C^4 junctions, evaluated from both sides.
     if S > 1:
@@ -248,8 +280,11 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
                     jumps.append(
                         f"order {r} at junction {i + 1} (t = {float(np.sum(D[: i + 1])):.4g} s): jump {gap:.3g} (scale {scale:.3g})"
                     )
-        rep.add("trajectory: C^4 at every junction", not jumps,
-                f"{S - 1} junctions, orders 0-4" if not jumps else "; ".join(jumps[:5]))  # fmt: skip
+        rep.add(
+            "trajectory: C^4 at every junction",
+            not jumps,
+            f"{S - 1} junctions, orders 0-4" if not jumps else "; ".join(jumps[:5]),
+        )
 
     # Derivative bounds on the control points and the samples.
     if bounds is not None:
@@ -264,14 +299,22 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
         acc_s = np.concatenate(samples[2])
         for label, vel, acc in (("control points", vel_cp, acc_cp), ("samples", vel_s, acc_s)):
             v_use = float(np.max(np.abs(vel) / vb)) if np.all(vb > 0) else math.inf
-            rep.add(f"trajectory: |p_dot| <= v_max - L_v ({label})", v_use <= 1 + BOUND_RTOL,
-                    f"max |p_dot| / (v_max - L_v) = {v_use:.6g}, v_max - L_v = {_fmt(vb)} m/s")  # fmt: skip
+            rep.add(
+                f"trajectory: |p_dot| <= v_max - L_v ({label})",
+                v_use <= 1 + BOUND_RTOL,
+                f"max |p_dot| / (v_max - L_v) = {v_use:.6g}, v_max - L_v = {_fmt(vb)} m/s",
+            )
             a_use = float(np.max(np.abs(acc + g3) / a_max))
-            rep.add(f"trajectory: |g e3 + p_dd| <= a_max (4.34) ({label})", a_use <= 1 + BOUND_RTOL,
-                    f"max |g e3 + p_dd| / a_max = {a_use:.6g}")  # fmt: skip
+            rep.add(
+                f"trajectory: |g e3 + p_dd| <= a_max (4.34) ({label})",
+                a_use <= 1 + BOUND_RTOL,
+                f"max |g e3 + p_dd| / a_max = {a_use:.6g}",
+            )
             need = bounds.L_f - m * g + eps
             worst = float(np.min(m * acc[:, 2]))
-            rep.add(f"trajectory: m p_dd_3 >= L_f - m g + eps (Corollary 3) ({label})",
-                    worst >= need - BOUND_RTOL * m * g,
-                    f"min m p_dd_3 = {worst:.6g} N, L_f - m g + eps = {need:.6g} N")  # fmt: skip
+            rep.add(
+                f"trajectory: m p_dd_3 >= L_f - m g + eps (Corollary 3) ({label})",
+                worst >= need - BOUND_RTOL * m * g,
+                f"min m p_dd_3 = {worst:.6g} N, L_f - m g + eps = {need:.6g} N",
+            )
     return rep

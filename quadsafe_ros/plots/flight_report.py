@@ -143,9 +143,12 @@ def plot_errors(log: FlightLog, mission: Mission, *, t_show: float | None = None
     # decimetres; on a linear axis they would be a flat line on zero.
     ax_p.plot(tt, log.e_p[rows], color="tab:blue", lw=1.0, label=r"$\|e_p\|$")
     ax_p.plot(
-        tt, log.bound[rows], color="tab:purple", lw=1.2,
+        tt,
+        log.bound[rows],
+        color="tab:purple",
+        lw=1.2,
         label=r"$\|\cdot\|_p\, L(V_1(0), V_2(0), t)$ (4.48, continuous time)",
-    )  # fmt: skip
+    )
     ax_p.axhline(mission.L_p, color="tab:red", ls="--", lw=1.5, label=rf"$L_p$ = {mission.L_p:.4f} m (4.58)")
     ax_v.plot(tt, log.e_v[rows], color="tab:blue", lw=1.0, label=r"$\|e_v\|$")
     ax_v.axhline(mission.L_v, color="tab:red", ls="--", lw=1.5, label=rf"$L_v$ = {mission.L_v:.4f} m/s (4.59)")

@@ -45,9 +45,15 @@ class FlatOutput:
         if isinstance(idx, int):
             idx = slice(idx, idx + 1 if idx != -1 else None)
         return FlatOutput(
-            self.p[idx], self.v[idx], self.a[idx], self.j[idx], self.s[idx],
-            self.psi[idx], self.psi_dot[idx], self.psi_ddot[idx],
-        )  # fmt: skip
+            self.p[idx],
+            self.v[idx],
+            self.a[idx],
+            self.j[idx],
+            self.s[idx],
+            self.psi[idx],
+            self.psi_dot[idx],
+            self.psi_ddot[idx],
+        )
 
     @property
     def k(self) -> int:

@@ -101,12 +101,24 @@ class FlightLog:
 
     def __post_init__(self) -> None:
         checks: list[tuple[str, tuple[int, ...], type]] = [
-            ("odom_t", (), float), ("position", (3,), float), ("speed", (), float),
-            ("monitor_t", (), float), ("monitor_state", (), np.int64), ("e_p", (), float), ("e_v", (), float),
-            ("l_p", (), float), ("l_v", (), float), ("bound", (), float), ("monitor_tt", (), float),
-            ("controller_t", (), float), ("controller_state", (), np.int64), ("controller_tt", (), float),
-            ("pwm_t", (), float), ("pwm", (4,), np.int64), ("pwm_saturated", (), bool),
-        ]  # fmt: skip
+            ("odom_t", (), float),
+            ("position", (3,), float),
+            ("speed", (), float),
+            ("monitor_t", (), float),
+            ("monitor_state", (), np.int64),
+            ("e_p", (), float),
+            ("e_v", (), float),
+            ("l_p", (), float),
+            ("l_v", (), float),
+            ("bound", (), float),
+            ("monitor_tt", (), float),
+            ("controller_t", (), float),
+            ("controller_state", (), np.int64),
+            ("controller_tt", (), float),
+            ("pwm_t", (), float),
+            ("pwm", (4,), np.int64),
+            ("pwm_saturated", (), bool),
+        ]
         for name, tail, dtype in checks:
             object.__setattr__(self, name, _array(f"flight_log.{name}", getattr(self, name), tail, dtype))
         for group, names in (

@@ -76,10 +76,15 @@ def plan_markers_msg(
         markers.append(_cube_marker(node, "inflated_obstacles", i, lo - margin, hi + margin, stamp, frame_id))
     markers.append(
         _cube_marker(
-            node, "target", 0, np.asarray(target_lower, dtype=float), np.asarray(target_upper, dtype=float), stamp,
+            node,
+            "target",
+            0,
+            np.asarray(target_lower, dtype=float),
+            np.asarray(target_upper, dtype=float),
+            stamp,
             frame_id,
         )
-    )  # fmt: skip
+    )
     point_cls = node.message(POINT)
 
     def points(rows: Sequence[Array]) -> list[Any]:
