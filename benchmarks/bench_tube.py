@@ -4,7 +4,7 @@
 
 For the margins p_safe = 0.2589 m (the seed's L_p) and 0.212 m (what a global optimiser of the
 gains reaches, seed-facts.md), and for both readings of the safe box (``slab``, the default, and
-``cube``, the inf-norm reading of S; see quadsafe_ros/safe_tube.py), it runs the modified RRT
+``cube``, the inf-norm reading of S; see quadsafe_ros/planning/safe_tube.py), it runs the modified RRT
 (Algorithm 1) with the scenario's planner settings over planner seeds 0..N-1 and prints:
 
 - how many seeds found a tube within max_vertices;
