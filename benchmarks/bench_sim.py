@@ -39,7 +39,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.geometry.so3 import exp_so3, quaternion_from_rotation
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.sim.closed_loop import SimResult, simulate
+from quadsafe_ros.sim import SimResult, simulate
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)

@@ -59,7 +59,7 @@ from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3, rotation
 from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.sim.closed_loop import RigidBodySim
+from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
 from quadsafe_ros.transport.messages import convert

@@ -1,4 +1,4 @@
-"""Specification of the simulator: quadsafe_ros.sim.closed_loop.
+"""Specification of the simulator: quadsafe_ros.sim (closed_loop, integrators, rigid_body, batch).
 
 The integrator is checked against the closed-form torque-free motion of an
 axisymmetric rigid body (order 4, R on SO(3)); the closed loop against what the
@@ -18,7 +18,7 @@ from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.geometry.so3 import exp_so3, orthogonality_error
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.sim.closed_loop import RigidBodySim, SimResult, lie_rk4_step, motor_saturation, simulate
+from quadsafe_ros.sim import RigidBodySim, SimResult, lie_rk4_step, motor_saturation, simulate
 from quadsafe_ros.trajectories.reference import Circle, Hover
 
 VEHICLE = VehicleParams()

@@ -1,1 +1,19 @@
 """sim."""
+
+from quadsafe_ros.sim.closed_loop import DEFAULT_RECORD_DT, simulate
+from quadsafe_ros.sim.input_hooks import InputHook, motor_saturation
+from quadsafe_ros.sim.integrators import INTEGRATORS, AccelField, lie_rk4_step
+from quadsafe_ros.sim.result import SimResult
+from quadsafe_ros.sim.rigid_body import RigidBodySim
+
+__all__ = [
+    "DEFAULT_RECORD_DT",
+    "INTEGRATORS",
+    "AccelField",
+    "InputHook",
+    "RigidBodySim",
+    "SimResult",
+    "lie_rk4_step",
+    "motor_saturation",
+    "simulate",
+]

@@ -72,7 +72,9 @@ from quadsafe_ros.bounds.lyapunov import V1_from_arrays, V2_from_arrays
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.state import QuadState
-from quadsafe_ros.sim.closed_loop import INTEGRATORS, SimResult, simulate
+from quadsafe_ros.sim.closed_loop import simulate
+from quadsafe_ros.sim.integrators import INTEGRATORS
+from quadsafe_ros.sim.result import SimResult
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
 from quadsafe_ros.values import Array
 
