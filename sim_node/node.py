@@ -7,7 +7,8 @@ torque by the inverse of the Crazyflie motor map, motor_mixing.pwm_to_wrench), a
 
 - ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with optional
   noise (position, attitude), latency (the stamp is the measurement time, published
-  ``latency_s`` later) and dropouts;
+  ``latency_s`` later) and dropouts (the core's
+  :class:`~quadsafe_ros.sim.measurement.MocapMeasurementModel`);
 - ``odom`` (nav_msgs/Odometry): the true state (pose, body-frame velocity, body rates),
   never perturbed: the ground truth for the monitor and the bag;
 - ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the sim time, so that the other
@@ -23,13 +24,16 @@ driver's writer too.
 The physics: the latest command is held (zero-order hold) and integrated in steps of
 1/``physics_rate`` (>= 500 Hz) with the same Lie-group RK4 as the offline simulator.
 ``motor_saturation`` passes a thrust/torque command through the PWM clamp first (the
-four motors cannot push more than 65535 or pull). Ground contact: the vehicle never goes
-below ``ground_z``; touching it, it rests there (level, at rest) until the thrust lifts it.
+four motors cannot push more than 65535 or pull). Ground contact
+(:func:`~quadsafe_ros.sim.ground_contact.ground_contact`): the vehicle never goes below
+``ground_z``; touching it, it rests there (level, at rest) until the thrust lifts it.
 
 Holding: until the first command arrives the vehicle is held at its initial state (as
 if on a stand or in the thesis's hover at the start) while time runs; once commands have
 flowed, a command older than ``command_timeout_s`` (the Crazyflie firmware's 0.5 s
-setpoint watchdog) means motors off: the vehicle falls to the ground and rests.
+setpoint watchdog) means motors off: the vehicle falls to the ground and rests (the hold,
+the watchdog and the PWM clamp: :mod:`quadsafe_ros.sim.command_hold`). The node itself
+holds parameters, timers and publishing only.
 
 Time: without ``publish_clock`` the sim runs at ``real_time_factor`` x wall time and
 stamps with the ROS clock. With ``publish_clock`` it starts sim time at 0 and publishes
@@ -48,17 +52,19 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections import deque
 from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3, rotation_from_euler_zyx
-from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
+from quadsafe_ros.geometry.so3 import rotation_from_euler_zyx
+from quadsafe_ros.model.motor_mixing import pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
+from quadsafe_ros.sim.ground_contact import ground_contact
+from quadsafe_ros.sim.measurement import MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import qos as presets
 from quadsafe_ros.transport.interface import Node, run_node
@@ -145,19 +151,24 @@ class SimNode:
             )
         self.pose_period = 1.0 / pose_rate
         self.dt = self.pose_period / self.substeps
-        self.latency_steps = round(latency / self.dt)
         self.child_frame_id = child or convert.default_child_frame(node.namespace)
         self.rng = np.random.default_rng(seed)
+        self.mocap = MocapMeasurementModel(
+            self.dt,
+            rng=self.rng,
+            position_noise_std=self.position_noise,
+            attitude_noise_std=self.attitude_noise,
+            latency_s=latency,
+            dropout_probability=self.dropout,
+            steps_per_pose=self.substeps,
+        )
+        self.latency_steps = self.mocap.latency_steps
+        self.hold = CommandHold(self.command_timeout)
 
         self.sim: RigidBodySim | None = None
         self.t = 0.0  # sim time of the current state
         self.step_index = 0  # physics steps since start
-        # (physics step index, state) at the boundaries _step_to stops at: enough for the latency.
-        self._history: deque[tuple[int, QuadState]] = deque(maxlen=2 * (self.latency_steps // self.substeps) + 4)
         self._epoch = 0.0  # ROS time of sim time 0 when not publishing /clock
-        self._cmd: tuple[float, np.ndarray] = (0.0, np.zeros(3))
-        self._cmd_stamp = -math.inf
-        self._cmd_at: float | None = None  # sim time the latest command arrived
         self._engaged = False  # lockstep: commands are flowing, wait for each
         self._awaiting: float | None = None  # stamp the next command must reach
         self._awaiting_since = 0.0
@@ -192,8 +203,7 @@ class SimNode:
         state = QuadState(np.asarray(p, dtype=float).reshape(1, 3), np.zeros((1, 3)), R[None], np.zeros((1, 3)))
         self.sim = RigidBodySim(state, self.vehicle, max_substep=self.dt)
         self.t, self.step_index = 0.0, 0
-        self._history.clear()
-        self._history.append((0, self.sim.state))
+        self.mocap.reset(self.sim.state)
         self._epoch = 0.0 if self.publish_clock else self.node.now()
         self._anchor_wall, self._anchor_step = time.monotonic(), 0
         self.node.logger.info(
@@ -221,13 +231,6 @@ class SimNode:
 
     # ------------------------------------------------------------------ commands
 
-    def _saturate(self, f: float, tau: np.ndarray) -> tuple[float, np.ndarray]:
-        """What four clamped motors deliver of the commanded (f, tau): once per command, which
-        the zero-order hold then applies for as long as it is the latest."""
-        cmd = pwm_command(f, tau, self.vehicle, frame=MIXING_FRAME)
-        f_out, tau_out = pwm_to_wrench(cmd.pwm, self.vehicle, frame=MIXING_FRAME)
-        return float(f_out), np.asarray(tau_out, dtype=float)
-
     def on_thrust_torque(self, msg: Any) -> None:
         try:
             stamp, f, tau = convert.thrust_torque_from_msg(msg)
@@ -236,7 +239,7 @@ class SimNode:
             self.node.logger.error(f"rejected command: {exc}")
             return
         if self.motor_saturation:
-            f, tau = self._saturate(f, tau)
+            f, tau = clamp_to_motors(f, tau, self.vehicle, frame=MIXING_FRAME)  # once per command
         self._command(stamp, f, tau)
 
     def on_pwm(self, msg: Any) -> None:
@@ -251,16 +254,14 @@ class SimNode:
 
     def _command(self, stamp: float, f: float, tau: np.ndarray) -> None:
         self.counts["commands"] += 1
-        self._cmd = (f, np.asarray(tau, dtype=float))
-        self._cmd_stamp = max(self._cmd_stamp, stamp)
-        self._cmd_at = self.t
+        self.hold.receive(stamp, f, tau, self.t)
         if self._stale_logged:
             self.node.logger.info("commands are back")
             self._stale_logged = False
         if self.lockstep and not self._engaged:
             self._engaged = True
             self.node.logger.info("lockstep engaged: each pose now waits for the command answering it")
-        if self._awaiting is not None and self._cmd_stamp >= self._awaiting - STAMP_TOL:
+        if self._awaiting is not None and self.hold.stamp >= self._awaiting - STAMP_TOL:
             self._awaiting = None
             if self.rtf == 0.0:
                 self._advance_pose_period()  # as fast as possible: step right away
@@ -291,7 +292,7 @@ class SimNode:
             self._reanchor()
             due = 1
         target = self.step_index + due
-        if self._cmd_at is None:
+        if self.hold.received_at is None:
             # Holding before the first command: move on whole pose periods only, so the first
             # command always finds the sim on a pose instant and lockstep is deterministic
             # (no wall-timing-dependent partial period flown with it).
@@ -329,45 +330,41 @@ class SimNode:
             self.step_index = end
             self.t = end * self.dt
             assert self.sim is not None
-            self._history.append((end, self.sim.state))
+            self.mocap.record(end, self.sim.state)
             if end % self.substeps == 0:
                 self._publish_measurements()
 
     def _integrate(self, steps: int) -> None:
         """Hold the latest command for ``steps`` physics steps (the command's age is checked at the start)."""
         assert self.sim is not None
-        since = self._cmd_at
-        if since is None:
+        applied = self.hold.output(self.t)
+        if applied is None:
             return  # before the first command the initial state is held
-        f, tau = self._cmd
-        age = self.t - since
-        if age > self.command_timeout + 1e-9:
-            if not self._stale_logged:
-                self._stale_logged = True
-                self.node.logger.warning(f"no command for {age:.3f} s (timeout {self.command_timeout:g} s): motors off")
-            f, tau = 0.0, np.zeros(3)
+        f, tau = applied
+        if self.hold.stale(self.t) and not self._stale_logged:
+            self._stale_logged = True
+            age = self.hold.age(self.t)
+            self.node.logger.warning(f"no command for {age:.3f} s (timeout {self.command_timeout:g} s): motors off")
         h = steps * self.dt
         try:
             self.sim.step(f, tau, h)
         except QuadsafeError as exc:
             self.node.logger.error(f"physics step refused ({exc}): motors off")
-            self._cmd = (0.0, np.zeros(3))
+            self.hold.cut()
             self.sim.step(0.0, np.zeros(3), h)
         self._ground()
 
     def _ground(self) -> None:
-        """Ground contact: below ground_z the vehicle rests on it, level with its yaw, at rest."""
+        """Ground contact (the core's ground_contact): below ground_z the vehicle rests on it."""
         assert self.sim is not None
-        s = self.sim.state
-        if s.p[0, 2] >= self.ground_z:
+        rest, below = ground_contact(self.sim.state, self.ground_z)
+        if not below[0]:
             self.landed = False
             return
-        yaw = float(euler_zyx_from_rotation(s.R[0])[2])
-        p = np.array([[s.p[0, 0], s.p[0, 1], self.ground_z]])
-        R = rotation_from_euler_zyx(np.array([0.0, 0.0, yaw]))[None]
-        self.sim.reset(QuadState(p, np.zeros((1, 3)), R, np.zeros((1, 3))), self.sim.t)
+        self.sim.reset(rest, self.sim.t)
         if not self.landed:
             self.landed = True
+            p = rest.p
             self.node.logger.info(f"vehicle on the ground at ({p[0, 0]:.3f}, {p[0, 1]:.3f}, {self.ground_z:g})")
 
     # ------------------------------------------------------------------ outputs
@@ -379,31 +376,22 @@ class SimNode:
         stamp_now = self._epoch + t
         if self.pub_clock is not None:
             self.pub_clock.publish(convert.clock_msg(self.node, t))
-        truth = self._history[-1][1]
+        truth = self.mocap.truth
         self.pub_odom.publish(convert.odometry_msg(self.node, stamp_now, truth, self.frame_id, self.child_frame_id))
-        if self.dropout > 0.0 and self.rng.random() < self.dropout:
+        # The state latency_s ago (a boundary _step_to stopped at), perturbed; None: dropped, or
+        # the first latency_s (nothing measured yet).
+        sample = self.mocap.measure(self.step_index)
+        if self.mocap.last_dropped:
             self.counts["dropped_poses"] += 1
+        if sample is None:
             return
-        want = self.step_index - self.latency_steps
-        if want < 0:
-            return  # the first latency_s: nothing measured yet (a mocap stream starts late, not stale)
-        k_meas, measured = self._history[0]
-        for k, state in self._history:  # the state latency_s ago (a boundary _step_to stopped at)
-            if k <= want:
-                k_meas, measured = k, state
-        t_meas = k_meas * self.dt
-        p = measured.p[0]
-        R = measured.R[0]
-        if self.position_noise > 0.0:
-            p = p + self.rng.normal(0.0, self.position_noise, 3)
-        if self.attitude_noise > 0.0:
-            R = R @ exp_so3(self.rng.normal(0.0, self.attitude_noise, 3))
-        self.pub_pose.publish(convert.pose_stamped_msg(self.node, self._epoch + t_meas, p, R, self.frame_id))
+        stamp = self._epoch + sample.t
+        self.pub_pose.publish(convert.pose_stamped_msg(self.node, stamp, sample.p, sample.R, self.frame_id))
         self.counts["poses"] += 1
         if self.lockstep and self._engaged:
-            self._awaiting = self._epoch + t_meas
+            self._awaiting = stamp
             self._awaiting_since = time.monotonic()
-            if self._cmd_stamp >= self._awaiting - STAMP_TOL:
+            if self.hold.stamp >= self._awaiting - STAMP_TOL:
                 self._awaiting = None  # already answered (a command stamped ahead)
 
 

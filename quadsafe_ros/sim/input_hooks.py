@@ -40,7 +40,7 @@ def _apply_hook(hook: InputHook | None, t: float, f: Array, tau: Array) -> tuple
 
 
 def _saturate(
-    f: Array, tau: Array, vehicle: VehicleParams, frame: Frame = "plus"
+    f: ArrayLike, tau: ArrayLike, vehicle: VehicleParams, frame: Frame = "plus"
 ) -> tuple[Array, Array, NDArray[np.bool_]]:
     """The wrench the Crazyflie's motors produce for the PWM command of (f, tau) (thesis 5.3.3).
 
