@@ -25,7 +25,7 @@ The physics: the latest command is held (zero-order hold) and integrated in step
 1/``physics_rate`` (>= 500 Hz) with the same Lie-group RK4 as the offline simulator.
 ``motor_saturation`` passes a thrust/torque command through the PWM clamp first (the
 four motors cannot push more than 65535 or pull). Ground contact
-(:func:`~quadsafe_ros.sim.ground_contact.ground_contact`): the vehicle never goes below
+(:class:`~quadsafe_ros.sim.ground_contact.GroundContact`): the vehicle never goes below
 ``ground_z``; touching it, it rests there (level, at rest) until the thrust lifts it.
 
 Holding: until the first command arrives the vehicle is held at its initial state (as
@@ -63,7 +63,7 @@ from quadsafe_ros.model.motor_mixing import pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
-from quadsafe_ros.sim.ground_contact import ground_contact
+from quadsafe_ros.sim.ground_contact import GroundContact
 from quadsafe_ros.sim.measurement import MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import qos as presets
@@ -164,6 +164,7 @@ class SimNode:
         )
         self.latency_steps = self.mocap.latency_steps
         self.hold = CommandHold(self.command_timeout)
+        self.ground = GroundContact(self.ground_z)
 
         self.sim: RigidBodySim | None = None
         self.t = 0.0  # sim time of the current state
@@ -355,9 +356,9 @@ class SimNode:
         self._ground()
 
     def _ground(self) -> None:
-        """Ground contact (the core's ground_contact): below ground_z the vehicle rests on it."""
+        """Ground contact (the core's GroundContact): below ground_z the vehicle rests on it."""
         assert self.sim is not None
-        rest, below = ground_contact(self.sim.state, self.ground_z)
+        rest, below = self.ground.apply(self.sim.state)
         if not below[0]:
             self.landed = False
             return

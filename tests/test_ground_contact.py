@@ -11,7 +11,7 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3, orthogonality_error
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.sim import RigidBodySim, ground_contact
+from quadsafe_ros.sim import GroundContact, RigidBodySim
 
 VEHICLE = VehicleParams()
 M_G = VEHICLE.mass * VEHICLE.gravity
@@ -32,7 +32,7 @@ def random_states(seed: int, n: int, ground_z: float) -> QuadState:
 def test_never_below_the_floor_and_at_rest_level_with_its_yaw(seed: int, n: int, ground_z: float) -> None:
     s = random_states(seed, n, ground_z)
     before = s.copy()
-    out, below = ground_contact(s, ground_z)
+    out, below = GroundContact(ground_z).apply(s)
     assert below.tolist() == (before.p[:, 2] < ground_z).tolist()
     assert np.all(out.p[:, 2] >= ground_z)
     above = ~below
@@ -52,18 +52,19 @@ def test_never_below_the_floor_and_at_rest_level_with_its_yaw(seed: int, n: int,
 
 def test_above_the_floor_the_state_is_returned_as_it_is() -> None:
     s = QuadState.from_arrays([[0.0, 0.0, 0.5], [1.0, 2.0, 0.0]])  # on the floor counts as above
-    out, below = ground_contact(s, 0.0)
+    out, below = GroundContact(0.0).apply(s)
     assert out is s and below.tolist() == [False, False]
 
 
 def test_rests_on_the_floor_until_the_thrust_exceeds_the_weight() -> None:
     ground_z = 0.1
+    ground = GroundContact(ground_z)
     yaw = 0.7
     sim = RigidBodySim(QuadState.from_arrays([0.2, -0.3, 0.4], R=exp_so3([0.0, 0.0, yaw])), VEHICLE)
     landed_at = None
     for k in range(200):  # motors off: free fall from 0.3 m above the floor, then at rest on it
         sim.step(0.0, [2e-7, 0.0, 0.0], 0.01)
-        rest, below = ground_contact(sim.state, ground_z)
+        rest, below = ground.apply(sim.state)
         if below[0]:
             sim.reset(rest, sim.t)
             landed_at = k if landed_at is None else landed_at
@@ -75,22 +76,21 @@ def test_rests_on_the_floor_until_the_thrust_exceeds_the_weight() -> None:
     assert euler_zyx_from_rotation(s.R[0])[2] == pytest.approx(yaw, abs=1e-12)
     for f in (0.5 * M_G, 0.999 * M_G):  # not enough to lift it: still resting, still at rest
         sim.step(f, np.zeros(3), 0.01)
-        rest, below = ground_contact(sim.state, ground_z)
+        rest, below = ground.apply(sim.state)
         assert below[0]
         sim.reset(rest, sim.t)
         assert sim.state.p[0, 2] == ground_z and np.all(sim.state.v == 0.0)
     heights = []
     for _ in range(20):  # 1.2 m g lifts it off at the first step and it keeps climbing
         sim.step(1.2 * M_G, np.zeros(3), 0.01)
-        rest, below = ground_contact(sim.state, ground_z)
+        rest, below = ground.apply(sim.state)
         assert not below[0] and rest is not None
         heights.append(sim.state.p[0, 2])
     assert heights[0] > ground_z and np.all(np.diff(heights) > 0)
 
 
 def test_the_floor_height_must_be_a_finite_number() -> None:
-    s = QuadState.from_arrays([0.0, 0.0, 1.0])
     for bad in (float("nan"), float("inf"), "0", True):
         with pytest.raises(ParameterError) as exc:
-            ground_contact(s, bad)  # type: ignore[arg-type]
+            GroundContact(bad)  # type: ignore[arg-type]
         assert exc.value.field == "ground_z"

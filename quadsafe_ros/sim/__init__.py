@@ -2,7 +2,7 @@
 
 from quadsafe_ros.sim.closed_loop import DEFAULT_RECORD_DT, simulate
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
-from quadsafe_ros.sim.ground_contact import ground_contact
+from quadsafe_ros.sim.ground_contact import GroundContact
 from quadsafe_ros.sim.input_hooks import InputHook, motor_saturation
 from quadsafe_ros.sim.integrators import INTEGRATORS, AccelField, lie_rk4_step
 from quadsafe_ros.sim.measurement import MocapMeasurementModel, MocapSample
@@ -14,13 +14,13 @@ __all__ = [
     "INTEGRATORS",
     "AccelField",
     "CommandHold",
+    "GroundContact",
     "InputHook",
     "MocapMeasurementModel",
     "MocapSample",
     "RigidBodySim",
     "SimResult",
     "clamp_to_motors",
-    "ground_contact",
     "lie_rk4_step",
     "motor_saturation",
     "simulate",

@@ -17,24 +17,30 @@ from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, rotation_from_eul
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.values import finite_number
 
-__all__ = ["ground_contact"]
+__all__ = ["GroundContact"]
 
 
-def ground_contact(state: QuadState, ground_z: float) -> tuple[QuadState, NDArray[np.bool_]]:
-    """(the state with every run below ``ground_z`` at rest on the floor, which runs were below).
+class GroundContact:
+    """The floor z = ``ground_z`` [m] (module docstring)."""
 
-    Runs at or above the floor are left as they are; when none is below, ``state`` itself
-    is returned.
-    """
-    z0 = finite_number("ground_z", ground_z)
-    below = np.asarray(state.p[:, 2] < z0)
-    if not np.any(below):
-        return state, below
-    out = state.copy()
-    euler = np.zeros((int(below.sum()), 3))
-    euler[:, 2] = euler_zyx_from_rotation(state.R[below])[:, 2]  # keep the yaw, level the rest
-    out.p[below, 2] = z0
-    out.v[below] = 0.0
-    out.R[below] = rotation_from_euler_zyx(euler)
-    out.w[below] = 0.0
-    return out, below
+    def __init__(self, ground_z: float = 0.0) -> None:
+        self.ground_z = finite_number("ground_z", ground_z)
+
+    def apply(self, state: QuadState) -> tuple[QuadState, NDArray[np.bool_]]:
+        """(the state with every run below the floor at rest on it, which runs were below).
+
+        Runs at or above the floor are left as they are; when none is below, ``state``
+        itself is returned.
+        """
+        z0 = self.ground_z
+        below = np.asarray(state.p[:, 2] < z0)
+        if not np.any(below):
+            return state, below
+        out = state.copy()
+        euler = np.zeros((int(below.sum()), 3))
+        euler[:, 2] = euler_zyx_from_rotation(state.R[below])[:, 2]  # keep the yaw, level the rest
+        out.p[below, 2] = z0
+        out.v[below] = 0.0
+        out.R[below] = rotation_from_euler_zyx(euler)
+        out.w[below] = 0.0
+        return out, below
