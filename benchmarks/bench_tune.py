@@ -33,8 +33,8 @@ import numpy as np
 import scipy
 from scipy.optimize import dual_annealing
 
+from quadsafe_ros.bounds import theorem_421_bound
 from quadsafe_ros.bounds.autotune import GAMMA_EPS, METHODS, autotune, straightforward_objective
-from quadsafe_ros.bounds.uniform_bounds import theorem_421_bound
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
 

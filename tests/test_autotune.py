@@ -10,6 +10,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from quadsafe_ros.bounds import BoundProblem, closed_form_bounds, uniform_bounds
 from quadsafe_ros.bounds.autotune import (
     METHODS,
     TuningObjective,
@@ -17,7 +18,6 @@ from quadsafe_ros.bounds.autotune import (
     simulated_annealing,
     straightforward_objective,
 )
-from quadsafe_ros.bounds.uniform_bounds import BoundProblem, closed_form_bounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.gains_file import load_gains, save_gains

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from quadsafe_ros.bounds import bound_L, bound_t_m, theorem_421_bound, uniform_bounds
 from quadsafe_ros.bounds.lyapunov import V1, V2, V, V1_from_arrays, ew_energy
-from quadsafe_ros.bounds.uniform_bounds import bound_L, bound_t_m, theorem_421_bound, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3, psi, vee

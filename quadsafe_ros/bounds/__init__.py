@@ -1,1 +1,146 @@
-"""bounds."""
+"""The uniform bounds of thesis chapter 4: how far the closed loop can stray from p_d.
+
+Theorem 4.3.1 and its Corollaries 1-3 bound the tracking errors of the geometric
+controller uniformly in time, from the vehicle, the gains, gamma1, gamma2, a_max (4.34)
+and the certificate (Psi_bar, alpha_psi, V1_bar). The autotuner picks the gains that
+make the bounds smallest (4.63), and the initial set (4.62) is where the guarantee
+starts. Everything is numpy; the autotuner's scipy.optimize is imported on first use.
+
+reference: the scalar formulas, as the thesis writes them
+    c1_c2                   c1, c2 through gamma1, gamma2 (4.41)-(4.42), thesis 4.4.1
+    v2_bar                  V2_bar (4.61)
+    bound_L                 L(x, y, t) (4.49)-(4.51)
+    bound_t_m               t_m, where L(x, y, .) peaks (4.57)
+uniform_bounds: the reference implementation (explicit 6x6 matrices, numpy.linalg)
+    UniformBounds           M'_1..W'_2 (4.37)-(4.40), beta, alpha_0..2 (4.52)-(4.55), L_u (4.56),
+                            L_p, L_v, L_f (4.58)-(4.60), V2_bar (4.61), t_m (4.57)
+    uniform_bounds          computes them for one gain choice
+closed_form: the same figures in closed form, vectorised (for the autotuner)
+    BoundProblem            the fixed data of (4.63)
+    ClosedFormBounds        the figures, one entry per candidate; log of the objective (4.63)
+    closed_form_bounds      computes them for many candidates at once
+theorem_421: the older bound, for comparison
+    Theorem421Bound         ||e_p||_max (4.14) and which conditions of Theorem 4.2.1 fail
+    theorem_421_bound       computes it with the matrices of 4.2.3
+lyapunov: the Lyapunov functions of Theorem 4.3.1
+    V1, V2, V               (4.43)-(4.45) of tracking errors, with a UniformBounds' constants
+    V1_from_arrays, V2_from_arrays, ew_energy   the same on plain arrays; e_w^T J e_w / 2 (4.36)
+    ErrorsLike              what they read: e_p, e_v, e_R, e_w (2.17)-(2.20), Psi (2.39)
+initial_set: the certified initial set (4.62) of Corollary 3
+    InitialSetMargins, initial_set_margins, certified_initial   the test (4.62a-c), vectorised
+    InitialSample, nominal_initial_state, initial_errors, sample_certified_initial_states   the sampler of 5.1.4
+    ArmingGate, WEBOTS_GATE the arming thresholds (5.2; certified: ArmingGate.from_bounds)
+    classify_position_errors    the picture of Figure 5.7
+autotune: gain autotuning (thesis 4.4, 4.63; imported on first use)
+    METHODS, TuneResult, TuningObjective    the optimisers' names, the result, the batched objective
+    multistart, dual_annealing_search, simulated_annealing (Algorithm 3), straightforward_objective
+    (the function ``autotune`` itself is ``quadsafe_ros.bounds.autotune.autotune``: the
+    package's attribute of that name is the module)
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from quadsafe_ros.bounds.closed_form import BoundProblem, ClosedFormBounds, closed_form_bounds
+from quadsafe_ros.bounds.initial_set import (
+    WEBOTS_GATE,
+    ArmingGate,
+    InitialSample,
+    InitialSetMargins,
+    certified_initial,
+    classify_position_errors,
+    initial_errors,
+    initial_set_margins,
+    nominal_initial_state,
+    sample_certified_initial_states,
+)
+from quadsafe_ros.bounds.lyapunov import V1, V2, ErrorsLike, V, V1_from_arrays, V2_from_arrays, ew_energy
+from quadsafe_ros.bounds.reference import bound_L, bound_t_m, c1_c2, v2_bar
+from quadsafe_ros.bounds.theorem_421 import Theorem421Bound, theorem_421_bound
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
+
+if TYPE_CHECKING:
+    from quadsafe_ros.bounds.autotune import (
+        METHODS,
+        TuneResult,
+        TuningObjective,
+        dual_annealing_search,
+        multistart,
+        simulated_annealing,
+        straightforward_objective,
+    )
+
+# Names re-exported on first access (PEP 562): autotune imports scipy.optimize (~0.7 s),
+# which the nodes that only read bounds (controller, monitor) never need.
+_LAZY = {
+    name: "quadsafe_ros.bounds.autotune"
+    for name in (
+        "METHODS",
+        "TuneResult",
+        "TuningObjective",
+        "multistart",
+        "dual_annealing_search",
+        "simulated_annealing",
+        "straightforward_objective",
+    )
+}
+
+__all__ = [
+    # reference
+    "c1_c2",
+    "v2_bar",
+    "bound_L",
+    "bound_t_m",
+    # uniform_bounds
+    "UniformBounds",
+    "uniform_bounds",
+    # closed_form
+    "BoundProblem",
+    "ClosedFormBounds",
+    "closed_form_bounds",
+    # theorem_421
+    "Theorem421Bound",
+    "theorem_421_bound",
+    # lyapunov
+    "V1",
+    "V2",
+    "V",
+    "V1_from_arrays",
+    "V2_from_arrays",
+    "ew_energy",
+    "ErrorsLike",
+    # initial_set
+    "InitialSetMargins",
+    "initial_set_margins",
+    "certified_initial",
+    "InitialSample",
+    "nominal_initial_state",
+    "initial_errors",
+    "sample_certified_initial_states",
+    "ArmingGate",
+    "WEBOTS_GATE",
+    "classify_position_errors",
+    # autotune (lazy)
+    "METHODS",
+    "TuneResult",
+    "TuningObjective",
+    "multistart",
+    "dual_annealing_search",
+    "simulated_annealing",
+    "straightforward_objective",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups do not come here again
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -3,7 +3,7 @@
     min  w1 L_p + w2 L_v + w3 L_f    over kp, kv, kR, kw in [k_lo, k_hi], gamma1, gamma2 in (0, 1)
 
 (the thesis minimises L_p alone, i.e. weights (1, 0, 0); seed-facts). The
-bounds are evaluated by :func:`~quadsafe_ros.bounds.uniform_bounds.closed_form_bounds`,
+bounds are evaluated by :func:`~quadsafe_ros.bounds.closed_form.closed_form_bounds`,
 vectorised over candidates, and the winner is recomputed by the reference
 :func:`~quadsafe_ros.bounds.uniform_bounds.uniform_bounds`.
 
@@ -37,7 +37,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import dual_annealing, minimize
 
-from quadsafe_ros.bounds.uniform_bounds import BoundProblem, UniformBounds, closed_form_bounds, uniform_bounds
+from quadsafe_ros.bounds.closed_form import BoundProblem, closed_form_bounds
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.model.vehicle import VehicleParams
