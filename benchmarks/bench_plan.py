@@ -37,7 +37,7 @@ import numpy as np
 from quadsafe_ros.bounds.autotune import autotune
 from quadsafe_ros.files.plan_file import Plan
 from quadsafe_ros.files.scenario import check_margin, load_scenario
-from quadsafe_ros.planning.bezier_lp import derivative_bounds, synthesize_trajectory
+from quadsafe_ros.planning import derivative_bounds, synthesize_trajectory
 from quadsafe_ros.planning.pipeline import bounds_for
 from quadsafe_ros.planning.safe_tube import NoPathFound, safe_tube
 from quadsafe_ros.planning.verifier import verify_plan

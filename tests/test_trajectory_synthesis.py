@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.parameters import Limits, TrajectoryConfig
-from quadsafe_ros.planning.bezier_lp import (
+from quadsafe_ros.planning import (
     BezierLP,
     DerivativeBounds,
     TrajectoryInfeasibleError,

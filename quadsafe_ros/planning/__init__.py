@@ -1,1 +1,133 @@
-"""planning."""
+"""Reach-avoid planning of thesis chapter 3: a safe tube, a trajectory through it, a check.
+
+The modified RRT builds a tube of boxes from the start to the target that keeps the
+certified margin p_safe = L_p from every obstacle (3.1)-(3.7, Algorithm 1); an LP over
+the control points of a piecewise Bezier curve finds a C^4 desired trajectory inside
+the tube that meets the derivative bounds (thesis 3.2, Algorithm 2), with a search for a
+shorter total time; the verifier re-derives every claim from the plan file alone. The
+trajectory modules (bezier_lp, time_search, pipeline) need cvxpy, which takes seconds to
+import: their names are imported on first use, so that the nodes that only check a plan
+(verifier, safe_tube) never pay for it.
+
+safe_tube: the safe tube of boxes (thesis 3.1.2, Algorithm 1)
+    safe_tube               the modified RRT and a shortest path through its boxes (3.1)-(3.7)
+    SafeTube                waypoints p_i and radii r_i meeting (3.7)
+    NoPathFound             the RRT found no vertex in the shrunk target (3.4)
+    closest_point           ClosestPoint(x, [[a, b]]) (3.8)
+    safe_radius             the safe box R(y) sampled by Algorithm 1
+    tube_invariants         every claim of (3.7) a tube violates, exactly
+verifier: the independent certificate check of a plan
+    verify_plan             (3.7), the constraints of thesis 3.2 and Corollary 3, re-derived
+    VerificationReport, Claim   its verdict, one claim at a time
+bezier_lp: the LP of Algorithm 2 (imported on first use)
+    BezierLP                the LP for one tube (built once, cvxpy DPP), and the minimum-time SOCP
+    MinimumTime             the exact minimum total time of one allocation
+    DerivativeBounds, derivative_bounds   v_max - L_v, (4.34) and Corollary 3's m p_dd_3 >= L_f - m g + eps
+    WELL_DEFINED_EPS        eps of Corollary 3
+    TrajectoryInfeasibleError   no trajectory meets the constraints of thesis 3.2
+time_search: the total time (imported on first use)
+    synthesize_trajectory   Algorithm 2's growth of T, then the shorter-time search
+    TrajectoryResult        the curve, the growth rule's curve and the times found
+    allocation_weights      q_i of Algorithm 2, step 1
+    segment_usage           how much of the derivative bounds each segment uses (re-allocation)
+    TubeLike                what the synthesis reads from a tube: waypoints and radii (3.7)
+pipeline: scenario -> bounds -> tube -> trajectory -> plan (imported on first use)
+    plan_mission            the whole pipeline, tuning the gains (4.63) when none are given
+    bounds_for              the certified bounds (Corollary 3) and GAINS.json for a scenario
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from quadsafe_ros.planning.safe_tube import (
+    NoPathFound,
+    SafeTube,
+    closest_point,
+    safe_radius,
+    safe_tube,
+    tube_invariants,
+)
+from quadsafe_ros.planning.verifier import Claim, VerificationReport, verify_plan
+
+if TYPE_CHECKING:
+    from quadsafe_ros.planning.bezier_lp import (
+        WELL_DEFINED_EPS,
+        BezierLP,
+        DerivativeBounds,
+        MinimumTime,
+        TrajectoryInfeasibleError,
+        derivative_bounds,
+    )
+    from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
+    from quadsafe_ros.planning.time_search import (
+        TrajectoryResult,
+        TubeLike,
+        allocation_weights,
+        segment_usage,
+        synthesize_trajectory,
+    )
+
+# Names re-exported on first access (PEP 562): these modules import cvxpy.
+_LAZY = {
+    **dict.fromkeys(
+        (
+            "WELL_DEFINED_EPS",
+            "BezierLP",
+            "DerivativeBounds",
+            "MinimumTime",
+            "TrajectoryInfeasibleError",
+            "derivative_bounds",
+        ),
+        "quadsafe_ros.planning.bezier_lp",
+    ),
+    **dict.fromkeys(
+        ("TrajectoryResult", "TubeLike", "allocation_weights", "segment_usage", "synthesize_trajectory"),
+        "quadsafe_ros.planning.time_search",
+    ),
+    **dict.fromkeys(("bounds_for", "plan_mission"), "quadsafe_ros.planning.pipeline"),
+}
+
+__all__ = [
+    # safe_tube
+    "safe_tube",
+    "SafeTube",
+    "NoPathFound",
+    "closest_point",
+    "safe_radius",
+    "tube_invariants",
+    # verifier
+    "verify_plan",
+    "VerificationReport",
+    "Claim",
+    # bezier_lp (lazy)
+    "BezierLP",
+    "MinimumTime",
+    "DerivativeBounds",
+    "derivative_bounds",
+    "WELL_DEFINED_EPS",
+    "TrajectoryInfeasibleError",
+    # time_search (lazy)
+    "synthesize_trajectory",
+    "TrajectoryResult",
+    "allocation_weights",
+    "segment_usage",
+    "TubeLike",
+    # pipeline (lazy)
+    "plan_mission",
+    "bounds_for",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups do not come here again
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,4 +1,4 @@
-"""Desired-trajectory synthesis through the safe tube: the iterative LP of Algorithm 2 (thesis 3.2).
+"""Desired-trajectory synthesis through the safe tube: the LP of Algorithm 2 (thesis 3.2).
 
 The unknowns are the control points c_i^k (i in [1; N_s], k in [0; n], Np = n + 1
 points per segment) of the piecewise Bezier curve (3.11). Given the segment
@@ -35,29 +35,16 @@ bound of the acceleration effort integral of |p_dd| dt (each Bernstein polynomia
 degree n - 2 integrates to delta_i / (n - 1)). It stays an LP (cvxpy adds the
 epigraph variables of |.|) and gives gentle solutions instead of an arbitrary vertex.
 
-Durations. Algorithm 2 sets delta_i = q_i T with q_i = l_i / L, l_i = ||p_i - p_{i-1}||,
-and grows T <- alpha_T T from T_0 until the LP is feasible (:func:`synthesize_trajectory`
-runs exactly that loop). For fixed q the feasible set only grows with T: the same
-control points stretched over a longer time have velocities scaled by T/T' and
-accelerations by (T/T')^2, and every bound contains 0. The shorter-time search uses
-that structure:
-
-1. *Exact time scale.* With sigma = (T_ref / T)^2 and y = sigma c, the minimum-time
-   problem for fixed q is convex: the boxes become lo sigma <= y <= hi sigma, the
-   accelerations a_lo d_i^2 <= n (n - 1) Delta^2 y <= a_hi d_i^2 (d = q T_ref) stay
-   linear, the velocities |n Delta y| <= v d_i sqrt(sigma) are second-order-cone
-   constraints, and the junctions stay homogeneous. Maximising sigma gives the
-   minimal T of the allocation in one SOCP per axis (what a bisection on T between
-   the last infeasible and the first feasible growth value converges to).
-2. *Time re-allocation.* At that minimum some segments saturate a bound and others
-   do not. Each segment's duration is multiplied by its usage u_i = max(|p_dot| / v,
-   sqrt(p_dd / a)) over its derivative control points (so it would just saturate
-   with the same shape), then step 1 is solved again; repeated while T drops by more
-   than 1 %. Then a budgeted pass shortens one segment at a time while the LP stays
-   feasible.
-3. The returned control points come from the effort LP at the durations found
-   (stretched by 1e-4 so the LP has an interior), solved by a simplex solver whose
-   equalities hold to rounding.
+Minimum time for a fixed allocation (:meth:`BezierLP.minimum_time`). With delta_i =
+q_i T for fixed fractions q the feasible set only grows with T: the same control points
+stretched over a longer time have velocities scaled by T/T' and accelerations by
+(T/T')^2, and every bound contains 0. With sigma = (T_ref / T)^2 and y = sigma c, the
+minimum-time problem for fixed q is convex: the boxes become lo sigma <= y <= hi sigma,
+the accelerations a_lo d_i^2 <= n (n - 1) Delta^2 y <= a_hi d_i^2 (d = q T_ref) stay
+linear, the velocities |n Delta y| <= v d_i sqrt(sigma) are second-order-cone
+constraints, and the junctions stay homogeneous. Maximising sigma gives the minimal T
+of the allocation in one SOCP per axis. Algorithm 2's growth of T and the search for a
+shorter time built on these are in :mod:`quadsafe_ros.planning.time_search`.
 
 The problems are built once per tube with cvxpy Parameters (DPP): the boxes of the
 axis, the duration-dependent bounds and the junction ratios are parameters, so each
@@ -68,10 +55,9 @@ cvxpy is imported here only (DEVELOPERS.md architecture rules).
 from __future__ import annotations
 
 import math
-import time
 import warnings
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -79,8 +65,8 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.parameters import Limits, TrajectoryConfig
-from quadsafe_ros.trajectories.bezier import PiecewiseBezier, difference_matrix, falling_factorial
+from quadsafe_ros.parameters import Limits
+from quadsafe_ros.trajectories.bezier import difference_matrix, falling_factorial
 from quadsafe_ros.values import Array
 
 __all__ = [
@@ -89,12 +75,9 @@ __all__ = [
     "DerivativeBounds",
     "MinimumTime",
     "TrajectoryInfeasibleError",
-    "TrajectoryResult",
-    "allocation_weights",
     "derivative_bounds",
-    "segment_usage",
-    "synthesize_trajectory",
 ]
+
 
 WELL_DEFINED_EPS = 1e-4
 """epsilon of Corollary 3 (N): m p_dd_3 >= L_f - m g + eps keeps the thrust direction well defined."""
@@ -106,18 +89,6 @@ within the solver's tolerance, then polished onto the exact boxes and equalities
 the RRT places each waypoint on the boundary of the previous box (ClosestPoint, 3.8), so
 consecutive boxes may meet in a single face, and any shrinking would disconnect them."""
 
-MAX_GROWTH_STEPS = 200
-"""Cap on k in T = T0 alpha_T^k."""
-
-GROWTH_STEPS_BEFORE_JUMP = 10
-"""After this many infeasible growth steps the exact minimum time tells where the loop will
-stop (monotonicity in T), and the loop jumps there instead of solving every step."""
-
-MAX_TIME_FACTOR = 1e5
-"""A minimum time above MAX_TIME_FACTOR * T0 means the tube cannot host the curve at all."""
-
-REALLOCATION_GAIN = 0.01
-"""Usage re-allocation stops once a round shortens T by less than this fraction."""
 
 CONTINUITY_ORDER = 4
 """C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
@@ -125,16 +96,6 @@ CONTINUITY_ORDER = 4
 
 class TrajectoryInfeasibleError(QuadsafeError):
     """No trajectory meets the constraints of thesis 3.2 (for any T, or up to the cap)."""
-
-
-class TubeLike(Protocol):
-    """What the synthesis needs from a safe tube: waypoints p_i and radii r_i of (3.7)."""
-
-    @property
-    def waypoints(self) -> Array: ...
-
-    @property
-    def radii(self) -> Array: ...
 
 
 @dataclass(frozen=True)
@@ -215,35 +176,6 @@ def derivative_bounds(
     )
 
 
-def allocation_weights(waypoints: ArrayLike, beta: float = 1.0) -> Array:
-    """Time fractions q_i of Algorithm 2, step 1: q_i = l_i^beta / sum_j l_j^beta.
-
-    beta = 1 is the thesis's allocation (proportional to the length l_i = ||p_i - p_{i-1}||).
-    Lengths are floored at 1e-3 of their mean so that a repeated waypoint still gets time.
-    """
-    w = np.asarray(waypoints, dtype=float)
-    lengths = np.linalg.norm(np.diff(w, axis=0), axis=1)
-    floor = 1e-3 * max(float(lengths.mean()), 1e-9)
-    weights = np.maximum(lengths, floor) ** beta
-    return np.asarray(weights / weights.sum())
-
-
-def segment_usage(control_points: Array, durations: Array, bounds: DerivativeBounds) -> Array:
-    """Per segment, the largest fraction of the derivative bounds its control points use, as a time scale.
-
-    u_i = max over axes and derivative control points of max(|p_dot| / v_bound,
-    sqrt(p_dd / a_upper or p_dd / a_lower)): stretching segment i alone by u_i (< 1)
-    would make it just saturate. Shape (S,).
-    """
-    c = np.asarray(control_points, dtype=float)
-    d = np.asarray(durations, dtype=float)[:, None, None]
-    n = c.shape[1] - 1
-    vel = np.abs(np.diff(c, axis=1)) * n / d / bounds.v
-    acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d**2
-    acc_ratio = np.where(acc > 0, acc / bounds.hi, acc / bounds.lo)
-    return np.asarray(np.maximum(vel.max(axis=(1, 2)), np.sqrt(np.maximum(acc_ratio.max(axis=(1, 2)), 0.0))))
-
-
 def _pick(preferences: tuple[str, ...]) -> str:
     installed = cp.installed_solvers()
     for name in preferences:
@@ -257,8 +189,8 @@ class _AxisProblems:
 
     * ``feasibility``: the constraints of thesis 3.2 for one axis with zero objective;
     * ``effort``: the same with the acceleration-effort objective;
-    * ``min_time``: the SOCP of the module docstring (variables y, sigma) for the
-      reference durations whose bounds fill the same parameters.
+    * ``min_time``: the minimum-time SOCP of the module docstring (variables y, sigma) for
+      the reference durations whose bounds fill the same parameters.
     """
 
     def __init__(self, S: int, Np: int, final_rest_order: int) -> None:
@@ -399,7 +331,7 @@ class _AxisProblems:
 
 @dataclass(frozen=True)
 class MinimumTime:
-    """Exact minimum total time for one allocation shape (step 1 of the search).
+    """Exact minimum total time for one allocation shape (step 1 of the time search).
 
     ``durations`` sum to ``T``; ``axis_T`` is each axis's own minimum; ``control_points``
     (S, Np, 3) is feasible at ``durations`` (each axis's minimiser, stretched).
@@ -647,186 +579,3 @@ class BezierLP:
             scale = 1.0 + np.abs(start)
             worst.append(float(np.max(np.abs(end * rho - start) / scale)) - 1e-8)
         return max(worst)
-
-
-@dataclass
-class TrajectoryResult:
-    """Outcome of :func:`synthesize_trajectory`.
-
-    ``T_growth`` is the total time of Algorithm 2's growth rule (T0 alpha_T^k, k =
-    ``growth_steps``); ``T_scale`` the exact minimum for the thesis's allocation;
-    ``T_search`` the shortest time found with re-allocation (None without search).
-    ``trajectory`` has duration ``T_search`` when the search ran, else ``T_growth``;
-    ``growth_trajectory`` is the growth rule's curve.
-    """
-
-    trajectory: PiecewiseBezier
-    growth_trajectory: PiecewiseBezier
-    T_growth: float
-    T_scale: float | None
-    T_search: float | None
-    growth_steps: int
-    lp_solves: int
-    time_growth_s: float
-    time_search_s: float
-    allocation: str
-    solver: str
-    final_rest_order: int
-    search_log: list[tuple[str, float]] = field(default_factory=list)
-
-    @property
-    def duration(self) -> float:
-        return self.trajectory.duration
-
-
-def synthesize_trajectory(
-    tube: TubeLike | tuple[ArrayLike, ArrayLike],
-    bounds: DerivativeBounds,
-    config: TrajectoryConfig | None = None,
-    *,
-    time_search: bool = True,
-    final_rest_order: int = 3,
-    reallocation_rounds: int = 6,
-    shrink_passes: int = 1,
-    solver: str | None = None,
-    psi: float = 0.0,
-) -> TrajectoryResult:
-    """Algorithm 2 (thesis 3.2), then a search for a shorter total time (module docstring).
-
-    ``tube`` is a safe tube (``waypoints`` and ``radii`` of shape (N_s + 1, 3) meeting 3.7)
-    or a ``(waypoints, radii)`` pair; segment i runs inside box i - 1. Growth rule:
-    delta_i = q_i T with q_i = l_i / L and T = T0, alpha_T T0, ... until the LP is
-    feasible. Search (``time_search``): the exact minimum time for that allocation, up to
-    ``reallocation_rounds`` usage-based re-allocations (while T drops by > 1 %), then
-    ``shrink_passes`` passes shortening one segment at a time by 15 % while the LP stays
-    feasible. Deterministic: no time budgets, no randomness.
-
-    Raises :class:`TrajectoryInfeasibleError` when the tube cannot host a C^4 curve with these
-    end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS works.
-    """
-    cfg = config or TrajectoryConfig()
-    for name, value in (("reallocation_rounds", reallocation_rounds), ("shrink_passes", shrink_passes)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ParameterError(name, f"must be an integer >= 0, got {value!r}")
-    if isinstance(tube, tuple):
-        waypoints, radii = np.asarray(tube[0], dtype=float), np.asarray(tube[1], dtype=float)
-    else:
-        waypoints, radii = np.asarray(tube.waypoints, dtype=float), np.asarray(tube.radii, dtype=float)
-    if waypoints.ndim == 2 and waypoints.shape[0] == 1 and waypoints.shape[1] == 3:
-        # The start already lies in the shrunk target: a single stationary segment.
-        c = np.repeat(waypoints[None, :1, :], cfg.control_points, axis=1)
-        traj = PiecewiseBezier(c, [cfg.T0], psi=psi)
-        return TrajectoryResult(traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)",
-                                "none", final_rest_order)  # fmt: skip
-    t_start = time.perf_counter()
-    lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
-    q = allocation_weights(waypoints, 1.0)
-    no_curve = (
-        f"tube: no C^4 piecewise Bezier curve ({lp.S} segments, {lp.Np} control points each) with the initial "
-        "and final conditions fits in these boxes for any T; consecutive boxes must overlap with room to turn"
-    )
-
-    # Algorithm 2, steps 3-6: T <- alpha_T T until the LP is feasible.
-    k = 0
-    while not lp.feasible(q * cfg.T0 * cfg.alpha_T**k):
-        k += 1
-        if k == GROWTH_STEPS_BEFORE_JUMP:
-            # Monotonicity in T: the loop stops at the first T0 alpha^k >= T*; jump close to it.
-            exact = lp.minimum_time(q * cfg.T0 * cfg.alpha_T**k)
-            if exact is None or exact.T > MAX_TIME_FACTOR * cfg.T0:
-                raise TrajectoryInfeasibleError(no_curve)
-            k = max(k, math.floor(math.log(exact.T / cfg.T0) / math.log(cfg.alpha_T)) - 1)
-        if k > MAX_GROWTH_STEPS:
-            raise TrajectoryInfeasibleError(
-                f"trajectory: no feasible T up to T0 alpha_T^{MAX_GROWTH_STEPS} = {cfg.T0 * cfg.alpha_T**MAX_GROWTH_STEPS:g} s"
-            )
-    T_growth = cfg.T0 * cfg.alpha_T**k
-    growth_d = q * T_growth
-    # The growth rule's curve: the effort LP when it is the result, else (the search result
-    # replaces it) the feasibility LP's solution, which needs no further compilation.
-    growth_cp = lp.solve(growth_d, effort=not time_search)
-    for stretch in (1e-6, 1e-4, 1e-2):
-        if growth_cp is not None:
-            break
-        # Feasible for the oracle, but no solution passes the exact check: a hair more time.
-        growth_d = q * T_growth * (1.0 + stretch)
-        growth_cp = lp.solve(growth_d, effort=not time_search)
-    if growth_cp is None:
-        raise TrajectoryInfeasibleError(
-            f"trajectory: the LP at T = {T_growth:g} s is feasible but no solver returns a valid solution"
-        )
-    growth_traj = PiecewiseBezier(growth_cp, growth_d, psi=psi)
-    time_growth = time.perf_counter() - t_start
-    thesis = "thesis allocation (q ~ length), growth rule"
-    if not time_search:
-        return TrajectoryResult(growth_traj, growth_traj, growth_traj.duration, None, None, k, lp.solves, time_growth,
-                                0.0, thesis, lp.solver, final_rest_order, [("growth rule", growth_traj.duration)])  # fmt: skip
-
-    t_search = time.perf_counter()
-    log: list[tuple[str, float]] = [("growth rule", growth_traj.duration)]
-    best_d = growth_d
-    allocation = thesis
-    T_scale: float | None = None
-    exact = lp.minimum_time(growth_d)
-    if exact is not None and growth_traj.duration > exact.T:
-        T_scale = exact.T
-        best_d = exact.durations
-        allocation = "thesis allocation (q ~ length), exact time scale"
-        log.append(("exact time scale", exact.T))
-        current = exact
-        for rnd in range(reallocation_rounds):
-            usage = segment_usage(current.control_points, current.durations, bounds)
-            trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0))
-            if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
-                break
-            current = trial
-            best_d = trial.durations
-            allocation = f"usage re-allocation ({rnd + 1} rounds)"
-            log.append((f"re-allocation {rnd + 1}", trial.T))
-    # Shorten one segment at a time while the LP stays feasible (longest segments first).
-    stretch = 1.0 + 1e-4  # the effort LP gets a hair of interior
-    d_work = best_d * stretch
-    if shrink_passes and lp.feasible(d_work):
-        shortened = False
-        for _ in range(shrink_passes):
-            improved = False
-            for i in np.argsort(-d_work):
-                trial_d = d_work.copy()
-                trial_d[i] *= 0.85
-                if lp.feasible(trial_d):
-                    d_work, improved, shortened = trial_d, True, True
-            if not improved:
-                break
-        if shortened:
-            best_d = d_work / stretch
-            allocation += " + single-segment shortening"
-            log.append(("single-segment shortening", float(best_d.sum())))
-
-    # Control points at the best durations from the effort LP (stretched for an interior).
-    final_cp: Array | None = None
-    final_d = best_d
-    for extra in (1e-4, 1e-3, 1e-2):
-        final_d = best_d * (1.0 + extra)
-        final_cp = lp.solve(final_d)
-        if final_cp is not None:
-            break
-    if final_cp is None:
-        final_cp, final_d = growth_cp, growth_d
-        allocation = thesis + " (the search result had no valid effort solution)"
-    traj = PiecewiseBezier(final_cp, final_d, psi=psi)
-    time_search = time.perf_counter() - t_search
-    return TrajectoryResult(
-        trajectory=traj,
-        growth_trajectory=growth_traj,
-        T_growth=growth_traj.duration,
-        T_scale=T_scale,
-        T_search=traj.duration,
-        growth_steps=k,
-        lp_solves=lp.solves,
-        time_growth_s=time_growth,
-        time_search_s=time_search,
-        allocation=allocation,
-        solver=lp.solver if lp.socp_solver == lp.solver else f"{lp.solver} (SOCP: {lp.socp_solver})",
-        final_rest_order=final_rest_order,
-        search_log=log,
-    )

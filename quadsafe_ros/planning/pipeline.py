@@ -5,7 +5,7 @@
 2. Margin p_safe = L_p (3.1)-(3.4), checked against the scenario (:func:`check_margin`).
 3. Safe tube by the modified RRT (Algorithm 1, :func:`~quadsafe_ros.planning.safe_tube.safe_tube`).
 4. Piecewise Bezier trajectory by Algorithm 2 and the shorter-time search
-   (:func:`~quadsafe_ros.planning.bezier_lp.synthesize_trajectory`), with the
+   (:func:`~quadsafe_ros.planning.time_search.synthesize_trajectory`), with the
    derivative bounds v_max - L_v, (4.34) and Corollary 3's well-definedness.
 """
 
@@ -83,13 +83,14 @@ def plan_mission(
 
     ``margin`` defaults to the certified L_p (the thesis's p_safe); a larger one is
     allowed (a smaller one would void the certificate and is refused).
-    ``synthesis_options`` go to :func:`~quadsafe_ros.planning.bezier_lp.synthesize_trajectory`.
+    ``synthesis_options`` go to :func:`~quadsafe_ros.planning.time_search.synthesize_trajectory`.
     Raises :class:`~quadsafe_ros.planning.safe_tube.NoPathFound`,
     :class:`~quadsafe_ros.planning.bezier_lp.TrajectoryInfeasibleError` or
     :class:`~quadsafe_ros.files.scenario.ScenarioError` naming the cause.
     """
-    from quadsafe_ros.planning.bezier_lp import WELL_DEFINED_EPS, derivative_bounds, synthesize_trajectory
+    from quadsafe_ros.planning.bezier_lp import WELL_DEFINED_EPS, derivative_bounds
     from quadsafe_ros.planning.safe_tube import safe_tube
+    from quadsafe_ros.planning.time_search import synthesize_trajectory
 
     bounds, gains_doc, tune_s = bounds_for(scenario, tune_result_or_gains)
     p_safe = bounds.L_p if margin is None else float(margin)
