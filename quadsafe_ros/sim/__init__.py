@@ -1,4 +1,37 @@
-"""sim."""
+"""The simulator (thesis 5.1): the quadrotor (2.5)-(2.8) under the geometric controller (2.23).
+
+Offline, :func:`simulate` integrates N closed-loop runs at once (the validation of
+5.1.4, and the Monte Carlo check of the certificate). In the software-in-the-loop graph
+the sim node steps one vehicle under the commands it receives (:class:`RigidBodySim`),
+through the models here of the Crazyflie's command path, the floor and the
+motion-capture system; the node itself only wires parameters, timers and topics to them.
+All numpy: scipy.integrate (the "rk45" integrator, ~0.4 s to import) is imported by the
+first "rk45" run only.
+
+closed_loop: the batched closed loop
+    simulate                N runs under (2.23), "lie_rk4" or "rk45"; a failing run stops alone
+    DEFAULT_RECORD_DT       the default record interval [s]
+result: what a simulation returns
+    SimResult               states, errors (2.17)-(2.20), Psi (2.39), inputs, drift, failures
+integrators: the time steppers
+    lie_rk4_step            one RKMK4 step of (2.5)-(2.8); R stays on SO(3)
+    INTEGRATORS             "lie_rk4", "rk45" (scipy's RK45, as the thesis's MATLAB runs, 5.1.4)
+    AccelField              what a step evaluates: v_dot (2.6) and omega_dot (2.8) at its nodes
+input_hooks: what the plant receives instead of the controller's command
+    InputHook               (t, f, tau) -> (f, tau)
+    motor_saturation        the PWM path of the Crazyflie's motors (thesis 5.3.3)
+batch: ``simulate(..., workers=k)``, forked processes writing into shared memory (no public names)
+rigid_body: the stepping API of the sim node
+    RigidBodySim            a vehicle (or a batch) under a held (f, tau), integrated as simulate does
+command_hold: the command path of the simulated vehicle
+    CommandHold             zero-order hold of the latest command, with the firmware's setpoint watchdog
+    clamp_to_motors         what four clamped motors deliver of (f, tau) (thesis 5.3.3)
+ground_contact: the floor
+    GroundContact           never below it; at rest on it, level, until the thrust lifts the vehicle
+measurement: the motion-capture system
+    MocapMeasurementModel   poses from the true states: noise, latency, dropouts (a seeded Generator)
+    MocapSample             one reported pose
+"""
 
 from quadsafe_ros.sim.closed_loop import DEFAULT_RECORD_DT, simulate
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
@@ -10,18 +43,26 @@ from quadsafe_ros.sim.result import SimResult
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 
 __all__ = [
+    # closed_loop
+    "simulate",
     "DEFAULT_RECORD_DT",
+    # result
+    "SimResult",
+    # integrators
+    "lie_rk4_step",
     "INTEGRATORS",
     "AccelField",
-    "CommandHold",
-    "GroundContact",
+    # input_hooks
     "InputHook",
+    "motor_saturation",
+    # rigid_body
+    "RigidBodySim",
+    # command_hold
+    "CommandHold",
+    "clamp_to_motors",
+    # ground_contact
+    "GroundContact",
+    # measurement
     "MocapMeasurementModel",
     "MocapSample",
-    "RigidBodySim",
-    "SimResult",
-    "clamp_to_motors",
-    "lie_rk4_step",
-    "motor_saturation",
-    "simulate",
 ]
