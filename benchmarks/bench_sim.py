@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import scipy
+import scipy.integrate  # simulate imports it on its first rk45 run: here, outside the timings
 
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.geometry.so3 import exp_so3, quaternion_from_rotation
