@@ -96,7 +96,7 @@ def latency_case(
         0.5468,
         0.6124,
         lab.limits.a_max,
-        lab.certificate,
+        lab.initial_set,
     )
     # Slow enough not to end during the run (p_d holds its end afterwards anyway).
     curve = _line_trajectory(np.array(lab.start), np.array([0.5, -0.5, 1.0]), 4.0 * duration + 30.0)

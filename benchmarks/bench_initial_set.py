@@ -26,7 +26,7 @@ import numpy as np
 from quadsafe_ros.bounds.autotune import autotune
 from quadsafe_ros.bounds.initial_set import classify_position_errors, sample_certified_initial_states
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.parameters import InitialSetParams, Limits, TuningParams
 from quadsafe_ros.trajectories.reference import Hover
 
 
@@ -43,8 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     n_samples = args.samples if args.samples is not None else (200 if args.quick else 1000)
 
     vehicle = VehicleParams()
-    cert = CertificateParams()
-    bounds = autotune(vehicle, Limits(), cert, TuningConfig(seed=0)).bounds
+    cert = InitialSetParams()
+    bounds = autotune(vehicle, Limits(), cert, TuningParams(seed=0)).bounds
     print(
         f"bench_initial_set: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"Python {platform.python_version()}, numpy {np.__version__}, load average {os.getloadavg()[0]:.2f}"

@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         f"Python {platform.python_version()}, numpy {np.__version__}, cvxpy {cp.__version__}"
     )
     t0 = time.perf_counter()
-    tuned = autotune(scenario.vehicle, scenario.limits, scenario.certificate, scenario.tuning)
+    tuned = autotune(scenario.vehicle, scenario.limits, scenario.initial_set, scenario.tuning)
     bounds, gains_doc, _ = bounds_for(scenario, tuned)
     print(
         f"gains tuned in {time.perf_counter() - t0:.2f} s: L_p = {bounds.L_p:.4f} m, L_v = {bounds.L_v:.4f} m/s, "

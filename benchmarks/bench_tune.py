@@ -36,15 +36,13 @@ from scipy.optimize import dual_annealing
 from quadsafe_ros.bounds import theorem_421_bound
 from quadsafe_ros.bounds.autotune import GAMMA_EPS, METHODS, autotune, straightforward_objective
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.parameters import InitialSetParams, Limits, TuningParams
 
 SEED_TIME_S = 0.8934  # thesis 5.1.2, i7-12700
 SEED_L_P = 0.2589
 
 
-def _peer(
-    vehicle: VehicleParams, limits: Limits, cert: CertificateParams, seed: int
-) -> tuple[float, float, float, int]:
+def _peer(vehicle: VehicleParams, limits: Limits, cert: InitialSetParams, seed: int) -> tuple[float, float, float, int]:
     """Plain dual_annealing on the straightforward objective: (wall s, CPU s, L_p, evaluations)."""
     f = straightforward_objective(vehicle, limits, cert, (1.0, 0.0, 0.0))
     bounds = [(0.001, 0.05)] * 4 + [(GAMMA_EPS, 1.0 - GAMMA_EPS)] * 2
@@ -64,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
 
     vehicle = VehicleParams()
     limits = Limits()
-    cert = CertificateParams()
+    cert = InitialSetParams()
     print(
         f"bench_tune: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python "
         f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
@@ -93,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         evals: list[int] = []
         for s in range(repeats):
             t0, c0 = time.perf_counter(), time.process_time()
-            res = autotune(vehicle, limits, cert, TuningConfig(seed=s), method=method)
+            res = autotune(vehicle, limits, cert, TuningParams(seed=s), method=method)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
             lps.append(res.bounds.L_p)
@@ -106,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         if max(lps) > SEED_L_P:
             print(f"  WARNING: {method} returned L_p {max(lps):.4f} m > the seed's {SEED_L_P} m for some seed")
 
-    best = autotune(vehicle, limits, cert, TuningConfig(seed=0))
+    best = autotune(vehicle, limits, cert, TuningParams(seed=0))
     g, b = best.gains, best.bounds
     print(
         f"tuned (multistart, seed 0): kp={g.kp:.6g} kv={g.kv:.6g} kR={g.kR:.6g} kw={g.kw:.6g} "

@@ -7,7 +7,7 @@ Subscribes (topic names relative, so ``--ros-args -r __ns:=/cf1`` gives ``/cf1/p
   (nav_msgs/Odometry) with ``pose_source:=odom``;
 - ``trajectory`` (quadsafe_msgs/BezierTrajectory, latched): the curve and the gains and
   bounds it is certified for; refused unless its bounds match this node's scenario
-  (vehicle, a_max, certificate) exactly;
+  (vehicle, a_max, initial set) exactly;
 - ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable): the monitor's verdict; a
   VIOLATION goes to :meth:`Supervisor.on_violation`.
 
@@ -45,8 +45,8 @@ import numpy as np
 from quadsafe_ros.bounds.initial_set import ArmingGate, certified_initial
 from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
-from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
-from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
@@ -72,7 +72,7 @@ class ControllerNode:
         scenario_name = param(
             "scenario",
             "lab",
-            "scenario file or shipped name: the vehicle model, a_max and certificate the bounds are for",
+            "scenario file or shipped name: the vehicle model, a_max and initial set the bounds are for",
         )
         self.frame_id: str = param("frame_id", "world", "world frame (ENU) of poses and trajectory")
         self.child_frame_id: str = param("child_frame_id", "", "body frame of the commands ('' = namespace name)")
@@ -105,7 +105,7 @@ class ControllerNode:
             "| ||q|| - 1 | above this is an invalid pose",
             exclusive_minimum=0.0,
         )
-        est = VelocityEstimatorConfig(
+        est = VelocityEstimatorParams(
             position_noise=param(
                 "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
             ),
@@ -121,7 +121,7 @@ class ControllerNode:
         self.vehicle = self.scenario.vehicle
         self.body_frame = self.child_frame_id or default_child_frame(node.namespace)
         self.supervisor = Supervisor(
-            SupervisorConfig(
+            SupervisorParams(
                 pose_timeout_s=pose_timeout,
                 arm_hold_s=arm_hold,
                 arm_timeout_s=arm_timeout,
@@ -162,7 +162,7 @@ class ControllerNode:
     def on_trajectory(self, msg: Any) -> None:
         try:
             cmd = messages.trajectory_from_msg(
-                msg, self.vehicle, self.scenario.limits.a_max, self.scenario.certificate, expected_frame=self.frame_id
+                msg, self.vehicle, self.scenario.limits.a_max, self.scenario.initial_set, expected_frame=self.frame_id
             )
         except ParameterError as exc:
             self.counts["rejected_trajectories"] += 1

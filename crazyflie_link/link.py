@@ -64,7 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from quadsafe_ros.control.gains import ControlGains
-from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.crazyflie.firmware_gains import LEE_CONTROLLER, lee_firmware_gains
 from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint, full_state_setpoint
@@ -74,7 +74,7 @@ from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
 from quadsafe_ros.trajectories.reference import Polynomial
 
-__all__ = ["MODES", "FAILSAFE_ACTIONS", "LinkConfig", "LinkError", "Radio", "CflibRadio", "CrazyflieLink"]
+__all__ = ["MODES", "FAILSAFE_ACTIONS", "LinkParams", "LinkError", "Radio", "CflibRadio", "CrazyflieLink"]
 
 MODES = ("onboard", "pwm", "motor_power_set")
 FAILSAFE_ACTIONS = ("land", "stop")
@@ -86,7 +86,7 @@ class LinkError(QuadsafeError):
 
 
 @dataclass(frozen=True)
-class LinkConfig:
+class LinkParams:
     """Parameters of the link (the node declares each with this default)."""
 
     uri: str = "radio://0/80/2M/E7E7E7E7E7"
@@ -337,7 +337,7 @@ class CrazyflieLink:
 
     def __init__(
         self,
-        config: LinkConfig,
+        config: LinkParams,
         vehicle: VehicleParams,
         radio: Radio,
         *,
@@ -350,7 +350,7 @@ class CrazyflieLink:
         self.clock = clock
         self._log = log or (lambda level, text: None)
         self.supervisor = Supervisor(
-            SupervisorConfig(
+            SupervisorParams(
                 pose_timeout_s=config.pose_timeout_s,
                 arm_hold_s=0.0,
                 failsafe_on_violation=config.failsafe_on_violation,

@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, Radio
+from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkParams, Radio
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
@@ -34,9 +34,9 @@ from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_nod
 __all__ = ["CrazyflieLinkNode", "main"]
 
 
-def read_config(param: ParameterReader) -> LinkConfig:
-    """Every LinkConfig field as a parameter with its default (refusals name the parameter)."""
-    d = LinkConfig()
+def read_config(param: ParameterReader) -> LinkParams:
+    """Every LinkParams field as a parameter with its default (refusals name the parameter)."""
+    d = LinkParams()
     docs = {
         "uri": "cflib URI: radio://0/80/2M/E7E7E7E7E7, usb://0, udp://127.0.0.1:19850",
         "mode": "'onboard' (stock firmware, ctrlLee + full state), 'pwm' (modified firmware), 'motor_power_set' (bench)",
@@ -64,10 +64,10 @@ def read_config(param: ParameterReader) -> LinkConfig:
         "connect_timeout_s": "connection (and parameter download) timeout [s]",
     }
     values: dict[str, Any] = {}
-    for name in LinkConfig.__dataclass_fields__:
+    for name in LinkParams.__dataclass_fields__:
         default = getattr(d, name)
         values[name] = param(name, default, docs.get(name, ""))
-    return LinkConfig(**values)
+    return LinkParams(**values)
 
 
 class CrazyflieLinkNode:
@@ -126,7 +126,7 @@ class CrazyflieLinkNode:
         sc = self.scenario
         try:
             cmd = messages.trajectory_from_msg(
-                msg, sc.vehicle, sc.limits.a_max, sc.certificate, expected_frame=self.frame_id
+                msg, sc.vehicle, sc.limits.a_max, sc.initial_set, expected_frame=self.frame_id
             )
         except ParameterError as exc:
             self.counts["rejected_trajectories"] += 1

@@ -77,7 +77,7 @@ __all__ = [
     "parse_server_info",
     "request_packet",
     "StampMapper",
-    "NatNetConfig",
+    "NatNetParams",
     "NatNetReceiver",
 ]
 
@@ -562,7 +562,7 @@ class StampMapper:
 
 
 @dataclass(frozen=True)
-class NatNetConfig:
+class NatNetParams:
     """Where the stream comes from. ``local_address`` is this machine's address on the
     mocap network (multicast group membership and the unicast command socket bind to it;
     '0.0.0.0' lets the OS choose)."""
@@ -597,7 +597,7 @@ class NatNetConfig:
 class NatNetReceiver:
     """Non-blocking NatNet client: :meth:`open`, then :meth:`poll` from a timer, then :meth:`close`."""
 
-    config: NatNetConfig
+    config: NatNetParams
     counts: dict[str, int] = field(default_factory=dict)
     version: NatNetVersion | None = None
     server: ServerInfo | None = None

@@ -41,7 +41,7 @@ from mocap_bridge.natnet import (
     Dropped,
     FrameOfData,
     ModelDefinitions,
-    NatNetConfig,
+    NatNetParams,
     NatNetReceiver,
     NatNetVersion,
     ServerInfo,
@@ -89,7 +89,7 @@ class NatNetSource:
             "natnet_stamp", "motive", "'motive' (frame time on our clock) or 'receipt'", choices=("motive", "receipt")
         )
         self.receiver = NatNetReceiver(
-            NatNetConfig(
+            NatNetParams(
                 server_address=server,
                 local_address=local,
                 multicast=bool(multicast),

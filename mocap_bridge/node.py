@@ -41,8 +41,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mocap_bridge.sources import NAMED_POSE_ARRAY, NamedPoseArraySource, PoseSource, PoseStampedSource, RawPose
-from quadsafe_ros.control.pose_filter import REJECT_REASONS, PoseFilter, PoseFilterConfig, RejectedPose
-from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+from quadsafe_ros.control.pose_filter import REJECT_REASONS, PoseFilter, PoseFilterParams, RejectedPose
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 
@@ -111,7 +111,7 @@ class MocapBridge:
         stats_period: float = param(
             "stats_period_s", 5.0, "period of the rejection summary log [s]", exclusive_minimum=0.0
         )
-        est = VelocityEstimatorConfig(
+        est = VelocityEstimatorParams(
             position_noise=param(
                 "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
             ),
@@ -130,7 +130,7 @@ class MocapBridge:
         self.source = source
         self.estimator = VelocityEstimator(est)
         self.filter = PoseFilter(
-            PoseFilterConfig(
+            PoseFilterParams(
                 max_speed=self.max_speed,
                 reacquire_after=self.reacquire_after,
                 quaternion_tol=self.quat_tol,

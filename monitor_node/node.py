@@ -59,7 +59,7 @@ class MonitorNode:
         self.node = node
         param = ParameterReader(node)
         self.params = param
-        scenario_name = param("scenario", "lab", "scenario: the vehicle model, a_max and certificate of the bounds")
+        scenario_name = param("scenario", "lab", "scenario: the vehicle model, a_max and initial set of the bounds")
         self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
         self.pose_source: str = param(
             "pose_source", "odom", "'odom' (Odometry) or 'pose' (PoseStamped + estimate)", choices=("odom", "pose")
@@ -120,7 +120,7 @@ class MonitorNode:
                 msg,
                 self.scenario.vehicle,
                 self.scenario.limits.a_max,
-                self.scenario.certificate,
+                self.scenario.initial_set,
                 expected_frame=self.frame_id,
             )
         except ParameterError as exc:

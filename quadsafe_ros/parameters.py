@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.values import finite_number, integer, vec3
 
-__all__ = ["CertificateParams", "Limits", "PlannerConfig", "TrajectoryConfig", "TuningConfig", "from_section"]
+__all__ = ["InitialSetParams", "Limits", "PlannerParams", "TrajectoryParams", "TuningParams", "from_section"]
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class Limits:
 
 
 @dataclass(frozen=True)
-class CertificateParams:
+class InitialSetParams:
     """Psi_bar in (0, 2), alpha_psi in (0, 1) and V1_bar > 0 of Theorem 4.3.1 / Corollary 3."""
 
     psi_bar: float = 0.005
@@ -52,22 +52,22 @@ class CertificateParams:
     V1_bar: float = 1e-4
 
     def __post_init__(self) -> None:
-        pb = finite_number("certificate.psi_bar", self.psi_bar)
-        ap = finite_number("certificate.alpha_psi", self.alpha_psi)
-        v1 = finite_number("certificate.V1_bar", self.V1_bar)
+        pb = finite_number("initial_set.psi_bar", self.psi_bar)
+        ap = finite_number("initial_set.alpha_psi", self.alpha_psi)
+        v1 = finite_number("initial_set.V1_bar", self.V1_bar)
         if not 0.0 < pb < 2.0:
-            raise ParameterError("certificate.psi_bar", f"must be in (0, 2), got {pb}")
+            raise ParameterError("initial_set.psi_bar", f"must be in (0, 2), got {pb}")
         if not 0.0 < ap < 1.0:
-            raise ParameterError("certificate.alpha_psi", f"must be in (0, 1), got {ap}")
+            raise ParameterError("initial_set.alpha_psi", f"must be in (0, 1), got {ap}")
         if v1 <= 0.0:
-            raise ParameterError("certificate.V1_bar", f"must be > 0, got {v1}")
+            raise ParameterError("initial_set.V1_bar", f"must be > 0, got {v1}")
         object.__setattr__(self, "psi_bar", pb)
         object.__setattr__(self, "alpha_psi", ap)
         object.__setattr__(self, "V1_bar", v1)
 
 
 @dataclass(frozen=True)
-class TuningConfig:
+class TuningParams:
     """Gain box [gain_lower, gain_upper] and weights (w1, w2, w3) of L_p, L_v, L_f in (4.63)."""
 
     gain_lower: float = 0.001
@@ -95,7 +95,7 @@ class TuningConfig:
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
+class PlannerParams:
     """Modified RRT (Algorithm 1): alpha in [0, 1), N_sample max vertices, C_sample in (0, 1], seed."""
 
     alpha: float = 0.9
@@ -117,7 +117,7 @@ class PlannerConfig:
 
 
 @dataclass(frozen=True)
-class TrajectoryConfig:
+class TrajectoryParams:
     """Piecewise Bezier synthesis (Algorithm 2): control points per segment, T0 (s), alpha_T > 1."""
 
     control_points: int = 15

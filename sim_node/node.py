@@ -129,7 +129,7 @@ class SimNode:
         self.lockstep_timeout: float = param(
             "lockstep_timeout_s", 1.0, "wall time to wait for a command [s]", exclusive_minimum=0.0
         )
-        self.ground_z: float = param("ground_z", 0.0, "floor height [m]")  # fmt: skip
+        self.ground_z: float = param("ground_z", 0.0, "floor height [m]")
 
         if self.lockstep and not self.publish_clock:
             self.lockstep = param._reject(

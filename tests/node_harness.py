@@ -88,7 +88,7 @@ def all_finite(msgs: Sequence[Any]) -> bool:
 
 
 def lab_bounds(gains: ControlGains = SEED_GAINS) -> UniformBounds:
-    return uniform_bounds(LAB.vehicle, gains, *SEED_GAMMAS, LAB.limits.a_max, LAB.certificate)
+    return uniform_bounds(LAB.vehicle, gains, *SEED_GAMMAS, LAB.limits.a_max, LAB.initial_set)
 
 
 def line_trajectory(

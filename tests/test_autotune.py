@@ -23,11 +23,11 @@ from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.gains_file import load_gains, save_gains
 from quadsafe_ros.geometry.so3 import exp_so3
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.parameters import InitialSetParams, Limits, TuningParams
 
-CERT = CertificateParams()
+CERT = InitialSetParams()
 A_MAX = Limits().a_max
-SEED_TUNING = TuningConfig()  # gains in [0.001, 0.05], weights (1, 0, 0), seed 0
+SEED_TUNING = TuningParams()  # gains in [0.001, 0.05], weights (1, 0, 0), seed 0
 SEED_L_P = 0.2589  # thesis 5.1.2: the seed's tuned bound
 ATTAINABLE_L_P = 0.2122  # seed-facts: "a global optimizer over the same box reaches about 0.212 m"
 
@@ -120,18 +120,18 @@ def test_tuned_gains_beat_every_point_of_a_dense_random_sample():
 
 @pytest.mark.parametrize("method", METHODS)
 def test_tuning_is_reproducible_for_a_seed(method):
-    a = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningConfig(seed=5), method=method)
-    b = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningConfig(seed=5), method=method)
+    a = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningParams(seed=5), method=method)
+    b = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningParams(seed=5), method=method)
     assert a.gains == b.gains and a.gamma1 == b.gamma1 and a.gamma2 == b.gamma2
 
 
 def test_weights_choose_what_is_minimised():
-    lp = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningConfig(weights=(1.0, 0.0, 0.0)))
-    lf = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningConfig(weights=(0.0, 0.0, 1.0)))
+    lp = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningParams(weights=(1.0, 0.0, 0.0)))
+    lf = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningParams(weights=(0.0, 0.0, 1.0)))
     assert lf.bounds.L_f < lp.bounds.L_f
     assert lp.bounds.L_p < lf.bounds.L_p
     assert lf.objective == pytest.approx(lf.bounds.L_f)
-    mixed = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningConfig(weights=(1.0, 1.0, 1.0)))
+    mixed = autotune(CRAZYFLIE_21, A_MAX, CERT, TuningParams(weights=(1.0, 1.0, 1.0)))
     b = mixed.bounds
     assert mixed.objective == pytest.approx(b.L_p + b.L_v + b.L_f)
     for other in (lp.bounds, lf.bounds):  # to the optimiser's precision (multistart agree_tol)
@@ -140,7 +140,7 @@ def test_weights_choose_what_is_minimised():
 
 def test_another_vehicle_and_box_are_tuned_within_the_box():
     heavy = VehicleParams(mass=1.5, inertia=(0.03, 0.03, 0.05), name="heavy")
-    tuning = TuningConfig(gain_lower=0.1, gain_upper=20.0)
+    tuning = TuningParams(gain_lower=0.1, gain_upper=20.0)
     res = autotune(heavy, (2.0, 2.0, 12.0), CERT, tuning)
     for k in ("kp", "kv", "kR", "kw"):
         assert 0.1 <= getattr(res.gains, k) <= 20.0
@@ -242,7 +242,7 @@ def test_gains_file_with_non_finite_number_is_refused(tmp_path, tuned, token):
         (lambda d: d["gains"].__setitem__("kp", -1.0), "gains.kp"),
         (lambda d: d.__setitem__("version", 99), "version"),
         (lambda d: d.__setitem__("a_max", [1.0, 2.0]), "a_max"),
-        (lambda d: d["certificate"].__setitem__("psi_bar", 3.0), "certificate.psi_bar"),
+        (lambda d: d["certificate"].__setitem__("psi_bar", 3.0), "initial_set.psi_bar"),
     ],
 )
 def test_gains_file_with_bad_field_names_it(tmp_path, tuned, mutate, field):

@@ -13,12 +13,12 @@ from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21
-from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.parameters import InitialSetParams, Limits
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.trajectories.reference import Circle, Hover, Polynomial
 from quadsafe_ros.validation.monte_carlo import CHECKS, certify, check_assumptions
 
-CERT = CertificateParams()
+CERT = InitialSetParams()
 A_MAX = Limits().a_max
 # Near the tuned optimum of the seed box (L_p = 0.2121 m).
 TUNED = uniform_bounds(CRAZYFLIE_21, ControlGains(0.05, 0.0197, 0.0333, 0.001027), 0.5294, 0.6715, A_MAX, CERT)

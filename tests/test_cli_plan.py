@@ -21,7 +21,7 @@ from quadsafe_ros.files.scenario import load_scenario
 @pytest.fixture(scope="module")
 def gains_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     sc = load_scenario("seed_5m")
-    b = uniform_bounds(sc.vehicle, ControlGains(0.05, 0.03, 0.005, 0.001), 0.5468, 0.6124, sc.limits, sc.certificate)
+    b = uniform_bounds(sc.vehicle, ControlGains(0.05, 0.03, 0.005, 0.001), 0.5468, 0.6124, sc.limits, sc.initial_set)
     return save_gains(tmp_path_factory.mktemp("gains") / "GAINS.json", GainsFile(b, "given", None, None))
 
 

@@ -20,7 +20,7 @@ from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.geometry.frames import Y_UP_TO_ENU, mocap_to_enu
 from quadsafe_ros.geometry.so3 import exp_so3, is_rotation
 from quadsafe_ros.model.state import QuadState
-from quadsafe_ros.parameters import CertificateParams
+from quadsafe_ros.parameters import InitialSetParams
 from quadsafe_ros.transport import messages
 from quadsafe_ros.transport.clock import seconds_to_stamp
 from quadsafe_ros.transport.guards import finite_check
@@ -99,7 +99,7 @@ def _traj_msg(curve: Any = None, bounds: Any = None, start: float = 0.0) -> Any:
 
 def _from(msg: Any, **kw: Any) -> messages.TrajectoryCommand:
     return messages.trajectory_from_msg(
-        msg, LAB.vehicle, kw.pop("a_max", LAB.limits.a_max), kw.pop("cert", LAB.certificate), **kw
+        msg, LAB.vehicle, kw.pop("a_max", LAB.limits.a_max), kw.pop("cert", LAB.initial_set), **kw
     )
 
 
@@ -148,11 +148,11 @@ def test_time_varying_yaw_and_foreign_certificate_are_refused() -> None:
     msg.control_points = cps
     with pytest.raises(ParameterError, match="yaw row varies"):
         _from(msg)
-    # Bounds computed for another a_max or certificate: the receiver's problem is not the planner's.
+    # Bounds computed for another a_max or initial set: the receiver's problem is not the planner's.
     with pytest.raises(ParameterError, match=r"l_p"):
         _from(_traj_msg(), a_max=(0.2, 0.2, 9.9))
     with pytest.raises(ParameterError, match=r"v2_bar|l_p"):
-        _from(_traj_msg(), cert=CertificateParams(psi_bar=0.004))
+        _from(_traj_msg(), cert=InitialSetParams(psi_bar=0.004))
     with pytest.raises(ParameterError, match="frame_id"):
         _from(_traj_msg(), expected_frame="map")
 
@@ -304,5 +304,5 @@ def test_default_child_frame_is_the_vehicle_name() -> None:
 
 
 def test_uniform_bounds_helper_matches_the_seed_gains() -> None:
-    b = uniform_bounds(LAB.vehicle, SEED_GAINS, *SEED_GAMMAS, LAB.limits.a_max, LAB.certificate)
+    b = uniform_bounds(LAB.vehicle, SEED_GAINS, *SEED_GAMMAS, LAB.limits.a_max, LAB.initial_set)
     assert b.L_p == lab_bounds().L_p and 0.2 < b.L_p < 0.4  # the seed's gains give about 0.333 m (seed-facts)

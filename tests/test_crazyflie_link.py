@@ -29,7 +29,7 @@ pytest.importorskip("cflib", reason="cflib (extra 'hardware') is not installed")
 
 from crtp_peer import CrtpPeer, firmware_params
 
-from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkConfig, LinkError
+from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkError, LinkParams
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
@@ -73,7 +73,7 @@ class Rig:
         self.radio.connect(10.0)
         self.logs: list[tuple[str, str]] = []
         self.link = CrazyflieLink(
-            LinkConfig(uri=peer.uri, **cfg), VEHICLE, self.radio, log=lambda lv, t: self.logs.append((lv, t))
+            LinkParams(uri=peer.uri, **cfg), VEHICLE, self.radio, log=lambda lv, t: self.logs.append((lv, t))
         )
         self.now = 1000.0
         self.sent: list[str] = []
@@ -164,13 +164,13 @@ def test_a_firmware_without_the_lee_controller_is_refused() -> None:
 
 def test_modes_that_are_not_for_stock_flight_refuse_to_start() -> None:
     with pytest.raises(ParameterError, match="i_have_modified_firmware"):
-        LinkConfig(mode="pwm")
+        LinkParams(mode="pwm")
     with pytest.raises(ParameterError, match="bench_test"):
-        LinkConfig(mode="motor_power_set")
+        LinkParams(mode="motor_power_set")
     with pytest.raises(ParameterError, match="bench_thrust_fraction"):
-        LinkConfig(mode="motor_power_set", bench_test=True, bench_thrust_fraction=1.2)
+        LinkParams(mode="motor_power_set", bench_test=True, bench_thrust_fraction=1.2)
     with pytest.raises(ParameterError, match="failsafe_action"):
-        LinkConfig(failsafe_action="hover")
+        LinkParams(failsafe_action="hover")
 
 
 def test_connecting_to_nothing_fails_clearly() -> None:
@@ -470,6 +470,6 @@ def test_sigterm_runs_the_failsafe_and_exits(peer: CrtpPeer, dds_domain_env: dic
 
 def test_link_quality_and_config_bounds() -> None:
     with pytest.raises(ParameterError, match="link_quality_min"):
-        LinkConfig(link_quality_min=120.0)
+        LinkParams(link_quality_min=120.0)
     with pytest.raises(ParameterError, match="rate_hz"):
-        LinkConfig(rate_hz=math.nan)
+        LinkParams(rate_hz=math.nan)

@@ -24,10 +24,10 @@ from quadsafe_ros.control.tracking_errors import TrackingErrors
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.geometry.so3 import log_so3
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.parameters import InitialSetParams, Limits
 from quadsafe_ros.trajectories.reference import Circle, Hover
 
-CERT = CertificateParams()
+CERT = InitialSetParams()
 A_MAX = Limits().a_max
 # Gains near the tuned optimum of the seed box (see test_autotune) and the seed's published ones.
 TUNED = uniform_bounds(CRAZYFLIE_21, ControlGains(0.05, 0.0197, 0.0333, 0.001027), 0.5294, 0.6715, A_MAX, CERT)

@@ -106,9 +106,12 @@ def test_dropouts_lose_the_configured_fraction_of_frames() -> None:
 def test_one_seed_one_stream() -> None:
     def stream(seed: int) -> list[tuple[float, ...]]:
         model = MocapMeasurementModel(
-            DT, rng=np.random.default_rng(seed), position_noise_std=0.01, attitude_noise_std=0.01,
+            DT,
+            rng=np.random.default_rng(seed),
+            position_noise_std=0.01,
+            attitude_noise_std=0.01,
             dropout_probability=0.2,
-        )  # fmt: skip
+        )
         model.reset(state_at(0))
         out = []
         for _ in range(200):

@@ -26,7 +26,7 @@ from mocap_bridge.natnet import (
     NAT_FRAMEOFDATA,
     FrameOfData,
     ModelDefinitions,
-    NatNetConfig,
+    NatNetParams,
     NatNetParseError,
     NatNetReceiver,
     NatNetVersion,
@@ -234,7 +234,7 @@ def _pump(rx: NatNetReceiver, motive: FakeMotive | None, until: Any, timeout: fl
 
 def test_unicast_stream_with_bad_packets_keeps_running(motive: FakeMotive) -> None:
     rx = NatNetReceiver(
-        NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False, command_port=motive.port)
+        NatNetParams(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False, command_port=motive.port)
     )
     rx.open()
     try:
@@ -264,7 +264,7 @@ def test_unicast_stream_with_bad_packets_keeps_running(motive: FakeMotive) -> No
 
 def test_frames_before_the_version_is_known_are_counted(motive: FakeMotive) -> None:
     rx = NatNetReceiver(
-        NatNetConfig(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False, command_port=motive.port)
+        NatNetParams(server_address="127.0.0.1", local_address="127.0.0.1", multicast=False, command_port=motive.port)
     )
     rx.open()
     try:
@@ -280,20 +280,20 @@ def test_frames_before_the_version_is_known_are_counted(motive: FakeMotive) -> N
 
 
 def test_unsupported_server_version_is_refused() -> None:
-    rx = NatNetReceiver(NatNetConfig(multicast=False, local_address="127.0.0.1"))
+    rx = NatNetReceiver(NatNetParams(multicast=False, local_address="127.0.0.1"))
     got = rx.handle(server_info((2, 10)))
     assert got.kind == "unsupported" and rx.version is None  # type: ignore[union-attr]
 
 
 def test_config_refusals_name_the_parameter() -> None:
     with pytest.raises(ParameterError, match="natnet_multicast_group"):
-        NatNetConfig(multicast_group="10.0.0.1")
+        NatNetParams(multicast_group="10.0.0.1")
     with pytest.raises(ParameterError, match="natnet_server_address"):
-        NatNetConfig(server_address="motive.local")
+        NatNetParams(server_address="motive.local")
     with pytest.raises(ParameterError, match="natnet_version"):
         NatNetVersion.parse("2.9")
     with pytest.raises(ParameterError, match="natnet_data_port"):
-        NatNetConfig(data_port=70000)
+        NatNetParams(data_port=70000)
 
 
 def _loopback_multicast_works(group: str, port: int) -> bool:
@@ -322,7 +322,7 @@ def test_multicast_stream_on_loopback(motive: FakeMotive) -> None:
     if not _loopback_multicast_works(group, port + 1):
         pytest.skip("this machine does not route multicast on the loopback interface")
     rx = NatNetReceiver(
-        NatNetConfig(
+        NatNetParams(
             server_address="127.0.0.1",
             local_address="127.0.0.1",
             multicast=True,

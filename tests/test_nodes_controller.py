@@ -134,7 +134,7 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(ctl: tuple[Cont
     first = s.index(FlightMode.TRACKING)
     assert all(m == FlightMode.ARMED for m in s[:first])
     v1 = [m.v1 for m in taps["pub_status"].sent[n_before : n_before + first]]
-    gate_from = max(k for k in range(first) if v1[k] > LAB.certificate.V1_bar) + 1
+    gate_from = max(k for k in range(first) if v1[k] > LAB.initial_set.V1_bar) + 1
     assert gate_from > 1  # the estimator's transient really held the gate shut
     assert first - gate_from in (50, 51)  # held for arm_hold_s (float stamps: 50 or 51 poses)
     armed_at = t_start + first * 0.01

@@ -80,11 +80,11 @@ def declared(path: Path) -> dict[str, Any]:
                 except ValueError:
                     out[first.value] = ...
     if path == NODE_FILES["crazyflie_link"]:
-        # The link declares one parameter per LinkConfig field (read_config), with its default.
-        from crazyflie_link.link import LinkConfig
+        # The link declares one parameter per LinkParams field (read_config), with its default.
+        from crazyflie_link.link import LinkParams
 
-        defaults = LinkConfig()
-        out.update({name: getattr(defaults, name) for name in LinkConfig.__dataclass_fields__})
+        defaults = LinkParams()
+        out.update({name: getattr(defaults, name) for name in LinkParams.__dataclass_fields__})
     return out
 
 

@@ -78,7 +78,7 @@ def test_publishes_the_loaded_plan_latched_and_exactly(
     for msgs in got.values():
         assert len(msgs) == 1 and all_finite(msgs)
     cmd = messages.trajectory_from_msg(
-        got["trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.certificate, expected_frame="world"
+        got["trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.initial_set, expected_frame="world"
     )
     np.testing.assert_array_equal(cmd.trajectory.control_points, plan.control_points)
     np.testing.assert_array_equal(cmd.trajectory.durations, plan.durations)

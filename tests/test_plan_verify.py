@@ -24,7 +24,7 @@ SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2 
 
 
 def seed_bounds(scenario):
-    return uniform_bounds(scenario.vehicle, SEED_GAINS, 0.5468, 0.6124, scenario.limits, scenario.certificate)
+    return uniform_bounds(scenario.vehicle, SEED_GAINS, 0.5468, 0.6124, scenario.limits, scenario.initial_set)
 
 
 @pytest.fixture(scope="module")

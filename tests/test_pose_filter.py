@@ -14,7 +14,7 @@ from quadsafe_ros.control.pose_filter import (
     REJECT_REASONS,
     AcceptedPose,
     PoseFilter,
-    PoseFilterConfig,
+    PoseFilterParams,
     RejectedPose,
     select_body,
 )
@@ -78,20 +78,20 @@ def test_non_finite_poses_and_stamps_are_rejected(t: float, p: tuple[float, floa
 
 
 def test_a_non_unit_quaternion_is_rejected_never_normalised() -> None:
-    f = PoseFilter(PoseFilterConfig(quaternion_tol=1e-3))
+    f = PoseFilter(PoseFilterParams(quaternion_tol=1e-3))
     assert rejected(judge(f, 1.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.3))).reason == "non_unit_quaternion"
     assert rejected(judge(f, 1.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 0.0))).reason == "non_unit_quaternion"
     # Within the tolerance it passes; a looser tolerance lets a worse one through.
     assert isinstance(judge(f, 1.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0005)), AcceptedPose)
     assert isinstance(
-        judge(PoseFilter(PoseFilterConfig(quaternion_tol=0.5)), 1.0, (0, 0, 1), (0, 0, 0, 1.3)), AcceptedPose
+        judge(PoseFilter(PoseFilterParams(quaternion_tol=0.5)), 1.0, (0, 0, 1), (0, 0, 0, 1.3)), AcceptedPose
     )
 
 
 def test_accepted_pose_is_in_enu() -> None:
     q = (math.sin(0.25), 0.0, 0.0, math.cos(0.25))  # 0.5 rad about x
     z_up = judge(PoseFilter(), 1.0, (1.0, 1.5, -2.0), q)
-    y_up = judge(PoseFilter(PoseFilterConfig(up_axis="y_up")), 1.0, (1.0, 1.5, -2.0), q)
+    y_up = judge(PoseFilter(PoseFilterParams(up_axis="y_up")), 1.0, (1.0, 1.5, -2.0), q)
     assert isinstance(z_up, AcceptedPose) and isinstance(y_up, AcceptedPose)
     np.testing.assert_allclose(z_up.p, [1.0, 1.5, -2.0])
     np.testing.assert_allclose(y_up.p, [1.0, 2.0, 1.5])  # Y-up (x, y up, z) -> ENU (x, -z, y)
@@ -114,7 +114,7 @@ def test_out_of_order_and_repeated_stamps_are_rejected() -> None:
 
 
 def test_a_teleport_is_rejected_and_does_not_move_the_reference() -> None:
-    f = PoseFilter(PoseFilterConfig(max_speed=3.0))
+    f = PoseFilter(PoseFilterParams(max_speed=3.0))
     assert isinstance(judge(f, 1.00, (0.0, 0.0, 1.0)), AcceptedPose)
     jump = rejected(judge(f, 1.03, (0.5, 0.0, 1.0)))  # 0.5 m in 30 ms = 16.7 m/s
     assert jump.reason == "teleport"
@@ -126,7 +126,7 @@ def test_a_teleport_is_rejected_and_does_not_move_the_reference() -> None:
 
 
 def test_a_track_lost_for_long_is_reacquired() -> None:
-    f = PoseFilter(PoseFilterConfig(max_speed=5.0, reacquire_after=0.2))
+    f = PoseFilter(PoseFilterParams(max_speed=5.0, reacquire_after=0.2))
     assert isinstance(judge(f, 1.0, (0.0, 0.0, 1.0)), AcceptedPose)
     again = judge(f, 1.4, (3.0, 0.0, 1.0))  # 7.5 m/s, but 0.4 s after the last pose
     assert isinstance(again, AcceptedPose)
@@ -135,7 +135,7 @@ def test_a_track_lost_for_long_is_reacquired() -> None:
     # The new track is the reference now; a jump back right away is a teleport.
     assert rejected(judge(f, 1.41, (0.0, 0.0, 1.0))).reason == "teleport"
     # Within reacquire_after the same jump is a teleport.
-    g = PoseFilter(PoseFilterConfig(max_speed=5.0, reacquire_after=0.5))
+    g = PoseFilter(PoseFilterParams(max_speed=5.0, reacquire_after=0.5))
     judge(g, 1.0, (0.0, 0.0, 1.0))
     assert rejected(judge(g, 1.4, (3.0, 0.0, 1.0))).reason == "teleport"
 
@@ -163,7 +163,7 @@ def test_reset_forgets_the_reference() -> None:
 def test_an_accepted_stream_is_ordered_and_plausible(steps: list[tuple[float, float, float, float]]) -> None:
     """Whatever arrives, consecutive accepted poses have increasing stamps and move no faster than
     max_speed, unless the second one re-acquired the track after more than reacquire_after."""
-    cfg = PoseFilterConfig(max_speed=4.0, reacquire_after=0.1)
+    cfg = PoseFilterParams(max_speed=4.0, reacquire_after=0.1)
     f = PoseFilter(cfg)
     t = 0.0
     accepted: list[AcceptedPose] = []
@@ -196,10 +196,10 @@ def test_an_accepted_stream_is_ordered_and_plausible(steps: list[tuple[float, fl
 )
 def test_config_is_validated(kwargs: dict, field: str) -> None:
     with pytest.raises(ParameterError, match=field):
-        PoseFilterConfig(**kwargs)
+        PoseFilterParams(**kwargs)
 
 
 def test_infinite_max_speed_switches_the_teleport_check_off() -> None:
-    f = PoseFilter(PoseFilterConfig(max_speed=math.inf))
+    f = PoseFilter(PoseFilterParams(max_speed=math.inf))
     judge(f, 1.0, (0.0, 0.0, 1.0))
     assert isinstance(judge(f, 1.001, (100.0, 0.0, 1.0)), AcceptedPose)

@@ -34,7 +34,7 @@ from quadsafe_ros.validation.flight_verdict import FlightLog, Mission, box_dista
 
 LAB = load_scenario("lab")
 BOUNDS = uniform_bounds(
-    LAB.vehicle, ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001), 0.5468, 0.6124, LAB.limits.a_max, LAB.certificate
+    LAB.vehicle, ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001), 0.5468, 0.6124, LAB.limits.a_max, LAB.initial_set
 )
 # Around the pillar [-0.2, 0] x [-0.2, 0]: along y = -0.5, then up x = 0.5 into the target.
 CORNERS = [(-0.5, -0.5, 1.0), (0.5, -0.5, 1.0), (0.5, 0.5, 1.2)]

@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from quadsafe_ros.files.scenario import Scenario, ScenarioError, check_margin, load_scenario, scenario_from_mapping
-from quadsafe_ros.parameters import PlannerConfig
+from quadsafe_ros.parameters import PlannerParams
 from quadsafe_ros.planning.safe_tube import (
     NoPathFound,
     SafeTube,
@@ -51,7 +51,7 @@ half = st.one_of(st.just(0.0), st.floats(min_value=0.0, max_value=0.3))  # zero-
 
 
 @st.composite
-def fields(draw: Any) -> tuple[Scenario, float, PlannerConfig, str]:
+def fields(draw: Any) -> tuple[Scenario, float, PlannerParams, str]:
     """A random domain, obstacle field (some zero-width), start, target and margin."""
     size = np.array(draw(st.tuples(*[st.floats(min_value=1.0, max_value=6.0)] * 3)))
     lo = np.array(draw(st.tuples(*[st.floats(min_value=-5.0, max_value=5.0)] * 3)))
@@ -82,7 +82,7 @@ def fields(draw: Any) -> tuple[Scenario, float, PlannerConfig, str]:
         check_margin(scenario, margin)
     except ScenarioError:
         assume(False)
-    config = PlannerConfig(
+    config = PlannerParams(
         alpha=draw(st.sampled_from([0.5, 0.9, 0.99])),
         max_vertices=draw(st.sampled_from([2, 100, 300, 300])),
         c_sample=draw(st.sampled_from([0.5, 0.9, 1.0])),
@@ -92,7 +92,7 @@ def fields(draw: Any) -> tuple[Scenario, float, PlannerConfig, str]:
     return scenario, margin, config, region
 
 
-def _algorithm_1(scenario: Scenario, margin: float, cfg: PlannerConfig, region: str) -> SafeTube | int:
+def _algorithm_1(scenario: Scenario, margin: float, cfg: PlannerParams, region: str) -> SafeTube | int:
     """Algorithm 1 as printed, one sample at a time, from the same sample stream as safe_tube;
     returns the tube over its tree, or the vertex count when the target is not reached."""
     dom, tgt = scenario.domain.shrink(margin), scenario.target.shrink(margin)
@@ -138,7 +138,7 @@ def test_speculative_passes_reproduce_algorithm_1_exactly(name, margin, region, 
     _check_against_algorithm_1(scenario, margin, replace(scenario.planner, seed=seed), region)
 
 
-def _check_against_algorithm_1(scenario: Scenario, margin: float, cfg: PlannerConfig, region: str) -> None:
+def _check_against_algorithm_1(scenario: Scenario, margin: float, cfg: PlannerParams, region: str) -> None:
     expected = _algorithm_1(scenario, margin, cfg, region)
     if isinstance(expected, int):
         with pytest.raises(NoPathFound) as info:

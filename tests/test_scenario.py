@@ -25,7 +25,7 @@ from quadsafe_ros.files.scenario import (
 )
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits, PlannerConfig, TrajectoryConfig, TuningConfig
+from quadsafe_ros.parameters import InitialSetParams, Limits, PlannerParams, TrajectoryParams, TuningParams
 
 # The obstacle list of ../shared/reference/seed-facts.md, as (lower, upper).
 SEED_OBSTACLES = [
@@ -78,12 +78,12 @@ def test_seed_values_are_the_defaults():
     s = load_scenario("seed_5m")
     assert s.vehicle == VehicleParams()
     assert s.limits == Limits()
-    assert s.certificate == CertificateParams()
-    assert s.tuning == TuningConfig()
-    assert s.planner == PlannerConfig()
-    assert s.trajectory == TrajectoryConfig()
+    assert s.initial_set == InitialSetParams()
+    assert s.tuning == TuningParams()
+    assert s.planner == PlannerParams()
+    assert s.trajectory == TrajectoryParams()
     minimal = scenario_from_mapping(yaml.safe_load(MINIMAL), "minimal.yaml")
-    assert (minimal.vehicle, minimal.limits, minimal.certificate) == (s.vehicle, s.limits, s.certificate)
+    assert (minimal.vehicle, minimal.limits, minimal.initial_set) == (s.vehicle, s.limits, s.initial_set)
     assert (minimal.tuning, minimal.planner, minimal.trajectory) == (s.tuning, s.planner, s.trajectory)
     assert minimal.name == "minimal"
 
@@ -94,7 +94,7 @@ def test_lab_scenario_is_thesis_5_3_1():
     assert s.start == (-0.5, -0.5, 1.0)
     assert s.obstacles == (Box((-0.2, -0.2, 0), (0, 0, 1.5)),)
     assert s.target == Box((0.2, 0.2, 0.9), (0.8, 0.8, 1.5))
-    assert s.limits == Limits() and s.certificate == CertificateParams()  # "same parameters as 5.1.2"
+    assert s.limits == Limits() and s.initial_set == InitialSetParams()  # "same parameters as 5.1.2"
 
 
 def test_names_paths_and_listing_resolve_to_the_same_scenario(tmp_path, monkeypatch):
@@ -125,7 +125,7 @@ def test_yaml_1_2_floats_and_3x3_inertia(tmp_path):
         + "vehicle: {inertia: [[2.31e-5, 0, 0], [0, 2.31e-5, 0], [0, 0, 4.125e-5]]}\n",
     )
     s = load_scenario(path)
-    assert s.certificate.V1_bar == 1e-4 and s.certificate.psi_bar == 5e-3
+    assert s.initial_set.V1_bar == 1e-4 and s.initial_set.psi_bar == 5e-3
     assert s.vehicle == VehicleParams()
 
 
@@ -163,7 +163,7 @@ BAD_EDITS = [
     (
         "start: [0.5, 0.5, 1.0]",
         "start: [0.5, 0.5, 1.0]\ncertificate: {alpha_psi: 1.5}",
-        "certificate.alpha_psi",
+        "initial_set.alpha_psi",
         "(0, 1)",
     ),
     (

@@ -151,7 +151,7 @@ def test_the_lab_mission_arms_tracks_within_L_p_reaches_the_target_and_is_record
     print(f"lab SIL mission: {wall:.1f} s wall in all\n{sil.output}")
 
     # The plan the planner published, validated as the controller does (bounds recomputed).
-    traj = messages.trajectory_from_msg(msgs["/cf1/trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.certificate)
+    traj = messages.trajectory_from_msg(msgs["/cf1/trajectory"][0], LAB.vehicle, LAB.limits.a_max, LAB.initial_set)
     L_p = traj.bounds.L_p
     assert [len(msgs[f"/cf1/{t}"]) for t in ("trajectory", "safe_tube", "path", "markers")] == [1, 1, 1, 1]
 

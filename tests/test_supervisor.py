@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.errors import ParameterError
 
 
-def armed(config: SupervisorConfig | None = None) -> Supervisor:
-    s = Supervisor(config or SupervisorConfig(pose_timeout_s=0.1, arm_hold_s=0.5))
+def armed(config: SupervisorParams | None = None) -> Supervisor:
+    s = Supervisor(config or SupervisorParams(pose_timeout_s=0.1, arm_hold_s=0.5))
     s.on_trajectory(0.0)
     s.on_pose(0.0)
     assert s.tick(0.0) == FlightMode.ARMED
@@ -60,7 +60,7 @@ def test_violation_triggers_failsafe_by_default_and_is_reported_otherwise() -> N
     s = armed()
     s.on_violation(0.2, "||e_p|| 0.3 > L_p 0.21")
     assert s.mode == FlightMode.FAILSAFE and "bound violation" in s.reason
-    s2 = armed(SupervisorConfig(failsafe_on_violation=False, arm_hold_s=0.0))
+    s2 = armed(SupervisorParams(failsafe_on_violation=False, arm_hold_s=0.0))
     s2.on_pose(0.0)
     s2.on_gate(0.0, True)
     assert s2.mode == FlightMode.TRACKING
@@ -70,14 +70,14 @@ def test_violation_triggers_failsafe_by_default_and_is_reported_otherwise() -> N
 
 
 def test_failsafe_command_descends_then_stops() -> None:
-    s = armed(SupervisorConfig(failsafe_descent_s=2.0, failsafe_thrust_ratio=0.8))
+    s = armed(SupervisorParams(failsafe_descent_s=2.0, failsafe_thrust_ratio=0.8))
     s.trigger_failsafe(10.0, "operator stop")
     assert s.failsafe_thrust(10.5, hover_thrust=0.3) == pytest.approx(0.24)
     assert s.failsafe_thrust(12.0, hover_thrust=0.3) == 0.0
 
 
 def test_arm_timeout() -> None:
-    s = armed(SupervisorConfig(arm_timeout_s=1.0))
+    s = armed(SupervisorParams(arm_timeout_s=1.0))
     for k in range(120):
         s.on_pose(0.01 * k)
         s.on_gate(0.01 * k, certified=False)
@@ -86,7 +86,7 @@ def test_arm_timeout() -> None:
 
 
 def test_new_trajectory_ignored_while_tracking() -> None:
-    s = armed(SupervisorConfig(arm_hold_s=0.0))
+    s = armed(SupervisorParams(arm_hold_s=0.0))
     s.on_gate(0.0, True)
     start = s.tracking_start
     s.on_trajectory(0.5)
@@ -95,4 +95,4 @@ def test_new_trajectory_ignored_while_tracking() -> None:
 
 def test_bad_config_names_the_field() -> None:
     with pytest.raises(ParameterError, match="supervisor.failsafe_thrust_ratio"):
-        SupervisorConfig(failsafe_thrust_ratio=1.5)
+        SupervisorParams(failsafe_thrust_ratio=1.5)

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.parameters import Limits, TrajectoryConfig
+from quadsafe_ros.parameters import Limits, TrajectoryParams
 from quadsafe_ros.planning import (
     BezierLP,
     DerivativeBounds,
@@ -22,7 +22,7 @@ from quadsafe_ros.planning import (
 
 MASS, G = 0.033, 9.81
 BOUNDS = derivative_bounds(Limits(), L_v=0.26, L_f=0.0106, mass=MASS, gravity=G)
-CFG = TrajectoryConfig(control_points=12, T0=10.0, alpha_T=1.1)
+CFG = TrajectoryParams(control_points=12, T0=10.0, alpha_T=1.1)
 
 
 def random_tube(seed: int, segments: int) -> tuple[np.ndarray, np.ndarray]:

@@ -16,9 +16,9 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3, psi, vee
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.parameters import InitialSetParams, Limits
 
-CERT = CertificateParams()  # the seed's Psi_bar = 0.005, alpha_psi = 0.4, V1_bar = 1e-4
+CERT = InitialSetParams()  # the seed's Psi_bar = 0.005, alpha_psi = 0.4, V1_bar = 1e-4
 A_MAX = Limits().a_max  # the seed's [0.1, 0.1, 9.9]
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2 (rounded)
 SEED_G1, SEED_G2 = 0.5468, 0.6124
@@ -258,10 +258,10 @@ def test_gamma_outside_open_unit_interval_is_refused(which, value):
 )
 def test_certificate_parameters_out_of_range_are_refused(field, value):
     with pytest.raises(ParameterError) as info:
-        CertificateParams(**{field: value})
+        InitialSetParams(**{field: value})
     assert info.value.field == f"certificate.{field}"
     # and a stale instance that bypassed validation is refused by the bounds too
-    cert = CertificateParams()
+    cert = InitialSetParams()
     object.__setattr__(cert, field, value)
     with pytest.raises(ParameterError) as info:
         uniform_bounds(CRAZYFLIE_21, SEED_GAINS, SEED_G1, SEED_G2, A_MAX, cert)

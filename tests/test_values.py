@@ -18,7 +18,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.plan_file import PlanError
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits, PlannerConfig
+from quadsafe_ros.parameters import InitialSetParams, Limits, PlannerParams
 from quadsafe_ros.trajectories.reference import Hover
 from quadsafe_ros.values import finite_array, finite_number, integer, is_number, vec3
 
@@ -98,8 +98,8 @@ def test_finite_array_shape_and_kind() -> None:
         (lambda: VehicleParams(mass="0.03"), "vehicle.mass"),
         (lambda: ControlGains(True, 1.0, 1.0, 1.0), "gains.kp"),
         (lambda: Limits(v_max=(1.0, True, 1.0)), "limits.v_max[1]"),
-        (lambda: CertificateParams(psi_bar=True), "certificate.psi_bar"),
-        (lambda: PlannerConfig(max_vertices=True), "planner.max_vertices"),
+        (lambda: InitialSetParams(psi_bar=True), "initial_set.psi_bar"),
+        (lambda: PlannerParams(max_vertices=True), "planner.max_vertices"),
         (lambda: Hover([0.0, 0.0, 1.0], psi=True), "hover.psi"),
     ],
 )

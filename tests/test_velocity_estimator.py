@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorConfig
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3
 
@@ -76,4 +76,4 @@ def test_out_of_order_sample_is_refused() -> None:
 
 def test_bad_config_names_the_field() -> None:
     with pytest.raises(ParameterError, match="velocity_estimator.position_noise"):
-        VelocityEstimatorConfig(position_noise=-1.0)
+        VelocityEstimatorParams(position_noise=-1.0)

@@ -7,7 +7,7 @@ bounds are evaluated by :func:`~quadsafe_ros.bounds.closed_form.closed_form_boun
 vectorised over candidates, and the winner is recomputed by the reference
 :func:`~quadsafe_ros.bounds.uniform_bounds.uniform_bounds`.
 
-Three optimisers, all seeded by ``TuningConfig.seed`` through a numpy Generator
+Three optimisers, all seeded by ``TuningParams.seed`` through a numpy Generator
 (the same seed gives the same gains):
 
 - ``"multistart"`` (default): a batch of random candidates evaluated at once,
@@ -42,7 +42,7 @@ from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits, TuningConfig
+from quadsafe_ros.parameters import InitialSetParams, Limits, TuningParams
 from quadsafe_ros.values import Array
 
 __all__ = [
@@ -86,7 +86,7 @@ class TuningObjective:
     """The objective of (4.63) on normalised coordinates, batched; counts evaluations."""
 
     def __init__(
-        self, vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: CertificateParams, tuning: TuningConfig
+        self, vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: InitialSetParams, tuning: TuningParams
     ) -> None:
         self.problem = BoundProblem.from_inputs(vehicle, a_max, cert)
         self.lo = float(tuning.gain_lower)
@@ -170,7 +170,7 @@ class TuningObjective:
 
 
 def straightforward_objective(
-    vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: CertificateParams, weights: tuple[float, float, float]
+    vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: InitialSetParams, weights: tuple[float, float, float]
 ) -> Callable[[ArrayLike], float]:
     """(4.63) on physical variables through the reference :func:`uniform_bounds` (numpy.linalg, one point at a time).
 
@@ -399,8 +399,8 @@ def simulated_annealing(
 def autotune(
     vehicle: VehicleParams,
     a_max: ArrayLike | Limits,
-    cert: CertificateParams,
-    tuning: TuningConfig,
+    cert: InitialSetParams,
+    tuning: TuningParams,
     method: str | None = None,
     **options: Any,
 ) -> TuneResult:

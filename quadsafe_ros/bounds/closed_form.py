@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.bounds.reference import _a_max_vector, _check_cert, _log_L, bound_t_m
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.parameters import InitialSetParams, Limits
 from quadsafe_ros.values import Array
 
 __all__ = ["BoundProblem", "ClosedFormBounds", "closed_form_bounds"]
@@ -42,7 +42,7 @@ class BoundProblem:
     V1_bar: float
 
     @classmethod
-    def from_inputs(cls, vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: CertificateParams) -> BoundProblem:
+    def from_inputs(cls, vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: InitialSetParams) -> BoundProblem:
         _check_cert(cert)
         a = _a_max_vector(a_max)
         j = np.linalg.eigvalsh(vehicle.J)

@@ -126,7 +126,7 @@ def initial_set_margins(
     ``bounds`` was computed for.
     """
     _consistent(bounds, gains, vehicle)
-    c = bounds.cert
+    c = bounds.initial_set
     return _margins(
         errors, bounds, c.alpha_psi * c.psi_bar, bounds.gains.kR * (1.0 - c.alpha_psi) * c.psi_bar, c.V1_bar
     )
@@ -218,7 +218,12 @@ def sample_certified_initial_states(
     """
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ParameterError("runs", f"must be an integer >= 1, got {n!r}")
-    for name, val in (("p_halfwidth", p_halfwidth), ("v_halfwidth", v_halfwidth), ("R_halfwidth", R_halfwidth), ("w_halfwidth", w_halfwidth)):  # fmt: skip
+    for name, val in (
+        ("p_halfwidth", p_halfwidth),
+        ("v_halfwidth", v_halfwidth),
+        ("R_halfwidth", R_halfwidth),
+        ("w_halfwidth", w_halfwidth),
+    ):
         if not (math.isfinite(val) and val >= 0.0):
             raise ParameterError(name, f"must be finite and >= 0, got {val}")
     limit = max(10**6, 2000 * int(n)) if max_draws is None else int(max_draws)
@@ -291,7 +296,7 @@ class ArmingGate:
     @classmethod
     def from_bounds(cls, bounds: UniformBounds) -> ArmingGate:
         """The gate whose thresholds are exactly those of (4.62) for ``bounds``."""
-        c = bounds.cert
+        c = bounds.initial_set
         return cls(
             V1_max=c.V1_bar,
             psi_max=c.alpha_psi * c.psi_bar,

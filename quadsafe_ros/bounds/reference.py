@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.parameters import InitialSetParams, Limits
 from quadsafe_ros.values import Array
 
 __all__ = ["c1_c2", "v2_bar", "bound_L", "bound_t_m"]
@@ -62,15 +62,15 @@ def _a_max_vector(a_max: ArrayLike | Limits) -> Array:
     return a
 
 
-def _check_cert(cert: CertificateParams) -> None:
-    # CertificateParams validates itself, but it is a plain dataclass that a
+def _check_cert(cert: InitialSetParams) -> None:
+    # InitialSetParams validates itself, but it is a plain dataclass that a
     # caller may have built with object.__setattr__ or from a stale file.
     if not 0.0 < cert.psi_bar < 2.0:
-        raise ParameterError("certificate.psi_bar", f"must be in (0, 2), got {cert.psi_bar}")
+        raise ParameterError("initial_set.psi_bar", f"must be in (0, 2), got {cert.psi_bar}")
     if not 0.0 < cert.alpha_psi < 1.0:
-        raise ParameterError("certificate.alpha_psi", f"must be in (0, 1), got {cert.alpha_psi}")
+        raise ParameterError("initial_set.alpha_psi", f"must be in (0, 1), got {cert.alpha_psi}")
     if not (math.isfinite(cert.V1_bar) and cert.V1_bar > 0.0):
-        raise ParameterError("certificate.V1_bar", f"must be finite and > 0, got {cert.V1_bar}")
+        raise ParameterError("initial_set.V1_bar", f"must be finite and > 0, got {cert.V1_bar}")
 
 
 # ---------------------------------------------------------------------------
@@ -86,7 +86,7 @@ def c1_c2(mass: float, lambda_min_J: float, gains: ControlGains, gamma1: float, 
     return c1, c2
 
 
-def v2_bar(kR: float, c2: float, lambda_min_J: float, cert: CertificateParams) -> float:
+def v2_bar(kR: float, c2: float, lambda_min_J: float, cert: InitialSetParams) -> float:
     """V2_bar of (4.61) with lambda_min(J) (seed-facts: the sound bound).
 
     From (4.62): ||e_R||^2 <= 2 Psi <= 2 alpha_psi Psi_bar and

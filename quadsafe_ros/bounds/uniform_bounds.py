@@ -1,7 +1,7 @@
 """Uniform tracking-error bounds of Theorem 4.3.1 and Corollaries 1-3 (thesis 4.3).
 
 Given the vehicle (m, J), the gains (kp, kv, kR, kw), gamma1, gamma2 (which fix
-c1 and c2, thesis 4.4.1), a_max (4.34) and the certificate parameters
+c1 and c2, thesis 4.4.1), a_max (4.34) and the initial-set parameters
 (Psi_bar, alpha_psi, V1_bar), :func:`uniform_bounds` computes
 
 - c1, c2 (4.41)-(4.42) through gamma1, gamma2 (thesis 4.4.1),
@@ -38,7 +38,7 @@ from quadsafe_ros.bounds.reference import _a_max_vector, _check_cert, _check_gam
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams, Limits
+from quadsafe_ros.parameters import InitialSetParams, Limits
 from quadsafe_ros.values import Array
 
 __all__ = ["UniformBounds", "uniform_bounds"]
@@ -85,7 +85,7 @@ class UniformBounds:
     gamma1: float
     gamma2: float
     a_max: tuple[float, float, float]
-    cert: CertificateParams
+    cert: InitialSetParams
     c1: float
     c2: float
     M1p: Array = field(repr=False)
@@ -150,7 +150,7 @@ def uniform_bounds(
     gamma1: float,
     gamma2: float,
     a_max: ArrayLike | Limits,
-    cert: CertificateParams,
+    cert: InitialSetParams,
 ) -> UniformBounds:
     """Compute every quantity of Theorem 4.3.1 and Corollaries 1-3 (see the module docstring).
 

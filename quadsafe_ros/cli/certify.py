@@ -53,7 +53,11 @@ def run(args: argparse.Namespace) -> int:
     b, pb = gains_file.bounds, planned.bounds
     # The plan's obstacles were inflated by the L_p of its gains (3.1)-(3.4) and its derivative
     # bounds use their L_v, L_f: a certificate for other gains would certify a different mission.
-    if (b.gains, b.gamma1, b.gamma2) != (pb.gains, pb.gamma1, pb.gamma2) or b.a_max != pb.a_max or b.cert != pb.cert:
+    if (
+        (b.gains, b.gamma1, b.gamma2) != (pb.gains, pb.gamma1, pb.gamma2)
+        or b.a_max != pb.a_max
+        or b.initial_set != pb.initial_set
+    ):
         raise QuadsafeError(
             f"{args.gains}: these gains (L_p = {b.L_p:.4f} m) are not the gains {args.plan} was planned for "
             f"(L_p = {pb.L_p:.4f} m, margin {plan.margin:.4f} m); re-plan with `quadsafe plan --gains {args.gains}`"

@@ -3,7 +3,7 @@
     quadsafe tune SCENARIO.yaml --out GAINS.json [--method multistart|dual_annealing|simulated_annealing] [--seed S]
 
 Minimises w1 L_p + w2 L_v + w3 L_f (the scenario's ``tuning`` section: gain box,
-weights, method, seed) for the scenario's vehicle, a_max and certificate
+weights, method, seed) for the scenario's vehicle, a_max and initial set
 parameters, prints one line with the gains and the certified bounds, and writes
 the gains file (:mod:`quadsafe_ros.files.gains_file`).
 """
@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     tuning = scenario.tuning if args.seed is None else replace(scenario.tuning, seed=args.seed)
-    result = autotune(scenario.vehicle, scenario.limits, scenario.certificate, tuning, method=args.method)
+    result = autotune(scenario.vehicle, scenario.limits, scenario.initial_set, tuning, method=args.method)
     path = save_gains(args.out, result)
     g, b = result.gains, result.bounds
     print(

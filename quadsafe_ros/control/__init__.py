@@ -8,11 +8,11 @@ The geometric controller on SO(3) (:mod:`~quadsafe_ros.control.geometric_control
     geometric_controller, ControlOutput, desired_attitude               (2.21)-(2.27)
     ControllerSingularity, ATTITUDE_MODES, FORCE_TOL, SINGULAR_TOL
 Estimation from motion capture (:mod:`~quadsafe_ros.control.velocity_estimator`)
-    VelocityEstimator, VelocityEstimatorConfig, PoseSample, VelocityEstimate
+    VelocityEstimator, VelocityEstimatorParams, PoseSample, VelocityEstimate
 Judging mocap poses (:mod:`~quadsafe_ros.control.pose_filter`)
-    PoseFilter, PoseFilterConfig, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
+    PoseFilter, PoseFilterParams, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
-    Supervisor, SupervisorConfig, FlightMode     the arming gate of thesis 5.2 and the failsafes
+    Supervisor, SupervisorParams, FlightMode     the arming gate of thesis 5.2 and the failsafes
 """
 
 from quadsafe_ros.control.gains import ControlGains
@@ -30,17 +30,17 @@ from quadsafe_ros.control.pose_filter import (
     UP_AXES,
     AcceptedPose,
     PoseFilter,
-    PoseFilterConfig,
+    PoseFilterParams,
     RejectedPose,
     select_body,
 )
-from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorConfig
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.tracking_errors import TrackingErrors, attitude_errors, rotation_errors, tracking_errors
 from quadsafe_ros.control.velocity_estimator import (
     PoseSample,
     VelocityEstimate,
     VelocityEstimator,
-    VelocityEstimatorConfig,
+    VelocityEstimatorParams,
 )
 
 __all__ = [
@@ -48,7 +48,7 @@ __all__ = [
     "UP_AXES",
     "AcceptedPose",
     "PoseFilter",
-    "PoseFilterConfig",
+    "PoseFilterParams",
     "RejectedPose",
     "select_body",
     "ATTITUDE_MODES",
@@ -60,11 +60,11 @@ __all__ = [
     "FlightMode",
     "PoseSample",
     "Supervisor",
-    "SupervisorConfig",
+    "SupervisorParams",
     "TrackingErrors",
     "VelocityEstimate",
     "VelocityEstimator",
-    "VelocityEstimatorConfig",
+    "VelocityEstimatorParams",
     "attitude_errors",
     "desired_attitude",
     "geometric_controller",

@@ -37,7 +37,7 @@ __all__ = [
     "UP_AXES",
     "AcceptedPose",
     "PoseFilter",
-    "PoseFilterConfig",
+    "PoseFilterParams",
     "RejectedPose",
     "select_body",
 ]
@@ -47,7 +47,7 @@ UP_AXES = ("z_up", "y_up")
 
 
 @dataclass(frozen=True)
-class PoseFilterConfig:
+class PoseFilterParams:
     """Limits of a plausible pose stream, and the source's world frame (``up_axis``)."""
 
     max_speed: float = 5.0  # m/s: faster apparent motion is a teleport
@@ -99,8 +99,8 @@ def select_body(names: Sequence[str], body: str, t: float) -> tuple[list[int], l
 class PoseFilter:
     """The stream's judge: remembers the last accepted pose (see the module docstring)."""
 
-    def __init__(self, config: PoseFilterConfig | None = None) -> None:
-        self.config = config or PoseFilterConfig()
+    def __init__(self, config: PoseFilterParams | None = None) -> None:
+        self.config = config or PoseFilterParams()
         self._last: tuple[float, Array] | None = None
 
     def reset(self) -> None:

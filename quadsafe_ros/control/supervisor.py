@@ -28,7 +28,7 @@ from enum import IntEnum
 
 from quadsafe_ros.errors import ParameterError
 
-__all__ = ["FlightMode", "Supervisor", "SupervisorConfig"]
+__all__ = ["FlightMode", "Supervisor", "SupervisorParams"]
 
 
 class FlightMode(IntEnum):
@@ -42,7 +42,7 @@ class FlightMode(IntEnum):
 
 
 @dataclass(frozen=True)
-class SupervisorConfig:
+class SupervisorParams:
     pose_timeout_s: float = 0.1  # no pose for this long -> failsafe
     arm_hold_s: float = 0.5  # the gate must hold this long before tracking starts
     arm_timeout_s: float = math.inf  # give up arming after this long (inf: wait forever)
@@ -65,8 +65,8 @@ class SupervisorConfig:
 class Supervisor:
     """Event-driven state machine; every method takes the current time ``now`` (s)."""
 
-    def __init__(self, config: SupervisorConfig | None = None) -> None:
-        self.config = config or SupervisorConfig()
+    def __init__(self, config: SupervisorParams | None = None) -> None:
+        self.config = config or SupervisorParams()
         self.mode = FlightMode.WAITING
         self.reason = "waiting for a trajectory and a pose"
         self.tracking_start: float | None = None

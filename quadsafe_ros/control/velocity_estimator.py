@@ -27,11 +27,11 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import log_so3
 from quadsafe_ros.values import Array
 
-__all__ = ["PoseSample", "VelocityEstimate", "VelocityEstimator", "VelocityEstimatorConfig"]
+__all__ = ["PoseSample", "VelocityEstimate", "VelocityEstimator", "VelocityEstimatorParams"]
 
 
 @dataclass(frozen=True)
-class VelocityEstimatorConfig:
+class VelocityEstimatorParams:
     position_noise: float = 1e-3  # m, std of one mocap position sample
     accel_noise: float = 0.5  # m/s^2/sqrt(Hz): white-acceleration density of the motion model
     rate_time_constant: float = 0.02  # s, low-pass on body rates
@@ -69,8 +69,8 @@ class VelocityEstimator:
     one 2x2 covariance (same model and noise per axis), so the update is cheap.
     """
 
-    def __init__(self, config: VelocityEstimatorConfig | None = None) -> None:
-        self.config = config or VelocityEstimatorConfig()
+    def __init__(self, config: VelocityEstimatorParams | None = None) -> None:
+        self.config = config or VelocityEstimatorParams()
         self.reset()
 
     def reset(self) -> None:

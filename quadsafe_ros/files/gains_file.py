@@ -1,7 +1,7 @@
 """GAINS.json: the tuned gains and the certified bounds they were tuned for.
 
 A gains file records the vehicle (mass, inertia), the gains of (2.23), gamma1,
-gamma2, a_max, the certificate parameters (Psi_bar, alpha_psi, V1_bar), every
+gamma2, a_max, the initial-set parameters (Psi_bar, alpha_psi, V1_bar), every
 figure of Theorem 4.3.1 / Corollaries 1-3 (c1, c2, V1_bar, V2_bar, beta,
 alpha_0..2, t_m, L_u, L_p, L_v, L_f) and how the gains were found (method, seed,
 wall time). Example (abridged)::
@@ -10,7 +10,7 @@ wall time). Example (abridged)::
      "vehicle": {"name": "crazyflie21", "mass": 0.033, "inertia": [[2.31e-05, 0, 0], ...]},
      "gains": {"kp": 0.05, "kv": 0.0197, "kR": 0.0333, "kw": 0.00103},
      "gamma1": 0.529, "gamma2": 0.672, "a_max": [0.1, 0.1, 9.9],
-     "certificate": {"psi_bar": 0.005, "alpha_psi": 0.4, "V1_bar": 0.0001},
+     "initial_set": {"psi_bar": 0.005, "alpha_psi": 0.4, "V1_bar": 0.0001},
      "c1": ..., "L_p": 0.2121, ..., "method": "multistart", "seed": 0, "wall_time_s": 0.2}
 
 The stored figures are there for people and other tools to read; nothing trusts
@@ -37,7 +37,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.atomic import write_json_atomic
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams
+from quadsafe_ros.parameters import InitialSetParams
 from quadsafe_ros.values import finite_number
 
 __all__ = [
@@ -99,10 +99,10 @@ def gains_document(
         "gamma1": bounds.gamma1,
         "gamma2": bounds.gamma2,
         "a_max": list(bounds.a_max),
-        "certificate": {
-            "psi_bar": bounds.cert.psi_bar,
-            "alpha_psi": bounds.cert.alpha_psi,
-            "V1_bar": bounds.cert.V1_bar,
+        "initial_set": {
+            "psi_bar": bounds.initial_set.psi_bar,
+            "alpha_psi": bounds.initial_set.alpha_psi,
+            "V1_bar": bounds.initial_set.V1_bar,
         },
     }
     doc.update(bounds.to_dict())
@@ -201,8 +201,10 @@ def gains_from_document(doc: Any, vehicle: VehicleParams | None = None) -> Gains
     if not isinstance(a_raw, list) or len(a_raw) != 3:
         raise ParameterError("a_max", f"must be a list of 3 numbers, got {a_raw!r}")
     a_max = [_number({"a": x}, "a", f"a_max[{i}]") for i, x in enumerate(a_raw)]
-    cdoc = _mapping(doc, "certificate")
-    cert = CertificateParams(*(_number(cdoc, k, "certificate.") for k in ("psi_bar", "alpha_psi", "V1_bar")))
+    # "certificate" is the key GAINS.json files written before the initial set had its own name use.
+    key = "initial_set" if "initial_set" in doc or "certificate" not in doc else "certificate"
+    cdoc = _mapping(doc, key)
+    cert = InitialSetParams(*(_number(cdoc, k, f"{key}.") for k in ("psi_bar", "alpha_psi", "V1_bar")))
     bounds = uniform_bounds(vehicle, gains, g1, g2, a_max, cert)
 
     recomputed = bounds.to_dict()

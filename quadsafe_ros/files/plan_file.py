@@ -1,4 +1,4 @@
-"""PLAN.json: a self-contained mission plan (safe tube, Bezier trajectory, certificate inputs).
+"""PLAN.json: a self-contained mission plan (safe tube, Bezier trajectory, bound inputs).
 
 A plan records everything needed to fly the mission and to re-check its claims
 without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
@@ -13,7 +13,7 @@ without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
      "time_search": {"T_growth": 100.0, "T_scale": 54.2, "T_search": 33.4,
                      "growth_steps": 0, "allocation": "...", "log": [[stage, T], ...]},
      "derivative_bounds": {"v_bound": [...], "a_lower": [...], "a_upper": [...]},
-     "gains": {...the GAINS.json document: gains, gamma1, gamma2, a_max, certificate,
+     "gains": {...the GAINS.json document: gains, gamma1, gamma2, a_max, initial set,
                c1, c2, V2_bar, ..., L_p, L_v, L_f, method, seed...},
      "timing": {"tune_s": 0.2, "tube_s": 0.03, "trajectory_s": 0.7, ...},
      "planner": {"solver": "CLARABEL", "lp_solves": 67, "vertices_explored": 123}}

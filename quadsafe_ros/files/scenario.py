@@ -10,7 +10,7 @@ A scenario file is YAML with four required keys and optional sections::
       - {lower: [1, 1, 0], upper: [1.5, 1.5, 5]}
     vehicle: {mass: 0.033, inertia: [2.31e-5, 2.31e-5, 4.125e-5]}   # diagonal or 3x3
     limits: {v_max: [1, 1, 1], a_max: [0.1, 0.1, 9.9]}
-    certificate: {psi_bar: 0.005, alpha_psi: 0.4, V1_bar: 1.0e-4}
+    initial_set: {psi_bar: 0.005, alpha_psi: 0.4, V1_bar: 1.0e-4}
     tuning: {gain_lower: 0.001, gain_upper: 0.05, weights: [1, 0, 0], method: ..., seed: 0}
     planner: {alpha: 0.9, max_vertices: 400, c_sample: 0.9, seed: 0}
     trajectory: {control_points: 15, T0: 100, alpha_T: 1.1}
@@ -43,11 +43,11 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import (
-    CertificateParams,
+    InitialSetParams,
     Limits,
-    PlannerConfig,
-    TrajectoryConfig,
-    TuningConfig,
+    PlannerParams,
+    TrajectoryParams,
+    TuningParams,
     from_section,
     to_dict,
 )
@@ -63,13 +63,16 @@ __all__ = [
 ]
 
 REQUIRED_KEYS = ("domain", "start", "target", "obstacles")
-OPTIONAL_KEYS = ("name", "vehicle", "limits", "certificate", "tuning", "planner", "trajectory")
+OPTIONAL_KEYS = ("name", "vehicle", "limits", "initial_set", "tuning", "planner", "trajectory")
+# Former names of sections, still read: ``certificate`` was the section of the initial set (4.62)
+# before "certificate" came to mean only the Monte Carlo certificate of ``quadsafe certify``.
+LEGACY_KEYS = {"certificate": "initial_set"}
 _SECTIONS: dict[str, type] = {
     "limits": Limits,
-    "certificate": CertificateParams,
-    "tuning": TuningConfig,
-    "planner": PlannerConfig,
-    "trajectory": TrajectoryConfig,
+    "initial_set": InitialSetParams,
+    "tuning": TuningParams,
+    "planner": PlannerParams,
+    "trajectory": TrajectoryParams,
 }
 _DOC = "(document)"  # the key reported for problems with the file as a whole
 
@@ -107,10 +110,10 @@ class Scenario:
     obstacles: tuple[Box, ...]
     vehicle: VehicleParams
     limits: Limits
-    certificate: CertificateParams
-    tuning: TuningConfig
-    planner: PlannerConfig
-    trajectory: TrajectoryConfig
+    initial_set: InitialSetParams
+    tuning: TuningParams
+    planner: PlannerParams
+    trajectory: TrajectoryParams
 
     @property
     def start_arr(self) -> np.ndarray:
@@ -135,7 +138,7 @@ class Scenario:
             "obstacles": [o.to_dict() for o in self.obstacles],
             "vehicle": vehicle,
             "limits": to_dict(self.limits),
-            "certificate": to_dict(self.certificate),
+            "initial_set": to_dict(self.initial_set),
             "tuning": to_dict(self.tuning),
             "planner": to_dict(self.planner),
             "trajectory": to_dict(self.trajectory),
@@ -304,11 +307,25 @@ def scenario_from_mapping(data: Any, source: str) -> Scenario:
     return _from_mapping(data, source, Path(source).stem or "scenario")
 
 
+def _rename_legacy_keys(data: Mapping[str, Any], file: str) -> Mapping[str, Any]:
+    """A scenario written with a former section name reads as the current one (both at once is an error)."""
+    if not any(old in data for old in LEGACY_KEYS):
+        return data
+    out = dict(data)
+    for old, new in LEGACY_KEYS.items():
+        if old in out:
+            if new in out:
+                raise ScenarioError(file, old, f"is the former name of '{new}': give one of them, not both")
+            out[new] = out.pop(old)
+    return out
+
+
 def _from_mapping(data: Any, file: str, default_name: str) -> Scenario:
     if not isinstance(data, Mapping):
         raise ScenarioError(
             file, _DOC, f"must be a mapping with keys {', '.join(REQUIRED_KEYS)}, got {type(data).__name__}"
         )
+    data = _rename_legacy_keys(data, file)
     allowed = REQUIRED_KEYS + OPTIONAL_KEYS
     for key in data:
         if key not in allowed:
@@ -363,7 +380,7 @@ def _from_mapping(data: Any, file: str, default_name: str) -> Scenario:
         obstacles=obstacles,
         vehicle=vehicle,
         limits=sections["limits"],
-        certificate=sections["certificate"],
+        initial_set=sections["initial_set"],
         tuning=sections["tuning"],
         planner=sections["planner"],
         trajectory=sections["trajectory"],

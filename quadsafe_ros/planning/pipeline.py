@@ -29,7 +29,7 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
     ``tune_result_or_gains`` may be None (tune now, 4.63), a
     :class:`~quadsafe_ros.bounds.autotune.TuneResult`, a :class:`~quadsafe_ros.files.gains_file.GainsFile`
     or a :class:`~quadsafe_ros.bounds.uniform_bounds.UniformBounds`. The bounds must have been
-    computed for the scenario's vehicle, a_max and certificate parameters; otherwise
+    computed for the scenario's vehicle, a_max and initial-set parameters; otherwise
     they certify another problem and a :class:`QuadsafeError` names the mismatch.
     """
     from quadsafe_ros.bounds.autotune import TuneResult, autotune
@@ -39,7 +39,7 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
     t0 = time.perf_counter()
     src = tune_result_or_gains
     if src is None:
-        src = autotune(scenario.vehicle, scenario.limits, scenario.certificate, scenario.tuning)
+        src = autotune(scenario.vehicle, scenario.limits, scenario.initial_set, scenario.tuning)
     tune_s = time.perf_counter() - t0 if tune_result_or_gains is None else 0.0
     if isinstance(src, (TuneResult, GainsFile)):
         b = src.bounds
@@ -68,7 +68,7 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
         raise QuadsafeError(
             f"gains: tuned for a_max {list(b.a_max)}, the scenario has limits.a_max {list(scenario.limits.a_max)}"
         )
-    c, sc = b.cert, scenario.certificate
+    c, sc = b.initial_set, scenario.initial_set
     if not np.allclose((c.psi_bar, c.alpha_psi, c.V1_bar), (sc.psi_bar, sc.alpha_psi, sc.V1_bar), rtol=1e-12, atol=0):
         raise QuadsafeError(
             f"gains: tuned for certificate (psi_bar, alpha_psi, V1_bar) = ({c.psi_bar}, {c.alpha_psi}, {c.V1_bar}), "

@@ -68,7 +68,7 @@ from scipy.sparse.csgraph import dijkstra
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import Scenario, check_margin
 from quadsafe_ros.geometry.boxes import Box
-from quadsafe_ros.parameters import PlannerConfig
+from quadsafe_ros.parameters import PlannerParams
 from quadsafe_ros.values import Array
 
 Region = Literal["slab", "cube"]
@@ -316,7 +316,7 @@ def _box_samples(rng: np.random.Generator, lo: Array, hi: Array) -> Iterator[Arr
 def safe_tube(
     scenario: Scenario,
     margin: float,
-    config: PlannerConfig | None = None,
+    config: PlannerParams | None = None,
     *,
     region: Region = "slab",
     box_cost: float = 0.0,

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.parameters import TrajectoryConfig
+from quadsafe_ros.parameters import TrajectoryParams
 from quadsafe_ros.planning.bezier_lp import BezierLP, DerivativeBounds, TrajectoryInfeasibleError
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier, falling_factorial
 from quadsafe_ros.values import Array
@@ -135,7 +135,7 @@ class TrajectoryResult:
 def synthesize_trajectory(
     tube: TubeLike | tuple[ArrayLike, ArrayLike],
     bounds: DerivativeBounds,
-    config: TrajectoryConfig | None = None,
+    config: TrajectoryParams | None = None,
     *,
     time_search: bool = True,
     final_rest_order: int = 3,
@@ -157,7 +157,7 @@ def synthesize_trajectory(
     Raises :class:`TrajectoryInfeasibleError` when the tube cannot host a C^4 curve with these
     end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS works.
     """
-    cfg = config or TrajectoryConfig()
+    cfg = config or TrajectoryParams()
     for name, value in (("reallocation_rounds", reallocation_rounds), ("shrink_passes", shrink_passes)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise ParameterError(name, f"must be an integer >= 0, got {value!r}")
@@ -169,8 +169,9 @@ def synthesize_trajectory(
         # The start already lies in the shrunk target: a single stationary segment.
         c = np.repeat(waypoints[None, :1, :], cfg.control_points, axis=1)
         traj = PiecewiseBezier(c, [cfg.T0], psi=psi)
-        return TrajectoryResult(traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)",
-                                "none", final_rest_order)  # fmt: skip
+        return TrajectoryResult(
+            traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)", "none", final_rest_order
+        )
     t_start = time.perf_counter()
     lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
     q = allocation_weights(waypoints, 1.0)
@@ -212,8 +213,21 @@ def synthesize_trajectory(
     time_growth = time.perf_counter() - t_start
     thesis = "thesis allocation (q ~ length), growth rule"
     if not time_search:
-        return TrajectoryResult(growth_traj, growth_traj, growth_traj.duration, None, None, k, lp.solves, time_growth,
-                                0.0, thesis, lp.solver, final_rest_order, [("growth rule", growth_traj.duration)])  # fmt: skip
+        return TrajectoryResult(
+            growth_traj,
+            growth_traj,
+            growth_traj.duration,
+            None,
+            None,
+            k,
+            lp.solves,
+            time_growth,
+            0.0,
+            thesis,
+            lp.solver,
+            final_rest_order,
+            [("growth rule", growth_traj.duration)],
+        )
 
     t_search = time.perf_counter()
     log: list[tuple[str, float]] = [("growth rule", growth_traj.duration)]

@@ -1,10 +1,10 @@
-"""Independent certificate check of a plan: every claim of (3.7), thesis 3.2 and Corollary 3, re-derived.
+"""Independent verification of a plan: every claim of (3.7), thesis 3.2 and Corollary 3, re-derived.
 
 :func:`verify_plan` takes a :class:`~quadsafe_ros.files.plan_file.Plan` and a scenario and
 re-checks, from those two alone, what the guarantee of the thesis rests on:
 
 * the margin: the bounds are recomputed from the recorded gains (Theorem 4.3.1,
-  Corollaries 1-3) for the scenario's vehicle, a_max and certificate parameters,
+  Corollaries 1-3) for the scenario's vehicle, a_max and initial-set parameters,
   and margin = p_safe >= L_p;
 * the tube (3.7): p_0 = start, p_{i+1} in box i, every box inside the shrunk domain
   X_o - p_safe B (3.1) and meeting no inflated obstacle X_u^(i) + p_safe B (3.2) in its
@@ -126,7 +126,7 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
     m, g = vehicle.mass, vehicle.gravity
     margin = plan.margin
 
-    # -- certificate inputs ----------------------------------------------------------------
+    # -- bound inputs ----------------------------------------------------------------
     bounds = None
     try:
         gf = plan.gains_file(vehicle)
@@ -147,10 +147,10 @@ def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
             same_a,
             f"gains a_max {_fmt(bounds.a_max)}, scenario limits.a_max {_fmt(sc.limits.a_max)}",
         )
-        c_plan = (bounds.cert.psi_bar, bounds.cert.alpha_psi, bounds.cert.V1_bar)
-        c_sc = (sc.certificate.psi_bar, sc.certificate.alpha_psi, sc.certificate.V1_bar)
+        c_plan = (bounds.initial_set.psi_bar, bounds.initial_set.alpha_psi, bounds.initial_set.V1_bar)
+        c_sc = (sc.initial_set.psi_bar, sc.initial_set.alpha_psi, sc.initial_set.V1_bar)
         rep.add(
-            "gains: tuned for the scenario's certificate",
+            "gains: tuned for the scenario's initial set",
             np.allclose(c_plan, c_sc, rtol=1e-12, atol=0.0),
             f"(psi_bar, alpha_psi, V1_bar) gains {_fmt(c_plan)}, scenario {_fmt(c_sc)}",
         )

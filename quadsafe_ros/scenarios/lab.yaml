@@ -32,7 +32,7 @@ limits:
   v_max: [1.0, 1.0, 1.0]
   a_max: [0.1, 0.1, 9.9]
 
-certificate:
+initial_set:
   psi_bar: 0.005
   alpha_psi: 0.4
   V1_bar: 1.0e-4

@@ -44,7 +44,7 @@ limits:
   a_max: [0.1, 0.1, 9.9]
 
 # Certificate parameters of Theorem 4.3.1 / Corollary 3 (thesis 5.1.1).
-certificate:
+initial_set:
   psi_bar: 0.005
   alpha_psi: 0.4
   V1_bar: 1.0e-4

@@ -242,13 +242,31 @@ def _run(job: _Job, rec: _Recorder | None = None) -> SimResult:
     with np.errstate(over="ignore", invalid="ignore"):
         if job.method == "lie_rk4":
             return _simulate_lie_rk4(
-                job.x0, job.trajectory, job.gains, job.vehicle, job.attitude,
-                job.tf, job.h, job.stride, job.hook, job.progress, rec,
-            )  # fmt: skip
+                job.x0,
+                job.trajectory,
+                job.gains,
+                job.vehicle,
+                job.attitude,
+                job.tf,
+                job.h,
+                job.stride,
+                job.hook,
+                job.progress,
+                rec,
+            )
         return _simulate_rk45(
-            job.x0, job.trajectory, job.gains, job.vehicle, job.attitude,
-            job.tf, job.rdt, job.tols, job.hook, job.progress, rec,
-        )  # fmt: skip
+            job.x0,
+            job.trajectory,
+            job.gains,
+            job.vehicle,
+            job.attitude,
+            job.tf,
+            job.rdt,
+            job.tols,
+            job.hook,
+            job.progress,
+            rec,
+        )
 
 
 def _group_run(job: _Job) -> Callable[[int, int, _Recorder], SimResult]:

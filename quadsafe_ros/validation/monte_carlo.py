@@ -272,7 +272,11 @@ class Certificate:
                 "inertia": [list(r) for r in b.vehicle.inertia],
             },
             "a_max": list(b.a_max),
-            "certificate_params": {"psi_bar": b.cert.psi_bar, "alpha_psi": b.cert.alpha_psi, "V1_bar": b.cert.V1_bar},
+            "initial_set": {
+                "psi_bar": b.initial_set.psi_bar,
+                "alpha_psi": b.initial_set.alpha_psi,
+                "V1_bar": b.initial_set.V1_bar,
+            },
             "initial_set": {
                 "psi_max": self.initial.psi_max,
                 "ew_energy_max": self.initial.ew_energy_max,
@@ -494,9 +498,17 @@ def certify(
             stop = min(int(runs), start + int(chunk))
             x0 = _stack(nominal, sample.states[start:stop])
             sim = simulate(
-                x0, trajectory, bounds.gains, bounds.vehicle,
-                t_final=T, method=method, dt=dt, record_dt=record_dt, attitude=attitude, progress=progress,
-            )  # fmt: skip
+                x0,
+                trajectory,
+                bounds.gains,
+                bounds.vehicle,
+                t_final=T,
+                method=method,
+                dt=dt,
+                record_dt=record_dt,
+                attitude=attitude,
+                progress=progress,
+            )
             keep = min(keep_left, stop - start)
             parts.append(_check_chunk(sim, bounds, rtol, floor_factor, keep))
             keep_left -= keep

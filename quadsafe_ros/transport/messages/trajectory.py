@@ -3,7 +3,7 @@
 A BezierTrajectory carries a :class:`~quadsafe_ros.trajectories.bezier.PiecewiseBezier`
 plus the gains and the bounds (Theorem 4.3.1, (4.58)-(4.61)) it was planned for. A
 received trajectory is only accepted when the bounds recomputed here, from its gains
-and gammas with the receiver's vehicle, a_max and certificate parameters, equal the
+and gammas with the receiver's vehicle, a_max and initial-set parameters, equal the
 ones it carries: the controller then flies exactly the certificate the planner
 planned for, and a planner/controller mismatch (another vehicle, another a_max) is
 refused instead of silently voiding the guarantee.
@@ -22,7 +22,7 @@ from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import CertificateParams
+from quadsafe_ros.parameters import InitialSetParams
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 from quadsafe_ros.transport.messages.common import (
     PATH,
@@ -98,7 +98,7 @@ def trajectory_from_msg(
     msg: Any,
     vehicle: VehicleParams,
     a_max: ArrayLike,
-    cert: CertificateParams,
+    cert: InitialSetParams,
     *,
     expected_frame: str | None = None,
     where: str = "trajectory",
@@ -109,7 +109,7 @@ def trajectory_from_msg(
     that disagree with num_segments x points_per_segment x dimension; a dimension other than 3
     or 4; a time-varying yaw row (PiecewiseBezier flies a constant yaw); a non-positive
     duration; gains or gammas the bounds cannot be computed for; carried bounds that differ
-    from the recomputed ones (another vehicle, a_max or certificate than this node's).
+    from the recomputed ones (another vehicle, a_max or initial set than this node's).
     """
     check_frame(where, msg.header.frame_id, expected_frame)
     S, Np, D = int(msg.num_segments), int(msg.points_per_segment), int(msg.dimension)
