@@ -272,7 +272,7 @@ class Certificate:
                 "inertia": [list(r) for r in b.vehicle.inertia],
             },
             "a_max": list(b.a_max),
-            "initial_set": {
+            "initial_set_params": {
                 "psi_bar": b.initial_set.psi_bar,
                 "alpha_psi": b.initial_set.alpha_psi,
                 "V1_bar": b.initial_set.V1_bar,
