@@ -20,6 +20,7 @@ on a shared or loaded machine the median moves, the min much less: both are prin
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import platform
 import time
@@ -126,9 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n(1) one state, {calls} calls")
     medians: dict[str, float] = {}
     for attitude in ("minimal", "yaw"):
-        us = _time_calls(
-            lambda attitude=attitude: geometric_controller(one, d1, SEED_GAINS, CRAZYFLIE_21, attitude), calls
-        )
+        us = _time_calls(functools.partial(geometric_controller, one, d1, SEED_GAINS, CRAZYFLIE_21, attitude), calls)
         medians[attitude] = float(np.median(us))
         target = "meets" if medians[attitude] < 50.0 else "misses"
         print(
@@ -140,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     reps = max(20, calls // 200)
     for attitude in ("minimal", "yaw"):
         us = _time_calls(
-            lambda attitude=attitude: geometric_controller(batch, d1, SEED_GAINS, CRAZYFLIE_21, attitude),
+            functools.partial(geometric_controller, batch, d1, SEED_GAINS, CRAZYFLIE_21, attitude),
             reps,
             warmup=5,
         )

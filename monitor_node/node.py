@@ -226,7 +226,7 @@ class MonitorNode:
         mode = self.controller_mode
         detail = self.controller_detail
         checking = tt is not None and mode in _TRACKING
-        if checking:
+        if checking and tt is not None:  # (tt repeated for the type checker)
             self.samples += 1
             self.max_ratio = max(self.max_ratio, ep / b.L_p)
             slack = 1.0 + self.tolerance

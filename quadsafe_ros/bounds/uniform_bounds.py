@@ -85,7 +85,7 @@ class UniformBounds:
     gamma1: float
     gamma2: float
     a_max: tuple[float, float, float]
-    cert: InitialSetParams
+    initial_set: InitialSetParams
     c1: float
     c2: float
     M1p: Array = field(repr=False)
@@ -236,7 +236,7 @@ def uniform_bounds(
         gamma1=g1,
         gamma2=g2,
         a_max=(float(a[0]), float(a[1]), float(a[2])),
-        cert=cert,
+        initial_set=cert,
         c1=c1,
         c2=c2,
         M1p=_frozen(M1p),
