@@ -242,7 +242,7 @@ def test_gains_file_with_non_finite_number_is_refused(tmp_path, tuned, token):
         (lambda d: d["gains"].__setitem__("kp", -1.0), "gains.kp"),
         (lambda d: d.__setitem__("version", 99), "version"),
         (lambda d: d.__setitem__("a_max", [1.0, 2.0]), "a_max"),
-        (lambda d: d["certificate"].__setitem__("psi_bar", 3.0), "initial_set.psi_bar"),
+        (lambda d: d["initial_set"].__setitem__("psi_bar", 3.0), "initial_set.psi_bar"),
     ],
 )
 def test_gains_file_with_bad_field_names_it(tmp_path, tuned, mutate, field):
@@ -259,3 +259,11 @@ def test_gains_file_not_json_or_missing_is_refused(tmp_path):
         load_gains(_write(tmp_path, None, "{not json"))
     with pytest.raises(QuadsafeError, match="cannot read"):
         load_gains(tmp_path / "absent.json")
+
+
+def test_gains_file_written_with_the_former_key_certificate_still_loads(tmp_path, tuned):
+    doc = json.loads(save_gains(tmp_path / "GAINS.json", tuned).read_text())
+    doc["certificate"] = doc.pop("initial_set")
+    loaded = load_gains(_write(tmp_path, doc), CRAZYFLIE_21)
+    assert loaded.bounds.initial_set == tuned.bounds.initial_set
+    assert loaded.bounds.L_p == tuned.bounds.L_p

@@ -121,7 +121,7 @@ def test_yaml_1_2_floats_and_3x3_inertia(tmp_path):
     path = _write(
         tmp_path,
         MINIMAL
-        + "certificate: {V1_bar: 1e-4, psi_bar: 5E-3}\n"
+        + "initial_set: {V1_bar: 1e-4, psi_bar: 5E-3}\n"
         + "vehicle: {inertia: [[2.31e-5, 0, 0], [0, 2.31e-5, 0], [0, 0, 4.125e-5]]}\n",
     )
     s = load_scenario(path)
@@ -344,3 +344,18 @@ def test_scenario_is_frozen_plain_data():
     assert isinstance(s, Scenario)
     lo, hi = s.obstacle_bounds()
     assert lo.shape == hi.shape == (1, 3)
+
+
+def test_the_former_section_name_certificate_still_reads(tmp_path):
+    """Scenarios written before the initial set had its own name keep loading, with the same values."""
+    old = load_scenario(_write(tmp_path, MINIMAL + "certificate: {psi_bar: 0.004, alpha_psi: 0.3, V1_bar: 2e-4}\n"))
+    new = load_scenario(_write(tmp_path, MINIMAL + "initial_set: {psi_bar: 0.004, alpha_psi: 0.3, V1_bar: 2e-4}\n"))
+    assert old.initial_set == new.initial_set == InitialSetParams(psi_bar=0.004, alpha_psi=0.3, V1_bar=2e-4)
+    assert "certificate" not in old.to_dict() and old.to_dict()["initial_set"]["psi_bar"] == 0.004
+
+
+def test_both_names_of_the_initial_set_at_once_are_refused(tmp_path):
+    path = _write(tmp_path, MINIMAL + "certificate: {psi_bar: 0.004}\ninitial_set: {psi_bar: 0.004}\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.key == "certificate" and "former name of 'initial_set'" in info.value.problem

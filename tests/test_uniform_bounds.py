@@ -259,13 +259,13 @@ def test_gamma_outside_open_unit_interval_is_refused(which, value):
 def test_certificate_parameters_out_of_range_are_refused(field, value):
     with pytest.raises(ParameterError) as info:
         InitialSetParams(**{field: value})
-    assert info.value.field == f"certificate.{field}"
+    assert info.value.field == f"initial_set.{field}"
     # and a stale instance that bypassed validation is refused by the bounds too
     cert = InitialSetParams()
     object.__setattr__(cert, field, value)
     with pytest.raises(ParameterError) as info:
         uniform_bounds(CRAZYFLIE_21, SEED_GAINS, SEED_G1, SEED_G2, A_MAX, cert)
-    assert info.value.field == f"certificate.{field}"
+    assert info.value.field == f"initial_set.{field}"
 
 
 @pytest.mark.parametrize("kp", [0.0, -0.01, float("nan")])
