@@ -36,7 +36,7 @@ CORE_PACKAGES = (
     "files",
     "crazyflie",
 )
-CORE_MODULES = ("errors", "values", "parameters")
+CORE_MODULES = ("errors", "values", "parameters", "lazy")
 # The order of the core's chapters: a chapter imports only chapters before it (and itself).
 CHAPTER_ORDER = (
     "geometry",

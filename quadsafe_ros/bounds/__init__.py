@@ -40,8 +40,7 @@ autotune: gain autotuning (thesis 4.4, 4.63; imported on first use)
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from quadsafe_ros.bounds.closed_form import BoundProblem, ClosedFormBounds, closed_form_bounds
 from quadsafe_ros.bounds.initial_set import (
@@ -60,6 +59,7 @@ from quadsafe_ros.bounds.lyapunov import V1, V2, ErrorsLike, V, V1_from_arrays, 
 from quadsafe_ros.bounds.reference import bound_L, bound_t_m, c1_c2, v2_bar
 from quadsafe_ros.bounds.theorem_421 import Theorem421Bound, theorem_421_bound
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
+from quadsafe_ros.lazy import lazy_exports
 
 if TYPE_CHECKING:
     from quadsafe_ros.bounds.autotune import (
@@ -133,14 +133,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later look-ups do not come here again
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, globals(), _LAZY, __all__)
