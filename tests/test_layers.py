@@ -320,3 +320,9 @@ def _loaded_after(statement: str, libraries: tuple[str, ...]) -> str:
 def test_importing_the_transport_loads_no_backend_library() -> None:
     """A node pays for rclpy or cyclonedds only when the factory picks that backend."""
     assert _loaded_after("import quadsafe_ros.transport", ("rclpy", "cyclonedds", "rosbags")) == ""
+
+
+def test_checking_a_plan_or_a_bound_loads_no_lp_or_optimizer() -> None:
+    """The controller and monitor import the verifier and the bounds: cvxpy and scipy.optimize stay out."""
+    statement = "import quadsafe_ros.planning.verifier, quadsafe_ros.bounds, quadsafe_ros.files"
+    assert _loaded_after(statement, ("cvxpy", "scipy.optimize")) == ""
