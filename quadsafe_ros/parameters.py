@@ -1,7 +1,7 @@
 """Plain-data parameters of the method (RotorPy-style), with the seed's values as defaults.
 
 Each section mirrors a section of a scenario file (see ``scenario.py``):
-``limits``, ``certificate``, ``tuning``, ``planner`` and ``trajectory``.
+``limits``, ``initial_set``, ``loop``, ``tuning``, ``planner`` and ``trajectory``.
 Validation runs on construction and names the field.
 """
 
@@ -17,7 +17,20 @@ from numpy.typing import NDArray
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.values import finite_number, integer, vec3
 
-__all__ = ["InitialSetParams", "Limits", "PlannerParams", "TrajectoryParams", "TuningParams", "from_section"]
+__all__ = [
+    "FLIGHT_MODES",
+    "RATE_SOURCES",
+    "InitialSetParams",
+    "Limits",
+    "LoopParams",
+    "PlannerParams",
+    "TrajectoryParams",
+    "TuningParams",
+    "from_section",
+]
+
+RATE_SOURCES = ("gyro", "mocap")
+FLIGHT_MODES = ("onboard", "offboard")
 
 
 @dataclass(frozen=True)
@@ -64,6 +77,88 @@ class InitialSetParams:
         object.__setattr__(self, "psi_bar", pb)
         object.__setattr__(self, "alpha_psi", ap)
         object.__setattr__(self, "V1_bar", v1)
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    """The loop as it is flown: sampling, latency, measurement errors, rate source, who closes the attitude loop.
+
+    The thesis's bounds (Theorem 4.3.1) are for the ideal loop: continuous time, exact
+    state, exact control. A lab flies a sampled, delayed, noisy one, and this is its
+    description (the defaults describe a Crazyflie lab: mocap at 100 Hz over a Crazyradio,
+    the firmware's Lee controller onboard):
+
+    - ``control_rate`` (Hz): the rate at which the command is computed and then held
+      (zero-order hold) until the next one; in ``onboard`` mode the rate of the full-state
+      setpoints the ground sends.
+    - ``pose_rate`` (Hz): the motion-capture pose rate (at most ``control_rate`` is useful).
+    - ``latency`` (s): the worst time from a pose's measurement to the command computed from
+      it acting on the motors (mocap processing + network + controller + radio).
+    - ``position_noise`` (m): a bound on the error of one mocap position sample, per axis.
+    - ``attitude_noise`` (rad): a bound on the angle of the error of one mocap attitude.
+    - ``rate_source``: where the body rates come from: ``gyro`` (the vehicle's IMU, which
+      the firmware's attitude loop uses in ``onboard`` mode) or ``mocap`` (differenced poses).
+    - ``gyro_noise`` (rad/s): a bound on the gyro's error (noise and residual bias) per axis.
+    - ``mode``: ``onboard`` (the firmware's Lee controller at ``firmware_rate`` from full-state
+      setpoints) or ``offboard`` (thrust/torque or PWM computed on the ground at ``control_rate``).
+    - ``firmware_rate`` (Hz): the firmware's attitude-loop rate (``onboard`` mode).
+    """
+
+    control_rate: float = 100.0
+    pose_rate: float = 100.0
+    latency: float = 0.020
+    position_noise: float = 0.0005
+    attitude_noise: float = 0.002
+    rate_source: str = "gyro"
+    gyro_noise: float = 0.01
+    mode: str = "onboard"
+    firmware_rate: float = 500.0
+
+    def __post_init__(self) -> None:
+        for name in ("control_rate", "pose_rate", "firmware_rate"):
+            object.__setattr__(self, name, finite_number(f"loop.{name}", getattr(self, name), positive=True))
+        for name in ("latency", "position_noise", "attitude_noise", "gyro_noise"):
+            object.__setattr__(self, name, finite_number(f"loop.{name}", getattr(self, name), nonneg=True))
+        if self.rate_source not in RATE_SOURCES:
+            raise ParameterError(
+                "loop.rate_source", f"must be one of {', '.join(RATE_SOURCES)}, got {self.rate_source!r}"
+            )
+        if self.mode not in FLIGHT_MODES:
+            raise ParameterError("loop.mode", f"must be one of {', '.join(FLIGHT_MODES)}, got {self.mode!r}")
+        if self.pose_rate > self.control_rate * (1.0 + 1e-9) and self.mode == "offboard":
+            # a pose the controller never reads is not a measurement of this loop
+            raise ParameterError(
+                "loop.pose_rate", f"must be <= control_rate ({self.control_rate} Hz) offboard, got {self.pose_rate}"
+            )
+        if self.mode == "onboard" and self.firmware_rate < self.control_rate:
+            raise ParameterError(
+                "loop.firmware_rate", f"must be >= control_rate ({self.control_rate} Hz), got {self.firmware_rate}"
+            )
+
+    @property
+    def hold(self) -> float:
+        """The zero-order-hold interval 1 / control_rate (s)."""
+        return 1.0 / self.control_rate
+
+    @property
+    def worst_age(self) -> float:
+        """The oldest measurement a command can still act on: latency + one hold + one pose period (s)."""
+        return self.latency + 1.0 / self.control_rate + 1.0 / self.pose_rate
+
+    @classmethod
+    def ideal(cls) -> LoopParams:
+        """The thesis's loop as closely as parameters can say: exact, instantaneous, offboard at 10 kHz."""
+        return cls(
+            control_rate=1e4,
+            pose_rate=1e4,
+            latency=0.0,
+            position_noise=0.0,
+            attitude_noise=0.0,
+            rate_source="gyro",
+            gyro_noise=0.0,
+            mode="offboard",
+            firmware_rate=1e4,
+        )
 
 
 @dataclass(frozen=True)

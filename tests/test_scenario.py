@@ -25,7 +25,7 @@ from quadsafe_ros.files.scenario import (
 )
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import InitialSetParams, Limits, PlannerParams, TrajectoryParams, TuningParams
+from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams, PlannerParams, TrajectoryParams, TuningParams
 
 # The obstacle list of ../shared/reference/seed-facts.md, as (lower, upper).
 SEED_OBSTACLES = [
@@ -359,3 +359,31 @@ def test_both_names_of_the_initial_set_at_once_are_refused(tmp_path):
     with pytest.raises(ScenarioError) as info:
         load_scenario(path)
     assert info.value.key == "certificate" and "former name of 'initial_set'" in info.value.problem
+
+
+def test_the_loop_section_describes_a_crazyflie_lab_by_default(tmp_path):
+    s = load_scenario(_write(tmp_path, MINIMAL))
+    assert s.loop == LoopParams()
+    assert (s.loop.control_rate, s.loop.latency, s.loop.rate_source, s.loop.mode) == (100.0, 0.02, "gyro", "onboard")
+    assert load_scenario("lab").loop == LoopParams()
+    custom = load_scenario(_write(tmp_path, MINIMAL + "loop: {latency: 0.01, rate_source: mocap, mode: offboard}\n"))
+    assert (custom.loop.latency, custom.loop.rate_source, custom.loop.mode) == (0.01, "mocap", "offboard")
+    assert scenario_from_mapping(custom.to_dict(), "round trip").loop == custom.loop
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "problem"),
+    [
+        ("loop: {latency: -0.01}", "loop.latency", "must be >= 0"),
+        ("loop: {control_rate: 0}", "loop.control_rate", "must be > 0"),
+        ("loop: {rate_source: imu}", "loop.rate_source", "must be one of gyro, mocap"),
+        ("loop: {mode: manual}", "loop.mode", "must be one of onboard, offboard"),
+        ("loop: {position_noise: true}", "loop.position_noise", "must be a number"),
+        ("loop: {pose_rate: 200, mode: offboard}", "loop.pose_rate", "must be <= control_rate"),
+        ("loop: {lag: 0.01}", "loop.lag", "unknown key"),
+    ],
+)
+def test_a_bad_loop_section_names_the_key(tmp_path, section, key, problem):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(_write(tmp_path, MINIMAL + section + "\n"))
+    assert info.value.key == key and problem in info.value.problem, str(info.value)

@@ -11,11 +11,15 @@ A scenario file is YAML with four required keys and optional sections::
     vehicle: {mass: 0.033, inertia: [2.31e-5, 2.31e-5, 4.125e-5]}   # diagonal or 3x3
     limits: {v_max: [1, 1, 1], a_max: [0.1, 0.1, 9.9]}
     initial_set: {psi_bar: 0.005, alpha_psi: 0.4, V1_bar: 1.0e-4}
+    loop: {control_rate: 100, pose_rate: 100, latency: 0.02, position_noise: 0.0005,
+           attitude_noise: 0.002, rate_source: gyro, gyro_noise: 0.01, mode: onboard}
     tuning: {gain_lower: 0.001, gain_upper: 0.05, weights: [1, 0, 0], method: ..., seed: 0}
     planner: {alpha: 0.9, max_vertices: 400, c_sample: 0.9, seed: 0}
     trajectory: {control_points: 15, T0: 100, alpha_T: 1.1}
 
-Omitted sections take the seed's values (thesis 5.1, ``../shared/reference/seed-facts.md``).
+Omitted sections take the seed's values (thesis 5.1, ``../shared/reference/seed-facts.md``),
+except ``loop`` (the loop as flown, beyond the thesis: :class:`~quadsafe_ros.parameters.LoopParams`),
+whose defaults describe a Crazyflie lab: 100 Hz mocap over the radio, 20 ms, the onboard Lee.
 Files are read with a :class:`yaml.SafeLoader` subclass that only adds two things: YAML 1.2
 floats (``1e-4`` is a number, not the string YAML 1.1 makes of it) and an error on duplicate
 keys (PyYAML silently keeps the last one). Every error is a :class:`ScenarioError` whose message
@@ -45,6 +49,7 @@ from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import (
     InitialSetParams,
     Limits,
+    LoopParams,
     PlannerParams,
     TrajectoryParams,
     TuningParams,
@@ -63,13 +68,14 @@ __all__ = [
 ]
 
 REQUIRED_KEYS = ("domain", "start", "target", "obstacles")
-OPTIONAL_KEYS = ("name", "vehicle", "limits", "initial_set", "tuning", "planner", "trajectory")
+OPTIONAL_KEYS = ("name", "vehicle", "limits", "initial_set", "loop", "tuning", "planner", "trajectory")
 # Former names of sections, still read: ``certificate`` was the section of the initial set (4.62)
 # before "certificate" came to mean only the Monte Carlo certificate of ``quadsafe certify``.
 LEGACY_KEYS = {"certificate": "initial_set"}
 _SECTIONS: dict[str, type] = {
     "limits": Limits,
     "initial_set": InitialSetParams,
+    "loop": LoopParams,
     "tuning": TuningParams,
     "planner": PlannerParams,
     "trajectory": TrajectoryParams,
@@ -111,6 +117,7 @@ class Scenario:
     vehicle: VehicleParams
     limits: Limits
     initial_set: InitialSetParams
+    loop: LoopParams
     tuning: TuningParams
     planner: PlannerParams
     trajectory: TrajectoryParams
@@ -139,6 +146,7 @@ class Scenario:
             "vehicle": vehicle,
             "limits": to_dict(self.limits),
             "initial_set": to_dict(self.initial_set),
+            "loop": to_dict(self.loop),
             "tuning": to_dict(self.tuning),
             "planner": to_dict(self.planner),
             "trajectory": to_dict(self.trajectory),
@@ -381,6 +389,7 @@ def _from_mapping(data: Any, file: str, default_name: str) -> Scenario:
         vehicle=vehicle,
         limits=sections["limits"],
         initial_set=sections["initial_set"],
+        loop=sections["loop"],
         tuning=sections["tuning"],
         planner=sections["planner"],
         trajectory=sections["trajectory"],

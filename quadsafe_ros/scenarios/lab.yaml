@@ -26,7 +26,7 @@ vehicle:
   mass: 0.033
   inertia: [2.31e-5, 2.31e-5, 4.125e-5]
 
-# "Under the same parameters mentioned in Section 5.1.2": limits, certificate and gain box
+# "Under the same parameters mentioned in Section 5.1.2": limits, initial set and gain box
 # as in the seed's scenario.
 limits:
   v_max: [1.0, 1.0, 1.0]
@@ -36,6 +36,19 @@ initial_set:
   psi_bar: 0.005
   alpha_psi: 0.4
   V1_bar: 1.0e-4
+
+# The loop as it is flown (not in the thesis): mocap and setpoints at 100 Hz over the Crazyradio,
+# 20 ms worst pose-to-motor latency, 0.5 mm / 2 mrad mocap errors, the firmware's Lee controller
+# onboard at 500 Hz with gyro rates (the hardware default, README "Flying a real Crazyflie").
+loop:
+  control_rate: 100.0
+  pose_rate: 100.0
+  latency: 0.020
+  position_noise: 0.0005
+  attitude_noise: 0.002
+  rate_source: gyro
+  gyro_noise: 0.01
+  mode: onboard
 
 tuning:
   gain_lower: 0.001
