@@ -12,18 +12,25 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.files.gains_file import GainsFile, gains_document
 from quadsafe_ros.files.plan_file import Plan
 from quadsafe_ros.files.scenario import Scenario, check_margin
+
+if TYPE_CHECKING:
+    from quadsafe_ros.bounds.autotune import TuneResult
 
 __all__ = ["bounds_for", "plan_mission"]
 
 
-def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[Any, dict[str, Any], float]:
+def bounds_for(
+    scenario: Scenario, tune_result_or_gains: TuneResult | GainsFile | UniformBounds | None = None
+) -> tuple[UniformBounds, dict[str, Any], float]:
     """(UniformBounds, GAINS.json document, tuning seconds) for the scenario.
 
     ``tune_result_or_gains`` may be None (tune now, 4.63), a
@@ -32,9 +39,8 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
     computed for the scenario's vehicle, a_max and initial-set parameters; otherwise
     they certify another problem and a :class:`QuadsafeError` names the mismatch.
     """
+    # scipy.optimize (about 0.7 s to import) only when tuning is asked for
     from quadsafe_ros.bounds.autotune import TuneResult, autotune
-    from quadsafe_ros.bounds.uniform_bounds import UniformBounds
-    from quadsafe_ros.files.gains_file import GainsFile, gains_document
 
     t0 = time.perf_counter()
     src = tune_result_or_gains
@@ -71,7 +77,7 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
     c, sc = b.initial_set, scenario.initial_set
     if not np.allclose((c.psi_bar, c.alpha_psi, c.V1_bar), (sc.psi_bar, sc.alpha_psi, sc.V1_bar), rtol=1e-12, atol=0):
         raise QuadsafeError(
-            f"gains: tuned for certificate (psi_bar, alpha_psi, V1_bar) = ({c.psi_bar}, {c.alpha_psi}, {c.V1_bar}), "
+            f"gains: tuned for the initial set (psi_bar, alpha_psi, V1_bar) = ({c.psi_bar}, {c.alpha_psi}, {c.V1_bar}), "
             f"the scenario has ({sc.psi_bar}, {sc.alpha_psi}, {sc.V1_bar})"
         )
     return b, doc, tune_s
@@ -79,7 +85,7 @@ def bounds_for(scenario: Scenario, tune_result_or_gains: Any = None) -> tuple[An
 
 def plan_mission(
     scenario: Scenario,
-    tune_result_or_gains: Any = None,
+    tune_result_or_gains: TuneResult | GainsFile | UniformBounds | None = None,
     *,
     time_search: bool = True,
     margin: float | None = None,

@@ -36,6 +36,7 @@ import numpy as np
 
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.files.plan_file import Plan
+from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.values import Array
 
@@ -114,7 +115,7 @@ def _fmt(v: Any) -> str:
     return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v, dtype=float).ravel()) + "]"
 
 
-def verify_plan(plan: Plan, scenario: Any | None = None) -> VerificationReport:
+def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationReport:
     """Re-check every claim of ``plan`` against ``scenario`` (default: the one embedded in the plan).
 
     Returns a :class:`VerificationReport`; it never raises for a wrong plan (each

@@ -22,6 +22,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.files.plan_file import Plan
+from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.geometry.boxes import Box
 
 __all__ = ["plot_plan", "save_plan_plot"]
@@ -56,7 +57,7 @@ def draw_wire_boxes(ax: Any, boxes: list[tuple[Any, Any]], color: str, alpha: fl
         ax.add_collection3d(Line3DCollection(segs, colors=color, alpha=alpha, linewidths=lw))
 
 
-def plot_plan(plan: Plan, scenario: Any | None = None, *, title: str | None = None, samples: int = 60) -> Any:
+def plot_plan(plan: Plan, scenario: Scenario | None = None, *, title: str | None = None, samples: int = 60) -> Any:
     """A matplotlib Figure of the plan in 3D (the caller saves or closes it)."""
     sc = plan.load_scenario() if scenario is None else scenario
     fig = plt.figure(figsize=(9, 8))
