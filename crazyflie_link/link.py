@@ -607,7 +607,9 @@ class CrazyflieLink:
             assert self.trajectory is not None and self._pose is not None
             start = self.trajectory.flat_output(np.array([0.0]))
             p0 = self._pose[1]
-            yaw0 = float(euler_zyx_from_rotation(rotation_from_quaternion(self._pose[2], normalise=True))[0])
+            yaw0 = float(
+                euler_zyx_from_rotation(rotation_from_quaternion(self._pose[2], normalise=True))[2]
+            )  # (roll, pitch, yaw): the yaw
             psi1 = float(start.psi[0])
             psi1 = yaw0 + math.remainder(psi1 - yaw0, 2.0 * math.pi)
             dist = float(np.linalg.norm(start.p[0] - p0))

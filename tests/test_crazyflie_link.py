@@ -37,6 +37,12 @@ from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import full_state_setpoint
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.geometry.so3 import (
+    euler_zyx_from_rotation,
+    quaternion_from_rotation,
+    rotation_from_euler_zyx,
+    rotation_from_quaternion,
+)
 from quadsafe_ros.model.motor_mixing import LEGACY_MIX
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 
@@ -79,7 +85,13 @@ class Rig:
         self.sent: list[str] = []
 
     def run(
-        self, n: int, pose: Any = None, status: tuple[int, float] | None = None, pace: bool = False, pwm: Any = None
+        self,
+        n: int,
+        pose: Any = None,
+        status: tuple[int, float] | None = None,
+        pace: bool = False,
+        pwm: Any = None,
+        q: Any = Q_LEVEL,
     ) -> None:
         """n periods of 10 ms: a pose (unless None), the controller status (state, trajectory time),
         a motor command (pwm modes), then a step."""
@@ -87,7 +99,7 @@ class Rig:
             self.now += 0.01
             if pose is not None:
                 self.link.on_pose(
-                    self.now, np.asarray(pose(self.now) if callable(pose) else pose, dtype=float), Q_LEVEL
+                    self.now, np.asarray(pose(self.now) if callable(pose) else pose, dtype=float), np.asarray(q)
                 )
             if status is not None:
                 state, tau = status
@@ -193,6 +205,19 @@ def test_nothing_is_sent_before_the_controllers_gate(rig: Any, peer: CrtpPeer) -
     time.sleep(0.05)
     assert peer.rx.full_state == [] and peer.rx.stop == []
     np.testing.assert_allclose(peer.rx.extpose[-1][1], [*GROUND, *Q_LEVEL], atol=1e-7)
+
+
+def test_the_approach_starts_from_the_vehicles_own_heading(rig: Any, peer: CrtpPeer) -> None:
+    """A vehicle on the ground facing 1 rad (and slightly rolled) starts its approach at that yaw, not at
+    its roll angle: a first setpoint with another heading would command a yaw jump on take-off."""
+    yaw, roll = 1.0, 0.05
+    q_ground = quaternion_from_rotation(rotation_from_euler_zyx([roll, 0.0, yaw]))
+    r = rig(approach_speed=1.0)
+    r.link.on_trajectory(r.now, line(), GAINS)
+    r.run(10, pose=GROUND, q=q_ground, status=(ARMED, -1.0))
+    assert peer.wait(lambda: len(peer.rx.full_state) == 10)
+    first = rotation_from_quaternion(np.asarray(peer.rx.full_state[0][1].quaternion), normalise=True)
+    assert float(euler_zyx_from_rotation(first)[2]) == pytest.approx(yaw, abs=2e-3)
 
 
 def test_approach_then_tracking_setpoints_are_the_flat_states(rig: Any, peer: CrtpPeer) -> None:
