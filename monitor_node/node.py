@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -45,6 +44,7 @@ from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
+from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
 
 __all__ = ["MonitorNode", "main"]
 
@@ -89,17 +89,12 @@ class MonitorNode:
         self.controller_mode = FlightMode.WAITING
         self.controller_detail = "no controller status yet"
         self.tracking_start: float | None = None
-        self.x0y0: tuple[float, float] | None = None
-        self._pending_x0y0 = False
-        self._history: deque[tuple[float, float, float]] = deque()
+        self.initial = InitialValues(history_s=_HISTORY_S)
+        self.check: BoundCheck | None = None  # made with the trajectory's bounds
         self._last_t: float | None = None
         self._in_violation = False
         self._last_violation_log = -float("inf")
-        self.violations = 0
-        self.tv_exceedances = 0
         self._last_tv_log = -float("inf")
-        self.samples = 0
-        self.max_ratio = 0.0  # max over tracking of ||e_p|| / L_p
 
         self.pub = node.create_publisher(messages.TRACKING_STATUS, "tracking_status", qos.DEFAULT)
         if self.pose_source == "odom":
@@ -130,6 +125,12 @@ class MonitorNode:
             self.node.logger.warning("ignoring a new trajectory while tracking one")
             return
         self.trajectory = cmd
+        self.check = BoundCheck(
+            cmd.bounds,
+            tolerance=self.tolerance,
+            time_varying_slack=self.tv_slack,
+            enforce_time_varying=self.enforce_tv,
+        )
         self._hover = FlatOutput.constant(cmd.trajectory.flat_output(0.0).p[0], cmd.trajectory.psi)
         self.node.logger.info(
             f"trajectory: T = {cmd.duration:.2f} s, L_p = {cmd.bounds.L_p:.4f} m, L_v = {cmd.bounds.L_v:.4f} m/s"
@@ -171,18 +172,10 @@ class MonitorNode:
     def _find_x0y0(self, controller_values: tuple[float, float] | None) -> None:
         t0 = self.tracking_start
         assert t0 is not None
-        for t, v1, v2 in self._history:
-            if t >= t0 - 1e-6:
-                self.x0y0 = (v1, v2)
-                self.node.logger.info(f"tracking started at {t0:.4f} s: V1(0) = {v1:.4g}, V2(0) = {v2:.4g}")
-                return
-        if controller_values is not None:
-            self.x0y0 = controller_values
-            self.node.logger.info(
-                f"tracking started at {t0:.4f} s: V1(0), V2(0) from the controller {controller_values}"
-            )
-        else:
-            self._pending_x0y0 = True  # take the next own sample
+        source = self.initial.start(t0, controller_values)
+        if self.initial.value is not None:
+            v1, v2 = self.initial.value
+            self.node.logger.info(f"tracking started at {t0:.4f} s: V1(0) = {v1:.4g}, V2(0) = {v2:.4g} ({source})")
 
     def _sample(self, t: float, state: QuadState) -> None:
         self._last_t = t
@@ -201,17 +194,12 @@ class MonitorNode:
         b = traj.bounds
         e = out.errors
         v1, v2 = float(V1(e, b)[0]), float(V2(e, b)[0])
-        self._history.append((t, v1, v2))
-        while self._history and self._history[0][0] < t - _HISTORY_S:
-            self._history.popleft()
-        if self._pending_x0y0 and tt is not None:
-            self._pending_x0y0 = False
-            self.x0y0 = (v1, v2)
+        fixed = self.initial.record(t, v1, v2)
+        if fixed is not None and tt is not None:
             self.node.logger.info(f"V1(0), V2(0) taken {tt:.4f} s after the tracking start: {v1:.4g}, {v2:.4g}")
-        ep, ev = float(np.linalg.norm(e.e_p[0])), float(np.linalg.norm(e.e_v[0]))
         values = {
-            "e_p": ep,
-            "e_v": ev,
+            "e_p": float(np.linalg.norm(e.e_p[0])),
+            "e_v": float(np.linalg.norm(e.e_v[0])),
             "e_r": float(np.linalg.norm(e.e_R[0])),
             "e_w": float(np.linalg.norm(e.e_w[0])),
             "v1": v1,
@@ -219,32 +207,18 @@ class MonitorNode:
             "l_p": b.L_p,
             "l_v": b.L_v,
         }
-        bound = b.L_p
-        if tt is not None and self.x0y0 is not None:
-            bound = float(b.norm_p * b.L(self.x0y0[0], self.x0y0[1], tt))
-        values["bound"] = bound
+        check = self.check
+        assert check is not None
+        values["bound"] = check.position_bound(tt, self.initial.value) if tt is not None else b.L_p
         mode = self.controller_mode
         detail = self.controller_detail
-        checking = tt is not None and mode in _TRACKING
-        if checking and tt is not None:  # (tt repeated for the type checker)
-            self.samples += 1
-            self.max_ratio = max(self.max_ratio, ep / b.L_p)
-            slack = 1.0 + self.tolerance
-            broken = []
-            if ep > b.L_p * slack:
-                broken.append(f"||e_p|| = {ep:.4f} m > L_p = {b.L_p:.4f} m (4.58)")
-            if ev > b.L_v * slack:
-                broken.append(f"||e_v|| = {ev:.4f} m/s > L_v = {b.L_v:.4f} m/s (4.59)")
-            if self.x0y0 is not None and ep > bound * slack + self.tv_slack:
-                text = f"||e_p|| = {ep:.4f} m > norm_p L(V1(0), V2(0), t) = {bound:.4f} m (4.48)"
-                if self.enforce_tv:
-                    broken.append(text)
-                else:
-                    self._note_time_varying(tt, text)
-            if broken:
-                self.violations += 1
+        if tt is not None and mode in _TRACKING:
+            verdict = check.check(tt, e.e_p[0], e.e_v[0], self.initial.value)
+            if verdict.time_varying_exceeded is not None:
+                self._note_time_varying(tt, verdict.time_varying_exceeded)
+            if verdict.broken:
                 mode = FlightMode.VIOLATION
-                detail = f"violation #{self.violations} at t = {tt:.3f} s: " + "; ".join(broken)
+                detail = f"violation #{check.violations} at t = {tt:.3f} s: " + "; ".join(verdict.broken)
                 now = time.monotonic()
                 if not self._in_violation or now - self._last_violation_log >= 1.0:
                     self.node.logger.error(f"BOUND VIOLATION {detail}")
@@ -253,13 +227,13 @@ class MonitorNode:
             else:
                 if self._in_violation:
                     self.node.logger.warning(
-                        f"errors back within the bounds at t = {tt:.3f} s ({self.violations} violating samples so far)"
+                        f"errors back within the bounds at t = {tt:.3f} s ({check.violations} violating samples so far)"
                     )
                 self._in_violation = False
                 mode = FlightMode.TRACKING
-                if tt is not None and tt >= traj.duration:
+                if tt >= traj.duration:
                     detail = (
-                        f"trajectory complete (T = {traj.duration:.3f} s); max ||e_p|| / L_p = {self.max_ratio:.3f}"
+                        f"trajectory complete (T = {traj.duration:.3f} s); max ||e_p|| / L_p = {check.max_ratio:.3f}"
                     )
         self._publish(t, mode, detail, tt, values)
 
@@ -271,19 +245,21 @@ class MonitorNode:
         millimetres (see the module docstring), so by default it warns instead of triggering
         the controller's failsafe (``enforce_time_varying_bound`` makes it count).
         """
-        self.tv_exceedances += 1
         now = time.monotonic()
         if now - self._last_tv_log >= 1.0:
+            n = self.check.time_varying_exceedances if self.check is not None else 0
             self.node.logger.warning(
-                f"time-varying bound exceeded at t = {tt:.3f} s ({self.tv_exceedances} samples so far; "
+                f"time-varying bound exceeded at t = {tt:.3f} s ({n} samples so far; "
                 f"not enforced, L_p still holds): {text}"
             )
             self._last_tv_log = now
 
     def log_totals(self) -> None:
         """At exit: what was checked, for the record (and the SIL test's count check)."""
+        c = self.check
+        samples, violations, ratio = (c.samples, c.violations, c.max_ratio) if c is not None else (0, 0, 0.0)
         self.node.logger.info(
-            f"monitor: {self.samples} tracked samples, {self.violations} violating, max ||e_p|| / L_p = {self.max_ratio:.3f}"
+            f"monitor: {samples} tracked samples, {violations} violating, max ||e_p|| / L_p = {ratio:.3f}"
         )
 
     def _publish(

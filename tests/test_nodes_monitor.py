@@ -94,9 +94,13 @@ def test_on_the_trajectory_nothing_is_violated_and_the_bound_decays(mon: tuple[M
         frac = 0.5 if k < 100 else 0.0
         m.on_odom(odom(m, t0 + tt, on_curve(tt) + [0.02 * frac, 0.0, 0.0], CURVE.flat_output(tt).v[0]))
     tracking = [s for s in out.sent if s.trajectory_time >= 0.0]
-    assert len(tracking) == len(times) and all(s.state == FlightMode.TRACKING for s in tracking) and m.violations == 0
-    assert m.x0y0 is not None
-    x, _ = m.x0y0
+    assert (
+        len(tracking) == len(times)
+        and all(s.state == FlightMode.TRACKING for s in tracking)
+        and m.check.violations == 0
+    )
+    assert m.initial.value is not None
+    x, _ = m.initial.value
     assert x == pytest.approx(0.5 * BOUNDS.gains.kp * 0.02**2, rel=1e-6)  # V1(0) of the 2 cm offset, at rest
     bounds = [s.bound for s in tracking]
     assert bounds[0] >= 0.02  # L(V1(0), V2(0), 0) covers ||e_p(0)||
@@ -128,7 +132,7 @@ def test_a_violation_is_reported_logged_loudly_and_counted(mon: tuple[MonitorNod
     for k in range(3):
         m.on_odom(odom(m, 10.5 + 0.01 * k, far))
     s = out.sent[-1]
-    assert s.state == FlightMode.VIOLATION and m.violations == 3
+    assert s.state == FlightMode.VIOLATION and m.check.violations == 3
     assert f"> L_p = {BOUNDS.L_p:.4f} m (4.58)" in s.detail and "violation #3" in s.detail
     errors = [ln for ln in log.lines("ERROR") if "BOUND VIOLATION" in ln]
     assert len(errors) == 1  # the first sample of the episode (then once per second)
@@ -154,7 +158,11 @@ def test_the_time_varying_bound_alone_warns_unless_enforced(log: LogCapture) -> 
                 if enforce:
                     assert s.state == FlightMode.VIOLATION and "L(V1(0), V2(0), t)" in s.detail
                 else:
-                    assert s.state == FlightMode.TRACKING and m.violations == 0 and m.tv_exceedances == 1
+                    assert (
+                        s.state == FlightMode.TRACKING
+                        and m.check.violations == 0
+                        and m.check.time_varying_exceedances == 1
+                    )
                     assert any("time-varying bound exceeded" in ln and "not enforced" in ln for ln in log.lines("WARN"))
             finally:
                 node.shutdown()
@@ -172,7 +180,7 @@ def test_no_violation_before_tracking_starts(mon: tuple[MonitorNode, Any]) -> No
     m.on_trajectory(make_trajectory_msg(m.node, CURVE, BOUNDS))
     m.on_controller_status(status(m, 5.0, FlightMode.ARMED))
     m.on_odom(odom(m, 5.0, on_curve(0.0) + [1.0, 0.0, 0.0]))  # far off, but the guarantee starts at arming
-    assert out.sent[-1].state == FlightMode.ARMED and m.violations == 0
+    assert out.sent[-1].state == FlightMode.ARMED and m.check.violations == 0
 
 
 def test_late_arming_news_takes_v0_from_the_sample_at_the_tracking_start(mon: tuple[MonitorNode, Any]) -> None:
@@ -183,7 +191,7 @@ def test_late_arming_news_takes_v0_from_the_sample_at_the_tracking_start(mon: tu
     # The controller's status saying "tracking since 20.0 s" arrives after both samples.
     m.on_controller_status(status(m, 20.01, FlightMode.TRACKING, tt=0.01))
     assert m.tracking_start == pytest.approx(20.0)
-    assert m.x0y0[0] == pytest.approx(0.5 * BOUNDS.gains.kp * 0.03**2, rel=1e-6)
+    assert m.initial.value[0] == pytest.approx(0.5 * BOUNDS.gains.kp * 0.03**2, rel=1e-6)
 
 
 def test_invalid_inputs_are_rejected_by_name(mon: tuple[MonitorNode, Any], log: LogCapture) -> None:

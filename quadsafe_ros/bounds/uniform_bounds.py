@@ -113,6 +113,10 @@ class UniformBounds:
         """L(x, y, t) of (4.49)-(4.51): sqrt(V(t)) <= L(V1(0), V2(0), t) (4.48). Broadcasts."""
         return bound_L(x, y, t, self.alpha_0, self.alpha_1, self.alpha_2, self.beta)
 
+    def position_bound(self, x: ArrayLike, y: ArrayLike, t: ArrayLike) -> Array:
+        """||e_p(t)|| <= ||[I 0] M'_1^-1/2|| L(V1(0), V2(0), t): (4.48) read through (4.58)."""
+        return self.norm_p * self.L(x, y, t)
+
     def t_m_of(self, x: ArrayLike, y: ArrayLike) -> Array:
         """t_m(x, y) of (4.57), the time at which L(x, y, .) peaks."""
         return bound_t_m(x, y, self.alpha_0, self.alpha_2, self.beta)

@@ -4,11 +4,14 @@ Monte Carlo certificate (:mod:`~quadsafe_ros.validation.monte_carlo`)
     certify, Certificate, CertificateSeries   runs from the certified initial set along a plan,
                                               every sample checked against L_p, L_v, L_f, L(t)
     check_assumptions, AssumptionReport, CHECKS   the theorem's hypotheses on the trajectory
+Live bound check (:mod:`~quadsafe_ros.validation.bound_check`)
+    BoundCheck, SampleVerdict, InitialValues, BoundsLike   each tracking sample against L_p, L_v and (4.48)
 Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdict`)
     summarize, MissionSummary, Mission, FlightLog, format_summary, box_distances
                                               reach-avoid verdict of any recorded flight (SIL or hardware)
 """
 
+from quadsafe_ros.validation.bound_check import BoundCheck, BoundsLike, InitialValues, SampleVerdict
 from quadsafe_ros.validation.flight_verdict import (
     FlightLog,
     Mission,
@@ -27,6 +30,10 @@ from quadsafe_ros.validation.monte_carlo import (
 )
 
 __all__ = [
+    "BoundCheck",
+    "BoundsLike",
+    "InitialValues",
+    "SampleVerdict",
     "CHECKS",
     "AssumptionReport",
     "Certificate",
