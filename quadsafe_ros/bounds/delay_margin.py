@@ -98,6 +98,7 @@ __all__ = [
     "SampledLoop",
     "delay_margin",
     "kalman_gain",
+    "linear_torque",
     "sampled_loop",
     "spectral_radius",
 ]
@@ -157,10 +158,33 @@ class AxisLoop:
     delay_steps: int
     measured: int
     controller_states: int
+    C_delayed: Array  # (measured, n): what the delayed pose measures of the plant's state
+    fraction: float  # tau_f = latency - d h
 
     @property
     def spectral_radius(self) -> float:
         return float(np.max(np.abs(np.linalg.eigvals(self.matrix)))) if self.matrix.size else 0.0
+
+    def initial_state(self, x0: Array) -> Array:
+        """z_0 for a loop at rest at the origin before t_0 whose plant state jumps to ``x0`` at t_0 (a kick).
+
+        Every memory is zero, except q_0 = C_d x_0 when tau_f = 0 (the pose taken at t_0 is after the jump).
+        """
+        z = np.zeros(self.matrix.shape[0])
+        z[: self.n] = x0
+        if self.fraction == 0.0 and self.measured:
+            z[self.n : self.n + self.measured] = self.C_delayed @ np.asarray(x0, dtype=float)
+        return z
+
+    def response(self, x0: Array, steps: int) -> Array:
+        """(steps + 1, n): the plant's state at t_0 .. t_steps after the kick of :meth:`initial_state`."""
+        z = self.initial_state(x0)
+        out = np.empty((steps + 1, self.n))
+        out[0] = z[: self.n]
+        for k in range(steps):
+            z = self.matrix @ z
+            out[k + 1] = z[: self.n]
+        return out
 
 
 @dataclass(frozen=True)
@@ -208,6 +232,27 @@ def _kalman_gain(h: float, position_noise: float, accel_noise: float) -> tuple[f
 # ---------------------------------------------------------------------------
 # The axes of the linearised loop
 # ---------------------------------------------------------------------------
+
+
+def linear_torque(gains: ControlGains, vehicle: VehicleParams, inertia: float, mode: str = "offboard") -> Array:
+    """The torque about a horizontal axis, linearised about hover, on that axis's (p, v, theta, w): (4,).
+
+    ``offboard``: (2.23) with its model-based omega_d and omega_d_dot (2.26)-(2.27),
+    tau = -kR (theta - theta_d) - kw (w - w_d) + J w_d_dot. ``onboard``: the firmware's Lee
+    (no omega_d feed-forward), tau = -kR (theta - theta_d) - kw w; both with
+    theta_d = -(kp p + kv v) / (m g). For the x-pitch axis theta = theta_2, w = w_2,
+    inertia J_yy; for y-roll theta = -theta_1, w = -w_1, tau = -tau_1, J_xx.
+    """
+    m, g = vehicle.mass, vehicle.gravity
+    kp, kv, kR, kw = gains.kp, gains.kv, gains.kR, gains.kw
+    if mode == "onboard":
+        return np.array([-kR * kp / (m * g), -kR * kv / (m * g), -kR, -kw])
+    if mode != "offboard":
+        raise ParameterError("loop.mode", f"must be onboard or offboard, got {mode!r}")
+    J = float(inertia)
+    return np.array(
+        [-kR * kp / (m * g), -(kR * kv + kw * kp) / (m * g), -(kR + kw * kv / m + J * kp / m), -(kw + J * kv / m)]
+    )
 
 
 def _kf_filter(h: float, estimator: VelocityEstimatorParams | None) -> tuple[Array, Array, Array, Array]:
@@ -265,17 +310,7 @@ def _horizontal_axis(
             name, states, A, B, eye[:2], empty, z, np.zeros((0, 2)), np.zeros((1, 0)), Dc,
             K_in=K_in, G_in=G_in, h_inner=1.0 / loop.firmware_rate,
         )  # fmt: skip
-    # Offboard: (2.23) linearised, on (p^, v^, theta^, w^).
-    K = np.array(
-        [
-            [
-                -kR * kp / (m * g),
-                -(kR * kv + kw * kp) / (m * g),
-                -(kR + kw * kv / m + J * kp / m),
-                -(kw + J * kv / m),
-            ]
-        ]
-    )
+    K = linear_torque(gains, vehicle, J, "offboard")[None, :]
     if measurement == "exact":
         return _Axis(name, states, A, B, eye, empty, np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((1, 0)), K)
     # Delayed (position, attitude); the Kalman filter makes (p^, v^) of the position.
@@ -485,7 +520,7 @@ def _lift(axis: _Axis, prop: _Propagator, latency: float) -> AxisLoop:
     if d:
         Phi[i_r : i_r + m] = V
         Phi[i_r + m :, i_r : N - m] = np.eye((d - 1) * m)
-    return AxisLoop(axis.name, axis.states, Phi, n, d, p, nc)
+    return AxisLoop(axis.name, axis.states, Phi, n, d, p, nc, axis.C_d, frac)
 
 
 def _latency(latency: float | None, loop: LoopParams) -> float:
