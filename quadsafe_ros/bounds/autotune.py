@@ -42,11 +42,15 @@ from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import InitialSetParams, Limits, TuningParams
-from quadsafe_ros.values import Array
+from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams, TuningParams
+from quadsafe_ros.values import Array, finite_number
 
 __all__ = [
+    "GAIN_NAMES",
+    "KW_LOOP_LOWER",
     "METHODS",
+    "GainBox",
+    "GainsObjective",
     "TuneResult",
     "TuningObjective",
     "autotune",
@@ -66,6 +70,108 @@ GAMMA_EPS = 1e-6
 PENALTY = 1e3
 
 
+GAIN_NAMES = ("kp", "kv", "kR", "kw")
+
+KW_LOOP_LOWER = 1e-4
+"""N m s: kw's lower edge when tuning for the loop (:meth:`GainBox.for_loop`)."""
+
+
+@dataclass(frozen=True)
+class GainBox:
+    """The gain box of (4.63), per gain: kp in [lower[0], upper[0]] (N/m), kv (N s/m), kR (N m), kw (N m s).
+
+    The thesis (5.1.2) and the scenario's ``tuning`` section give one interval for every
+    gain (:meth:`from_tuning`, the seed's [0.001, 0.05]: the thesis's figures come from it).
+    :meth:`for_loop` reshapes it for the loop as flown.
+    """
+
+    lower: tuple[float, float, float, float]
+    upper: tuple[float, float, float, float]
+
+    def __post_init__(self) -> None:
+        lo, hi = tuple(self.lower), tuple(self.upper)
+        if len(lo) != 4 or len(hi) != 4:
+            raise ParameterError("tuning.gain_box", f"needs 4 lower and 4 upper edges, got {lo!r}, {hi!r}")
+        los = tuple(
+            finite_number(f"tuning.gain_box.{n}", v, positive=True) for n, v in zip(GAIN_NAMES, lo, strict=True)
+        )
+        his = tuple(
+            finite_number(f"tuning.gain_box.{n}", v, positive=True) for n, v in zip(GAIN_NAMES, hi, strict=True)
+        )
+        for n, a, b in zip(GAIN_NAMES, los, his, strict=True):
+            if not b > a:
+                raise ParameterError(f"tuning.gain_box.{n}", f"upper edge {b} must be > the lower edge {a}")
+        object.__setattr__(self, "lower", los)
+        object.__setattr__(self, "upper", his)
+
+    @classmethod
+    def uniform(cls, lower: float, upper: float) -> GainBox:
+        return cls((lower,) * 4, (upper,) * 4)
+
+    @classmethod
+    def from_tuning(cls, tuning: TuningParams) -> GainBox:
+        """Every gain in [tuning.gain_lower, tuning.gain_upper] (thesis 5.1.2; the seed's box by default)."""
+        return cls.uniform(tuning.gain_lower, tuning.gain_upper)
+
+    @classmethod
+    def for_loop(cls, tuning: TuningParams) -> GainBox:
+        """The scenario's box with kw's lower edge lowered to ``KW_LOOP_LOWER`` = 1e-4 N m s (if it is above).
+
+        Why. In every solution of the delay-constrained problem (issue 11) kw sits on the
+        seed's lower edge 0.001: where the body rates come from differenced, low-passed mocap
+        poses (a 20 ms filter on poses already ``latency`` old), rate feedback adds lag, and
+        the way to keep the delay margin is to soften kR *and* kw together, which the edge
+        cut off (mocap rates, margin >= 10 ms: L_p = 0.2502 m on the seed's box, 0.2299 m
+        with this one). The edge was standing in for attitude damping, and damping against
+        the delay is what the margin constraint now measures directly, so the box no longer
+        needs to guess it. The floor keeps a physical sense for a Crazyflie: with
+        J_xx = 2.31e-5 kg m^2, kw = 1e-4 still damps the attitude loop at zeta =
+        kw / (2 sqrt(kR J)) = 0.33 at the box's softest kR = 0.001; below it the loop is
+        underdamped for every kR of the box. The other edges stay the scenario's
+        (kw's upper edge is far past what a 100 Hz hold allows, kw h / J < 2, but the margin
+        constraint excludes that region by itself).
+        """
+        box = cls.from_tuning(tuning)
+        lo = list(box.lower)
+        lo[3] = min(lo[3], KW_LOOP_LOWER)
+        return cls((lo[0], lo[1], lo[2], lo[3]), box.upper)
+
+    @property
+    def lower_arr(self) -> Array:
+        return np.asarray(self.lower, dtype=float)
+
+    @property
+    def upper_arr(self) -> Array:
+        return np.asarray(self.upper, dtype=float)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {n: [a, b] for n, a, b in zip(GAIN_NAMES, self.lower, self.upper, strict=True)}
+
+    @classmethod
+    def from_dict(cls, doc: Any, where: str = "gain_box") -> GainBox:
+        if not isinstance(doc, dict) or set(doc) != set(GAIN_NAMES):
+            raise ParameterError(where, f"must map each of {', '.join(GAIN_NAMES)} to [lower, upper], got {doc!r}")
+        edges = []
+        for n in GAIN_NAMES:
+            v = doc[n]
+            if not isinstance(v, list | tuple) or len(v) != 2:
+                raise ParameterError(f"{where}.{n}", f"must be [lower, upper], got {v!r}")
+            edges.append((finite_number(f"{where}.{n}", v[0]), finite_number(f"{where}.{n}", v[1])))
+        try:
+            return cls(tuple(e[0] for e in edges), tuple(e[1] for e in edges))  # type: ignore[arg-type]
+        except ParameterError as exc:
+            raise ParameterError(exc.field.replace("tuning.gain_box", where), exc.problem) from None
+
+    def describe(self) -> str:
+        if len(set(self.lower)) == 1 and len(set(self.upper)) == 1:
+            return f"[{self.lower[0]:g}, {self.upper[0]:g}]"
+        return ", ".join(f"{n} in [{a:g}, {b:g}]" for n, a, b in zip(GAIN_NAMES, self.lower, self.upper, strict=True))
+
+
+GainsObjective = Callable[[Array], Array]
+"""(K, 6) physical candidates (kp, kv, kR, kw, gamma1, gamma2) -> (K,) log of the value to minimise, +inf where invalid."""
+
+
 @dataclass(frozen=True)
 class TuneResult:
     """The tuned gains and their certified bounds."""
@@ -78,22 +184,47 @@ class TuneResult:
     seed: int
     wall_time_s: float
     evaluations: int
-    objective: float  # w1 L_p + w2 L_v + w3 L_f at the optimum
+    objective: float  # w1 L_p + w2 L_v + w3 L_f at the optimum (of the ideal or the loop's bounds)
     weights: tuple[float, float, float]
+    # Tuning for the loop as flown (bounds/loop_tuning.py); None for the thesis's problem alone.
+    loop: LoopParams | None = None
+    delay_margin_s: float | None = None  # the lifted loop's delay margin at these gains (bounds/delay_margin.py)
+    margin_factor: float | None = None  # the margin required, as a multiple of loop.latency
+    box: GainBox | None = None  # the gain box searched (None: [tuning.gain_lower, tuning.gain_upper] for every gain)
+    objective_bounds: str = "ideal"  # whose bounds the objective was: "ideal" (Theorem 4.3.1) or "loop"
 
 
 class TuningObjective:
-    """The objective of (4.63) on normalised coordinates, batched; counts evaluations."""
+    """The objective of (4.63) on normalised coordinates, batched; counts evaluations.
+
+    ``objective`` (default: the closed form of Theorem 4.3.1's w1 L_p + w2 L_v + w3 L_f,
+    batched) is any :data:`GainsObjective`: the tuner only needs its values on batches of
+    physical candidates (the loop's bounds plug in here, :mod:`quadsafe_ros.bounds.loop_tuning`).
+    ``box`` (default :meth:`GainBox.from_tuning`) is the gain box searched.
+    """
 
     def __init__(
-        self, vehicle: VehicleParams, a_max: ArrayLike | Limits, cert: InitialSetParams, tuning: TuningParams
+        self,
+        vehicle: VehicleParams,
+        a_max: ArrayLike | Limits,
+        cert: InitialSetParams,
+        tuning: TuningParams,
+        *,
+        box: GainBox | None = None,
+        objective: GainsObjective | None = None,
     ) -> None:
         self.problem = BoundProblem.from_inputs(vehicle, a_max, cert)
-        self.lo = float(tuning.gain_lower)
-        self.hi = float(tuning.gain_upper)
+        self.box = GainBox.from_tuning(tuning) if box is None else box
+        self.lo = self.box.lower_arr
+        self.hi = self.box.upper_arr
         self.weights = tuple(float(w) for w in tuning.weights)
+        self.objective = self._ideal if objective is None else objective
         self.evaluations = 0
-        self._log_ratio = math.log(self.hi / self.lo)
+        self._log_ratio = np.log(self.hi / self.lo)
+
+    def _ideal(self, x: Array) -> Array:
+        cf = closed_form_bounds(self.problem, x[:, 0], x[:, 1], x[:, 2], x[:, 3], x[:, 4], x[:, 5])
+        return np.asarray(cf.log_objective(self.weights), dtype=float)
 
     def decode(self, u: ArrayLike, *, extend_gains: bool = False) -> Array:
         """(..., 6) normalised -> (..., 6) physical (kp, kv, kR, kw, gamma1, gamma2).
@@ -122,8 +253,7 @@ class TuningObjective:
         """log objective of every row of ``u`` (K, 6); PENALTY where invalid."""
         x = self.decode(np.atleast_2d(u), extend_gains=extend_gains)
         self.evaluations += x.shape[0]
-        cf = closed_form_bounds(self.problem, x[:, 0], x[:, 1], x[:, 2], x[:, 3], x[:, 4], x[:, 5])
-        f = cf.log_objective(self.weights)
+        f = self.objective(x)
         return np.where(np.isfinite(f), np.minimum(f, PENALTY), PENALTY)
 
     def scalar(self, u: ArrayLike) -> float:
@@ -402,31 +532,42 @@ def autotune(
     cert: InitialSetParams,
     tuning: TuningParams,
     method: str | None = None,
+    *,
+    loop: LoopParams | None = None,
+    margin_factor: float = 1.5,
+    box: GainBox | None = None,
+    objective: str = "auto",
     **options: Any,
 ) -> TuneResult:
     """Solve (4.63) with ``method`` (default ``tuning.method``) and return the certified result.
 
+    Without ``loop``, the thesis's problem over ``box`` (default :meth:`GainBox.from_tuning`,
+    the seed's box). With ``loop``, tuning for the loop as flown: the same objective subject to
+    the lifted loop's delay margin being at least ``margin_factor`` x ``loop.latency``, over
+    ``box`` (default :meth:`GainBox.for_loop`), and with the objective ``objective`` ("auto":
+    the loop's bounds when :mod:`quadsafe_ros.bounds.loop_bounds` exists, else the ideal ones;
+    "ideal"; "loop"); see :func:`quadsafe_ros.bounds.loop_tuning.tune_for_loop`.
+
     ``options`` go to the optimiser (e.g. ``n_samples`` for multistart, ``chains``
     for simulated annealing). Raises :class:`ParameterError` for an unknown method
-    and :class:`QuadsafeError` if no point of the box gives finite bounds.
+    and :class:`QuadsafeError` if no point of the box gives finite bounds (with ``loop``,
+    :class:`~quadsafe_ros.bounds.loop_tuning.NoAdmissibleGainsError` if none has the margin).
     """
-    name = tuning.method if method is None else method
-    if name not in METHODS:
-        raise ParameterError("tuning.method", f"unknown method {name!r} (choose from {', '.join(METHODS)})")
-    obj = TuningObjective(vehicle, a_max, cert, tuning)
+    if loop is not None:
+        from quadsafe_ros.bounds.loop_tuning import tune_for_loop
+
+        return tune_for_loop(
+            vehicle, a_max, cert, tuning, loop, method=method, margin_factor=margin_factor, box=box,
+            objective=objective, **options,
+        )  # fmt: skip
+    name = check_method(tuning, method)
+    obj = TuningObjective(vehicle, a_max, cert, tuning, box=box)
     rng = np.random.default_rng(tuning.seed)
     t0 = time.perf_counter()
-    if name == "multistart":
-        u, f = multistart(obj, rng, **options)
-    elif name == "dual_annealing":
-        u, f = dual_annealing_search(obj, rng, **options)
-    else:
-        u, f = simulated_annealing(obj, rng, **options)
+    u, f = search(obj, name, rng, **options)
     wall = time.perf_counter() - t0
     if not f < PENALTY:
-        raise QuadsafeError(
-            f"tuning: no gains in [{tuning.gain_lower}, {tuning.gain_upper}] give finite bounds for this vehicle"
-        )
+        raise QuadsafeError(f"tuning: no gains in {obj.box.describe()} give finite bounds for this vehicle")
     x = obj.decode(u)
     gains = ControlGains(float(x[0]), float(x[1]), float(x[2]), float(x[3]))
     bounds = uniform_bounds(vehicle, gains, float(x[4]), float(x[5]), a_max, cert)
@@ -442,4 +583,22 @@ def autotune(
         evaluations=obj.evaluations,
         objective=w1 * bounds.L_p + w2 * bounds.L_v + w3 * bounds.L_f,
         weights=(w1, w2, w3),
+        box=box,
     )
+
+
+def check_method(tuning: TuningParams, method: str | None) -> str:
+    """The optimiser's name (``method``, default ``tuning.method``), refused with the field named if unknown."""
+    name = tuning.method if method is None else method
+    if name not in METHODS:
+        raise ParameterError("tuning.method", f"unknown method {name!r} (choose from {', '.join(METHODS)})")
+    return name
+
+
+def search(obj: TuningObjective, name: str, rng: np.random.Generator, **options: Any) -> tuple[Array, float]:
+    """Run the optimiser ``name`` on ``obj``: (u_best, log objective)."""
+    if name == "multistart":
+        return multistart(obj, rng, **options)
+    if name == "dual_annealing":
+        return dual_annealing_search(obj, rng, **options)
+    return simulated_annealing(obj, rng, **options)

@@ -111,6 +111,8 @@ MEASUREMENTS = ("loop", "exact")
 
 Measurement = Literal["loop", "exact"]
 
+_DEFAULT_ESTIMATOR = VelocityEstimatorParams()
+
 # Latencies within this fraction of a hold period of a multiple of it count as that multiple.
 _GRID_TOL = 1e-9
 
@@ -214,7 +216,7 @@ def kalman_gain(hold: float, estimator: VelocityEstimatorParams | None = None) -
     measurement of std ``position_noise``) converges to x^_k = (I - K H) F x^_{k-1} + K y_k
     with this K, from the discrete algebraic Riccati equation of the prior covariance.
     """
-    cfg = estimator or VelocityEstimatorParams()
+    cfg = estimator or _DEFAULT_ESTIMATOR
     return np.array(_kalman_gain(float(hold), cfg.position_noise, cfg.accel_noise))
 
 
@@ -269,7 +271,7 @@ def _rate_filter(h: float, estimator: VelocityEstimatorParams | None) -> tuple[A
     State (w^_{k-1}, theta_{k-1}); w^_k = (1 - a) w^_{k-1} + a (theta_k - theta_{k-1}) / h,
     a = 1 - exp(-h / rate_time_constant).
     """
-    cfg = estimator or VelocityEstimatorParams()
+    cfg = estimator or _DEFAULT_ESTIMATOR
     a = 1.0 - math.exp(-h / cfg.rate_time_constant)
     C = np.array([[1.0 - a, -a / h]])
     D = np.array([[a / h]])
@@ -279,7 +281,15 @@ def _rate_filter(h: float, estimator: VelocityEstimatorParams | None) -> tuple[A
 
 
 def _block_diag(*mats: Array) -> Array:
-    return np.asarray(scipy.linalg.block_diag(*mats), dtype=float) if mats else np.zeros((0, 0))
+    """scipy.linalg.block_diag for the two small blocks here, without its generality's cost (a tuner calls it often)."""
+    rows = sum(m.shape[0] for m in mats)
+    cols = sum(m.shape[1] for m in mats)
+    out = np.zeros((rows, cols))
+    r = c = 0
+    for m in mats:
+        out[r : r + m.shape[0], c : c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
 
 
 def _horizontal_axis(
@@ -412,14 +422,27 @@ def _zoh(A: Array, B: Array, s: float) -> tuple[Array, Array]:
 
     One :func:`scipy.linalg.expm` of the augmented matrix [[A, B], [0, 0]] s; B is scaled to
     unit norm first (1/J is 4e4 for a Crazyflie) and Gamma scaled back, which is exact.
+    The plants do not depend on the gains, so a tuner's thousands of evaluations share a
+    handful of these (cached on A, B and s; the arrays returned are read-only).
     """
-    n, m = B.shape
-    b = float(np.linalg.norm(B)) or 1.0
+    A = np.ascontiguousarray(A, dtype=float)
+    B = np.ascontiguousarray(B, dtype=float)
+    return _zoh_cached(A.tobytes(), B.tobytes(), A.shape[0], B.shape[1], float(s))
+
+
+@functools.lru_cache(maxsize=512)
+def _zoh_cached(a: bytes, b: bytes, n: int, m: int, s: float) -> tuple[Array, Array]:
+    A = np.frombuffer(a, dtype=float).reshape(n, n)
+    B = np.frombuffer(b, dtype=float).reshape(n, m)
+    scale = float(np.linalg.norm(B)) or 1.0
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A * s
-    M[:n, n:] = B * (s / b)
+    M[:n, n:] = B * (s / scale)
     E = scipy.linalg.expm(M)
-    return E[:n, :n], E[:n, n:] * b
+    Phi, Gamma = E[:n, :n].copy(), E[:n, n:] * scale
+    Phi.setflags(write=False)
+    Gamma.setflags(write=False)
+    return Phi, Gamma
 
 
 class _Propagator:
