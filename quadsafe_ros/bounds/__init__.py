@@ -34,8 +34,19 @@ initial_set: the certified initial set (4.62) of Corollary 3
 autotune: gain autotuning (thesis 4.4, 4.63; imported on first use)
     METHODS, TuneResult, TuningObjective    the optimisers' names, the result, the batched objective
     multistart, dual_annealing_search, simulated_annealing (Algorithm 3), straightforward_objective
+    GainBox, GainsObjective     the per-gain box (the seed's; for_loop: kw's edge lowered), a pluggable objective
     (the function ``autotune`` itself is ``quadsafe_ros.bounds.autotune.autotune``: the
     package's attribute of that name is the module)
+hover_loop: (2.23) on (2.5)-(2.8) linearised about hover, per axis, as flown (beyond the thesis; on first use)
+    loop_axes, LoopAxis             each axis's plant, what is measured (delayed, fresh), the controller
+    linear_torque, kalman_gain      (2.23) / the firmware's Lee linearised; the estimator's steady-state gain
+delay_margin: the sampled, delayed loop, lifted (beyond the thesis; scipy.linalg, on first use)
+    spectral_radius                 the lifted loop's radius at a latency (< 1: stable)
+    (the largest stable latency is ``quadsafe_ros.bounds.delay_margin.delay_margin``: the package's
+    attribute of that name is the module, as for ``autotune``)
+    sampled_loop, SampledLoop, AxisLoop     the lifted model per axis (x-pitch, y-roll, yaw, z)
+loop_tuning: tuning for the loop as flown, (4.63) subject to a delay margin (scipy.optimize, on first use)
+    tune_for_loop, NoAdmissibleGainsError, LoopObjective, MarginConstraint, loop_bounds_available
 """
 
 from __future__ import annotations
@@ -64,6 +75,8 @@ from quadsafe_ros.lazy import lazy_exports
 if TYPE_CHECKING:
     from quadsafe_ros.bounds.autotune import (
         METHODS,
+        GainBox,
+        GainsObjective,
         TuneResult,
         TuningObjective,
         dual_annealing_search,
@@ -71,20 +84,38 @@ if TYPE_CHECKING:
         simulated_annealing,
         straightforward_objective,
     )
-
-# Names re-exported on first access (PEP 562): autotune imports scipy.optimize (~0.7 s),
-# which the nodes that only read bounds (controller, monitor) never need.
-_LAZY = {
-    name: "quadsafe_ros.bounds.autotune"
-    for name in (
-        "METHODS",
-        "TuneResult",
-        "TuningObjective",
-        "multistart",
-        "dual_annealing_search",
-        "simulated_annealing",
-        "straightforward_objective",
+    from quadsafe_ros.bounds.delay_margin import AxisLoop, SampledLoop, sampled_loop, spectral_radius
+    from quadsafe_ros.bounds.hover_loop import LoopAxis, kalman_gain, linear_torque, loop_axes
+    from quadsafe_ros.bounds.loop_tuning import (
+        LoopObjective,
+        MarginConstraint,
+        NoAdmissibleGainsError,
+        loop_bounds_available,
+        tune_for_loop,
     )
+
+# Names re-exported on first access (PEP 562): autotune and loop_tuning import scipy.optimize
+# (~0.7 s), delay_margin scipy.linalg (~0.3 s), which the nodes that only read bounds
+# (controller, monitor) never need.
+_AUTOTUNE = (
+    "METHODS",
+    "GainBox",
+    "GainsObjective",
+    "TuneResult",
+    "TuningObjective",
+    "multistart",
+    "dual_annealing_search",
+    "simulated_annealing",
+    "straightforward_objective",
+)
+_HOVER_LOOP = ("loop_axes", "LoopAxis", "linear_torque", "kalman_gain")
+_DELAY_MARGIN = ("spectral_radius", "sampled_loop", "SampledLoop", "AxisLoop")
+_LOOP_TUNING = ("tune_for_loop", "NoAdmissibleGainsError", "LoopObjective", "MarginConstraint", "loop_bounds_available")
+_LAZY = {
+    **{name: "quadsafe_ros.bounds.autotune" for name in _AUTOTUNE},
+    **{name: "quadsafe_ros.bounds.hover_loop" for name in _HOVER_LOOP},
+    **{name: "quadsafe_ros.bounds.delay_margin" for name in _DELAY_MARGIN},
+    **{name: "quadsafe_ros.bounds.loop_tuning" for name in _LOOP_TUNING},
 }
 
 __all__ = [
@@ -124,12 +155,30 @@ __all__ = [
     "classify_position_errors",
     # autotune (lazy)
     "METHODS",
+    "GainBox",
+    "GainsObjective",
     "TuneResult",
     "TuningObjective",
     "multistart",
     "dual_annealing_search",
     "simulated_annealing",
     "straightforward_objective",
+    # hover_loop (lazy)
+    "loop_axes",
+    "LoopAxis",
+    "linear_torque",
+    "kalman_gain",
+    # delay_margin (lazy)
+    "spectral_radius",
+    "sampled_loop",
+    "SampledLoop",
+    "AxisLoop",
+    # loop_tuning (lazy)
+    "tune_for_loop",
+    "NoAdmissibleGainsError",
+    "LoopObjective",
+    "MarginConstraint",
+    "loop_bounds_available",
 ]
 
 

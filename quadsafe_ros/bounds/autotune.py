@@ -186,7 +186,7 @@ class TuneResult:
     evaluations: int
     objective: float  # w1 L_p + w2 L_v + w3 L_f at the optimum (of the ideal or the loop's bounds)
     weights: tuple[float, float, float]
-    # Tuning for the loop as flown (bounds/loop_tuning.py); None for the thesis's problem alone.
+    # Tuning for the loop as flown (bounds/loop_tuning.py: tune_for_loop); None for the thesis's problem alone.
     loop: LoopParams | None = None
     delay_margin_s: float | None = None  # the lifted loop's delay margin at these gains (bounds/delay_margin.py)
     margin_factor: float | None = None  # the margin required, as a multiple of loop.latency
@@ -533,33 +533,18 @@ def autotune(
     tuning: TuningParams,
     method: str | None = None,
     *,
-    loop: LoopParams | None = None,
-    margin_factor: float = 1.5,
     box: GainBox | None = None,
-    objective: str = "auto",
     **options: Any,
 ) -> TuneResult:
-    """Solve (4.63) with ``method`` (default ``tuning.method``) and return the certified result.
+    """Solve (4.63) with ``method`` (default ``tuning.method``) over ``box`` (default the scenario's, :meth:`GainBox.from_tuning`).
 
-    Without ``loop``, the thesis's problem over ``box`` (default :meth:`GainBox.from_tuning`,
-    the seed's box). With ``loop``, tuning for the loop as flown: the same objective subject to
-    the lifted loop's delay margin being at least ``margin_factor`` x ``loop.latency``, over
-    ``box`` (default :meth:`GainBox.for_loop`), and with the objective ``objective`` ("auto":
-    the loop's bounds when :mod:`quadsafe_ros.bounds.loop_bounds` exists, else the ideal ones;
-    "ideal"; "loop"); see :func:`quadsafe_ros.bounds.loop_tuning.tune_for_loop`.
+    The thesis's problem, for the ideal loop. For the loop as flown (a delay margin
+    required of the gains) see :func:`quadsafe_ros.bounds.loop_tuning.tune_for_loop`.
 
     ``options`` go to the optimiser (e.g. ``n_samples`` for multistart, ``chains``
     for simulated annealing). Raises :class:`ParameterError` for an unknown method
-    and :class:`QuadsafeError` if no point of the box gives finite bounds (with ``loop``,
-    :class:`~quadsafe_ros.bounds.loop_tuning.NoAdmissibleGainsError` if none has the margin).
+    and :class:`QuadsafeError` if no point of the box gives finite bounds.
     """
-    if loop is not None:
-        from quadsafe_ros.bounds.loop_tuning import tune_for_loop
-
-        return tune_for_loop(
-            vehicle, a_max, cert, tuning, loop, method=method, margin_factor=margin_factor, box=box,
-            objective=objective, **options,
-        )  # fmt: skip
     name = check_method(tuning, method)
     obj = TuningObjective(vehicle, a_max, cert, tuning, box=box)
     rng = np.random.default_rng(tuning.seed)
