@@ -71,6 +71,7 @@ __all__ = [
     "LoopAxis",
     "Measurement",
     "check_measurement",
+    "describe_loop",
     "hold_period",
     "kalman_gain",
     "linear_torque",
@@ -313,6 +314,16 @@ def loop_axes(
     axes.append(_yaw_axis(gains, vehicle, loop, h, measurement, estimator))
     axes.append(_vertical_axis(gains, vehicle, loop, h, measurement, estimator))
     return axes
+
+
+def describe_loop(loop: LoopParams) -> str:
+    """One phrase for messages: who closes which loop, at what rate, on what rates."""
+    rate = min(loop.control_rate, loop.pose_rate)
+    if loop.mode == "onboard":
+        return (
+            f"onboard: the firmware's attitude loop at {loop.firmware_rate:g} Hz on the gyro, position at {rate:g} Hz"
+        )
+    return f"offboard at {rate:g} Hz, body rates from {'the gyro' if loop.rate_source == 'gyro' else 'mocap poses'}"
 
 
 def hold_period(loop: LoopParams) -> float:

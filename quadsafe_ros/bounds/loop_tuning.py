@@ -49,6 +49,7 @@ from quadsafe_ros.bounds.autotune import (
     search,
 )
 from quadsafe_ros.bounds.delay_margin import delay_margin, spectral_radius
+from quadsafe_ros.bounds.hover_loop import describe_loop
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
@@ -63,7 +64,6 @@ __all__ = [
     "LoopObjective",
     "MarginConstraint",
     "NoAdmissibleGainsError",
-    "describe_loop",
     "loop_bounds_available",
     "resolve_objective",
     "tune_for_loop",
@@ -124,16 +124,6 @@ def resolve_objective(objective: str) -> str:
     if objective == "loop" and not loop_bounds_available():
         raise ParameterError("tuning.objective", f"'loop' needs {LOOP_BOUNDS_MODULE}, which is not installed")
     return objective
-
-
-def describe_loop(loop: LoopParams) -> str:
-    """One phrase for messages: who closes which loop, at what rate, on what rates."""
-    rate = min(loop.control_rate, loop.pose_rate)
-    if loop.mode == "onboard":
-        return (
-            f"onboard: the firmware's attitude loop at {loop.firmware_rate:g} Hz on the gyro, position at {rate:g} Hz"
-        )
-    return f"offboard at {rate:g} Hz, body rates from {'the gyro' if loop.rate_source == 'gyro' else 'mocap poses'}"
 
 
 class LoopObjective:

@@ -11,13 +11,25 @@ wall time). Example (abridged)::
      "gains": {"kp": 0.05, "kv": 0.0197, "kR": 0.0333, "kw": 0.00103},
      "gamma1": 0.529, "gamma2": 0.672, "a_max": [0.1, 0.1, 9.9],
      "initial_set": {"psi_bar": 0.005, "alpha_psi": 0.4, "V1_bar": 0.0001},
-     "c1": ..., "L_p": 0.2121, ..., "method": "multistart", "seed": 0, "wall_time_s": 0.2}
+     "c1": ..., "L_p": 0.2121, ..., "method": "multistart", "seed": 0, "wall_time_s": 0.2,
+     "loop": {"control_rate": 100.0, ..., "rate_source": "gyro", "mode": "onboard", ...},
+     "delay_margin_s": 0.3286, "margin_factor": 1.5,
+     "gain_box": {"kp": [0.001, 0.05], ..., "kw": [0.0001, 0.05]}, "objective_bounds": "ideal"}
+
+The loop section (:class:`~quadsafe_ros.parameters.LoopParams`) is the loop the gains were
+tuned for, ``delay_margin_s`` the largest pose-to-command latency at which that loop, with
+these gains, is still stable (the lifted linearisation of
+:mod:`quadsafe_ros.bounds.delay_margin`), ``margin_factor`` the margin asked of the tuner as a
+multiple of ``loop.latency``. Files written before the loop was recorded have none of these
+keys and still load: their margin is computed on load, for the loop passed to the loader or
+else the default loop ``LoopParams()``.
 
 The stored figures are there for people and other tools to read; nothing trusts
-them. :func:`load_gains` recomputes the bounds from the gains and refuses, with
-the cause named, a file whose vehicle is not the vehicle at hand, whose stored
-figures disagree with the recomputation (a hand-edited gain, a different
-formula version) or that holds a non-finite number.
+them. :func:`load_gains` recomputes the bounds (and the delay margin) from the gains and
+refuses, with the cause named, a file whose vehicle is not the vehicle at hand, whose stored
+figures disagree with the recomputation (a hand-edited gain, a different formula version),
+that holds a non-finite number, or whose gains' delay margin for the loop in force is below
+that loop's latency (``loop.latency``: the gains would not keep that loop stable).
 """
 
 from __future__ import annotations
@@ -37,7 +49,7 @@ from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.atomic import write_json_atomic
 from quadsafe_ros.model.vehicle import VehicleParams
-from quadsafe_ros.parameters import InitialSetParams
+from quadsafe_ros.parameters import InitialSetParams, LoopParams, from_section, to_dict
 from quadsafe_ros.values import finite_number
 
 __all__ = [
@@ -58,6 +70,10 @@ FIGURES = ("c1", "c2", "V1_bar", "V2_bar", "beta", "alpha_0", "alpha_1", "alpha_
 # different LAPACK on another machine, many orders of magnitude below this.
 FIGURE_RTOL = 1e-6
 VEHICLE_RTOL = 1e-9
+# The margin is found by scan and bisection to 1e-6 s; another LAPACK may move a bisection step.
+MARGIN_ATOL = 1e-5
+# LoopParams fields the delay margin depends on (not the latency it is compared with, nor the noise).
+_MARGIN_FIELDS = ("control_rate", "pose_rate", "rate_source", "mode", "firmware_rate")
 
 
 @dataclass(frozen=True)
@@ -70,6 +86,11 @@ class GainsFile:
     wall_time_s: float | None
     evaluations: int | None = None
     weights: tuple[float, float, float] | None = None
+    loop: LoopParams | None = None  # the loop in force: the loader's, else the file's, else LoopParams()
+    delay_margin_s: float | None = None  # these gains' delay margin for ``loop`` (recomputed on load)
+    margin_factor: float | None = None  # the margin the tuner asked for, x loop.latency (None: not recorded)
+    gain_box: dict[str, list[float]] | None = None  # the box the tuner searched (for people; not checked)
+    objective_bounds: str | None = None  # whose bounds the tuner minimised: "ideal" or "loop"
 
     @property
     def gains(self) -> ControlGains:
@@ -88,8 +109,13 @@ def gains_document(
     wall_time_s: float | None,
     evaluations: int | None = None,
     weights: tuple[float, float, float] | None = None,
+    loop: LoopParams | None = None,
+    delay_margin_s: float | None = None,
+    margin_factor: float | None = None,
+    gain_box: dict[str, list[float]] | None = None,
+    objective_bounds: str | None = None,
 ) -> dict[str, Any]:
-    """The JSON document of a gains file (see the module docstring)."""
+    """The JSON document of a gains file (see the module docstring); the loop keys only when ``loop`` is given."""
     v = bounds.vehicle
     doc: dict[str, Any] = {
         "format": FORMAT,
@@ -111,12 +137,21 @@ def gains_document(
     doc["wall_time_s"] = wall_time_s
     doc["evaluations"] = evaluations
     doc["weights"] = None if weights is None else list(weights)
+    if loop is not None:
+        doc["loop"] = to_dict(loop)
+        doc["delay_margin_s"] = delay_margin_s
+        doc["margin_factor"] = margin_factor
+    if gain_box is not None:
+        doc["gain_box"] = {k: [float(a), float(b)] for k, (a, b) in gain_box.items()}
+    if objective_bounds is not None:
+        doc["objective_bounds"] = objective_bounds
     return doc
 
 
 def save_gains(path: str | os.PathLike[str], result: Any) -> Path:
     """Write ``result`` (a :class:`~quadsafe_ros.bounds.autotune.TuneResult` or a :class:`GainsFile`) to ``path`` atomically."""
     weights = result.weights
+    box = getattr(result, "box", None)
     doc = gains_document(
         result.bounds,
         method=result.method,
@@ -124,6 +159,11 @@ def save_gains(path: str | os.PathLike[str], result: Any) -> Path:
         wall_time_s=result.wall_time_s,
         evaluations=result.evaluations,
         weights=None if weights is None else tuple(weights),
+        loop=getattr(result, "loop", None),
+        delay_margin_s=getattr(result, "delay_margin_s", None),
+        margin_factor=getattr(result, "margin_factor", None),
+        gain_box=box.to_dict() if box is not None else getattr(result, "gain_box", None),
+        objective_bounds=getattr(result, "objective_bounds", None),
     )
     _check_finite(doc, "")
     return write_json_atomic(path, doc)
@@ -157,8 +197,8 @@ def _mapping(doc: Mapping[str, Any], key: str) -> Mapping[str, Any]:
     return v
 
 
-def gains_from_document(doc: Any, vehicle: VehicleParams | None = None) -> GainsFile:
-    """Validate a parsed gains document and recompute its bounds (see :func:`load_gains`)."""
+def gains_from_document(doc: Any, vehicle: VehicleParams | None = None, loop: LoopParams | None = None) -> GainsFile:
+    """Validate a parsed gains document and recompute its bounds and delay margin (see :func:`load_gains`)."""
     if not isinstance(doc, Mapping):
         raise ParameterError("gains file", f"must be a JSON object, got {type(doc).__name__}")
     if doc.get("format") != FORMAT:
@@ -234,14 +274,82 @@ def gains_from_document(doc: Any, vehicle: VehicleParams | None = None) -> Gains
             raise ParameterError("weights", f"must be a list of 3 numbers or null, got {w!r}")
         w0, w1, w2 = (_number({"w": x}, "w", f"weights[{i}]") for i, x in enumerate(w))
         weights = (w0, w1, w2)
-    return GainsFile(bounds=bounds, method=method, seed=seed, wall_time_s=wall_f, evaluations=ev, weights=weights)
+    in_force, margin, factor = _loop_margin(doc, bounds, loop)
+    box = doc.get("gain_box")
+    if box is not None and not isinstance(box, Mapping):
+        raise ParameterError("gain_box", f"must be a mapping or null, got {type(box).__name__}")
+    objective_bounds = doc.get("objective_bounds")
+    if objective_bounds is not None and not isinstance(objective_bounds, str):
+        raise ParameterError("objective_bounds", f"must be a string or null, got {objective_bounds!r}")
+    return GainsFile(
+        bounds=bounds,
+        method=method,
+        seed=seed,
+        wall_time_s=wall_f,
+        evaluations=ev,
+        weights=weights,
+        loop=in_force,
+        delay_margin_s=margin,
+        margin_factor=factor,
+        gain_box=None if box is None else {str(k): list(v) for k, v in box.items()},
+        objective_bounds=objective_bounds,
+    )
 
 
-def load_gains(path: str | os.PathLike[str], vehicle: VehicleParams | None = None) -> GainsFile:
-    """Read a gains file, recompute its bounds and check them (see the module docstring).
+def _same_dynamics(a: LoopParams, b: LoopParams) -> bool:
+    return all(getattr(a, f) == getattr(b, f) for f in _MARGIN_FIELDS)
+
+
+def _loop_margin(
+    doc: Mapping[str, Any], bounds: UniformBounds, loop: LoopParams | None
+) -> tuple[LoopParams, float, float | None]:
+    """(the loop in force, the gains' delay margin for it, the recorded margin factor); refusals name the field."""
+    from quadsafe_ros.bounds.delay_margin import delay_margin
+    from quadsafe_ros.bounds.hover_loop import describe_loop
+
+    raw = doc.get("loop")
+    stored = doc.get("delay_margin_s")
+    factor_raw = doc.get("margin_factor")
+    if raw is None and (stored is not None or factor_raw is not None):
+        raise ParameterError("loop", "is missing: the file gives a delay margin but not the loop it is for")
+    file_loop = None if raw is None else from_section(LoopParams, raw, "loop")
+    factor = None if factor_raw is None else _number(doc, "margin_factor", "")
+    if factor is not None and factor < 1.0:
+        raise ParameterError("margin_factor", f"must be >= 1, got {factor}")
+    file_margin = None
+    if file_loop is not None:
+        file_margin = delay_margin(bounds.gains, bounds.vehicle, file_loop)
+        if stored is not None:
+            s = _number(doc, "delay_margin_s", "")
+            if abs(s - file_margin) > MARGIN_ATOL:
+                raise QuadsafeError(
+                    f"delay_margin_s: the file says {s!r} s but the gains give {file_margin!r} s for its loop; "
+                    "the file was edited or written by a different version: re-run `quadsafe tune`"
+                )
+    in_force = loop if loop is not None else file_loop if file_loop is not None else LoopParams()
+    if file_loop is not None and file_margin is not None and _same_dynamics(in_force, file_loop):
+        margin = file_margin
+    else:
+        margin = delay_margin(bounds.gains, bounds.vehicle, in_force)
+    if in_force.latency > margin:
+        g = bounds.gains
+        raise QuadsafeError(
+            f"loop.latency: {in_force.latency:g} s is more than the delay margin of these gains "
+            f"(kp={g.kp:.4g} kv={g.kv:.4g} kR={g.kR:.4g} kw={g.kw:.4g}) for this loop ({describe_loop(in_force)}), "
+            f"{margin:.4g} s: the loop would not be stable; re-run `quadsafe tune` for this loop"
+        )
+    return in_force, margin, factor
+
+
+def load_gains(
+    path: str | os.PathLike[str], vehicle: VehicleParams | None = None, loop: LoopParams | None = None
+) -> GainsFile:
+    """Read a gains file, recompute its bounds and delay margin and check them (see the module docstring).
 
     With ``vehicle`` given, the file must have been tuned for that vehicle (mass
-    and inertia); without it, the file's own vehicle is used. Every refusal raises
+    and inertia); without it, the file's own vehicle is used. With ``loop`` given (a
+    scenario's ``loop``), the gains' delay margin for that loop must be at least its
+    latency; without it, the file's loop (or ``LoopParams()``) is the one checked. Every refusal raises
     :class:`QuadsafeError` (or its subclass :class:`ParameterError`) whose message
     starts with the file name and names the field.
     """
@@ -252,7 +360,7 @@ def load_gains(path: str | os.PathLike[str], vehicle: VehicleParams | None = Non
         raise QuadsafeError(f"{p}: cannot read the gains file ({exc.strerror or exc})") from None
     try:
         doc = json.loads(text, parse_constant=_reject_constant)
-        return gains_from_document(doc, vehicle)
+        return gains_from_document(doc, vehicle, loop)
     except json.JSONDecodeError as exc:
         raise QuadsafeError(f"{p}: not valid JSON ({exc})") from None
     except ParameterError as exc:
