@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
 import json
 import math
+import sys
+import types
 
 import numpy as np
 import pytest
@@ -12,18 +16,23 @@ from hypothesis import strategies as st
 
 from quadsafe_ros.bounds import BoundProblem, closed_form_bounds, uniform_bounds
 from quadsafe_ros.bounds.autotune import (
+    KW_LOOP_LOWER,
     METHODS,
+    GainBox,
     TuningObjective,
     autotune,
     simulated_annealing,
     straightforward_objective,
 )
+from quadsafe_ros.bounds.delay_margin import delay_margin
+from quadsafe_ros.bounds.loop_tuning import NoAdmissibleGainsError, loop_bounds_available, tune_for_loop
+from quadsafe_ros.cli import main
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.gains_file import load_gains, save_gains
 from quadsafe_ros.geometry.so3 import exp_so3
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
-from quadsafe_ros.parameters import InitialSetParams, Limits, TuningParams
+from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams, TuningParams
 
 CERT = InitialSetParams()
 A_MAX = Limits().a_max
@@ -267,3 +276,228 @@ def test_gains_file_written_with_the_former_key_certificate_still_loads(tmp_path
     loaded = load_gains(_write(tmp_path, doc), CRAZYFLIE_21)
     assert loaded.bounds.initial_set == tuned.bounds.initial_set
     assert loaded.bounds.L_p == tuned.bounds.L_p
+
+
+# ---------------------------------------------------------------------------
+# Tuning for the loop as flown: (4.63) subject to a delay margin (bounds/loop_tuning.py)
+# ---------------------------------------------------------------------------
+
+GYRO_LOOP = LoopParams(mode="offboard", rate_source="gyro")  # 100 Hz, 20 ms
+MOCAP_LOOP = LoopParams(mode="offboard", rate_source="mocap")
+
+
+@pytest.fixture(scope="module")
+def tuned_gyro():
+    return tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP)
+
+
+def test_loop_tuning_keeps_the_margin_and_with_gyro_rates_it_costs_nothing(tuned, tuned_gyro):
+    """Issue 11: with gyro rates a 20 ms margin costs nothing (L_p 0.2123); here 1.5 x 20 ms is asked."""
+    res = tuned_gyro
+    assert res.loop == GYRO_LOOP and res.margin_factor == 1.5
+    assert res.delay_margin_s >= 1.5 * GYRO_LOOP.latency
+    assert res.delay_margin_s == delay_margin(res.gains, CRAZYFLIE_21, GYRO_LOOP)
+    assert res.bounds.L_p <= 0.2123
+    assert res.bounds.L_p <= tuned.bounds.L_p * (1 + 1e-4)  # the unconstrained optimum, to 1e-4
+    assert res.objective_bounds == ("loop" if loop_bounds_available() else "ideal")
+
+
+def test_the_default_loop_onboard_has_the_margin_of_the_thesis_gains_for_free(tuned):
+    """The hardware default (onboard Lee at 500 Hz, gyro rates): the delay only slows the position loop."""
+    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, LoopParams(), objective="ideal")
+    assert res.delay_margin_s >= 1.5 * 0.020
+    assert res.bounds.L_p <= tuned.bounds.L_p * (1 + 1e-6)  # unconstrained (the widened box: as good or better)
+
+
+@pytest.mark.parametrize(
+    ("latency", "issue_L_p"),
+    [(0.005, 0.2179), (0.010, 0.2518)],  # issue 11, mocap rates, the seed's box
+)
+def test_mocap_rates_reproduce_issue_11s_constrained_figures_and_the_loop_box_beats_them(latency, issue_L_p):
+    loop = LoopParams(mode="offboard", rate_source="mocap", latency=latency)
+    seed_box = tune_for_loop(
+        CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, loop, margin_factor=1.0, box=GainBox.from_tuning(SEED_TUNING),
+        objective="ideal",
+    )  # fmt: skip
+    assert seed_box.delay_margin_s >= latency
+    assert seed_box.bounds.L_p <= issue_L_p
+    assert seed_box.bounds.L_p >= ATTAINABLE_L_P  # the margin is not free with mocap rates
+    assert seed_box.gains.kw == pytest.approx(0.001, rel=1e-6)  # on the seed box's lower edge, as the issue saw
+    wide = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, loop, margin_factor=1.0, objective="ideal")
+    assert wide.box == GainBox.for_loop(SEED_TUNING)
+    assert wide.delay_margin_s >= latency
+    assert wide.bounds.L_p < seed_box.bounds.L_p
+    assert KW_LOOP_LOWER <= wide.gains.kw < 0.001  # the widened edge is used, and it is not the new edge
+
+
+def test_loop_no_gains_admit_is_refused_naming_the_latency_and_the_largest_that_works():
+    with pytest.raises(NoAdmissibleGainsError) as info:
+        tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, MOCAP_LOOP, box=GainBox.from_tuning(SEED_TUNING))
+    err = info.value
+    assert str(err).startswith("loop.latency: 0.02 s")
+    assert f"loop.latency <= {err.latency_limit:.4g} s would work" in str(err)
+    assert 0.0 < err.latency_limit < MOCAP_LOOP.latency
+    assert err.best_margin == pytest.approx(1.5 * err.latency_limit)
+    assert delay_margin(err.best_gains, CRAZYFLIE_21, MOCAP_LOOP) >= err.best_margin - 1e-6
+    # ... and a latency just below the value named does work
+    ok = LoopParams(mode="offboard", rate_source="mocap", latency=0.99 * err.latency_limit)
+    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, ok, box=GainBox.from_tuning(SEED_TUNING))
+    assert res.delay_margin_s >= 1.5 * ok.latency
+
+
+def test_margin_factor_below_one_and_unknown_objective_are_refused():
+    with pytest.raises(ParameterError) as info:
+        tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, margin_factor=0.9)
+    assert info.value.field == "margin_factor"
+    with pytest.raises(ParameterError) as info:
+        tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, objective="best")
+    assert info.value.field == "tuning.objective"
+
+
+def test_gain_box_for_the_loop_lowers_only_kws_edge_and_validates():
+    seed = GainBox.from_tuning(SEED_TUNING)
+    assert seed.lower == (0.001,) * 4 and seed.upper == (0.05,) * 4
+    loop = GainBox.for_loop(SEED_TUNING)
+    assert loop.lower == (0.001, 0.001, 0.001, KW_LOOP_LOWER) and loop.upper == seed.upper
+    # a scenario box already below the floor is kept
+    low = TuningParams(gain_lower=1e-5, gain_upper=0.05)
+    assert GainBox.for_loop(low) == GainBox.from_tuning(low)
+    assert GainBox.from_dict(loop.to_dict()) == loop
+    with pytest.raises(ParameterError) as info:
+        GainBox((0.001, 0.001, 0.001, 0.06), (0.05,) * 4)
+    assert info.value.field == "tuning.gain_box.kw"
+    # the thesis's problem over the seed box is unchanged by the box's new type
+    obj = TuningObjective(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, box=seed)
+    u = np.random.default_rng(1).random((50, 6))
+    np.testing.assert_array_equal(obj.batch(u), TuningObjective(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING).batch(u))
+
+
+class _FakeLoopBounds:
+    """A stand-in for bounds/loop_bounds.py: L_p' = L_p (1 + 200 kw), refusing kR > 0.04."""
+
+    class LoopNotAdmissible(QuadsafeError):  # noqa: N818 (the name loop_bounds.py exports)
+        pass
+
+    @staticmethod
+    def loop_bounds(bounds, loop):
+        if bounds.gains.kR > 0.04:
+            raise _FakeLoopBounds.LoopNotAdmissible("loop: kR too stiff for this loop")
+        k = 1.0 + 200.0 * bounds.gains.kw
+        return types.SimpleNamespace(L_p=bounds.L_p * k, L_v=bounds.L_v * k, L_f=bounds.L_f * k)
+
+
+@pytest.fixture
+def fake_loop_bounds(monkeypatch):
+    module = types.ModuleType("quadsafe_ros.bounds.loop_bounds")
+    module.__spec__ = importlib.machinery.ModuleSpec("quadsafe_ros.bounds.loop_bounds", None)
+    module.loop_bounds = _FakeLoopBounds.loop_bounds
+    module.LoopNotAdmissible = _FakeLoopBounds.LoopNotAdmissible
+    monkeypatch.setitem(sys.modules, "quadsafe_ros.bounds.loop_bounds", module)
+    return module
+
+
+def test_the_objective_is_the_loops_bounds_when_they_exist(fake_loop_bounds, tuned_gyro):
+    assert loop_bounds_available()
+    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP)  # objective "auto"
+    assert res.objective_bounds == "loop"
+    fake = _FakeLoopBounds.loop_bounds(res.bounds, GYRO_LOOP)
+    assert res.objective == pytest.approx(fake.L_p)
+    assert res.delay_margin_s >= 1.5 * GYRO_LOOP.latency and res.gains.kR <= 0.04
+    # it minimised the plugged-in objective: better on it than the ideal-tuned gains, and it paid in ideal L_p
+    at_ideal = _FakeLoopBounds.loop_bounds(tuned_gyro.bounds, GYRO_LOOP).L_p
+    assert res.objective < at_ideal
+    assert res.gains.kw < tuned_gyro.gains.kw
+    ideal = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, objective="ideal")
+    assert ideal.objective_bounds == "ideal" and ideal.gains == tuned_gyro.gains
+
+
+def test_loop_objective_without_the_module_is_refused_naming_the_field(monkeypatch):
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None)
+    assert not loop_bounds_available()
+    with pytest.raises(ParameterError) as info:
+        tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, objective="loop")
+    assert info.value.field == "tuning.objective"
+
+
+# ---------------------------------------------------------------------------
+# GAINS.json and `quadsafe tune` for the loop
+# ---------------------------------------------------------------------------
+
+
+def test_gains_file_records_the_loop_and_the_margin(tmp_path, tuned_gyro):
+    path = save_gains(tmp_path / "GAINS.json", tuned_gyro)
+    doc = json.loads(path.read_text())
+    assert doc["loop"] == {k: getattr(GYRO_LOOP, k) for k in doc["loop"]} and set(doc["loop"]) == set(
+        GYRO_LOOP.__dataclass_fields__
+    )
+    assert doc["delay_margin_s"] == tuned_gyro.delay_margin_s and doc["margin_factor"] == 1.5
+    assert doc["gain_box"]["kw"] == [KW_LOOP_LOWER, 0.05]
+    loaded = load_gains(path, CRAZYFLIE_21)
+    assert loaded.loop == GYRO_LOOP and loaded.delay_margin_s == tuned_gyro.delay_margin_s
+    assert loaded.margin_factor == 1.5
+    # and it saves again as it loaded
+    again = json.loads(save_gains(tmp_path / "AGAIN.json", loaded).read_text())
+    assert again["loop"] == doc["loop"] and again["delay_margin_s"] == doc["delay_margin_s"]
+
+
+def test_gains_file_without_the_loop_keys_loads_and_its_margin_is_computed(tmp_path, tuned):
+    doc = json.loads(save_gains(tmp_path / "GAINS.json", tuned).read_text())
+    assert "loop" not in doc and "delay_margin_s" not in doc  # the thesis's problem records no loop
+    loaded = load_gains(_write(tmp_path, doc), CRAZYFLIE_21)
+    assert loaded.loop == LoopParams() and loaded.margin_factor is None
+    assert loaded.delay_margin_s == delay_margin(tuned.gains, CRAZYFLIE_21, LoopParams())
+    with_loop = load_gains(_write(tmp_path, doc), CRAZYFLIE_21, GYRO_LOOP)
+    assert with_loop.loop == GYRO_LOOP
+    assert with_loop.delay_margin_s == delay_margin(tuned.gains, CRAZYFLIE_21, GYRO_LOOP)
+
+
+def test_gains_file_refused_for_a_loop_whose_latency_exceeds_the_margin(tmp_path, tuned_gyro):
+    path = save_gains(tmp_path / "GAINS.json", tuned_gyro)
+    slow = LoopParams(mode="offboard", rate_source="gyro", latency=0.040)  # the margin is ~0.030 s
+    with pytest.raises(QuadsafeError, match=r"loop\.latency: 0\.04 s is more than the delay margin") as info:
+        load_gains(path, CRAZYFLIE_21, slow)
+    assert f"{tuned_gyro.delay_margin_s:.4g} s" in str(info.value) and "GAINS.json" in str(info.value)
+    with pytest.raises(QuadsafeError, match=r"loop\.latency: 0\.02 s is more than the delay margin"):
+        load_gains(path, CRAZYFLIE_21, MOCAP_LOOP)  # the same gains, mocap rates: 2 ms of margin
+    doc = json.loads(path.read_text())
+    doc["loop"]["latency"] = 0.05  # a hand-edited loop
+    with pytest.raises(QuadsafeError, match=r"loop\.latency"):
+        load_gains(_write(tmp_path, doc), CRAZYFLIE_21)
+
+
+@pytest.mark.parametrize(
+    ("mutate", "field"),
+    [
+        (lambda d: d.__setitem__("delay_margin_s", d["delay_margin_s"] * 1.1), "delay_margin_s"),
+        (lambda d: d.pop("loop"), "loop"),
+        (lambda d: d["loop"].__setitem__("rate_source", "radio"), "loop.rate_source"),
+        (lambda d: d.__setitem__("margin_factor", 0.5), "margin_factor"),
+    ],
+)
+def test_gains_file_with_bad_loop_keys_names_them(tmp_path, tuned_gyro, mutate, field):
+    doc = json.loads(save_gains(tmp_path / "GAINS.json", tuned_gyro).read_text())
+    mutate(doc)
+    with pytest.raises(QuadsafeError) as info:
+        load_gains(_write(tmp_path, doc), CRAZYFLIE_21)
+    msg = str(info.value)
+    assert f"{field}:" in msg and "GAINS.json" in msg
+
+
+def test_quadsafe_tune_prints_the_margin_and_refuses_a_loop_no_gains_admit(tmp_path, capsys):
+    scenario = tmp_path / "mocap.yaml"
+    body = (
+        "domain: {lower: [0, 0, 0], upper: [5, 5, 5]}\nstart: [0.5, 0.5, 1.0]\n"
+        "target: {lower: [4, 4, 4], upper: [5, 5, 5]}\nobstacles: []\n"
+    )
+    scenario.write_text(body + "loop: {mode: offboard, rate_source: gyro, latency: 0.02}\n")
+    out = tmp_path / "GAINS.json"
+    assert main(["tune", str(scenario), "--out", str(out)]) == 0
+    line = capsys.readouterr().out.strip()
+    doc = json.loads(out.read_text())
+    assert f"delay margin {doc['delay_margin_s']:.4g} s >= 1.5 x loop.latency 0.02 s" in line
+    assert doc["loop"]["rate_source"] == "gyro" and doc["margin_factor"] == 1.5
+    scenario.write_text(body + "loop: {mode: offboard, rate_source: mocap, latency: 0.02}\n")
+    never = tmp_path / "NEVER.json"
+    assert main(["tune", str(scenario), "--out", str(never), "--box", "seed"]) == 2
+    err = capsys.readouterr().err
+    assert "loop.latency: 0.02 s" in err and "would work" in err and not never.exists()
