@@ -52,6 +52,13 @@ initial_set:
 # Gain autotuning (4.63), thesis 5.1.2: every gain in [gain_lower, gain_upper]; the objective
 # is w1 L_p + w2 L_v + w3 L_f (the thesis minimises L_p alone). The optimiser is the project's
 # default (the thesis used MATLAB's simulated annealing).
+# `quadsafe tune` tunes for the loop as flown (the loop: section): it asks of the gains a delay margin
+# of 1.5 x loop.latency (the lifted sampled loop stable up to that latency, bounds/delay_margin.py) and
+# searches this box with kw's lower edge lowered to 1e-4 N m s (GainBox.for_loop): where mocap-estimated
+# rates make the margin bind, kw sat on 0.001 in every solution, and attitude damping against the delay
+# is what the margin constraint now measures, not the box; at kw = 1e-4 the attitude loop is still damped
+# (zeta = kw / (2 sqrt(kR J_xx)) = 0.33 at the box's softest kR). `quadsafe tune --box seed` searches the
+# box below as it is (the thesis's figures).
 tuning:
   gain_lower: 0.001
   gain_upper: 0.05
