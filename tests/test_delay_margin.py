@@ -5,7 +5,9 @@ The specification: (1) the linearisation is the derivative of the real controlle
 is the continuous linear loop with the hold and the latency, sample for sample, checked
 against a fine-step simulation that uses the project's own VelocityEstimator; (3) the
 delay margin is where the spectral radius crosses 1, and it reproduces the figures issue 11
-measured; (4) properties (margin monotone in kR offboard, continuity in the latency).
+measured; (4) properties (margin monotone in kR offboard, continuity in the latency); (5) the
+nonlinear loop (rigid body, geometric_controller, the estimator) is stable below the margin
+and diverges above it.
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ from quadsafe_ros.control.geometric_controller import geometric_controller
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.geometry.so3 import exp_so3
+from quadsafe_ros.geometry.so3 import exp_so3, log_so3
+from quadsafe_ros.model.dynamics import dynamics
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21, VehicleParams
 from quadsafe_ros.parameters import LoopParams
@@ -346,3 +349,71 @@ def test_bad_input_names_the_field():
     with pytest.raises(ParameterError) as info:
         spectral_radius(TUNED, V, GYRO, math.nan)
     assert info.value.field == "latency"
+
+
+# ---------------------------------------------------------------------------
+# (5) The guarantee on the nonlinear loop: stable below the margin, not above it
+# ---------------------------------------------------------------------------
+
+
+def _nonlinear_tilt(gains: ControlGains, loop: LoopParams, tau: float, exact: bool, T: float = 1.5):
+    """Tilt (rad) at the start and its maximum over the last 0.5 s, rigid body (2.5)-(2.8) under geometric_controller.
+
+    RK4 at 0.5 ms; commands held for 1 / control_rate and computed from the pose of t_k - tau
+    (hover at rest before 0, then a 3 mrad pitch kick), through the project's VelocityEstimator
+    unless ``exact`` (the delayed exact state); with gyro rates the body rate of t_k.
+    """
+    dt, h = 5e-4, 1.0 / loop.control_rate
+    n_h, n_tau = round(h / dt), round(tau / dt)
+    assert abs(n_tau * dt - tau) < 1e-12
+    hover = FlatOutput.constant(np.zeros(3))
+    x0 = QuadState.from_arrays(np.zeros(3), np.zeros(3), exp_so3(np.array([0.0, 0.003, 0.0]))).to_vector()[0]
+    rest = QuadState.from_arrays(np.zeros(3)).to_vector()[0]
+    est = VelocityEstimator()
+    for k in range(-400, 0):
+        est.update(k * h - tau, np.zeros(3), np.eye(3))
+    traj = [x0]
+    f, tq = np.array([V.mass * V.gravity]), np.zeros((1, 3))
+    tilt = []
+    for i in range(round(T / dt)):
+        if i % n_h == 0:
+            xd = QuadState.from_vector((traj[i - n_tau] if i >= n_tau else rest).copy())
+            if exact:
+                s = xd
+            else:
+                e = est.update(i * dt - tau, xd.p[0], xd.R[0])
+                w = traj[i][15:18] if loop.rate_source == "gyro" else e.w
+                s = QuadState(e.p[None], e.v[None], xd.R, np.asarray(w)[None].copy())
+            out = geometric_controller(s, hover, gains, V)
+            f, tq = out.f, out.tau
+        x = traj[i]
+        k1 = dynamics(x, f, tq, V)[0]
+        k2 = dynamics(x + 0.5 * dt * k1, f, tq, V)[0]
+        k3 = dynamics(x + 0.5 * dt * k2, f, tq, V)[0]
+        k4 = dynamics(x + dt * k3, f, tq, V)[0]
+        traj.append(x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        tilt.append(float(np.linalg.norm(log_so3(traj[-1][6:15].reshape(3, 3)))))
+    return tilt[0], max(tilt[-round(0.5 / dt) :])
+
+
+@pytest.mark.parametrize(
+    ("which", "tau", "stable"),
+    [
+        ("exact", 0.0115, True),  # margin 14.3 ms
+        ("exact", 0.0180, False),
+        ("gyro", 0.0240, True),  # margin 29.9 ms
+        ("gyro", 0.0420, False),
+        ("mocap", 0.0010, True),  # margin 2.2 ms
+        ("mocap", 0.0050, False),
+    ],
+)
+def test_the_nonlinear_loop_is_stable_below_the_margin_and_not_above(which, tau, stable):
+    loop = MOCAP if which == "mocap" else GYRO
+    exact = which == "exact"
+    margin = delay_margin(TUNED, V, loop, measurement="exact" if exact else "loop")
+    assert (tau < margin) == stable
+    start, late = _nonlinear_tilt(TUNED, loop, tau, exact)
+    if stable:
+        assert late < 0.5 * start
+    else:
+        assert late > 5.0 * start
