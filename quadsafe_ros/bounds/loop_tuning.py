@@ -23,7 +23,10 @@ SLSQP (:func:`scipy.optimize.minimize`) on the objective with the constraint
 its gradient by forward differences on the four gains) from that solution and from the best
 few feasible points of a random batch (screened best objective first). Every candidate
 answer is verified by the margin scan itself (a radius below 1 at the required latency
-alone does not exclude an unstable window below it); the best verified one wins. (3) When
+alone does not exclude an unstable window below it); the best verified one wins, and the
+starts stop once one reaches the unconstrained optimum's value (the margin was free) or two
+agree on the minimum (the multistart's evidence, as in :func:`~quadsafe_ros.bounds.autotune.multistart`).
+With the loop's objective a final point the loop's bounds refuse raises their own error. (3) When
 no point of the batch is feasible, the largest margin in the box is sought (the batch's
 margins, then Nelder-Mead from the best): if even that is short,
 :class:`NoAdmissibleGainsError` names ``loop.latency`` and the largest latency that would work.
@@ -308,6 +311,8 @@ def tune_for_loop(
     factor = finite_number("margin_factor", margin_factor)
     if factor < 1.0:
         raise ParameterError("margin_factor", f"must be >= 1 (a margin below the latency is refused), got {factor}")
+    if n_screen < 1 or n_starts < 1:
+        raise ParameterError("tuning.loop", f"n_screen and n_starts must be >= 1, got {n_screen}, {n_starts}")
     name = check_method(tuning, method)
     kind = resolve_objective(objective)
     the_box = GainBox.for_loop(tuning) if box is None else box
