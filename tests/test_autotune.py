@@ -288,7 +288,8 @@ MOCAP_LOOP = LoopParams(mode="offboard", rate_source="mocap")
 
 @pytest.fixture(scope="module")
 def tuned_gyro():
-    return tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP)
+    # the ideal objective named: these figures stay Theorem 4.3.1's once the loop's bounds exist ("auto" takes them)
+    return tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, objective="ideal")
 
 
 def test_loop_tuning_keeps_the_margin_and_with_gyro_rates_it_costs_nothing(tuned, tuned_gyro):
@@ -299,7 +300,7 @@ def test_loop_tuning_keeps_the_margin_and_with_gyro_rates_it_costs_nothing(tuned
     assert res.delay_margin_s == delay_margin(res.gains, CRAZYFLIE_21, GYRO_LOOP)
     assert res.bounds.L_p <= 0.2123
     assert res.bounds.L_p <= tuned.bounds.L_p * (1 + 1e-4)  # the unconstrained optimum, to 1e-4
-    assert res.objective_bounds == ("loop" if loop_bounds_available() else "ideal")
+    assert res.objective_bounds == "ideal"
 
 
 def test_the_default_loop_onboard_has_the_margin_of_the_thesis_gains_for_free(tuned):
@@ -398,7 +399,7 @@ def fake_loop_bounds(monkeypatch):
 
 def test_the_objective_is_the_loops_bounds_when_they_exist(fake_loop_bounds, tuned_gyro):
     assert loop_bounds_available()
-    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP)  # objective "auto"
+    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP)  # objective "auto": the loop's
     assert res.objective_bounds == "loop"
     fake = _FakeLoopBounds.loop_bounds(res.bounds, GYRO_LOOP)
     assert res.objective == pytest.approx(fake.L_p)
@@ -407,8 +408,7 @@ def test_the_objective_is_the_loops_bounds_when_they_exist(fake_loop_bounds, tun
     at_ideal = _FakeLoopBounds.loop_bounds(tuned_gyro.bounds, GYRO_LOOP).L_p
     assert res.objective < at_ideal
     assert res.gains.kw < tuned_gyro.gains.kw
-    ideal = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, objective="ideal")
-    assert ideal.objective_bounds == "ideal" and ideal.gains == tuned_gyro.gains
+    assert tuned_gyro.objective_bounds == "ideal"
 
 
 def test_loop_objective_without_the_module_is_refused_naming_the_field(monkeypatch):
