@@ -1,23 +1,46 @@
 """``quadsafe certify``: Monte Carlo certificate of the tracking bounds along a plan (thesis 5.1.4-5.1.5).
 
     quadsafe certify PLAN.json [--gains GAINS.json] --runs N --seed S --out CERT.json
-                     [--method lie_rk4|rk45] [--plot DIR]
+                     [--ideal] [--method lie_rk4|rk45] [--workers K] [--plot DIR]
 
-Samples N certified initial states (4.62) around the plan's start, simulates the
-closed loop along the plan's trajectory and checks at every recorded step
-||e_p|| <= L_p, ||e_v|| <= L_v, ||kp e_p + kv e_v|| <= L_f, V2(t) <= V2(0) e^(-2 beta t)
-and sqrt(V(t)) <= L(V1(0), V2(0), t), and the assumptions (4.34) and Corollary 3
-along the trajectory (:mod:`quadsafe_ros.validation.monte_carlo`). Prints one line and writes
-CERT.json; ``--plot DIR`` also writes figures like the thesis's 5.4, 5.7 and 5.8.
+Samples N certified initial states (4.62) around the plan's start and simulates them
+along the plan's trajectory.
+
+By default the runs fly **the loop as flown**: the ``loop:`` section of the scenario the plan
+embeds (:class:`~quadsafe_ros.parameters.LoopParams`; zero-order hold at the control rate,
+the latency exact in time, mocap and gyro errors within their bounds, the estimator, and in
+``onboard`` mode the firmware's Lee controller at its own rate:
+:func:`~quadsafe_ros.sim.sampled_loop.simulate_loop`), and every sample is checked against
+||e_p|| <= L_p, ||e_v|| <= L_v, ||kp e_p + kv e_v|| <= L_f and ||e_p(t)|| <=
+position_bound(V1(0), V2(0), t): the loop's bounds (``quadsafe_ros.bounds.loop_bounds``) where
+they exist, else the thesis's (norm_p L(V1(0), V2(0), t) for the last).
+
+``--ideal`` certifies the thesis's loop instead (continuous time, exact state), with the five
+checks of 5.1.4-5.1.5 (adding V2(t) <= V2(0) e^(-2 beta t) and sqrt(V(t)) <= L(V1(0), V2(0), t)).
+Both check the assumptions (4.34) and Corollary 3 along the trajectory
+(:mod:`quadsafe_ros.validation.monte_carlo`). Prints one line (the verdict, the worst ratio
+observed / bound and the conservatism bound / worst observed per check) and writes
+CERT.json, which records the loop; ``--plot DIR`` also writes figures like the thesis's
+5.4, 5.7 and 5.8.
 
 Exit status: 0 certified, 1 not certified (a violation, a failed run, a NaN, a
-broken assumption), 2 bad input.
+broken assumption), 2 bad input (including a loop the bounds cannot cover).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+    from quadsafe_ros.parameters import LoopParams
+    from quadsafe_ros.sim.sampled_loop import OnboardLaw
+    from quadsafe_ros.validation.loop_checks import LoopBoundsLike
+
+LOOP_BOUNDS_MODULE = "quadsafe_ros.bounds.loop_bounds"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,8 +49,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=20, help="closed-loop runs (default 20, as thesis 5.1.4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initial-state sampler (default 0)")
     parser.add_argument("--out", "-o", required=True, help="CERT.json to write")
+    parser.add_argument(
+        "--ideal",
+        action="store_true",
+        help="certify the thesis's ideal loop (continuous time, exact state) instead of the scenario's loop",
+    )
     parser.add_argument("--method", choices=("lie_rk4", "rk45"), default="lie_rk4", help="integrator (default lie_rk4)")
-    parser.add_argument("--dt", type=float, default=0.005, help="lie_rk4 step, s (default 0.005)")
+    parser.add_argument(
+        "--dt", type=float, default=0.005, help="lie_rk4 step (the longest sub-step), s (default 0.005)"
+    )
+    parser.add_argument(
+        "--noise",
+        choices=("uniform", "truncated_normal"),
+        default="uniform",
+        help="how the loop's measurement errors are drawn within their bounds (default uniform)",
+    )
+    parser.add_argument("--pwm", action="store_true", help="offboard: pass each command through the motors' PWM path")
+    parser.add_argument("--workers", type=int, default=1, help="processes per chunk (0: one per CPU; default 1)")
     parser.add_argument("--record-dt", type=float, default=None, help="check interval, s (default 0.05)")
     parser.add_argument("--chunk", type=int, default=250, help="runs simulated together (memory; default 250)")
     parser.add_argument(
@@ -36,6 +74,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", default=None, metavar="DIR", help="write figures 5.4, 5.7, 5.8 as PNG into DIR")
     parser.add_argument("--plot-points", type=int, default=1_000_000, help="points of figure 5.7 (default 10^6)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def firmware_lee_law(bounds: UniformBounds, *, L_p: float | None = None, L_v: float | None = None) -> OnboardLaw:
+    """The firmware's Lee controller (``crazyflie.firmware_gains``) for these gains, as the sampled loop's onboard law.
+
+    ``ctrlLee`` gains from :func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_gains`
+    (refused if its error clamps could act inside L_p, L_v), evaluated by
+    :func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_control` on the firmware's
+    estimate and the full-state setpoint in force (position, velocity, acceleration, the
+    yaw of its attitude and its yaw rate; no jerk, so no other rate feed-forward).
+    """
+    from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
+
+    fw = lee_firmware_gains(bounds.gains, bounds.vehicle, L_p=L_p, L_v=L_v)
+
+    def law(estimate: Any, setpoint: Any) -> tuple[Any, Any]:
+        out = lee_firmware_control(
+            estimate, fw, setpoint.position, setpoint.velocity, setpoint.acceleration, setpoint.yaw, setpoint.yaw_rate
+        )
+        return out.thrust, out.torque
+
+    return law
+
+
+def loop_bounds_for(bounds: UniformBounds, loop: LoopParams) -> LoopBoundsLike | None:
+    """The loop's bounds from ``quadsafe_ros.bounds.loop_bounds`` where that module exists, else None.
+
+    Imported by name so that ``certify`` picks them up as soon as they are part of the package;
+    a loop they cannot cover raises their LoopNotAdmissible (exit status 2).
+    """
+    try:
+        module = importlib.import_module(LOOP_BOUNDS_MODULE)
+    except ModuleNotFoundError as exc:
+        if exc.name != LOOP_BOUNDS_MODULE:
+            raise
+        return None
+    result: LoopBoundsLike = module.loop_bounds(bounds, loop)
+    return result
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,6 +142,18 @@ def run(args: argparse.Namespace) -> int:
         raise QuadsafeError(
             f"{args.plan}: margin {plan.margin:.4f} m is smaller than the certified L_p = {b.L_p:.4f} m"
         )
+    loop = None if args.ideal else scenario.loop
+    checked = None if loop is None else loop_bounds_for(b, loop)
+    if checked is not None and float(checked.L_p) > plan.margin * (1 + 1e-9):
+        raise QuadsafeError(
+            f"{args.plan}: margin {plan.margin:.4f} m is smaller than the loop's L_p = {float(checked.L_p):.4f} m; "
+            "re-plan for the loop (`quadsafe plan`) or certify the thesis's loop with --ideal"
+        )
+    law = None
+    if loop is not None and loop.mode == "onboard":
+        L_p = b.L_p if checked is None else float(checked.L_p)
+        L_v = b.L_v if checked is None else float(checked.L_v)
+        law = firmware_lee_law(b, L_p=L_p, L_v=L_v)
 
     cert = certify(
         plan.trajectory,
@@ -78,6 +166,12 @@ def run(args: argparse.Namespace) -> int:
         chunk=args.chunk,
         t_final=args.t_final,
         progress=not args.no_progress and sys.stderr.isatty(),
+        loop=loop,
+        loop_bounds=checked,
+        onboard_law=law,
+        noise=args.noise,
+        pwm=args.pwm,
+        workers=args.workers,
     )
     doc = cert.to_dict()
     doc["plan"] = str(args.plan)

@@ -31,6 +31,17 @@ ground_contact: the floor
 measurement: the motion-capture system
     MocapMeasurementModel   poses from the true states: noise, latency, dropouts (a seeded Generator)
     MocapSample             one reported pose
+sampled_loop: the loop as flown (issue 11), N runs at once
+    simulate_loop           zero-order hold, exact latency, bounded mocap/gyro errors, the estimator;
+                            offboard (2.23) or onboard (the firmware's controller at its own rate)
+    FullStateTarget         a full-state setpoint as the firmware reads it; full_state_targets
+    OnboardLaw, OffboardLaw the controllers it takes (the firmware's Lee is handed in by the caller)
+    DEFAULT_MAX_STEP        the longest integration sub-step between two events [s]
+loop_measurement: what that loop measures
+    BoundedNoise, GyroModel errors within the declared bounds, one Generator per run
+    BatchVelocityEstimator  the velocity estimator (Kalman + rate low-pass) for N runs
+    NOISE_DISTRIBUTIONS     "uniform", "truncated_normal"
+loop_timeline: the event times of that loop (no public names)
 """
 
 from quadsafe_ros.sim.closed_loop import DEFAULT_RECORD_DT, simulate
@@ -38,9 +49,18 @@ from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
 from quadsafe_ros.sim.ground_contact import GroundContact
 from quadsafe_ros.sim.input_hooks import InputHook, motor_saturation
 from quadsafe_ros.sim.integrators import INTEGRATORS, AccelField, lie_rk4_step
+from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BatchVelocityEstimator, BoundedNoise, GyroModel
 from quadsafe_ros.sim.measurement import MocapMeasurementModel, MocapSample
 from quadsafe_ros.sim.result import SimResult
 from quadsafe_ros.sim.rigid_body import RigidBodySim
+from quadsafe_ros.sim.sampled_loop import (
+    DEFAULT_MAX_STEP,
+    FullStateTarget,
+    OffboardLaw,
+    OnboardLaw,
+    full_state_targets,
+    simulate_loop,
+)
 
 __all__ = [
     # closed_loop
@@ -65,4 +85,16 @@ __all__ = [
     # measurement
     "MocapMeasurementModel",
     "MocapSample",
+    # sampled_loop
+    "simulate_loop",
+    "FullStateTarget",
+    "full_state_targets",
+    "OnboardLaw",
+    "OffboardLaw",
+    "DEFAULT_MAX_STEP",
+    # loop_measurement
+    "BoundedNoise",
+    "GyroModel",
+    "BatchVelocityEstimator",
+    "NOISE_DISTRIBUTIONS",
 ]

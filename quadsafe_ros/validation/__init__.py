@@ -1,14 +1,27 @@
 """Validation (thesis 5.1.4-5.1.5 and the flights): does the guarantee hold where it is claimed?
 
 Monte Carlo certificate (:mod:`~quadsafe_ros.validation.monte_carlo`)
-    certify, Certificate, CertificateSeries   runs from the certified initial set along a plan,
-                                              every sample checked against L_p, L_v, L_f, L(t)
-    check_assumptions, AssumptionReport, CHECKS   the theorem's hypotheses on the trajectory
+    certify                                   runs from the certified initial set along a plan,
+                                              every sample checked against L_p, L_v, L_f, L(t);
+                                              the thesis's ideal loop, or the loop as flown (``loop``)
+The certificate's record (:mod:`~quadsafe_ros.validation.certificate`)
+    Certificate, CertificateSeries, CheckedBounds   per-run ratios, worst ratio and conservatism, CERT.json
+    check_assumptions, AssumptionReport, CHECKS     the theorem's hypotheses on the trajectory
+The checks of the loop as flown (:mod:`~quadsafe_ros.validation.loop_checks`)
+    LoopBoundsLike, IdealLoopBounds, LOOP_CHECKS    what a loop certificate checks against
 Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdict`)
     summarize, MissionSummary, Mission, FlightLog, format_summary, box_distances
                                               reach-avoid verdict of any recorded flight (SIL or hardware)
 """
 
+from quadsafe_ros.validation.certificate import (
+    CHECKS,
+    AssumptionReport,
+    Certificate,
+    CertificateSeries,
+    CheckedBounds,
+    check_assumptions,
+)
 from quadsafe_ros.validation.flight_verdict import (
     FlightLog,
     Mission,
@@ -17,20 +30,18 @@ from quadsafe_ros.validation.flight_verdict import (
     format_summary,
     summarize,
 )
-from quadsafe_ros.validation.monte_carlo import (
-    CHECKS,
-    AssumptionReport,
-    Certificate,
-    CertificateSeries,
-    certify,
-    check_assumptions,
-)
+from quadsafe_ros.validation.loop_checks import LOOP_CHECKS, IdealLoopBounds, LoopBoundsLike
+from quadsafe_ros.validation.monte_carlo import certify
 
 __all__ = [
     "CHECKS",
     "AssumptionReport",
     "Certificate",
     "CertificateSeries",
+    "CheckedBounds",
+    "IdealLoopBounds",
+    "LOOP_CHECKS",
+    "LoopBoundsLike",
     "FlightLog",
     "Mission",
     "MissionSummary",

@@ -45,6 +45,15 @@ the certificate is certified only if every run is, the initial states meet
 (4.62), the assumptions hold and the bounds are finite. NaN anywhere is a
 failure, never a pass.
 
+**The loop as flown** (``loop``, issue 11): the runs fly the sampled, delayed, noisy loop
+that a :class:`~quadsafe_ros.parameters.LoopParams` declares
+(:func:`~quadsafe_ros.sim.sampled_loop.simulate_loop`), and every sample is checked against
+the bounds the caller supplies, :mod:`~quadsafe_ros.validation.loop_checks` (L_p, L_v, L_f
+and a time-varying position bound; the thesis's by default). There is no nominal run: its
+errors would be the loop's, not numerical error, and against bounds of about 0.2 the floor is
+a few ulps. Per check the certificate reports the worst observed / bound ratio and the
+conservatism bound / worst observed, and records the loop.
+
 Runs are simulated in chunks of ``chunk`` (memory: about 35 float64 per run and
 record, i.e. 0.2 GB for 250 runs of the seed's 146 s mission at record_dt = 0.05 s);
 only per-run figures and, for the plots, the norms of the first ``keep_series``
@@ -56,258 +65,53 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from quadsafe_ros.bounds.initial_set import (
-    InitialSetMargins,
     initial_set_margins,
     nominal_initial_state,
     sample_certified_initial_states,
 )
 from quadsafe_ros.bounds.lyapunov import V1_from_arrays, V2_from_arrays
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.parameters import LoopParams
 from quadsafe_ros.sim.closed_loop import simulate
 from quadsafe_ros.sim.integrators import INTEGRATORS
 from quadsafe_ros.sim.result import SimResult
+from quadsafe_ros.sim.sampled_loop import OnboardLaw, simulate_loop
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
+from quadsafe_ros.validation.certificate import (
+    CHECK_TEXT,
+    CHECKS,
+    AssumptionReport,
+    Certificate,
+    CertificateSeries,
+    CheckedBounds,
+    _fmt,
+    check_assumptions,
+)
+from quadsafe_ros.validation.loop_checks import (
+    LOOP_CHECK_TEXT,
+    LOOP_CHECKS,
+    IdealLoopBounds,
+    LoopBoundsLike,
+    LoopChunkResult,
+    RatioTable,
+    check_loop_chunk,
+    ratio_table,
+)
 from quadsafe_ros.values import Array
 
 __all__ = ["CHECKS", "AssumptionReport", "Certificate", "CertificateSeries", "check_assumptions", "certify"]
 
-CHECKS = ("e_p", "e_v", "f", "V2", "V")
-CHECK_TEXT = {
-    "e_p": "||e_p|| <= L_p (4.58)",
-    "e_v": "||e_v|| <= L_v (4.59)",
-    "f": "||kp e_p + kv e_v|| <= L_f (4.60)",
-    "V2": "V2(t) <= V2(0) exp(-2 beta t) (4.47)",
-    "V": "sqrt(V(t)) <= L(V1(0), V2(0), t) (4.48)",
-}
 _EPS = float(np.finfo(float).eps)
-
-
-# ---------------------------------------------------------------------------
-# Assumptions along the trajectory
-# ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class AssumptionReport:
-    """(4.34) and Corollary 3's condition m p_dd3 > L_f - m g, sampled along the trajectory.
-
-    ``a_ratio`` is max_t max_i |g e3 + p_dd(t)|_i / a_max_i (<= 1 holds) at ``a_time``;
-    ``thrust_margin`` is min_t (m p_dd3(t) - (L_f - m g)) in newtons (> 0 holds) at ``thrust_time``.
-    """
-
-    a_ratio: float
-    a_time: float
-    thrust_margin: float
-    thrust_time: float
-    samples: int
-
-    @property
-    def a_max_ok(self) -> bool:
-        return math.isfinite(self.a_ratio) and self.a_ratio <= 1.0 + 1e-12
-
-    @property
-    def well_defined_ok(self) -> bool:
-        return math.isfinite(self.thrust_margin) and self.thrust_margin > 0.0
-
-    @property
-    def ok(self) -> bool:
-        return self.a_max_ok and self.well_defined_ok
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "a_max_ok": self.a_max_ok,
-            "a_ratio": _json_num(self.a_ratio),
-            "a_time": self.a_time,
-            "well_defined_ok": self.well_defined_ok,
-            "thrust_margin_N": _json_num(self.thrust_margin),
-            "thrust_time": self.thrust_time,
-            "samples": self.samples,
-        }
-
-
-def check_assumptions(
-    trajectory: DesiredTrajectory, bounds: UniformBounds, t_final: float | None = None
-) -> AssumptionReport:
-    """Check (4.34) and m p_dd3 > L_f - m g on a fine grid of [0, t_final]."""
-    T = float(trajectory.duration if t_final is None else t_final)
-    n = max(2001, math.ceil(T / 0.005) + 1)
-    t = np.linspace(0.0, T, n)
-    a = trajectory.flat_output(t).a
-    g = bounds.vehicle.gravity
-    m = bounds.vehicle.mass
-    a_max = np.asarray(bounds.a_max, dtype=float)
-    total = a + np.array([0.0, 0.0, g])
-    ratio = np.abs(total) / a_max
-    worst = np.nanmax(ratio, axis=1) if np.all(np.isfinite(ratio)) else np.full(n, np.nan)
-    k = int(np.nanargmax(worst)) if np.any(np.isfinite(worst)) else 0
-    margin = m * a[:, 2] - (bounds.L_f - m * g)
-    j = int(np.nanargmin(margin)) if np.any(np.isfinite(margin)) else 0
-    a_ratio = float(worst[k]) if np.all(np.isfinite(worst)) else math.nan
-    thrust = float(margin[j]) if np.all(np.isfinite(margin)) else math.nan
-    return AssumptionReport(a_ratio, float(t[k]), thrust, float(t[j]), n)
-
-
-# ---------------------------------------------------------------------------
-# The certificate
-# ---------------------------------------------------------------------------
-
-
-@dataclass
-class CertificateSeries:
-    """||e_p||, ||e_v|| (T, K) of the first K runs over the record times t (T,), for Figure 5.8."""
-
-    t: Array
-    e_p: Array
-    e_v: Array
-
-
-@dataclass
-class Certificate:
-    """Per-run results of :func:`certify`; arrays have one row per run (N) and one column per check (5)."""
-
-    certified: bool
-    reasons: list[str]
-    bounds: UniformBounds
-    worst_ratio: Array  # (N, 5) max over t > 0 of observed / (bound (1 + rtol) + floor); NaN if any NaN
-    worst_time: Array  # (N, 5) time of the worst ratio
-    violations: NDArray[np.int64]  # (N, 5) steps with ratio > 1
-    nonfinite_steps: NDArray[np.int64]  # (N,) steps with a NaN or inf in any check
-    floors: Array  # (N, 5) the numerical floor used per run and check
-    failed: NDArray[np.bool_]  # (N,) failed in the simulator (e.g. controller singularity)
-    failure_message: list[str | None]
-    initial: InitialSetMargins  # Psi(0), e_w energy(0), V1(0) and their (4.62) thresholds
-    V2_0: Array  # (N,)
-    assumptions: AssumptionReport
-    draws: int
-    accepted: int
-    seed: int
-    method: str
-    dt: float | None
-    record_dt: float
-    rtol: float
-    floor_factor: float
-    duration: float
-    records: int
-    wall_time_s: float
-    series: CertificateSeries | None = None
-    stats: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def runs(self) -> int:
-        return int(self.worst_ratio.shape[0])
-
-    @property
-    def run_ok(self) -> NDArray[np.bool_]:
-        finite = np.all(np.isfinite(self.worst_ratio), axis=1)
-        return np.asarray(finite & (self.violations.sum(axis=1) == 0) & (self.nonfinite_steps == 0) & ~self.failed)
-
-    def worst(self) -> dict[str, float]:
-        """Worst ratio over all runs per check (NaN if any is NaN)."""
-        return {c: float(np.max(self.worst_ratio[:, i])) for i, c in enumerate(CHECKS)}
-
-    def summary(self) -> str:
-        """One line: verdict, runs, worst ratios, violations."""
-        w = self.worst()
-        head = "CERTIFIED" if self.certified else "NOT CERTIFIED"
-        ratios = ", ".join(f"{c} {_fmt(w[c])}" for c in CHECKS)
-        n_bad = int(np.count_nonzero(~self.run_ok))
-        text = (
-            f"{head}: {self.runs - n_bad}/{self.runs} runs within every bound over {self.duration:.1f} s "
-            f"({self.method}); worst observed/bound: {ratios}; violations {int(self.violations.sum())}; "
-            f"L_p {self.bounds.L_p:.4f} m, L_v {self.bounds.L_v:.4f} m/s; {self.wall_time_s:.1f} s"
-        )
-        if not self.certified:
-            text += "; " + "; ".join(self.reasons[:3]) + (" ..." if len(self.reasons) > 3 else "")
-        return text
-
-    def to_dict(self) -> dict[str, Any]:
-        """CERT.json: the verdict, the bounds, the settings and a row per run (NaN written as null)."""
-        b = self.bounds
-        rows = []
-        for i in range(self.runs):
-            rows.append(
-                {
-                    "run": i,
-                    "ok": bool(self.run_ok[i]),
-                    "worst_ratio": {c: _json_num(self.worst_ratio[i, k]) for k, c in enumerate(CHECKS)},
-                    "worst_time": {c: _json_num(self.worst_time[i, k]) for k, c in enumerate(CHECKS)},
-                    "violations": {c: int(self.violations[i, k]) for k, c in enumerate(CHECKS)},
-                    "nonfinite_steps": int(self.nonfinite_steps[i]),
-                    "floor": {c: _json_num(self.floors[i, k]) for k, c in enumerate(CHECKS)},
-                    "failed": bool(self.failed[i]),
-                    "failure": self.failure_message[i],
-                    "Psi_0": _json_num(self.initial.psi[i]),
-                    "ew_energy_0": _json_num(self.initial.ew_energy[i]),
-                    "V1_0": _json_num(self.initial.V1[i]),
-                    "V2_0": _json_num(self.V2_0[i]),
-                }
-            )
-        return {
-            "format": "quadsafe-certificate",
-            "version": 1,
-            "certified": self.certified,
-            "reasons": list(self.reasons),
-            "summary": self.summary(),
-            "checks": dict(CHECK_TEXT),
-            "worst_ratio": {k: _json_num(v) for k, v in self.worst().items()},
-            "violations": {c: int(self.violations[:, k].sum()) for k, c in enumerate(CHECKS)},
-            "runs": self.runs,
-            "runs_ok": int(np.count_nonzero(self.run_ok)),
-            "bounds": {k: _json_num(v) for k, v in b.to_dict().items()},
-            "gains": b.gains.to_dict(),
-            "gamma1": b.gamma1,
-            "gamma2": b.gamma2,
-            "vehicle": {
-                "name": b.vehicle.name,
-                "mass": b.vehicle.mass,
-                "inertia": [list(r) for r in b.vehicle.inertia],
-            },
-            "a_max": list(b.a_max),
-            "initial_set_params": {
-                "psi_bar": b.initial_set.psi_bar,
-                "alpha_psi": b.initial_set.alpha_psi,
-                "V1_bar": b.initial_set.V1_bar,
-            },
-            "initial_set": {
-                "psi_max": self.initial.psi_max,
-                "ew_energy_max": self.initial.ew_energy_max,
-                "V1_max": self.initial.V1_max,
-                "all_meet_4_62": bool(np.all(self.initial.ok)),
-                "draws": self.draws,
-                "accepted": self.accepted,
-            },
-            "assumptions": self.assumptions.to_dict(),
-            "settings": {
-                "seed": self.seed,
-                "method": self.method,
-                "dt": self.dt,
-                "record_dt": self.record_dt,
-                "rtol": self.rtol,
-                "floor_factor": self.floor_factor,
-                "duration": self.duration,
-                "records": self.records,
-            },
-            "wall_time_s": self.wall_time_s,
-            "per_run": rows,
-        }
-
-
-def _json_num(x: Any) -> float | None:
-    v = float(x)
-    return v if math.isfinite(v) else None
-
-
-def _fmt(x: float) -> str:
-    return "nan" if not math.isfinite(x) else f"{x:.3g}"
 
 
 def _norm(a: Array) -> Array:
@@ -316,10 +120,7 @@ def _norm(a: Array) -> Array:
 
 @dataclass
 class _ChunkResult:
-    worst: Array
-    when: Array
-    violations: NDArray[np.int64]
-    nonfinite: NDArray[np.int64]
+    table: RatioTable
     floors: Array
     failed: NDArray[np.bool_]
     messages: list[str | None]
@@ -377,32 +178,9 @@ def _check_chunk(sim: SimResult, bounds: UniformBounds, rtol: float, factor: flo
     b4 = y0[None, :] * np.exp(-2.0 * bounds.beta * t)[:, None]
     b5 = bounds.L(x0[None, :], y0[None, :], t[:, None])
     floors = _floors(sim, bounds, factor)
-    observed = (ep, ev, ff, v2, sqrt_v)
-    limits = (bounds.L_p, bounds.L_v, bounds.L_f, b4, b5)
-    n = ep.shape[1]
-    worst = np.empty((n, len(CHECKS)))
-    when = np.empty((n, len(CHECKS)))
-    viol = np.zeros((n, len(CHECKS)), dtype=np.int64)
-    bad_steps = np.zeros((t.shape[0], n), dtype=bool)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for k, (obs, lim) in enumerate(zip(observed, limits, strict=True)):
-            allowed = np.asarray(lim) * (1.0 + rtol) + floors[None, :, k]
-            ratio = obs / allowed
-            fin = np.isfinite(ratio)
-            bad_steps |= ~fin
-            viol[:, k] = np.count_nonzero(fin & (ratio > 1.0), axis=0)
-            r = np.where(fin, ratio, -np.inf)
-            # Report the worst over t > 0: at t = 0 the decay bounds (4.47)-(4.48) are tight by
-            # construction (V2(0) <= V2(0)), which says nothing. Violations count every record.
-            idx = np.argmax(r[1:], axis=0) + 1 if r.shape[0] > 1 else np.argmax(r, axis=0)
-            worst[:, k] = np.where(np.all(fin, axis=0), r[idx, np.arange(n)], np.nan)
-            when[:, k] = t[idx]
-    nonfinite_steps = np.count_nonzero(bad_steps, axis=0).astype(np.int64)
+    table = ratio_table(t, (ep, ev, ff, v2, sqrt_v), (bounds.L_p, bounds.L_v, bounds.L_f, b4, b5), floors, rtol)
     return _ChunkResult(
-        worst=worst,
-        when=when,
-        violations=viol,
-        nonfinite=nonfinite_steps,
+        table=table,
         floors=floors,
         failed=np.asarray(sim.failed[1:], dtype=bool),
         messages=list(sim.failure_message[1:]),
@@ -413,6 +191,10 @@ def _check_chunk(sim: SimResult, bounds: UniformBounds, rtol: float, factor: flo
     )
 
 
+def _loop_chunk(part: LoopChunkResult) -> _ChunkResult:
+    return _ChunkResult(part.table, part.floors, part.failed, part.messages, part.t, part.ep, part.ev, True)
+
+
 def _stack(nominal: QuadState, states: QuadState) -> QuadState:
     return QuadState(
         np.concatenate([nominal.p, states.p]),
@@ -420,6 +202,11 @@ def _stack(nominal: QuadState, states: QuadState) -> QuadState:
         np.concatenate([nominal.R, states.R]),
         np.concatenate([nominal.w, states.w]),
     )
+
+
+def _loop_generators(seed: int, runs: int) -> list[np.random.Generator]:
+    """One Generator per run for the loop's measurement errors, independent of the initial-state sampler's."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence([int(seed) & (2**63 - 1), 1]).spawn(runs)]
 
 
 def certify(
@@ -439,14 +226,28 @@ def certify(
     keep_series: int = 20,
     progress: bool = False,
     on_chunk: Callable[[int, int], None] | None = None,
+    loop: LoopParams | None = None,
+    loop_bounds: LoopBoundsLike | None = None,
+    onboard_law: OnboardLaw | None = None,
+    noise: str = "uniform",
+    estimator: VelocityEstimatorParams | None = None,
+    pwm: bool = False,
+    workers: int = 1,
 ) -> Certificate:
     """Simulate ``runs`` closed-loop runs from certified initial states and check the bounds (module docstring).
 
     ``seed`` seeds the initial-state sampler (numpy Generator); ``method``, ``dt``,
     ``record_dt`` and ``attitude`` go to the simulator; ``t_final`` defaults to the
     trajectory's duration. ``progress`` shows tqdm bars (runs done, and simulated time of the
-    chunk in flight); ``on_chunk(done,
-    total)`` is called after every chunk.
+    chunk in flight); ``on_chunk(done, total)`` is called after every chunk.
+
+    ``loop`` None certifies the thesis's ideal loop (:data:`CHECKS`). With a ``loop`` the runs
+    fly it (:func:`~quadsafe_ros.sim.sampled_loop.simulate_loop`: ``onboard_law``, ``noise``,
+    ``estimator``, ``pwm`` go there, ``dt`` is its longest sub-step, ``method`` must be
+    "lie_rk4"; the measurement errors come from one Generator per run seeded by ``seed``, so
+    neither ``chunk`` nor ``workers`` changes a run) and every sample is checked against
+    ``loop_bounds`` (:data:`~quadsafe_ros.validation.loop_checks.LOOP_CHECKS`; default the
+    ideal bounds, :class:`~quadsafe_ros.validation.loop_checks.IdealLoopBounds`).
     """
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
         raise ParameterError("runs", f"must be an integer >= 1, got {runs!r}")
@@ -461,16 +262,33 @@ def certify(
             raise ParameterError(name, f"must be finite and >= 0, got {val}")
     if not isinstance(trajectory, DesiredTrajectory):
         raise ParameterError("trajectory", "must implement DesiredTrajectory (duration and flat_output(t))")
+    if loop is not None:
+        if not isinstance(loop, LoopParams):
+            raise ParameterError("loop", f"must be LoopParams or None, got {type(loop).__name__}")
+        if method != "lie_rk4":
+            raise ParameterError("method", f"the loop as flown is integrated with lie_rk4 only, got {method!r}")
+        if loop_bounds is not None and not isinstance(loop_bounds, LoopBoundsLike):
+            raise ParameterError("loop_bounds", "must have L_p, L_v, L_f and position_bound(x, y, t)")
+    elif loop_bounds is not None:
+        raise ParameterError("loop_bounds", "needs a loop: the ideal certificate checks the thesis's bounds")
     wall0 = time.perf_counter()
     T = float(trajectory.duration if t_final is None else t_final)
     if not (math.isfinite(T) and T > 0.0):
         raise ParameterError("t_final", f"must be finite and > 0, got {T}")
+    checked: LoopBoundsLike | None = None
+    if loop is not None:
+        checked = IdealLoopBounds(bounds) if loop_bounds is None else loop_bounds
+    L_f = None if checked is None else float(checked.L_f)
 
     reasons: list[str] = []
     for name, value in bounds.to_dict().items():
         if not math.isfinite(value):
             reasons.append(f"bound {name} is not finite")
-    assumptions = check_assumptions(trajectory, bounds, T)
+    if checked is not None:
+        for name in ("L_p", "L_v", "L_f"):
+            if not math.isfinite(float(getattr(checked, name))):
+                reasons.append(f"loop bound {name} is not finite")
+    assumptions = check_assumptions(trajectory, bounds, T, L_f=L_f)
     if not assumptions.a_max_ok:
         reasons.append(
             f"assumption (4.34) fails: |g e3 + p_dd| reaches {_fmt(assumptions.a_ratio)} x a_max at t = {assumptions.a_time:.2f} s"
@@ -482,8 +300,13 @@ def certify(
 
     rng = np.random.default_rng(int(seed))
     sample = sample_certified_initial_states(trajectory, bounds, int(runs), rng, attitude=attitude)
+    margins = initial_set_margins(sample.errors, bounds)
+    v2_0 = V2_from_arrays(
+        sample.errors.e_R, sample.errors.e_w, sample.errors.Psi, bounds.vehicle.J, bounds.gains.kR, bounds.c2
+    )
     desired0 = trajectory.flat_output(np.array([0.0]))
     nominal, _, _ = nominal_initial_state(desired0, bounds, attitude)
+    loop_rngs = _loop_generators(int(seed), int(runs)) if loop is not None else []
 
     bar = None
     if progress:
@@ -496,21 +319,42 @@ def certify(
     try:
         for start in range(0, int(runs), int(chunk)):
             stop = min(int(runs), start + int(chunk))
-            x0 = _stack(nominal, sample.states[start:stop])
-            sim = simulate(
-                x0,
-                trajectory,
-                bounds.gains,
-                bounds.vehicle,
-                t_final=T,
-                method=method,
-                dt=dt,
-                record_dt=record_dt,
-                attitude=attitude,
-                progress=progress,
-            )
             keep = min(keep_left, stop - start)
-            parts.append(_check_chunk(sim, bounds, rtol, floor_factor, keep))
+            if loop is None:
+                sim = simulate(
+                    _stack(nominal, sample.states[start:stop]),
+                    trajectory,
+                    bounds.gains,
+                    bounds.vehicle,
+                    t_final=T,
+                    method=method,
+                    dt=dt,
+                    record_dt=record_dt,
+                    attitude=attitude,
+                    progress=progress,
+                    workers=workers,
+                )
+                parts.append(_check_chunk(sim, bounds, rtol, floor_factor, keep))
+            else:
+                assert checked is not None
+                sim = simulate_loop(
+                    sample.states[start:stop],
+                    trajectory,
+                    bounds.gains,
+                    bounds.vehicle,
+                    loop,
+                    rng=loop_rngs[start:stop],
+                    t_final=T,
+                    max_step=dt,
+                    record_dt=record_dt,
+                    estimator=estimator,
+                    noise=noise,
+                    onboard_law=onboard_law,
+                    pwm=pwm,
+                    attitude=attitude,
+                    workers=workers,
+                )
+                parts.append(_loop_chunk(check_loop_chunk(sim, checked, bounds, v2_0[start:stop], rtol, keep)))
             keep_left -= keep
             sim_stats.append({"runs": stop - start, "wall_time_s": sim.wall_time, **sim.stats})
             del sim
@@ -522,20 +366,19 @@ def certify(
         if bar is not None:
             bar.close()
 
-    worst = np.concatenate([p.worst for p in parts])
-    when = np.concatenate([p.when for p in parts])
-    viol = np.concatenate([p.violations for p in parts])
-    nonfinite = np.concatenate([p.nonfinite for p in parts])
+    checks = CHECKS if loop is None else LOOP_CHECKS
+    texts = CHECK_TEXT if loop is None else LOOP_CHECK_TEXT
+    worst = np.concatenate([p.table.worst for p in parts])
+    when = np.concatenate([p.table.when for p in parts])
+    value = np.concatenate([p.table.value for p in parts])
+    viol = np.concatenate([p.table.violations for p in parts])
+    nonfinite = np.concatenate([p.table.nonfinite for p in parts])
     floors = np.concatenate([p.floors for p in parts])
     failed = np.concatenate([p.failed for p in parts])
     messages = [m for p in parts for m in p.messages]
     t_rec = parts[0].t
     series = CertificateSeries(
         t=t_rec, e_p=np.concatenate([p.ep for p in parts], axis=1), e_v=np.concatenate([p.ev for p in parts], axis=1)
-    )
-    margins = initial_set_margins(sample.errors, bounds)
-    v2_0 = V2_from_arrays(
-        sample.errors.e_R, sample.errors.e_w, sample.errors.Psi, bounds.vehicle.J, bounds.gains.kR, bounds.c2
     )
 
     if not np.all(margins.ok):
@@ -547,12 +390,12 @@ def certify(
         reasons.append(f"{int(failed.sum())} runs failed in the simulator (run {first}: {messages[first]})")
     if np.any(nonfinite):
         reasons.append(f"{int(np.count_nonzero(nonfinite))} runs have non-finite values")
-    for k, c in enumerate(CHECKS):
+    for k, c in enumerate(checks):
         n_bad = int(np.count_nonzero(viol[:, k]))
         if n_bad:
             i = int(np.argmax(np.where(np.isfinite(worst[:, k]), worst[:, k], -np.inf)))
             reasons.append(
-                f"{CHECK_TEXT[c]} violated in {n_bad} runs (worst: run {i}, ratio {_fmt(worst[i, k])} at t = {when[i, k]:.2f} s)"
+                f"{texts[c]} violated in {n_bad} runs (worst: run {i}, ratio {_fmt(worst[i, k])} at t = {when[i, k]:.2f} s)"
             )
     if not np.all(np.isfinite(worst)) and not np.any(nonfinite):
         reasons.append("a worst ratio is not finite")
@@ -575,7 +418,7 @@ def certify(
         draws=sample.draws,
         accepted=sample.accepted,
         seed=int(seed),
-        method=method,
+        method=method if loop is None else f"{method}, sampled loop",
         dt=dt if method == "lie_rk4" else None,
         record_dt=float(t_rec[1] - t_rec[0]) if t_rec.shape[0] > 1 else T,
         rtol=rtol,
@@ -585,4 +428,16 @@ def certify(
         wall_time_s=time.perf_counter() - wall0,
         series=series,
         stats={"chunks": sim_stats},
+        checks=checks,
+        check_text=dict(texts),
+        loop=loop,
+        checked=None
+        if checked is None
+        else CheckedBounds(
+            "ideal" if isinstance(checked, IdealLoopBounds) else "loop",
+            float(checked.L_p),
+            float(checked.L_v),
+            float(checked.L_f),
+        ),
+        worst_value=value,
     )
