@@ -10,6 +10,7 @@ import pytest
 from quadsafe_ros.cli import main
 from quadsafe_ros.files.gains_file import load_gains
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21
+from quadsafe_ros.parameters import LoopParams, to_dict
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +74,7 @@ def test_certify_a_plan_writes_cert_and_plots(workdir, gains_path, plan_path, ca
             str(cert),
             "--t-final",
             "3",
+            "--ideal",
             "--plot",
             str(plots),
             "--plot-points",
@@ -85,9 +87,27 @@ def test_certify_a_plan_writes_cert_and_plots(workdir, gains_path, plan_path, ca
     doc = json.loads(cert.read_text())
     assert doc["certified"] is True and doc["runs"] == 3 and doc["settings"]["seed"] == 2
     assert doc["margin"] >= doc["bounds"]["L_p"]
+    assert doc["loop"] is None and list(doc["checks"]) == ["e_p", "e_v", "f", "V2", "V"]
     for name in ("fig_5_4_initial_points.png", "fig_5_7_initial_set.png", "fig_5_8_errors.png"):
         png = plots / name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_certify_flies_the_loop_of_the_plans_scenario_by_default(workdir, plan_path, capsys):
+    cert = workdir / "CERT_LOOP.json"
+    rc = main(["certify", str(plan_path), "--runs", "2", "--t-final", "2", "--out", str(cert), "--workers", "2"])
+    out = capsys.readouterr().out
+    doc = json.loads(cert.read_text())
+    assert rc == (0 if doc["certified"] else 1), out
+    # the seed_5m scenario declares no loop: the defaults, a Crazyflie lab (onboard, 100 Hz, 20 ms, gyro)
+    assert doc["loop"] == to_dict(LoopParams())
+    assert list(doc["checks"]) == ["e_p", "e_v", "f", "p(t)"]
+    line = out.splitlines()[0]
+    assert "onboard 100 Hz, 20 ms, 0.5 mm + 2 mrad, gyro rates" in line
+    assert "worst observed/bound: e_p " in line and "conservatism bound/worst: e_p " in line
+    assert doc["conservatism"]["e_p"] == pytest.approx(1.0 / doc["worst_ratio"]["e_p"])
+    # the tuned gains, flown onboard, stay well inside the thesis's L_p
+    assert doc["worst_ratio"]["e_p"] < 1.0 and doc["violations"]["e_p"] == 0
 
 
 def test_certify_refuses_gains_the_plan_was_not_made_for(workdir, plan_path, capsys):
