@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 
 from quadsafe_ros.bounds.initial_set import classify_position_errors
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+from quadsafe_ros.validation.certificate import loop_text
 from quadsafe_ros.validation.monte_carlo import Certificate
 
 __all__ = ["plot_initial_points", "plot_initial_set", "plot_errors", "save_certificate_plots"]
@@ -84,11 +85,11 @@ def plot_initial_set(
 
 
 def plot_errors(cert: Certificate, *, t_show: float | None = 13.0) -> Figure:
-    """Figure 5.8: ||e_p||, ||e_v|| of the kept runs against L_p, L_v (first ``t_show`` s; None: all)."""
+    """Figure 5.8: ||e_p||, ||e_v|| of the kept runs against the L_p, L_v checked (first ``t_show`` s; None: all)."""
     if cert.series is None or cert.series.e_p.shape[1] == 0:
         raise ValueError("the certificate kept no time series (keep_series = 0)")
     s = cert.series
-    b = cert.bounds
+    b = cert.checked_bounds
     fig = Figure(figsize=(9, 6), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     shown = s.t <= (t_show if t_show is not None else np.inf)
@@ -105,8 +106,10 @@ def plot_errors(cert: Certificate, *, t_show: float | None = 13.0) -> Figure:
     axes[1].set_xlabel("t (s)")
     verdict = "certified" if cert.certified else "NOT certified"
     fig.suptitle(
-        f"{s.e_p.shape[1]} of {cert.runs} runs ({cert.method}), {verdict}; "
-        f"worst ||e_p||/L_p = {cert.worst()['e_p']:.3f}" + (f", first {t_show:g} s shown" if t_show else "")
+        f"{s.e_p.shape[1]} of {cert.runs} runs, {verdict}; "
+        f"worst ||e_p||/L_p = {cert.worst()['e_p']:.3f}"
+        + (f", first {t_show:g} s shown" if t_show else "")
+        + f"\n{loop_text(cert.loop)} ({cert.method}), {b.kind} bounds"
     )
     return fig
 
