@@ -314,6 +314,9 @@ class _LoopRun:
         self.tau = np.zeros((n, 3))
         self.err_max = {"p": 0.0, "v": 0.0, "R": 0.0, "w": 0.0}
         self.steps = 0
+        self.ticks = 0
+        # estimation errors are noted at every control instant: every k-th tick onboard
+        self.note_every = max(1, round(loop.firmware_rate / loop.control_rate))
 
     # ------------------------------------------------------------------ helpers
 
@@ -327,7 +330,7 @@ class _LoopRun:
         R_prev = s.R @ exp_so3(-period * s.w)
         self.estimator.start(first_update - period, s.p - period * s.v, s.v, R_prev, s.w, period=period)
         self.last_R = s.R.copy()
-        self.att_err = np.zeros((self.n, 3))
+        self.att_err = np.tile(np.eye(3), (self.n, 1, 1))  # exp(hat(n)) of the last pose's attitude error
 
     def _take_pose(self) -> tuple[Array, Array, Array]:
         s = self.state
@@ -488,14 +491,16 @@ class _LoopRun:
         if i >= 0:
             p_m, n_R = pending.pop(i)
             self.estimator.update(t, p_m)
-            self.att_err = n_R
+            self.att_err = exp_so3(n_R)
 
     def _tick(self, t: float, setpoint: FullStateTarget) -> None:
         assert self.job.onboard_law is not None
         s = self.state
         p, v = self.estimator.predict(t)
-        est = QuadState(p, v, s.R @ exp_so3(self.att_err), self.gyro.read(s.w))
-        self._note_errors(est)
+        est = QuadState(p, v, s.R @ self.att_err, self.gyro.read(s.w))
+        self.ticks += 1
+        if self.ticks % self.note_every == 1 or self.note_every == 1:
+            self._note_errors(est)
         f, tau = self.job.onboard_law(est, setpoint)
         self.f, self.tau = self._law_output(t, f, tau, "onboard_law")
 
