@@ -143,6 +143,18 @@ def _control(
 # --------------------------------------------------------------------------- simulate
 
 
+def _check_problem(initial: Any, trajectory: Any, gains: Any, vehicle: Any) -> QuadState:
+    """The validated initial batch; refuses a trajectory, gains or vehicle of the wrong kind, naming it."""
+    x0 = _check_initial(initial)
+    if not isinstance(trajectory, DesiredTrajectory):
+        raise ParameterError("trajectory", "must implement DesiredTrajectory (duration and flat_output(t))")
+    if not isinstance(gains, ControlGains):
+        raise ParameterError("gains", f"must be ControlGains, got {type(gains).__name__}")
+    if not isinstance(vehicle, VehicleParams):
+        raise ParameterError("vehicle", f"must be VehicleParams, got {type(vehicle).__name__}")
+    return x0
+
+
 def simulate(
     initial: QuadState,
     trajectory: DesiredTrajectory,
@@ -175,13 +187,7 @@ def simulate(
     group has its own step control). See the module docstring for the
     integrators and failures.
     """
-    x0 = _check_initial(initial)
-    if not isinstance(trajectory, DesiredTrajectory):
-        raise ParameterError("trajectory", "must implement DesiredTrajectory (duration and flat_output(t))")
-    if not isinstance(gains, ControlGains):
-        raise ParameterError("gains", f"must be ControlGains, got {type(gains).__name__}")
-    if not isinstance(vehicle, VehicleParams):
-        raise ParameterError("vehicle", f"must be VehicleParams, got {type(vehicle).__name__}")
+    x0 = _check_problem(initial, trajectory, gains, vehicle)
     if method not in INTEGRATORS:
         raise ParameterError("method", f"must be one of {', '.join(INTEGRATORS)}, got {method!r}")
     tf = finite_number("t_final", trajectory.duration if t_final is None else t_final, positive=True)

@@ -79,9 +79,9 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import LoopParams, to_dict
 from quadsafe_ros.sim.batch import _run_parallel
-from quadsafe_ros.sim.closed_loop import _control, _RunsFailedError
+from quadsafe_ros.sim.closed_loop import _check_problem, _control, _RunsFailedError
 from quadsafe_ros.sim.input_hooks import _saturate
-from quadsafe_ros.sim.integrators import _check_initial, _nonfinite_rows, lie_rk4_step
+from quadsafe_ros.sim.integrators import _nonfinite_rows, lie_rk4_step
 from quadsafe_ros.sim.loop_measurement import (
     NOISE_DISTRIBUTIONS,
     BatchVelocityEstimator,
@@ -219,13 +219,7 @@ def simulate_loop(
     ``attitude`` selects R_d of the geometric controller and of the recorded errors.
     Deterministic for given generators.
     """
-    x0 = _check_initial(initial)
-    if not isinstance(trajectory, DesiredTrajectory):
-        raise ParameterError("trajectory", "must implement DesiredTrajectory (duration and flat_output(t))")
-    if not isinstance(gains, ControlGains):
-        raise ParameterError("gains", f"must be ControlGains, got {type(gains).__name__}")
-    if not isinstance(vehicle, VehicleParams):
-        raise ParameterError("vehicle", f"must be VehicleParams, got {type(vehicle).__name__}")
+    x0 = _check_problem(initial, trajectory, gains, vehicle)
     if not isinstance(loop, LoopParams):
         raise ParameterError("loop", f"must be LoopParams, got {type(loop).__name__}")
     if loop.mode == "onboard":

@@ -109,8 +109,8 @@ class RatioTable:
 
 
 @dataclass
-class LoopChunkResult:
-    """Per-run figures of one simulated chunk (rows: runs, columns: :data:`LOOP_CHECKS`)."""
+class ChunkResult:
+    """Per-run figures of one simulated chunk (rows: runs, columns: the checks), and the kept series."""
 
     table: RatioTable
     floors: Array
@@ -119,9 +119,12 @@ class LoopChunkResult:
     t: Array
     ep: Array
     ev: Array
+    nominal_ok: bool = True
+    """The ideal certificate's nominal run (its numerical floor) was fine; a loop certificate has none."""
 
 
-def _norm(a: Array) -> Array:
+def norm(a: Array) -> Array:
+    """||a|| over the last axis."""
     return np.asarray(np.sqrt(np.einsum("...i,...i->...", a, a)), dtype=float)
 
 
@@ -165,7 +168,7 @@ def check_loop_chunk(
     V2_0: Array,
     rtol: float,
     keep: int,
-) -> LoopChunkResult:
+) -> ChunkResult:
     """Every sample of every run of ``sim`` against ``checked`` (module docstring).
 
     ``V2_0`` (n,) are the runs' V2(0) (from their initial errors); V1(0) is taken from the
@@ -174,9 +177,9 @@ def check_loop_chunk(
     e = sim.errors
     t = sim.t
     kp, kv = bounds.gains.kp, bounds.gains.kv
-    ep = _norm(e.e_p)
-    ev = _norm(e.e_v)
-    ff = _norm(kp * e.e_p + kv * e.e_v)
+    ep = norm(e.e_p)
+    ev = norm(e.e_v)
+    ff = norm(kp * e.e_p + kv * e.e_v)
     x0 = V1_from_arrays(e.e_p[0], e.e_v[0], kp, bounds.vehicle.mass, bounds.c1)
     b_pt = np.asarray(checked.position_bound(x0[None, :], np.asarray(V2_0)[None, :], t[:, None]), dtype=float)
     scale_p = float(np.max(np.abs(sim.p_d))) + 1.0
@@ -186,7 +189,7 @@ def check_loop_chunk(
     floors = np.tile([fp, fv, kp * fp + kv * fv, fp], (n, 1))
     limits: tuple[float | Array, ...] = (float(checked.L_p), float(checked.L_v), float(checked.L_f), b_pt)
     table = ratio_table(t, (ep, ev, ff, ep), limits, floors, rtol)
-    return LoopChunkResult(
+    return ChunkResult(
         table=table,
         floors=floors,
         failed=np.asarray(sim.failed, dtype=bool),

@@ -65,11 +65,9 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from quadsafe_ros.bounds.initial_set import (
     initial_set_margins,
@@ -100,11 +98,11 @@ from quadsafe_ros.validation.certificate import (
 from quadsafe_ros.validation.loop_checks import (
     LOOP_CHECK_TEXT,
     LOOP_CHECKS,
+    ChunkResult,
     IdealLoopBounds,
     LoopBoundsLike,
-    LoopChunkResult,
-    RatioTable,
     check_loop_chunk,
+    norm,
     ratio_table,
 )
 from quadsafe_ros.values import Array
@@ -112,22 +110,6 @@ from quadsafe_ros.values import Array
 __all__ = ["CHECKS", "AssumptionReport", "Certificate", "CertificateSeries", "check_assumptions", "certify"]
 
 _EPS = float(np.finfo(float).eps)
-
-
-def _norm(a: Array) -> Array:
-    return np.asarray(np.sqrt(np.einsum("...i,...i->...", a, a)), dtype=float)
-
-
-@dataclass
-class _ChunkResult:
-    table: RatioTable
-    floors: Array
-    failed: NDArray[np.bool_]
-    messages: list[str | None]
-    t: Array
-    ep: Array
-    ev: Array
-    nominal_ok: bool
 
 
 def _floors(sim: SimResult, bounds: UniformBounds, factor: float) -> Array:
@@ -138,7 +120,7 @@ def _floors(sim: SimResult, bounds: UniformBounds, factor: float) -> Array:
     lam_max = bounds.vehicle.lambda_max_J
 
     def nominal_max(x: Array) -> float:
-        v = np.abs(x[:, 0]) if x.ndim == 2 else _norm(x[:, 0])
+        v = np.abs(x[:, 0]) if x.ndim == 2 else norm(x[:, 0])
         return float(np.max(v)) if np.all(np.isfinite(v)) else math.inf
 
     scale_p = float(np.max(np.abs(sim.p_d))) + 1.0
@@ -161,14 +143,14 @@ def _floors(sim: SimResult, bounds: UniformBounds, factor: float) -> Array:
     return out
 
 
-def _check_chunk(sim: SimResult, bounds: UniformBounds, rtol: float, factor: float, keep: int) -> _ChunkResult:
+def _check_chunk(sim: SimResult, bounds: UniformBounds, rtol: float, factor: float, keep: int) -> ChunkResult:
     e = sim.errors
     t = sim.t
     kp, kv = bounds.gains.kp, bounds.gains.kv
     ep_v, ev_v = e.e_p[:, 1:], e.e_v[:, 1:]
-    ep = _norm(ep_v)
-    ev = _norm(ev_v)
-    ff = _norm(kp * ep_v + kv * ev_v)
+    ep = norm(ep_v)
+    ev = norm(ev_v)
+    ff = norm(kp * ep_v + kv * ev_v)
     v1 = V1_from_arrays(ep_v, ev_v, kp, bounds.vehicle.mass, bounds.c1)
     v2 = V2_from_arrays(e.e_R[:, 1:], e.e_w[:, 1:], e.Psi[:, 1:], bounds.vehicle.J, kR=bounds.gains.kR, c2=bounds.c2)
     # Rounding can make V a tiny negative number at the floor; sqrt of that is 0, and NaN stays NaN.
@@ -179,7 +161,7 @@ def _check_chunk(sim: SimResult, bounds: UniformBounds, rtol: float, factor: flo
     b5 = bounds.L(x0[None, :], y0[None, :], t[:, None])
     floors = _floors(sim, bounds, factor)
     table = ratio_table(t, (ep, ev, ff, v2, sqrt_v), (bounds.L_p, bounds.L_v, bounds.L_f, b4, b5), floors, rtol)
-    return _ChunkResult(
+    return ChunkResult(
         table=table,
         floors=floors,
         failed=np.asarray(sim.failed[1:], dtype=bool),
@@ -189,10 +171,6 @@ def _check_chunk(sim: SimResult, bounds: UniformBounds, rtol: float, factor: flo
         ev=ev[:, :keep].copy(),
         nominal_ok=bool(not sim.failed[0] and np.all(np.isfinite(floors))),
     )
-
-
-def _loop_chunk(part: LoopChunkResult) -> _ChunkResult:
-    return _ChunkResult(part.table, part.floors, part.failed, part.messages, part.t, part.ep, part.ev, True)
 
 
 def _stack(nominal: QuadState, states: QuadState) -> QuadState:
@@ -313,7 +291,7 @@ def certify(
         from tqdm import tqdm  # imported only when asked for
 
         bar = tqdm(total=int(runs), unit="run", desc="certify")
-    parts: list[_ChunkResult] = []
+    parts: list[ChunkResult] = []
     keep_left = max(0, int(keep_series))
     sim_stats: list[dict[str, Any]] = []
     try:
@@ -354,7 +332,7 @@ def certify(
                     attitude=attitude,
                     workers=workers,
                 )
-                parts.append(_loop_chunk(check_loop_chunk(sim, checked, bounds, v2_0[start:stop], rtol, keep)))
+                parts.append(check_loop_chunk(sim, checked, bounds, v2_0[start:stop], rtol, keep))
             keep_left -= keep
             sim_stats.append({"runs": stop - start, "wall_time_s": sim.wall_time, **sim.stats})
             del sim
