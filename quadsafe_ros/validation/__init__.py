@@ -1,9 +1,14 @@
 """Validation (thesis 5.1.4-5.1.5 and the flights): does the guarantee hold where it is claimed?
 
 Monte Carlo certificate (:mod:`~quadsafe_ros.validation.monte_carlo`)
-    certify, Certificate, CertificateSeries   runs from the certified initial set along a plan,
-                                              every sample checked against L_p, L_v, L_f, L(t)
-    check_assumptions, AssumptionReport, CHECKS   the theorem's hypotheses on the trajectory
+    certify                                   runs from the certified initial set along a plan,
+                                              every sample checked against L_p, L_v, L_f, L(t);
+                                              the thesis's ideal loop, or the loop as flown (``loop``)
+The certificate's record (:mod:`~quadsafe_ros.validation.certificate`)
+    Certificate, CertificateSeries, CheckedBounds   per-run ratios, worst ratio and conservatism, CERT.json
+    check_assumptions, AssumptionReport, CHECKS     the theorem's hypotheses on the trajectory
+The checks of the loop as flown (:mod:`~quadsafe_ros.validation.loop_checks`)
+    LoopBoundsLike, IdealLoopBounds, LOOP_CHECKS    what a loop certificate checks against
 Live bound check (:mod:`~quadsafe_ros.validation.bound_check`)
     BoundCheck, SampleVerdict, InitialValues, BoundsLike   each tracking sample against L_p, L_v and (4.48)
 Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdict`)
@@ -12,6 +17,14 @@ Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdic
 """
 
 from quadsafe_ros.validation.bound_check import BoundCheck, BoundsLike, InitialValues, SampleVerdict
+from quadsafe_ros.validation.certificate import (
+    CHECKS,
+    AssumptionReport,
+    Certificate,
+    CertificateSeries,
+    CheckedBounds,
+    check_assumptions,
+)
 from quadsafe_ros.validation.flight_verdict import (
     FlightLog,
     Mission,
@@ -20,14 +33,8 @@ from quadsafe_ros.validation.flight_verdict import (
     format_summary,
     summarize,
 )
-from quadsafe_ros.validation.monte_carlo import (
-    CHECKS,
-    AssumptionReport,
-    Certificate,
-    CertificateSeries,
-    certify,
-    check_assumptions,
-)
+from quadsafe_ros.validation.loop_checks import LOOP_CHECKS, IdealLoopBounds, LoopBoundsLike
+from quadsafe_ros.validation.monte_carlo import certify
 
 __all__ = [
     "BoundCheck",
@@ -38,6 +45,10 @@ __all__ = [
     "AssumptionReport",
     "Certificate",
     "CertificateSeries",
+    "CheckedBounds",
+    "IdealLoopBounds",
+    "LOOP_CHECKS",
+    "LoopBoundsLike",
     "FlightLog",
     "Mission",
     "MissionSummary",
