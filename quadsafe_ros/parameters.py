@@ -2,7 +2,10 @@
 
 Each section mirrors a section of a scenario file (see ``scenario.py``):
 ``limits``, ``certificate``, ``tuning``, ``planner`` and ``trajectory``.
-Validation runs on construction and names the field.
+Validation runs on construction and names the field. Values must lie in physically sensible
+ranges for a quadrotor (the constants below): a value far outside them is a typo or an attack,
+and it would make the planner allocate terabytes (10^6 control points), solve a problem whose
+data overflows (T0 = 1e-300 s) or certify a plan that lasts 10^299 s.
 """
 
 from __future__ import annotations
@@ -17,21 +20,61 @@ from numpy.typing import NDArray
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.values import finite_number, integer, vec3
 
-__all__ = ["InitialSetParams", "Limits", "PlannerParams", "TrajectoryParams", "TuningParams", "from_section"]
+__all__ = [
+    "ALPHA_T_MAX",
+    "A_MAX_LIMIT",
+    "MAX_CONTROL_POINTS",
+    "MAX_DURATION_S",
+    "MAX_VERTICES_LIMIT",
+    "MIN_CONTROL_POINTS",
+    "T0_RANGE",
+    "V_MAX_LIMIT",
+    "InitialSetParams",
+    "Limits",
+    "PlannerParams",
+    "TrajectoryParams",
+    "TuningParams",
+    "from_section",
+]
+
+
+V_MAX_LIMIT = 100.0
+"""Largest v_max component (m/s): racing quadrotors reach about 40 m/s, a Crazyflie a few."""
+A_MAX_LIMIT = 200.0
+"""Largest a_max component (m/s^2, about 20 g; a_max bounds |g e3 + p_dd|, 4.34)."""
+MAX_CONTROL_POINTS = 200
+"""Most control points per Bezier segment (degree 199; memory grows with their square)."""
+MIN_CONTROL_POINTS = 10
+"""Fewest control points per segment: C^4 junctions plus fixed initial (p, v, a, j) need degree >= 9."""
+T0_RANGE = (0.1, 3600.0)
+"""Initial time horizon T0 of Algorithm 2 (s): from a tenth of a second to an hour."""
+ALPHA_T_MAX = 10.0
+"""Largest growth factor alpha_T of Algorithm 2 (T <- alpha_T T)."""
+MAX_DURATION_S = 3600.0
+"""Longest trajectory a plan may have (s): no quadrotor battery lasts an hour (a Crazyflie 2.1's ~7 min)."""
+MAX_VERTICES_LIMIT = 1_000_000
+"""Most RRT vertices (Algorithm 1's N_sample); the tree's arrays are preallocated."""
 
 
 @dataclass(frozen=True)
 class Limits:
-    """v_max (m/s) and a_max (m/s^2), componentwise (thesis 5.1.1; a_max bounds |g e3 + p_dd|, 4.34)."""
+    """v_max (m/s) and a_max (m/s^2), componentwise (thesis 5.1.1; a_max bounds |g e3 + p_dd|, 4.34).
+
+    Components in (0, V_MAX_LIMIT] and (0, A_MAX_LIMIT].
+    """
 
     v_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
     a_max: tuple[float, float, float] = (0.1, 0.1, 9.9)
 
     def __post_init__(self) -> None:
-        for name in ("v_max", "a_max"):
+        for name, top, unit in (("v_max", V_MAX_LIMIT, "m/s"), ("a_max", A_MAX_LIMIT, "m/s^2")):
             v = vec3(f"limits.{name}", getattr(self, name))
             if min(v) <= 0:
                 raise ParameterError(f"limits.{name}", f"every component must be > 0, got {list(v)}")
+            if max(v) > top:
+                raise ParameterError(
+                    f"limits.{name}", f"every component must be <= {top:g} {unit} (a quadrotor's range), got {list(v)}"
+                )
             object.__setattr__(self, name, v)
 
     @property
@@ -111,14 +154,19 @@ class PlannerParams:
         if not 0.0 < c <= 1.0:
             raise ParameterError("planner.c_sample", f"must be in (0, 1], got {c}")
         integer("planner.seed", self.seed)
-        integer("planner.max_vertices", self.max_vertices, minimum=2)
+        n = integer("planner.max_vertices", self.max_vertices, minimum=2)
+        if n > MAX_VERTICES_LIMIT:
+            raise ParameterError("planner.max_vertices", f"must be <= {MAX_VERTICES_LIMIT}, got {n}")
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "c_sample", c)
 
 
 @dataclass(frozen=True)
 class TrajectoryParams:
-    """Piecewise Bezier synthesis (Algorithm 2): control points per segment, T0 (s), alpha_T > 1."""
+    """Piecewise Bezier synthesis (Algorithm 2): control points per segment, T0 (s), alpha_T > 1.
+
+    control_points in [MIN_CONTROL_POINTS, MAX_CONTROL_POINTS], T0 in T0_RANGE, alpha_T in (1, ALPHA_T_MAX].
+    """
 
     control_points: int = 15
     T0: float = 100.0
@@ -127,14 +175,23 @@ class TrajectoryParams:
     def __post_init__(self) -> None:
         n = integer("trajectory.control_points", self.control_points)
         # C^4 junctions plus fixed initial (p, v, a, j) need degree >= 9 in general; 10 is a hard floor.
-        if n < 10:
-            raise ParameterError("trajectory.control_points", f"must be >= 10 for C^4 junctions, got {n}")
+        if n < MIN_CONTROL_POINTS:
+            raise ParameterError(
+                "trajectory.control_points", f"must be >= {MIN_CONTROL_POINTS} for C^4 junctions, got {n}"
+            )
+        if n > MAX_CONTROL_POINTS:
+            raise ParameterError("trajectory.control_points", f"must be <= {MAX_CONTROL_POINTS}, got {n}")
         t0 = finite_number("trajectory.T0", self.T0)
         if t0 <= 0:
             raise ParameterError("trajectory.T0", f"must be > 0, got {t0}")
+        lo, hi = T0_RANGE
+        if not lo <= t0 <= hi:
+            raise ParameterError("trajectory.T0", f"must be in [{lo:g}, {hi:g}] s, got {t0:g}")
         at = finite_number("trajectory.alpha_T", self.alpha_T)
         if at <= 1.0:
             raise ParameterError("trajectory.alpha_T", f"must be > 1, got {at}")
+        if at > ALPHA_T_MAX:
+            raise ParameterError("trajectory.alpha_T", f"must be <= {ALPHA_T_MAX:g}, got {at:g}")
         object.__setattr__(self, "T0", t0)
         object.__setattr__(self, "alpha_T", at)
 

@@ -3,6 +3,10 @@
 Each subcommand lives in its own module of this package and provides
 ``add_arguments(parser)`` and ``run(args) -> int``. Modules are imported only
 when their command runs, so ``quadsafe node ...`` does not pay for cvxpy.
+
+Exit status 2 with one line ``quadsafe <command>: error: <file>: <key>: <problem>`` (cut to
+MAX_MESSAGE_CHARS) for every refused input; an output that cannot be written is refused
+before the work starts (:mod:`quadsafe_ros.files.outputs`), and a failed run leaves no output.
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from quadsafe_ros.errors import QuadsafeError
+from quadsafe_ros.errors import MAX_MESSAGE_CHARS, QuadsafeError, shorten
 
 # name -> (module, one-line help). The order is the order of ``quadsafe --help``.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -54,7 +58,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(module.run(ns))
     except QuadsafeError as exc:
-        print(f"quadsafe {name}: error: {exc}", file=sys.stderr)
+        print(f"quadsafe {name}: error: {shorten(str(exc), MAX_MESSAGE_CHARS)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # the file system refused (every output is checked first; this is a race or a full disk)
+        where = exc.filename if exc.filename is not None else "(file system)"
+        print(f"quadsafe {name}: error: {where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"quadsafe {name}: interrupted", file=sys.stderr)

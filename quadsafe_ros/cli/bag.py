@@ -7,7 +7,10 @@
 ``record`` subscribes over Cyclone DDS (topics ``rt/<name>``, the publishers' QoS)
 and stops cleanly on Ctrl-C or SIGTERM, leaving a complete bag; the bags open in
 ``ros2 bag info`` / ``ros2 bag play``. ``info`` prints what ``ros2 bag info`` prints,
-plus each topic's offered QoS. ``reindex`` recovers a bag whose recorder was killed.
+plus each topic's offered QoS, then checks metadata.yaml against what the MCAP files
+themselves hold (their summary, read with rosbags' MCAP reader): exit 0 when they agree,
+1 when they disagree (each difference printed), 2 when a file is missing or corrupt.
+``reindex`` recovers a bag whose recorder was killed.
 """
 
 from __future__ import annotations
@@ -46,10 +49,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.action == "info":
-        from quadsafe_ros.transport.bags import bag_info, format_bag_info
+        from quadsafe_ros.transport.bags import bag_disagreements, bag_info, format_bag_info, mcap_content
 
-        print(format_bag_info(bag_info(args.bag), qos=not args.no_qos))
-        return 0
+        info = bag_info(args.bag)
+        content = mcap_content(info)  # a corrupt or missing MCAP file: QuadsafeError, exit 2
+        print(format_bag_info(info, qos=not args.no_qos))
+        differences = bag_disagreements(info, content)
+        for line in differences:
+            print(
+                f"quadsafe bag info: {args.bag}: metadata.yaml disagrees with the MCAP files: {line}", file=sys.stderr
+            )
+        return 1 if differences else 0
     if args.action == "reindex":
         from quadsafe_ros.transport.bags import reindex
 
@@ -60,7 +70,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from quadsafe_ros.files.outputs import check_output_folder
     from quadsafe_ros.transport.bags.recorder import BagRecorder
+
+    if not Path(args.output).exists():  # an existing one is refused by the writer (never overwritten)
+        check_output_folder(args.output, "--output")
 
     logging.basicConfig(
         level=logging.WARNING if args.quiet else logging.INFO,

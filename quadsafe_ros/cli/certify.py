@@ -18,6 +18,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from quadsafe_ros.files.outputs import RunOutputs
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +44,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from quadsafe_ros.files.outputs import RunOutputs
+
+    # Outputs are checked before the (long) certificate, staged, and renamed into place only
+    # once the certificate and its figures are complete: a failed run leaves neither.
+    with RunOutputs() as outputs:
+        staged = outputs.file(args.out, "--out")
+        staged_plots = outputs.folder(args.plot, "--plot", figures=True) if args.plot else None
+        return _run(args, outputs, staged, staged_plots)
+
+
+def _run(args: argparse.Namespace, outputs: RunOutputs, staged: Path, staged_plots: Path | None) -> int:
     from quadsafe_ros.errors import QuadsafeError
     from quadsafe_ros.files.atomic import write_json_atomic
     from quadsafe_ros.files.gains_file import load_gains
@@ -83,11 +99,15 @@ def run(args: argparse.Namespace) -> int:
     doc["plan"] = str(args.plan)
     doc["gains_file"] = None if args.gains is None else str(args.gains)
     doc["margin"] = plan.margin
-    path = write_json_atomic(args.out, doc, indent=1)
-    print(f"{cert.summary()}; wrote {path}")
-    if args.plot:
+    write_json_atomic(staged, doc, indent=1)
+    names: list[str] = []
+    if staged_plots is not None:
         from quadsafe_ros.plots.certificate_plots import save_certificate_plots
 
-        paths = save_certificate_plots(args.plot, cert, n_points=args.plot_points, seed=args.seed)
-        print("plots: " + ", ".join(str(p) for p in paths))
+        paths = save_certificate_plots(staged_plots, cert, n_points=args.plot_points, seed=args.seed)
+        names = [str(Path(args.plot) / p.name) for p in paths]
+    outputs.commit()
+    print(f"{cert.summary()}; wrote {args.out}")
+    if names:
+        print("plots: " + ", ".join(names))
     return 0 if cert.certified else 1

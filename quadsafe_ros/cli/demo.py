@@ -12,7 +12,8 @@ Runs, in order, the commands a user would type, stopping at the first failure:
                         every topic recorded                                 -> DIR/bag/
 6. ``quadsafe report``  the flight and error-vs-bound figures from the bag   -> DIR/report/
 
-The default scenario is the seed's 5 m reach-avoid task (``seed_5m``).
+The default scenario is the seed's 5 m reach-avoid task (``seed_5m``). A failed step leaves
+no output of its own (each command stages its outputs); those of the steps before it stay.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from quadsafe_ros.errors import ParameterError
@@ -35,17 +37,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-sil", action="store_true", help="stop after the certificate (no DDS graph)")
 
 
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its ancestors that do not exist yet, innermost first."""
+    missing = []
+    p = folder
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
 def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.cli import main
+    from quadsafe_ros.files.outputs import check_output_folder
 
-    out = Path(args.out)
+    if args.runs < 1:
+        raise ParameterError("--runs", f"must be >= 1, got {args.runs}")
+    out = check_output_folder(args.out, "--out")
     if out.exists() and any(out.iterdir()):
         if not args.force:
             raise ParameterError("--out", f"{out} exists and is not empty (use --force to replace it)")
         shutil.rmtree(out)
+    created = _missing_folders(out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.runs < 1:
-        raise ParameterError("--runs", f"must be >= 1, got {args.runs}")
+    try:
+        code = _steps(args, out, main)
+    except BaseException:
+        _remove_if_empty(created)
+        raise
+    if code != 0:
+        # Each failed step leaves nothing; the steps that passed keep their (valid) outputs, and
+        # what the flight recorded stays. A folder this run made and nothing filled goes.
+        _remove_if_empty(created)
+    return code
+
+
+def _remove_if_empty(folders: list[Path]) -> None:
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break
+
+
+def _steps(args: argparse.Namespace, out: Path, main: Callable[[list[str]], int]) -> int:
     gains, plan = out / "gains.json", out / "plan.json"
     steps: list[tuple[str, list[str]]] = [
         ("tune the gains (4.63)", ["tune", args.scenario, "--out", str(gains)]),

@@ -6,11 +6,19 @@ Without ``--gains`` the gains are tuned first (4.63). The margin p_safe is the
 certified L_p of the gains. Prints the tube and trajectory figures (boxes, T of
 the growth rule and of the shorter-time search, timings). Exits 2 with the cause
 when no safe tube exists (closest approach named) or no trajectory fits.
+
+The plan is checked by the independent verifier *as it will be read back* (the JSON
+document) before it is written: a plan that fails is not written (exit 1), and neither
+is its figure. ``--out`` and ``--plot`` are checked before planning; nothing is left
+behind by a run that fails. A long synthesis shows a progress bar on a terminal.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,53 +32,71 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep the thesis's growth rule T = T0 alpha_T^k (skip the shorter-time search)",
     )
     parser.add_argument("--no-verify", action="store_true", help="skip the independent check of the written plan")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
+    from quadsafe_ros.errors import QuadsafeError
     from quadsafe_ros.files.gains_file import load_gains
-    from quadsafe_ros.files.plan_file import save_plan
+    from quadsafe_ros.files.outputs import RunOutputs
+    from quadsafe_ros.files.plan_file import Plan, save_plan
     from quadsafe_ros.files.scenario import load_scenario
-    from quadsafe_ros.planning.pipeline import plan_mission
+    from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
     from quadsafe_ros.planning.verifier import verify_plan
 
-    scenario = load_scenario(args.scenario)
-    gains = load_gains(args.gains, scenario.vehicle) if args.gains else None
-    if gains is None:
-        print(f"tuning gains for {scenario.name} (no --gains given) ...", flush=True)
-    plan = plan_mission(scenario, gains, time_search=not args.no_time_search)
-    path = save_plan(args.out, plan)
-    t = plan.timing
-    bounds = plan.gains
-    print(f"scenario   {scenario.name} ({scenario.source})")
-    if gains is None:
+    with RunOutputs() as outputs:
+        staged = outputs.file(args.out, "--out")
+        staged_plot = outputs.file(args.plot, "--plot", figure=True) if args.plot else None
+        scenario = load_scenario(args.scenario)
+        gains = load_gains(args.gains, scenario.vehicle) if args.gains else None
+        if gains is not None:
+            try:
+                bounds_for(scenario, gains)  # tuned for this scenario's a_max and initial set?
+            except QuadsafeError as exc:
+                raise QuadsafeError(f"{args.gains}: {exc}") from None
+        else:
+            print(f"tuning gains for {scenario.name} (no --gains given) ...", flush=True)
+        progress = not args.no_progress and sys.stderr.isatty()
+        plan = plan_mission(scenario, gains, time_search=not args.no_time_search, progress=progress)
+        path = Path(args.out)
+        t = plan.timing
+        bounds = plan.gains
+        print(f"scenario   {scenario.name} ({scenario.source})")
+        if gains is None:
+            print(
+                f"tuning     {t.get('tune_s', 0.0):.3f} s: L_p = {bounds['L_p']:.4f} m, L_v = {bounds['L_v']:.4f} m/s, "
+                f"L_f = {bounds['L_f']:.4g} N"
+            )
+        print(f"margin     p_safe = {plan.margin:.4f} m")
         print(
-            f"tuning     {t.get('tune_s', 0.0):.3f} s: L_p = {bounds['L_p']:.4f} m, L_v = {bounds['L_v']:.4f} m/s, "
-            f"L_f = {bounds['L_f']:.4g} N"
+            f"tube       {plan.n_boxes} boxes, {t['tube_s']:.3f} s ({plan.planner.get('vertices_explored')} RRT vertices)"
         )
-    print(f"margin     p_safe = {plan.margin:.4f} m")
-    print(
-        f"tube       {plan.n_boxes} boxes, {t['tube_s']:.3f} s ({plan.planner.get('vertices_explored')} RRT vertices)"
-    )
-    print(
-        f"trajectory {plan.n_segments} segments x {plan.control_points.shape[1]} control points, {t['trajectory_s']:.3f} s "
-        f"(growth rule {t['trajectory_growth_s']:.3f} s, search {t['trajectory_search_s']:.3f} s)"
-    )
-    print(
-        f"           T growth rule = {plan.T_growth:.2f} s"
-        + (f", exact time scale = {plan.T_scale:.2f} s" if plan.T_scale else "")
-        + (f", shorter search = {plan.T_search:.2f} s" if plan.T_search else "")
-    )
-    print(f"           T = {plan.duration:.2f} s ({plan.allocation})")
+        print(
+            f"trajectory {plan.n_segments} segments x {plan.control_points.shape[1]} control points, {t['trajectory_s']:.3f} s "
+            f"(growth rule {t['trajectory_growth_s']:.3f} s, search {t['trajectory_search_s']:.3f} s)"
+        )
+        print(
+            f"           T growth rule = {plan.T_growth:.2f} s"
+            + (f", exact time scale = {plan.T_scale:.2f} s" if plan.T_scale else "")
+            + (f", shorter search = {plan.T_search:.2f} s" if plan.T_search else "")
+        )
+        print(f"           T = {plan.duration:.2f} s ({plan.allocation})")
+        if not args.no_verify:
+            # What is checked is what a reader of the file will get: the document, read back.
+            report = verify_plan(Plan.from_json(json.loads(json.dumps(plan.to_json()))), scenario)
+            if not report.ok:
+                print(report)
+                print(f"quadsafe plan: the plan FAILS the independent check (see above): {path} not written")
+                return 1
+        save_plan(staged, plan)
+        if staged_plot is not None:
+            from quadsafe_ros.plots.plan_plot import save_plan_plot
+
+            save_plan_plot(staged_plot, plan, scenario)
+        outputs.commit()
     print(f"wrote      {path}")
     if args.plot:
-        from quadsafe_ros.plots.plan_plot import save_plan_plot
-
-        print(f"plot       {save_plan_plot(args.plot, plan, scenario)}")
+        print(f"plot       {args.plot}")
     if not args.no_verify:
-        report = verify_plan(plan, scenario)
-        if not report.ok:
-            print(report)
-            print("quadsafe plan: the written plan FAILS the independent check (see above)")
-            return 1
         print(f"verified   {len(report.claims)} claims hold (quadsafe verify {path})")
     return 0

@@ -230,13 +230,18 @@ def draw(flight: RecordedFlight, out: str | Path, *, t_show: float | None = None
 
 
 def run(args: argparse.Namespace) -> int:
+    from quadsafe_ros.files.outputs import RunOutputs
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.validation.flight_verdict import format_summary, summarize
 
-    scenario = load_scenario(args.scenario) if args.scenario else None
-    flight = load_flight(args.bag, namespace=args.namespace, scenario=scenario)
-    summary = summarize(flight.log, flight.mission)
-    for path in draw(flight, args.out, t_show=args.t_show):
-        print(f"wrote {path}")
+    with RunOutputs() as outputs:
+        staged = outputs.folder(args.out, "--out", figures=True)  # checked before the bag is read
+        scenario = load_scenario(args.scenario) if args.scenario else None
+        flight = load_flight(args.bag, namespace=args.namespace, scenario=scenario)
+        summary = summarize(flight.log, flight.mission)
+        paths = draw(flight, staged, t_show=args.t_show)
+        outputs.commit()  # the figures of a failed mission are the report too: written whatever the verdict
+    for path in paths:
+        print(f"wrote {Path(args.out) / path.name}")
     print(format_summary(summary))
     return 0 if summary.ok else 1

@@ -285,6 +285,7 @@ def _say(text: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command, stop_all
+    from quadsafe_ros.files.outputs import check_output_folder
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.transport import domain_id_from_env
 
@@ -301,24 +302,28 @@ def run(args: argparse.Namespace) -> int:
     domain = args.domain if args.domain is not None else domain_id_from_env()
     if not 0 <= domain <= 232:
         raise ParameterError("--domain", f"must be a DDS domain id in 0..232, got {domain}")
-    bag = Path(args.bag)
-    if bag.exists() and args.overwrite:
-        _remove_old_bag(bag)
-    if bag.exists():
-        raise ParameterError("--bag", f"{bag} already exists (choose another directory, or --overwrite)")
-    log_dir = Path(args.log_dir) if args.log_dir else bag.resolve().parent
-    log_dir.mkdir(parents=True, exist_ok=True)
-    env, dds_where = loopback_environment(domain, log_dir)
-    # This process records and listens on the same graph: the same configuration and domain.
-    for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
-        os.environ[key] = env[key]
-    ns = "/" + args.namespace.strip("/")
     v = scenario.vehicle
     J = np.asarray(v.J, dtype=float)
     if np.any(np.diag(np.diag(J)) != J):
         raise ParameterError(
             "scenario.vehicle.inertia", "sim_node simulates a diagonal inertia only (its inertia_diagonal)"
         )
+    # Every check before anything is created or removed: the bag folder (and its parent), the logs.
+    bag = Path(args.bag)
+    if bag.exists() and not args.overwrite:
+        raise ParameterError("--bag", f"{bag} already exists (choose another directory, or --overwrite)")
+    if not bag.exists():
+        check_output_folder(bag, "--bag")
+    log_dir = Path(args.log_dir) if args.log_dir else bag.resolve().parent
+    check_output_folder(log_dir, "--log-dir")
+    if bag.exists():
+        _remove_old_bag(bag)  # --overwrite: only a folder that holds just a bag
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env, dds_where = loopback_environment(domain, log_dir)
+    # This process records and listens on the same graph: the same configuration and domain.
+    for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
+        os.environ[key] = env[key]
+    ns = "/" + args.namespace.strip("/")
     scenario_arg = scenario.source if Path(scenario.source).is_file() else args.scenario
     sim_time = {"use_sim_time": True}
     params: dict[str, dict[str, Any]] = {

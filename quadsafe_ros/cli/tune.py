@@ -28,8 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.bounds.autotune import autotune
     from quadsafe_ros.files.gains_file import save_gains
+    from quadsafe_ros.files.outputs import check_output_file
     from quadsafe_ros.files.scenario import load_scenario
 
+    check_output_file(args.out, "--out")  # before tuning; save_gains writes atomically at the end
     scenario = load_scenario(args.scenario)
     tuning = scenario.tuning if args.seed is None else replace(scenario.tuning, seed=args.seed)
     result = autotune(scenario.vehicle, scenario.limits, scenario.initial_set, tuning, method=args.method)

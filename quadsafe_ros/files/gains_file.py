@@ -22,7 +22,6 @@ formula version) or that holds a non-finite number.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -34,8 +33,9 @@ import numpy as np
 
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.control.gains import ControlGains
-from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import FileError, ParameterError, QuadsafeError
 from quadsafe_ros.files.atomic import write_json_atomic
+from quadsafe_ros.files.bounded import load_json
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import InitialSetParams
 from quadsafe_ros.values import finite_number
@@ -138,10 +138,6 @@ def _check_finite(obj: Any, where: str) -> None:
     elif isinstance(obj, list):
         for i, v in enumerate(obj):
             _check_finite(v, f"{where}[{i}]")
-
-
-def _reject_constant(name: str) -> float:
-    raise ParameterError("gains file", f"contains the non-finite number {name}")
 
 
 def _number(doc: Mapping[str, Any], key: str, where: str) -> float:
@@ -247,14 +243,10 @@ def load_gains(path: str | os.PathLike[str], vehicle: VehicleParams | None = Non
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise QuadsafeError(f"{p}: cannot read the gains file ({exc.strerror or exc})") from None
-    try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = load_json(p, what="the gains file")  # bounded: size, UTF-8, nesting, NaN
         return gains_from_document(doc, vehicle)
-    except json.JSONDecodeError as exc:
-        raise QuadsafeError(f"{p}: not valid JSON ({exc})") from None
+    except FileError as exc:
+        raise ParameterError(f"{p}: {exc.key}", exc.problem) from None
     except ParameterError as exc:
         raise ParameterError(f"{p}: {exc.field}", exc.problem) from None
     except QuadsafeError as exc:

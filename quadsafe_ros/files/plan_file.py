@@ -21,13 +21,14 @@ without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
 The scenario is stored as content (not only its path) so the plan stays meaningful
 when the file changes or moves; the gains are the same document ``quadsafe tune``
 writes, so the bounds are recomputed from them, never trusted. Loading checks the
-structure (types, shapes, finiteness, consistent lengths) and names the key of any
-problem; whether the claims hold is :func:`verify_plan`'s job.
+structure (types, shapes, finiteness, consistent lengths, at most MAX_CONTROL_POINTS per
+segment and MAX_DURATION_S in total) within the bounded reader's limits
+(:mod:`~quadsafe_ros.files.bounded`) and names the key of any problem; whether the claims
+hold is :func:`verify_plan`'s job.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping
@@ -37,11 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import FileError, ParameterError
 from quadsafe_ros.files.atomic import write_json_atomic
+from quadsafe_ros.files.bounded import load_json
 from quadsafe_ros.files.gains_file import GainsFile, gains_from_document
 from quadsafe_ros.files.scenario import Scenario, scenario_from_mapping
 from quadsafe_ros.model.vehicle import VehicleParams
+from quadsafe_ros.parameters import MAX_CONTROL_POINTS, MAX_DURATION_S
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 from quadsafe_ros.values import Array, finite_array, finite_number, vec3
 
@@ -157,6 +160,16 @@ class Plan:
         if np.any(self.durations <= 0):
             raise PlanError(
                 "trajectory.durations", f"segment {int(np.argmax(self.durations <= 0))} has a duration <= 0"
+            )
+        if Np > MAX_CONTROL_POINTS:
+            raise PlanError(
+                "trajectory.control_points", f"{Np} control points per segment, more than {MAX_CONTROL_POINTS}"
+            )
+        total = float(np.sum(self.durations))
+        if total > MAX_DURATION_S:
+            raise PlanError(
+                "trajectory.durations",
+                f"last {total:g} s in total, more than the limit of {MAX_DURATION_S:g} s (no quadrotor flies that long)",
             )
         boxes = self.tube_centers.shape[0]
         if boxes not in (S + 1, 1) or (boxes == 1 and S != 1):
@@ -289,20 +302,12 @@ def save_plan(path: str | os.PathLike[str], plan: Plan) -> Path:
     return write_json_atomic(path, plan.to_json(), indent=1)
 
 
-def _reject_constant(name: str) -> float:
-    raise PlanError("(document)", f"non-finite number {name} (JSON has no NaN or Infinity)")
-
-
 def load_plan(path: str | os.PathLike[str]) -> Plan:
     """Read and structurally validate a PLAN.json; errors start with the file name and name the key."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise QuadsafeError(f"{p}: cannot read the plan ({exc.strerror or exc})") from None
-    try:
-        return Plan.from_json(json.loads(text, parse_constant=_reject_constant))
-    except json.JSONDecodeError as exc:
-        raise QuadsafeError(f"{p}: not valid JSON ({exc})") from None
+        return Plan.from_json(load_json(p, what="the plan"))
+    except FileError as exc:  # the file itself (size, encoding, JSON, nesting)
+        raise PlanError(f"{p}: {exc.key}", exc.problem) from None
     except PlanError as exc:
         raise PlanError(f"{p}: {exc.field}", exc.problem) from None

@@ -16,10 +16,13 @@ A scenario file is YAML with four required keys and optional sections::
     trajectory: {control_points: 15, T0: 100, alpha_T: 1.1}
 
 Omitted sections take the seed's values (thesis 5.1, ``../shared/reference/seed-facts.md``).
-Files are read with a :class:`yaml.SafeLoader` subclass that only adds two things: YAML 1.2
+Files are read with the bounded :class:`yaml.SafeLoader` of :mod:`~quadsafe_ros.files.bounded`
+(size, nesting and alias expansion limited before anything is built) plus two things: YAML 1.2
 floats (``1e-4`` is a number, not the string YAML 1.1 makes of it) and an error on duplicate
 keys (PyYAML silently keeps the last one). Every error is a :class:`ScenarioError` whose message
-reads ``<file>: <key>: <problem>``.
+reads ``<file>: <key>: <problem>``. Sizes are physical: coordinates within
++-:data:`MAX_COORDINATE_M` m, at most :data:`MAX_OBSTACLES` obstacles (the ranges of the
+parameter sections are in :mod:`quadsafe_ros.parameters`).
 
 The margin p_safe = L_p is not part of the file: it comes from the tuned gains (chapter 4).
 :func:`check_margin` validates a scenario against a margin before planning (3.1)-(3.4).
@@ -39,7 +42,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.errors import FileError, ParameterError
+from quadsafe_ros.files.bounded import BoundedLoader, load_yaml, read_text
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import (
@@ -75,20 +79,14 @@ _SECTIONS: dict[str, type] = {
     "trajectory": TrajectoryParams,
 }
 _DOC = "(document)"  # the key reported for problems with the file as a whole
+MAX_COORDINATE_M = 10_000.0
+"""Largest |coordinate| of a box or the start (m): a flight room, a field, not a continent."""
+MAX_OBSTACLES = 10_000
+"""Most obstacle boxes (a lab has a handful; the RRT's cost grows with their number)."""
 
 
-class ScenarioError(ParameterError):
+class ScenarioError(FileError):
     """A bad scenario (file, mapping or margin); the message reads ``<file>: <key>: <problem>``."""
-
-    def __init__(self, file: str, key: str, problem: str) -> None:
-        super().__init__(key, problem)
-        self.file = file
-        self.key = key
-        self.args = (f"{file}: {key}: {problem}",)
-
-    def __reduce__(self) -> tuple[type[ScenarioError], tuple[str, str, str]]:
-        # Exceptions pickle through ``args``; keep the three parts (multiprocessing, logging).
-        return (type(self), (self.file, self.key, self.problem))
 
 
 @dataclass(frozen=True)
@@ -149,8 +147,9 @@ class Scenario:
 # YAML loading
 
 
-class _ScenarioLoader(yaml.SafeLoader):
-    """SafeLoader with YAML 1.2 floats and duplicate-key detection (nothing else changes)."""
+class _ScenarioLoader(BoundedLoader):
+    """The bounded SafeLoader (:mod:`~quadsafe_ros.files.bounded`: nesting, alias expansion, integer
+    sizes) with YAML 1.2 floats and duplicate-key detection (nothing else changes)."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: dict[Any, yaml.Node] = {}
@@ -178,16 +177,9 @@ _ScenarioLoader.add_implicit_resolver(
 
 def _parse_yaml(text: str, file: str) -> Any:
     try:
-        return yaml.load(text, Loader=_ScenarioLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else _DOC
-        problem = exc.problem or exc.context or "invalid YAML"
-        # Constructor errors are well-formed YAML the loader refuses (an unsafe tag, a duplicate key).
-        kind = "YAML error" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML syntax error"
-        raise ScenarioError(file, where, f"{kind}: {problem}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(file, _DOC, f"YAML error: {exc}") from None
+        return load_yaml(text, file, _ScenarioLoader)
+    except FileError as exc:
+        raise ScenarioError(exc.file, exc.key, exc.problem) from None
 
 
 def shipped_scenarios() -> list[str]:
@@ -212,11 +204,9 @@ def _resolve(path: str | os.PathLike[str]) -> tuple[str, str]:
         label = str(resource)
         p = Path(str(resource))
     try:
-        return label, p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(label, "(file)", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise ScenarioError(label, "(file)", f"cannot read: {exc.strerror or exc}") from None
+        return label, read_text(p)
+    except FileError as exc:
+        raise ScenarioError(label, exc.key, exc.problem) from None
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
@@ -237,18 +227,31 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
 # Validation
 
 
+def _within_extent(file: str, key: str, v: Sequence[float]) -> None:
+    for i, x in enumerate(v):
+        if abs(x) > MAX_COORDINATE_M:
+            raise ScenarioError(
+                file, f"{key}[{i}]", f"{x:g} m is beyond +-{MAX_COORDINATE_M:g} m (coordinates are metres in a room)"
+            )
+
+
 def _vec3(file: str, key: str, value: Any) -> tuple[float, float, float]:
-    return vec3(key, value, error=lambda field, problem: ScenarioError(file, field, problem))
+    v = vec3(key, value, error=lambda field, problem: ScenarioError(file, field, problem))
+    _within_extent(file, key, v)
+    return v
 
 
 def _box(file: str, key: str, value: Any) -> Box:
     try:
-        return Box.from_mapping(value, key)
+        box = Box.from_mapping(value, key)
     except ParameterError as exc:
         field = exc.field
         if field == key and exc.problem.startswith("lower > upper"):
             field = f"{key}.lower"  # the offending value is the lower corner
         raise ScenarioError(file, field, exc.problem) from None
+    _within_extent(file, f"{key}.lower", box.lower)
+    _within_extent(file, f"{key}.upper", box.upper)
+    return box
 
 
 def _fmt(v: Sequence[float] | np.ndarray) -> str:
@@ -345,6 +348,8 @@ def _from_mapping(data: Any, file: str, default_name: str) -> Scenario:
     if not isinstance(raw_obstacles, list):
         got = "nothing" if raw_obstacles is None else type(raw_obstacles).__name__
         raise ScenarioError(file, "obstacles", f"must be a list of boxes (use [] for none), got {got}")
+    if len(raw_obstacles) > MAX_OBSTACLES:
+        raise ScenarioError(file, "obstacles", f"{len(raw_obstacles)} boxes, more than the limit of {MAX_OBSTACLES}")
     obstacles = tuple(_box(file, f"obstacles[{i}]", o) for i, o in enumerate(raw_obstacles))
 
     # Geometry of thesis 3.1.1: p_0 in X_s = X_o \ X_u, X_t inside X_o.

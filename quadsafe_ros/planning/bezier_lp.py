@@ -70,12 +70,14 @@ from quadsafe_ros.trajectories.bezier import difference_matrix, falling_factoria
 from quadsafe_ros.values import Array
 
 __all__ = [
+    "MAX_LP_BYTES",
     "WELL_DEFINED_EPS",
     "BezierLP",
     "DerivativeBounds",
     "MinimumTime",
     "TrajectoryInfeasibleError",
     "derivative_bounds",
+    "lp_memory_estimate",
 ]
 
 
@@ -343,6 +345,22 @@ class MinimumTime:
     control_points: Array
 
 
+MAX_LP_BYTES = 8 * 1024**3
+"""Refuse a tube whose LP would need more memory than this (estimated by :func:`lp_memory_estimate`)."""
+
+
+def lp_memory_estimate(segments: int, control_points: int) -> float:
+    """Bytes the LPs of :class:`BezierLP` take for S segments of Np control points, roughly.
+
+    Measured (cvxpy 1.9, Clarabel): about 2 KiB x S Np (S + Np), from the dense junction maps
+    and equality projector (S^2 Np) and cvxpy's parameter tensors (S Np^2); 0.1 GiB for the
+    seed's 15 x 15, 1.2 GiB for 200 x 15, 2 GiB for 20 x 200. An estimate to refuse absurd
+    sizes before allocating, not a budget.
+    """
+    S, Np = int(segments), int(control_points)
+    return 2048.0 * S * Np * (S + Np)
+
+
 class BezierLP:
     """The LP of Algorithm 2, step 4, for one tube: built once (cvxpy DPP), re-solved per durations.
 
@@ -398,6 +416,14 @@ class BezierLP:
         ]
         S = w.shape[0] - 1
         Np = control_points
+        need = lp_memory_estimate(S, Np)
+        if need > MAX_LP_BYTES:
+            raise ParameterError(
+                "trajectory.control_points",
+                f"a tube of {S} segments x {Np} control points needs about {need / 1024**3:.3g} GiB for its LP "
+                f"(limit {MAX_LP_BYTES / 1024**3:.3g} GiB): use fewer control points per segment or a scenario "
+                "whose tube has fewer boxes",
+            )
         self.S, self.Np, self.n = S, Np, Np - 1
         self.solves = 0
         self._axis_order = [0, 1, 2]

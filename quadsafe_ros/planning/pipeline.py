@@ -20,7 +20,7 @@ from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.gains_file import GainsFile, gains_document
 from quadsafe_ros.files.plan_file import Plan
-from quadsafe_ros.files.scenario import Scenario, check_margin
+from quadsafe_ros.files.scenario import Scenario, ScenarioError, check_margin
 
 if TYPE_CHECKING:
     from quadsafe_ros.bounds.autotune import TuneResult
@@ -100,7 +100,7 @@ def plan_mission(
     :class:`~quadsafe_ros.planning.bezier_lp.TrajectoryInfeasibleError` or
     :class:`~quadsafe_ros.files.scenario.ScenarioError` naming the cause.
     """
-    from quadsafe_ros.planning.bezier_lp import WELL_DEFINED_EPS, derivative_bounds
+    from quadsafe_ros.planning.bezier_lp import WELL_DEFINED_EPS, TrajectoryInfeasibleError, derivative_bounds
     from quadsafe_ros.planning.safe_tube import safe_tube
     from quadsafe_ros.planning.time_search import synthesize_trajectory
 
@@ -110,9 +110,14 @@ def plan_mission(
         raise QuadsafeError(f"margin: {p_safe} m is below the certified L_p = {bounds.L_p} m (3.1)-(3.4)")
     check_margin(scenario, p_safe)
     eps = float(synthesis_options.pop("eps", WELL_DEFINED_EPS))
-    dbounds = derivative_bounds(
-        scenario.limits, bounds.L_v, bounds.L_f, scenario.vehicle.mass, scenario.vehicle.gravity, eps
-    )
+    try:
+        dbounds = derivative_bounds(
+            scenario.limits, bounds.L_v, bounds.L_f, scenario.vehicle.mass, scenario.vehicle.gravity, eps
+        )
+    except ParameterError as exc:  # the scenario's limits against the bounds: name the file
+        raise ScenarioError(scenario.source, exc.field, exc.problem) from None
+    except TrajectoryInfeasibleError as exc:
+        raise TrajectoryInfeasibleError(f"{scenario.source}: {exc}") from None
 
     t0 = time.perf_counter()
     tube = safe_tube(scenario, p_safe)

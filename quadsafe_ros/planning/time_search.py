@@ -22,6 +22,10 @@ shorter-time search uses that structure:
 3. The returned control points come from the effort LP at the durations found
    (stretched by 1e-4 so the LP has an interior), solved by a simplex solver whose
    equalities hold to rounding.
+
+No trajectory longer than :data:`~quadsafe_ros.parameters.MAX_DURATION_S` is returned (the
+growth stops there with an error), and ``progress=True`` shows a tqdm bar of the LP solves
+when the synthesis takes longer than :data:`PROGRESS_DELAY_S` (a large tube, many control points).
 """
 
 from __future__ import annotations
@@ -29,13 +33,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.parameters import TrajectoryParams
+from quadsafe_ros.parameters import MAX_DURATION_S, TrajectoryParams
 from quadsafe_ros.planning.bezier_lp import BezierLP, DerivativeBounds, TrajectoryInfeasibleError
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier, falling_factorial
 from quadsafe_ros.values import Array
@@ -61,6 +65,30 @@ MAX_TIME_FACTOR = 1e5
 
 REALLOCATION_GAIN = 0.01
 """Usage re-allocation stops once a round shortens T by less than this fraction."""
+
+PROGRESS_DELAY_S = 1.0
+"""The progress bar appears only once the synthesis has run this long (small plans stay quiet)."""
+
+
+class _Progress:
+    """A tqdm bar counting the LP solves, with the stage and its T (or nothing when disabled)."""
+
+    def __init__(self, enabled: bool, lp: BezierLP) -> None:
+        self.lp = lp
+        self.bar: Any = None
+        if enabled:
+            from tqdm import tqdm  # imported only when asked for
+
+            self.bar = tqdm(desc=f"trajectory ({lp.S} segments x {lp.Np} points)", unit="LP", delay=PROGRESS_DELAY_S)
+
+    def __call__(self, stage: str, T: float) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"{stage}, T = {T:.4g} s", refresh=False)
+            self.bar.update(self.lp.solves - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 class TubeLike(Protocol):
@@ -132,6 +160,13 @@ class TrajectoryResult:
         return self.trajectory.duration
 
 
+def _too_long(T: float) -> str:
+    return (
+        f"trajectory: the shortest trajectory found through this tube takes {T:g} s, more than the limit of "
+        f"{MAX_DURATION_S:g} s (no quadrotor battery lasts that long)"
+    )
+
+
 def synthesize_trajectory(
     tube: TubeLike | tuple[ArrayLike, ArrayLike],
     bounds: DerivativeBounds,
@@ -143,6 +178,7 @@ def synthesize_trajectory(
     shrink_passes: int = 1,
     solver: str | None = None,
     psi: float = 0.0,
+    progress: bool = False,
 ) -> TrajectoryResult:
     """Algorithm 2 (thesis 3.2), then a search for a shorter total time (module docstring).
 
@@ -155,7 +191,8 @@ def synthesize_trajectory(
     feasible. Deterministic: no time budgets, no randomness.
 
     Raises :class:`TrajectoryInfeasibleError` when the tube cannot host a C^4 curve with these
-    end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS works.
+    end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS (nor up to
+    MAX_DURATION_S) works. ``progress`` shows a tqdm bar (stderr) of a long synthesis.
     """
     cfg = config or TrajectoryParams()
     for name, value in (("reallocation_rounds", reallocation_rounds), ("shrink_passes", shrink_passes)):
@@ -174,6 +211,39 @@ def synthesize_trajectory(
         )
     t_start = time.perf_counter()
     lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    bar = _Progress(progress, lp)
+    try:
+        return _synthesize(
+            lp,
+            waypoints,
+            cfg,
+            bounds,
+            bar,
+            t_start,
+            time_search,
+            final_rest_order,
+            reallocation_rounds,
+            shrink_passes,
+            psi,
+        )
+    finally:
+        bar.close()
+
+
+def _synthesize(
+    lp: BezierLP,
+    waypoints: Array,
+    cfg: TrajectoryParams,
+    bounds: DerivativeBounds,
+    bar: _Progress,
+    t_start: float,
+    time_search: bool,
+    final_rest_order: int,
+    reallocation_rounds: int,
+    shrink_passes: int,
+    psi: float,
+) -> TrajectoryResult:
+    """The body of :func:`synthesize_trajectory` once the LP is built."""
     q = allocation_weights(waypoints, 1.0)
     no_curve = (
         f"tube: no C^4 piecewise Bezier curve ({lp.S} segments, {lp.Np} control points each) with the initial "
@@ -183,16 +253,24 @@ def synthesize_trajectory(
     # Algorithm 2, steps 3-6: T <- alpha_T T until the LP is feasible.
     k = 0
     while not lp.feasible(q * cfg.T0 * cfg.alpha_T**k):
+        bar("growth rule", cfg.T0 * cfg.alpha_T**k)
         k += 1
         if k == GROWTH_STEPS_BEFORE_JUMP:
             # Monotonicity in T: the loop stops at the first T0 alpha^k >= T*; jump close to it.
             exact = lp.minimum_time(q * cfg.T0 * cfg.alpha_T**k)
             if exact is None or exact.T > MAX_TIME_FACTOR * cfg.T0:
                 raise TrajectoryInfeasibleError(no_curve)
+            if exact.T > MAX_DURATION_S:
+                raise TrajectoryInfeasibleError(_too_long(exact.T))
             k = max(k, math.floor(math.log(exact.T / cfg.T0) / math.log(cfg.alpha_T)) - 1)
         if k > MAX_GROWTH_STEPS:
             raise TrajectoryInfeasibleError(
                 f"trajectory: no feasible T up to T0 alpha_T^{MAX_GROWTH_STEPS} = {cfg.T0 * cfg.alpha_T**MAX_GROWTH_STEPS:g} s"
+            )
+        if cfg.T0 * cfg.alpha_T**k > MAX_DURATION_S:
+            raise TrajectoryInfeasibleError(
+                f"trajectory: no feasible T up to the limit of {MAX_DURATION_S:g} s (T0 = {cfg.T0:g} s, "
+                f"alpha_T = {cfg.alpha_T:g}, {k} growth steps)"
             )
     T_growth = cfg.T0 * cfg.alpha_T**k
     growth_d = q * T_growth
@@ -211,6 +289,7 @@ def synthesize_trajectory(
         )
     growth_traj = PiecewiseBezier(growth_cp, growth_d, psi=psi)
     time_growth = time.perf_counter() - t_start
+    bar("growth rule", growth_traj.duration)
     thesis = "thesis allocation (q ~ length), growth rule"
     if not time_search:
         return TrajectoryResult(
@@ -235,6 +314,7 @@ def synthesize_trajectory(
     allocation = thesis
     T_scale: float | None = None
     exact = lp.minimum_time(growth_d)
+    bar("exact time scale", growth_traj.duration if exact is None else exact.T)
     if exact is not None and growth_traj.duration > exact.T:
         T_scale = exact.T
         best_d = exact.durations
@@ -244,6 +324,7 @@ def synthesize_trajectory(
         for rnd in range(reallocation_rounds):
             usage = segment_usage(current.control_points, current.durations, bounds)
             trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0))
+            bar(f"re-allocation {rnd + 1}", current.T if trial is None else trial.T)
             if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
                 break
             current = trial
@@ -262,6 +343,7 @@ def synthesize_trajectory(
                 trial_d[i] *= 0.85
                 if lp.feasible(trial_d):
                     d_work, improved, shortened = trial_d, True, True
+                bar("single-segment shortening", float(d_work.sum()))
             if not improved:
                 break
         if shortened:
@@ -281,6 +363,9 @@ def synthesize_trajectory(
         final_cp, final_d = growth_cp, growth_d
         allocation = thesis + " (the search result had no valid effort solution)"
     traj = PiecewiseBezier(final_cp, final_d, psi=psi)
+    bar("done", traj.duration)
+    if traj.duration > MAX_DURATION_S:
+        raise TrajectoryInfeasibleError(_too_long(traj.duration))
     time_search = time.perf_counter() - t_search
     return TrajectoryResult(
         trajectory=traj,

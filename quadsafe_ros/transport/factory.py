@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Literal, TypeVar
 
-from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.errors import MAX_MESSAGE_CHARS, ParameterError, QuadsafeError, shorten
 from quadsafe_ros.transport.interface import Node
 
 __all__ = ["BackendName", "create_node", "rclpy_available", "run_node"]
@@ -86,7 +86,7 @@ def run_node(
         obj = build(node)
     except QuadsafeError as exc:
         code, what = next(((c, w) for kind, c, w in refusals if isinstance(exc, kind)), (2, "cannot start"))
-        node.logger.error(f"{what}: {exc}")
+        node.logger.error(f"{what}: {shorten(str(exc), MAX_MESSAGE_CHARS)}")  # one line, no traceback
         node.shutdown()
         return code
     try:

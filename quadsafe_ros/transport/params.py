@@ -29,7 +29,8 @@ from typing import Any
 
 import yaml
 
-from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.errors import FileError, ParameterError
+from quadsafe_ros.files.bounded import compose_yaml, read_text
 from quadsafe_ros.transport.names import (
     fully_qualified_node_name,
     normalize_namespace,
@@ -218,14 +219,15 @@ def _collect_nodes(node: yaml.Node, path: list[str], out: list[tuple[str, dict[s
 def load_params_file(path: str | Path) -> list[tuple[str, dict[str, ParamValue]]]:
     """Read a ROS 2 parameter file: [(node pattern '/ns/node' or with wildcards, {name: value})]."""
     p = Path(path)
+    # Bounded (size, UTF-8, nesting, alias expansion): the walk below visits every expanded node.
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ParameterError("--params-file", f"cannot read {str(p)!r}: {exc.strerror}") from None
+        text = read_text(p, what=repr(str(p)))
+    except FileError as exc:
+        raise ParameterError("--params-file", exc.problem) from None
     try:
-        root = yaml.compose(text)
-    except yaml.YAMLError as exc:
-        raise ParameterError("--params-file", f"{p}: invalid YAML: {exc}") from None
+        root = compose_yaml(text, str(p))
+    except FileError as exc:
+        raise ParameterError("--params-file", f"{p}: invalid YAML: {exc.key}: {exc.problem}") from None
     out: list[tuple[str, dict[str, ParamValue]]] = []
     if root is None:
         return out

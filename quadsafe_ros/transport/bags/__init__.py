@@ -37,6 +37,8 @@ info.py:
     TopicInfo, BagInfo               metadata.yaml parsed
     bag_info                         parse a bag's metadata.yaml
     format_bag_info                  the ``ros2 bag info`` report
+    McapContent, mcap_content        what the MCAP files hold (summary or scan)
+    bag_disagreements                where metadata.yaml and the MCAP files disagree
 reindex.py:
     reindex                          complete a bag whose writer was killed
 recorder.py (talks DDS, imports ``cyclonedds``: import it from its module):
@@ -46,7 +48,15 @@ recorder.py (talks DDS, imports ``cyclonedds``: import it from its module):
     dds_to_ros_topic, dds_to_ros_type  DDS names -> ROS names
 """
 
-from quadsafe_ros.transport.bags.info import BagInfo, TopicInfo, bag_info, format_bag_info
+from quadsafe_ros.transport.bags.info import (
+    BagInfo,
+    McapContent,
+    TopicInfo,
+    bag_disagreements,
+    bag_info,
+    format_bag_info,
+    mcap_content,
+)
 from quadsafe_ros.transport.bags.qos import INFINITE, make_qos, offered_qos_yaml, qos_summary
 from quadsafe_ros.transport.bags.reader import BagMessage, read_bag
 from quadsafe_ros.transport.bags.reindex import reindex
@@ -59,10 +69,13 @@ __all__ = [
     "BagInfo",
     "BagMessage",
     "BagWriter",
+    "McapContent",
     "TopicInfo",
+    "bag_disagreements",
     "bag_info",
     "format_bag_info",
     "make_qos",
+    "mcap_content",
     "offered_qos_yaml",
     "qos_summary",
     "read_bag",

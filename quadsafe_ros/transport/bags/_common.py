@@ -9,7 +9,8 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
-from quadsafe_ros.errors import QuadsafeError
+from quadsafe_ros.errors import FileError, QuadsafeError
+from quadsafe_ros.files.bounded import load_yaml, read_text
 
 __all__ = ["open_reader", "store_from_msgdef", "yaml_dump", "yaml_load"]
 
@@ -20,8 +21,12 @@ def yaml_dump(data: Any) -> str:
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=False, width=2**16)
 
 
-def yaml_load(text: str) -> Any:
-    return yaml.safe_load(text)
+def yaml_load(text: str, label: str = "metadata.yaml") -> Any:
+    """Parse YAML with bounded resources (nesting, alias expansion: :mod:`quadsafe_ros.files.bounded`)."""
+    try:
+        return load_yaml(text, label)
+    except FileError as exc:
+        raise QuadsafeError(str(exc)) from None
 
 
 def open_reader(path: Path) -> Reader:
@@ -34,11 +39,20 @@ def open_reader(path: Path) -> Reader:
                 f"run `quadsafe bag reindex {path}` to recover what it flushed"
             )
         raise QuadsafeError(f"bag {path}: not a rosbag2 directory (no metadata.yaml)")
+    if path.is_dir():
+        # rosbags parses metadata.yaml without limits: check it with ours first (alias bombs).
+        meta = path / "metadata.yaml"
+        try:
+            yaml_load(read_text(meta), str(meta))
+        except FileError as exc:
+            raise QuadsafeError(str(exc)) from None
     try:
         reader = Reader(path)
         reader.open()
     except (ReaderError, FileNotFoundError) as exc:
         raise QuadsafeError(f"bag {path}: {exc}") from exc
+    except Exception as exc:  # a corrupt file: rosbags' parsers raise struct.error, KeyError, TypeError...
+        raise QuadsafeError(f"bag {path}: cannot read it ({type(exc).__name__}: {exc})") from exc
     return reader
 
 

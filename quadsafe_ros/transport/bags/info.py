@@ -1,4 +1,10 @@
-"""What ``ros2 bag info`` shows: a bag's metadata.yaml parsed (:func:`bag_info`) and reported (:func:`format_bag_info`)."""
+"""What ``ros2 bag info`` shows: a bag's metadata.yaml parsed (:func:`bag_info`) and reported (:func:`format_bag_info`).
+
+``ros2 bag info`` trusts metadata.yaml; a bag whose MCAP file was replaced, truncated or
+corrupted still shows full counts there. :func:`mcap_content` reads what the MCAP files
+themselves hold (their summary section, or a scan of the records when there is none, with
+rosbags' MCAP reader) and :func:`bag_disagreements` lists where metadata.yaml says otherwise.
+"""
 
 from __future__ import annotations
 
@@ -11,11 +17,12 @@ from pathlib import Path
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import parse_qos
 
-from quadsafe_ros.errors import QuadsafeError
+from quadsafe_ros.errors import FileError, QuadsafeError
+from quadsafe_ros.files.bounded import read_text
 from quadsafe_ros.transport.bags._common import open_reader, yaml_load
 from quadsafe_ros.transport.bags.qos import qos_summary
 
-__all__ = ["BagInfo", "TopicInfo", "bag_info", "format_bag_info"]
+__all__ = ["BagInfo", "McapContent", "TopicInfo", "bag_disagreements", "bag_info", "format_bag_info", "mcap_content"]
 
 
 @dataclass(frozen=True)
@@ -57,11 +64,10 @@ def bag_info(path: str | os.PathLike[str]) -> BagInfo:
         open_reader(path)  # raises the right message (crashed recording or not a bag)
     meta_path = path / "metadata.yaml"
     try:
-        doc = yaml_load(meta_path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise QuadsafeError(f"bag {path}: cannot read metadata.yaml: {exc}") from exc
-    except Exception as exc:
-        raise QuadsafeError(f"{meta_path}: not valid YAML: {exc}") from exc
+        text = read_text(meta_path, what="metadata.yaml")
+    except FileError as exc:
+        raise QuadsafeError(f"bag {path}: {exc.problem}") from None
+    doc = yaml_load(text, str(meta_path))
     where = f"{meta_path}: rosbag2_bagfile_information"
     try:
         meta = doc["rosbag2_bagfile_information"]
@@ -94,6 +100,81 @@ def bag_info(path: str | os.PathLike[str]) -> BagInfo:
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise QuadsafeError(f"{where}: missing or malformed entry {exc}") from exc
+
+
+@dataclass(frozen=True)
+class McapContent:
+    """What a bag's MCAP files hold: messages per topic (type, count) and the log-time span."""
+
+    message_count: int
+    start_ns: int | None  # first log time (None without messages)
+    end_ns: int | None  # last log time
+    topics: Mapping[str, tuple[str, int]]
+
+
+def mcap_content(info: BagInfo) -> McapContent:
+    """Read the MCAP files ``info`` lists (summary section, else a scan); a corrupt file raises QuadsafeError."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    if info.storage_identifier != "mcap":
+        raise QuadsafeError(f"bag {info.path}: storage {info.storage_identifier!r}, only MCAP bags can be checked")
+    if info.compression.endswith("(file)"):
+        raise QuadsafeError(f"bag {info.path}: compressed per file ({info.compression}), cannot check its MCAP files")
+    if not info.files:
+        raise QuadsafeError(f"bag {info.path}: metadata.yaml lists no storage file")
+    topics: dict[str, tuple[str, int]] = {}
+    total, start, end = 0, None, None
+    for name in info.files:
+        path = info.path / Path(name).name
+        if not path.is_file():
+            raise QuadsafeError(f"bag {info.path}: {name}, listed in metadata.yaml, is missing")
+        reader = McapReader(path)
+        try:
+            reader.open()
+        except Exception as exc:  # rosbags raises ReaderError, struct.error, TypeError... on a corrupt file
+            raise QuadsafeError(f"bag {info.path}: {path.name} is not a readable MCAP file ({exc})") from None
+        try:
+            for c in reader.connections:
+                msgtype, count = topics.get(c.topic, (c.msgtype, 0))
+                topics[c.topic] = (msgtype, count + int(c.msgcount))
+            meta = reader.metadata
+            total += int(meta.message_count)
+            if meta.message_count:
+                start = meta.start_time if start is None else min(start, meta.start_time)
+                last = meta.end_time - 1  # rosbags reports one past the last log time
+                end = last if end is None else max(end, last)
+        finally:
+            reader.close()
+    return McapContent(total, start, end, topics)
+
+
+def bag_disagreements(info: BagInfo, content: McapContent) -> list[str]:
+    """Where metadata.yaml (``info``) and the MCAP files (``content``) disagree, one line each."""
+    out: list[str] = []
+    if info.message_count != content.message_count:
+        out.append(f"messages: metadata.yaml says {info.message_count}, the MCAP files hold {content.message_count}")
+    listed = {t.name: t for t in info.topics}
+    for name in sorted(set(listed) | set(content.topics)):
+        if name not in content.topics:
+            out.append(
+                f"{name}: listed in metadata.yaml ({listed[name].message_count} messages), not in the MCAP files"
+            )
+            continue
+        msgtype, count = content.topics[name]
+        if name not in listed:
+            out.append(f"{name}: {count} messages of {msgtype} in the MCAP files, not listed in metadata.yaml")
+            continue
+        t = listed[name]
+        if t.type != msgtype:
+            out.append(f"{name}: type {t.type} in metadata.yaml, {msgtype} in the MCAP files")
+        if t.message_count != count:
+            out.append(f"{name}: metadata.yaml says {t.message_count} messages, the MCAP files hold {count}")
+    if content.message_count and content.start_ns is not None and info.message_count:
+        if info.start_ns != content.start_ns:
+            out.append(f"start: metadata.yaml says {info.start_ns} ns, the first message is at {content.start_ns} ns")
+        if content.end_ns is not None and abs(info.end_ns - content.end_ns) > 1:
+            out.append(f"end: metadata.yaml says {info.end_ns} ns, the last message is at {content.end_ns} ns")
+    return out
 
 
 def _format_size(size: int) -> str:
