@@ -8,6 +8,9 @@ verification is never published.
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -16,6 +19,7 @@ import numpy as np
 import pytest
 from node_harness import LAB, NS, LogCapture, all_finite, in_process_domain, make_node, spin
 
+import quadsafe_ros
 from planner_node.node import PlannerNode, main
 from quadsafe_ros.files.plan_file import Plan, save_plan
 from quadsafe_ros.planning.pipeline import plan_mission
@@ -139,3 +143,35 @@ def test_bad_inputs_are_named_and_the_planner_exits(domain: dict[str, str], log:
     bad.write_text('{"format": "quadsafe-plan", "version": 1, "margin": NaN}')
     assert main(["planner", "--ros-args", "-p", f"plan_file:={bad}"]) == 2
     assert "cannot plan" in log.text and "non-finite number NaN" in log.text
+
+
+def test_broken_files_give_one_line_and_exit_2(domain: dict[str, str], log: LogCapture, tmp_path: Path) -> None:
+    # The README promises exit 2 for a bad scenario, gains or plan file: never a traceback (was exit 1).
+    not_utf8 = tmp_path / "PLAN.json"
+    not_utf8.write_bytes(b'{"format": "quadsafe-plan", "note": "\xff"}')
+    deep = tmp_path / "GAINS.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    huge_int = tmp_path / "room.yaml"
+    huge_int.write_text(Path(LAB.source).read_text().replace("max_vertices: 400", "max_vertices: " + "9" * 5000))
+    for param, path in (("plan_file", not_utf8), ("gains_file", deep), ("scenario", huge_int)):
+        assert main(["planner", "--ros-args", "-p", f"{param}:={path}"]) == 2
+        errors = log.lines("ERROR")
+        assert errors and "cannot plan" in errors[-1] and str(path) in errors[-1]
+        assert "Traceback" not in log.text
+
+
+def test_the_planner_process_refuses_a_broken_file_in_one_line(domain: dict[str, str], tmp_path: Path) -> None:
+    bad = tmp_path / "PLAN.json"
+    bad.write_bytes(b"\xff\xfe not a plan")
+    env = {**os.environ, "PYTHONPATH": str(Path(quadsafe_ros.__file__).resolve().parent.parent)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadsafe_ros", "node", "planner", "--ros-args", "-p", f"plan_file:={bad}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("[ERROR]")]
+    assert len(errors) == 1 and str(bad) in errors[0] and "not UTF-8" in errors[0]

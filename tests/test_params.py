@@ -225,6 +225,13 @@ def test_later_arguments_override_earlier_ones(tmp_path: Path) -> None:
         ("/n: [1, 2]\n", "expected a mapping"),
         ("/n:\n  ros__parameters: 3\n", "must be a mapping"),
         ("/n:\n  ros__parameters:\n    a: [1\n", "invalid YAML"),
+        # The walk visits every node as often as aliases repeat it: a billion laughs is refused first.
+        (
+            "/n:\n  ros__parameters:\n    a: &a0 [x, x, x, x, x, x, x, x, x]\n"
+            + "".join(f"    a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 9) + "]\n" for k in range(1, 9)),
+            "expands to more than",
+        ),
+        ("/n:\n  ros__parameters:\n    a: " + "[" * 10_000 + "]" * 10_000 + "\n", "nested deeper"),
     ],
 )
 def test_malformed_params_files_are_clear_errors(tmp_path: Path, text: str, match: str) -> None:

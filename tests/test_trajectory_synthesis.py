@@ -213,3 +213,25 @@ def test_boxes_that_meet_only_in_a_face_are_handled() -> None:
     # Segment 2 lies in the flat box: x is exactly 0.5 throughout, so x(t_1) = 0.5 with zero x-velocity.
     c = res.trajectory.control_points
     assert np.all(c[1, :, 0] == 0.5)
+
+
+def test_a_long_synthesis_shows_a_progress_bar(capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    from quadsafe_ros.planning import time_search
+
+    monkeypatch.setattr(time_search, "PROGRESS_DELAY_S", 0.0)  # show it at once (a large plan waits 1 s)
+    w, r = random_tube(3, 4)
+    res = synthesize_trajectory((w, r), BOUNDS, CFG, progress=True)
+    err = capsys.readouterr().err
+    assert "trajectory (4 segments x 12 points)" in err and "LP" in err and f"{res.lp_solves}" in err
+    synthesize_trajectory((w, r), BOUNDS, CFG)
+    assert capsys.readouterr().err == ""  # off by default
+
+
+def test_no_trajectory_longer_than_the_duration_cap(monkeypatch) -> None:
+    from quadsafe_ros.planning import time_search
+
+    w, r = random_tube(3, 4)
+    shortest = synthesize_trajectory((w, r), BOUNDS, CFG).duration
+    monkeypatch.setattr(time_search, "MAX_DURATION_S", shortest / 3)
+    with pytest.raises(TrajectoryInfeasibleError, match="limit of"):
+        synthesize_trajectory((w, r), BOUNDS, CFG)

@@ -69,7 +69,7 @@ def _stamp(header: Any) -> float:
     return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
 
 
-def _namespace(topics: dict[str, str], given: str | None) -> str:
+def _namespace(topics: dict[str, str], given: str | None, bag: str | Path = "") -> str:
     if given is not None:
         ns = "/" + given.strip("/")
         return "" if ns == "/" else ns
@@ -77,8 +77,8 @@ def _namespace(topics: dict[str, str], given: str | None) -> str:
     if len(found) == 1:
         return found[0]
     if not found:
-        raise QuadsafeError("bag: no quadsafe_msgs/BezierTrajectory topic (was the planner recorded?)")
-    raise QuadsafeError(f"bag: several vehicles {found}: choose one with --namespace")
+        raise QuadsafeError(f"bag {bag}: no quadsafe_msgs/BezierTrajectory topic (was the planner recorded?)")
+    raise QuadsafeError(f"bag {bag}: several vehicles {found}: choose one with --namespace")
 
 
 def _boxes_from_markers(msg: Any) -> dict[str, list[Box]]:
@@ -116,11 +116,12 @@ def load_flight(
     come from the planner's markers. ``counts`` overrides the messages per topic (default:
     the bag's metadata).
     """
-    from quadsafe_ros.transport.bags import bag_info, read_bag
+    from quadsafe_ros.transport.bags import bag_info, mcap_content, read_bag
 
     info = bag_info(bag)
+    mcap_content(info)  # metadata.yaml is not trusted: a missing or corrupt MCAP file is named here
     topics = {t.name: t.type for t in info.topics}
-    ns = _namespace(topics, namespace)
+    ns = _namespace(topics, namespace, bag)
     names = {
         k: f"{ns}/{k}"
         for k in ("odom", "tracking_status", "controller_status", "cmd_pwm", "trajectory", "safe_tube", "markers")

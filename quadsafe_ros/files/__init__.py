@@ -9,12 +9,20 @@ PLAN.json (:mod:`~quadsafe_ros.files.plan_file`)
     load_plan, save_plan, Plan, PlanError
 Writing (:mod:`~quadsafe_ros.files.atomic`)
     write_json_atomic           the one atomic JSON writer (temporary file, then rename)
+Reading with bounded resources (:mod:`~quadsafe_ros.files.bounded`)
+    read_text, load_json, load_yaml, compose_yaml, BoundedLoader
+                                size, UTF-8, nesting, YAML alias expansion (counted before building)
+A command's outputs (:mod:`~quadsafe_ros.files.outputs`)
+    RunOutputs                  checked before the work, staged, renamed into place only on success
+    check_output_file, check_output_folder, OutputPathError
 
 Every loader refuses bad input with an error that names the file, the key and the problem.
 """
 
 from quadsafe_ros.files.atomic import write_json_atomic
+from quadsafe_ros.files.bounded import BoundedLoader, compose_yaml, load_json, load_yaml, read_text
 from quadsafe_ros.files.gains_file import GainsFile, gains_document, gains_from_document, load_gains, save_gains
+from quadsafe_ros.files.outputs import OutputPathError, RunOutputs, check_output_file, check_output_folder
 from quadsafe_ros.files.plan_file import Plan, PlanError, load_plan, save_plan
 from quadsafe_ros.files.scenario import (
     Scenario,
@@ -26,17 +34,26 @@ from quadsafe_ros.files.scenario import (
 )
 
 __all__ = [
+    "BoundedLoader",
     "GainsFile",
+    "OutputPathError",
     "Plan",
     "PlanError",
+    "RunOutputs",
     "Scenario",
     "ScenarioError",
     "check_margin",
+    "check_output_file",
+    "check_output_folder",
+    "compose_yaml",
     "gains_document",
     "gains_from_document",
     "load_gains",
+    "load_json",
     "load_plan",
     "load_scenario",
+    "load_yaml",
+    "read_text",
     "save_gains",
     "save_plan",
     "scenario_from_mapping",

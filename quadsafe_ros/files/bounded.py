@@ -7,7 +7,8 @@ most a bounded amount of memory and time, and every refusal is a
 the problem, before anything large is built:
 
 * only a regular file is read (not a directory, a FIFO or ``/dev/zero``), of at most
-  :data:`MAX_FILE_BYTES`, as UTF-8 (the byte offset of a bad byte is named);
+  :data:`MAX_FILE_BYTES` (JSON) or :data:`MAX_YAML_BYTES` (YAML: PyYAML parses some 20 000
+  nodes a second), as UTF-8 (the byte offset of a bad byte is named);
 * JSON: nesting at most :data:`MAX_DEPTH` levels (the project's documents have 6), integers
   of at most :data:`MAX_INT_DIGITS` digits (Python would otherwise refuse a 5000-digit
   number with a ValueError of its own), no NaN or Infinity (JSON has none);
@@ -36,6 +37,7 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_FILE_BYTES",
     "MAX_INT_DIGITS",
+    "MAX_YAML_BYTES",
     "MAX_YAML_NODES",
     "BoundedLoader",
     "LimitError",
@@ -47,9 +49,11 @@ __all__ = [
 
 MAX_FILE_BYTES = 32 * 1024 * 1024
 """Largest file read (32 MiB; a plan of 1000 segments x 200 control points is about 12 MB)."""
+MAX_YAML_BYTES = 1024 * 1024
+"""Largest YAML file (1 MiB; a scenario with 10 000 obstacles in flow style is about 450 KB)."""
 MAX_DEPTH = 64
 """Deepest nesting of lists and mappings."""
-MAX_YAML_NODES = 500_000
+MAX_YAML_NODES = 250_000
 """Most YAML nodes after alias expansion (a scenario with 10 000 obstacles has about 110 000)."""
 MAX_INT_DIGITS = 100
 """Longest integer literal."""

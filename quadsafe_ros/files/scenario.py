@@ -43,7 +43,7 @@ import numpy as np
 import yaml
 
 from quadsafe_ros.errors import FileError, ParameterError
-from quadsafe_ros.files.bounded import BoundedLoader, load_yaml, read_text
+from quadsafe_ros.files.bounded import MAX_YAML_BYTES, BoundedLoader, load_yaml, read_text
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import (
@@ -204,7 +204,7 @@ def _resolve(path: str | os.PathLike[str]) -> tuple[str, str]:
         label = str(resource)
         p = Path(str(resource))
     try:
-        return label, read_text(p)
+        return label, read_text(p, max_bytes=MAX_YAML_BYTES)
     except FileError as exc:
         raise ScenarioError(label, exc.key, exc.problem) from None
 

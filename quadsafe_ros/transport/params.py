@@ -30,7 +30,7 @@ from typing import Any
 import yaml
 
 from quadsafe_ros.errors import FileError, ParameterError
-from quadsafe_ros.files.bounded import compose_yaml, read_text
+from quadsafe_ros.files.bounded import MAX_YAML_BYTES, compose_yaml, read_text
 from quadsafe_ros.transport.names import (
     fully_qualified_node_name,
     normalize_namespace,
@@ -221,7 +221,7 @@ def load_params_file(path: str | Path) -> list[tuple[str, dict[str, ParamValue]]
     p = Path(path)
     # Bounded (size, UTF-8, nesting, alias expansion): the walk below visits every expanded node.
     try:
-        text = read_text(p, what=repr(str(p)))
+        text = read_text(p, what=repr(str(p)), max_bytes=MAX_YAML_BYTES)
     except FileError as exc:
         raise ParameterError("--params-file", exc.problem) from None
     try:

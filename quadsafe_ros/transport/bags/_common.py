@@ -10,7 +10,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.rosbag2.errors import ReaderError
 
 from quadsafe_ros.errors import FileError, QuadsafeError
-from quadsafe_ros.files.bounded import load_yaml, read_text
+from quadsafe_ros.files.bounded import MAX_YAML_BYTES, load_yaml, read_text
 
 __all__ = ["open_reader", "store_from_msgdef", "yaml_dump", "yaml_load"]
 
@@ -43,7 +43,7 @@ def open_reader(path: Path) -> Reader:
         # rosbags parses metadata.yaml without limits: check it with ours first (alias bombs).
         meta = path / "metadata.yaml"
         try:
-            yaml_load(read_text(meta), str(meta))
+            yaml_load(read_text(meta, what="metadata.yaml", max_bytes=MAX_YAML_BYTES), str(meta))
         except FileError as exc:
             raise QuadsafeError(str(exc)) from None
     try:

@@ -18,7 +18,7 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import parse_qos
 
 from quadsafe_ros.errors import FileError, QuadsafeError
-from quadsafe_ros.files.bounded import read_text
+from quadsafe_ros.files.bounded import MAX_YAML_BYTES, read_text
 from quadsafe_ros.transport.bags._common import open_reader, yaml_load
 from quadsafe_ros.transport.bags.qos import qos_summary
 
@@ -64,7 +64,7 @@ def bag_info(path: str | os.PathLike[str]) -> BagInfo:
         open_reader(path)  # raises the right message (crashed recording or not a bag)
     meta_path = path / "metadata.yaml"
     try:
-        text = read_text(meta_path, what="metadata.yaml")
+        text = read_text(meta_path, what="metadata.yaml", max_bytes=MAX_YAML_BYTES)
     except FileError as exc:
         raise QuadsafeError(f"bag {path}: {exc.problem}") from None
     doc = yaml_load(text, str(meta_path))
