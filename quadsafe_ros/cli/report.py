@@ -69,7 +69,7 @@ def _stamp(header: Any) -> float:
     return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
 
 
-def _namespace(topics: dict[str, str], given: str | None) -> str:
+def _namespace(topics: dict[str, str], given: str | None, bag: str | Path = "") -> str:
     if given is not None:
         ns = "/" + given.strip("/")
         return "" if ns == "/" else ns
@@ -77,8 +77,8 @@ def _namespace(topics: dict[str, str], given: str | None) -> str:
     if len(found) == 1:
         return found[0]
     if not found:
-        raise QuadsafeError("bag: no quadsafe_msgs/BezierTrajectory topic (was the planner recorded?)")
-    raise QuadsafeError(f"bag: several vehicles {found}: choose one with --namespace")
+        raise QuadsafeError(f"bag {bag}: no quadsafe_msgs/BezierTrajectory topic (was the planner recorded?)")
+    raise QuadsafeError(f"bag {bag}: several vehicles {found}: choose one with --namespace")
 
 
 def _boxes_from_markers(msg: Any) -> dict[str, list[Box]]:
@@ -116,11 +116,12 @@ def load_flight(
     come from the planner's markers. ``counts`` overrides the messages per topic (default:
     the bag's metadata).
     """
-    from quadsafe_ros.transport.bags import bag_info, read_bag
+    from quadsafe_ros.transport.bags import bag_info, mcap_content, read_bag
 
     info = bag_info(bag)
+    mcap_content(info)  # metadata.yaml is not trusted: a missing or corrupt MCAP file is named here
     topics = {t.name: t.type for t in info.topics}
-    ns = _namespace(topics, namespace)
+    ns = _namespace(topics, namespace, bag)
     names = {
         k: f"{ns}/{k}"
         for k in ("odom", "tracking_status", "controller_status", "cmd_pwm", "trajectory", "safe_tube", "markers")
@@ -230,13 +231,18 @@ def draw(flight: RecordedFlight, out: str | Path, *, t_show: float | None = None
 
 
 def run(args: argparse.Namespace) -> int:
+    from quadsafe_ros.files.outputs import RunOutputs
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.validation.flight_verdict import format_summary, summarize
 
-    scenario = load_scenario(args.scenario) if args.scenario else None
-    flight = load_flight(args.bag, namespace=args.namespace, scenario=scenario)
-    summary = summarize(flight.log, flight.mission)
-    for path in draw(flight, args.out, t_show=args.t_show):
-        print(f"wrote {path}")
+    with RunOutputs() as outputs:
+        staged = outputs.folder(args.out, "--out", figures=True)  # checked before the bag is read
+        scenario = load_scenario(args.scenario) if args.scenario else None
+        flight = load_flight(args.bag, namespace=args.namespace, scenario=scenario)
+        summary = summarize(flight.log, flight.mission)
+        paths = draw(flight, staged, t_show=args.t_show)
+        outputs.commit()  # the figures of a failed mission are the report too: written whatever the verdict
+    for path in paths:
+        print(f"wrote {Path(args.out) / path.name}")
     print(format_summary(summary))
     return 0 if summary.ok else 1

@@ -59,8 +59,10 @@ def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.bounds.loop_tuning import tune_for_loop
     from quadsafe_ros.errors import QuadsafeError
     from quadsafe_ros.files.gains_file import save_gains
+    from quadsafe_ros.files.outputs import check_output_file
     from quadsafe_ros.files.scenario import load_scenario
 
+    check_output_file(args.out, "--out")  # before tuning; save_gains writes atomically at the end
     scenario = load_scenario(args.scenario)
     tuning = scenario.tuning if args.seed is None else replace(scenario.tuning, seed=args.seed)
     box = GainBox.for_loop(tuning) if args.box == "loop" else GainBox.from_tuning(tuning)
