@@ -7,7 +7,7 @@ Runs, in order, the commands a user would type, stopping at the first failure:
 1. ``quadsafe tune``    gains minimising the certified bound L_p (4.63)     -> DIR/gains.json
 2. ``quadsafe plan``    safe tube (Algorithm 1) and Bezier trajectory (LP)  -> DIR/plan.json, plan.png
 3. ``quadsafe verify``  the independent re-check of every claim of the plan
-4. ``quadsafe certify`` N closed-loop Monte Carlo runs against the bounds    -> DIR/cert.json, certificate/
+4. ``quadsafe certify --ideal`` N closed-loop Monte Carlo runs (thesis 5.1.4) -> DIR/cert.json, certificate/
 5. ``quadsafe sil``     the node suite as separate processes over DDS, flying the plan,
                         every topic recorded                                 -> DIR/bag/
 6. ``quadsafe report``  the flight and error-vs-bound figures from the bag   -> DIR/report/
@@ -90,9 +90,13 @@ def _steps(args: argparse.Namespace, out: Path, main: Callable[[list[str]], int]
         ),
         ("verify the plan independently", ["verify", str(plan), "-q"]),
         (
-            f"certify the bounds with {args.runs} closed-loop runs",
+            # The thesis's certificate (its ideal, continuous loop), as the seed reports it. The loop as
+            # flown (`quadsafe certify` without --ideal) is not yet covered by a proven bound: issue 11,
+            # docs/loop_bounds.md.
+            f"certify the bounds with {args.runs} closed-loop runs (the thesis's ideal loop)",
             [
                 "certify",
+                "--ideal",
                 str(plan),
                 "--gains",
                 str(gains),
