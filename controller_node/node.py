@@ -18,24 +18,38 @@ reliable writer also serves best-effort readers):
   both stamped with the stamp of the pose they answer (a lockstep simulator waits for that);
   the thrust/torque published is the one the four motors deliver after the PWM clamp
   (motor_mixing.pwm_to_wrench of the clamped PWM), so both commands always agree;
+- ``cmd_full_state`` (crazyflie_interfaces/FullState, Crazyswarm2's topic and type) in the
+  onboard mode (``mode``, default the scenario's ``loop.mode``; onboard is the hardware
+  default: the firmware's Lee controller flies): the full-state setpoint, stamped like the
+  pose it answers, its content refreshed at ``control_rate`` (held in between): the hover
+  at p_d(0) while ARMED, the flat state of the certified trajectory and its feed-forward
+  (crazyflie.setpoint_packing.full_state_setpoint) at trajectory time + ``setpoint_lead_s``
+  (default loop.latency: the setpoint acts that much after the pose's measurement) while
+  tracking, and in FAILSAFE a landing (straight down to the floor, the scenario's domain
+  floor, over ``failsafe_descent_s``) then the idle setpoint on the floor (motors idle);
+  cmd_thrust_torque and cmd_pwm are still published (the ground's law (2.23), what the
+  offboard modes fly);
 - ``controller_status`` (quadsafe_msgs/TrackingStatus): the supervisor's mode and reason,
   the controller's errors, V1, V2, L_p, L_v and ``trajectory_time`` (-1 unless tracking).
 
 Behaviour (thesis 5.2 and the supervisor): with a trajectory and fresh poses it hovers at
 p_d(0) (ARMED) and starts tracking only after the certified initial-state conditions
 (4.62) and the parameterised gate (defaults: the thesis's Webots thresholds) have held for
-``arm_hold_s``; trajectory time then runs from that pose's stamp. Stale pose (none for
+``arm_hold_s``; trajectory time then runs from that pose's stamp. A gate that has not held
+within ``arm_timeout_s`` (default 30 s) and, with ``hover_failsafe``, a hover that
+diverges once established (||e_p|| > L_p or Psi > Psi_bar: Supervisor.on_hover) are
+failsafes too. Stale pose (none for
 ``pose_timeout_s``), an invalid pose (wrong frame, non-unit quaternion), a controller
 singularity (2.28) or a monitor violation switch to the supervisor's failsafe command
 (a descent at ``failsafe_thrust_ratio`` m g with zero torque for ``failsafe_descent_s``,
-then motors off), latched and reported in ``controller_status``. On Ctrl-C or SIGTERM it
-publishes a stop command (all motors 0) before leaving. Without a trajectory it publishes
+then motors off; onboard: the landing), latched and reported in ``controller_status``. On
+Ctrl-C or SIGTERM it publishes a stop command (all motors 0; onboard also the idle setpoint
+on the floor below) before leaving. Without a trajectory it publishes
 no command at all (a simulator then holds the vehicle; a real one stays on the ground).
 """
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Sequence
 from typing import Any, Literal
@@ -47,8 +61,17 @@ from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
+from quadsafe_ros.crazyflie.setpoint_packing import (
+    FullStateSetpoint,
+    full_state_setpoint,
+    hover_setpoint,
+    idle_setpoint,
+    landing_duration,
+    landing_setpoint,
+)
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation
 from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
@@ -59,6 +82,8 @@ __all__ = ["ControllerNode", "main"]
 # Motor frame of the commands: the Crazyflie's own body frame (x forward, arms at 45 deg),
 # the frame mocap reports the vehicle's attitude in (motor_mixing, "x").
 MIXING_FRAME: Literal["x"] = "x"
+ARM_TIMEOUT_S = 30.0
+"""Default arm_timeout_s: a real vehicle first flies the approach to p_d(0) (crazyflie_link)."""
 
 
 class ControllerNode:
@@ -85,7 +110,13 @@ class ControllerNode:
         pose_timeout = param("pose_timeout_s", 0.1, "no pose for this long -> failsafe [s]", exclusive_minimum=0.0)
         arm_hold = param("arm_hold_s", 0.5, "the arming gate must hold this long [s]", minimum=0.0)
         arm_timeout = param(
-            "arm_timeout_s", math.inf, "failsafe if the gate has not held after this long [s]", exclusive_minimum=0.0
+            "arm_timeout_s",
+            ARM_TIMEOUT_S,
+            "failsafe (land) if the gate has not held this long after arming [s] (.inf: hover until it does)",
+            exclusive_minimum=0.0,
+        )
+        self.hover_failsafe: bool = param(
+            "hover_failsafe", True, "failsafe when the hover diverges: ||e_p|| > L_p or Psi > Psi_bar before tracking"
         )
         on_violation = param("failsafe_on_violation", True, "a monitor violation triggers the failsafe")
         fs_ratio = param("failsafe_thrust_ratio", 0.8, "failsafe descent thrust / (m g)", minimum=0.0, maximum=0.999)
@@ -119,6 +150,32 @@ class ControllerNode:
 
         self.scenario = load_scenario(scenario_name)
         self.vehicle = self.scenario.vehicle
+        loop = self.scenario.loop
+        self.mode: str = param(
+            "mode",
+            loop.mode,
+            "'onboard' (full-state setpoints on cmd_full_state: the firmware's Lee flies) or 'offboard' "
+            "(default: the scenario's loop.mode)",
+            choices=("onboard", "offboard"),
+        )
+        control_rate = param(
+            "control_rate",
+            loop.control_rate,
+            "onboard: setpoint refresh rate [Hz] (default: loop.control_rate)",
+            exclusive_minimum=0.0,
+        )
+        self.setpoint_lead: float = param(
+            "setpoint_lead_s",
+            loop.latency,
+            "onboard: setpoints are for the pose's stamp + this (when they act) [s] (default: loop.latency)",
+            minimum=0.0,
+        )
+        self.floor_z = float(self.scenario.domain.lower[2])
+        self.onboard = self.mode == "onboard"
+        self._setpoint_period = 1.0 / control_rate
+        self._setpoint: tuple[float, int, FullStateSetpoint] | None = None  # (computed at, mode, setpoint)
+        self._landing_from: tuple[np.ndarray, float] | None = None  # onboard failsafe: where the landing began
+        self._last_state: QuadState | None = None
         self.body_frame = self.child_frame_id or default_child_frame(node.namespace)
         self.supervisor = Supervisor(
             SupervisorParams(
@@ -138,12 +195,23 @@ class ControllerNode:
         self._last_cmd_t: float | None = None
         self._reported_mode = self.supervisor.mode
         self._complete_logged = False
-        self.counts = {"poses": 0, "invalid_poses": 0, "out_of_order": 0, "rejected_trajectories": 0, "commands": 0}
+        self.counts = {
+            "poses": 0,
+            "invalid_poses": 0,
+            "out_of_order": 0,
+            "rejected_trajectories": 0,
+            "commands": 0,
+            "setpoints": 0,
+        }
         self._watchdog_period = 1.0 / watchdog_hz
 
         self.pub_tt = node.create_publisher(messages.THRUST_TORQUE, "cmd_thrust_torque", qos.DEFAULT)
         self.pub_pwm = node.create_publisher(messages.MOTOR_PWM, "cmd_pwm", qos.DEFAULT)
         self.pub_status = node.create_publisher(messages.TRACKING_STATUS, "controller_status", qos.DEFAULT)
+        self.pub_fs = None
+        if self.onboard:
+            messages.ensure_message_type(node, messages.FULL_STATE)
+            self.pub_fs = node.create_publisher(messages.FULL_STATE, "cmd_full_state", qos.DEFAULT)
         if self.pose_source == "pose":
             node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA)
         else:
@@ -152,7 +220,9 @@ class ControllerNode:
         node.create_subscription(messages.TRACKING_STATUS, "tracking_status", self.on_tracking_status, qos.DEFAULT)
         node.create_timer(self._watchdog_period, self.on_watchdog)
         log.info(
-            f"controller up: scenario {self.scenario.name}, pose from '{self.pose_source}', attitude {self.attitude}, "
+            f"controller up: scenario {self.scenario.name}, mode {self.mode}"
+            + (f" (setpoints at {control_rate:g} Hz, lead {self.setpoint_lead * 1e3:g} ms)" if self.onboard else "")
+            + f", pose from '{self.pose_source}', attitude {self.attitude}, "
             f"gate V1 <= {gate_v1:g}, Psi <= {gate_psi:g}, e_w energy <= {gate_ew:g} (and (4.62)), "
             f"pose timeout {pose_timeout:g} s; waiting for a trajectory"
         )
@@ -252,6 +322,7 @@ class ControllerNode:
 
     def _control(self, t: float, state: QuadState, *, valid: bool) -> None:
         sup = self.supervisor
+        self._last_state = state
         sup.on_pose(t)
         mode = sup.tick(t)
         traj = self.trajectory
@@ -267,6 +338,18 @@ class ControllerNode:
         desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
         try:
             out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
+            if mode == FlightMode.ARMED and self.hover_failsafe and valid:
+                sup.on_hover(
+                    t,
+                    float(np.linalg.norm(out.errors.e_p[0])),
+                    float(out.errors.Psi[0]),
+                    position_bound=traj.bounds.L_p,
+                    psi_bound=self.scenario.initial_set.psi_bar,
+                )
+                if sup.mode == FlightMode.FAILSAFE:
+                    self._report_mode()
+                    self._publish_failsafe(t)
+                    return
             if mode == FlightMode.ARMED:
                 gate_ok = bool(
                     valid
@@ -285,8 +368,17 @@ class ControllerNode:
             self._report_mode()
             self._publish_failsafe(t)
             return
+        try:
+            setpoint = self._setpoint_for(t) if self.onboard else None
+        except QuadsafeError as exc:  # FlatnessSingularity, SetpointRangeError: never send it
+            sup.trigger_failsafe(t, f"refused to send a setpoint: {exc}")
+            self._report_mode()
+            self._publish_failsafe(t)
+            return
         self._report_mode()
         self._publish_command(t, out.f[0], out.tau[0])
+        if setpoint is not None:
+            self._publish_setpoint(t, setpoint)
         self._publish_status(t, out)
 
     def _log_arming(self, out: ControlOutput) -> None:
@@ -308,9 +400,60 @@ class ControllerNode:
         self._last_cmd_t = t
         self.counts["commands"] += 1
 
+    def _setpoint_for(self, t: float) -> FullStateSetpoint:
+        """Onboard: the setpoint answering the pose stamped t, refreshed at control_rate (module docstring)."""
+        sup = self.supervisor
+        mode = int(sup.mode)
+        held = self._setpoint
+        if held is not None and held[1] == mode and t - held[0] < self._setpoint_period - 1e-9:
+            return held[2]
+        traj = self.trajectory
+        assert traj is not None
+        if sup.mode == FlightMode.FAILSAFE:
+            sp = self._failsafe_setpoint(t)
+        else:
+            tt = sup.trajectory_time(t)
+            if tt is None:
+                p0 = traj.trajectory.flat_output(0.0).p[0]
+                sp = hover_setpoint(p0, traj.trajectory.psi)
+            else:
+                sp = full_state_setpoint(traj.trajectory, tt + self.setpoint_lead, self.vehicle)
+        self._setpoint = (t, mode, sp)
+        return sp
+
+    def _failsafe_setpoint(self, t: float) -> FullStateSetpoint:
+        """Onboard failsafe: land straight down from where it began, then idle on the floor."""
+        sup = self.supervisor
+        if self._landing_from is None:
+            s = self._last_state
+            if s is not None and np.all(np.isfinite(s.p)):
+                start, yaw = s.p[0].copy(), float(euler_zyx_from_rotation(s.R[0])[0])
+            elif self.trajectory is not None:
+                start, yaw = self.trajectory.trajectory.flat_output(0.0).p[0], self.trajectory.trajectory.psi
+            else:
+                start, yaw = np.array([0.0, 0.0, self.floor_z]), 0.0
+            self._landing_from = (start, yaw)
+        start, yaw = self._landing_from
+        t0 = sup.failsafe_start if sup.failsafe_start is not None else t
+        descent = landing_duration(float(start[2]), self.floor_z, sup.config.failsafe_descent_s)
+        floor = (float(start[0]), float(start[1]), self.floor_z)
+        if t - t0 < descent:
+            try:
+                return landing_setpoint(start, yaw, self.floor_z, descent, t - t0, self.vehicle)
+            except QuadsafeError as exc:  # cannot happen for a finite start in range; never fly on it
+                self.node.logger.error(f"failsafe: no landing setpoint ({exc}): idle on the floor below")
+        return idle_setpoint(floor, yaw, self.vehicle.gravity)
+
+    def _publish_setpoint(self, t: float, sp: FullStateSetpoint) -> None:
+        assert self.pub_fs is not None
+        self.pub_fs.publish(messages.full_state_msg(self.node, t, sp, self.frame_id))
+        self.counts["setpoints"] += 1
+
     def _publish_failsafe(self, t: float) -> None:
         hover = self.vehicle.mass * self.vehicle.gravity
         self._publish_command(t, self.supervisor.failsafe_thrust(t, hover), np.zeros(3))
+        if self.onboard:
+            self._publish_setpoint(t, self._failsafe_setpoint(t))
         self._publish_status(t, None)
 
     def publish_stop(self) -> None:
@@ -326,9 +469,17 @@ class ControllerNode:
         self.supervisor.trigger_failsafe(t, "shutdown: motors stopped")
         try:
             self._publish_command(t, 0.0, np.zeros(3))
+            if self.pub_fs is not None:
+                s = self._last_state
+                if s is not None:  # onboard: idle on the floor below (thrust ~0: as the motors off)
+                    yaw = float(euler_zyx_from_rotation(s.R[0])[0])
+                    self._publish_setpoint(
+                        t, idle_setpoint((s.p[0, 0], s.p[0, 1], self.floor_z), yaw, self.vehicle.gravity)
+                    )
             self._publish_status(t, None)
-            for pub in (self.pub_tt, self.pub_pwm, self.pub_status):
-                pub.wait_for_all_acked(0.5)
+            for pub in (self.pub_tt, self.pub_pwm, self.pub_status, self.pub_fs):
+                if pub is not None:
+                    pub.wait_for_all_acked(0.5)
         except Exception as exc:  # the transport is already gone: nothing else can be done here
             self.node.logger.error(f"shutdown: could not publish the stop command: {exc}")
             return

@@ -10,3 +10,5 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent / "quadsafe_msgs"
 MSG_DIR = PACKAGE_DIR / "msg"
+THIRD_PARTY_DIR = Path(__file__).resolve().parent / "third_party"
+"""Copies of third-party interface definitions (see third_party/README.md)."""

@@ -1,19 +1,38 @@
 """sim_node: the software-in-the-loop vehicle (the core RigidBodySim, (2.5)-(2.8)).
 
-Subscribes the commands (``command_source``): ``cmd_thrust_torque``
-(quadsafe_msgs/ThrustTorque) or ``cmd_pwm`` (quadsafe_msgs/MotorPwm, turned into thrust and
-torque by the inverse of the Crazyflie motor map, motor_mixing.pwm_to_wrench), and
-``trajectory`` (latched) to place the vehicle at its start. Publishes, at ``pose_rate``:
+Subscribes the commands (``command_source``, default from the scenario's loop: ``full_state``
+when ``loop.mode`` is onboard, the hardware default, else ``thrust_torque``):
 
-- ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with optional
-  noise (position, attitude), latency (the stamp is the measurement time, published
-  ``latency_s`` later) and dropouts (the core's
-  :class:`~quadsafe_ros.sim.measurement.MocapMeasurementModel`);
+- ``cmd_full_state`` (crazyflie_interfaces/FullState, Crazyswarm2's topic and type): the
+  full-state setpoints the ground streams in the onboard mode. The vehicle then flies the
+  Crazyflie's onboard loop (the core's
+  :class:`~quadsafe_ros.crazyflie.onboard_firmware.OnboardFirmware`): the setpoint as the
+  radio delivers it, held; the firmware's Lee controller (ctrlLee with the certified gains
+  of the trajectory, as crazyflie_link writes them) at ``firmware_rate`` with the rates of
+  a gyro (:class:`~quadsafe_ros.sim.gyro.GyroModel`, error within ``gyro_noise``) and a
+  state estimate from the delayed, noisy poses this node publishes (the extpose the link
+  forwards); its thrust and torque each firmware tick go to the motors;
+- ``cmd_thrust_torque`` (quadsafe_msgs/ThrustTorque) or ``cmd_pwm`` (quadsafe_msgs/MotorPwm,
+  turned into thrust and torque by the inverse of the Crazyflie motor map,
+  motor_mixing.pwm_to_wrench): the offboard modes;
+
+and ``trajectory`` (latched) to place the vehicle at its start (and, onboard, for the
+firmware's gains). Publishes, at ``pose_rate``:
+
+- ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with noise
+  (position, attitude; Gaussian, the loop's error bounds as standard deviations), latency
+  (the stamp is the measurement time, published ``latency_s`` later, exactly: the state
+  at that instant is integrated to, not rounded to a physics step) and dropouts (the
+  core's :class:`~quadsafe_ros.sim.measurement.MocapMeasurementModel`);
 - ``odom`` (nav_msgs/Odometry): the true state (pose, body-frame velocity, body rates),
   never perturbed: the ground truth for the monitor and the bag;
 - ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the sim time, so that the other
   nodes run on it with ``use_sim_time`` (reliable, depth 1: it serves the best-effort
   readers of rclpy's/rclcpp's time source and reliable readers too).
+
+The loop: ``scenario`` (default lab) gives the defaults of the vehicle parameters and of
+the loop as flown (LoopParams: pose rate, latency, mocap noise, gyro error, firmware rate,
+mode); any parameter set explicitly overrides its default.
 
 QoS: pose and odom are written reliable, keep-last 10. A reliable writer serves reliable
 and best-effort readers alike (a best-effort writer never reaches a reliable reader:
@@ -22,11 +41,12 @@ controller and monitor read best-effort (sensor data) so that they accept any mo
 driver's writer too.
 
 The physics: the latest command is held (zero-order hold) and integrated in steps of
-1/``physics_rate`` (>= 500 Hz) with the same Lie-group RK4 as the offline simulator.
-``motor_saturation`` passes a thrust/torque command through the PWM clamp first (the
-four motors cannot push more than 65535 or pull). Ground contact
-(:class:`~quadsafe_ros.sim.ground_contact.GroundContact`): the vehicle never goes below
-``ground_z``; touching it, it rests there (level, at rest) until the thrust lifts it.
+1/``physics_rate`` (>= 500 Hz and >= the firmware rate) with the same Lie-group RK4 as
+the offline simulator. ``motor_saturation`` passes a thrust/torque command (and the
+firmware's output) through the PWM clamp first (the four motors cannot push more than
+65535 or pull). Ground contact (:class:`~quadsafe_ros.sim.ground_contact.GroundContact`):
+the vehicle never goes below ``ground_z``; touching it, it rests there (level, at rest)
+until the thrust lifts it.
 
 Holding: until the first command arrives the vehicle is held at its initial state (as
 if on a stand or in the thesis's hover at the start) while time runs; once commands have
@@ -38,13 +58,13 @@ holds parameters, timers and publishing only.
 Time: without ``publish_clock`` the sim runs at ``real_time_factor`` x wall time and
 stamps with the ROS clock. With ``publish_clock`` it starts sim time at 0 and publishes
 /clock before each pose. With ``lockstep`` (needs ``publish_clock``) it publishes the pose
-of sim time t and advances to the next pose time only once a command stamped >= t has
-arrived, so the controller sees every pose exactly once and the run is deterministic
-(``real_time_factor`` 0: as fast as the graph can go; > 0: paced to that factor). If no
-such command comes within ``lockstep_timeout_s`` of wall time (a controller that stopped,
-or a pose lost on the way) it logs a warning and runs free (paced at the real-time factor,
-or 1 when it is 0) until commands come back; before the first command it also runs free,
-holding the vehicle, so a controller can join at any time.
+of sim time t and advances to the next pose time only once a command stamped >= the
+pose's stamp has arrived, so the controller sees every pose exactly once and the run is
+deterministic (``real_time_factor`` 0: as fast as the graph can go; > 0: paced to that
+factor). If no such command comes within ``lockstep_timeout_s`` of wall time (a
+controller that stopped, or a pose lost on the way) it logs a warning and runs free
+(paced at the real-time factor, or 1 when it is 0) until commands come back; before the
+first command it also runs free, holding the vehicle, so a controller can join at any time.
 """
 
 from __future__ import annotations
@@ -57,14 +77,19 @@ from typing import Any, Literal
 
 import numpy as np
 
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
+from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import rotation_from_euler_zyx
 from quadsafe_ros.model.motor_mixing import pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
 from quadsafe_ros.sim.ground_contact import GroundContact
-from quadsafe_ros.sim.measurement import MocapMeasurementModel
+from quadsafe_ros.sim.gyro import GyroModel
+from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 
@@ -74,6 +99,7 @@ MIXING_FRAME: Literal["x"] = "x"  # commands are in the Crazyflie's body frame (
 MAX_CATCH_UP_STEPS = 50  # physics steps per timer tick when behind; beyond that the sim re-anchors (logged)
 CLOCK_QOS = qos.QosProfile("reliable", "volatile", 1)
 STAMP_TOL = 1e-6  # s: stamps go through builtin_interfaces/Time (integer nanoseconds) and back
+COMMAND_SOURCES = ("full_state", "thrust_torque", "pwm")
 
 
 class SimNode:
@@ -83,18 +109,31 @@ class SimNode:
         self.node = node
         param = ParameterReader(node)
         self.params = param
+        scenario_name = param(
+            "scenario", "lab", "scenario file or shipped name: the defaults of the vehicle and of the loop as flown"
+        )
+        self.scenario = load_scenario(scenario_name)
+        sv, loop = self.scenario.vehicle, self.scenario.loop
+        self.loop = loop
         self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
         child = param("child_frame_id", "", "body frame name ('' = namespace name)")
-        mass = param("mass", 0.033, "vehicle mass [kg] (Crazyflie 2.1, thesis 5.1)", exclusive_minimum=0.0)
+        mass = param("mass", sv.mass, "vehicle mass [kg] (default: the scenario's)", exclusive_minimum=0.0)
         inertia = param(
-            "inertia_diagonal", [2.31e-5, 2.31e-5, 4.125e-5], "J diagonal [kg m^2]", exclusive_minimum=0.0, length=3
+            "inertia_diagonal",
+            [float(x) for x in np.diag(sv.J)],
+            "J diagonal [kg m^2] (default: the scenario's)",
+            exclusive_minimum=0.0,
+            length=3,
         )
-        gravity = param("gravity", 9.81, "[m/s^2]", exclusive_minimum=0.0)
-        arm = param("arm_length", 0.046, "motor arm [m] (firmware ARM_LENGTH)", exclusive_minimum=0.0)
+        gravity = param("gravity", sv.gravity, "[m/s^2]", exclusive_minimum=0.0)
+        arm = param("arm_length", sv.arm_length, "motor arm [m] (firmware ARM_LENGTH)", exclusive_minimum=0.0)
         c_tf = param(
-            "torque_to_thrust", 0.0069929, "yaw torque / thrust [m] (firmware THRUST2TORQUE)", exclusive_minimum=0.0
+            "torque_to_thrust",
+            sv.torque_to_thrust,
+            "yaw torque / thrust [m] (firmware THRUST2TORQUE)",
+            exclusive_minimum=0.0,
         )
-        kappa = param("kappa_pwm", 1.2e5, "PWM per newton (thesis 5.3.3)", exclusive_minimum=0.0)
+        kappa = param("kappa_pwm", sv.kappa_pwm, "PWM per newton (thesis 5.3.3)", exclusive_minimum=0.0)
         self.start_at_trajectory: bool = param(
             "start_at_trajectory", True, "place the vehicle at the first trajectory's start"
         )
@@ -103,17 +142,57 @@ class SimNode:
             dtype=float,
         )
         self.initial_yaw: float = param("initial_yaw", 0.0, "initial yaw [rad]")
-        physics_rate = param("physics_rate", 500.0, "integration rate [Hz], >= 500", minimum=500.0)
-        pose_rate = param("pose_rate", 100.0, "pose (mocap) rate [Hz]", exclusive_minimum=0.0)
+        firmware_rate = param(
+            "firmware_rate",
+            loop.firmware_rate,
+            "onboard firmware (Lee) rate [Hz] (default: loop.firmware_rate)",
+            exclusive_minimum=0.0,
+        )
+        physics_rate = param(
+            "physics_rate",
+            max(500.0, firmware_rate),
+            "integration rate [Hz], >= 500 (default: also >= firmware_rate)",
+            minimum=500.0,
+        )
+        pose_rate = param(
+            "pose_rate", loop.pose_rate, "pose (mocap) rate [Hz] (default: loop.pose_rate)", exclusive_minimum=0.0
+        )
         self.command_source: str = param(
-            "command_source", "thrust_torque", "'thrust_torque' or 'pwm'", choices=("thrust_torque", "pwm")
+            "command_source",
+            "full_state" if loop.mode == "onboard" else "thrust_torque",
+            "'full_state' (onboard firmware), 'thrust_torque' or 'pwm' (default: from loop.mode)",
+            choices=COMMAND_SOURCES,
         )
         self.command_timeout: float = param(
             "command_timeout_s", 0.5, "older command -> motors off [s]", exclusive_minimum=0.0
         )
-        self.position_noise: float = param("position_noise_std", 0.0, "pose position noise std [m]", minimum=0.0)
-        self.attitude_noise: float = param("attitude_noise_std", 0.0, "pose attitude noise std [rad]", minimum=0.0)
-        latency = param("latency_s", 0.0, "pose latency [s] (rounded to physics steps)", minimum=0.0, maximum=1.0)
+        self.position_noise: float = param(
+            "position_noise_std",
+            loop.position_noise,
+            "pose position noise std [m] (default: loop.position_noise)",
+            minimum=0.0,
+        )
+        self.attitude_noise: float = param(
+            "attitude_noise_std",
+            loop.attitude_noise,
+            "pose attitude noise std [rad] (default: loop.attitude_noise)",
+            minimum=0.0,
+        )
+        latency = param(
+            "latency_s", loop.latency, "pose latency [s], exact (default: loop.latency)", minimum=0.0, maximum=1.0
+        )
+        gyro_noise = param(
+            "gyro_noise",
+            loop.gyro_noise,
+            "gyro error bound per axis [rad/s]: bias + clipped noise (default: loop.gyro_noise)",
+            minimum=0.0,
+        )
+        gyro_walk = param(
+            "gyro_bias_random_walk",
+            0.0,
+            "gyro bias random walk [rad/s/sqrt(s)] (kept within gyro_noise / 2)",
+            minimum=0.0,
+        )
         self.dropout: float = param(
             "dropout_probability", 0.0, "probability a pose is not published", minimum=0.0, maximum=0.999
         )
@@ -137,9 +216,12 @@ class SimNode:
             )
         if self.rtf == 0.0 and not self.lockstep:
             self.rtf = param._reject("real_time_factor", "0 (as fast as possible) needs lockstep:=true", 1.0)
+        if gyro_walk > 0.0 and gyro_noise == 0.0:
+            gyro_walk = param._reject("gyro_bias_random_walk", "needs gyro_noise > 0 (the walk stays within it)", 0.0)
         self.vehicle = VehicleParams(
             mass=mass, inertia=tuple(inertia), gravity=gravity, arm_length=arm, torque_to_thrust=c_tf, kappa_pwm=kappa
         )
+        self.onboard = self.command_source == "full_state"
         ratio = physics_rate / pose_rate
         self.substeps = max(1, math.ceil(ratio - 1e-9))
         if abs(ratio - self.substeps) > 1e-9:
@@ -149,18 +231,28 @@ class SimNode:
             )
         self.pose_period = 1.0 / pose_rate
         self.dt = self.pose_period / self.substeps
+        # The firmware ticks on the physics grid: every fw_steps physics steps.
+        self.fw_steps = max(1, round(1.0 / (firmware_rate * self.dt)))
+        if self.onboard and abs(self.fw_steps * self.dt * firmware_rate - 1.0) > 1e-6:
+            node.logger.warning(
+                f"firmware_rate {firmware_rate:g} Hz is not a divisor of the physics rate {1.0 / self.dt:g} Hz: "
+                f"the firmware ticks at {1.0 / (self.fw_steps * self.dt):g} Hz"
+            )
+        self.firmware_rate = 1.0 / (self.fw_steps * self.dt)
         self.child_frame_id = child or default_child_frame(node.namespace)
         self.rng = np.random.default_rng(seed)
         self.mocap = MocapMeasurementModel(
-            self.dt,
             rng=self.rng,
             position_noise_std=self.position_noise,
             attitude_noise_std=self.attitude_noise,
             latency_s=latency,
             dropout_probability=self.dropout,
-            steps_per_pose=self.substeps,
         )
-        self.latency_steps = self.mocap.latency_steps
+        # The gyro draws from its own stream: the mocap's noise is the same onboard and offboard.
+        self.gyro = GyroModel.from_error_bound(gyro_noise, rng=np.random.default_rng([seed, 1]), random_walk=gyro_walk)
+        self.firmware: OnboardFirmware | None = None  # onboard: built from the first trajectory's gains
+        self._firmware_gains: ControlGains | None = None
+        self._fw_command: tuple[float, np.ndarray] = (0.0, np.zeros(3))
         self.hold = CommandHold(self.command_timeout)
         self.ground = GroundContact(self.ground_z)
 
@@ -174,6 +266,7 @@ class SimNode:
         self._anchor_wall = 0.0
         self._anchor_step = 0
         self._stale_logged = False
+        self._no_gains_logged = False
         self.counts = {"poses": 0, "dropped_poses": 0, "commands": 0, "rejected_commands": 0, "lockstep_timeouts": 0}
         self.landed = False
 
@@ -182,15 +275,29 @@ class SimNode:
         # /clock: reliable, depth 1. rclpy's and rclcpp's time sources read it best-effort depth 1;
         # a reliable writer serves them and any reliable reader (a recorder) alike.
         self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS) if self.publish_clock else None
-        if self.command_source == "thrust_torque":
+        if self.command_source == "full_state":
+            messages.ensure_message_type(node, messages.FULL_STATE)
+            node.create_subscription(messages.FULL_STATE, "cmd_full_state", self.on_full_state, qos.DEFAULT)
+        elif self.command_source == "thrust_torque":
             node.create_subscription(messages.THRUST_TORQUE, "cmd_thrust_torque", self.on_thrust_torque, qos.DEFAULT)
         else:
             node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", self.on_pwm, qos.DEFAULT)
-        if self.start_at_trajectory:
+        if self.start_at_trajectory or self.onboard:
             node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
+        if self.start_at_trajectory:
             node.logger.info("waiting for a trajectory to place the vehicle at its start")
         else:
             self._place(self.initial_position, self.initial_yaw)
+        node.logger.info(
+            f"scenario {self.scenario.name}: commands from '{self.command_source}'"
+            + (
+                f" (onboard firmware: Lee at {self.firmware_rate:g} Hz, gyro error <= {gyro_noise:g} rad/s)"
+                if self.onboard
+                else ""
+            )
+            + f"; pose {pose_rate:g} Hz, latency {latency * 1e3:g} ms, noise {self.position_noise * 1e3:g} mm / "
+            f"{self.attitude_noise * 1e3:g} mrad, dropout {self.dropout:g}"
+        )
         # The stepping timer runs on the wall clock of this process (the sim owns sim time).
         tick = self.dt / (self.rtf if self.rtf > 0 else 1.0)
         node.create_timer(max(tick, 1e-3), self.on_tick)
@@ -202,7 +309,9 @@ class SimNode:
         state = QuadState(np.asarray(p, dtype=float).reshape(1, 3), np.zeros((1, 3)), R[None], np.zeros((1, 3)))
         self.sim = RigidBodySim(state, self.vehicle, max_substep=self.dt)
         self.t, self.step_index = 0.0, 0
-        self.mocap.reset(self.sim.state)
+        self.mocap.reset(self.sim.state, 0.0)
+        if self.firmware is not None:
+            self.firmware.reset()
         self._epoch = 0.0 if self.publish_clock else self.node.now()
         self._anchor_wall, self._anchor_step = time.monotonic(), 0
         self.node.logger.info(
@@ -213,7 +322,9 @@ class SimNode:
         self._publish_measurements()
 
     def on_trajectory(self, msg: Any) -> None:
-        if self.sim is not None:
+        if self.onboard:
+            self._configure_firmware(msg)
+        if self.sim is not None or not self.start_at_trajectory:
             return  # placed already: later trajectories do not teleport the vehicle
         try:
             n, s, d = int(msg.num_segments), int(msg.points_per_segment), int(msg.dimension)
@@ -228,7 +339,48 @@ class SimNode:
         first = cp.reshape(n, s, d)[0, 0]
         self._place(first[:3], float(first[3]) if d == 4 else self.initial_yaw)
 
+    def _configure_firmware(self, msg: Any) -> None:
+        """Onboard: the firmware's ctrlLee gains from a certified trajectory, as crazyflie_link writes them."""
+        sc = self.scenario
+        try:
+            cmd = messages.trajectory_from_msg(
+                msg, sc.vehicle, sc.limits.a_max, sc.initial_set, expected_frame=self.frame_id
+            )
+            gains = lee_firmware_gains(cmd.gains, sc.vehicle, L_p=cmd.bounds.L_p, L_v=cmd.bounds.L_v)
+        except ParameterError as exc:
+            self.node.logger.error(f"rejected trajectory (no firmware gains from it): {exc}")
+            return
+        if self.firmware is not None:
+            if cmd.gains != self._firmware_gains:
+                self.node.logger.warning("ignoring the gains of a later trajectory: the firmware is configured")
+            return
+        self.firmware = OnboardFirmware(gains, self.gyro, rate=self.firmware_rate)
+        self._firmware_gains = cmd.gains
+        g = cmd.gains
+        self.node.logger.info(
+            f"onboard firmware: ctrlLee from the certified gains kp={g.kp:.4g} kv={g.kv:.4g} kR={g.kR:.4g} "
+            f"kw={g.kw:.4g} (Kpos_P = {gains.Kpos_P[0]:.4g} 1/s^2, Kpos_D = {gains.Kpos_D[0]:.4g} 1/s)"
+        )
+
     # ------------------------------------------------------------------ commands
+
+    def on_full_state(self, msg: Any) -> None:
+        try:
+            stamp, sp = messages.full_state_from_msg(msg, expected_frame=self.frame_id)
+        except ParameterError as exc:
+            self.counts["rejected_commands"] += 1
+            self.node.logger.error(f"rejected setpoint: {exc}")
+            return
+        if self.firmware is None:
+            self.counts["rejected_commands"] += 1
+            if not self._no_gains_logged:
+                self._no_gains_logged = True
+                self.node.logger.error(
+                    "rejected setpoint: no certified trajectory yet (the firmware's ctrlLee gains come from it)"
+                )
+            return
+        self.firmware.receive_setpoint(sp)
+        self._command(stamp, 0.0, np.zeros(3))
 
     def on_thrust_torque(self, msg: Any) -> None:
         try:
@@ -252,6 +404,7 @@ class SimNode:
         self._command(stamp, float(f), tau)
 
     def _command(self, stamp: float, f: float, tau: np.ndarray) -> None:
+        """A command (onboard: a setpoint, given to the firmware already; f, tau unused) arrived."""
         self.counts["commands"] += 1
         self.hold.receive(stamp, f, tau, self.t)
         if self._stale_logged:
@@ -307,49 +460,83 @@ class SimNode:
         self._step_to((self.step_index // self.substeps + 1) * self.substeps)
 
     def _next_boundary(self, i: int) -> int:
-        """The next physics step index after i where a state is needed: a pose instant, or
-        ``latency`` before one (the state the delayed pose reports)."""
-        n = self.substeps
-        nxt = (i // n + 1) * n
-        offset = (-self.latency_steps) % n
-        if offset:
-            cand = (i // n) * n + offset
-            if cand <= i:
-                cand += n
-            nxt = min(nxt, cand)
+        """The next physics step index after i where the command may change or a pose is due:
+        a pose instant, or (onboard) a firmware tick."""
+        nxt = (i // self.substeps + 1) * self.substeps
+        if self.onboard:
+            nxt = min(nxt, (i // self.fw_steps + 1) * self.fw_steps)
         return nxt
+
+    def _measurement_times(self, t0: float, t1: float) -> list[float]:
+        """The instants strictly inside (t0, t1) whose state a pose reports (a pose instant - latency)."""
+        P, L = self.pose_period, self.mocap.latency_s
+        if L == 0.0:
+            return []
+        out = []
+        k = math.floor((t0 + L) / P + 1e-9) + 1
+        while (tm := k * P - L) < t1 - TIME_TOL:
+            if tm > t0 + TIME_TOL:
+                out.append(tm)
+            k += 1
+        return out
 
     def _step_to(self, target: int) -> None:
         """Advance to physics step ``target`` in as few integrator calls as the boundaries allow
-        (RigidBodySim sub-steps each call at 1/physics_rate), publishing at every pose instant
-        and stopping early when a lockstep wait starts."""
+        (RigidBodySim sub-steps each call at 1/physics_rate), recording the true state at every
+        instant a pose will report, publishing at every pose instant and stopping early when a
+        lockstep wait starts."""
         while self.step_index < target and self._awaiting is None:
             end = min(target, self._next_boundary(self.step_index))
-            self._integrate(end - self.step_index)
-            self.step_index = end
-            self.t = end * self.dt
+            applied = self._applied()
+            t1 = end * self.dt
+            t = self.t
             assert self.sim is not None
-            self.mocap.record(end, self.sim.state)
+            for tm in self._measurement_times(t, t1):
+                self._integrate(applied, tm - t)
+                t = tm
+                self.mocap.record(tm, self.sim.state)
+            self._integrate(applied, t1 - t)
+            self.step_index = end
+            self.t = t1
+            self.mocap.record(t1, self.sim.state)
             if end % self.substeps == 0:
                 self._publish_measurements()
 
-    def _integrate(self, steps: int) -> None:
-        """Hold the latest command for ``steps`` physics steps (the command's age is checked at the start)."""
+    def _applied(self) -> tuple[float, np.ndarray] | None:
+        """(f, tau) held from the current step to the next boundary; None: the vehicle is held."""
         assert self.sim is not None
         applied = self.hold.output(self.t)
         if applied is None:
-            return  # before the first command the initial state is held
-        f, tau = applied
+            return None  # before the first command the initial state is held
         if self.hold.stale(self.t) and not self._stale_logged:
             self._stale_logged = True
             age = self.hold.age(self.t)
             self.node.logger.warning(f"no command for {age:.3f} s (timeout {self.command_timeout:g} s): motors off")
-        h = steps * self.dt
+        if not self.onboard or self.hold.stale(self.t):
+            return applied
+        if self.step_index % self.fw_steps == 0:
+            assert self.firmware is not None
+            out = self.firmware.tick(self.t, self.sim.state.w[0])
+            if out is None:
+                self._fw_command = (0.0, np.zeros(3))
+            elif self.motor_saturation:
+                self._fw_command = clamp_to_motors(out[0], out[1], self.vehicle, frame=MIXING_FRAME)
+            else:
+                self._fw_command = (max(out[0], 0.0), out[1])
+        return self._fw_command
+
+    def _integrate(self, applied: tuple[float, np.ndarray] | None, h: float) -> None:
+        """Hold ``applied`` for ``h`` seconds (nothing moves while it is None), then ground contact."""
+        assert self.sim is not None
+        if applied is None or h <= TIME_TOL:
+            return
+        f, tau = applied
         try:
             self.sim.step(f, tau, h)
         except QuadsafeError as exc:
             self.node.logger.error(f"physics step refused ({exc}): motors off")
             self.hold.cut()
+            self._fw_command = (0.0, np.zeros(3))
             self.sim.step(0.0, np.zeros(3), h)
         self._ground()
 
@@ -377,13 +564,15 @@ class SimNode:
             self.pub_clock.publish(messages.clock_msg(self.node, t))
         truth = self.mocap.truth
         self.pub_odom.publish(messages.odometry_msg(self.node, stamp_now, truth, self.frame_id, self.child_frame_id))
-        # The state latency_s ago (a boundary _step_to stopped at), perturbed; None: dropped, or
-        # the first latency_s (nothing measured yet).
-        sample = self.mocap.measure(self.step_index)
+        # The state latency_s ago (recorded at that instant by _step_to), perturbed; None: dropped,
+        # or the first latency_s (nothing measured yet).
+        sample = self.mocap.measure(t)
         if self.mocap.last_dropped:
             self.counts["dropped_poses"] += 1
         if sample is None:
             return
+        if self.firmware is not None:
+            self.firmware.receive_pose(t, sample.t, sample.p, sample.R)  # the extpose, on arrival
         stamp = self._epoch + sample.t
         self.pub_pose.publish(messages.pose_stamped_msg(self.node, stamp, sample.p, sample.R, self.frame_id))
         self.counts["poses"] += 1

@@ -1,4 +1,4 @@
-"""The mocap measurement model (quadsafe_ros.sim.measurement): noise statistics, latency, dropouts."""
+"""The mocap measurement model (quadsafe_ros.sim.measurement): noise statistics, exact latency, dropouts."""
 
 from __future__ import annotations
 
@@ -11,23 +11,32 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.sim import MocapMeasurementModel, MocapSample
 
 DT = 0.002  # 500 Hz physics
+A = np.array([0.3, -0.1, 0.2])  # m/s^2
+V0 = np.array([0.0, 0.2, 0.5])  # m/s
+W = np.array([0.1, -0.3, 0.5])  # rad/s (body), constant
+
+
+def truth(t: float) -> QuadState:
+    """A true motion the interpolation reproduces exactly: constant acceleration, constant body rate."""
+    p = np.array([0.1, -0.2, 1.0]) + V0 * t + 0.5 * A * t**2
+    return QuadState.from_arrays(p, V0 + A * t, exp_so3(W * t), W)
 
 
 def state_at(k: int) -> QuadState:
-    """A distinct true state per physics step: climbing and turning."""
-    return QuadState.from_arrays([0.1, -0.2, 1.0 + 0.001 * k], [0.0, 0.0, 0.5], exp_so3([0.0, 0.0, 0.01 * k]))
+    """The true state at physics step k."""
+    return truth(k * DT)
 
 
 def test_without_perturbations_the_pose_is_the_truth_and_no_random_number_is_drawn() -> None:
     rng = np.random.default_rng(1)
     before = rng.bit_generator.state
-    model = MocapMeasurementModel(DT, rng=rng)
+    model = MocapMeasurementModel(rng=rng)
     model.reset(state_at(0))
     for k in range(1, 50):
-        model.record(k, state_at(k))
-        sample = model.measure(k)
+        model.record(k * DT, state_at(k))
+        sample = model.measure(k * DT)
         assert isinstance(sample, MocapSample) and not model.last_dropped
-        assert sample.step == k and sample.t == k * DT
+        assert sample.t == k * DT
         np.testing.assert_array_equal(sample.p, state_at(k).p[0])
         np.testing.assert_array_equal(sample.R, state_at(k).R[0])
         assert model.truth is not None
@@ -37,14 +46,12 @@ def test_without_perturbations_the_pose_is_the_truth_and_no_random_number_is_dra
 
 def test_noise_has_the_configured_standard_deviations() -> None:
     sigma_p, sigma_R, n = 0.01, 0.02, 4000
-    model = MocapMeasurementModel(
-        DT, rng=np.random.default_rng(7), position_noise_std=sigma_p, attitude_noise_std=sigma_R
-    )
+    model = MocapMeasurementModel(rng=np.random.default_rng(7), position_noise_std=sigma_p, attitude_noise_std=sigma_R)
     truth = state_at(3)
     model.reset(truth)
     dp, dR = [], []
     for _ in range(n):
-        s = model.measure(0)
+        s = model.measure(0.0)
         assert s is not None
         dp.append(s.p - truth.p[0])
         dR.append(log_so3(truth.R[0].T @ s.R))  # the body-frame rotation vector of the noise
@@ -60,43 +67,67 @@ def test_noise_has_the_configured_standard_deviations() -> None:
     assert np.all(np.abs(corr[np.triu_indices(3, 1)]) < 4 / np.sqrt(n))
 
 
-def test_latency_delays_by_exactly_the_rounded_number_of_physics_steps() -> None:
-    for latency, steps in ((0.03, 15), (0.0031, 2), (0.0009, 0), (0.0, 0)):
-        # A pose every physics step: the model keeps the states of every step.
-        model = MocapMeasurementModel(DT, rng=np.random.default_rng(0), latency_s=latency, steps_per_pose=1)
-        assert model.latency_steps == steps
-        model.reset(state_at(0))
+@pytest.mark.parametrize("latency", [0.03, 0.005, 0.0031, 0.0009, 0.0])
+def test_latency_is_exact_in_time(latency: float) -> None:
+    """The pose at t is stamped t - latency exactly (0.005 s is 5 ms, not 4 or 6 at 500 Hz) and
+    reports the state at that instant: recorded there, or interpolated between the physics steps."""
+    for record_there in (True, False):
+        model = MocapMeasurementModel(rng=np.random.default_rng(0), latency_s=latency)
+        assert model.latency_s == latency
+        model.reset(truth(0.0))
         for k in range(1, 100):
-            model.record(k, state_at(k))
-            s = model.measure(k)
-            if k < steps:
+            t = k * DT
+            if record_there:  # what the sim node does: stop at every measurement instant it passes
+                for j in range(k, k + round(latency / DT) + 2):
+                    tm = model.measurement_time(j * DT)
+                    if t - DT + 1e-12 < tm < t - 1e-12:
+                        model.record(tm, truth(tm))
+            model.record(t, truth(t))
+            s = model.measure(t)
+            if t - latency < -1e-12:
                 assert s is None and not model.last_dropped  # nothing measured yet: the stream starts late
                 continue
-            assert s is not None and s.step == k - steps and s.t == (k - steps) * DT
-            np.testing.assert_array_equal(s.p, state_at(k - steps).p[0])
-            np.testing.assert_array_equal(s.R, state_at(k - steps).R[0])
+            assert s is not None
+            assert s.t == pytest.approx(t - latency, abs=1e-15)
+            exact = truth(t - latency)
+            np.testing.assert_allclose(s.p, exact.p[0], atol=1e-12)  # cubic Hermite: exact for this motion
+            np.testing.assert_allclose(s.R, exact.R[0], atol=1e-12)  # geodesic: exact for a constant rate
 
 
-def test_latency_with_only_the_states_the_sim_node_records() -> None:
-    # The node records at pose instants (every 5 steps) and latency before each (here 7 steps).
-    model = MocapMeasurementModel(DT, rng=np.random.default_rng(0), latency_s=7 * DT, steps_per_pose=5)
+def test_the_state_at_a_recorded_instant_is_that_record() -> None:
+    model = MocapMeasurementModel(rng=np.random.default_rng(0), latency_s=7 * DT)
     model.reset(state_at(0))
     for k in range(1, 200):
-        if k % 5 == 0 or (k + 7) % 5 == 0:
-            model.record(k, state_at(k))
+        if k % 5 == 0 or (k + 7) % 5 == 0:  # pose instants and latency before each, as the sim node
+            model.record(k * DT, state_at(k))
         if k % 5 == 0 and k >= 7:
-            s = model.measure(k)
-            assert s is not None and s.step == k - 7
+            s = model.measure(k * DT)
+            assert s is not None and s.t == pytest.approx((k - 7) * DT, abs=1e-15)
             np.testing.assert_array_equal(s.p, state_at(k - 7).p[0])
+
+
+def test_the_history_keeps_only_what_the_latency_needs() -> None:
+    model = MocapMeasurementModel(rng=np.random.default_rng(0), latency_s=0.02)
+    model.reset(state_at(0))
+    for k in range(1, 5000):
+        model.record(k * DT, state_at(k))
+    assert len(model._history) <= round(0.02 / DT) + 2
+    assert model.state_at(-1.0) is None  # before the oldest kept: nothing
+    # The same instant recorded twice: the later word replaces the earlier.
+    model.record(5000 * DT, state_at(1))
+    model.record(5000 * DT, state_at(5000))
+    np.testing.assert_array_equal(model.truth.p, state_at(5000).p)
+    with pytest.raises(ParameterError, match="^t:"):
+        model.record(0.0, state_at(0))  # back in time
 
 
 def test_dropouts_lose_the_configured_fraction_of_frames() -> None:
     q, n = 0.3, 10000
-    model = MocapMeasurementModel(DT, rng=np.random.default_rng(3), dropout_probability=q)
+    model = MocapMeasurementModel(rng=np.random.default_rng(3), dropout_probability=q)
     model.reset(state_at(0))
     lost = 0
     for _ in range(n):
-        s = model.measure(0)
+        s = model.measure(0.0)
         assert (s is None) == model.last_dropped
         lost += model.last_dropped
     # Binomial: standard deviation sqrt(q (1 - q) / n) = 0.0046.
@@ -106,7 +137,6 @@ def test_dropouts_lose_the_configured_fraction_of_frames() -> None:
 def test_one_seed_one_stream() -> None:
     def stream(seed: int) -> list[tuple[float, ...]]:
         model = MocapMeasurementModel(
-            DT,
             rng=np.random.default_rng(seed),
             position_noise_std=0.01,
             attitude_noise_std=0.01,
@@ -115,7 +145,7 @@ def test_one_seed_one_stream() -> None:
         model.reset(state_at(0))
         out = []
         for _ in range(200):
-            s = model.measure(0)
+            s = model.measure(0.0)
             out.append(() if s is None else (*s.p, *s.R.ravel()))
         return out
 
@@ -126,23 +156,21 @@ def test_one_seed_one_stream() -> None:
 def test_bad_settings_are_refused_by_name() -> None:
     rng = np.random.default_rng(0)
     cases: list[tuple[dict[str, object], str]] = [
-        ({"dt": 0.0}, "dt"),
         ({"position_noise_std": -0.1}, "position_noise_std"),
         ({"attitude_noise_std": float("nan")}, "attitude_noise_std"),
         ({"latency_s": -0.01}, "latency_s"),
         ({"dropout_probability": 1.0}, "dropout_probability"),
         ({"dropout_probability": True}, "dropout_probability"),
-        ({"steps_per_pose": 0}, "steps_per_pose"),
         ({"rng": np.random.RandomState(0)}, "rng"),
     ]
     for override, field in cases:
-        kwargs: dict[str, object] = {"dt": DT, "rng": rng}
+        kwargs: dict[str, object] = {"rng": rng}
         kwargs.update(override)
         with pytest.raises(ParameterError) as exc:
             MocapMeasurementModel(**kwargs)  # type: ignore[arg-type]
         assert exc.value.field == field
-    model = MocapMeasurementModel(DT, rng=rng)
+    model = MocapMeasurementModel(rng=rng)
     with pytest.raises(ParameterError):
         model.truth  # noqa: B018  (nothing recorded yet)
     with pytest.raises(ParameterError):
-        model.record(0, QuadState.from_arrays([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]]))  # one vehicle only
+        model.record(0.0, QuadState.from_arrays([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]]))  # one vehicle only

@@ -114,8 +114,10 @@ def test_no_command_without_a_trajectory(ctl: tuple[ControllerNode, dict[str, An
     assert set(states(taps)) == {FlightMode.WAITING}
 
 
-def test_arming_gate_holds_tracking_until_certified_for_arm_hold(ctl: tuple[ControllerNode, dict[str, Any]]) -> None:
-    c, taps = ctl
+def test_arming_gate_holds_tracking_until_certified_for_arm_hold(domain: dict[str, str], log: LogCapture) -> None:
+    # The poses jump 10 cm back to the start below, a velocity spike the hover check would take
+    # for a diverging hover (Psi of R_d): here the gate alone is under test.
+    c, taps = controller("-p", "hover_failsafe:=false")
     c.on_trajectory(trajectory_msg(c.node))
     t0 = c.node.now() - 5.0
     # 10 cm off the start: V1 = kp |e_p|^2 / 2 = 2.5e-4 > V1_bar = 1e-4, so (4.62) fails: hover, never track.
@@ -143,6 +145,8 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(ctl: tuple[Cont
     # Commands answer poses: stamped with the pose's stamp (a lockstep sim waits for it).
     assert messages.stamp_seconds(taps["pub_tt"].sent[-1].header.stamp) == pytest.approx(t - 0.01)
     assert states(taps)[-1] == FlightMode.TRACKING and taps["pub_status"].sent[-1].trajectory_time > 0.0
+    assert_commands_safe(taps)
+    c.node.shutdown()
 
 
 def test_stale_pose_goes_to_the_failsafe_descent_then_motors_off(

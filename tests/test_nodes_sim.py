@@ -2,7 +2,10 @@
 
 The SimNode runs on a DdsNode in this process; its publishers are tapped. In lockstep
 with real_time_factor 0 each command stamped with the last pose's stamp advances the
-vehicle by exactly one pose period, so the tests drive it pose by pose.
+vehicle by exactly one pose period, so the tests drive it pose by pose. These tests fly
+the offboard commands (thrust/torque, PWM) with an exact mocap unless they say otherwise
+(``OFFBOARD_EXACT``: the node's defaults are the lab scenario's loop, onboard and noisy;
+tests/test_nodes_sim_onboard.py flies those).
 """
 
 from __future__ import annotations
@@ -34,6 +37,16 @@ pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 CF = VehicleParams()
 M_G = CF.mass * CF.gravity
 LOCKSTEP = ("-p", "publish_clock:=true", "-p", "lockstep:=true", "-p", "real_time_factor:=0.0")
+OFFBOARD_EXACT = (
+    "-p",
+    "command_source:=thrust_torque",
+    "-p",
+    "latency_s:=0.0",
+    "-p",
+    "position_noise_std:=0.0",
+    "-p",
+    "attitude_noise_std:=0.0",
+)
 
 
 @pytest.fixture
@@ -54,6 +67,7 @@ def make(domain: dict[str, str]) -> Iterator[Any]:
     def build(*ros_args: str, start: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> tuple[SimNode, dict[str, Any]]:
         node = make_node(
             "sim",
+            *OFFBOARD_EXACT,
             "-p",
             "start_at_trajectory:=false",
             "-p",
@@ -184,16 +198,49 @@ def test_noise_perturbs_the_pose_only_and_odom_is_the_truth(make: Any) -> None:
     assert np.abs(p - [0.0, 0.0, 1.0]).max() < 5e-3  # the truth hovers (PWM rounding only)
 
 
-def test_latency_delays_the_pose_by_whole_physics_steps(make: Any) -> None:
-    sim, taps = make(*LOCKSTEP, "-p", "latency_s:=0.03")
+@pytest.mark.parametrize("latency", [0.03, 0.005, 0.0123])
+def test_latency_delays_the_pose_exactly(make: Any, latency: float) -> None:
+    sim, taps = make(*LOCKSTEP, "-p", f"latency_s:={latency}")
     answer(sim, taps, 1.2 * M_G, n=60)  # climbing: every instant has another height
     odom = [odom_state(m) for m in taps["pub_odom"].sent]
     heights = {round(t, 6): p[2] for t, p, _ in odom}
     pose = taps["pub_pose"].sent[-1]
     m = messages.pose_stamped_from_msg(pose)
     t_pub = odom[-1][0]
-    assert t_pub - m.t == pytest.approx(0.03)  # stamped at measurement, published 30 ms later
-    assert m.p[2] == heights[round(m.t, 6)] and m.p[2] < odom[-1][1][2]
+    # Stamped at measurement, published exactly `latency` later (5 ms is 5 ms at 500 Hz physics,
+    # not 4 or 6: the sim integrates to the measurement instant).
+    assert t_pub - m.t == pytest.approx(latency, abs=2e-9)
+    assert m.p[2] < odom[-1][1][2]
+    if round(m.t, 6) in heights:  # a pose instant: the same state the odometry reported then
+        assert m.p[2] == heights[round(m.t, 6)]
+    else:  # between two: between their heights (the vehicle climbs)
+        below = max(t for t in heights if t < m.t)
+        above = min(t for t in heights if t > m.t)
+        assert heights[below] < m.p[2] < heights[above]
+    # The truth does not depend on the latency (the extra integration stops are exact splits).
+    assert sim.counts["lockstep_timeouts"] == 0
+
+
+def test_the_measured_state_is_the_truth_at_the_measurement_instant(make: Any) -> None:
+    """With latency 5 ms the pose at t reports the state at t - 5 ms: the same as a run with no
+    latency and a pose rate of 200 Hz reports at that instant (both integrate to it)."""
+    a, a_taps = make(*LOCKSTEP, "-p", "latency_s:=0.005", "-p", "motor_saturation:=false")
+    b, b_taps = make(*LOCKSTEP, "-p", "pose_rate:=200.0", "-p", "motor_saturation:=false")
+    answer(a, a_taps, 1.2 * M_G, n=30)
+    answer(b, b_taps, 1.2 * M_G, n=60)
+    # Both held until their first command at a pose instant; align on the first command.
+    ta0 = messages.stamp_seconds(a_taps["pub_odom"].sent[-31].header.stamp)
+    tb0 = messages.stamp_seconds(b_taps["pub_odom"].sent[-61].header.stamp)
+    poses_b = {round(messages.stamp_seconds(m.header.stamp) - tb0, 6): m for m in b_taps["pub_pose"].sent}
+    checked = 0
+    for m in a_taps["pub_pose"].sent[-20:]:
+        key = round(messages.stamp_seconds(m.header.stamp) - ta0, 6)
+        if key in poses_b:
+            pa = messages.pose_stamped_from_msg(m).p
+            pb = messages.pose_stamped_from_msg(poses_b[key]).p
+            np.testing.assert_allclose(pa, pb, atol=1e-12)
+            checked += 1
+    assert checked >= 15
 
 
 def test_dropouts_lose_poses_not_time(make: Any) -> None:
@@ -239,7 +286,7 @@ def test_parameters_out_of_range_are_named_and_defaulted(make: Any, log: LogCapt
 
 
 def test_vehicle_starts_at_the_first_trajectory(domain: dict[str, str]) -> None:
-    node = make_node("sim", *LOCKSTEP)
+    node = make_node("sim", *OFFBOARD_EXACT, *LOCKSTEP)
     try:
         sim = SimNode(node)
         taps = tap(sim, "pub_pose", "pub_odom")

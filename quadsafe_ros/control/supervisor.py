@@ -12,6 +12,12 @@ and only while its assumptions hold. The supervisor therefore
   link, a controller singularity or an operator stop, and optionally on a bound
   violation reported by the monitor (``VIOLATION`` is reported either way).
 
+The hover before tracking is covered too (no guarantee holds there, Theorem 4.3.1 starts
+at the arming instant): a gate that has not held within ``arm_timeout_s`` of arming, and
+a hover that diverges (:meth:`Supervisor.on_hover`: once the hover has been within its
+bounds, ||e_p|| beyond the position bound, L_p, or Psi beyond the attitude bound, Psi_bar)
+both go to ``FAILSAFE``, i.e. a landing rather than a hover that goes on or drifts away.
+
 It holds no ROS and no math of the controller: nodes feed it events and it
 returns what to command. The failsafe command is defined in
 :meth:`Supervisor.failsafe_thrust`: a controlled descent at a fraction of the
@@ -45,7 +51,7 @@ class FlightMode(IntEnum):
 class SupervisorParams:
     pose_timeout_s: float = 0.1  # no pose for this long -> failsafe
     arm_hold_s: float = 0.5  # the gate must hold this long before tracking starts
-    arm_timeout_s: float = math.inf  # give up arming after this long (inf: wait forever)
+    arm_timeout_s: float = math.inf  # give up arming (failsafe: land) after this long (inf: wait forever)
     failsafe_on_violation: bool = True
     failsafe_thrust_ratio: float = 0.8  # of m g during the descent
     failsafe_descent_s: float = 2.0  # then motors off
@@ -76,6 +82,7 @@ class Supervisor:
         self._gate_since: float | None = None
         self._armed_since: float | None = None
         self._have_trajectory = False
+        self._hover_reached = False
 
     # -- events ---------------------------------------------------------------
     def on_trajectory(self, now: float) -> None:
@@ -83,6 +90,7 @@ class Supervisor:
         if self.mode in (FlightMode.WAITING, FlightMode.ARMED):
             self._have_trajectory = True
             self._gate_since = None
+            self._hover_reached = False
 
     def on_pose(self, now: float) -> None:
         self._last_pose = now
@@ -100,6 +108,36 @@ class Supervisor:
             self.mode = FlightMode.TRACKING
             self.tracking_start = now
             self.reason = "certified initial state held: tracking"
+
+    def on_hover(
+        self, now: float, position_error: float, psi: float, *, position_bound: float, psi_bound: float
+    ) -> None:
+        """The hover's errors while ARMED: ||e_p|| [m] and Psi (2.39) against their bounds.
+
+        Once both have been within their bounds (the hover is established: on a real vehicle
+        the approach from the floor comes first), either beyond its bound means the hover
+        diverges: FAILSAFE. A non-finite error counts as beyond.
+        """
+        if self.mode != FlightMode.ARMED:
+            return
+        within_p = position_error <= position_bound
+        within_psi = psi <= psi_bound
+        if within_p and within_psi:
+            self._hover_reached = True
+            return
+        if not self._hover_reached:
+            return
+        what = []
+        if not within_p:
+            what.append(f"||e_p|| = {position_error:.4f} m > {position_bound:.4f} m")
+        if not within_psi:
+            what.append(f"Psi = {psi:.3g} > {psi_bound:.3g}")
+        self.trigger_failsafe(now, "hover diverged before tracking: " + ", ".join(what))
+
+    @property
+    def hover_reached(self) -> bool:
+        """Whether the hover has been within its bounds since arming (see :meth:`on_hover`)."""
+        return self._hover_reached
 
     def on_violation(self, now: float, detail: str) -> None:
         """The monitor reported ||e|| beyond a certified bound."""
@@ -136,7 +174,9 @@ class Supervisor:
             and self._armed_since is not None
             and now - self._armed_since > self.config.arm_timeout_s
         ):
-            self.trigger_failsafe(now, f"gate did not hold within arm_timeout_s = {self.config.arm_timeout_s} s")
+            self.trigger_failsafe(
+                now, f"the arming gate did not hold within arm_timeout_s = {self.config.arm_timeout_s:g} s: landing"
+            )
         return self.mode
 
     # -- outputs --------------------------------------------------------------

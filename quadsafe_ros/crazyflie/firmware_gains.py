@@ -56,6 +56,7 @@ from numpy.typing import ArrayLike
 
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.geometry.vectors import cross, dot
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.values import Array, finite_number
@@ -262,15 +263,15 @@ def lee_firmware_control(
     acc = _rows(a_d, n, "a_d") + np.array([0.0, 0.0, FIRMWARE_GRAVITY])
     F_d = acc + np.asarray(fw.Kpos_D) * v_e + np.asarray(fw.Kpos_P) * p_e
     b3 = state.R[..., :, 2]
-    thrust = fw.mass * np.einsum("ni,ni->n", F_d, b3)
+    thrust = fw.mass * dot(F_d, b3)
     if R_des is None:
         yaw = np.broadcast_to(np.asarray(yaw_d, dtype=float), (n,))
         z = np.where(thrust[:, None] > 0.0, F_d / np.linalg.norm(F_d, axis=-1, keepdims=True), [0.0, 0.0, 1.0])
         x_c = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(n)], axis=-1)
-        zx = np.cross(z, x_c)
+        zx = cross(z, x_c)
         nzx = np.linalg.norm(zx, axis=-1, keepdims=True)
         y = np.where(nzx > 0.0, zx / np.where(nzx > 0.0, nzx, 1.0), [0.0, 1.0, 0.0])
-        Rd = np.stack([np.cross(y, z), y, z], axis=-1)
+        Rd = np.stack([cross(y, z), y, z], axis=-1)
     else:
         Rd = np.broadcast_to(np.asarray(R_des, dtype=float), (n, 3, 3))
     if omega_des is None:
@@ -278,20 +279,18 @@ def lee_firmware_control(
         jerk = _rows(jerk_d, n, "jerk_d")
         hw = np.zeros((n, 3))
         nz = thrust != 0.0
-        tmp = jerk - np.einsum("ni,ni->n", zdes, jerk)[:, None] * zdes
+        tmp = jerk - dot(zdes, jerk)[:, None] * zdes
         hw[nz] = (fw.mass / thrust[nz])[:, None] * tmp[nz]
         yaw_rate = np.broadcast_to(np.asarray(yaw_rate_d, dtype=float), (n,)) * zdes[:, 2]
-        w_des = np.stack(
-            [-np.einsum("ni,ni->n", hw, Rd[..., :, 1]), np.einsum("ni,ni->n", hw, Rd[..., :, 0]), yaw_rate], axis=-1
-        )
+        w_des = np.stack([-dot(hw, Rd[..., :, 1]), dot(hw, Rd[..., :, 0]), yaw_rate], axis=-1)
     else:
         w_des = _rows(omega_des, n, "omega_des")
     R = state.R
     Rt = np.swapaxes(R, -1, -2)
     eRM = np.swapaxes(Rd, -1, -2) @ R - Rt @ Rd
     eR = 0.5 * np.stack([eRM[:, 2, 1], eRM[:, 0, 2], eRM[:, 1, 0]], axis=-1)
-    omega_r = np.einsum("nij,nj->ni", Rt @ Rd, w_des)
+    omega_r = ((Rt @ Rd) @ w_des[..., None])[..., 0]
     w = state.w
     J = np.asarray(fw.J)
-    torque = -np.asarray(fw.KR) * eR - np.asarray(fw.Komega) * (w - omega_r) + np.cross(w, J * w)
+    torque = -np.asarray(fw.KR) * eR - np.asarray(fw.Komega) * (w - omega_r) + cross(w, J * w)
     return LeeFirmwareOutput(thrust, torque, F_d, Rd, omega_r)

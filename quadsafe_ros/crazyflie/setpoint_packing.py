@@ -24,7 +24,16 @@ Consequences, enforced here:
 - the quaternion loses about 1.4e-3 per component (9 bits over [0, 1/sqrt 2]).
 
 :func:`decode_full_state` is the firmware's decoder (incl. ``quatdecompress`` of
-``quatcompress.h``), used by the loopback tests to check what arrives.
+``quatcompress.h``), used by the loopback tests to check what arrives;
+:func:`encode_full_state` is the packet cflib builds from :meth:`FullStateSetpoint.cflib_args`
+(with ``quatcompress``, :func:`compress_quaternion`), so ``decode_full_state(encode_full_state(sp))``
+is what the firmware receives of ``sp`` (the simulated radio of the onboard mode).
+
+Two setpoints of the onboard failsafe (the ground's counterpart of the link's ``land``):
+:func:`landing_setpoint` descends from where the failsafe began to the floor along a
+rest-to-rest curve (peak speed at most ``LANDING_SPEED``, 0.5 m/s, by default), and :func:`idle_setpoint` holds the vehicle on the floor with the
+desired acceleration -g e3, for which the firmware's Lee law commands zero thrust at rest
+there (``F_d = acc_d + g e3 + feedback``): the motors idle.
 """
 
 from __future__ import annotations
@@ -42,6 +51,8 @@ from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.model.flatness import flat_states
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
+from quadsafe_ros.trajectories.reference import Polynomial
+from quadsafe_ros.values import finite_number, vec3
 
 __all__ = [
     "INT16_MIN",
@@ -55,6 +66,13 @@ __all__ = [
     "packed_values",
     "decode_full_state",
     "decompress_quaternion",
+    "compress_quaternion",
+    "encode_full_state",
+    "hover_setpoint",
+    "landing_setpoint",
+    "landing_duration",
+    "LANDING_SPEED",
+    "idle_setpoint",
 ]
 
 INT16_MIN = -32768
@@ -64,6 +82,7 @@ FULL_STATE_TYPE = 6
 FULL_STATE_FORMAT = "<BhhhhhhhhhIhhh"
 """The payload layout cflib packs (type, x, y, z, vx, vy, vz, ax, ay, az, quat, rates)."""
 
+_SQRT1_2 = 1.0 / math.sqrt(2.0)  # M_SQRT1_2 of quatcompress.h
 _FIELDS = ("position", "velocity", "acceleration", "body_rate")
 _UNITS = {"position": "m", "velocity": "m/s", "acceleration": "m/s^2", "body_rate": "rad/s"}
 
@@ -175,6 +194,92 @@ def full_state_setpoint(trajectory: DesiredTrajectory, t: float, vehicle: Vehicl
         end = trajectory.flat_output(np.array([min(max(tf, 0.0), duration)]))
         flat = FlatOutput.constant(end.p[0], float(end.psi[0]))
     return full_state_from_flat(flat, vehicle)[0]
+
+
+def compress_quaternion(q: Sequence[float]) -> int:
+    """``quatcompress`` of quatcompress.h (cflib's ``compress_quaternion``): 32 bits from (x, y, z, w).
+
+    The largest component is dropped (its index in the top two bits, its sign folded into
+    the others), the other three are sent as 9-bit magnitudes over [0, 1/sqrt 2] with a sign bit.
+    """
+    qa = np.asarray(q, dtype=float).reshape(4)
+    n = float(np.linalg.norm(qa))
+    if not (math.isfinite(n) and n > 0.0):
+        raise ParameterError("quaternion", f"cannot compress {qa.tolist()}")
+    qa = qa / n
+    i_largest = int(np.argmax(np.abs(qa)))  # the first of equal magnitudes, as the C loop
+    negate = bool(qa[i_largest] < 0)
+    comp = i_largest
+    for i in range(4):
+        if i != i_largest:
+            negbit = int(bool(qa[i] < 0) ^ negate)
+            mag = int(((1 << 9) - 1) * (abs(float(qa[i])) / _SQRT1_2) + 0.5)
+            comp = (comp << 10) | (negbit << 9) | mag
+    return comp
+
+
+def encode_full_state(sp: FullStateSetpoint) -> bytes:
+    """The generic-commander payload cflib's ``send_full_state_setpoint(*sp.cflib_args())`` sends."""
+    values = packed_values(sp)
+    return struct.pack(FULL_STATE_FORMAT, FULL_STATE_TYPE, *values[:9], compress_quaternion(sp.quaternion), *values[9:])
+
+
+def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+
+def hover_setpoint(position: ArrayLike, yaw: float) -> FullStateSetpoint:
+    """At rest at ``position`` [m] with heading ``yaw`` [rad]."""
+    p = vec3("setpoint.position", np.asarray(position, dtype=float).reshape(-1))
+    y = finite_number("setpoint.yaw", yaw)
+    return FullStateSetpoint(p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _yaw_quaternion(y), (0.0, 0.0, 0.0))
+
+
+LANDING_SPEED = 0.5
+"""m/s: the default peak descent speed of :func:`landing_setpoint`."""
+SMOOTHSTEP9_PEAK = 315.0 / 128.0
+"""max S'(x) of the degree-9 smoothstep of Polynomial.rest_to_rest (at x = 1/2)."""
+
+
+def landing_duration(start_z: float, floor_z: float, duration: float, max_speed: float = LANDING_SPEED) -> float:
+    """How long :func:`landing_setpoint` takes: ``duration``, longer if needed to stay under ``max_speed``."""
+    h = max(finite_number("landing.start_z", start_z) - finite_number("landing.floor_z", floor_z), 0.0)
+    d = finite_number("landing.duration", duration, nonneg=True)
+    return max(d, SMOOTHSTEP9_PEAK * h / finite_number("landing.max_speed", max_speed, positive=True))
+
+
+def landing_setpoint(
+    start: ArrayLike,
+    yaw: float,
+    floor_z: float,
+    duration: float,
+    t: float,
+    vehicle: VehicleParams,
+    max_speed: float = LANDING_SPEED,
+) -> FullStateSetpoint:
+    """The landing at time ``t`` [s] since it began: from ``start`` straight down to ``floor_z``.
+
+    A rest-to-rest curve (:meth:`Polynomial.rest_to_rest`, C^4) keeping x, y and the yaw, over
+    :func:`landing_duration` (at least ``duration``, peak speed at most ``max_speed``); after
+    it, the floor point at rest. A start at or below the floor lands in place.
+    """
+    a = np.asarray(vec3("landing.start", np.asarray(start, dtype=float).reshape(-1)), dtype=float)
+    z = finite_number("landing.floor_z", floor_z)
+    b = np.array([a[0], a[1], min(z, float(a[2]))])
+    T = landing_duration(float(a[2]), z, duration, max_speed)
+    if T <= 0.0:
+        return hover_setpoint(b, yaw)
+    curve = Polynomial.rest_to_rest(a, b, T, yaw, yaw)
+    return full_state_setpoint(curve, t, vehicle)
+
+
+def idle_setpoint(position: ArrayLike, yaw: float, gravity: float) -> FullStateSetpoint:
+    """On the floor at ``position`` with acceleration -g e3: the Lee law's thrust is zero at rest there."""
+    p = vec3("setpoint.position", np.asarray(position, dtype=float).reshape(-1))
+    g = finite_number("gravity", gravity, positive=True)
+    return FullStateSetpoint(
+        p, (0.0, 0.0, 0.0), (0.0, 0.0, -g), _yaw_quaternion(finite_number("yaw", yaw)), (0.0, 0.0, 0.0)
+    )
 
 
 def decompress_quaternion(comp: int) -> tuple[float, float, float, float]:

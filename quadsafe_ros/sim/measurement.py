@@ -1,7 +1,7 @@
 """The motion-capture measurement model: what a mocap system reports of the true state.
 
-At each pose instant the model reports the state of ``latency_s`` ago, rounded to whole
-physics steps (the stamp is that measurement time), perturbed by
+At each pose instant t the model reports the true state at t - ``latency_s`` exactly (the
+stamp is that measurement time, not rounded to a physics step), perturbed by
 
 - position noise: p + n_p, n_p ~ N(0, position_noise_std^2 I3) [m];
 - attitude noise: R exp(hat(n_R)), n_R ~ N(0, attitude_noise_std^2 I3) [rad], a rotation
@@ -11,11 +11,17 @@ and loses the whole frame with probability ``dropout_probability``, independentl
 frame. During the first ``latency_s`` nothing is measured yet (a mocap stream starts late,
 not stale).
 
+The model is fed the true states (:meth:`MocapMeasurementModel.record`) of one vehicle at
+the times where they are known, in increasing order; it keeps the few it needs for the
+latency. The state at t - latency is the one recorded at that instant when there is one
+(the sim node records there: :meth:`MocapMeasurementModel.measurement_time`), else it is
+interpolated between the recorded states around it: position by the cubic Hermite
+polynomial of (p, v) at both ends, velocity by its derivative, attitude along the
+geodesic R0 exp(s log(R0^T R1)), body rates linearly.
+
 Every draw comes from the one numpy Generator given, in a fixed order per frame (dropout,
 then position, then attitude; a draw only for a nonzero setting), so a seed fixes the
-stream. The model is fed the true states (:meth:`MocapMeasurementModel.record`) of one
-vehicle at the physics steps where they are known; it keeps the few it needs for the
-latency.
+stream.
 """
 
 from __future__ import annotations
@@ -26,76 +32,80 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsafe_ros.errors import ParameterError
-from quadsafe_ros.geometry.so3 import exp_so3
+from quadsafe_ros.geometry.so3 import exp_so3, log_so3
 from quadsafe_ros.model.state import QuadState
-from quadsafe_ros.values import Array, finite_number, integer
+from quadsafe_ros.values import Array, finite_number
 
-__all__ = ["MocapMeasurementModel", "MocapSample"]
+__all__ = ["TIME_TOL", "MocapMeasurementModel", "MocapSample"]
+
+TIME_TOL = 1e-9
+"""s: two times closer than this are the same instant (sums of physics steps round)."""
 
 
 @dataclass(frozen=True)
 class MocapSample:
     """One pose the mocap reports: the measured position (3,) and attitude (3, 3).
 
-    ``step`` is the physics step of the measured state and ``t`` = ``step`` dt its time,
-    the stamp of the pose (``latency_s`` before the instant it is reported at).
+    ``t`` is the time of the measured state, the stamp of the pose (``latency_s`` before
+    the instant it is reported at, exactly).
     """
 
-    step: int
     t: float
     p: Array
     R: Array
 
 
 class MocapMeasurementModel:
-    """Noisy, delayed, sometimes lost poses of one vehicle from its true states (module docstring).
-
-    ``dt`` is the physics step (the latency is rounded to a whole number of them);
-    ``steps_per_pose`` the physics steps per pose period, which sizes the history: the
-    caller records the true state at every pose instant and at every instant
-    ``latency_s`` before one, at most two states per pose period (the history holds
-    just enough of those to reach ``latency_s`` back).
-    """
+    """Noisy, delayed, sometimes lost poses of one vehicle from its true states (module docstring)."""
 
     def __init__(
         self,
-        dt: float,
         *,
         rng: np.random.Generator,
         position_noise_std: float = 0.0,
         attitude_noise_std: float = 0.0,
         latency_s: float = 0.0,
         dropout_probability: float = 0.0,
-        steps_per_pose: int = 1,
     ) -> None:
-        self.dt = finite_number("dt", dt, positive=True)
         if not isinstance(rng, np.random.Generator):
             raise ParameterError("rng", f"must be a numpy.random.Generator, got {type(rng).__name__}")
         self.rng = rng
         self.position_noise_std = finite_number("position_noise_std", position_noise_std, nonneg=True)
         self.attitude_noise_std = finite_number("attitude_noise_std", attitude_noise_std, nonneg=True)
-        latency = finite_number("latency_s", latency_s, nonneg=True)
+        self.latency_s = finite_number("latency_s", latency_s, nonneg=True)
+        """The latency [s], exact."""
         self.dropout_probability = finite_number("dropout_probability", dropout_probability, nonneg=True)
         if self.dropout_probability >= 1.0:
             raise ParameterError("dropout_probability", f"must be < 1, got {self.dropout_probability}")
-        per_pose = integer("steps_per_pose", steps_per_pose, minimum=1)
-        self.latency_steps = round(latency / self.dt)
-        """The latency in physics steps."""
-        # (physics step index, state) at the recorded steps: enough for the latency.
-        self._history: deque[tuple[int, QuadState]] = deque(maxlen=2 * (self.latency_steps // per_pose) + 4)
+        # (time, state) recorded, increasing: from the latest at or before (now - latency) on.
+        self._history: deque[tuple[float, QuadState]] = deque()
         self.last_dropped = False
         """Whether the last :meth:`measure` lost its frame (a dropout)."""
 
-    def reset(self, state: QuadState, step: int = 0) -> None:
-        """Forget every recorded state; ``state`` is the truth at physics step ``step``."""
-        self._history.clear()
-        self.record(step, state)
+    def measurement_time(self, t: float) -> float:
+        """The time of the state the pose reported at ``t`` measures: t - latency."""
+        return t - self.latency_s
 
-    def record(self, step: int, state: QuadState) -> None:
-        """The true state at physics step ``step`` (steps recorded in increasing order)."""
+    def reset(self, state: QuadState, t: float = 0.0) -> None:
+        """Forget every recorded state; ``state`` is the truth at time ``t``."""
+        self._history.clear()
+        self.record(t, state)
+
+    def record(self, t: float, state: QuadState) -> None:
+        """The true state at time ``t`` (times recorded in increasing order)."""
         if state.n != 1:
             raise ParameterError("state", f"must hold one vehicle (N = 1), got N = {state.n}")
-        self._history.append((step, state))
+        tf = finite_number("t", t)
+        h = self._history
+        if h and tf < h[-1][0] - TIME_TOL:
+            raise ParameterError("t", f"{tf} is before the last recorded time {h[-1][0]}")
+        if h and tf <= h[-1][0] + TIME_TOL:
+            h[-1] = (h[-1][0], state)  # the same instant again: the latest word
+        else:
+            h.append((tf, state))
+        keep_from = tf - self.latency_s + TIME_TOL
+        while len(h) >= 2 and h[1][0] <= keep_from:
+            h.popleft()
 
     @property
     def truth(self) -> QuadState:
@@ -104,27 +114,53 @@ class MocapMeasurementModel:
             raise ParameterError("state", "no true state recorded yet (call reset first)")
         return self._history[-1][1]
 
-    def measure(self, step: int) -> MocapSample | None:
-        """The pose reported at physics step ``step``: None when the frame is lost or nothing is measured yet.
+    def state_at(self, t: float) -> QuadState | None:
+        """The true state at time ``t`` from the history (module docstring); None before the first record."""
+        h = self._history
+        if not h or t < h[0][0] - TIME_TOL:
+            return None
+        before = h[0]
+        after: tuple[float, QuadState] | None = None
+        for item in h:
+            if item[0] <= t + TIME_TOL:
+                before = item
+            else:
+                after = item
+                break
+        if abs(before[0] - t) <= TIME_TOL or after is None:
+            return before[1]
+        return _interpolate(before, after, t)
 
-        The measured state is the latest recorded one at or before ``step`` - latency (the
-        oldest one kept if none is).
-        """
+    def measure(self, t: float) -> MocapSample | None:
+        """The pose reported at time ``t``: None when the frame is lost or nothing is measured yet."""
         self.last_dropped = False
         if self.dropout_probability > 0.0 and self.rng.random() < self.dropout_probability:
             self.last_dropped = True
             return None
-        want = step - self.latency_steps
-        if want < 0:
+        want = self.measurement_time(t)
+        measured = self.state_at(want)
+        if measured is None:
             return None
-        k_meas, measured = self._history[0]
-        for k, state in self._history:
-            if k <= want:
-                k_meas, measured = k, state
         p = measured.p[0]
         R = measured.R[0]
         if self.position_noise_std > 0.0:
             p = p + self.rng.normal(0.0, self.position_noise_std, 3)
         if self.attitude_noise_std > 0.0:
             R = R @ exp_so3(self.rng.normal(0.0, self.attitude_noise_std, 3))
-        return MocapSample(k_meas, k_meas * self.dt, p, R)
+        return MocapSample(want, p, R)
+
+
+def _interpolate(a: tuple[float, QuadState], b: tuple[float, QuadState], t: float) -> QuadState:
+    """The state at t between two recorded ones (module docstring)."""
+    (t0, s0), (t1, s1) = a, b
+    h = t1 - t0
+    s = (t - t0) / h
+    p0, p1, v0, v1 = s0.p[0], s1.p[0], s0.v[0], s1.v[0]
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    p = h00 * p0 + h10 * h * v0 + h01 * p1 + h11 * h * v1
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    v = (d00 * p0 + d01 * p1) / h + d10 * v0 + d11 * v1
+    R0 = s0.R[0]
+    R = R0 @ exp_so3(s * log_so3(R0.T @ s1.R[0]))
+    w = (1.0 - s) * s0.w[0] + s * s1.w[0]
+    return QuadState(p[None], v[None], R[None], w[None])

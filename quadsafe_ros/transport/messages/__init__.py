@@ -14,6 +14,7 @@ common.py:
     MARKER, MARKER_ARRAY             visualization_msgs/Marker, MarkerArray
     CLOCK                            rosgraph_msgs/Clock
     THRUST_TORQUE, MOTOR_PWM         quadsafe_msgs/ThrustTorque, MotorPwm
+    FULL_STATE                       crazyflie_interfaces/FullState (Crazyswarm2, third party)
     SAFE_TUBE, TRAJECTORY            quadsafe_msgs/SafeTube, BezierTrajectory
     TRACKING_STATUS                  quadsafe_msgs/TrackingStatus
     QUATERNION_TOL                   | ||q|| - 1 | refused above this (geometry.frames)
@@ -32,6 +33,8 @@ commands.py:
     thrust_torque_from_msg           ThrustTorque -> (t, f, tau)
     motor_pwm_msg                    (t, pwm, saturated) -> MotorPwm
     motor_pwm_from_msg               MotorPwm -> (t, pwm, saturated)
+    full_state_msg                   (t, FullStateSetpoint) -> FullState
+    full_state_from_msg              FullState -> (t, FullStateSetpoint)
 trajectory.py:
     TrajectoryCommand                a validated trajectory, its bounds and start time
     BOUND_RTOL                       agreement required of carried and recomputed bounds
@@ -53,6 +56,8 @@ types.py (import it as ``messages.types``), the types generated from the ``.msg`
 
 from quadsafe_ros.transport.messages.clock import clock_msg
 from quadsafe_ros.transport.messages.commands import (
+    full_state_from_msg,
+    full_state_msg,
     motor_pwm_from_msg,
     motor_pwm_msg,
     thrust_torque_from_msg,
@@ -60,6 +65,7 @@ from quadsafe_ros.transport.messages.commands import (
 )
 from quadsafe_ros.transport.messages.common import (
     CLOCK,
+    FULL_STATE,
     MARKER,
     MARKER_ARRAY,
     MOTOR_PWM,
@@ -99,6 +105,7 @@ from quadsafe_ros.transport.messages.tube import safe_tube_from_msg, safe_tube_m
 __all__ = [
     "BOUND_RTOL",
     "CLOCK",
+    "FULL_STATE",
     "MARKER",
     "MARKER_ARRAY",
     "MOTOR_PWM",
@@ -117,6 +124,8 @@ __all__ = [
     "TrajectoryCommand",
     "clock_msg",
     "ensure_message_type",
+    "full_state_from_msg",
+    "full_state_msg",
     "motor_pwm_from_msg",
     "motor_pwm_msg",
     "odometry_from_msg",

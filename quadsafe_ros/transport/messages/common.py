@@ -21,6 +21,7 @@ from quadsafe_ros.values import Array
 
 __all__ = [
     "CLOCK",
+    "FULL_STATE",
     "MARKER",
     "MARKER_ARRAY",
     "MOTOR_PWM",
@@ -57,6 +58,8 @@ SAFE_TUBE = "quadsafe_msgs/msg/SafeTube"
 TRAJECTORY = "quadsafe_msgs/msg/BezierTrajectory"
 TRACKING_STATUS = "quadsafe_msgs/msg/TrackingStatus"
 VECTOR3 = "geometry_msgs/msg/Vector3"
+FULL_STATE = "crazyflie_interfaces/msg/FullState"
+"""Crazyswarm2's full-state setpoint (a third-party type: msg_defs/third_party/crazyflie_interfaces)."""
 
 THIRD_PARTY_MSG_DIR = Path(msg_defs.__file__).resolve().parent / "third_party"
 """``.msg`` definitions of third-party types the DDS backend must know (motion_capture_tracking)."""

@@ -1,7 +1,8 @@
 """Message types from the ``.msg`` files: one source of truth for both backends and the bags.
 
-``rosbags`` parses our ``msg_defs/quadsafe_msgs/msg/*.msg`` and already knows every
-Jazzy standard type (PoseStamped, Odometry, Path, MarkerArray, Clock, rmw_dds_common...).
+``rosbags`` parses our ``msg_defs/quadsafe_msgs/msg/*.msg`` and the third-party types under
+``msg_defs/third_party/<pkg>/msg`` (Crazyswarm2's crazyflie_interfaces/FullState,
+motion_capture_tracking's NamedPoseArray), and already knows every Jazzy standard type (PoseStamped, Odometry, Path, MarkerArray, Clock, rmw_dds_common...).
 From its field definitions we derive
 
 - CDR (de)serialisation identical to ``rclpy.serialization`` (4-byte encapsulation
@@ -26,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from msg_defs import MSG_DIR
+from msg_defs import MSG_DIR, THIRD_PARTY_DIR
 from quadsafe_ros.errors import QuadsafeError
 
 __all__ = [
@@ -92,6 +93,12 @@ def typestore() -> Any:
         defs: dict[str, Any] = {}
         for path in sorted(MSG_DIR.glob("*.msg")):
             defs.update(get_types_from_msg(path.read_text(encoding="utf-8"), f"{OUR_PACKAGE}/msg/{path.stem}"))
+        # Third-party types the nodes use (msg_defs/third_party/<pkg>/msg): copies of the
+        # upstream definitions, so their hashes and wire format are the real package's.
+        for path in sorted(THIRD_PARTY_DIR.glob("*/msg/*.msg")):
+            name = f"{path.parent.parent.name}/msg/{path.stem}"
+            if name not in store.fielddefs:
+                defs.update(get_types_from_msg(path.read_text(encoding="utf-8"), name))
         store.register(defs)
         return store
 
