@@ -5,11 +5,17 @@
     frame_id: world
     child_frame_id: ""             # body frame of the commands ("" = namespace name)
     pose_source: pose              # pose (PoseStamped + own velocity estimate) or odom (Odometry)
+    # mode: onboard                # onboard (cmd_full_state setpoints: the firmware's Lee flies) or
+    #                              # offboard (cmd_thrust_torque / cmd_pwm)  (default: the scenario's loop.mode)
+    # control_rate: 100.0          # [Hz] onboard setpoint refresh           (default: loop.control_rate)
+    # setpoint_lead_s: 0.02        # [s] setpoints are for the pose stamp + this (default: loop.latency)
     attitude: minimal              # desired attitude: minimal (2.28) or yaw (2.45)
-    # Supervisor (failsafe: descent at failsafe_thrust_ratio m g, zero torque, then motors off).
+    # Supervisor (failsafe: descent at failsafe_thrust_ratio m g, zero torque, then motors off;
+    # onboard: a landing straight down over failsafe_descent_s or longer, then idle on the floor).
     pose_timeout_s: 0.1
     arm_hold_s: 0.5
-    arm_timeout_s: .inf
+    arm_timeout_s: 30.0            # the gate has not held this long after arming: failsafe (land)
+    hover_failsafe: true           # a diverging hover (||e_p|| > L_p or Psi > Psi_bar) before tracking: failsafe
     failsafe_on_violation: true
     failsafe_thrust_ratio: 0.8
     failsafe_descent_s: 2.0

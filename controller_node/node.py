@@ -427,7 +427,7 @@ class ControllerNode:
         if self._landing_from is None:
             s = self._last_state
             if s is not None and np.all(np.isfinite(s.p)):
-                start, yaw = s.p[0].copy(), float(euler_zyx_from_rotation(s.R[0])[0])
+                start, yaw = s.p[0].copy(), float(euler_zyx_from_rotation(s.R[0])[2])
             elif self.trajectory is not None:
                 start, yaw = self.trajectory.trajectory.flat_output(0.0).p[0], self.trajectory.trajectory.psi
             else:
@@ -472,7 +472,7 @@ class ControllerNode:
             if self.pub_fs is not None:
                 s = self._last_state
                 if s is not None:  # onboard: idle on the floor below (thrust ~0: as the motors off)
-                    yaw = float(euler_zyx_from_rotation(s.R[0])[0])
+                    yaw = float(euler_zyx_from_rotation(s.R[0])[2])
                     self._publish_setpoint(
                         t, idle_setpoint((s.p[0, 0], s.p[0, 1], self.floor_z), yaw, self.vehicle.gravity)
                     )

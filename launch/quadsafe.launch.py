@@ -1,7 +1,9 @@
 """The quadsafe node suite for one vehicle: ``ros2 launch quadsafe_ros quadsafe.launch.py``.
 
 ``backend:=sim`` (default) starts sim_node, which publishes /clock and runs in lockstep
-with the controller (every node then uses sim time); ``backend:=mocap`` starts
+with the controller (every node then uses sim time) and flies the scenario's loop (by
+default the hardware's: the controller streams full-state setpoints, the sim runs the
+Crazyflie firmware's Lee controller on a gyro and the delayed, noisy mocap poses); ``backend:=mocap`` starts
 mocap_bridge instead (wall-clock time). Both publish the same ``pose`` and ``odom``
 topics, so the planner, controller and monitor do not change. Everything runs in the
 vehicle's ``namespace`` (topics /cf1/pose, /cf1/trajectory, ...; /clock stays global).
@@ -82,7 +84,10 @@ def generate_launch_description() -> LaunchDescription:
             namespace=namespace,
             parameters=[
                 LaunchConfiguration("sim_params"),
-                {"real_time_factor": ParameterValue(LaunchConfiguration("real_time_factor"), value_type=float)},
+                {
+                    "scenario": scenario,
+                    "real_time_factor": ParameterValue(LaunchConfiguration("real_time_factor"), value_type=float),
+                },
             ],
             condition=IfCondition(is_sim),
             output="screen",

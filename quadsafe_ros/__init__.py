@@ -15,13 +15,14 @@ The core, in the thesis's order
                     Corollaries 1-3), their closed form, Theorem 4.2.1, the Lyapunov
                     functions, the certified initial set and the autotuning (4.63)
     sim/            integrators on SO(3), the batched closed loop, the rigid-body sim
-                    with ground contact and the mocap measurement model   (2.5-2.8)
+                    with ground contact, the mocap measurement model and the gyro (2.5-2.8)
     planning/       chapter 3: safe tube (Algorithm 1), Bezier LP (Algorithm 2), the
                     time search, the pipeline and the independent verifier
     validation/     the Monte Carlo certificate (5.1.4-5.1.5) and the mission verdict of
                     a recorded flight
     files/          scenario, GAINS.json, PLAN.json and the one atomic JSON writer
-    crazyflie/      the firmware's side: ctrlLee gain mapping, full-state setpoint packing
+    crazyflie/      the firmware's side: ctrlLee gain mapping, full-state setpoint packing,
+                    the onboard loop (firmware Lee on a gyro and extpose) for the SIL
 Shared by every layer
     errors          QuadsafeError, ParameterError (the field and the problem)
     values          the ``Array`` alias and the one number/vector validator

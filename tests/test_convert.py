@@ -306,3 +306,43 @@ def test_default_child_frame_is_the_vehicle_name() -> None:
 def test_uniform_bounds_helper_matches_the_seed_gains() -> None:
     b = uniform_bounds(LAB.vehicle, SEED_GAINS, *SEED_GAMMAS, LAB.limits.a_max, LAB.initial_set)
     assert b.L_p == lab_bounds().L_p and 0.2 < b.L_p < 0.4  # the seed's gains give about 0.333 m (seed-facts)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    t=stamp,
+    vals=st.lists(st.floats(-32.0, 32.0, allow_nan=False), min_size=12, max_size=12),
+    w=rotvec,
+)
+def test_full_state_round_trip_is_exact(t: float, vals: list[float], w: np.ndarray) -> None:
+    from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint
+    from quadsafe_ros.geometry.so3 import quaternion_from_rotation
+
+    q = quaternion_from_rotation(exp_so3(w))
+    sp = FullStateSetpoint(
+        tuple(vals[0:3]), tuple(vals[3:6]), tuple(vals[6:9]), tuple(float(c) for c in q), tuple(vals[9:12])
+    )  # type: ignore[arg-type]
+    msg = wire(messages.full_state_msg(F, t, sp, "world"), messages.FULL_STATE)
+    t2, back = messages.full_state_from_msg(msg, expected_frame="world")
+    assert t2 == pytest.approx(t, abs=1e-9 * max(1.0, t))
+    for name in ("position", "velocity", "acceleration", "body_rate"):
+        assert getattr(back, name) == getattr(sp, name), name
+    np.testing.assert_allclose(back.quaternion, sp.quaternion, atol=1e-15)
+    # Crazyswarm2's layout: pose, twist (linear: velocity, angular: body rates), acc.
+    assert (msg.twist.angular.x, msg.acc.z, msg.pose.position.y) == (vals[9], vals[8], vals[1])
+
+
+def test_full_state_refusals_name_the_field() -> None:
+    from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint, SetpointRangeError
+
+    sp = FullStateSetpoint((0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3, (0.0, 0.0, 0.0, 1.0), (0.0,) * 3)  # type: ignore[arg-type]
+    msg = messages.full_state_msg(F, 1.0, sp, "world")
+    with pytest.raises(ParameterError, match=r"^cmd_full_state.header.frame_id"):
+        messages.full_state_from_msg(msg, expected_frame="map")
+    msg.acc.z = 40.0  # beyond what the radio's int16 mm/s^2 carries
+    with pytest.raises(SetpointRangeError, match=r"^cmd_full_state\.acceleration\.z"):
+        messages.full_state_from_msg(msg)
+    msg.acc.z = 0.0
+    msg.pose.orientation.w = 2.0
+    with pytest.raises(ParameterError, match=r"^cmd_full_state.pose.orientation"):
+        messages.full_state_from_msg(msg)

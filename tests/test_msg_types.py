@@ -298,3 +298,47 @@ def test_nan_round_trips_as_nan() -> None:
     name = "quadsafe_msgs/msg/ThrustTorque"
     raw = types.serialize(types.idl_from_dict(name, {"thrust": math.nan}), name)
     assert math.isnan(types.deserialize(raw, name).thrust)
+
+
+# Third-party types (msg_defs/third_party): our copies of the upstream definitions.
+CRAZYSWARM2_DIR = GOLDEN_DIR / "crazyswarm2"
+CRAZYSWARM2 = json.loads((CRAZYSWARM2_DIR / "index.json").read_text())
+THIRD_PARTY_GOLDEN = sorted(CRAZYSWARM2_DIR.glob("*.cdr"))
+
+
+@pytest.mark.skipif(not SHARED_GOLDEN.is_dir(), reason="the shared ground-truth directory is not on this machine")
+def test_vendored_crazyswarm2_subset_is_the_shared_copy() -> None:
+    shared = SHARED_GOLDEN / "crazyswarm2"
+    full = json.loads((shared / "index.json").read_text())
+    for path in THIRD_PARTY_GOLDEN:
+        for suffix in (".cdr", ".yaml"):
+            assert path.with_suffix(suffix).read_bytes() == (shared / path.with_suffix(suffix).name).read_bytes()
+    for name, h in CRAZYSWARM2["type_hashes"].items():
+        assert full["type_hashes"][name] == h
+    for name, info in CRAZYSWARM2["messages"].items():
+        assert full["messages"][name] == info
+        # Our .msg copy has the upstream fields, line for line (comments aside).
+        pkg, _, short = name.split("/")
+        ours = (MSG_DIR.parent.parent / "third_party" / pkg / "msg" / f"{short}.msg").read_text()
+        theirs = (shared / "definitions" / pkg / "msg" / f"{short}.msg").read_text()
+
+        def fields(text: str) -> list[str]:
+            return [ln.split("#")[0].strip() for ln in text.splitlines() if ln.split("#")[0].strip()]
+
+        assert fields(ours) == fields(theirs)
+
+
+@pytest.mark.parametrize("path", THIRD_PARTY_GOLDEN, ids=lambda p: p.stem)
+def test_third_party_types_reproduce_rclpy_bytes_and_hash(path: Path) -> None:
+    """crazyflie_interfaces/FullState (Crazyswarm2's cmd_full_state): both paths give rclpy's bytes,
+    and the RIHS01 hash is the one Jazzy installs (what USER_DATA and the bag metadata carry)."""
+    name = type_of(path)
+    raw = path.read_bytes()
+    assert len(raw) == CRAZYSWARM2["messages"][name]["bytes"]
+    assert types.serialize(types.deserialize(raw, name), name) == raw
+    assert types.serialize(types.from_dict(name, golden_values(path)), name) == raw
+    assert types.serialize(types.idl_deserialize(raw, name), name) == raw
+    assert types.serialize(types.idl_from_dict(name, golden_values(path)), name) == raw
+    assert types.type_hash(name) == CRAZYSWARM2["type_hashes"][name]
+    cls = types.idl_class(name)
+    assert cls.__idl_typename__ == "crazyflie_interfaces::msg::dds_::FullState_"

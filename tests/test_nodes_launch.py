@@ -176,5 +176,10 @@ def test_params_files_name_only_declared_parameters_of_the_declared_type(name: s
         default = params[key]
         if default is not ...:
             assert param_type(value) == param_type(default), f"{name}.yaml: {key} = {value!r}"
-    # Every parameter a lab would set is in the file (the file documents the node).
-    assert set(params) - set(values) == set()
+    # Every parameter a lab would set is in the file (the file documents the node); one whose
+    # default is computed (from the scenario: the vehicle, the loop as flown) is there as a
+    # comment, so that the scenario's value stands unless a lab sets it.
+    text = (CONFIG / f"{name}.yaml").read_text()
+    for key in set(params) - set(values):
+        assert params[key] is ..., f"{name}.yaml does not set {key} (default {params[key]!r})"
+        assert f"# {key}:" in text, f"{name}.yaml does not document {key} (from the scenario), even as a comment"

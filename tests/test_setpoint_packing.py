@@ -16,18 +16,28 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FULL_STATE_FORMAT,
+    LANDING_SPEED,
     FullStateSetpoint,
     SetpointRangeError,
+    compress_quaternion,
     decode_full_state,
     decompress_quaternion,
+    encode_full_state,
     full_state_setpoint,
+    hover_setpoint,
+    idle_setpoint,
+    landing_duration,
+    landing_setpoint,
     packed_values,
 )
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3, quaternion_from_rotation, rotation_from_quaternion
 from quadsafe_ros.model.flatness import flat_states
+from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21
 from quadsafe_ros.trajectories.reference import Circle
 
@@ -176,3 +186,54 @@ def test_decoder_refuses_other_packets() -> None:
         decode_full_state(b"\x06\x00")
     with pytest.raises(ParameterError, match="type 0"):
         decode_full_state(struct.pack(FULL_STATE_FORMAT, 0, *([0] * 9), 0, 0, 0, 0))
+
+
+@settings(max_examples=150, deadline=None)
+@given(vals=st.lists(finite, min_size=12, max_size=12), rot=st.lists(st.floats(-3.2, 3.2), min_size=3, max_size=3))
+def test_encode_full_state_is_the_packet_cflib_sends(vals: list[float], rot: list[float]) -> None:
+    """Byte for byte what cflib's Commander builds, quatcompress included (the simulated radio)."""
+    sp = FullStateSetpoint(
+        tuple(vals[0:3]), tuple(vals[3:6]), tuple(vals[6:9]), _unit_quaternion(np.array(rot)), tuple(vals[9:12])
+    )  # type: ignore[arg-type]
+    assert encode_full_state(sp) == _cflib_payload(sp)[2]
+    encoding = pytest.importorskip("cflib.utils.encoding")
+    assert compress_quaternion(sp.quaternion) == encoding.compress_quaternion(list(sp.quaternion))
+
+
+def test_compress_refuses_a_zero_quaternion() -> None:
+    with pytest.raises(ParameterError, match="^quaternion"):
+        compress_quaternion((0.0, 0.0, 0.0, 0.0))
+
+
+def test_hover_landing_and_idle_setpoints() -> None:
+    hover = hover_setpoint((0.1, -0.2, 1.0), 0.4)
+    assert hover.velocity == hover.acceleration == hover.body_rate == (0.0, 0.0, 0.0)
+    np.testing.assert_allclose(rotation_from_quaternion(hover.quaternion), exp_so3(np.array([0, 0, 0.4])), atol=1e-12)
+    # The landing: straight down to the floor, rest to rest, never faster than LANDING_SPEED.
+    start = np.array([0.3, 0.2, 1.2])
+    T = landing_duration(1.2, 0.0, 2.0)
+    assert pytest.approx(max(2.0, 315 / 128 * 1.2 / LANDING_SPEED)) == T
+    assert landing_duration(1.2, 0.0, 10.0) == 10.0 and landing_duration(-0.1, 0.0, 0.0) == 0.0
+    speeds = []
+    for t in np.linspace(0.0, T, 60):
+        sp = landing_setpoint(start, 0.4, 0.0, 2.0, float(t), CRAZYFLIE_21)
+        assert sp.position[:2] == pytest.approx((0.3, 0.2)) and 0.0 <= sp.position[2] <= 1.2
+        speeds.append(abs(sp.velocity[2]))
+    assert max(speeds) <= LANDING_SPEED + 1e-9
+    end = landing_setpoint(start, 0.4, 0.0, 2.0, T + 1.0, CRAZYFLIE_21)
+    assert end.position == pytest.approx((0.3, 0.2, 0.0)) and end.velocity == (0.0, 0.0, 0.0)
+    assert landing_setpoint((0.0, 0.0, -0.5), 0.0, 0.0, 2.0, 0.0, CRAZYFLIE_21).position == (0.0, 0.0, -0.5)
+    # Idle on the floor: the firmware's Lee law commands zero thrust at rest there.
+    idle = idle_setpoint((0.3, 0.2, 0.0), 0.4, CRAZYFLIE_21.gravity)
+    fw = lee_firmware_gains(ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001), CRAZYFLIE_21)
+    out = lee_firmware_control(
+        QuadState.from_arrays([0.3, 0.2, 0.0], R=exp_so3(np.array([0, 0, 0.4]))),
+        fw,
+        idle.position,
+        idle.velocity,
+        idle.acceleration,
+        0.4,
+    )
+    assert abs(float(out.thrust[0])) < 1e-12
+    with pytest.raises(ParameterError, match="^landing.duration"):
+        landing_setpoint(start, 0.0, 0.0, -1.0, 0.0, CRAZYFLIE_21)

@@ -96,3 +96,72 @@ def test_new_trajectory_ignored_while_tracking() -> None:
 def test_bad_config_names_the_field() -> None:
     with pytest.raises(ParameterError, match="supervisor.failsafe_thrust_ratio"):
         SupervisorParams(failsafe_thrust_ratio=1.5)
+
+
+def test_arm_timeout_lands_instead_of_hovering_forever() -> None:
+    s = armed(SupervisorParams(arm_timeout_s=2.0, failsafe_descent_s=1.0, failsafe_thrust_ratio=0.8))
+    t = 0.0
+    while s.mode == FlightMode.ARMED and t < 5.0:
+        t += 0.01
+        s.on_pose(t)
+        s.on_gate(t, certified=False)
+        s.tick(t)
+    assert s.mode == FlightMode.FAILSAFE and t == pytest.approx(2.01, abs=0.011)
+    assert "arm_timeout_s = 2 s: landing" in s.reason
+    # The failsafe is the descent, then motors off (what the controller commands).
+    assert s.failsafe_thrust(t + 0.5, hover_thrust=0.3) == pytest.approx(0.24)
+    assert s.failsafe_thrust(t + 1.0, hover_thrust=0.3) == 0.0
+    assert s.trajectory_time(t) is None
+
+
+def hover(s: Supervisor, t: float, e_p: float, psi: float) -> None:
+    s.on_pose(t)
+    s.on_hover(t, e_p, psi, position_bound=0.2, psi_bound=0.005)
+    s.tick(t)
+
+
+def test_a_diverging_hover_is_a_failsafe() -> None:
+    s = armed()
+    # Coming from afar (a real vehicle's approach to p_d(0)): errors beyond the bounds are no divergence yet.
+    for k, e in enumerate([1.0, 0.6, 0.3, 0.25]):
+        hover(s, 0.01 * k, e, 0.0)
+    assert s.mode == FlightMode.ARMED and not s.hover_reached
+    hover(s, 0.05, 0.01, 0.001)  # established
+    assert s.hover_reached and s.mode == FlightMode.ARMED
+    hover(s, 0.06, 0.19, 0.004)  # within both bounds: fine
+    assert s.mode == FlightMode.ARMED
+    hover(s, 0.07, 0.21, 0.0)  # drifting away: ||e_p|| > L_p
+    assert s.mode == FlightMode.FAILSAFE
+    assert s.reason == "hover diverged before tracking: ||e_p|| = 0.2100 m > 0.2000 m"
+    assert s.failsafe_start == 0.07
+
+
+def test_a_tilting_hover_is_a_failsafe_and_nan_counts_as_beyond() -> None:
+    s = armed()
+    hover(s, 0.0, 0.0, 0.0)
+    hover(s, 0.01, 0.0, 0.006)  # Psi beyond Psi_bar
+    assert s.mode == FlightMode.FAILSAFE and "Psi = 0.006 > 0.005" in s.reason
+    s2 = armed()
+    hover(s2, 0.0, 0.0, 0.0)
+    hover(s2, 0.01, float("nan"), 0.0)
+    assert s2.mode == FlightMode.FAILSAFE
+
+
+def test_the_hover_check_is_for_the_hover_only() -> None:
+    s = armed(SupervisorParams(arm_hold_s=0.0))
+    hover(s, 0.0, 0.0, 0.0)
+    s.on_gate(0.0, True)
+    assert s.mode == FlightMode.TRACKING
+    hover(s, 0.01, 5.0, 1.0)  # tracking: the monitor's bounds apply, not the hover's
+    assert s.mode == FlightMode.TRACKING
+    w = Supervisor()
+    w.on_hover(0.0, 0.0, 0.0, position_bound=0.2, psi_bound=0.005)
+    w.on_hover(0.01, 5.0, 0.0, position_bound=0.2, psi_bound=0.005)
+    assert w.mode == FlightMode.WAITING and not w.hover_reached
+    # A new trajectory while ARMED: its hover point is another, so the hover is established anew.
+    a = armed()
+    hover(a, 0.0, 0.0, 0.0)
+    a.on_trajectory(0.01)
+    assert not a.hover_reached
+    hover(a, 0.02, 1.0, 0.0)
+    assert a.mode == FlightMode.ARMED

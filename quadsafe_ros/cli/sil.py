@@ -2,15 +2,24 @@
 
     quadsafe sil SCENARIO.yaml|NAME --bag DIR [--namespace /cf1] [--domain N]
                  [--gains GAINS.json] [--plan PLAN.json] [--real-time-factor X]
-                 [--timeout S] [--seed S] [--noise POS[,ATT]] [--latency S] [--dropout P]
-                 [--pose-rate HZ] [--hold S] [--log-dir DIR] [-p NODE:NAME:=VALUE ...]
+                 [--timeout S] [--seed S] [--mode onboard|offboard] [--noise POS[,ATT]]
+                 [--latency S] [--dropout P] [--pose-rate HZ] [--hold S] [--log-dir DIR]
+                 [-p NODE:NAME:=VALUE ...]
+
+The loop flown is the scenario's (``loop:``, LoopParams; the defaults describe the lab):
+by default the hardware's own, ``onboard``: the controller streams full-state setpoints
+(cmd_full_state) and the sim flies the Crazyflie firmware's Lee controller at the firmware
+rate on a gyro and an estimate from the mocap poses, which come at the loop's pose rate,
+latency and noise. ``--mode``, ``--noise``, ``--latency`` and ``--pose-rate`` override
+the scenario's values.
 
 What runs (each node a process ``python -m quadsafe_ros node <name> --ros-args ...``, the
 command ``ros2 run`` takes, on Cyclone DDS pinned to loopback):
 
 1. the bag recorder (in this process: every topic, as ``ros2 bag record -a``, into an
    MCAP rosbag2 at ``--bag``), and a small status listener;
-2. sim_node (publishes /clock, lockstep: each pose waits for the command answering it),
+2. sim_node (publishes /clock, lockstep: each pose waits for the command answering it;
+   ``-p sim:lockstep:=false`` with ``--real-time-factor 1`` runs it free, in real time),
    controller_node and monitor_node, all on sim time (``use_sim_time``); the planner
    is started once the recorder has subscribed to their topics, so the bag holds the
    flight from the first pose;
@@ -60,7 +69,7 @@ from quadsafe_ros.errors import ParameterError, QuadsafeError
 ROLES = ("sim", "controller", "monitor")  # started before the planner
 STATE_NAMES = {0: "WAITING", 1: "ARMED", 2: "TRACKING", 3: "VIOLATION", 4: "FAILSAFE"}
 FAILSAFE = 4
-FAILSAFE_RECORD_S = 3.0  # sim seconds recorded after a failsafe (the descent, default 2 s, and landing)
+FAILSAFE_RECORD_S = 6.0  # sim seconds recorded after a failsafe (the descent or landing, and resting)
 NEVER_ARMED_S = 60.0  # sim seconds (beyond T) to wait for the arming gate before giving up
 SUBSCRIBE_TIMEOUT_S = 60.0
 LOCKSTEP_TIMEOUT_S = 5.0  # wall seconds the sim waits for the command answering a pose  # wall: node start-up (imports) and discovery on a loaded machine
@@ -85,14 +94,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=600.0, help="wall-clock limit of the run, s (default 600)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sim's noise and dropouts (default 0)")
     parser.add_argument(
+        "--mode",
+        choices=("onboard", "offboard"),
+        default=None,
+        help="onboard: full-state setpoints, the firmware's Lee flies (the hardware default); offboard: "
+        "thrust/torque from the ground (default: the scenario's loop.mode)",
+    )
+    parser.add_argument(
         "--noise",
         default=None,
         metavar="POS[,ATT]",
-        help="mocap noise: position std [m] and attitude std [rad], e.g. 0.0005,0.001",
+        help="mocap noise: position std [m] and attitude std [rad], e.g. 0.0005,0.001 "
+        "(default: the scenario's loop.position_noise, loop.attitude_noise)",
     )
-    parser.add_argument("--latency", type=float, default=0.0, help="pose latency, s (default 0)")
+    parser.add_argument(
+        "--latency", type=float, default=None, help="pose latency, s (default: the scenario's loop.latency)"
+    )
     parser.add_argument("--dropout", type=float, default=0.0, help="probability a pose is lost (default 0)")
-    parser.add_argument("--pose-rate", type=float, default=100.0, help="pose (mocap) rate, Hz (default 100)")
+    parser.add_argument(
+        "--pose-rate", type=float, default=None, help="pose (mocap) rate, Hz (default: the scenario's loop.pose_rate)"
+    )
     parser.add_argument(
         "--hold", type=float, default=1.0, help="sim seconds to hold the final point after T (default 1)"
     )
@@ -107,9 +128,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _noise(text: str | None) -> tuple[float, float]:
+def _noise(text: str | None, default: tuple[float, float]) -> tuple[float, float]:
     if text is None:
-        return 0.0, 0.0
+        return default
     parts = [p.strip() for p in text.split(",")]
     try:
         values = [float(p) for p in parts]
@@ -289,11 +310,18 @@ def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.transport import domain_id_from_env
 
     scenario = load_scenario(args.scenario)
+    loop = scenario.loop
+    if args.latency is None:
+        args.latency = loop.latency
+    if args.pose_rate is None:
+        args.pose_rate = loop.pose_rate
+    if args.mode is None:
+        args.mode = loop.mode
     for name in ("real_time_factor", "latency", "dropout", "hold"):
         _check_positive(f"--{name.replace('_', '-')}", getattr(args, name), zero=True)
     for name in ("timeout", "pose_rate"):
         _check_positive(f"--{name.replace('_', '-')}", getattr(args, name))
-    pos_noise, att_noise = _noise(args.noise)
+    pos_noise, att_noise = _noise(args.noise, (loop.position_noise, loop.attitude_noise))
     extra = _extra_params(args.param)
     for flag, path in (("--gains", args.gains), ("--plan", args.plan)):
         if path and not Path(path).is_file():
@@ -324,6 +352,8 @@ def run(args: argparse.Namespace) -> int:
     params: dict[str, dict[str, Any]] = {
         "planner": {**sim_time, "scenario": scenario_arg, "gains_file": _abs(args.gains), "plan_file": _abs(args.plan)},
         "sim": {
+            "scenario": scenario_arg,
+            "command_source": "full_state" if args.mode == "onboard" else "thrust_torque",
             "publish_clock": True,
             "lockstep": True,
             "real_time_factor": float(args.real_time_factor),
@@ -343,7 +373,7 @@ def run(args: argparse.Namespace) -> int:
             "dropout_probability": float(args.dropout),
             "seed": int(args.seed),
         },
-        "controller": {**sim_time, "scenario": scenario_arg},
+        "controller": {**sim_time, "scenario": scenario_arg, "mode": args.mode},
         "monitor": {**sim_time, "scenario": scenario_arg},
     }
     procs = {
@@ -351,6 +381,16 @@ def run(args: argparse.Namespace) -> int:
         for name in (*ROLES, "planner")
     }
     _say(f"scenario {scenario.name} ({scenario.source}), namespace {ns}, DDS domain {domain}, {dds_where}")
+    _say(
+        f"loop: {args.mode}"
+        + (
+            f" (firmware Lee at {loop.firmware_rate:g} Hz, gyro error <= {loop.gyro_noise:g} rad/s)"
+            if args.mode == "onboard"
+            else ""
+        )
+        + f", pose {args.pose_rate:g} Hz, latency {args.latency * 1e3:g} ms, mocap noise {pos_noise * 1e3:g} mm / "
+        f"{att_noise * 1e3:g} mrad, dropout {args.dropout:g}"
+    )
     _say(f"bag {bag}, node logs {log_dir}/<node>.log")
     with _Stop() as stop:
         return _fly(args, scenario, bag, ns, env, procs, stop, stop_all)
@@ -377,10 +417,10 @@ def _fly(
         for name in ROLES:
             procs[name].start(env, process_group=group)
             group = group or procs[name].pid
-        needed = {
-            f"{ns}/{t}"
-            for t in ("pose", "odom", "cmd_thrust_torque", "cmd_pwm", "controller_status", "tracking_status")
-        }
+        topics = ["pose", "odom", "cmd_thrust_torque", "cmd_pwm", "controller_status", "tracking_status"]
+        if args.mode == "onboard":
+            topics.append("cmd_full_state")
+        needed = {f"{ns}/{t}" for t in topics}
         needed.add("/clock")
         deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
         while not recorder.has(needed):

@@ -9,8 +9,13 @@ Legacy PWM packets (:mod:`~quadsafe_ros.crazyflie.pwm_packet`)
     legacy_pwm_packet                        four motor PWMs in the modified firmware's packet
 Full-state setpoints (:mod:`~quadsafe_ros.crazyflie.setpoint_packing`)
     full_state_from_flat, full_state_setpoint, FullStateSetpoint   from differential flatness
-    packed_values, decode_full_state, decompress_quaternion         the radio packing (int16 mm, ...)
+    hover_setpoint, landing_setpoint, landing_duration, idle_setpoint, LANDING_SPEED
+                                             hover, the onboard failsafe's landing, idle on the floor
+    packed_values, encode_full_state, decode_full_state             the radio packing (int16 mm, ...)
+    compress_quaternion, decompress_quaternion                      quatcompress.h, both ways
     SetpointRangeError, FULL_STATE_TYPE, FULL_STATE_FORMAT, INT16_MIN, INT16_MAX
+The onboard loop (:mod:`~quadsafe_ros.crazyflie.onboard_firmware`), for the SIL
+    OnboardFirmware                          setpoints and extposes in; ctrlLee on a gyro at the firmware rate
 """
 
 from quadsafe_ros.crazyflie.firmware_gains import (
@@ -22,18 +27,26 @@ from quadsafe_ros.crazyflie.firmware_gains import (
     lee_firmware_control,
     lee_firmware_gains,
 )
+from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware
 from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FULL_STATE_FORMAT,
     FULL_STATE_TYPE,
     INT16_MAX,
     INT16_MIN,
+    LANDING_SPEED,
     FullStateSetpoint,
     SetpointRangeError,
+    compress_quaternion,
     decode_full_state,
     decompress_quaternion,
+    encode_full_state,
     full_state_from_flat,
     full_state_setpoint,
+    hover_setpoint,
+    idle_setpoint,
+    landing_duration,
+    landing_setpoint,
     packed_values,
 )
 
@@ -43,16 +56,24 @@ __all__ = [
     "FULL_STATE_TYPE",
     "INT16_MAX",
     "INT16_MIN",
+    "LANDING_SPEED",
     "LEE_CONTROLLER",
     "FullStateSetpoint",
     "LeeFirmwareGains",
     "LeeFirmwareOutput",
+    "OnboardFirmware",
     "SetpointRangeError",
     "certified_gains_from_lee",
+    "compress_quaternion",
     "decode_full_state",
     "decompress_quaternion",
+    "encode_full_state",
     "full_state_from_flat",
     "full_state_setpoint",
+    "hover_setpoint",
+    "idle_setpoint",
+    "landing_duration",
+    "landing_setpoint",
     "lee_firmware_control",
     "lee_firmware_gains",
     "legacy_pwm_packet",

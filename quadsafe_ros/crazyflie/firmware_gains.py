@@ -266,7 +266,8 @@ def lee_firmware_control(
     thrust = fw.mass * dot(F_d, b3)
     if R_des is None:
         yaw = np.broadcast_to(np.asarray(yaw_d, dtype=float), (n,))
-        z = np.where(thrust[:, None] > 0.0, F_d / np.linalg.norm(F_d, axis=-1, keepdims=True), [0.0, 0.0, 1.0])
+        nF = np.linalg.norm(F_d, axis=-1, keepdims=True)
+        z = np.where(thrust[:, None] > 0.0, F_d / np.where(nF > 0.0, nF, 1.0), [0.0, 0.0, 1.0])
         x_c = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(n)], axis=-1)
         zx = cross(z, x_c)
         nzx = np.linalg.norm(zx, axis=-1, keepdims=True)

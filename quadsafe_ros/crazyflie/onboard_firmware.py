@@ -108,7 +108,7 @@ class OnboardFirmware:
         got = decode_full_state(encode_full_state(sp)) if self.radio else sp
         self.setpoint = got
         R = rotation_from_quaternion(np.asarray(got.quaternion), normalise=True)
-        self._yaw_d = float(euler_zyx_from_rotation(R)[0])
+        self._yaw_d = float(euler_zyx_from_rotation(R)[2])
         self.counts["setpoints"] += 1
         return got
 

@@ -29,16 +29,22 @@ command_hold: the command path of the simulated vehicle
 ground_contact: the floor
     GroundContact           never below it; at rest on it, level, until the thrust lifts the vehicle
 measurement: the motion-capture system
-    MocapMeasurementModel   poses from the true states: noise, latency, dropouts (a seeded Generator)
+    MocapMeasurementModel   poses from the true states: noise, exact latency, dropouts (a seeded Generator)
     MocapSample             one reported pose
+    TIME_TOL                two times closer than this are one instant
+gyro: the vehicle's rate gyro
+    GyroModel               body rates + bias (constant or random walk) + clipped white noise, within a bound
+(The Crazyflie's onboard firmware that reads the gyro is in the crazyflie chapter:
+quadsafe_ros.crazyflie.onboard_firmware.)
 """
 
 from quadsafe_ros.sim.closed_loop import DEFAULT_RECORD_DT, simulate
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
 from quadsafe_ros.sim.ground_contact import GroundContact
+from quadsafe_ros.sim.gyro import GyroModel
 from quadsafe_ros.sim.input_hooks import InputHook, motor_saturation
 from quadsafe_ros.sim.integrators import INTEGRATORS, AccelField, lie_rk4_step
-from quadsafe_ros.sim.measurement import MocapMeasurementModel, MocapSample
+from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel, MocapSample
 from quadsafe_ros.sim.result import SimResult
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 
@@ -65,4 +71,7 @@ __all__ = [
     # measurement
     "MocapMeasurementModel",
     "MocapSample",
+    "TIME_TOL",
+    # gyro
+    "GyroModel",
 ]
