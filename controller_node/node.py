@@ -82,6 +82,8 @@ __all__ = ["ControllerNode", "main"]
 # Motor frame of the commands: the Crazyflie's own body frame (x forward, arms at 45 deg),
 # the frame mocap reports the vehicle's attitude in (motor_mixing, "x").
 MIXING_FRAME: Literal["x"] = "x"
+SETPOINT_TIME_TOL = 1e-6
+"""s: stamps of ROS time (about 1.8e9 s) carry float64 steps of 2.4e-7 s."""
 ARM_TIMEOUT_S = 30.0
 """Default arm_timeout_s: a real vehicle first flies the approach to p_d(0) (crazyflie_link)."""
 
@@ -405,7 +407,7 @@ class ControllerNode:
         sup = self.supervisor
         mode = int(sup.mode)
         held = self._setpoint
-        if held is not None and held[1] == mode and t - held[0] < self._setpoint_period - 1e-9:
+        if held is not None and held[1] == mode and t - held[0] < self._setpoint_period - SETPOINT_TIME_TOL:
             return held[2]
         traj = self.trajectory
         assert traj is not None

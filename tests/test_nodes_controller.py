@@ -8,6 +8,7 @@ callbacks with chosen stamps, so supervisor timing is exact; the transport paths
 
 from __future__ import annotations
 
+import itertools
 import signal
 import subprocess
 import sys
@@ -339,3 +340,143 @@ def test_sigterm_publishes_the_stop_command_before_exiting(domain: dict[str, str
     assert list(got["pwm"][-1].pwm) == [0, 0, 0, 0]
     assert got["status"][-1].state == FlightMode.FAILSAFE and got["status"][-1].detail == "shutdown: motors stopped"
     assert "published the stop command" in proc.stderr.read()
+
+
+# ---------------------------------------------------------------------------------- onboard mode
+# The lab scenario's loop is onboard (the hardware default): besides its own command the
+# controller streams crazyflie_interfaces/FullState setpoints that the firmware's Lee flies.
+
+
+def setpoints(taps: dict[str, Any]) -> list[tuple[float, Any]]:
+    return [messages.full_state_from_msg(m) for m in taps["pub_fs"].sent]
+
+
+def onboard(*ros_args: str) -> tuple[ControllerNode, dict[str, Any]]:
+    c, taps = controller(*ros_args)
+    taps.update(tap(c, "pub_fs"))
+    return c, taps
+
+
+def test_onboard_streams_the_hover_then_the_trajectory_one_setpoint_per_pose(
+    domain: dict[str, str], log: LogCapture
+) -> None:
+    from quadsafe_ros.crazyflie.setpoint_packing import full_state_setpoint
+
+    c, taps = onboard()
+    try:
+        assert c.onboard and c.setpoint_lead == LAB.loop.latency
+        feed(c, c.node.now() - 10.0, 5)  # (stamps before arm()'s: later poses must not be out of order)
+        assert taps["pub_fs"].sent == []  # no trajectory: no setpoint (the vehicle stays on the ground)
+        t = arm(c, taps)
+        t = feed(c, t, 30)
+        cmds = taps["pub_tt"].sent
+        sps = setpoints(taps)
+        # One setpoint per pose answered, stamped like it (a lockstep sim waits for it), beside the command.
+        assert [s for s, _ in sps] == [messages.stamp_seconds(m.header.stamp) for m in cmds]
+        modes = states(taps)[-len(sps) :]
+        traj = c.trajectory
+        assert traj is not None and c.supervisor.tracking_start is not None
+        p0 = traj.trajectory.flat_output(0.0).p[0]
+        for (ts, sp), mode in zip(sps, modes, strict=True):
+            if mode == FlightMode.ARMED:  # the hover at p_d(0), at rest
+                assert sp.position == pytest.approx(tuple(p0)) and sp.velocity == (0.0, 0.0, 0.0)
+            else:  # the flat state and its feed-forward at trajectory time + the loop's latency
+                tt = ts - c.supervisor.tracking_start
+                ref = full_state_setpoint(traj.trajectory, tt + 0.02, LAB.vehicle)
+                for name in ("position", "velocity", "acceleration", "quaternion", "body_rate"):
+                    np.testing.assert_allclose(getattr(sp, name), getattr(ref, name), atol=1e-9, err_msg=name)
+        assert modes.count(FlightMode.TRACKING) >= 30
+    finally:
+        c.node.shutdown()
+
+
+def test_onboard_setpoint_content_refreshes_at_the_control_rate(domain: dict[str, str]) -> None:
+    c, taps = onboard("-p", "control_rate:=50.0", "-p", "arm_hold_s:=0.0")
+    try:
+        t = arm(c, taps)
+        feed(c, t, 20)  # poses at 100 Hz, setpoints change at 50 Hz: each content twice
+        tracked = [
+            sp
+            for (_, sp), m in zip(setpoints(taps), states(taps)[-len(taps["pub_fs"].sent) :], strict=True)
+            if m == FlightMode.TRACKING
+        ]
+        assert len(tracked) >= 20
+        changes = sum(1 for a, b in itertools.pairwise(tracked) if a != b)
+        assert changes == pytest.approx(len(tracked) / 2, abs=1.5)
+    finally:
+        c.node.shutdown()
+
+
+def test_onboard_failsafe_lands_then_idles_on_the_floor(domain: dict[str, str], log: LogCapture) -> None:
+    from quadsafe_ros.crazyflie.setpoint_packing import landing_duration
+
+    c, taps = onboard()
+    try:
+        t = arm(c, taps)
+        c.supervisor.trigger_failsafe(t, "operator stop")
+        t0 = t
+        landing = landing_duration(START[2], 0.0, 0.3)  # failsafe_descent_s 0.3 s: speed-limited to 0.5 m/s
+        t = feed(c, t, round(landing / 0.01) + 20)
+        sps = [(ts, sp) for ts, sp in setpoints(taps) if ts >= t0]
+        assert all(sp.position[:2] == pytest.approx(tuple(START[:2]), abs=0.01) for _, sp in sps)
+        z = [sp.position[2] for _, sp in sps]
+        assert np.all(np.diff(z) <= 1e-12) and z[0] > 0.9 and z[-1] == 0.0  # down to the floor, never up
+        assert max(abs(sp.velocity[2]) for _, sp in sps) <= 0.5 + 1e-9
+        idle = [sp for ts, sp in sps if ts >= t0 + landing + 1e-9]
+        assert idle and all(sp.acceleration == (0.0, 0.0, -LAB.vehicle.gravity) for sp in idle)  # motors idle
+        # Shutdown: besides the stop command (all motors 0), the idle setpoint on the floor below.
+        c.publish_stop()
+        assert list(taps["pub_pwm"].sent[-1].pwm) == [0, 0, 0, 0]
+        last = setpoints(taps)[-1][1]
+        assert last.position[2] == 0.0 and last.acceleration[2] == -LAB.vehicle.gravity
+    finally:
+        c.node.shutdown()
+
+
+def test_a_gate_that_never_holds_lands_after_arm_timeout(domain: dict[str, str], log: LogCapture) -> None:
+    c, taps = onboard("-p", "arm_timeout_s:=1.0")
+    try:
+        assert c.supervisor.config.arm_timeout_s == 1.0
+        c.on_trajectory(trajectory_msg(c.node))
+        t = c.node.now() - 5.0
+        t = feed(c, t, 150, START + [0.1, 0.0, 0.0])  # 10 cm off: (4.62) never holds
+        assert c.supervisor.mode == FlightMode.FAILSAFE and "arm_timeout_s = 1 s: landing" in c.supervisor.reason
+        assert FlightMode.TRACKING not in states(taps)
+        assert setpoints(taps)[-1][1].position[2] < START[2]  # landing
+    finally:
+        c.node.shutdown()
+    c2, _ = controller()
+    try:
+        assert c2.supervisor.config.arm_timeout_s == 30.0  # the default: finite
+    finally:
+        c2.node.shutdown()
+
+
+def test_a_hover_that_drifts_off_is_a_failsafe(domain: dict[str, str], log: LogCapture) -> None:
+    c, _ = onboard()
+    try:
+        c.on_trajectory(trajectory_msg(c.node))
+        t = c.node.now() - 5.0
+        t = feed(c, t, 20)  # established at p_d(0)
+        L_p = c.trajectory.bounds.L_p if c.trajectory else 0.0
+        drift = 0.0
+        while c.supervisor.mode == FlightMode.ARMED and drift < 1.0:  # 2 cm per pose: a slow drift (2 m/s)
+            drift += 0.002
+            t = feed(c, t, 1, START + [drift, 0.0, 0.0])
+        assert c.supervisor.mode == FlightMode.FAILSAFE
+        assert "hover diverged before tracking" in c.supervisor.reason
+        assert drift < L_p + 0.05  # caught about when ||e_p|| passed L_p (the estimate lags the pose a little)
+        assert any("FAILSAFE: hover diverged" in ln for ln in log.lines("ERROR"))
+    finally:
+        c.node.shutdown()
+
+
+def test_offboard_mode_sends_no_setpoints(domain: dict[str, str]) -> None:
+    c, _ = controller("-p", "mode:=offboard")
+    try:
+        assert not c.onboard and c.pub_fs is None
+        t = arm(c, {"pub_status": tap(c, "pub_status")["pub_status"]})
+        feed(c, t, 5)
+        assert c.counts["setpoints"] == 0
+    finally:
+        c.node.shutdown()
