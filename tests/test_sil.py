@@ -4,14 +4,18 @@ The graph is the product's: ``quadsafe sil lab`` starts planner, sim, controller
 monitor as ``python -m quadsafe_ros node ...`` processes on loopback Cyclone DDS (a
 private domain per test), records every topic and stops everything. What is checked:
 
+- the loop flown is the hardware's default, the lab scenario's (onboard: full-state
+  setpoints flown by the firmware's Lee on a gyro, poses 20 ms late with 0.5 mm / 2 mrad
+  noise);
 - the mission: the controller arms from the certified initial state (4.62), tracks with
   ||e_p|| <= L_p at every pose (recomputed here from the sim's ground truth against
   p_d, independently of the monitor), and the vehicle ends at rest in the target;
-- the bag holds every message each node published: the sim publishes /clock, odom and
-  pose at every pose instant (a contiguous grid of stamps, no gap), the controller
-  answers every pose in lockstep with one command and one status stamped like it, the
-  monitor's own count of tracked samples (logged at shutdown) equals the bag's, and the
-  metadata's counts equal the messages actually in the file;
+- the bag holds every message each node published: the sim publishes /clock and odom at
+  every pose instant and the pose measured latency before each (contiguous grids of
+  stamps, no gap), the controller answers every pose in lockstep with one command, one
+  setpoint and one status stamped like it, the monitor's own count of tracked samples
+  (logged at shutdown) equals the bag's, and the metadata's counts equal the messages
+  actually in the file;
 - Ctrl-C or SIGTERM on ``quadsafe sil`` mid-flight leaves a complete, readable bag
   ending with the controller's stop command;
 - a node that cannot start is reported with its log lines, and bad input exits 2.
@@ -41,7 +45,8 @@ from quadsafe_ros.transport import messages
 from quadsafe_ros.transport.bags import bag_info, read_bag
 
 LAB = load_scenario("lab")
-PERIOD = 0.01  # the sim's default pose rate, 100 Hz
+PERIOD = 0.01  # the lab's pose rate, 100 Hz
+LATENCY = round(LAB.loop.latency / PERIOD)  # the lab's 20 ms: two pose periods
 
 
 class Sil:
@@ -122,8 +127,12 @@ def assert_complete_bag(bag: Path) -> dict[str, list[Any]]:
     assert info.message_count == sum(len(v) for v in msgs.values())
     pose = ticks([stamp(m) for m in msgs["/cf1/pose"]])
     assert np.array_equal(pose, np.arange(pose[0], pose[0] + len(pose))), "a pose is missing from the bag"
-    assert np.array_equal(ticks([stamp(m) for m in msgs["/cf1/odom"]]), pose)
-    assert np.array_equal(ticks([messages.stamp_seconds(m.clock) for m in msgs["/clock"]]), pose)
+    odom = ticks([stamp(m) for m in msgs["/cf1/odom"]])
+    assert np.array_equal(odom, np.arange(odom[0], odom[0] + len(odom))), "an odom is missing from the bag"
+    # Each pose is published with the odometry of its instant, stamped the latency before it
+    # (the first latency's instants measure nothing yet).
+    assert np.array_equal(pose + LATENCY, odom[odom >= odom[0] + LATENCY]), "pose and odom instants disagree"
+    assert np.array_equal(ticks([messages.stamp_seconds(m.clock) for m in msgs["/clock"]]), odom)
     return msgs
 
 
@@ -197,12 +206,18 @@ def test_the_lab_mission_arms_tracks_within_L_p_reaches_the_target_and_is_record
     assert list(pwm[-1].pwm) == [0, 0, 0, 0] and status[-1].detail.startswith("shutdown")
     cmd = ticks([stamp(m) for m in pwm[:-1]])
     assert np.array_equal(ticks([stamp(m) for m in tt_cmd]), ticks([stamp(m) for m in pwm]))
+    # Onboard: what flies is the setpoint answering each pose (the last one the stop's idle setpoint).
+    setpoints = msgs["/cf1/cmd_full_state"]
+    assert np.array_equal(ticks([stamp(m) for m in setpoints]), ticks([stamp(m) for m in pwm]))
+    assert setpoints[-1].acc.z == -LAB.vehicle.gravity and setpoints[-1].pose.position.z == 0.0
+    assert "onboard firmware: ctrlLee from the certified gains" in logs["sim"]
     answered = poses[poses >= cmd[0]]
     assert np.array_equal(cmd, answered), "a command (or a pose) is missing from the bag"
     status_ticks = Counter(ticks([stamp(s) for s in status[:-1]]).tolist())
     assert all(status_ticks[k] == 1 for k in answered.tolist())
     # The monitor: one status per odom it got, and its own count of tracked samples equals the bag's.
-    assert set(ticks([stamp(s) for s in monitor]).tolist()) <= set(poses.tolist())
+    odom_ticks = ticks([stamp(m) for m in msgs["/cf1/odom"]])
+    assert set(ticks([stamp(s) for s in monitor]).tolist()) <= set(odom_ticks.tolist())
     counted = re.search(r"monitor: (\d+) tracked samples", logs["monitor"])
     assert counted is not None, logs["monitor"]
     assert int(counted.group(1)) == len(tracked)
