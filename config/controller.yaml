@@ -14,7 +14,7 @@
     # onboard: a landing straight down over failsafe_descent_s or longer, then idle on the floor).
     pose_timeout_s: 0.1
     arm_hold_s: 0.5
-    arm_timeout_s: 30.0            # the gate has not held this long after arming: failsafe (land)
+    arm_timeout_s: 60.0            # the gate has not held this long after arming (approach included): failsafe (land)
     hover_failsafe: true           # a diverging hover (||e_p|| > L_p or Psi > Psi_bar) before tracking: failsafe
     failsafe_on_violation: true
     failsafe_thrust_ratio: 0.8

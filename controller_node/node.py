@@ -36,9 +36,9 @@ Behaviour (thesis 5.2 and the supervisor): with a trajectory and fresh poses it 
 p_d(0) (ARMED) and starts tracking only after the certified initial-state conditions
 (4.62) and the parameterised gate (defaults: the thesis's Webots thresholds) have held for
 ``arm_hold_s``; trajectory time then runs from that pose's stamp. A gate that has not held
-within ``arm_timeout_s`` (default 30 s) and, with ``hover_failsafe``, a hover that
-diverges once established (||e_p|| > L_p or Psi > Psi_bar: Supervisor.on_hover) are
-failsafes too. Stale pose (none for
+within ``arm_timeout_s`` of arming (default 60 s: on hardware the approach to p_d(0) comes
+first) and, with ``hover_failsafe``, a hover that diverges once established
+(||e_p|| > L_p or Psi > Psi_bar: Supervisor.on_hover) are failsafes too. Stale pose (none for
 ``pose_timeout_s``), an invalid pose (wrong frame, non-unit quaternion), a controller
 singularity (2.28) or a monitor violation switch to the supervisor's failsafe command
 (a descent at ``failsafe_thrust_ratio`` m g with zero torque for ``failsafe_descent_s``,
@@ -84,7 +84,7 @@ __all__ = ["ControllerNode", "main"]
 MIXING_FRAME: Literal["x"] = "x"
 SETPOINT_TIME_TOL = 1e-6
 """s: stamps of ROS time (about 1.8e9 s) carry float64 steps of 2.4e-7 s."""
-ARM_TIMEOUT_S = 30.0
+ARM_TIMEOUT_S = 60.0
 """Default arm_timeout_s: a real vehicle first flies the approach to p_d(0) (crazyflie_link)."""
 
 

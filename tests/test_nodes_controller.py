@@ -447,7 +447,7 @@ def test_a_gate_that_never_holds_lands_after_arm_timeout(domain: dict[str, str],
         c.node.shutdown()
     c2, _ = controller()
     try:
-        assert c2.supervisor.config.arm_timeout_s == 30.0  # the default: finite
+        assert c2.supervisor.config.arm_timeout_s == 60.0  # the default: finite
     finally:
         c2.node.shutdown()
 
