@@ -25,8 +25,9 @@ reliable writer also serves best-effort readers):
   at p_d(0) while ARMED, the flat state of the certified trajectory and its feed-forward
   (crazyflie.setpoint_packing.full_state_setpoint) at trajectory time + ``setpoint_lead_s``
   (default loop.latency: the setpoint acts that much after the pose's measurement) while
-  tracking, and in FAILSAFE a landing (straight down to the floor, the scenario's domain
-  floor, over ``failsafe_descent_s``) then the idle setpoint on the floor (motors idle);
+  tracking, and in FAILSAFE a landing (straight down to the scenario's domain floor over
+  ``failsafe_descent_s``, longer if needed to stay under 0.5 m/s) then the idle setpoint on
+  the floor (motors idle). Crazyswarm2's crazyflie_server subscribes the same topic and type;
   cmd_thrust_torque and cmd_pwm are still published (the ground's law (2.23), what the
   offboard modes fly);
 - ``controller_status`` (quadsafe_msgs/TrackingStatus): the supervisor's mode and reason,
