@@ -26,9 +26,9 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21
 from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams
 from quadsafe_ros.sim import (
+    BatchGyroModel,
     BatchVelocityEstimator,
     BoundedNoise,
-    GyroModel,
     full_state_targets,
     simulate,
     simulate_loop,
@@ -148,7 +148,7 @@ def test_measurement_errors_stay_within_their_bounds(bound, shape, distribution,
     size = np.linalg.norm(draws, axis=-1) if shape == "ball" else np.abs(draws)
     assert np.all(size <= bound * (1 + 1e-12))
     assert np.max(size) > 0.4 * bound  # the bound is used, not a much smaller spread
-    gyro = GyroModel(np.random.default_rng(seed).spawn(3), np.random.default_rng(seed + 1).spawn(3), bound)
+    gyro = BatchGyroModel(np.random.default_rng(seed).spawn(3), np.random.default_rng(seed + 1).spawn(3), bound)
     w = np.random.default_rng(seed).normal(size=(3, 3))
     for _ in range(20):
         assert np.all(np.abs(gyro.read(w) - w) <= bound * (1 + 1e-12))

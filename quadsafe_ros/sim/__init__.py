@@ -29,7 +29,7 @@ command_hold: the command path of the simulated vehicle
 ground_contact: the floor
     GroundContact           never below it; at rest on it, level, until the thrust lifts the vehicle
 measurement: the motion-capture system
-    MocapMeasurementModel   poses from the true states: noise, latency, dropouts (a seeded Generator)
+    MocapMeasurementModel   poses from the true states: noise, exact latency, dropouts (a seeded Generator)
     MocapSample             one reported pose
 sampled_loop: the loop as flown (issue 11), N runs at once
     simulate_loop           zero-order hold, exact latency, bounded mocap/gyro errors, the estimator;
@@ -38,19 +38,25 @@ sampled_loop: the loop as flown (issue 11), N runs at once
     OnboardLaw, OffboardLaw the controllers it takes (the firmware's Lee is handed in by the caller)
     DEFAULT_MAX_STEP        the longest integration sub-step between two events [s]
 loop_measurement: what that loop measures
-    BoundedNoise, GyroModel errors within the declared bounds, one Generator per run
+    BoundedNoise, BatchGyroModel  errors within the declared bounds, one Generator per run
     BatchVelocityEstimator  the velocity estimator (Kalman + rate low-pass) for N runs
     NOISE_DISTRIBUTIONS     "uniform", "truncated_normal"
 loop_timeline: the event times of that loop (no public names)
+    TIME_TOL                two times closer than this are one instant
+gyro: the vehicle's rate gyro
+    GyroModel               body rates + bias (constant or random walk) + clipped white noise, within a bound
+(The Crazyflie's onboard firmware that reads the gyro is in the crazyflie chapter:
+quadsafe_ros.crazyflie.onboard_firmware.)
 """
 
 from quadsafe_ros.sim.closed_loop import DEFAULT_RECORD_DT, simulate
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
 from quadsafe_ros.sim.ground_contact import GroundContact
+from quadsafe_ros.sim.gyro import GyroModel
 from quadsafe_ros.sim.input_hooks import InputHook, motor_saturation
 from quadsafe_ros.sim.integrators import INTEGRATORS, AccelField, lie_rk4_step
-from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BatchVelocityEstimator, BoundedNoise, GyroModel
-from quadsafe_ros.sim.measurement import MocapMeasurementModel, MocapSample
+from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BatchGyroModel, BatchVelocityEstimator, BoundedNoise
+from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel, MocapSample
 from quadsafe_ros.sim.result import SimResult
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.sim.sampled_loop import (
@@ -94,7 +100,10 @@ __all__ = [
     "DEFAULT_MAX_STEP",
     # loop_measurement
     "BoundedNoise",
-    "GyroModel",
+    "BatchGyroModel",
     "BatchVelocityEstimator",
     "NOISE_DISTRIBUTIONS",
+    "TIME_TOL",
+    # gyro
+    "GyroModel",
 ]

@@ -9,7 +9,7 @@ sampled-loop simulator (:mod:`quadsafe_ros.sim.sampled_loop`) draws errors insid
   ``truncated_normal`` (sigma = bound / 2, redrawn outside the bound). Every run has its own
   numpy Generator, and draws are made in blocks per run, so a run's errors do not depend on
   which other runs share its batch (chunking and worker splits do not change a run).
-- :class:`GyroModel`: body rate = true rate + bias + noise, the bias fixed per run and drawn
+- :class:`BatchGyroModel`: body rate = true rate + bias + noise, the bias fixed per run and drawn
   in half the bound, the noise per reading in the other half: every reading is within
   ``gyro_noise`` per axis of the truth.
 - :class:`BatchVelocityEstimator`: :class:`~quadsafe_ros.control.velocity_estimator.VelocityEstimator`
@@ -32,7 +32,7 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import log_so3
 from quadsafe_ros.values import Array, finite_number
 
-__all__ = ["NOISE_DISTRIBUTIONS", "BatchVelocityEstimator", "BoundedNoise", "GyroModel", "run_generators"]
+__all__ = ["NOISE_DISTRIBUTIONS", "BatchVelocityEstimator", "BoundedNoise", "BatchGyroModel", "run_generators"]
 
 NOISE_DISTRIBUTIONS = ("uniform", "truncated_normal")
 NOISE_SHAPES = ("box", "ball")
@@ -114,7 +114,7 @@ class BoundedNoise:
         return out  # type: ignore[no-any-return]
 
 
-class GyroModel:
+class BatchGyroModel:
     """Gyro readings w + b + n: bias b fixed per run, noise n per reading, each within half of ``bound`` per axis."""
 
     def __init__(

@@ -84,9 +84,9 @@ from quadsafe_ros.sim.input_hooks import _saturate
 from quadsafe_ros.sim.integrators import _nonfinite_rows, lie_rk4_step
 from quadsafe_ros.sim.loop_measurement import (
     NOISE_DISTRIBUTIONS,
+    BatchGyroModel,
     BatchVelocityEstimator,
     BoundedNoise,
-    GyroModel,
     run_generators,
 )
 from quadsafe_ros.sim.loop_timeline import Timeline, build_timeline, grid
@@ -302,7 +302,9 @@ class _LoopRun:
         self.att_noise = BoundedNoise(
             [s[1] for s in streams], loop.attitude_noise, shape="ball", distribution=job.noise
         )
-        self.gyro = GyroModel([s[2] for s in streams], [s[3] for s in streams], loop.gyro_noise, distribution=job.noise)
+        self.gyro = BatchGyroModel(
+            [s[2] for s in streams], [s[3] for s in streams], loop.gyro_noise, distribution=job.noise
+        )
         self.estimator = BatchVelocityEstimator(job.estimator)
         self.f = np.full(n, job.vehicle.mass * job.vehicle.gravity)
         self.tau = np.zeros((n, 3))
