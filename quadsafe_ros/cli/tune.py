@@ -48,8 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--objective",
         choices=OBJECTIVES,
-        default="auto",
-        help="bounds to minimise: 'ideal' (Theorem 4.3.1), 'loop' (the loop's), 'auto' (the loop's when available)",
+        # 'ideal' by default: the loop's Lyapunov bounds (docs/loop_bounds.md) do not yet admit the
+        # lab's loop (100 Hz, 20 ms, onboard), so minimising them would refuse every gain in the box.
+        default="ideal",
+        help="bounds to minimise: 'ideal' (Theorem 4.3.1, default), 'loop' (the loop's), 'auto' (the loop's when available)",
     )
 
 
