@@ -31,6 +31,22 @@ initial_set: the certified initial set (4.62) of Corollary 3
     InitialSample, nominal_initial_state, initial_errors, sample_certified_initial_states   the sampler of 5.1.4
     ArmingGate, WEBOTS_GATE the arming thresholds (5.2; certified: ArmingGate.from_bounds)
     classify_position_errors    the picture of Figure 5.7
+loop_bounds: the bounds of the loop as flown (docs/loop_bounds.md: Theorem 4.3.1 with bounded input errors)
+    LoopBounds, loop_bounds     L_p', L_v', L_f', L'(x, y, t) of the sampled, delayed, noisy loop (the fixed point L23)
+    loop_bounds_from_errors     the same for given input-error bounds (L5-L14); the thesis's at zero errors (L15)
+    LoopNotAdmissible           the loop cannot be covered; names the limiting quantity and its largest admissible value
+    largest_admissible, ADMISSIBLE_QUANTITIES, STRUCTURES   bisection on one loop quantity (L24); sqrt(V) or sqrt(V1)
+loop_envelopes: the vocabulary (L2-L4)
+    InputErrorBounds            delta_f, delta_tau term by term (with their persistent parts and decay rate)
+    Env, ErrorEnvelopes         envelopes c + (s - c) e^{-mu t} and the ones behind an InputErrorBounds
+    LyapunovNorms, lyapunov_norms   the norms of Theorem 4.3.1's matrices the loop bounds use (L5, L10, L19b)
+loop_errors: the input errors on force and torque from the loop (L17-L22)
+    input_error_bounds, Tube    delta_f, delta_tau for a tube of tracking-error bounds (default: the thesis's)
+loop_closed_form, loop_fixed_point: the closed form L'(t) (L12-L13) and the fixed point (L23) behind loop_bounds
+loop_measurements: the loop's timing and estimators (L16, L20)
+    MotionLimits                bounds on the trajectory's derivatives (from a trajectory or declared)
+    CommandAges, command_ages   how old the measurement behind the applied command can be
+    KalmanErrorGains, kalman_error_gains, RateFilterGains, rate_filter_gains   worst-case estimator errors (l1 norms)
 autotune: gain autotuning (thesis 4.4, 4.63; imported on first use)
     METHODS, TuneResult, TuningObjective    the optimisers' names, the result, the batched objective
     multistart, dual_annealing_search, simulated_annealing (Algorithm 3), straightforward_objective
@@ -54,6 +70,26 @@ from quadsafe_ros.bounds.initial_set import (
     initial_set_margins,
     nominal_initial_state,
     sample_certified_initial_states,
+)
+from quadsafe_ros.bounds.loop_bounds import (
+    ADMISSIBLE_QUANTITIES,
+    STRUCTURES,
+    LoopBounds,
+    LoopNotAdmissible,
+    largest_admissible,
+    loop_bounds,
+    loop_bounds_from_errors,
+)
+from quadsafe_ros.bounds.loop_envelopes import Env, ErrorEnvelopes, InputErrorBounds, LyapunovNorms, lyapunov_norms
+from quadsafe_ros.bounds.loop_errors import Tube, input_error_bounds
+from quadsafe_ros.bounds.loop_measurements import (
+    CommandAges,
+    KalmanErrorGains,
+    MotionLimits,
+    RateFilterGains,
+    command_ages,
+    kalman_error_gains,
+    rate_filter_gains,
 )
 from quadsafe_ros.bounds.lyapunov import V1, V2, ErrorsLike, V, V1_from_arrays, V2_from_arrays, ew_energy
 from quadsafe_ros.bounds.reference import bound_L, bound_t_m, c1_c2, v2_bar
@@ -122,6 +158,31 @@ __all__ = [
     "ArmingGate",
     "WEBOTS_GATE",
     "classify_position_errors",
+    # loop_bounds
+    "LoopBounds",
+    "loop_bounds",
+    "loop_bounds_from_errors",
+    "LoopNotAdmissible",
+    "largest_admissible",
+    "ADMISSIBLE_QUANTITIES",
+    "STRUCTURES",
+    # loop_envelopes
+    "InputErrorBounds",
+    "Env",
+    "ErrorEnvelopes",
+    "LyapunovNorms",
+    "lyapunov_norms",
+    # loop_errors
+    "input_error_bounds",
+    "Tube",
+    # loop_measurements
+    "MotionLimits",
+    "CommandAges",
+    "command_ages",
+    "KalmanErrorGains",
+    "kalman_error_gains",
+    "RateFilterGains",
+    "rate_filter_gains",
     # autotune (lazy)
     "METHODS",
     "TuneResult",
