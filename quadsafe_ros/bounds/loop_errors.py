@@ -177,6 +177,41 @@ def _tilt(F_lo: float, F_hi: float) -> tuple[float, float, float, float]:
     return math.sqrt(0.5 * (1.0 + cphi)), 1.0 + cphi, math.sqrt((1.0 - cphi) / (1.0 + cphi)), math.sqrt(1.0 - cphi**2)
 
 
+def direction_jet(n_lo: float, F1: float, F2: float, F3: float = 0.0) -> tuple[float, float, float]:
+    """Bounds on the norms of u^(1), u^(2), u^(3) of u = F/||F|| from ||F|| >= n_lo, ||F^(k)|| <= F_k (L18a).
+
+    With n = ||F||: u^(1) = (F^(1) - n^(1) u)/n, u^(2) = (F^(2) - n^(2) u - 2 n^(1) u^(1))/n,
+    u^(3) = (F^(3) - n^(3) u - 3 n^(2) u^(1) - 3 n^(1) u^(2))/n, and |n^(1)| <= F1,
+    |n^(2)| <= ||u^(1)|| F1 + F2, |n^(3)| <= ||u^(2)|| F1 + 2 ||u^(1)|| F2 + F3 (n^(1) = u.F^(1),
+    n^(2) = u^(1).F^(1) + u.F^(2), ...); ||u^(1)|| = ||(I - u u^T) F^(1)||/n <= F1/n exactly.
+    """
+    u1 = F1 / n_lo
+    u2 = (2.0 * F2 + 3.0 * u1 * F1) / n_lo
+    nddot = u1 * F1 + F2
+    n3 = u2 * F1 + 2.0 * u1 * F2 + F3
+    u3 = (F3 + n3 + 3.0 * nddot * u1 + 3.0 * F1 * u2) / n_lo
+    return u1, u2, u3
+
+
+def minimal_frame_rates(
+    h: float, tan2: float, u1: float, u2: float, u3: float = 0.0
+) -> tuple[float, float, float, float]:
+    """(|w3|, |w3_dot|, ||omega_d_dot||, ||omega_w_ddot||) of the minimal desired attitude (2.28) (L18b, L18c).
+
+    Its world angular velocity is omega_w = u x u^(1) + w3 u with w3 = -e3.(u x u^(1))/(1 + u_3),
+    and omega_d = R_d^T omega_w, omega_d_dot = R_d^T omega_w_dot. With h = 1 + u_3 >= 1 + cos(phi)
+    and |e3.(u x u^(1))| <= sin(phi) ||u^(1)||: |w3| <= tan(phi/2) ||u^(1)||, so ||omega_d|| <=
+    ||u^(1)|| / cos(phi/2) (L18a); differentiating w3 = -g/h (g = e3.(u x u^(1)),
+    g^(1) = e3.(u x u^(2)), h^(1) = u_3^(1)) and omega_w twice gives the rest.
+    """
+    lam0 = tan2 * u1
+    lam1 = u2 / h + u1 * u1 / (h * h)
+    Wd1 = u2 + lam1 + lam0 * u1
+    lam2 = (u1 * u2 + u3) / h + 3.0 * u1 * u2 / h**2 + 2.0 * u1**3 / h**3
+    Ww2 = u1 * u2 + u3 + lam2 + 2.0 * lam1 * u1 + lam0 * u2
+    return lam0, lam1, Wd1, Ww2
+
+
 def _chord(x: float) -> float:
     """arcsin(x) / x (>= 1) for x in [0, 1): arcsin(y) <= y arcsin(x)/x for y <= x (convexity)."""
     return 1.0 if x <= 0.0 else math.asin(x) / x
@@ -261,10 +296,8 @@ def _chain_pass(
     fdot = F1 + F_hi * (EREW + ER * Wd0)  # |d/dt (F_d . b3)|
     E2 = (fdot + F_hi * W0) / m + mo.jerk  # ||e_v_ddot||
     F2 = kp * E1 + kv * E2 + m * mo.snap  # ||F_d_ddot||
-    u2 = (2.0 * F2 + 3.0 * u1 * F1) / F_lo  # ||u_ddot||
-    lam0 = tan2 * u1  # |w3| of the minimal frame
-    lam1 = u2 / h + u1 * u1 / (h * h)  # |w3_dot|
-    Wd1 = u2 + lam1 + lam0 * u1  # ||omega_d_dot||  (L18b)
+    u2 = direction_jet(F_lo, F1, F2)[1]  # ||u_ddot||
+    lam0, lam1, Wd1, _ = minimal_frame_rates(h, tan2, u1, u2)  # |w3|, |w3_dot|, ||omega_d_dot||  (L18b)
     W1 = x.g_w * sig + x.J_inv_norm * dtau_in + W0 * Wd0 + Wd1  # ||omega_dot||  (L19b)
 
     # (L3b) the mismatch between the model's and the flown e_v_dot
@@ -322,11 +355,8 @@ def _chain_pass(
     fddot = F2 + 2.0 * F1 * W0 + F_hi * (W0 * W0 + W1)
     E3 = (fddot + 2.0 * fdot * W0 + F_hi * (W0 * W0 + W1)) / m + mo.snap
     F3 = kp * E2 + kv * E3 + m * mo.crackle
-    nddot = u1 * F1 + F2
-    n3 = u2 * F1 + 2.0 * u1 * F2 + F3
-    u3 = (F3 + n3 + 3.0 * nddot * u1 + 3.0 * F1 * u2) / F_lo
-    lam2 = (u1 * u2 + u3) / h + 3.0 * u1 * u2 / h**2 + 2.0 * u1**3 / h**3
-    Ww2 = u1 * u2 + u3 + lam2 + 2.0 * lam1 * u1 + lam0 * u2  # ||omega_w_ddot||  (L18c)
+    u3 = direction_jet(F_lo, F1, F2, F3)[2]
+    Ww2 = minimal_frame_rates(h, tan2, u1, u2, u3)[3]  # ||omega_w_ddot||  (L18c)
     Ndot = (lmax - lmin) * W0 * W1 + lmax * (W1 * Wd0 + W0 * (W0 * Wd0 + Wd1)) + lmax * (W0 * Wd1 + Ww2)
     to["staleness"] = x.a_att * back(TFB + Ndot, x.a_att)
     return fo, to, out

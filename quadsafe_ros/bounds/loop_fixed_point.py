@@ -163,7 +163,10 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
     Bp = 0.5 * (att.alpha_2 * q_sigma + d_q)
     C = (att.alpha_2 * s_inf + d_c) / a0p
     S = math.sqrt(ub.V1_bar + w * ub.V2_bar)
-    t_m, L_u = sup_L(S, K, Bp, C, a0p, mu)
+    if structure == "V" and k == 0.0 and d_c == 0.0 and d_q == 0.0 and s_inf == 0.0 and att.beta == ub.beta == mu:
+        t_m, L_u = ub.t_m, ub.L_u  # the thesis's own figures (L15): the same formula, bit for bit
+    else:
+        t_m, L_u = sup_L(S, K, Bp, C, a0p, mu)
     if not math.isfinite(L_u):
         raise Inadmissible("bound", f"L_u' is not finite ({L_u})")
     # (L7)-(L8) invariance of Psi <= Psi_hat

@@ -209,7 +209,8 @@ class KalmanErrorGains:
     """l1 norms of the steady-state Kalman filter's velocity-error kernels (L20a), per axis.
 
     With position noise |n| <= eta per axis and true acceleration ||a|| <= A, the velocity error
-    is ||v_hat - v|| <= sqrt(3) ``noise`` eta + ``accel`` A. ``accel_abs`` holds, per past pose
+    is ||v_hat - v|| <= sqrt(3) ``noise`` eta + ``accel`` A; ``gain`` is the steady-state Kalman gain
+    (position, velocity). ``accel_abs`` holds, per past pose
     period j, the integral of |kernel| over that period: the weighted norm for an acceleration
     bound decaying like e^{-mu t} is sum_j accel_abs[j] e^{nu (j + 1) dt} (:meth:`accel_weighted`).
     """
@@ -219,6 +220,7 @@ class KalmanErrorGains:
     accel: float
     accel_abs: Array = field(repr=False)
     spectral_radius: float
+    gain: tuple[float, float] = (0.0, 0.0)
 
     def accel_weighted(self, nu: float) -> float:
         """sum_j accel_abs[j] e^{nu (j+1) dt}; inf when the filter does not decay faster than e^{-nu t}."""
@@ -299,6 +301,7 @@ def kalman_error_gains(params: VelocityEstimatorParams, pose_rate: float) -> Kal
         accel=float(np.sum(accel_abs)),
         accel_abs=accel_abs,
         spectral_radius=rho,
+        gain=(float(K[0]), float(K[1])),
     )
 
 
