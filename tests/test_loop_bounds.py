@@ -26,15 +26,21 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from quadsafe_ros.bounds import (
+    ADMISSIBLE_QUANTITIES,
     Env,
     InputErrorBounds,
+    LoopBounds,
     LoopNotAdmissible,
     MotionLimits,
     Tube,
+    command_ages,
+    input_error_bounds,
     kalman_error_gains,
+    largest_admissible,
     loop_bounds,
     loop_bounds_from_errors,
     lyapunov_norms,
+    sample_certified_initial_states,
     uniform_bounds,
 )
 from quadsafe_ros.bounds.loop_closed_form import L_closed, sup_L
@@ -43,6 +49,7 @@ from quadsafe_ros.bounds.reference import bound_L, bound_t_m
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.geometric_controller import desired_attitude, geometric_controller
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
+from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import VehicleParams
@@ -567,8 +574,6 @@ def test_the_sampled_delayed_noisy_loop_stays_within_its_bounds(tuned, trajector
         traj = Polynomial.rest_to_rest(p0, p0 + np.array([0.3, -0.2, 0.1]), 8.0)
     motion = MotionLimits.of_trajectory(traj)
     lb = loop_bounds(tuned, FAST, motion=motion, structure="V1")
-    from quadsafe_ros.bounds import sample_certified_initial_states
-
     sample = sample_certified_initial_states(
         traj, tuned, 6, rng, p_halfwidth=0.05, v_halfwidth=0.05, R_halfwidth=0.05, w_halfwidth=2.5
     )
@@ -594,3 +599,132 @@ def test_the_sampled_delayed_noisy_loop_stays_within_its_bounds(tuned, trajector
     assert np.all(rec["dtau"] <= bound_tau)
     # and the bound is not vacuous: the errors actually move
     assert rec["e_p"].max() > 1e-3 and rec["dtau"].max() > 0.05 * bound_tau.max()
+
+
+# ---------------------------------------------------------------------------
+# Refusals and bad input
+# ---------------------------------------------------------------------------
+
+
+def test_a_loop_beyond_the_bounds_is_refused_naming_the_quantity_and_its_largest_value(tuned) -> None:
+    loop = replace(FAST, latency=0.005)
+    with pytest.raises(LoopNotAdmissible) as info:
+        loop_bounds(tuned, loop, motion=MotionLimits.hover(), structure="V1")
+    exc = info.value
+    msg = str(exc)
+    assert exc.field.startswith("loop.")
+    q = exc.quantity
+    assert q in ADMISSIBLE_QUANTITIES and exc.largest is not None
+    assert f"loop.{q}:" in msg and ("largest admissible" in msg or "smallest admissible" in msg)
+    assert exc.reason and exc.reason in msg
+    # the value named works, and a little beyond it does not
+    best = exc.largest
+    assert q != "latency" or best < 0.005
+    changes = {q: best} if q not in ("control_rate",) else {q: best, "pose_rate": best, "firmware_rate": best}
+    loop_bounds(tuned, replace(loop, **changes), motion=MotionLimits.hover(), structure="V1")
+    worse = {
+        k: (v * 1.02 if q not in ("control_rate", "pose_rate", "firmware_rate") else v / 1.02)
+        for k, v in changes.items()
+    }
+    with pytest.raises(LoopNotAdmissible):
+        loop_bounds(tuned, replace(loop, **worse), motion=MotionLimits.hover(), structure="V1", explain=False)
+
+
+def test_the_lab_loop_with_the_tuned_gains_is_refused_with_a_reason(tuned) -> None:
+    """The default lab loop (100 Hz, 20 ms, 0.5 mm / 2 mrad, onboard) is beyond what the bounds cover for these gains."""
+    with pytest.raises(LoopNotAdmissible) as info:
+        loop_bounds(tuned, LoopParams(), motion=MotionLimits.hover(), explain=False)
+    assert info.value.reason
+    assert str(info.value).startswith("loop (")
+
+
+@pytest.mark.parametrize("quantity", ["latency", "attitude_noise", "control_rate"])
+def test_largest_admissible_is_the_boundary_of_admissibility(tuned, quantity) -> None:
+    motion = MotionLimits.hover()
+    v = largest_admissible(tuned, FAST, quantity, motion=motion, structure="V1")
+    assert math.isfinite(v) and v > 0.0
+    rate = quantity == "control_rate"
+
+    def ok(value: float) -> bool:
+        changes = {quantity: value}
+        if rate:
+            changes.update(pose_rate=value, firmware_rate=value)
+        try:
+            loop_bounds(tuned, replace(FAST, **changes), motion=motion, structure="V1", explain=False)
+        except LoopNotAdmissible:
+            return False
+        return True
+
+    assert ok(v)
+    assert not ok(v / 1.01 if rate else v * 1.01)
+
+
+def test_input_error_terms_add_up_and_name_their_mode(tuned) -> None:
+    for mode, own in (("onboard", "f.setpoint_staleness"), ("offboard", "f.staleness")):
+        e = input_error_bounds(tuned, replace(FAST, mode=mode, latency=0.0), motion=MotionLimits.hover())
+        f = sum(v for k, v in e.terms.items() if k.startswith("f."))
+        tau = sum(v for k, v in e.terms.items() if k.startswith("tau."))
+        assert f == pytest.approx(e.delta_f, rel=1e-12) and tau == pytest.approx(e.delta_tau, rel=1e-12)
+        assert own in e.terms
+        assert 0.0 <= e.delta_f_persistent <= e.delta_f and 0.0 <= e.delta_tau_persistent <= e.delta_tau
+    onboard = input_error_bounds(tuned, replace(FAST, mode="onboard"), motion=MotionLimits.hover())
+    assert "tau.missing_feedforward" in onboard.terms and "tau.firmware_hold" in onboard.terms
+    silent = input_error_bounds(
+        tuned, replace(FAST, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0), motion=MotionLimits.hover()
+    )
+    assert silent.terms["f.position_noise"] == 0.0 and silent.terms["tau.attitude_noise"] == 0.0
+
+
+def test_command_ages_follow_the_mode() -> None:
+    on = command_ages(LoopParams())
+    assert on.position == pytest.approx(0.02 + 0.01) and on.attitude == pytest.approx(1 / 500)
+    off = command_ages(LoopParams(mode="offboard"))
+    assert off.attitude == off.position == pytest.approx(0.03)
+    slow_poses = command_ages(LoopParams(pose_rate=50.0))
+    assert slow_poses.position == pytest.approx(0.02 + 1 / 50)
+
+
+def test_motion_limits_of_trajectories_are_rigorous_where_they_can_be() -> None:
+    p0 = np.array([0.0, 0.0, 1.0])
+    traj = Polynomial.rest_to_rest(p0, p0 + np.array([1.0, 0.5, 0.2]), 5.0)
+    mo = MotionLimits.of_trajectory(traj)
+    out = traj.flat_output(np.linspace(0, 5, 20001))
+    assert mo.rigorous
+    assert np.linalg.norm(out.a, axis=1).max() <= mo.accel * (1 + 1e-12)
+    assert np.linalg.norm(out.j, axis=1).max() <= mo.jerk * (1 + 1e-12)
+    assert np.linalg.norm(out.s, axis=1).max() <= mo.snap * (1 + 1e-12)
+    assert MotionLimits.of_trajectory(Hover(p0)) == MotionLimits.hover()
+    declared = MotionLimits.from_limits(LIMITS, VEHICLE.gravity, jerk=0.1, snap=1.0)
+    assert declared.accel == pytest.approx(math.sqrt(0.1**2 + 0.1**2 + (9.9 - 9.81) ** 2))
+
+
+@pytest.mark.parametrize(
+    "call, field",
+    [
+        (lambda ub: loop_bounds("nope", FAST, motion=MotionLimits.hover()), "bounds"),
+        (lambda ub: loop_bounds(ub, {"latency": 0.1}, motion=MotionLimits.hover()), "loop"),
+        (lambda ub: loop_bounds(ub, FAST, motion=(0.1, 0.1, 0.1)), "motion"),
+        (lambda ub: loop_bounds(ub, FAST, motion=MotionLimits.hover(), structure="W"), "structure"),
+        (lambda ub: largest_admissible(ub, FAST, "mass", motion=MotionLimits.hover()), "quantity"),
+        (lambda ub: MotionLimits(-1.0, 0.0, 0.0), "motion.accel"),
+        (lambda ub: MotionLimits(0.0, float("nan"), 0.0), "motion.jerk"),
+        (lambda ub: InputErrorBounds(-1e-3, 0.0, {}), "errors.delta_f"),
+        (lambda ub: loop_bounds_from_errors(ub, {"delta_f": 0.0}), "errors"),
+        (lambda ub: MotionLimits.from_limits(Limits(a_max=(0.1, 0.1, 5.0)), 9.81, jerk=0.0, snap=0.0), "limits.a_max"),
+    ],
+)
+def test_bad_input_names_the_field(tuned, call, field) -> None:
+    with pytest.raises(ParameterError) as info:
+        call(tuned)
+    assert info.value.field == field
+
+
+def test_loop_bounds_to_dict_is_json_ready(tuned) -> None:
+    import json
+
+    lb = loop_bounds(tuned, FAST, motion=MotionLimits.hover(), structure="V1")
+    assert isinstance(lb, LoopBounds)
+    d = json.loads(json.dumps(lb.to_dict()))
+    assert d["L_p"] == lb.L_p and d["loop"]["latency"] == FAST.latency and d["structure"] == "V1"
+    assert set(d["errors"]["terms"]) == set(lb.errors.terms)
+    assert d["ideal"]["L_p"] == tuned.L_p
