@@ -12,9 +12,8 @@ At K = alpha_1 sqrt(y) / (2 beta), B' = alpha_2 sqrt(y) / 2, C = 0, mu = beta th
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -52,8 +51,7 @@ def _beta_closed_at_bar(ub: UniformBounds, j_eigs: tuple[float, ...]) -> float:
     return _beta_closed(ub, j_eigs, ub.initial_set.psi_bar)
 
 
-@dataclass(frozen=True)
-class Attitude:
+class Attitude(NamedTuple):
     beta: float
     alpha_0: float
     alpha_1: float

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from quadsafe_ros.bounds.loop_envelopes import Env, ErrorEnvelopes, Inadmissible, InputErrorBounds, lyapunov_norms
 from quadsafe_ros.bounds.loop_measurements import (
@@ -139,8 +139,7 @@ def loop_context(
     )
 
 
-@dataclass(frozen=True)
-class Tube:
+class Tube(NamedTuple):
     """Bounds on the tracking errors along the flight, the input of the chain (L17).
 
     ``Vb`` >= ||e_v||, ``Fb`` >= ||kp e_p + kv e_v|| (sups), ``sigma`` >= sqrt(V2) (L6), and from

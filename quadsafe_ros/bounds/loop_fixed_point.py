@@ -11,8 +11,8 @@ bounds :class:`LoopBounds` reports.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -38,27 +38,31 @@ _MAX_ITER = 400
 _RTOL = 1e-9
 _STRICT = 1e-6  # the fixed point is that of (1 + _STRICT) times the map (L23)
 _MU_FLOOR = 0.05  # the slowest transient decay considered, as a fraction of beta (L6)
+_REACH = (1.05, 1.3, 2.0, 5.0)  # how far past Aitken's limit the candidate post-fixed points go (L23)
+_TIGHTEN = 4  # map steps down from an accepted candidate, each checked to stay a post-fixed point
 
 # ---------------------------------------------------------------------------
 # One step of the fixed point (L23)
 # ---------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _State:
-    """An assumed tube (L23): L_u, Psi_hat, the sqrt(V2) envelope (s_inf, q_sigma, mu), |d_f|, ||d_tau||."""
+class _State(NamedTuple):
+    """An assumed tube (L23): L_u, Psi_hat, the sqrt(V2) envelope, |d_f|, ||d_tau||.
+
+    The envelope is s_inf + (sigma_sup - s_inf) e^{-mu t}: its persistent part and its sup, both
+    of which it grows with (unlike its transient amplitude, which shrinks as s_inf grows).
+    """
 
     L_u: float
     psi_hat: float
     s_inf: float
-    q_sigma: float
+    sigma_sup: float
     mu: float
     df: Env
     dtau: Env
 
 
-@dataclass(frozen=True)
-class Fixed:
+class Fixed(NamedTuple):
     """Input errors given outright (:func:`loop_bounds_from_errors`): no chain."""
 
     df: Env
@@ -69,8 +73,7 @@ class Fixed:
     dtau_eq: Env | None = None  # given outright: then eps_w only enters the invariance (L8)
 
 
-@dataclass(frozen=True)
-class _Step:
+class _Step(NamedTuple):
     """Everything one evaluation of the map computes from an assumed tube ``st`` (L23)."""
 
     att: Attitude
@@ -101,10 +104,10 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
     att = attitude_constants(ub, norms, st.psi_hat)
     if structure == "V1":
         # (L10') sqrt(V1) alone: the decay rate of V1 is not capped by 2 beta
-        att = replace(att, alpha_0=norms.lambda_W1)
+        att = att._replace(alpha_0=norms.lambda_W1)
     beta = att.beta
     b_tau = norms.b_tau
-    sigma = Env(st.s_inf, st.s_inf + st.q_sigma)
+    sigma = Env(st.s_inf, st.sigma_sup)
     ER = sigma * norms.n_R
     # (L17)-(L22) what the assumed tube implies for the input errors and the mismatch terms
     chain_out = None
@@ -127,11 +130,15 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
         chain_out = chain(src, tube)
         eps_w, delta2 = chain_out["eps_w"], chain_out["delta2"]
         df_next, dtau_next = chain_out["df"], chain_out["dtau"]
-    # (L4) the equivalent torque error of the assumed errors
+    # The input errors the assumed tube implies bound them as well as the assumed ones (both hold
+    # under the assumption): the rest of the step uses the implied ones, which keeps the map from
+    # alternating between tube and errors (L23).
+    df, dtau = df_next, dtau_next
+    # (L4) the equivalent torque error
     if isinstance(src, Fixed) and src.dtau_eq is not None:
         dtau_eq = src.dtau_eq
     else:
-        dtau_eq = st.dtau + delta2 * norms.lam_max + eps_w * (norms.b_omega / b_tau)
+        dtau_eq = dtau + delta2 * norms.lam_max + eps_w * (norms.b_omega / b_tau)
     # (L6) sqrt(V2) <= s_inf + q_sigma e^{-mu t}
     s_inf = b_tau * dtau_eq.c / (2.0 * beta)
     A = math.sqrt(ub.V2_bar) - s_inf
@@ -143,6 +150,7 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
     else:
         # the slowest decay that keeps the forced part of sigma under the initial transient A
         mu_rule = beta - q_tau / A if A > 0.0 and q_tau / A <= (1.0 - _MU_FLOOR) * beta else _MU_FLOOR * beta
+        mu_rule = min(mu_rule, beta * (1.0 - 1e-12))  # strictly below beta, also in floating point
         mu = min(st.mu, mu_rule)
         k = q_tau / (beta - mu)
     q_sigma = max(A, k, 0.0)
@@ -157,8 +165,8 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
     # (L10)-(L13) the translational bound
     a_f = norms.n_c
     w = 1.0 if structure == "V" else 0.0  # the weight of V2 in the function bounded (L10, L10')
-    d_c = math.hypot(a_f * st.df.c, w * b_tau * dtau_eq.c)
-    d_q = math.hypot(a_f * st.df.q, w * b_tau * dtau_eq.q)
+    d_c = math.hypot(a_f * df.c, w * b_tau * dtau_eq.c)
+    d_q = math.hypot(a_f * df.q, w * b_tau * dtau_eq.q)
     K = att.alpha_1 * q_sigma / (2.0 * mu)
     Bp = 0.5 * (att.alpha_2 * q_sigma + d_q)
     C = (att.alpha_2 * s_inf + d_c) / a0p
@@ -180,7 +188,7 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
     gap = math.sqrt(rho) - s_inf
     T1 = 0.0 if q_sigma <= gap else math.log(q_sigma / gap) / mu
     ER_new = Env(s_inf, s_inf + q_sigma) * norms.n_R
-    raw = st.dtau + delta2 * norms.lam_max
+    raw = dtau + delta2 * norms.lam_max
     inj = raw * raw / (4.0 * ub.gains.kw) + ER_new * eps_w * ub.gains.kR
     dE = inj.c * T1 + (inj.q * -math.expm1(-mu * T1) / mu if T1 > 0.0 else 0.0)
     psi_new = ub.initial_set.psi_bar + dE / ub.gains.kR
@@ -197,7 +205,7 @@ def _next_state(step: _Step, st: _State, psi_bar: float, eps: float = 0.0) -> _S
     f = 1.0 + eps
     mu = step.mu if step.mu_rule is None else min(st.mu, step.mu_rule * (1.0 - eps))
     return _State(
-        step.L_u * f, psi_bar + (step.psi_hat - psi_bar) * f, step.s_inf * f, step.q_sigma * f, mu,
+        step.L_u * f, psi_bar + (step.psi_hat - psi_bar) * f, step.s_inf * f, (step.s_inf + step.q_sigma) * f, mu,
         step.df_next.scaled(f), step.dtau_next.scaled(f),
     )  # fmt: skip
 
@@ -207,7 +215,7 @@ def _close(a: float, b: float) -> bool:
 
 
 def _scalars(st: _State, psi_bar: float) -> tuple[float, ...]:
-    return (st.L_u, st.psi_hat - psi_bar, st.s_inf, st.q_sigma, st.df.c, st.df.s, st.dtau.c, st.dtau.s)
+    return (st.L_u, st.psi_hat - psi_bar, st.s_inf, st.sigma_sup, st.df.c, st.df.s, st.dtau.c, st.dtau.s)
 
 
 def _converged(a: _State, b: _State, psi_bar: float) -> bool:
@@ -224,13 +232,47 @@ def _dominated(new: _State, bar: _State, psi_bar: float) -> bool:
     )
 
 
+def _as_vector(st: _State, psi_bar: float) -> list[float]:
+    """The components of a tube, each oriented so that larger is more conservative (mu enters negated)."""
+    return [*_scalars(st, psi_bar), -st.mu]
+
+
+def _from_vector(v: list[float], psi_bar: float) -> _State:
+    L_u, dpsi, s_inf, sigma_sup, dfc, dfs, dtc, dts, neg_mu = v
+    return _State(L_u, psi_bar + dpsi, s_inf, sigma_sup, -neg_mu, Env(dfc, dfs), Env(dtc, dts))
+
+
+def _extrapolations(history: list[list[float]]) -> list[list[float]]:
+    """Candidate post-fixed points beyond the last iterate along its increment (L23).
+
+    Near the least fixed point a monotone iteration approaches it along the Perron direction of
+    the map's derivative, with ratio r: x* ~ x_n + d r / (1 - r) for the last increment d. The
+    candidates go that far and beyond (factors _REACH); a component that shrinks is left
+    where it is. They are only used once the map is checked to send them into themselves.
+    """
+    x0, x1, x2 = history[-3:]
+    r = 0.0
+    for a, b, c in zip(x0, x1, x2, strict=True):
+        d1, d2 = b - a, c - b
+        if d1 > 1e-300 and d2 > 0.0:
+            r = max(r, d2 / d1)
+    if not 0.0 < r < 0.999:
+        return []
+    d = [max(c - b, 0.0) for b, c in zip(x1, x2, strict=True)]
+    reach = r / (1.0 - r)
+    return [[c + k * reach * di for c, di in zip(x2, d, strict=True)] for k in _REACH]
+
+
 def solve(ub: UniformBounds, src: LoopContext | Fixed, structure: str) -> tuple[_State, _Step, int]:
     """A strict post-fixed point of the map (L23) and the bounds it certifies.
 
     The iteration is that of (1 + eps) times the map, from the ideal loop's tube upwards
     (monotone); its limit X_eps satisfies map(X_eps) = X_eps / (1 + eps) < X_eps, which the
-    first-exit argument of (L23) needs, and the bounds reported are map(X_eps), within a
-    factor 1 + eps of the least fixed point.
+    first-exit argument of (L23) needs. Every fourth iterate, points beyond it along its last
+    increment are tried (:func:`_extrapolations`): one is accepted as soon as (1 + eps) times the
+    map sends it into itself, which makes it such a post-fixed point too (slightly above X_eps).
+    The bounds reported are those the accepted tube implies, map(X); the count returned is the
+    number of evaluations of the map.
     """
     norms = lyapunov_norms(ub)
     pb = ub.initial_set.psi_bar
@@ -239,7 +281,8 @@ def solve(ub: UniformBounds, src: LoopContext | Fixed, structure: str) -> tuple[
     else:
         zero = Env(0.0)
         st = _State(ub.L_u, pb, 0.0, math.sqrt(ub.V2_bar), ub.beta, zero, zero)
-    iterations = 0
+    iterations = evaluations = 0
+    history = [_as_vector(st, pb)]
     while True:
         iterations += 1
         new = _next_state(evaluate(ub, norms, src, st, structure), st, pb, _STRICT)
@@ -247,12 +290,39 @@ def solve(ub: UniformBounds, src: LoopContext | Fixed, structure: str) -> tuple[
         st = new
         if done:
             break
+        history.append(_as_vector(st, pb))
+        if len(history) >= 3 and iterations % 4 == 0:
+            for guess in _extrapolations(history):
+                bar = _from_vector(guess, pb)
+                if not bar.mu >= _MU_FLOOR * ub.beta or not bar.psi_hat < 1.0:
+                    break  # extrapolated past what the formulas take: keep iterating from below
+                try:
+                    # one map step from the guess: it pulls the guess onto the map's slow direction
+                    evaluations += 2
+                    bar = _next_state(evaluate(ub, norms, src, bar, structure), bar, pb, _STRICT)
+                    step = evaluate(ub, norms, src, bar, structure)
+                except Inadmissible:
+                    break  # past the edge: keep iterating from below
+                image = _next_state(step, bar, pb, _STRICT)
+                if _dominated(image, bar, pb):
+                    # from a post-fixed point the map steps down, staying one: take a few such steps
+                    for _ in range(_TIGHTEN):
+                        try:
+                            evaluations += 1
+                            down = evaluate(ub, norms, src, image, structure)
+                        except Inadmissible:
+                            break
+                        image_down = _next_state(down, image, pb, _STRICT)
+                        if not _dominated(image_down, image, pb):
+                            break
+                        bar, step, image = image, down, image_down
+                    return bar, step, iterations + evaluations
         if iterations >= _MAX_ITER:
             raise Inadmissible("fixed point", f"the bounds did not settle in {_MAX_ITER} iterations (a gain near 1)")
     step = evaluate(ub, norms, src, st, structure)
     if not _dominated(_next_state(step, st, pb), st, pb):
         raise Inadmissible("fixed point", "the fixed point is not strict (the loop is on the edge of admissibility)")
-    return st, step, iterations
+    return st, step, iterations + evaluations
 
 
 # ---------------------------------------------------------------------------

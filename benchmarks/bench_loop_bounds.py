@@ -1,0 +1,206 @@
+"""Loop-bound benchmark (docs/loop_bounds.md): L_p of the ideal loop against L_p' of the loop as flown.
+
+    python -m benchmarks.bench_loop_bounds [--quick] [--no-plan]
+
+For the seed scenario (seed_5m) and two gain sets, the tuned ones (``quadsafe tune seed_5m``:
+autotune with the scenario's tuning section) and the thesis's (kp=0.05 kv=0.03 kR=0.005
+kw=0.001 gamma1=0.5468 gamma2=0.6124), it prints for each loop
+
+- the lab default (100 Hz, 20 ms, 0.5 mm, 2 mrad, gyro rates, onboard firmware Lee at 500 Hz),
+- the same offboard (thrust/torque from the ground) with gyro and with mocap-differenced rates,
+- a fast offboard loop (1 kHz, 1 ms, 20 um, 0.3 mrad, 3 mrad/s) that the bounds do admit,
+
+and both structures of the bound (V: sqrt(V1 + V2) as the thesis, reduces to it at zero errors;
+V1: sqrt(V1) alone, tighter): L_p (ideal) against L_p', delta_f and delta_tau with their largest
+terms (the sup, and the persistent part in brackets), the largest admissible latency with the
+other quantities as declared, and for an inadmissible loop the condition that fails. The
+trajectory's motion limits come from the seed's planned trajectory (``--no-plan``: a hover). Then
+the cost of one ``loop_bounds`` call, and the issue's targets (L_p' <= 0.2589 m, moonshot
+<= 0.2125 m, on seed_5m at 100 Hz, 20 ms, 0.5 mm + 2 mrad).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import platform
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from quadsafe_ros.bounds import (
+    InputErrorBounds,
+    LoopNotAdmissible,
+    MotionLimits,
+    UniformBounds,
+    input_error_bounds,
+    largest_admissible,
+    loop_bounds,
+    uniform_bounds,
+)
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.files.scenario import load_scenario
+from quadsafe_ros.parameters import LoopParams
+
+SEED_L_P = 0.2589
+MOONSHOT_L_P = 0.2125
+FAST = LoopParams(
+    control_rate=1000.0,
+    pose_rate=1000.0,
+    latency=0.001,
+    position_noise=2e-5,
+    attitude_noise=3e-4,
+    gyro_noise=3e-3,
+    mode="offboard",
+    firmware_rate=1000.0,
+)
+LOOPS = {
+    "lab onboard (100 Hz, 20 ms, 0.5 mm, 2 mrad, gyro)": LoopParams(),
+    "offboard, gyro rates": LoopParams(mode="offboard"),
+    "offboard, mocap rates": LoopParams(mode="offboard", rate_source="mocap"),
+    "fast offboard (1 kHz, 1 ms, 20 um, 0.3 mrad, 3 mrad/s)": FAST,
+}
+
+
+def _terms(errors: InputErrorBounds, prefix: str, n: int = 3) -> str:
+    items = sorted(((k, v) for k, v in errors.terms.items() if k.startswith(prefix)), key=lambda kv: -kv[1])
+    return ", ".join(f"{k.split('.', 1)[1]} {v:.2g}" for k, v in items[:n] if v > 0.0)
+
+
+def _row(name: str, ub: UniformBounds, loop: LoopParams, motion: MotionLimits, structure: str) -> bool:
+    try:
+        lb = loop_bounds(ub, loop, motion=motion, structure=structure, explain=False)
+    except LoopNotAdmissible as exc:
+        e = input_error_bounds(ub, loop, motion=motion)
+        print(f"    {name}: NOT ADMISSIBLE ({exc.reason})")
+        print(
+            f"      input errors on the ideal loop's tube (the first step of the fixed point): "
+            f"delta_f {e.delta_f:.3g} N [{e.delta_f_persistent:.2g}] ({_terms(e, 'f.')}); "
+            f"delta_tau {e.delta_tau:.3g} N m [{e.delta_tau_persistent:.2g}] ({_terms(e, 'tau.')})"
+        )
+        return False
+    e = lb.errors
+    t_m = f"{lb.t_m:.3g} s" if math.isfinite(lb.t_m) else "inf (the ultimate bound)"
+    print(
+        f"    {name}: L_p' = {lb.L_p:.4f} m (ideal {ub.L_p:.4f}), L_v' = {lb.L_v:.4f} m/s, L_f' = {lb.L_f:.4g} N, "
+        f"t_m' = {t_m}, Psi_hat = {lb.psi_hat:.4g}, {lb.iterations} iterations"
+    )
+    print(
+        f"      delta_f {e.delta_f:.3g} N [{e.delta_f_persistent:.2g}] ({_terms(e, 'f.')}); "
+        f"delta_tau {e.delta_tau:.3g} N m [{e.delta_tau_persistent:.2g}] ({_terms(e, 'tau.')})"
+    )
+    return True
+
+
+def _largest(ub: UniformBounds, loop: LoopParams, motion: MotionLimits, structure: str) -> str:
+    v = largest_admissible(ub, loop, "latency", motion=motion, structure=structure)
+    if v == -math.inf:
+        return "none (not even 0 s with the rest as declared)"
+    return "inf" if v == math.inf else f"{v * 1e3:.3g} ms"
+
+
+def _seed_motion(scenario, bounds: UniformBounds) -> tuple[MotionLimits, str]:
+    from quadsafe_ros.planning.pipeline import plan_mission
+    from quadsafe_ros.trajectories.bezier import PiecewiseBezier
+
+    t0 = time.perf_counter()
+    plan = plan_mission(scenario, bounds)
+    traj = PiecewiseBezier(plan.control_points, plan.durations, plan.psi)
+    mo = MotionLimits.of_trajectory(traj)
+    return (
+        mo,
+        f"seed trajectory planned with the tuned gains ({traj.segment_count} segments, T = {traj.duration:.1f} s, {time.perf_counter() - t0:.1f} s)",
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.bench_loop_bounds", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("--quick", action="store_true", help="no planning (hover), fewer timing calls")
+    parser.add_argument("--no-plan", action="store_true", help="motion limits of a hover instead of the seed plan")
+    args = parser.parse_args(argv)
+    from quadsafe_ros.bounds.autotune import autotune
+
+    print(
+        f"bench_loop_bounds: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, load average {os.getloadavg()[0]:.2f}"
+    )
+    sc = load_scenario("seed_5m")
+    tuned = autotune(sc.vehicle, sc.limits, sc.initial_set, sc.tuning).bounds
+    thesis = uniform_bounds(
+        sc.vehicle, ControlGains(0.05, 0.03, 0.005, 0.001), 0.5468, 0.6124, sc.limits, sc.initial_set
+    )
+    motions = [("hover", MotionLimits.hover())]
+    if not (args.quick or args.no_plan):
+        try:
+            mo, where = _seed_motion(sc, tuned)
+            motions.insert(0, ("seed plan", mo))
+            print(f"seed plan: {where}")
+        except Exception as exc:  # the benchmark still reports the hover
+            print(f"seed plan: planning failed ({exc}); hover only")
+    for label, mo in motions:
+        print(
+            f"motion limits, {label}: accel {mo.accel:.3g}, jerk {mo.jerk:.3g}, snap {mo.snap:.3g}, crackle {mo.crackle:.3g}"
+        )
+    admissible_case: tuple[UniformBounds, LoopParams, str, MotionLimits] | None = None
+    lab_ok = {}
+    for gname, ub in (("tuned", tuned), ("thesis", thesis)):
+        g = ub.gains
+        print(
+            f"\n{gname} gains kp={g.kp:.4g} kv={g.kv:.4g} kR={g.kR:.4g} kw={g.kw:.4g} gamma1={ub.gamma1:.4f} "
+            f"gamma2={ub.gamma2:.4f}: ideal L_p = {ub.L_p:.4f} m, L_v = {ub.L_v:.4f} m/s, beta = {ub.beta:.3g}"
+        )
+        for label, motion in motions:
+            for structure in ("V", "V1"):
+                print(f"  {label}, structure {structure}:")
+                for name, loop in LOOPS.items():
+                    ok = _row(name, ub, loop, motion, structure)
+                    if name.startswith("lab"):
+                        lab_ok[(gname, label, structure)] = ok
+                    if ok and admissible_case is None:
+                        admissible_case = (ub, loop, structure, motion)
+                    print(f"      largest admissible latency: {_largest(ub, loop, motion, structure)}")
+        try:
+            loop_bounds(ub, LoopParams(), motion=motions[0][1], structure="V1")
+        except LoopNotAdmissible as exc:
+            print(f"  lab loop ({motions[0][0]}), refusal as the CLI would print it: {exc}")
+
+    # cost of one call
+    n = 5 if args.quick else 50
+    motion = motions[-1][1]
+    if admissible_case is not None:
+        ub, loop, structure, motion = admissible_case
+        loop_bounds(ub, loop, motion=motion, structure=structure)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            lb = loop_bounds(ub, loop, motion=motion, structure=structure)
+        dt = (time.perf_counter() - t0) / n
+        print(f"\nloop_bounds, admissible loop: {dt * 1e3:.2f} ms per call ({lb.iterations} fixed-point iterations)")
+    t0 = time.perf_counter()
+    for _ in range(n):
+        with contextlib.suppress(LoopNotAdmissible):
+            loop_bounds(tuned, LoopParams(), motion=motion, explain=False)
+    print(f"loop_bounds, inadmissible loop, explain=False: {(time.perf_counter() - t0) / n * 1e3:.2f} ms per call")
+    t0 = time.perf_counter()
+    with contextlib.suppress(LoopNotAdmissible):
+        loop_bounds(tuned, replace(FAST, latency=0.005), motion=motion, structure="V1")
+    print(f"loop_bounds, inadmissible loop, explained (bisections): {time.perf_counter() - t0:.2f} s")
+
+    met = any(lab_ok.values())
+    print(
+        f"\ntargets: L_p' on seed_5m at 100 Hz, 20 ms, 0.5 mm + 2 mrad <= {SEED_L_P} m (moonshot <= {MOONSHOT_L_P} m): "
+        + (
+            "met for " + ", ".join(f"{g}/{s}" for (g, s), ok in lab_ok.items() if ok)
+            if met
+            else "NOT met: the lab loop is not admissible for these gains"
+        )
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
