@@ -147,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
             f"motion limits, {label}: accel {mo.accel:.3g}, jerk {mo.jerk:.3g}, snap {mo.snap:.3g}, crackle {mo.crackle:.3g}"
         )
     admissible_case: tuple[UniformBounds, LoopParams, str, MotionLimits] | None = None
-    lab_ok = {}
+    lab_ok: dict[tuple[str, str, str], bool] = {}
     for gname, ub in (("tuned", tuned), ("thesis", thesis)):
         g = ub.gains
         print(
@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\ntargets: L_p' on seed_5m at 100 Hz, 20 ms, 0.5 mm + 2 mrad <= {SEED_L_P} m (moonshot <= {MOONSHOT_L_P} m): "
         + (
-            "met for " + ", ".join(f"{g}/{s}" for (g, s), ok in lab_ok.items() if ok)
+            "met for " + ", ".join(f"{g}/{m}/{s}" for (g, m, s), ok in lab_ok.items() if ok)
             if met
             else "NOT met: the lab loop is not admissible for these gains"
         )
