@@ -510,7 +510,7 @@ def input_error_bounds(
     bounds: UniformBounds,
     loop: LoopParams,
     *,
-    motion: MotionLimits | None = None,
+    motion: MotionLimits,
     estimator: VelocityEstimatorParams | None = None,
     tube: Tube | None = None,
 ) -> InputErrorBounds:
@@ -518,8 +518,8 @@ def input_error_bounds(
 
     ``tube`` bounds the tracking errors along the flight; by default the thesis's ideal-loop
     bounds (the first step of the fixed point L23: the loop's own, larger, tube is what
-    :func:`~quadsafe_ros.bounds.loop_bounds.loop_bounds` iterates to). ``motion`` defaults to a
-    hover, ``estimator`` to the controller's default velocity estimator. Raises
+    :func:`~quadsafe_ros.bounds.loop_bounds.loop_bounds` iterates to). ``motion`` bounds the
+    trajectory's derivatives (A8); ``estimator`` defaults to the controller's velocity estimator. Raises
     :class:`ParameterError` (``LoopNotAdmissible`` from ``loop_bounds``) where the chain's own
     conditions fail (L17: the desired force must keep pointing up).
     """
@@ -527,7 +527,9 @@ def input_error_bounds(
         raise ParameterError("bounds", f"must be UniformBounds, got {type(bounds).__name__}")
     if not isinstance(loop, LoopParams):
         raise ParameterError("loop", f"must be LoopParams, got {type(loop).__name__}")
-    ctx = loop_context(bounds, loop, motion or MotionLimits.hover(), estimator or VelocityEstimatorParams())
+    if not isinstance(motion, MotionLimits):
+        raise ParameterError("motion", f"must be MotionLimits, got {type(motion).__name__}")
+    ctx = loop_context(bounds, loop, motion, estimator or VelocityEstimatorParams())
     tb = tube or ideal_tube(bounds)
     try:
         out = chain(ctx, tb)
