@@ -728,3 +728,37 @@ def test_loop_bounds_to_dict_is_json_ready(tuned) -> None:
     assert d["L_p"] == lb.L_p and d["loop"]["latency"] == FAST.latency and d["structure"] == "V1"
     assert set(d["errors"]["terms"]) == set(lb.errors.terms)
     assert d["ideal"]["L_p"] == tuned.L_p
+
+
+def test_mocap_rate_error_bound_holds_for_the_velocity_estimators_body_rates(tuned) -> None:
+    """(L20b) the low-passed rate of differenced noisy attitudes stays within the bound of the chain."""
+    from quadsafe_ros.bounds.loop_errors import _mocap_rate_error
+
+    rng = np.random.default_rng(5)
+    loop = LoopParams(mode="offboard", rate_source="mocap", attitude_noise=2e-3, pose_rate=100.0)
+    ctx = loop_context(tuned, loop, MotionLimits.hover(), VelocityEstimatorParams())
+    dt = 1.0 / loop.pose_rate
+    w0, amp, freq = np.array([0.3, -0.2, 0.5]), np.array([1.0, 0.5, -0.8]), 1.5
+
+    def omega(t: float) -> np.ndarray:
+        return w0 + amp * np.sin(2 * np.pi * freq * t)
+
+    W0 = float(np.linalg.norm(w0) + np.linalg.norm(amp))
+    W1 = float(2 * np.pi * freq * np.linalg.norm(amp))
+    bound = _mocap_rate_error(ctx, W0, W1, True, {})
+    est = VelocityEstimator(VelocityEstimatorParams())
+    R = np.eye(3)
+    sub = 50
+    worst = 0.0
+    for k in range(600):
+        t = k * dt
+        if k > 0:
+            for i in range(sub):  # R_dot = R hat(omega), fine midpoint steps
+                tau = t - dt + (i + 0.5) * dt / sub
+                R = R @ exp_so3(omega(tau) * dt / sub)
+        noisy = R @ exp_so3(_ball(rng, 1, loop.attitude_noise)[0])
+        e = est.update(t, np.zeros(3), noisy)
+        if k > 50:
+            worst = max(worst, float(np.linalg.norm(e.w - omega(t))))
+    assert worst <= bound
+    assert worst > 0.1 * bound

@@ -385,13 +385,14 @@ def _mocap_rate_error(x: LoopContext, W0: float, W1: float, sup: bool, consts: d
         consts["gfac"] = 1.0 if theta == 0.0 else (theta / 2.0) / math.sin(theta / 2.0)
         wsum, wlag = rf.weighted(x.nu_rate)
         consts["wsum"], consts["wlag"] = wsum, wlag
-        if not math.isfinite(wsum):
+        if not math.isfinite(wsum):  # the filter is slower than the transient: take it as persistent
             consts["eta_w_sup"] = (2.0 * x.eta_R + W1 * dt * dt / 2.0) * consts["gfac"] / dt + W1 * rf.lag
     if not math.isfinite(consts["wsum"]):
         return consts["eta_w_sup"]
     xi = (2.0 * x.eta_R + W1 * dt * dt / 2.0) * consts["gfac"] / dt
     if sup:
-        return xi * consts["wsum"] + W1 * consts["wlag"]
+        # the raw rate of pose j spans [t_{k-j} - dt, t_{k-j}]: one more period of look-back
+        return xi * consts["wsum"] * math.exp(x.nu_rate * dt) + W1 * consts["wlag"]
     return xi + W1 * rf.lag
 
 
