@@ -177,13 +177,14 @@ def evaluate(ub: UniformBounds, norms: LyapunovNorms, src: LoopContext | Fixed, 
         t_m, L_u = sup_L(S, K, Bp, C, a0p, mu)
     if not math.isfinite(L_u):
         raise Inadmissible("bound", f"L_u' is not finite ({L_u})")
-    # (L7)-(L8) invariance of Psi <= Psi_hat
-    rho = rho_level(ub, norms.lam_min, st.psi_hat)
+    # (L7)-(L8) invariance of Psi <= Psi_hat: the level set of Psi_bar (<= Psi_hat), which keeps
+    # the map monotone in the assumed Psi_hat
+    rho = rho_level(ub, norms.lam_min, ub.initial_set.psi_bar)
     if not s_inf * s_inf < rho:
         raise Inadmissible(
             "invariance",
             f"the persistent attitude error s_inf^2 = {s_inf**2:.4g} reaches the level rho = {rho:.4g} of "
-            f"V2 that keeps Psi below Psi_hat = {st.psi_hat:.4g}",
+            f"V2 that keeps Psi below Psi_bar = {ub.initial_set.psi_bar:.4g}",
         )
     gap = math.sqrt(rho) - s_inf
     T1 = 0.0 if q_sigma <= gap else math.log(q_sigma / gap) / mu
