@@ -379,8 +379,13 @@ class _FakeLoopBounds:
     class LoopNotAdmissible(QuadsafeError):  # noqa: N818 (the name loop_bounds.py exports)
         pass
 
+    class MotionLimits:
+        @staticmethod
+        def hover():
+            return "hover"
+
     @staticmethod
-    def loop_bounds(bounds, loop):
+    def loop_bounds(bounds, loop, **_options):
         if bounds.gains.kR > 0.04:
             raise _FakeLoopBounds.LoopNotAdmissible("loop: kR too stiff for this loop")
         k = 1.0 + 200.0 * bounds.gains.kw
@@ -393,13 +398,14 @@ def fake_loop_bounds(monkeypatch):
     module.__spec__ = importlib.machinery.ModuleSpec("quadsafe_ros.bounds.loop_bounds", None)
     module.loop_bounds = _FakeLoopBounds.loop_bounds
     module.LoopNotAdmissible = _FakeLoopBounds.LoopNotAdmissible
+    module.MotionLimits = _FakeLoopBounds.MotionLimits
     monkeypatch.setitem(sys.modules, "quadsafe_ros.bounds.loop_bounds", module)
     return module
 
 
 def test_the_objective_is_the_loops_bounds_when_they_exist(fake_loop_bounds, tuned_gyro):
     assert loop_bounds_available()
-    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP)  # objective "auto": the loop's
+    res = tune_for_loop(CRAZYFLIE_21, A_MAX, CERT, SEED_TUNING, GYRO_LOOP, objective="auto")  # the loop's
     assert res.objective_bounds == "loop"
     fake = _FakeLoopBounds.loop_bounds(res.bounds, GYRO_LOOP)
     assert res.objective == pytest.approx(fake.L_p)

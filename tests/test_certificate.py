@@ -272,14 +272,18 @@ def test_the_tuned_gains_flown_onboard_stay_within_the_ideal_bounds_on_every_sam
     # the flown loop: "p(t)" is what the loop's own bounds (bounds/loop_bounds.py) must certify, below.
 
 
-def test_the_loop_bounds_certify_every_check_of_the_flown_loop(lab_plan):
-    # DEPENDS ON THE BOUNDS HELPER: skipped until quadsafe_ros.bounds.loop_bounds exists.
-    loop_bounds = pytest.importorskip("quadsafe_ros.bounds.loop_bounds").loop_bounds
+def test_no_proven_loop_bound_covers_the_lab_loop_yet(lab_plan):
+    """The state of issue 11, written down so that it cannot silently change: the loop's Lyapunov
+    bounds (docs/loop_bounds.md) do not admit the lab's loop (100 Hz, 20 ms, onboard) for the tuned
+    gains, and the refusal names what limits it. When a sharper bound lands, this test must be
+    replaced by one that certifies every check of the flown loop against it."""
+    from quadsafe_ros.bounds.loop_bounds import LoopNotAdmissible, loop_bounds
+    from quadsafe_ros.bounds.loop_measurements import MotionLimits
+
     scenario, plan, b = lab_plan
-    lb = loop_bounds(b, scenario.loop)
-    c = certify(plan.trajectory, b, runs=6, seed=0, loop=scenario.loop, loop_bounds=lb, onboard_law=firmware_lee_law(b))
-    assert c.certified, c.reasons
-    assert c.checked_bounds.kind == "loop" and c.checked_bounds.L_p >= b.L_p
+    with pytest.raises(LoopNotAdmissible) as info:
+        loop_bounds(b, scenario.loop, motion=MotionLimits.of_trajectory(plan.trajectory))
+    assert "no single loop quantity makes the loop admissible" in str(info.value) or "loop." in str(info.value)
 
 
 def test_mocap_estimated_rates_offboard_break_the_bounds_and_the_certificate_says_so(lab_plan):

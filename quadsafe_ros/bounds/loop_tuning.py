@@ -147,13 +147,17 @@ class LoopObjective:
     ) -> None:
         module = importlib.import_module(LOOP_BOUNDS_MODULE)
         self._loop_bounds = module.loop_bounds
+        self._hover = module.MotionLimits.hover()
         self._refused: type[Exception] = getattr(module, "LoopNotAdmissible", QuadsafeError)
         self.vehicle, self.a_max, self.cert, self.loop = vehicle, a_max, cert, loop
         self.weights = weights
 
     def value(self, bounds: UniformBounds) -> float:
         """w1 L_p' + w2 L_v' + w3 L_f' for one candidate's ideal bounds (raises what ``loop_bounds`` raises)."""
-        lb = self._loop_bounds(bounds, self.loop)
+        # Tuning comes before the plan, so the trajectory's motion limits are not known yet: the
+        # objective is the loop's bounds for a hover at the start (the least any plan needs);
+        # `quadsafe certify` checks the plan's own limits.
+        lb = self._loop_bounds(bounds, self.loop, motion=self._hover, explain=False)
         w1, w2, w3 = self.weights
         return float(w1 * lb.L_p + w2 * lb.L_v + w3 * lb.L_f)
 
@@ -295,7 +299,7 @@ def tune_for_loop(
     method: str | None = None,
     margin_factor: float = DEFAULT_MARGIN_FACTOR,
     box: GainBox | None = None,
-    objective: str = "auto",
+    objective: str = "ideal",
     estimator: VelocityEstimatorParams | None = None,
     n_screen: int = 512,
     n_starts: int = 3,

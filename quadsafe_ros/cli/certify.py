@@ -100,7 +100,7 @@ def firmware_lee_law(bounds: UniformBounds, *, L_p: float | None = None, L_v: fl
     return law
 
 
-def loop_bounds_for(bounds: UniformBounds, loop: LoopParams) -> LoopBoundsLike | None:
+def loop_bounds_for(bounds: UniformBounds, loop: LoopParams, trajectory: Any) -> LoopBoundsLike | None:
     """The loop's bounds from ``quadsafe_ros.bounds.loop_bounds`` where that module exists, else None.
 
     Imported by name so that ``certify`` picks them up as soon as they are part of the package;
@@ -112,7 +112,8 @@ def loop_bounds_for(bounds: UniformBounds, loop: LoopParams) -> LoopBoundsLike |
         if exc.name != LOOP_BOUNDS_MODULE:
             raise
         return None
-    result: LoopBoundsLike = module.loop_bounds(bounds, loop)
+    motion = module.MotionLimits.of_trajectory(trajectory)  # the plan's own |p_d''| .. |p_d^(5)|
+    result: LoopBoundsLike = module.loop_bounds(bounds, loop, motion=motion)
     return result
 
 
@@ -159,7 +160,7 @@ def _run(args: argparse.Namespace, outputs: RunOutputs, staged: Path, staged_plo
     checked = None
     if loop is not None:
         try:
-            checked = loop_bounds_for(b, loop)
+            checked = loop_bounds_for(b, loop, plan.trajectory)
         except ParameterError as exc:  # LoopNotAdmissible: no proven bound covers this loop yet
             print(
                 f"quadsafe certify: the loop's bounds do not cover this loop ({exc}); "
