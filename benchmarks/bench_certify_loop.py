@@ -27,12 +27,14 @@ import os
 import platform
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 from quadsafe_ros.bounds.initial_set import sample_certified_initial_states
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.cli.certify import firmware_lee_law, loop_bounds_for
+from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.plan_file import load_plan
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.parameters import LoopParams
@@ -42,6 +44,14 @@ from quadsafe_ros.trajectories.flat_output import DesiredTrajectory
 from quadsafe_ros.validation.monte_carlo import Certificate, certify
 
 LAB_LOOP = LoopParams()  # onboard, 100 Hz, 20 ms, 0.5 mm + 2 mrad, gyro rates 0.01 rad/s, firmware 500 Hz
+
+
+def _loop_bounds_or_none(b: Any, loop: LoopParams, traj: Any) -> Any:
+    """The loop's bounds where they cover the loop, else None (the ideal bounds are checked), as certify does."""
+    try:
+        return loop_bounds_for(b, loop, traj)
+    except ParameterError:
+        return None
 
 
 def _certify(
@@ -55,7 +65,7 @@ def _certify(
     t_final: float | None = None,
 ) -> Certificate:
     law = firmware_lee_law(b) if loop is not None and loop.mode == "onboard" else None
-    checked = None if loop is None else loop_bounds_for(b, loop)
+    checked = None if loop is None else _loop_bounds_or_none(b, loop, traj)
     return certify(
         traj,
         b,
@@ -123,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"plan {scenario.name}: T = {plan.duration:.2f} s, gains {b.gains}, L_p {b.L_p:.4f} m, L_v {b.L_v:.4f} m/s; "
-        f"loop bounds module: {'present' if loop_bounds_for(b, LAB_LOOP) is not None else 'absent (ideal bounds checked)'}"
+        f"loop bounds module: {'present' if _loop_bounds_or_none(b, LAB_LOOP, traj) is not None else 'absent or not admissible (ideal bounds checked)'}"
     )
 
     _throughput(traj, b, 250, 2.0 if args.quick else 5.0)
