@@ -273,8 +273,8 @@ class FakeParamNode:
 
         self.logger = Log()
 
-    def declare_parameter(self, name: str, default: Any, description: str = "") -> Any:
-        return self.store.declare(name, default, description)
+    def declare_parameter(self, name: str, default: Any, description: str = "", *, constraints: Any = None) -> Any:
+        return self.store.declare(name, default, description)  # neither enforces constraints nor ignores overrides
 
 
 def test_parameter_reader_rejects_out_of_range_values_and_uses_the_default() -> None:

@@ -3,7 +3,8 @@
 Nothing here imports or fakes rclpy. Instead the adapter's source is parsed and every call
 it makes into rclpy is bound against the signature rclpy's Jazzy sources declare
 (transcribed below from ros2/rclpy: rclpy/__init__.py, node.py, publisher.py, qos.py,
-duration.py; rcl_interfaces/msg/ParameterDescriptor.msg; rosidl_runtime_py.utilities).
+duration.py, executors.py, parameter.py; rcl_interfaces/msg/ParameterDescriptor.msg,
+FloatingPointRange.msg, IntegerRange.msg, SetParametersResult.msg; rosidl_runtime_py.utilities).
 A wrong keyword (``timeout=`` for ``spin_once``), a missing argument or a positional
 where rclpy wants a keyword fails here. On a Jazzy machine the same adapter runs for real.
 """
@@ -20,6 +21,7 @@ from typing import Any
 import pytest
 
 import quadsafe_ros.transport.backends.rclpy_backend as adapter
+from quadsafe_ros.errors import QuadsafeError
 
 SOURCE = Path(adapter.__file__).read_text()
 TREE = ast.parse(SOURCE)
@@ -48,6 +50,9 @@ def Node(
 def declare_parameter(name, value=None, descriptor=None, ignore_override=False): ...
 def has_parameter(name): ...
 def get_parameter(name): ...
+def set_parameters(parameter_list): ...
+def set_descriptor(name, descriptor, alternative_value=None): ...
+def add_on_set_parameters_callback(callback): ...
 def create_publisher(
     msg_type,
     topic,
@@ -106,8 +111,17 @@ def ParameterDescriptor(
     floating_point_range=None,
     integer_range=None,
 ): ...
+def FloatingPointRange(*, from_value=0.0, to_value=0.0, step=0.0): ...
+def IntegerRange(*, from_value=0, to_value=0, step=0): ...
+def SetParametersResult(*, successful=False, reason=""): ...
+def Parameter(name, type_=None, value=None): ...
 def Time(*, sec=0, nanosec=0): ...
 def get_message(identifier): ...
+def SingleThreadedExecutor(*, context=None): ...
+def add_node(node): ...
+def remove_node(node): ...
+def executor_spin_once(timeout_sec=None): ...
+def shutdown(timeout_sec=None): ...
 
 
 RCLPY_MODULE_FUNCS = {"init": init, "ok": ok, "try_shutdown": try_shutdown, "spin": spin, "spin_once": spin_once}
@@ -116,8 +130,13 @@ CONSTRUCTORS = {
     "QoSProfile": QoSProfile,
     "Duration": Duration,
     "ParameterDescriptor": ParameterDescriptor,
+    "FloatingPointRange": FloatingPointRange,
+    "IntegerRange": IntegerRange,
+    "SetParametersResult": SetParametersResult,
+    "Parameter": Parameter,
     "Time": Time,
     "get_message": get_message,
+    "SingleThreadedExecutor": SingleThreadedExecutor,
 }
 NODE_METHODS = {
     f.__name__: f
@@ -125,6 +144,9 @@ NODE_METHODS = {
         declare_parameter,
         has_parameter,
         get_parameter,
+        set_parameters,
+        set_descriptor,
+        add_on_set_parameters_callback,
         create_publisher,
         create_subscription,
         create_timer,
@@ -140,6 +162,12 @@ NODE_METHODS = {
 }
 PUBLISHER_METHODS = {f.__name__: f for f in (publish, get_subscription_count, wait_for_all_acked)}
 TIMER_METHODS = {"cancel": cancel}
+EXECUTOR_METHODS = {
+    "add_node": add_node,
+    "remove_node": remove_node,
+    "spin_once": executor_spin_once,
+    "shutdown": shutdown,
+}
 # Where the adapter keeps each rclpy object.
 RECEIVERS = {
     "self._node": NODE_METHODS,
@@ -147,6 +175,7 @@ RECEIVERS = {
     "self._owner._node": NODE_METHODS,
     "self._pub": PUBLISHER_METHODS,
     "self._timer": TIMER_METHODS,
+    "self._executor": EXECUTOR_METHODS,
 }
 
 # Names the adapter imports from rclpy & co., and from where they must come.
@@ -158,8 +187,15 @@ EXPECTED_IMPORTS = {
     "DurabilityPolicy": "rclpy.qos",
     "Duration": "rclpy.duration",
     "ParameterDescriptor": "rcl_interfaces.msg",
+    "FloatingPointRange": "rcl_interfaces.msg",
+    "IntegerRange": "rcl_interfaces.msg",
+    "SetParametersResult": "rcl_interfaces.msg",
+    "Parameter": "rclpy.parameter",
     "InvalidParameterTypeException": "rclpy.exceptions",
+    "InvalidParameterValueException": "rclpy.exceptions",
+    "ParameterNotDeclaredException": "rclpy.exceptions",
     "ExternalShutdownException": "rclpy.executors",
+    "SingleThreadedExecutor": "rclpy.executors",
     "SignalHandlerOptions": "rclpy.signals",
     "Time": "builtin_interfaces.msg",
     "get_message": "rosidl_runtime_py.utilities",
@@ -225,9 +261,11 @@ def test_every_rclpy_call_matches_the_documented_signature() -> None:
     assert checked >= 25
     for needed in (
         "rclpy.init",
-        "rclpy.spin",
-        "rclpy.spin_once",
+        "SingleThreadedExecutor",
+        "self._executor.spin_once",
         "self._node.declare_parameter",
+        "self._node.add_on_set_parameters_callback",
+        "self._node.set_descriptor",
         "owner._node.create_publisher",
         "owner._node.create_subscription",
         "owner._node.create_timer",
@@ -265,16 +303,27 @@ def test_qos_policy_enum_members_exist() -> None:
             assert node.attr in ENUM_MEMBERS[node.value.id], f"{node.value.id}.{node.attr}"
 
 
-def test_spin_catches_the_documented_shutdown_exceptions() -> None:
-    """rclpy.spin raises KeyboardInterrupt or ExternalShutdownException on Ctrl-C/SIGTERM."""
-    spin = next(
-        n
-        for n in ast.walk(TREE)
-        if isinstance(n, ast.FunctionDef) and n.name == "spin" and "rclpy.spin(" in ast.unparse(n)
-    )
+def test_spin_waits_with_a_timeout_and_catches_the_documented_shutdown_exceptions() -> None:
+    """rclpy.spin blocks in rcl_wait with no timeout: a node without timers or traffic would never
+    run the signal handler. spin() loops on the executor's spin_once(timeout_sec=...) instead, under
+    StopSignals, and catches KeyboardInterrupt / ExternalShutdownException."""
+    spin = next(n for n in ast.walk(TREE) if isinstance(n, ast.FunctionDef) and n.name == "spin")
+    text = ast.unparse(spin)
+    assert "rclpy.spin(" not in SOURCE and "StopSignals()" in text
+    waits = [c for f, c in _calls() if f == "self._executor.spin_once"]
+    assert waits and all(any(k.arg == "timeout_sec" for k in c.keywords) for c in waits)
+    assert adapter._MAX_WAIT_S <= 0.2
     handlers = [h for h in ast.walk(spin) if isinstance(h, ast.ExceptHandler)]
     caught = {ast.unparse(h.type) for h in handlers if h.type is not None}
     assert "(KeyboardInterrupt, ExternalShutdownException)" in caught
+
+
+def test_rclpy_signal_handlers_stay_off() -> None:
+    """rclpy's own handlers shut the context down before the controller's stop command could go out."""
+    init = next(c for f, c in _calls() if f == "rclpy.init")
+    assert any(
+        k.arg == "signal_handler_options" and ast.unparse(k.value) == "SignalHandlerOptions.NO" for k in init.keywords
+    )
 
 
 def test_use_sim_time_is_not_declared_twice() -> None:
@@ -290,5 +339,5 @@ def test_auto_backend_falls_back_to_dds_without_rclpy(monkeypatch: pytest.Monkey
 
     monkeypatch.delenv("QUADSAFE_TRANSPORT", raising=False)
     assert factory.rclpy_available() is False
-    with pytest.raises(ModuleNotFoundError, match="rclpy"):
+    with pytest.raises(QuadsafeError, match="the rclpy transport needs ROS 2: source"):
         factory.create_node("x", argv=["prog"], backend="rclpy")

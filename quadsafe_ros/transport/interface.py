@@ -12,15 +12,25 @@ Both backends share the behaviour promised here (implemented once in ``guards.py
 - a publisher refuses (and logs) a message with a non-finite float instead of sending
   it: a NaN must never reach the vehicle;
 - a QuadsafeError raised by a user callback (bad input detected by the node) is logged
-  with the topic or timer and does not stop ``spin()``; any other exception propagates.
+  with the topic or timer and does not stop ``spin()``; any other exception propagates;
+- parameters follow one set of rules (``parameter_rules.py``): declared with their
+  constraints (a start-up override that breaks them is refused and the parameter holds
+  its default), read-only once the node spins unless the node registered an applier
+  (``apply_live``), and a new value that breaks them is refused with the reason;
+- ``spin()`` returns within 0.2 s of SIGINT or SIGTERM (``stopping.py``) with the node
+  still usable, so that the caller can publish a last command before ``shutdown()``;
+  later signals are ignored until the process ends.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from quadsafe_ros.transport.qos import QosProfile
+
+if TYPE_CHECKING:
+    from quadsafe_ros.transport.parameter_rules import ParameterConstraints
 
 __all__ = ["Logger", "Node", "Publisher", "Subscription", "Timer"]
 
@@ -70,17 +80,41 @@ class Node(Protocol):
         ...
 
     def declare_parameter(
-        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+        self,
+        name: str,
+        default: Any,
+        description: str = "",
+        *,
+        ignore_override: bool = False,
+        constraints: ParameterConstraints | None = None,
     ) -> Any:
         """Declare a parameter typed by ``default``; returns the value in effect.
 
-        An override of the wrong type raises ParameterError naming both types; the caller
-        may then log it and declare again with ``ignore_override=True`` (rclpy's own
-        keyword) to keep running on the default.
+        An override of the wrong type raises ParameterError naming both types, one that
+        breaks ``constraints`` raises ParameterRejectedError (a ParameterError); either way
+        nothing is declared, and the caller may log it and declare again with
+        ``ignore_override=True`` (rclpy's own keyword) to keep running on the default.
+        ``constraints`` also go into the descriptor (ranges, their text) on rclpy.
         """
         ...
 
     def get_parameter(self, name: str) -> Any: ...
+
+    def set_parameter(self, name: str, value: Any) -> str | None:
+        """Set a declared parameter as ``ros2 param set`` would: None when accepted, else the reason.
+
+        Refused: the wrong type, a value breaking its constraints, or (once the node
+        spins) a parameter without an applier. An accepted value is passed to the applier.
+        """
+        ...
+
+    def apply_live(self, name: str, apply: Callable[[Any], None]) -> None:
+        """Register ``apply`` for the declared parameter ``name``: it may then change while the node runs.
+
+        Call it before the node first spins; every parameter without an applier is
+        read-only from then on. ``apply`` raising QuadsafeError refuses the new value.
+        """
+        ...
 
     def create_publisher(self, type_name: str, topic: str, qos: QosProfile) -> Publisher: ...
 

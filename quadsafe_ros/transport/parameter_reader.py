@@ -1,16 +1,18 @@
 """Declaring a node's parameters with validation (:class:`ParameterReader`), and the vehicle's default frame name.
 
-Backend-neutral: it uses only ``node.declare_parameter`` and ``node.logger`` of
-:class:`~quadsafe_ros.transport.interface.Node`.
+Backend-neutral: it uses only ``declare_parameter``, ``set_parameter``, ``apply_live``
+and ``logger`` of :class:`~quadsafe_ros.transport.interface.Node` (the rules themselves
+are in ``parameter_rules.py``, enforced by both backends).
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from quadsafe_ros.errors import ParameterError
+from quadsafe_ros.transport.parameter_rules import ParameterConstraints
+from quadsafe_ros.transport.params import ParameterRejectedError
 
 __all__ = ["ParameterReader", "default_child_frame"]
 
@@ -24,24 +26,41 @@ def default_child_frame(namespace: str) -> str:
 class ParameterReader:
     """Declare a node's parameters with their defaults (ros2/examples style), validating values.
 
-    ``reader(name, default, description, ...)`` declares ``name`` typed by ``default`` and
-    returns its value. A value outside its ``choices`` or range is rejected with an error
-    log naming the parameter, and the default is used instead (the node keeps running).
+    ``reader(name, default, description, ...)`` declares ``name`` typed by ``default``, with
+    its ``choices`` / range / ``length`` as :class:`ParameterConstraints` (in the descriptor:
+    ``ros2 param describe`` shows them), and returns its value. An override outside them
+    is rejected with an error log naming the parameter, and the default is used instead
+    (and is what the parameter holds: ``ros2 param get`` shows the value in effect).
     An override of the wrong type is rejected by the transport (ParameterError naming it);
     it is logged here and the default is used when the backend can ignore the override
     (``ignore_override``), otherwise the error propagates and the node refuses to start:
     a misconfigured controller must fail closed rather than fly on a value nobody chose.
+
+    ``reader.live(name, apply)`` lets a declared parameter change while the node runs
+    (``ros2 param set``): a new value within its constraints is passed to ``apply``; every
+    parameter not registered so before the node spins is read-only.
     """
 
     def __init__(self, node: Any) -> None:
         self.node = node
         self.rejected: list[str] = []
 
-    def _reject(self, name: str, problem: str, default: Any) -> Any:
+    def _log_rejection(self, name: str, problem: str, default: Any) -> None:
         line = f"rejected parameter '{name}': {problem}; using the default {default!r}"
         self.rejected.append(line)
         self.node.logger.error(line)
+
+    def _reject(self, name: str, problem: str, default: Any) -> Any:
+        """Refuse a declared parameter's value (also one that conflicts with another's): log, reset, default."""
+        self._log_rejection(name, problem, default)
+        reset = getattr(self.node, "set_parameter", None)
+        if reset is not None:
+            reset(name, default)  # the parameter server shows the value in use
         return default
+
+    def live(self, name: str, apply: Callable[[Any], None]) -> None:
+        """Apply ``name`` live: each accepted new value is passed to ``apply`` (see the class docstring)."""
+        self.node.apply_live(name, apply)
 
     def __call__(
         self,
@@ -55,30 +74,27 @@ class ParameterReader:
         exclusive_minimum: float | None = None,
         length: int | None = None,
     ) -> Any:
+        rule = ParameterConstraints(
+            choices=None if choices is None else tuple(choices),
+            minimum=minimum,
+            maximum=maximum,
+            exclusive_minimum=exclusive_minimum,
+            length=length,
+        )
         try:
-            value = self.node.declare_parameter(name, default, description)
+            value = self.node.declare_parameter(name, default, description, constraints=rule)
+        except ParameterRejectedError as exc:  # the backend refused an override that breaks the rule
+            self._log_rejection(name, exc.problem, default)
+            return self.node.declare_parameter(name, default, description, ignore_override=True, constraints=rule)
         except ParameterError as exc:
             line = f"rejected parameter override: {exc}"
             self.node.logger.error(line)
             self.rejected.append(line)
             try:
-                return self.node.declare_parameter(name, default, description, ignore_override=True)
+                return self.node.declare_parameter(name, default, description, ignore_override=True, constraints=rule)
             except TypeError:
                 raise exc from None
-        if choices is not None and value not in choices:
-            return self._reject(name, f"must be one of {list(choices)}, got {value!r}", default)
-        items = value if isinstance(value, list) else [value]
-        if length is not None and len(items) != length:
-            return self._reject(name, f"must have {length} elements, got {len(items)}", default)
-        for x in items:
-            if isinstance(x, bool) or not isinstance(x, (int, float)):
-                continue
-            if isinstance(x, float) and math.isnan(x):
-                return self._reject(name, "must not be NaN", default)
-            if minimum is not None and not x >= minimum:
-                return self._reject(name, f"must be >= {minimum}, got {value!r}", default)
-            if exclusive_minimum is not None and not x > exclusive_minimum:
-                return self._reject(name, f"must be > {exclusive_minimum}, got {value!r}", default)
-            if maximum is not None and not x <= maximum:
-                return self._reject(name, f"must be <= {maximum}, got {value!r}", default)
+        problem = rule.problem(value)
+        if problem is not None:  # a node that did not enforce the rule itself (a test double)
+            return self._reject(name, problem, default)
         return value

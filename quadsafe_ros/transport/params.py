@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,7 @@ from quadsafe_ros.transport.names import (
 )
 
 __all__ = [
+    "ParameterRejectedError",
     "ParameterStore",
     "RosArgs",
     "load_params_file",
@@ -84,6 +85,10 @@ _IGNORED_FLAGS = {
     "--disable-external-lib-logs",
 }
 LOG_LEVELS = ("debug", "info", "warn", "error", "fatal")
+
+
+class ParameterRejectedError(ParameterError):
+    """A parameter value breaks its constraints (choices, range, length; parameter_rules.py)."""
 
 
 # ------------------------------------------------------------------ value typing
@@ -397,9 +402,22 @@ class ParameterStore:
         self._overrides = dict(overrides)
         self._declared: dict[str, _Declared] = {}
 
-    def declare(self, name: str, default: Any, description: str = "", *, ignore_override: bool = False) -> ParamValue:
+    def declare(
+        self,
+        name: str,
+        default: Any,
+        description: str = "",
+        *,
+        ignore_override: bool = False,
+        validate: Callable[[Any], str | None] | None = None,
+    ) -> ParamValue:
         """Declare ``name`` typed by ``default``; returns the override if given (and not
-        ``ignore_override``, as in rclpy), else the default."""
+        ``ignore_override``, as in rclpy), else the default.
+
+        ``validate(value)`` names a problem with an override (its constraints): the
+        override is then refused with ParameterRejectedError and nothing is declared, as rclpy
+        refuses an override its descriptor or on-set callback rejects.
+        """
         if not isinstance(name, str) or not name:
             raise ParameterError(f"parameter of {self.fqn}", f"name must be a non-empty string, got {name!r}")
         where = f"parameter '{name}' of {self.fqn}"
@@ -420,9 +438,17 @@ class ParameterStore:
                         else ""
                     ),
                 )
+            problem = validate(given) if validate is not None else None
+            if problem is not None:
+                raise ParameterRejectedError(name, f"{problem} ({source})")
             value = given
         self._declared[name] = _Declared(value, kind, description)
         return value
+
+    def set(self, name: str, value: ParamValue) -> None:
+        """Store a new value of a declared parameter (the caller checked it: LiveParameters.check)."""
+        self.get(name)
+        self._declared[name].value = value
 
     def has(self, name: str) -> bool:
         return name in self._declared

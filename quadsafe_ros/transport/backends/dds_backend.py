@@ -24,7 +24,6 @@ data arrives or the next timer is due, so delivery latency is one wake-up, not a
 from __future__ import annotations
 
 import contextlib
-import signal
 import sys
 import threading
 import time
@@ -43,13 +42,19 @@ from quadsafe_ros.transport.guards import (
 )
 from quadsafe_ros.transport.messages.types import idl_class, normalize_type_name, type_hash
 from quadsafe_ros.transport.names import dds_topic_name, resolve_topic
-from quadsafe_ros.transport.params import ParameterStore, node_identity, parse_ros_args
+from quadsafe_ros.transport.parameter_rules import LiveParameters, ParameterConstraints, plain_value
+from quadsafe_ros.transport.params import ParameterStore, node_identity, param_type, parse_ros_args
 from quadsafe_ros.transport.qos import CLOCK, QosProfile
+from quadsafe_ros.transport.stopping import StopSignals
 
 __all__ = ["DdsNode", "dds_qos"]
 
 # A WaitSet wait is capped so Ctrl-C (delivered between bytecodes) stays responsive.
 _MAX_WAIT_S = 0.2
+_NEEDS_CYCLONEDDS = (
+    "the DDS transport needs the cyclonedds Python package: pip install 'quadsafe-ros[dds]' "
+    "(or source ROS 2 Jazzy to run on rclpy)"
+)
 _TAKE_BATCH = 32
 _LEVELS = {"debug": 10, "info": 20, "warn": 30, "error": 40, "fatal": 50}
 
@@ -127,10 +132,13 @@ class _Context:
             return cls._instances[domain]
 
     def __init__(self, domain_id: int) -> None:
-        from cyclonedds.domain import DomainParticipant
-        from cyclonedds.pub import DataWriter
-        from cyclonedds.qos import Policy, Qos
-        from cyclonedds.topic import Topic
+        try:
+            from cyclonedds.domain import DomainParticipant
+            from cyclonedds.pub import DataWriter
+            from cyclonedds.qos import Policy, Qos
+            from cyclonedds.topic import Topic
+        except ImportError as exc:
+            raise QuadsafeError(f"{_NEEDS_CYCLONEDDS} ({exc})") from exc
 
         self.domain_id = domain_id
         self.participant = DomainParticipant(domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;")))
@@ -305,11 +313,13 @@ class DdsNode:
         self.logger = StderrLogger(logger_name, ros_args.log_level or "info")
         self._drops = DropLog(self.logger)
         self._params = ParameterStore(self.fully_qualified_name, ros_args.overrides_for(self.fully_qualified_name))
-        use_sim_time = self._params.declare(
+        self._live = LiveParameters(self.fully_qualified_name, self.logger)
+        use_sim_time = self.declare_parameter(
             "use_sim_time", False, "Follow /clock (rosgraph_msgs/Clock) instead of the system clock"
         )
         self._clock = RosClock(bool(use_sim_time))
         self._shutdown = False
+        self._interrupted = False
         self._spinning = False
         self._left = False
         self._params_checked = False
@@ -347,12 +357,41 @@ class DdsNode:
     # ------------------------------------------------------------------ parameters
 
     def declare_parameter(
-        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+        self,
+        name: str,
+        default: Any,
+        description: str = "",
+        *,
+        ignore_override: bool = False,
+        constraints: ParameterConstraints | None = None,
     ) -> Any:
-        return self._params.declare(name, default, description, ignore_override=ignore_override)
+        rule = constraints or ParameterConstraints()
+        value = self._params.declare(name, default, description, ignore_override=ignore_override, validate=rule.problem)
+        self._live.declared(name, param_type(value, where=name), rule)
+        return value
 
     def get_parameter(self, name: str) -> Any:
         return self._params.get(name)
+
+    def set_parameter(self, name: str, value: Any) -> str | None:
+        """As ``ros2 param set`` would on rclpy (this backend has no parameter services)."""
+        if not self._params.has(name):
+            return f"{name}: not declared"
+        value = plain_value(value)
+        problem = self._live.check(name, value) or self._live.apply([(name, value)])
+        if problem is not None:
+            if self._live.frozen:
+                self.logger.warning(f"refused parameter '{name}' = {value!r}: {problem}")
+            return problem
+        self._params.set(name, value)
+        return None
+
+    def apply_live(self, name: str, apply: Callable[[Any], None]) -> None:
+        self._live.register(name, apply)
+
+    def parameter_read_only(self, name: str) -> bool:
+        """Whether ``set_parameter(name, ...)`` is refused as read-only (the node spins, no applier)."""
+        return self._live.read_only(name)
 
     # ------------------------------------------------------------------ endpoints
 
@@ -425,7 +464,7 @@ class DdsNode:
     # ------------------------------------------------------------------ executor
 
     def ok(self) -> bool:
-        return not self._shutdown
+        return not self._shutdown and not self._interrupted
 
     def _check_alive(self) -> None:
         if self._shutdown:
@@ -451,6 +490,7 @@ class DdsNode:
             # All parameters are declared by the time a node first spins: any override left
             # over names a parameter that does not exist (a typo in a file or on the command line).
             self._params_checked = True
+            self._live.freeze()
             self._params.check_unknown()
         deadline = time.monotonic() + max(0.0, timeout_s)
         while True:
@@ -471,24 +511,23 @@ class DdsNode:
                 return
 
     def spin(self) -> None:
-        """Run callbacks and timers until shutdown(), Ctrl-C or SIGTERM; then return."""
-        previous = None
-        in_main = threading.current_thread() is threading.main_thread()
-        if in_main:
-            previous = signal.getsignal(signal.SIGTERM)
-            signal.signal(signal.SIGTERM, lambda *_: self.shutdown())
+        """Run callbacks and timers until shutdown(), SIGINT or SIGTERM; then return.
+
+        After a signal the node is still usable (the caller may publish a last command,
+        then shutdown()), as on rclpy; after shutdown() it has left the graph.
+        """
         self._spinning = True
         try:
-            while not self._shutdown:
-                self.spin_once(_MAX_WAIT_S)
+            with StopSignals():
+                while not self._shutdown and not self._interrupted:
+                    self.spin_once(_MAX_WAIT_S)
         except KeyboardInterrupt:
+            self._interrupted = True
             self.logger.info("interrupted, shutting down")
         finally:
             self._spinning = False
-            if in_main and previous is not None:
-                signal.signal(signal.SIGTERM, previous)
-            self.shutdown()
-            self._leave()
+            if self._shutdown:
+                self._leave()
 
     def shutdown(self) -> None:
         """Stop spinning, leave the graph and release the endpoints (idempotent, signal-safe)."""

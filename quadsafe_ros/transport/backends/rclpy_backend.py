@@ -17,9 +17,19 @@ Every rclpy call here follows rclpy's Jazzy sources/documentation:
   HistoryPolicy / ReliabilityPolicy / DurabilityPolicy;
 - ``Publisher.publish(msg)``, ``Publisher.get_subscription_count()``,
   ``Publisher.wait_for_all_acked(timeout=Duration(seconds=-1)) -> bool``;
-- ``rclpy.spin(node, executor=None)``, ``rclpy.spin_once(node, *, executor=None,
-  timeout_sec=None)``; Ctrl-C / SIGTERM surface as KeyboardInterrupt or
-  ``rclpy.executors.ExternalShutdownException``;
+- ``rclpy.executors.SingleThreadedExecutor(*, context=None)`` with ``add_node(node)``,
+  ``spin_once(timeout_sec=None)``, ``remove_node(node)``, ``shutdown(timeout_sec=None)``:
+  one executor per node, waited on with a timeout so that a signal is acted on within
+  it (``rclpy.spin`` blocks in ``rcl_wait`` with none: a node without timers or traffic
+  would never see Ctrl-C); Ctrl-C / SIGTERM surface as KeyboardInterrupt (stopping.py)
+  or ``rclpy.executors.ExternalShutdownException``;
+- parameters: ``ParameterDescriptor(description=, additional_constraints=, read_only=,
+  floating_point_range=, integer_range=)`` with ``FloatingPointRange`` / ``IntegerRange
+  (from_value=, to_value=, step=)``, ``Node.add_on_set_parameters_callback(callback)``
+  (the callback returns ``SetParametersResult(successful=, reason=)``; rclpy calls it at
+  declaration too, and ``declare_parameter`` then raises InvalidParameterValueException),
+  ``Node.set_descriptor(name, descriptor)`` (read-only once the node spins),
+  ``Node.set_parameters([rclpy.parameter.Parameter(name, value=)])``;
 - ``node.get_clock().now()`` -> rclpy.time.Time (``.nanoseconds``, ``.to_msg()``);
 - ``rosidl_runtime_py.utilities.get_message('pkg/msg/Name')`` for message classes.
 
@@ -31,8 +41,6 @@ NaN guards reuse the shared code so both backends behave the same.
 from __future__ import annotations
 
 import math
-import signal
-import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -45,12 +53,16 @@ from quadsafe_ros.transport.guards import (
     refuse_non_finite,
 )
 from quadsafe_ros.transport.messages.types import normalize_type_name
-from quadsafe_ros.transport.params import parse_ros_args
+from quadsafe_ros.transport.parameter_rules import LiveParameters, ParameterConstraints, plain_value
+from quadsafe_ros.transport.params import ParameterRejectedError, param_type, parse_ros_args
 from quadsafe_ros.transport.qos import QosProfile
+from quadsafe_ros.transport.stopping import StopSignals
 
 __all__ = ["RclpyNode", "to_rclpy_qos"]
 
 _live_nodes = 0
+# spin() waits in rcl_wait for at most this long, so that Python runs a pending signal's handler.
+_MAX_WAIT_S = 0.1
 
 
 def to_rclpy_qos(profile: QosProfile) -> Any:
@@ -119,8 +131,22 @@ class _RclpyTimer:
         self._timer.cancel()
 
 
-def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+def _descriptor(description: str, kind: str, rule: ParameterConstraints, *, read_only: bool = False) -> Any:
+    """The ParameterDescriptor of a parameter: its description, constraints in words and as a range."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    bounds = rule.numeric_range(kind)
+    return ParameterDescriptor(
+        description=description,
+        additional_constraints=rule.text(array_value=kind.endswith("_array")),
+        read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=bounds[0], to_value=bounds[1], step=0.0)]
+        if bounds is not None and kind == "double"
+        else [],
+        integer_range=[IntegerRange(from_value=bounds[0], to_value=bounds[1], step=0)]
+        if bounds is not None and kind == "integer"
+        else [],
+    )
 
 
 class RclpyNode:
@@ -142,9 +168,11 @@ class RclpyNode:
 
             # No rclpy signal handlers: they shut the context down on Ctrl-C before spin()
             # returns, after which nothing can be published - not even the controller's final
-            # stop command. Ctrl-C then surfaces as KeyboardInterrupt from spin(), and spin()
-            # turns SIGTERM into the same, as the DDS backend does.
+            # stop command. spin() turns SIGINT and SIGTERM into KeyboardInterrupt instead
+            # (stopping.py), as the DDS backend does.
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        from rclpy.executors import SingleThreadedExecutor
+
         self._node = Node(name, namespace=namespace or None)
         _live_nodes += 1
         self.name = self._node.get_name()
@@ -154,40 +182,104 @@ class RclpyNode:
         self._drops = DropLog(self.logger)
         self._params_checked = False
         self._shutdown = False
+        self._interrupted = False
+        self._live = LiveParameters(self.fully_qualified_name, self.logger)
+        self._descriptions: dict[str, str] = {}
+        self._node.add_on_set_parameters_callback(self._on_set_parameters)
+        self._executor = SingleThreadedExecutor(context=self._node.context)
+        self._executor.add_node(self._node)
 
     # ------------------------------------------------------------------ parameters
 
     def declare_parameter(
-        self, name: str, default: Any, description: str = "", *, ignore_override: bool = False
+        self,
+        name: str,
+        default: Any,
+        description: str = "",
+        *,
+        ignore_override: bool = False,
+        constraints: ParameterConstraints | None = None,
     ) -> Any:
-        from rcl_interfaces.msg import ParameterDescriptor
-        from rclpy.exceptions import InvalidParameterTypeException
-
-        from quadsafe_ros.transport.params import param_type
+        from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
         where = f"parameter '{name}' of {self.fully_qualified_name}"
-        param_type(default, where=where)  # same "empty list"/unsupported-type errors as on DDS
+        kind = param_type(default, where=where)  # same "empty list"/unsupported-type errors as on DDS
         if isinstance(default, tuple):
             default = list(default)
         if name == "use_sim_time" and self._node.has_parameter(name):
             return self._node.get_parameter(name).value  # declared by rclpy's TimeSource
+        rule = constraints or ParameterConstraints()
+        self._live.declared(name, kind, rule)  # the on-set callback checks the override against it
+        self._descriptions[name] = description
         try:
             param = self._node.declare_parameter(
-                name, default, ParameterDescriptor(description=description), ignore_override=ignore_override
+                name, default, _descriptor(description, kind, rule), ignore_override=ignore_override
             )
         except InvalidParameterTypeException as exc:
+            self._live.forget(name)
             raise ParameterError(where, f"an override has the wrong type: {exc}") from None
-        return param.value
+        except InvalidParameterValueException as exc:
+            # The override broke the descriptor's range or the callback's check: name it as
+            # the DDS backend does (the callback's own words where it has them).
+            self._live.forget(name)
+            given = self._ros_args.overrides_for(self.fully_qualified_name).get(name)
+            problem = rule.problem(given[0]) if given is not None else None
+            source = f" ({given[1]})" if given is not None else ""
+            raise ParameterRejectedError(name, f"{problem or exc}{source}") from None
+        return plain_value(param.value)
 
     def get_parameter(self, name: str) -> Any:
         if not self._node.has_parameter(name):
             raise ParameterError(f"parameter '{name}' of {self.fully_qualified_name}", "not declared")
-        return self._node.get_parameter(name).value
+        return plain_value(self._node.get_parameter(name).value)
+
+    def set_parameter(self, name: str, value: Any) -> str | None:
+        from rclpy.exceptions import ParameterNotDeclaredException
+        from rclpy.parameter import Parameter
+
+        try:
+            results = self._node.set_parameters([Parameter(name, value=plain_value(value))])
+        except ParameterNotDeclaredException:
+            return f"{name}: not declared"
+        except TypeError as exc:  # a value rclpy cannot type
+            return f"{name}: {exc}"
+        result = results[0]
+        return None if result.successful else str(result.reason)
+
+    def apply_live(self, name: str, apply: Callable[[Any], None]) -> None:
+        self._live.register(name, apply)
+
+    def _on_set_parameters(self, params: list[Any]) -> Any:
+        """rclpy's on-set-parameters callback: the shared check, then the node's appliers."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        changes = [(p.name, p.value) for p in params]
+        for pname, value in changes:
+            problem = self._live.check(pname, value)
+            if problem is not None:
+                if self._live.frozen:
+                    self.logger.warning(f"refused parameter '{pname}' = {plain_value(value)!r}: {problem}")
+                return SetParametersResult(successful=False, reason=problem)
+        problem = self._live.apply(changes)
+        if problem is not None:
+            return SetParametersResult(successful=False, reason=problem)
+        return SetParametersResult(successful=True)
+
+    def _freeze_parameters(self) -> None:
+        """First spin: every parameter the node does not apply live becomes read-only."""
+        for pname in self._live.freeze():
+            if self._node.has_parameter(pname):
+                kind = param_type(plain_value(self._node.get_parameter(pname).value), where=pname)
+                self._node.set_descriptor(
+                    pname,
+                    _descriptor(self._descriptions.get(pname, ""), kind, self._live.constraints(pname), read_only=True),
+                )
 
     def _check_unknown_parameters(self) -> None:
         if self._params_checked:
             return
         self._params_checked = True
+        self._freeze_parameters()
         for pname, (_, source) in self._ros_args.overrides_for(self.fully_qualified_name).items():
             if not self._node.has_parameter(pname):
                 raise ParameterError(
@@ -231,31 +323,25 @@ class RclpyNode:
     def ok(self) -> bool:
         import rclpy
 
-        return not self._shutdown and rclpy.ok()
+        return not self._shutdown and not self._interrupted and rclpy.ok()
 
     def spin_once(self, timeout_s: float = 0.1) -> None:
-        import rclpy
-
         self._check_unknown_parameters()
-        rclpy.spin_once(self._node, timeout_sec=max(0.0, timeout_s))
+        self._executor.spin_once(timeout_sec=max(0.0, timeout_s))
 
     def spin(self) -> None:
-        import rclpy
+        """Run callbacks until shutdown(), SIGINT or SIGTERM; then return with the node still usable."""
         from rclpy.executors import ExternalShutdownException
 
         self._check_unknown_parameters()
-        in_main = threading.current_thread() is threading.main_thread()
-        previous = signal.getsignal(signal.SIGTERM) if in_main else None
-        if in_main:
-            signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         try:
-            rclpy.spin(self._node)
+            with StopSignals():
+                while self.ok():
+                    self._executor.spin_once(timeout_sec=_MAX_WAIT_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             # The node stays usable: the caller may publish a last command, then shutdown().
+            self._interrupted = True
             self.logger.info("interrupted, shutting down")
-        finally:
-            if in_main and previous is not None:
-                signal.signal(signal.SIGTERM, previous)
 
     def shutdown(self) -> None:
         global _live_nodes
@@ -264,6 +350,8 @@ class RclpyNode:
         if self._shutdown:
             return
         self._shutdown = True
+        self._executor.remove_node(self._node)
+        self._executor.shutdown(timeout_sec=0.0)
         self._node.destroy_node()
         _live_nodes -= 1
         if _live_nodes == 0:
