@@ -28,7 +28,8 @@ Every rclpy call here follows rclpy's Jazzy sources/documentation:
   (from_value=, to_value=, step=)``, ``Node.add_on_set_parameters_callback(callback)``
   (the callback returns ``SetParametersResult(successful=, reason=)``; rclpy calls it at
   declaration too, and ``declare_parameter`` then raises InvalidParameterValueException),
-  ``Node.set_descriptor(name, descriptor)`` (read-only once the node spins),
+  ``Node.describe_parameter(name)``, ``Node.set_descriptor(name, descriptor)`` (read-only
+  once the node spins),
   ``Node.set_parameters([rclpy.parameter.Parameter(name, value=)])``;
 - ``node.get_clock().now()`` -> rclpy.time.Time (``.nanoseconds``, ``.to_msg()``);
 - ``rosidl_runtime_py.utilities.get_message('pkg/msg/Name')`` for message classes.
@@ -268,12 +269,13 @@ class RclpyNode:
     def _freeze_parameters(self) -> None:
         """First spin: every parameter the node does not apply live becomes read-only."""
         for pname in self._live.freeze():
-            if self._node.has_parameter(pname):
-                kind = param_type(plain_value(self._node.get_parameter(pname).value), where=pname)
-                self._node.set_descriptor(
-                    pname,
-                    _descriptor(self._descriptions.get(pname, ""), kind, self._live.constraints(pname), read_only=True),
-                )
+            if not self._node.has_parameter(pname):
+                continue
+            current = self._node.describe_parameter(pname)
+            kind = param_type(plain_value(self._node.get_parameter(pname).value), where=pname)
+            frozen = _descriptor(self._descriptions.get(pname, ""), kind, self._live.constraints(pname), read_only=True)
+            frozen.type = current.type  # set_descriptor keeps the type declare_parameter inferred
+            self._node.set_descriptor(pname, frozen)
 
     def _check_unknown_parameters(self) -> None:
         if self._params_checked:
