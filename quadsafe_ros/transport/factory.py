@@ -7,6 +7,7 @@ import ``interface``/``guards``, never this module, so there is no import circle
 
 from __future__ import annotations
 
+import gc
 import inspect
 import os
 import sys
@@ -170,4 +171,8 @@ def run_node(
             if on_exit is not None:
                 on_exit(obj)
             node.shutdown()
+    # The process is about to exit: the collector's passes over every object while the
+    # interpreter tears down its modules (cvxpy, scipy: ~1500) took 0.5-1.5 s of the 1 s a
+    # node has to stop in; frozen objects are still freed, just not traversed again.
+    gc.freeze()
     return code
