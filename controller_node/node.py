@@ -35,6 +35,8 @@ no command at all (a simulator then holds the vehicle; a real one stays on the g
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import sys
 from collections.abc import Sequence
@@ -59,6 +61,15 @@ __all__ = ["ControllerNode", "main"]
 # Motor frame of the commands: the Crazyflie's own body frame (x forward, arms at 45 deg),
 # the frame mocap reports the vehicle's attitude in (motor_mixing, "x").
 MIXING_FRAME: Literal["x"] = "x"
+# Parameters the controller applies while it runs (SupervisorParams fields of the same name).
+LIVE_SUPERVISOR_PARAMETERS = (
+    "pose_timeout_s",
+    "arm_hold_s",
+    "arm_timeout_s",
+    "failsafe_on_violation",
+    "failsafe_thrust_ratio",
+    "failsafe_descent_s",
+)
 
 
 class ControllerNode:
@@ -131,6 +142,8 @@ class ControllerNode:
             )
         )
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
+        for name in LIVE_SUPERVISOR_PARAMETERS:  # `ros2 param set` applies these; the rest are read-only
+            param.live(name, functools.partial(self._retune_supervisor, name))
         self.estimator = VelocityEstimator(est)
         self.trajectory: messages.TrajectoryCommand | None = None
         self._hover: FlatOutput | None = None
@@ -312,6 +325,10 @@ class ControllerNode:
         hover = self.vehicle.mass * self.vehicle.gravity
         self._publish_command(t, self.supervisor.failsafe_thrust(t, hover), np.zeros(3))
         self._publish_status(t, None)
+
+    def _retune_supervisor(self, name: str, value: Any) -> None:
+        """A supervisor parameter set while running: SupervisorParams checks it, the next event uses it."""
+        self.supervisor.config = dataclasses.replace(self.supervisor.config, **{name: value})
 
     def publish_stop(self) -> None:
         """Motors off (all four PWM 0), reported as FAILSAFE: the last command before the node exits.

@@ -45,6 +45,7 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
+from quadsafe_ros.values import finite_number
 
 __all__ = ["MonitorNode", "main"]
 
@@ -105,6 +106,7 @@ class MonitorNode:
             node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA.with_depth(100))
         node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
         node.create_subscription(messages.TRACKING_STATUS, "controller_status", self.on_controller_status, qos.DEFAULT)
+        param.live("violation_tolerance", self._retune_tolerance)  # the other parameters are read-only
         node.logger.info(f"monitor up: scenario {self.scenario.name}, state from '{self.pose_source}'")
 
     # ------------------------------------------------------------------ inputs
@@ -253,6 +255,12 @@ class MonitorNode:
                 f"not enforced, L_p still holds): {text}"
             )
             self._last_tv_log = now
+
+    def _retune_tolerance(self, value: float) -> None:
+        """``violation_tolerance`` set while running: checked as BoundCheck checks it, used from the next sample on."""
+        self.tolerance = finite_number("violation_tolerance", value, nonneg=True)
+        if self.check is not None:
+            self.check.tolerance = self.tolerance
 
     def log_totals(self) -> None:
         """At exit: what was checked, for the record (and the SIL test's count check)."""
