@@ -6,14 +6,22 @@ mocap_bridge instead (wall-clock time). Both publish the same ``pose`` and ``odo
 topics, so the planner, controller and monitor do not change. Everything runs in the
 vehicle's ``namespace`` (topics /cf1/pose, /cf1/trajectory, ...; /clock stays global).
 
-Arguments: backend (sim|mocap), namespace (cf1), scenario (lab, seed_5m or a file),
-real_time_factor (sim only; 0 = as fast as possible), and one params file per node
-(defaults: this package's config/<node>.yaml).
+Arguments: backend (sim|mocap), namespace (cf1), one params file per node (defaults:
+this package's config/<node>.yaml), and three that override the params files only when
+given: scenario (lab, seed_5m or a file; planner, controller, monitor, crazyflie_link),
+uri (crazyflie_link) and real_time_factor (sim; 0 = as fast as possible). Left out, each
+node keeps its params file's value (else its own default: scenario lab, uri
+radio://0/80/2M/E7E7E7E7E7, real_time_factor 1.0): the ``uri`` in a lab's params file
+is not replaced by a default radio address. ``use_sim_time`` follows the backend.
+
+The nodes are made by an OpaqueFunction, where the launch arguments are known, so that
+an argument left out adds nothing after the params file (a launch_ros parameter
+dictionary cannot leave out a key by substitution).
 """
 
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import EqualsSubstitution, LaunchConfiguration, PathJoinSubstitution
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.launch_context import LaunchContext
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
@@ -22,16 +30,96 @@ from launch import LaunchDescription
 
 PACKAGE = "quadsafe_ros"
 NODES = ("planner", "sim", "controller", "monitor", "mocap_bridge", "crazyflie_link")
+# Launch arguments that override a params file only when given: (type, the nodes they go to).
+OVERRIDES: dict[str, tuple[type, tuple[str, ...]]] = {
+    "scenario": (str, ("planner", "controller", "monitor", "crazyflie_link")),
+    "uri": (str, ("crazyflie_link",)),
+    "real_time_factor": (float, ("sim",)),
+}
+
+
+def node_parameters(context: LaunchContext, name: str) -> list:
+    """The ``parameters`` of node ``name``: its params file, then only the launch arguments given."""
+    backend = LaunchConfiguration("backend").perform(context)
+    extra: dict[str, object] = {}
+    if name != "sim":  # the sim publishes /clock on wall time
+        extra["use_sim_time"] = backend == "sim"
+    for argument, (kind, nodes) in OVERRIDES.items():
+        value = LaunchConfiguration(argument).perform(context)
+        if name in nodes and value != "":
+            extra[argument] = ParameterValue(value, value_type=kind)
+    params: list = [LaunchConfiguration(f"{name}_params")]
+    if extra:
+        params.append(extra)
+    return params
+
+
+def _nodes(context: LaunchContext) -> list[Node]:
+    backend = LaunchConfiguration("backend").perform(context)
+    namespace = LaunchConfiguration("namespace")
+    nodes = [
+        Node(
+            package=PACKAGE,
+            executable="planner_node",
+            name="planner",
+            namespace=namespace,
+            parameters=node_parameters(context, "planner"),
+            output="screen",
+        ),
+    ]
+    if backend == "sim":
+        nodes.append(
+            Node(
+                package=PACKAGE,
+                executable="sim_node",
+                name="sim",
+                namespace=namespace,
+                parameters=node_parameters(context, "sim"),
+                output="screen",
+            )
+        )
+    else:
+        nodes += [
+            Node(
+                package=PACKAGE,
+                executable="mocap_bridge",
+                name="mocap_bridge",
+                namespace=namespace,
+                parameters=node_parameters(context, "mocap_bridge"),
+                output="screen",
+            ),
+            Node(
+                package=PACKAGE,
+                executable="crazyflie_link",
+                name="crazyflie_link",
+                namespace=namespace,
+                parameters=node_parameters(context, "crazyflie_link"),
+                output="screen",
+            ),
+        ]
+    nodes += [
+        Node(
+            package=PACKAGE,
+            executable="controller_node",
+            name="controller",
+            namespace=namespace,
+            parameters=node_parameters(context, "controller"),
+            output="screen",
+        ),
+        Node(
+            package=PACKAGE,
+            executable="monitor_node",
+            name="monitor",
+            namespace=namespace,
+            parameters=node_parameters(context, "monitor"),
+            output="screen",
+        ),
+    ]
+    return nodes
 
 
 def generate_launch_description() -> LaunchDescription:
-    backend = LaunchConfiguration("backend")
-    namespace = LaunchConfiguration("namespace")
-    scenario = LaunchConfiguration("scenario")
-    is_sim = EqualsSubstitution(backend, "sim")
-    use_sim_time = ParameterValue(is_sim, value_type=bool)
     config = PathJoinSubstitution([FindPackageShare(PACKAGE), "config"])
-
     arguments = [
         DeclareLaunchArgument(
             "backend",
@@ -41,17 +129,21 @@ def generate_launch_description() -> LaunchDescription:
         ),
         DeclareLaunchArgument("namespace", default_value="cf1", description="the vehicle's namespace"),
         DeclareLaunchArgument(
-            "scenario", default_value="lab", description="scenario file or shipped name (lab, seed_5m)"
+            "scenario",
+            default_value="",
+            description="scenario file or shipped name (lab, seed_5m); '' = each params file's (else lab)",
         ),
         DeclareLaunchArgument(
             "uri",
-            default_value="radio://0/80/2M/E7E7E7E7E7",
-            description="the Crazyflie's cflib URI (backend:=mocap: crazyflie_link sends the commands)",
+            default_value="",
+            description="the Crazyflie's cflib URI (backend:=mocap: crazyflie_link sends the commands); "
+            "'' = the crazyflie_link params file's (else radio://0/80/2M/E7E7E7E7E7)",
         ),
         DeclareLaunchArgument(
             "real_time_factor",
-            default_value="1.0",
-            description="sim seconds per wall second (backend:=sim; 0 = as fast as possible)",
+            default_value="",
+            description="sim seconds per wall second (backend:=sim; 0 = as fast as possible); "
+            "'' = the sim params file's (else 1.0)",
         ),
     ]
     for name in NODES:
@@ -62,64 +154,4 @@ def generate_launch_description() -> LaunchDescription:
                 description=f"params file of the {name} node",
             )
         )
-
-    def params(name: str, **extra: object) -> list:
-        return [LaunchConfiguration(f"{name}_params"), {"use_sim_time": use_sim_time, **extra}]
-
-    nodes = [
-        Node(
-            package=PACKAGE,
-            executable="planner_node",
-            name="planner",
-            namespace=namespace,
-            parameters=params("planner", scenario=scenario),
-            output="screen",
-        ),
-        Node(
-            package=PACKAGE,
-            executable="sim_node",
-            name="sim",
-            namespace=namespace,
-            parameters=[
-                LaunchConfiguration("sim_params"),
-                {"real_time_factor": ParameterValue(LaunchConfiguration("real_time_factor"), value_type=float)},
-            ],
-            condition=IfCondition(is_sim),
-            output="screen",
-        ),
-        Node(
-            package=PACKAGE,
-            executable="mocap_bridge",
-            name="mocap_bridge",
-            namespace=namespace,
-            parameters=params("mocap_bridge"),
-            condition=IfCondition(EqualsSubstitution(backend, "mocap")),
-            output="screen",
-        ),
-        Node(
-            package=PACKAGE,
-            executable="crazyflie_link",
-            name="crazyflie_link",
-            namespace=namespace,
-            parameters=params("crazyflie_link", scenario=scenario, uri=LaunchConfiguration("uri")),
-            condition=IfCondition(EqualsSubstitution(backend, "mocap")),
-            output="screen",
-        ),
-        Node(
-            package=PACKAGE,
-            executable="controller_node",
-            name="controller",
-            namespace=namespace,
-            parameters=params("controller", scenario=scenario),
-            output="screen",
-        ),
-        Node(
-            package=PACKAGE,
-            executable="monitor_node",
-            name="monitor",
-            namespace=namespace,
-            parameters=params("monitor", scenario=scenario),
-            output="screen",
-        ),
-    ]
-    return LaunchDescription(arguments + nodes)
+    return LaunchDescription([*arguments, OpaqueFunction(function=_nodes)])

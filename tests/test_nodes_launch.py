@@ -3,7 +3,9 @@
 ROS cannot be installed here, so this checks what can be checked without it: the launch
 files compile and name only executables that ros/quadsafe_ros/setup.py installs, every
 params file names only parameters its node declares (with the declared type), and the
-package metadata is what colcon and ``ros2 run`` need.
+package metadata is what colcon and ``ros2 run`` need. The parameters a launch gives each
+node are resolved with launch's own API in tests/test_launch_parameters.py, where launch
+is importable.
 """
 
 from __future__ import annotations
@@ -110,7 +112,7 @@ def test_the_launch_file_starts_only_installed_executables_with_their_params_fil
         assert n["package"] == "quadsafe_ros" and n["executable"] in scripts
         assert (CONFIG / f"{n['name']}.yaml").is_file()  # config/<node name>.yaml is its default params file
     text = (LAUNCH / "quadsafe.launch.py").read_text()
-    assert 'EqualsSubstitution(backend, "sim")' in text and 'EqualsSubstitution(backend, "mocap")' in text
+    assert 'if backend == "sim":' in text and "OpaqueFunction(function=_nodes)" in text
     for wrapper, backend in (("sil.launch.py", "sim"), ("hardware.launch.py", "mocap")):
         w = (LAUNCH / wrapper).read_text()
         assert '"quadsafe.launch.py"' in w and f'{{"backend": "{backend}"}}' in w
