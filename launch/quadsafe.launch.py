@@ -47,7 +47,7 @@ def node_parameters(context: LaunchContext, name: str) -> list:
     for argument, (kind, nodes) in OVERRIDES.items():
         value = LaunchConfiguration(argument).perform(context)
         if name in nodes and value != "":
-            extra[argument] = ParameterValue(value, value_type=kind)
+            extra[argument] = ParameterValue(LaunchConfiguration(argument), value_type=kind)
     params: list = [LaunchConfiguration(f"{name}_params")]
     if extra:
         params.append(extra)
