@@ -97,7 +97,7 @@ def _command_line(name: str, args: list[str], build: Callable[..., object]) -> i
     try:
         extra = parse_ros_args(args).remaining[1:]
     except ParameterError as exc:
-        print(f"{name}: cannot start: {exc}", file=sys.stderr)
+        print(f"[ERROR] [{name}]: cannot start: {exc}", file=sys.stderr)
         return 2
     if not extra:
         return None
