@@ -17,9 +17,11 @@ last command (the controller's stop) and exit 0. Two things make that hard:
 - the first SIGINT or SIGTERM raises KeyboardInterrupt in the main thread;
 - every later one is ignored (and counted in ``received``), as are all of them once
   ``begin_exit()`` has been called (the node stopped for another reason and is exiting);
-- leaving restores the handlers found on entry; nested use joins the outer one (the
-  first entry owns the handlers), and off the main thread it installs nothing (Python
-  delivers signals to the main thread only).
+- leaving restores the handlers found on entry, unless a signal came: the process is
+  then stopping, and both signals stay ignored until it has exited (a late one would
+  otherwise end it with status -2 during interpreter teardown); nested use joins the
+  outer one (the first entry owns the handlers), and off the main thread it installs
+  nothing (Python delivers signals to the main thread only).
 """
 
 from __future__ import annotations
@@ -62,7 +64,10 @@ class StopSignals:
         if not self._owner:
             return
         for sig, previous in self._previous.items():
-            signal.signal(sig, previous)  # type: ignore[arg-type]
+            # Stopped by a signal, the process is about to exit: a late one (the second SIGINT
+            # of a Ctrl-C in ros2 launch, or launch's SIGTERM) must not kill it with -2 or
+            # raise during interpreter teardown. Otherwise the handlers found are restored.
+            signal.signal(sig, signal.SIG_IGN if self.received else previous)  # type: ignore[arg-type]
         self._owner = False
         _active = None
 
