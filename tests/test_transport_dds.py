@@ -438,4 +438,4 @@ def test_spin_returns_cleanly_on_sigterm(spawn) -> None:
     node.proc.send_signal(signal.SIGTERM)
     assert node.finish(60) == 0
     stopped = node.wait_event("stopped")
-    assert stopped["ticks"] >= 3 and stopped["ok"] is False
+    assert stopped["ticks"] >= 3 and stopped["ok"] is True  # still usable: a last message may go out

@@ -464,7 +464,7 @@ class DdsNode:
     # ------------------------------------------------------------------ executor
 
     def ok(self) -> bool:
-        return not self._shutdown and not self._interrupted
+        return not self._shutdown
 
     def _check_alive(self) -> None:
         if self._shutdown:
@@ -513,8 +513,9 @@ class DdsNode:
     def spin(self) -> None:
         """Run callbacks and timers until shutdown(), SIGINT or SIGTERM; then return.
 
-        After a signal the node is still usable (the caller may publish a last command,
-        then shutdown()), as on rclpy; after shutdown() it has left the graph.
+        After a signal the node is still usable (``ok()`` stays true until ``shutdown()``:
+        the caller may publish a last command), as on rclpy; after shutdown() it has left
+        the graph.
         """
         self._spinning = True
         try:

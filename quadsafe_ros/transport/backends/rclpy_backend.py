@@ -325,20 +325,24 @@ class RclpyNode:
     def ok(self) -> bool:
         import rclpy
 
-        return not self._shutdown and not self._interrupted and rclpy.ok()
+        return not self._shutdown and rclpy.ok()
 
     def spin_once(self, timeout_s: float = 0.1) -> None:
         self._check_unknown_parameters()
         self._executor.spin_once(timeout_sec=max(0.0, timeout_s))
 
     def spin(self) -> None:
-        """Run callbacks until shutdown(), SIGINT or SIGTERM; then return with the node still usable."""
+        """Run callbacks until shutdown(), SIGINT or SIGTERM; then return.
+
+        After a signal the node is still usable (``ok()`` stays true until ``shutdown()``):
+        the caller may publish a last command, as on the DDS backend.
+        """
         from rclpy.executors import ExternalShutdownException
 
         self._check_unknown_parameters()
         try:
             with StopSignals():
-                while self.ok():
+                while self.ok() and not self._interrupted:
                     self._executor.spin_once(timeout_sec=_MAX_WAIT_S)
         except (KeyboardInterrupt, ExternalShutdownException):
             # The node stays usable: the caller may publish a last command, then shutdown().
