@@ -13,12 +13,18 @@ interface.py, the Protocols nodes program against:
     Publisher*                       publish (refuses non-finite), subscription count, acks
     Subscription*                    publisher count
     Timer*                           cancel
-    Node*                            parameters, endpoints, messages, time, spin, shutdown
+    Node*                            parameters (declare with constraints, set, apply_live),
+                                     endpoints, messages, time, spin, shutdown
 factory.py, the only module that imports the backends (lazily):
     create_node*                     a node on rclpy or DDS ("auto", QUADSAFE_TRANSPORT)
-    run_node*                        a node process's life: build, spin, on_exit, exit status
+    run_node*                        a node process's life: --help, build, spin, on_exit,
+                                     exit status; the one stop path of both backends
+    node_usage                       a node's --help text
     rclpy_available*                 rclpy importable (a sourced ROS 2 environment)
     BackendName*                     "auto" | "rclpy" | "dds"
+stopping.py:
+    StopSignals                      the first SIGINT/SIGTERM raises KeyboardInterrupt, later
+                                     ones are ignored (Ctrl-C of ros2 launch sends two)
 guards.py, the behaviour both backends share:
     finite_check*                    path of the first NaN/Inf float in a message, or None
     DropLog*                         rate-limited "dropped message on <topic>" warnings
@@ -30,8 +36,12 @@ qos.py* (the module is re-exported: ``qos.LATCHED``):
     DEFAULT, SENSOR_DATA             rclpy's default and sensor-data profiles
     LATCHED, CLOCK                   transient-local depth 1; rclpy's /clock subscription
 parameter_reader.py:
-    ParameterReader*                 declare a node's parameters with validation
+    ParameterReader*                 declare a node's parameters with validation; .live()
     default_child_frame*             the vehicle's frame name from the namespace
+parameter_rules.py, the parameter behaviour both backends share:
+    ParameterConstraints             choices, range, length: problem(), text(), numeric_range()
+    LiveParameters                   per node: rules, live appliers, read-only once spinning
+    plain_value                      rclpy's array.array values as lists
 domain.py:
     domain_id_from_env*              ROS_DOMAIN_ID, validated (0..232)
 names.py:
@@ -47,6 +57,7 @@ clock.py:
 params.py, ``--ros-args`` and parameter files parsed as rcl does:
     parse_ros_args, RosArgs          the command line
     ParameterStore                   declared parameters and their overrides
+    ParameterRejectedError           a value breaks its constraints (a ParameterError)
     load_params_file                 a ROS parameter YAML file
     param_type, parse_param_value    rcl's typing of values
     remove_ros_args                  argv without its ROS section
