@@ -204,7 +204,7 @@ class LiveParameters:
             try:
                 entry.apply(value)
             except QuadsafeError as exc:
-                self._logger.warning(f"refused parameter '{name}' = {value!r}: {exc}")
+                self._logger.warning(f"refused parameter change: {name}: {exc}")
                 return f"{name}: {exc}"
             self._logger.info(f"parameter '{name}' set to {value!r} (applied live)")
         return None

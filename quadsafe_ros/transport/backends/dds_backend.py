@@ -378,10 +378,13 @@ class DdsNode:
         if not self._params.has(name):
             return f"{name}: not declared"
         value = plain_value(value)
-        problem = self._live.check(name, value) or self._live.apply([(name, value)])
+        problem = self._live.check(name, value)
         if problem is not None:
             if self._live.frozen:
-                self.logger.warning(f"refused parameter '{name}' = {value!r}: {problem}")
+                self.logger.warning(f"refused parameter change: {problem}")
+            return problem
+        problem = self._live.apply([(name, value)])  # logs a refusal itself
+        if problem is not None:
             return problem
         self._params.set(name, value)
         return None

@@ -259,7 +259,7 @@ class RclpyNode:
             problem = self._live.check(pname, value)
             if problem is not None:
                 if self._live.frozen:
-                    self.logger.warning(f"refused parameter '{pname}' = {plain_value(value)!r}: {problem}")
+                    self.logger.warning(f"refused parameter change: {problem}")
                 return SetParametersResult(successful=False, reason=problem)
         problem = self._live.apply(changes)
         if problem is not None:
