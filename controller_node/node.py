@@ -51,6 +51,8 @@ no command at all (a simulator then holds the vehicle; a real one stays on the g
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import sys
 from collections.abc import Sequence
 from typing import Any, Literal
@@ -87,6 +89,15 @@ SETPOINT_TIME_TOL = 1e-6
 """s: stamps of ROS time (about 1.8e9 s) carry float64 steps of 2.4e-7 s."""
 ARM_TIMEOUT_S = 60.0
 """Default arm_timeout_s: a real vehicle first flies the approach to p_d(0) (crazyflie_link)."""
+# Parameters the controller applies while it runs (SupervisorParams fields of the same name).
+LIVE_SUPERVISOR_PARAMETERS = (
+    "pose_timeout_s",
+    "arm_hold_s",
+    "arm_timeout_s",
+    "failsafe_on_violation",
+    "failsafe_thrust_ratio",
+    "failsafe_descent_s",
+)
 
 
 class ControllerNode:
@@ -191,6 +202,8 @@ class ControllerNode:
             )
         )
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
+        for name in LIVE_SUPERVISOR_PARAMETERS:  # `ros2 param set` applies these; the rest are read-only
+            param.live(name, functools.partial(self._retune_supervisor, name))
         self.estimator = VelocityEstimator(est)
         self.trajectory: messages.TrajectoryCommand | None = None
         self._hover: FlatOutput | None = None
@@ -458,6 +471,10 @@ class ControllerNode:
         if self.onboard:
             self._publish_setpoint(t, self._failsafe_setpoint(t))
         self._publish_status(t, None)
+
+    def _retune_supervisor(self, name: str, value: Any) -> None:
+        """A supervisor parameter set while running: SupervisorParams checks it, the next event uses it."""
+        self.supervisor.config = dataclasses.replace(self.supervisor.config, **{name: value})
 
     def publish_stop(self) -> None:
         """Motors off (all four PWM 0), reported as FAILSAFE: the last command before the node exits.
