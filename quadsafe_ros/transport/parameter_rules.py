@@ -23,13 +23,18 @@ import array
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.transport.params import ParameterRejectedError, param_type
 
-if TYPE_CHECKING:
-    from quadsafe_ros.transport.interface import Logger
+
+class _Log(Protocol):
+    """What the live-parameter rules log through (a node's logger; interface.Logger has these)."""
+
+    def info(self, msg: str) -> None: ...
+    def warning(self, msg: str) -> None: ...
+
 
 __all__ = ["LiveParameters", "ParameterConstraints", "ParameterRejectedError", "plain_value"]
 
@@ -131,7 +136,7 @@ class _Entry:
 class LiveParameters:
     """One node's parameter rules, and which parameters it applies live (see the module docstring)."""
 
-    def __init__(self, fqn: str, logger: Logger) -> None:
+    def __init__(self, fqn: str, logger: _Log) -> None:
         self.fqn = fqn
         self._logger = logger
         self._entries: dict[str, _Entry] = {}
