@@ -3,7 +3,8 @@
 It runs through ``run_node`` like every real node. ``idle`` has no timer, subscription or
 traffic (rclpy.spin would block in rcl_wait forever); ``busy`` burns 30 ms of Python in a
 10 ms timer (always behind: a callback is running whenever a signal comes); ``sleepy``
-blocks 50 ms per callback in C (time.sleep). ``on_exit`` publishes a last message on
+blocks 50 ms per callback in C (time.sleep); ``pairs`` publishes message n on ``first``,
+burns 20 ms, then message n on ``second`` (a signal must not cut a pair). ``on_exit`` publishes a last message on
 ``last_words`` and waits for its acknowledgement, as the controller's stop command does,
 then prints ``on_exit done``.
 """
@@ -19,6 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from quadsafe_ros.transport import Node, messages, qos, run_node
 
+PAIRS_QOS = qos.DEFAULT.with_depth(1000)  # reliable and deep: the test's reader loses nothing
+
 
 class SignalNode:
     def __init__(self, node: Node, mode: str) -> None:
@@ -29,6 +32,10 @@ class SignalNode:
             node.create_timer(0.01, self.burn)
         elif mode == "sleepy":
             node.create_timer(0.01, self.sleep)
+        elif mode == "pairs":
+            self.first = node.create_publisher(messages.TRACKING_STATUS, "first", PAIRS_QOS)
+            self.second = node.create_publisher(messages.TRACKING_STATUS, "second", PAIRS_QOS)
+            node.create_timer(0.01, self.pair)
         print(f"signal_node {mode} up", file=sys.stderr, flush=True)
 
     def burn(self) -> None:
@@ -38,6 +45,21 @@ class SignalNode:
         self.ticks += 1
         if self.ticks == 3:
             print("signal_node spinning", file=sys.stderr, flush=True)
+
+    def pair(self) -> None:
+        self.ticks += 1
+        self.first.publish(self._msg(self.ticks))
+        end = time.monotonic() + 0.02
+        while time.monotonic() < end:
+            pass
+        self.second.publish(self._msg(self.ticks))
+        if self.ticks == 3:
+            print("signal_node spinning", file=sys.stderr, flush=True)
+
+    def _msg(self, n: int) -> Any:
+        return messages.tracking_status_msg(
+            self.node, self.node.now(), frame_id="world", state=0, detail="pair", trajectory_time=float(n)
+        )
 
     def sleep(self) -> None:
         time.sleep(0.05)

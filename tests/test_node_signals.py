@@ -86,6 +86,29 @@ def test_the_second_sigint_of_a_ctrl_c_in_ros2_launch_changes_nothing(env: dict[
         proc.kill()
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_never_cuts_a_callback_in_two(env: dict[str, str], sig: int) -> None:
+    """The callback that runs when the signal comes finishes (the controller's thrust/torque and PWM
+    commands, the sim's /clock tick and its pose, go out together): the last pair is whole."""
+    from signal_node import PAIRS_QOS
+
+    probe = create_node("probe", argv=["probe", "--ros-args", "-r", f"__ns:={NS}"])
+    got: dict[str, list[float]] = {"first": [], "second": []}
+    for topic in got:
+        probe.create_subscription(
+            messages.TRACKING_STATUS, topic, lambda m, t=topic: got[t].append(m.trajectory_time), PAIRS_QOS
+        )
+    proc = signal_node(env, "pairs")
+    try:
+        assert spin([probe], lambda: len(got["second"]) >= 5, timeout=60), proc.output
+        stops_cleanly(proc, sig)
+        spin([probe], None, timeout=1.0)  # what was sent before the exit arrives
+    finally:
+        proc.kill()
+        probe.shutdown()
+    assert got["first"] and got["first"] == got["second"], (got["first"][-3:], got["second"][-3:])
+
+
 def test_a_signal_while_the_node_is_starting_ends_it_quietly(env: dict[str, str]) -> None:
     """The planner plans while it is built (seconds of cvxpy): a Ctrl-C then must not print a traceback."""
     proc = NodeProcess(node_command("planner", "-r", f"__ns:={NS}", "-p", "scenario:=lab"), env)

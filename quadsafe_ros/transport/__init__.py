@@ -23,7 +23,8 @@ factory.py, the only module that imports the backends (lazily):
     rclpy_available*                 rclpy importable (a sourced ROS 2 environment)
     BackendName*                     "auto" | "rclpy" | "dds"
 stopping.py:
-    StopSignals                      the first SIGINT/SIGTERM raises KeyboardInterrupt, later
+    StopSignals                      the first SIGINT/SIGTERM stops spin() after the running
+                                     callback (or a start with KeyboardInterrupt), later
                                      ones are ignored (Ctrl-C of ros2 launch sends two)
 guards.py, the behaviour both backends share:
     finite_check*                    path of the first NaN/Inf float in a message, or None

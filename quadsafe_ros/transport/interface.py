@@ -17,9 +17,10 @@ Both backends share the behaviour promised here (implemented once in ``guards.py
   constraints (a start-up override that breaks them is refused and the parameter holds
   its default), read-only once the node spins unless the node registered an applier
   (``apply_live``), and a new value that breaks them is refused with the reason;
-- ``spin()`` returns within 0.2 s of SIGINT or SIGTERM (``stopping.py``) with the node
-  still usable, so that the caller can publish a last command before ``shutdown()``;
-  later signals are ignored until the process ends.
+- ``spin()`` returns within 0.2 s of SIGINT or SIGTERM (``stopping.py``), once the
+  callback that runs has finished (a signal never cuts a callback's outputs in two),
+  with the node still usable, so that the caller can publish a last command before
+  ``shutdown()``; later signals are ignored until the process ends.
 """
 
 from __future__ import annotations

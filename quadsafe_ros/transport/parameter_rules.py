@@ -23,17 +23,19 @@ import array
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.transport.params import ParameterRejectedError, param_type
 
-if TYPE_CHECKING:
-    from quadsafe_ros.transport.interface import Logger
-
 __all__ = ["LiveParameters", "ParameterConstraints", "ParameterRejectedError", "plain_value"]
 
 _INT64 = (-(2**63), 2**63 - 1)
+
+
+class _Log(Protocol):  # interface.Logger's two levels used here (interface.py imports this module)
+    def info(self, msg: str) -> None: ...
+    def warning(self, msg: str) -> None: ...
 
 
 def plain_value(value: Any) -> Any:
@@ -131,7 +133,7 @@ class _Entry:
 class LiveParameters:
     """One node's parameter rules, and which parameters it applies live (see the module docstring)."""
 
-    def __init__(self, fqn: str, logger: Logger) -> None:
+    def __init__(self, fqn: str, logger: _Log) -> None:
         self.fqn = fqn
         self._logger = logger
         self._entries: dict[str, _Entry] = {}

@@ -277,7 +277,7 @@ class _DdsSubscription:
                 self.received += 1
                 ran += 1
                 self._deliver(msg)
-            if self._node._shutdown:
+            if self._node._halted():
                 return ran
 
 
@@ -319,7 +319,7 @@ class DdsNode:
         )
         self._clock = RosClock(bool(use_sim_time))
         self._shutdown = False
-        self._interrupted = False
+        self._stop: StopSignals | None = None
         self._spinning = False
         self._left = False
         self._params_checked = False
@@ -458,7 +458,7 @@ class DdsNode:
         now = self._clock.timer_now_ns()
         fired = 0
         for timer in list(self._timers):
-            if self._shutdown:
+            if self._halted():
                 break
             fired += timer.run_if_due(now)
         self._timers = [t for t in self._timers if not t.cancelled]
@@ -499,14 +499,14 @@ class DdsNode:
         while True:
             budget = self._wait_budget(deadline - time.monotonic())
             triggered = self._waitset.wait(duration(seconds=budget)) if budget > 0 else 1
-            if self._shutdown:
+            if self._halted():
                 return
             ran = 0
             if triggered:
                 self._guard.take()
                 for sub in list(self._subscriptions):
                     ran += sub.dispatch(one_at_a_time=sub is getattr(self, "_clock_sub", None))
-                    if self._shutdown:
+                    if self._halted():
                         return
             if not self._clock.use_sim_time:
                 ran += self._run_timers()
@@ -516,22 +516,30 @@ class DdsNode:
     def spin(self) -> None:
         """Run callbacks and timers until shutdown(), SIGINT or SIGTERM; then return.
 
-        After a signal the node is still usable (``ok()`` stays true until ``shutdown()``:
-        the caller may publish a last command), as on rclpy; after shutdown() it has left
+        A signal lets the callback that runs finish and starts no other (stopping.py).
+        After it the node is still usable (``ok()`` stays true until ``shutdown()``: the
+        caller may publish a last command), as on rclpy; after shutdown() it has left
         the graph.
         """
         self._spinning = True
         try:
-            with StopSignals():
-                while not self._shutdown and not self._interrupted:
+            with StopSignals() as stop, stop.spinning():
+                self._stop = stop
+                while not self._shutdown and not stop.requested:
                     self.spin_once(_MAX_WAIT_S)
-        except KeyboardInterrupt:
-            self._interrupted = True
+                if stop.requested and not self._shutdown:
+                    self.logger.info("interrupted, shutting down")
+        except KeyboardInterrupt:  # off the main thread Ctrl-C is the main thread's, raised here
             self.logger.info("interrupted, shutting down")
         finally:
+            self._stop = None
             self._spinning = False
             if self._shutdown:
                 self._leave()
+
+    def _halted(self) -> bool:
+        """Stop dispatching: shut down, or a signal asked spin() to return."""
+        return self._shutdown or (self._stop is not None and self._stop.requested)
 
     def shutdown(self) -> None:
         """Stop spinning, leave the graph and release the endpoints (idempotent, signal-safe)."""

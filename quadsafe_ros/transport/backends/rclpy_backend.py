@@ -183,7 +183,6 @@ class RclpyNode:
         self._drops = DropLog(self.logger)
         self._params_checked = False
         self._shutdown = False
-        self._interrupted = False
         self._live = LiveParameters(self.fully_qualified_name, self.logger)
         self._descriptions: dict[str, str] = {}
         self._node.add_on_set_parameters_callback(self._on_set_parameters)
@@ -334,19 +333,21 @@ class RclpyNode:
     def spin(self) -> None:
         """Run callbacks until shutdown(), SIGINT or SIGTERM; then return.
 
-        After a signal the node is still usable (``ok()`` stays true until ``shutdown()``):
+        A signal lets the callback that runs finish and starts no other (stopping.py).
+        After it the node is still usable (``ok()`` stays true until ``shutdown()``):
         the caller may publish a last command, as on the DDS backend.
         """
         from rclpy.executors import ExternalShutdownException
 
         self._check_unknown_parameters()
         try:
-            with StopSignals():
-                while self.ok() and not self._interrupted:
+            with StopSignals() as stop, stop.spinning():
+                while self.ok() and not stop.requested:
                     self._executor.spin_once(timeout_sec=_MAX_WAIT_S)
+                if stop.requested:
+                    self.logger.info("interrupted, shutting down")
         except (KeyboardInterrupt, ExternalShutdownException):
-            # The node stays usable: the caller may publish a last command, then shutdown().
-            self._interrupted = True
+            # Off the main thread Ctrl-C is the main thread's; or the context was shut down.
             self.logger.info("interrupted, shutting down")
 
     def shutdown(self) -> None:
