@@ -28,17 +28,14 @@ from typing import Any, Protocol
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.transport.params import ParameterRejectedError, param_type
 
-
-class _Log(Protocol):
-    """What the live-parameter rules log through (a node's logger; interface.Logger has these)."""
-
-    def info(self, msg: str) -> None: ...
-    def warning(self, msg: str) -> None: ...
-
-
 __all__ = ["LiveParameters", "ParameterConstraints", "ParameterRejectedError", "plain_value"]
 
 _INT64 = (-(2**63), 2**63 - 1)
+
+
+class _Log(Protocol):  # interface.Logger's two levels used here (interface.py imports this module)
+    def info(self, msg: str) -> None: ...
+    def warning(self, msg: str) -> None: ...
 
 
 def plain_value(value: Any) -> Any:
