@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -37,19 +38,44 @@ ENV_KEYS = ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT")
 NS = f"/cf{os.getpid()}"
 
 
+# Domains whose lock this process keeps until it exits (see in_process_domain).
+_KEPT_DOMAINS = contextlib.ExitStack()
+
+
+def _participants_alive() -> bool:
+    from cyclonedds.core import Entity
+    from cyclonedds.domain import DomainParticipant
+
+    gc.collect()
+    # A participant's wrapper may outlive its deletion; only registered entities still speak.
+    return any(isinstance(e, DomainParticipant) for e in list(Entity._entities.values()))
+
+
 @contextlib.contextmanager
 def in_process_domain() -> Iterator[dict[str, str]]:
-    with dds_domain() as env:
-        old = {k: os.environ.get(k) for k in ENV_KEYS}
-        os.environ.update({k: env[k] for k in ENV_KEYS})
-        try:
-            yield env
-        finally:
-            for k, v in old.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+    """A private domain for DdsNodes made in this process.
+
+    A participant is freed when Python collects it, which may be after the test that made it.
+    Releasing the domain's lock while one still speaks let a concurrent test run claim the
+    domain and see our topics, so the lock is released only once no participant is alive;
+    otherwise it is kept until this process exits (its descriptor closes then).
+    """
+    stack = contextlib.ExitStack()
+    env = stack.enter_context(dds_domain())
+    old = {k: os.environ.get(k) for k in ENV_KEYS}
+    os.environ.update({k: env[k] for k in ENV_KEYS})
+    try:
+        yield env
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if _participants_alive():
+            _KEPT_DOMAINS.push(stack.pop_all())
+        else:
+            stack.close()
 
 
 def make_node(name: str, *ros_args: str, namespace: str = NS) -> Any:

@@ -175,6 +175,24 @@ class _Context:
         if node in self.nodes:
             self.nodes.remove(node)
             self.publish_graph()
+        if not self.nodes:
+            self._close()
+
+    def _close(self) -> None:
+        """Leave the domain once the process's last node has left it.
+
+        Not left to garbage collection: cyclonedds keeps an entity alive while anything refers
+        to it, and a participant that lingers keeps announcing a dead node's endpoints to the
+        graph (a test run that claims the domain next would see a foreign graph). Deleting the
+        participant deletes its topics, readers and writers with it; a later node on this
+        domain gets a new context.
+        """
+        with type(self)._lock:
+            if type(self)._instances.get(self.domain_id) is self:
+                del type(self)._instances[self.domain_id]
+        self._topics.clear()
+        with contextlib.suppress(Exception):
+            self.participant.__del__()
 
 
 def _raw_take(reader: Any, mask: int, n: int) -> list[tuple[bytes, Any]]:
