@@ -9,7 +9,7 @@ written reliable keep-last 10 (any reader matches).
 
 Sources (``source``), each a :class:`PoseSource` delivering :class:`RawPose` samples:
 
-- ``named_pose_array``: a relay of motion_capture_tracking's ``/poses``
+- ``named_pose_array`` (``named_pose_array_v2`` for newer releases' NamedPoseArrayV2): a relay of motion_capture_tracking's ``/poses``
   (motion_capture_tracking_interfaces/NamedPoseArray, sensor-data QoS); the body is picked
   by ``body_name``;
 - ``pose_stamped``: a relay of a PoseStamped topic such as vrpn_mocap's
@@ -22,9 +22,15 @@ in :data:`SOURCES`. ``start`` receives the node (for its subscriptions and timer
 socket source polls non-blocking from a node timer, so every callback runs in the node's
 thread) and ``deliver``/``reject`` callbacks.
 
+Frames: a source's poses are in the frame their messages name (motion_capture_tracking
+says ``mocap`` or ``world``): ``source_frame_id`` ('' = the first pose's) is the only one
+accepted, and ``world_from_source_translation``/``_rotation`` place it in ``frame_id``.
+
 Rejected and counted (``counts``; logged, and summarised every ``stats_period_s``), by the
 core's :class:`~quadsafe_ros.control.pose_filter.PoseFilter` which this node wires:
-frames without the body (``untracked``), poses of other bodies (``other_body``), NaN/Inf
+frames without the body (``untracked``), poses of other bodies (``other_body``), poses in
+another frame (``wrong_frame``), a body seen as a single marker (``position_only``: a NaN
+orientation; the frame's other bodies are unaffected), NaN/Inf
 (``non_finite``), non-unit quaternions (``non_unit_quaternion``), out-of-order or repeated
 stamps (``out_of_order``), and jumps faster than ``max_speed`` (``teleport``; after
 ``reacquire_after_s`` without an accepted pose the next one is accepted as a re-acquired
@@ -40,7 +46,14 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from mocap_bridge.sources import NAMED_POSE_ARRAY, NamedPoseArraySource, PoseSource, PoseStampedSource, RawPose
+from mocap_bridge.sources import (
+    NAMED_POSE_ARRAY,
+    NAMED_POSE_ARRAY_V2,
+    NamedPoseArraySource,
+    PoseSource,
+    PoseStampedSource,
+    RawPose,
+)
 from quadsafe_ros.control.pose_filter import REJECT_REASONS, PoseFilter, PoseFilterParams, RejectedPose
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.model.state import QuadState
@@ -68,6 +81,7 @@ def _natnet_source(topic: str, body: str) -> PoseSource:
 
 SOURCES: dict[str, tuple[Callable[[str, str], PoseSource], str]] = {
     "named_pose_array": (NamedPoseArraySource, "/poses"),
+    "named_pose_array_v2": (lambda topic, body: NamedPoseArraySource(topic, body, NAMED_POSE_ARRAY_V2), "/poses"),
     "pose_stamped": (PoseStampedSource, "/vrpn_mocap/{body}/pose"),
     "natnet": (_natnet_source, ""),
 }
@@ -86,6 +100,17 @@ class MocapBridge:
         topic: str = param("topic", "", "source topic ('' = the source's default)")
         body: str = param("body_name", "", "rigid body name ('' = the namespace's last token)")
         self.frame_id: str = param("frame_id", "world", "world frame (ENU) of the output")
+        source_frame: str = param(
+            "source_frame_id",
+            "",
+            "frame_id the source's poses must carry ('' = the first pose's, then only that one)",
+        )
+        offset: list[float] = param(
+            "world_from_source_translation", [0.0, 0.0, 0.0], "world <- source translation [m]", length=3
+        )
+        rotation: list[float] = param(
+            "world_from_source_rotation", [0.0, 0.0, 0.0, 1.0], "world <- source rotation (x, y, z, w)", length=4
+        )
         child: str = param("child_frame_id", "", "body frame of the output ('' = body_name)")
         self.up_axis: str = param(
             "up_axis", "z_up", "the source's world: 'z_up' (ENU) or 'y_up' (Motive's default)", choices=("z_up", "y_up")
@@ -135,6 +160,9 @@ class MocapBridge:
                 reacquire_after=self.reacquire_after,
                 quaternion_tol=self.quat_tol,
                 up_axis=self.up_axis,
+                source_frame=source_frame,
+                world_from_source_translation=(offset[0], offset[1], offset[2]),
+                world_from_source_rotation=(rotation[0], rotation[1], rotation[2], rotation[3]),
             )
         )
         self.counts = {"accepted": 0, **dict.fromkeys(REJECT_REASONS, 0)}
@@ -159,7 +187,13 @@ class MocapBridge:
 
     def on_raw(self, raw: RawPose) -> None:
         t = self.node.now() if self.stamp_source == "receipt" else raw.t
-        verdict = self.filter.judge(t, raw.p, raw.q, raw.body)
+        known = self.filter.frame
+        verdict = self.filter.judge(t, raw.p, raw.q, raw.body, raw.frame)
+        if not known and self.filter.frame:
+            self.node.logger.info(
+                f"poses arrive in frame {self.filter.frame!r}; published in {self.frame_id!r} "
+                "(world <- source by world_from_source_translation/rotation)"
+            )
         if isinstance(verdict, RejectedPose):
             self.reject(verdict.reason, verdict.detail)
             return

@@ -13,6 +13,7 @@ import math
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -35,8 +36,19 @@ def type_of(path: Path) -> str:
     return f"{pkg}/msg/{name}"
 
 
+def _yaml_floats(value: Any) -> Any:
+    """rosidl's YAML prints non-finite floats bare (``nan``, ``inf``), which YAML reads as strings."""
+    if isinstance(value, dict):
+        return {k: _yaml_floats(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_yaml_floats(v) for v in value]
+    if isinstance(value, str) and value in ("nan", "inf", "-inf"):
+        return float(value)
+    return value
+
+
 def golden_values(path: Path) -> dict:
-    return yaml.safe_load(path.with_suffix(".yaml").read_text())
+    return _yaml_floats(yaml.safe_load(path.with_suffix(".yaml").read_text()))
 
 
 def assert_values_equal(ours: object, theirs: object, where: str = "") -> None:
@@ -330,7 +342,8 @@ def test_vendored_crazyswarm2_subset_is_the_shared_copy() -> None:
 
 @pytest.mark.parametrize("path", THIRD_PARTY_GOLDEN, ids=lambda p: p.stem)
 def test_third_party_types_reproduce_rclpy_bytes_and_hash(path: Path) -> None:
-    """crazyflie_interfaces/FullState (Crazyswarm2's cmd_full_state): both paths give rclpy's bytes,
+    """crazyflie_interfaces/FullState (Crazyswarm2's cmd_full_state) and motion_capture_tracking's
+    NamedPoseArray (with a position-only body's NaN orientation): both paths give rclpy's bytes,
     and the RIHS01 hash is the one Jazzy installs (what USER_DATA and the bag metadata carry)."""
     name = type_of(path)
     raw = path.read_bytes()
@@ -341,4 +354,5 @@ def test_third_party_types_reproduce_rclpy_bytes_and_hash(path: Path) -> None:
     assert types.serialize(types.idl_from_dict(name, golden_values(path)), name) == raw
     assert types.type_hash(name) == CRAZYSWARM2["type_hashes"][name]
     cls = types.idl_class(name)
-    assert cls.__idl_typename__ == "crazyflie_interfaces::msg::dds_::FullState_"
+    pkg, _, short = name.split("/")
+    assert cls.__idl_typename__ == f"{pkg}::msg::dds_::{short}_"

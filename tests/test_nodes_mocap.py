@@ -83,6 +83,8 @@ def test_bad_samples_are_rejected_counted_and_never_relayed(make: Any, log: LogC
         "accepted": 2,
         "untracked": 0,
         "other_body": 0,
+        "wrong_frame": 0,
+        "position_only": 0,
         "non_finite": 1,
         "non_unit_quaternion": 1,
         "out_of_order": 2,
@@ -174,5 +176,8 @@ def test_pose_stamped_relay_over_dds_uses_the_vrpn_topic(make: Any) -> None:
 
 def test_unknown_source_is_named_and_defaulted(make: Any, log: LogCapture) -> None:
     b, _ = make("-p", "source:=optitrack7")
-    assert "rejected parameter 'source': must be one of ['named_pose_array', 'pose_stamped', 'natnet']" in log.text
+    assert (
+        "rejected parameter 'source': must be one of ['named_pose_array', 'named_pose_array_v2', 'pose_stamped', 'natnet']"
+        in log.text
+    )
     assert b.source.description.startswith("NamedPoseArray relay of /poses")

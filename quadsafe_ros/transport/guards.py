@@ -3,7 +3,9 @@
 - :func:`finite_check` finds the first NaN/Inf float in any backend's message;
 - :class:`DropLog` rate-limits "dropped message on <topic>" warnings;
 - :func:`guarded_subscription_callback` / :func:`guarded_timer_callback` wrap user
-  callbacks so a non-finite message is dropped and a QuadsafeError is logged, not fatal;
+  callbacks so a non-finite message is dropped and a QuadsafeError is logged, not fatal
+  (except the types of :data:`NAN_CARRIES_MEANING`, whose NaNs are data the consumer judges
+  element by element);
 - :func:`refuse_non_finite` is the publishers' check: a NaN never reaches the vehicle.
 """
 
@@ -22,12 +24,25 @@ from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport.interface import Logger
 
 __all__ = [
+    "NAN_CARRIES_MEANING",
     "DropLog",
     "finite_check",
     "guarded_subscription_callback",
     "guarded_timer_callback",
     "refuse_non_finite",
 ]
+
+
+NAN_CARRIES_MEANING: frozenset[str] = frozenset(
+    {
+        "motion_capture_tracking_interfaces/msg/NamedPoseArray",
+        "motion_capture_tracking_interfaces/msg/NamedPoseArrayV2",
+    }
+)
+"""Types in which a NaN is a documented value, not a fault: motion_capture_tracking reports a
+body tracked by a single marker with a NaN orientation (position only). Dropping the whole
+frame for it would blind every other body of that frame, so these reach the subscriber,
+which must judge each element (mocap_bridge's sources do)."""
 
 
 def _fields(msg: Any) -> list[str] | None:
@@ -107,12 +122,14 @@ class DropLog:
 
 
 def guarded_subscription_callback(
-    topic: str, callback: Callable[[Any], None], logger: Logger, drops: DropLog
+    topic: str, callback: Callable[[Any], None], logger: Logger, drops: DropLog, type_name: str = ""
 ) -> Callable[[Any], None]:
-    """Wrap a user callback: drop non-finite messages, log QuadsafeErrors, keep spinning."""
+    """Wrap a user callback: drop non-finite messages (unless ``type_name`` is one of
+    :data:`NAN_CARRIES_MEANING`), log QuadsafeErrors, keep spinning."""
+    check_finite = type_name not in NAN_CARRIES_MEANING
 
     def deliver(msg: Any) -> None:
-        bad = finite_check(msg)
+        bad = finite_check(msg) if check_finite else None
         if bad is not None:
             drops.drop(topic, f"non-finite value in field {bad}")
             return
@@ -134,8 +151,14 @@ def guarded_timer_callback(label: str, callback: Callable[[], None], logger: Log
     return fire
 
 
-def refuse_non_finite(topic: str, msg: Any, logger: Logger) -> bool:
-    """True if ``msg`` may be sent; logs an error naming the field otherwise."""
+def refuse_non_finite(topic: str, msg: Any, logger: Logger, type_name: str = "") -> bool:
+    """True if ``msg`` may be sent; logs an error naming the field otherwise.
+
+    A type of :data:`NAN_CARRIES_MEANING` may carry NaNs (a mocap stand-in publishing a
+    position-only body); none of them is a command to the vehicle.
+    """
+    if type_name in NAN_CARRIES_MEANING:
+        return True
     bad = finite_check(msg)
     if bad is None:
         return True

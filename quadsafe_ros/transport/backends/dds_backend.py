@@ -229,7 +229,7 @@ class _DdsPublisher:
                 f"publish on {self.topic}: expected a {self.type_name} message (node.message('{self.type_name}')),"
                 f" got {type(msg).__name__}"
             )
-        if not refuse_non_finite(self.topic, msg, self._node.logger):
+        if not refuse_non_finite(self.topic, msg, self._node.logger, self.type_name):
             return False
         try:
             self.writer.write(msg)
@@ -269,7 +269,9 @@ class _DdsSubscription:
         self.reader = DataReader(node._ctx.participant, dds_topic, qos=dds_qos(qos, type_name, writer=False))
         self.mask = SampleState.NotRead | ViewState.Any | InstanceState.Any
         self.condition = ReadCondition(self.reader, self.mask)
-        self._deliver = guarded_subscription_callback(topic, callback, node.logger, node._drops) if check else callback
+        self._deliver = (
+            guarded_subscription_callback(topic, callback, node.logger, node._drops, type_name) if check else callback
+        )
         self.received = 0
 
     def get_publisher_count(self) -> int:

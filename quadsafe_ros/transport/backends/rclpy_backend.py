@@ -81,8 +81,10 @@ def to_rclpy_qos(profile: QosProfile) -> Any:
 
 
 class _RclpyPublisher:
-    def __init__(self, owner: RclpyNode, msg_type: type, topic: str, qos: QosProfile) -> None:
+    def __init__(self, owner: RclpyNode, type_name: str, topic: str, qos: QosProfile) -> None:
         self._owner = owner
+        self.type_name = normalize_type_name(type_name)
+        msg_type = owner.message(type_name)
         self._msg_type = msg_type
         self._pub = owner._node.create_publisher(msg_type, topic, to_rclpy_qos(qos))
         self.topic = owner._node.resolve_topic_name(topic)
@@ -92,7 +94,7 @@ class _RclpyPublisher:
             raise QuadsafeError(
                 f"publish on {self.topic}: expected {self._msg_type.__name__}, got {type(msg).__name__}"
             )
-        if not refuse_non_finite(self.topic, msg, self._owner.logger):
+        if not refuse_non_finite(self.topic, msg, self._owner.logger, self.type_name):
             return False
         self._pub.publish(msg)
         return True
@@ -108,11 +110,19 @@ class _RclpyPublisher:
 
 class _RclpySubscription:
     def __init__(
-        self, owner: RclpyNode, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QosProfile
+        self,
+        owner: RclpyNode,
+        type_name: str,
+        topic: str,
+        callback: Callable[[Any], None],
+        qos: QosProfile,
     ) -> None:
         self._owner = owner
         self.topic = owner._node.resolve_topic_name(topic)
-        deliver = guarded_subscription_callback(self.topic, callback, owner.logger, owner._drops)
+        msg_type = owner.message(type_name)
+        deliver = guarded_subscription_callback(
+            self.topic, callback, owner.logger, owner._drops, normalize_type_name(type_name)
+        )
         self._sub = owner._node.create_subscription(msg_type, topic, deliver, to_rclpy_qos(qos))
 
     def get_publisher_count(self) -> int:
@@ -295,12 +305,12 @@ class RclpyNode:
         return get_message(normalize_type_name(type_name))
 
     def create_publisher(self, type_name: str, topic: str, qos: QosProfile) -> _RclpyPublisher:
-        return _RclpyPublisher(self, self.message(type_name), topic, qos)
+        return _RclpyPublisher(self, type_name, topic, qos)
 
     def create_subscription(
         self, type_name: str, topic: str, callback: Callable[[Any], None], qos: QosProfile
     ) -> _RclpySubscription:
-        return _RclpySubscription(self, self.message(type_name), topic, callback, qos)
+        return _RclpySubscription(self, type_name, topic, callback, qos)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> _RclpyTimer:
         return _RclpyTimer(self, period_s, callback)
