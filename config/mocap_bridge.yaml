@@ -6,6 +6,8 @@
     body_name: ""                  # "" = the namespace's last token (cf1)
     frame_id: world
     child_frame_id: ""             # "" = body_name
+    publish_tf: true               # the accepted pose on /tf: frame_id -> tf_child_frame_id
+    tf_child_frame_id: ""          # "" = <body_name>_mocap (Crazyswarm2's server broadcasts <body_name> itself)
     up_axis: z_up                  # z_up (ENU) or y_up (Motive's default world; not 'y': YAML reads that as true)
     source_frame_id: ""            # frame_id the driver's poses carry ("" = the first pose's, then only that one)
     world_from_source_translation: [0.0, 0.0, 0.0]       # [m] where the mocap origin sits in frame_id

@@ -7,6 +7,7 @@
     scenario: lab                  # the launch file passes its scenario argument
     frame_id: world
     child_frame_id: ""             # "" = the namespace's last token (cf1), else base_link
+    publish_tf: true               # the true pose on /tf: world -> child_frame_id (RViz, Foxglove)
     # mass: 0.033                  # [kg]                      (default: the scenario's vehicle)
     # inertia_diagonal: [2.31e-5, 2.31e-5, 4.125e-5]   # [kg m^2]
     # gravity: 9.81

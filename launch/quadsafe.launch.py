@@ -8,7 +8,8 @@ mocap_bridge instead (wall-clock time). Both publish the same ``pose`` and ``odo
 topics, so the planner, controller and monitor do not change. Everything runs in the
 vehicle's ``namespace`` (topics /cf1/pose, /cf1/trajectory, ...; /clock stays global).
 
-Arguments: backend (sim|mocap), namespace (cf1), one params file per node (defaults:
+Arguments: backend (sim|mocap), namespace (cf1), rviz (false; true starts RViz2 with
+config/quadsafe.rviz in the vehicle's namespace), one params file per node (defaults:
 this package's config/<node>.yaml), and three that override the params files only when
 given: scenario (lab, seed_5m or a file; planner, sim, controller, monitor, crazyflie_link),
 uri (crazyflie_link) and real_time_factor (sim; 0 = as fast as possible). Left out, each
@@ -117,7 +118,33 @@ def _nodes(context: LaunchContext) -> list[Node]:
             output="screen",
         ),
     ]
+    if LaunchConfiguration("rviz").perform(context).lower() in ("true", "1"):
+        nodes.append(_rviz(context))
     return nodes
+
+
+def rviz_config_for(template: str, namespace: str) -> str:
+    """The shipped RViz config (written for /cf1) with its topics in ``namespace``."""
+    ns = "/" + namespace.strip("/")
+    return template if ns == "/cf1" else template.replace("/cf1/", f"{ns}/")
+
+
+def _rviz(context: LaunchContext) -> Node:
+    import tempfile
+    from pathlib import Path
+
+    shipped = Path(PathJoinSubstitution([FindPackageShare(PACKAGE), "config", "quadsafe.rviz"]).perform(context))
+    text = rviz_config_for(shipped.read_text(), LaunchConfiguration("namespace").perform(context))
+    out = Path(tempfile.mkdtemp(prefix="quadsafe-rviz-")) / "quadsafe.rviz"
+    out.write_text(text)
+    return Node(
+        package="rviz2",
+        executable="rviz2",
+        name="rviz",
+        arguments=["-d", str(out)],
+        parameters=[{"use_sim_time": LaunchConfiguration("backend").perform(context) == "sim"}],
+        output="screen",
+    )
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -146,6 +173,12 @@ def generate_launch_description() -> LaunchDescription:
             default_value="",
             description="sim seconds per wall second (backend:=sim; 0 = as fast as possible); "
             "'' = the sim params file's (else 1.0)",
+        ),
+        DeclareLaunchArgument(
+            "rviz",
+            default_value="false",
+            choices=["true", "false"],
+            description="start RViz2 with this package's config/quadsafe.rviz (the plan, the vehicle, the errors)",
         ),
     ]
     for name in NODES:

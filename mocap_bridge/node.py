@@ -1,6 +1,7 @@
 """mocap_bridge: motion capture in, the sim_node's output contract out.
 
-Publishes exactly what sim_node publishes, so one launch argument swaps them:
+Publishes what sim_node publishes, so one launch argument swaps them (``/tf`` under a child
+frame of its own, ``<body>_mocap`` by default, since Crazyswarm2's server broadcasts ``<body>``):
 ``pose`` (geometry_msgs/PoseStamped) and ``odom`` (nav_msgs/Odometry, velocity and body
 rates from the VelocityEstimator: a constant-velocity Kalman filter on position and a
 low-pass on rotation increments, about 30 ms to 63 % of a velocity step at 100 Hz, see
@@ -112,6 +113,12 @@ class MocapBridge:
             "world_from_source_rotation", [0.0, 0.0, 0.0, 1.0], "world <- source rotation (x, y, z, w)", length=4
         )
         child: str = param("child_frame_id", "", "body frame of the output ('' = body_name)")
+        tf_child: str = param(
+            "tf_child_frame_id",
+            "",
+            "child frame of the /tf it broadcasts ('' = <body>_mocap: Crazyswarm2's server broadcasts <body>)",
+        )
+        publish_tf: bool = param("publish_tf", True, "broadcast the accepted pose on /tf")
         self.up_axis: str = param(
             "up_axis", "z_up", "the source's world: 'z_up' (ENU) or 'y_up' (Motive's default)", choices=("z_up", "y_up")
         )
@@ -170,6 +177,8 @@ class MocapBridge:
         self._last_log: dict[str, float] = {}
         self.pub_pose = node.create_publisher(messages.POSE, "pose", qos.DEFAULT)
         self.pub_odom = node.create_publisher(messages.ODOM, "odom", qos.DEFAULT)
+        self.tf_child_frame_id = tf_child or f"{self.body}_mocap"
+        self.pub_tf = node.create_publisher(messages.TF, "/tf", qos.TF) if publish_tf else None
         source.start(node, self.on_raw, self.reject)
         node.create_timer(stats_period, self.log_stats)
         node.logger.info(f"mocap bridge up: {source.description} -> pose, odom (up axis {self.up_axis})")
@@ -209,6 +218,8 @@ class MocapBridge:
         self.pub_pose.publish(messages.pose_stamped_msg(self.node, t, p, R, self.frame_id))
         state = QuadState(e.p[None], e.v[None], e.R[None], e.w[None])
         self.pub_odom.publish(messages.odometry_msg(self.node, t, state, self.frame_id, self.child_frame_id))
+        if self.pub_tf is not None:
+            self.pub_tf.publish(messages.transform_msg(self.node, t, p, R, self.frame_id, self.tf_child_frame_id))
 
     def log_stats(self) -> None:
         if self.counts != self._reported:

@@ -24,6 +24,9 @@ loop or a millimetre-accurate mocap can hold, so a sampled loop needs that much 
 uniform L_p, L_v that the safe tube relies on get no absolute slack). A violation is logged at
 error level naming the bound and the values (the first sample of each episode, then once
 per second while it lasts) and counted; the controller's supervisor acts on it.
+
+It also publishes ``status_marker`` (visualization_msgs/Marker, at most 10 Hz): the mode and
+the errors against their bounds as text by the vehicle, for RViz and Foxglove.
 """
 
 from __future__ import annotations
@@ -98,6 +101,10 @@ class MonitorNode:
         self._last_tv_log = -float("inf")
 
         self.pub = node.create_publisher(messages.TRACKING_STATUS, "tracking_status", qos.DEFAULT)
+        # The verdict as text by the vehicle for RViz/Foxglove, at most 10 Hz (a view, not data).
+        self.pub_text = node.create_publisher(messages.MARKER, "status_marker", qos.DEFAULT)
+        self._last_text = -float("inf")
+        self._position: np.ndarray | None = None
         if self.pose_source == "odom":
             # Best-effort (matches any writer) with a deeper queue than sensor-data's 5: the
             # graph may run faster than real time and a loaded monitor must not drop states.
@@ -181,6 +188,7 @@ class MonitorNode:
 
     def _sample(self, t: float, state: QuadState) -> None:
         self._last_t = t
+        self._position = state.p[0]
         traj = self.trajectory
         if traj is None or self._hover is None:
             self._publish(t, FlightMode.WAITING, "no trajectory yet")
@@ -283,6 +291,17 @@ class MonitorNode:
             **(values or {}),
         )
         self.pub.publish(msg)
+        now = time.monotonic()
+        if self._position is not None and now - self._last_text >= 0.1:
+            self._last_text = now
+            v = values or {}
+            text = f"{mode.name}"
+            if v:
+                text += f"\n|e_p| {v['e_p']:.3f} / {v['bound']:.3f} m  |e_v| {v['e_v']:.3f} / {v['l_v']:.3f} m/s"
+            alarm = mode in (FlightMode.VIOLATION, FlightMode.FAILSAFE)
+            self.pub_text.publish(
+                messages.status_text_marker_msg(self.node, t, self.frame_id, self._position, text, alarm=alarm)
+            )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

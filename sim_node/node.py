@@ -26,6 +26,8 @@ firmware's gains). Publishes, at ``pose_rate``:
   core's :class:`~quadsafe_ros.sim.measurement.MocapMeasurementModel`);
 - ``odom`` (nav_msgs/Odometry): the true state (pose, body-frame velocity, body rates),
   never perturbed: the ground truth for the monitor and the bag;
+- ``/tf`` (tf2_msgs/TFMessage, with ``publish_tf``): the true pose as the transform
+  ``frame_id -> child_frame_id`` (world -> cf1), for RViz and Foxglove;
 - ``/clock`` (rosgraph_msgs/Clock) with ``publish_clock``: the sim time, so that the other
   nodes run on it with ``use_sim_time`` (reliable, depth 1: it serves the best-effort
   readers of rclpy's/rclcpp's time source and reliable readers too).
@@ -117,6 +119,7 @@ class SimNode:
         self.loop = loop
         self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
         child = param("child_frame_id", "", "body frame name ('' = namespace name)")
+        self.publish_tf: bool = param("publish_tf", True, "broadcast the true pose on /tf (frame_id -> child frame)")
         mass = param("mass", sv.mass, "vehicle mass [kg] (default: the scenario's)", exclusive_minimum=0.0)
         inertia = param(
             "inertia_diagonal",
@@ -272,6 +275,8 @@ class SimNode:
 
         self.pub_pose = node.create_publisher(messages.POSE, "pose", qos.DEFAULT)
         self.pub_odom = node.create_publisher(messages.ODOM, "odom", qos.DEFAULT)
+        # /tf is global (frames are named by vehicle), like a TransformBroadcaster's.
+        self.pub_tf = node.create_publisher(messages.TF, "/tf", qos.TF) if self.publish_tf else None
         # /clock: reliable, depth 1. rclpy's and rclcpp's time sources read it best-effort depth 1;
         # a reliable writer serves them and any reliable reader (a recorder) alike.
         self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS) if self.publish_clock else None
@@ -564,6 +569,10 @@ class SimNode:
             self.pub_clock.publish(messages.clock_msg(self.node, t))
         truth = self.mocap.truth
         self.pub_odom.publish(messages.odometry_msg(self.node, stamp_now, truth, self.frame_id, self.child_frame_id))
+        if self.pub_tf is not None:
+            self.pub_tf.publish(
+                messages.transform_msg(self.node, stamp_now, truth.p[0], truth.R[0], self.frame_id, self.child_frame_id)
+            )
         # The state latency_s ago (recorded at that instant by _step_to), perturbed; None: dropped,
         # or the first latency_s (nothing measured yet).
         sample = self.mocap.measure(t)

@@ -99,7 +99,8 @@ def test_launch_files_compile_and_define_generate_launch_description(path: Path)
 
 def test_the_launch_file_starts_only_installed_executables_with_their_params_files() -> None:
     scripts = console_scripts()
-    nodes = launch_nodes(LAUNCH / "quadsafe.launch.py")
+    # rviz2 (rviz:=true) is RViz's own executable, started with our config (tests/test_views.py).
+    nodes = [n for n in launch_nodes(LAUNCH / "quadsafe.launch.py") if n["package"] != "rviz2"]
     assert {n["executable"] for n in nodes} == {
         "planner_node",
         "sim_node",

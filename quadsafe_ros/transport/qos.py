@@ -7,6 +7,7 @@ lifespan and liveliness lease infinite, liveliness automatic).
 - DEFAULT: ``create_publisher(T, topic, 10)``: reliable, volatile, keep-last 10.
 - SENSOR_DATA: ``rclpy.qos.qos_profile_sensor_data``: best-effort, volatile, keep-last 5.
 - LATCHED: reliable, transient-local, keep-last 1 (late joiners get the last sample).
+- TF: what tf2_ros's TransformBroadcaster offers on ``/tf`` (reliable, volatile, keep-last 100).
 - CLOCK: what rclpy's TimeSource subscribes ``/clock`` with
   (``QoSProfile(depth=1, reliability=BEST_EFFORT)``, volatile).
 """
@@ -18,7 +19,7 @@ from typing import Literal
 
 from quadsafe_ros.errors import ParameterError
 
-__all__ = ["CLOCK", "DEFAULT", "LATCHED", "SENSOR_DATA", "QosProfile"]
+__all__ = ["CLOCK", "DEFAULT", "LATCHED", "SENSOR_DATA", "TF", "QosProfile"]
 
 Reliability = Literal["reliable", "best_effort"]
 Durability = Literal["volatile", "transient_local"]
@@ -58,4 +59,5 @@ class QosProfile:
 DEFAULT = QosProfile("reliable", "volatile", 10)
 SENSOR_DATA = QosProfile("best_effort", "volatile", 5)
 LATCHED = QosProfile("reliable", "transient_local", 1)
+TF = QosProfile("reliable", "volatile", 100)
 CLOCK = QosProfile("best_effort", "volatile", 1)

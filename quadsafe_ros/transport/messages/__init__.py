@@ -13,6 +13,7 @@ common.py:
     POINT, VECTOR3                   geometry_msgs/Point, geometry_msgs/Vector3
     MARKER, MARKER_ARRAY             visualization_msgs/Marker, MarkerArray
     CLOCK                            rosgraph_msgs/Clock
+    TF                               tf2_msgs/TFMessage (/tf)
     THRUST_TORQUE, MOTOR_PWM         quadsafe_msgs/ThrustTorque, MotorPwm
     FULL_STATE                       crazyflie_interfaces/FullState (Crazyswarm2, third party)
     SAFE_TUBE, TRAJECTORY            quadsafe_msgs/SafeTube, BezierTrajectory
@@ -28,6 +29,7 @@ poses.py:
     pose_stamped_msg                 (t, p, R) -> PoseStamped
     odometry_msg                     QuadState -> Odometry (twist in the body frame)
     odometry_from_msg                Odometry -> (t, QuadState)
+    transform_msg                    (t, p, R) -> TFMessage world -> body
 commands.py:
     thrust_torque_msg                (t, f, tau) -> ThrustTorque
     thrust_torque_from_msg           ThrustTorque -> (t, f, tau)
@@ -46,6 +48,7 @@ tube.py:
     safe_tube_from_msg               SafeTube -> (centers, half_sizes, margin)
 markers.py:
     plan_markers_msg                 the plan as a MarkerArray for RViz/Foxglove
+    status_text_marker_msg           the monitor's verdict as a text Marker by the vehicle
 status.py:
     tracking_status_msg              TrackingStatus of errors, Lyapunov values, bounds
 clock.py:
@@ -75,6 +78,7 @@ from quadsafe_ros.transport.messages.common import (
     POSE,
     QUATERNION_TOL,
     SAFE_TUBE,
+    TF,
     THRUST_TORQUE,
     TRACKING_STATUS,
     TRAJECTORY,
@@ -83,7 +87,7 @@ from quadsafe_ros.transport.messages.common import (
     ensure_message_type,
     stamp_seconds,
 )
-from quadsafe_ros.transport.messages.markers import plan_markers_msg
+from quadsafe_ros.transport.messages.markers import plan_markers_msg, status_text_marker_msg
 from quadsafe_ros.transport.messages.poses import (
     PoseMeasurement,
     odometry_from_msg,
@@ -91,6 +95,7 @@ from quadsafe_ros.transport.messages.poses import (
     pose_from_msg,
     pose_stamped_from_msg,
     pose_stamped_msg,
+    transform_msg,
 )
 from quadsafe_ros.transport.messages.status import tracking_status_msg
 from quadsafe_ros.transport.messages.trajectory import (
@@ -115,6 +120,7 @@ __all__ = [
     "POSE",
     "QUATERNION_TOL",
     "SAFE_TUBE",
+    "TF",
     "THRUST_TORQUE",
     "TRACKING_STATUS",
     "TRAJECTORY",
@@ -138,9 +144,11 @@ __all__ = [
     "safe_tube_from_msg",
     "safe_tube_msg",
     "stamp_seconds",
+    "status_text_marker_msg",
     "thrust_torque_from_msg",
     "thrust_torque_msg",
     "tracking_status_msg",
+    "transform_msg",
     "trajectory_from_msg",
     "trajectory_msg",
 ]

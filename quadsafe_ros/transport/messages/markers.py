@@ -1,4 +1,4 @@
-"""visualization_msgs/MarkerArray of a plan, for RViz and Foxglove."""
+"""visualization_msgs markers for RViz and Foxglove: the plan (MarkerArray), the monitor's verdict as text."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 from quadsafe_ros.transport.messages.common import MARKER, MARKER_ARRAY, POINT, MessageFactory, set_header, write_vec3
 from quadsafe_ros.values import Array
 
-__all__ = ["plan_markers_msg"]
+__all__ = ["plan_markers_msg", "status_text_marker_msg"]
 
 # RGBA per layer: what RViz/Foxglove users expect to tell apart at a glance.
 _COLORS: dict[str, tuple[float, float, float, float]] = {
@@ -118,3 +118,25 @@ def plan_markers_msg(
     out = node.message(MARKER_ARRAY)()
     out.markers = markers
     return out
+
+
+# The verdict's text colour: white while fine, red on a violation or a failsafe.
+_STATUS_OK = (1.0, 1.0, 1.0, 1.0)
+_STATUS_BAD = (1.0, 0.15, 0.15, 1.0)
+
+
+def status_text_marker_msg(
+    node: MessageFactory, t: float, frame_id: str, position: ArrayLike, text: str, *, alarm: bool
+) -> Any:
+    """A TEXT_VIEW_FACING Marker with ``text`` 0.15 m above ``position`` (the vehicle), so RViz
+    and Foxglove show the live errors against the bounds next to the vehicle."""
+    cls: Any = node.message(MARKER)
+    m = cls()
+    set_header(node, m, t, frame_id)
+    m.ns, m.id, m.type, m.action = "tracking_status", 0, cls.TEXT_VIEW_FACING, cls.ADD
+    write_vec3(m.pose.position, np.asarray(position, dtype=float).reshape(3) + np.array([0.0, 0.0, 0.15]))
+    m.pose.orientation.w = 1.0
+    m.scale.z = 0.06  # text height [m]
+    _color(m.color, _STATUS_BAD if alarm else _STATUS_OK)
+    m.text = text
+    return m

@@ -28,6 +28,7 @@ from quadsafe_ros.transport.messages.common import (
     ODOM,
     POSE,
     QUATERNION_TOL,
+    TF,
     MessageFactory,
     check_frame,
     read_vec3,
@@ -45,6 +46,7 @@ __all__ = [
     "pose_from_msg",
     "pose_stamped_from_msg",
     "pose_stamped_msg",
+    "transform_msg",
 ]
 
 
@@ -124,3 +126,20 @@ def odometry_from_msg(
     v = R @ read_vec3(msg.twist.twist.linear)
     w = read_vec3(msg.twist.twist.angular)
     return stamp_seconds(msg.header.stamp), QuadState(p[None], v[None], R[None], w[None])
+
+
+def transform_msg(
+    node: MessageFactory, t: float, p: ArrayLike, R: ArrayLike, frame_id: str, child_frame_id: str
+) -> Any:
+    """tf2_msgs/TFMessage of one transform ``frame_id -> child_frame_id`` (the body's pose) at t,
+    what tf2_ros's TransformBroadcaster sends on ``/tf`` (RViz's TF and RobotModel read it)."""
+    tf = node.message(TF)()
+    ts = node.message("geometry_msgs/msg/TransformStamped")()
+    set_header(node, ts, t, frame_id)
+    ts.child_frame_id = child_frame_id
+    write_vec3(ts.transform.translation, p)
+    q = quaternion_from_rotation(np.asarray(R, dtype=float))
+    o = ts.transform.rotation
+    o.x, o.y, o.z, o.w = (float(x) for x in q)
+    tf.transforms = [ts]
+    return tf
