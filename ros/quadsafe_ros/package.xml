@@ -15,6 +15,7 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <!-- Third-party interfaces the nodes use (copies in msg_defs/third_party serve the DDS
        backend; under rclpy the real packages provide the types): motion_capture_tracking's
        /poses for mocap_bridge, Crazyswarm2's FullState for the onboard mode. -->

@@ -302,7 +302,17 @@ class RclpyNode:
     def message(self, type_name: str) -> type:
         from rosidl_runtime_py.utilities import get_message
 
-        return get_message(normalize_type_name(type_name))
+        name = normalize_type_name(type_name)
+        try:
+            return get_message(name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            # A package the node needs is not installed: one clear line (run_node reports it,
+            # exit 2), not an import traceback from deep inside rosidl.
+            pkg = name.split("/", 1)[0]
+            raise QuadsafeError(
+                f"message type {name!r} is not available under rclpy ({exc}): install its package "
+                f"(apt install ros-$ROS_DISTRO-{pkg.replace('_', '-')}, or build it into your workspace)"
+            ) from None
 
     def create_publisher(self, type_name: str, topic: str, qos: QosProfile) -> _RclpyPublisher:
         return _RclpyPublisher(self, type_name, topic, qos)
