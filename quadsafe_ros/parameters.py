@@ -24,11 +24,13 @@ __all__ = [
     "ALPHA_T_MAX",
     "A_MAX_LIMIT",
     "FLIGHT_MODES",
+    "JERK_MAX_LIMIT",
     "MAX_CONTROL_POINTS",
     "MAX_DURATION_S",
     "MAX_VERTICES_LIMIT",
     "MIN_CONTROL_POINTS",
     "RATE_SOURCES",
+    "SNAP_MAX_LIMIT",
     "T0_RANGE",
     "V_MAX_LIMIT",
     "InitialSetParams",
@@ -47,6 +49,10 @@ V_MAX_LIMIT = 100.0
 """Largest v_max component (m/s): racing quadrotors reach about 40 m/s, a Crazyflie a few."""
 A_MAX_LIMIT = 200.0
 """Largest a_max component (m/s^2, about 20 g; a_max bounds |g e3 + p_dd|, 4.34)."""
+JERK_MAX_LIMIT = 1.0e4
+"""Largest jerk_max component (m/s^3)."""
+SNAP_MAX_LIMIT = 1.0e6
+"""Largest snap_max component (m/s^4)."""
 MAX_CONTROL_POINTS = 200
 """Most control points per Bezier segment (degree 199; memory grows with their square)."""
 MIN_CONTROL_POINTS = 10
@@ -63,19 +69,35 @@ MAX_VERTICES_LIMIT = 1_000_000
 
 @dataclass(frozen=True)
 class Limits:
-    """v_max (m/s) and a_max (m/s^2), componentwise (thesis 5.1.1; a_max bounds |g e3 + p_dd|, 4.34).
+    """v_max (m/s), a_max (m/s^2) and the optional jerk_max (m/s^3), snap_max (m/s^4), componentwise.
 
-    Components in (0, V_MAX_LIMIT] and (0, A_MAX_LIMIT].
+    v_max and a_max are the thesis's (5.1.1; a_max bounds |g e3 + p_dd|, 4.34), components in
+    (0, V_MAX_LIMIT] and (0, A_MAX_LIMIT]. ``jerk_max`` and ``snap_max`` (beyond the thesis) bound
+    the third and fourth derivatives of the desired trajectory componentwise, imposed like a_max on
+    the Bezier control points of those derivatives (convex hull property); None (the default)
+    imposes nothing, so plans without them are the thesis's. Components in (0, JERK_MAX_LIMIT] and
+    (0, SNAP_MAX_LIMIT].
     """
 
     v_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
     a_max: tuple[float, float, float] = (0.1, 0.1, 9.9)
+    jerk_max: tuple[float, float, float] | None = None
+    snap_max: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        for name, top, unit in (("v_max", V_MAX_LIMIT, "m/s"), ("a_max", A_MAX_LIMIT, "m/s^2")):
-            v = vec3(f"limits.{name}", getattr(self, name))
+        checks = (
+            ("v_max", V_MAX_LIMIT, "m/s"),
+            ("a_max", A_MAX_LIMIT, "m/s^2"),
+            ("jerk_max", JERK_MAX_LIMIT, "m/s^3"),
+            ("snap_max", SNAP_MAX_LIMIT, "m/s^4"),
+        )
+        for name, top, unit in checks:
+            raw = getattr(self, name)
+            if raw is None and name in ("jerk_max", "snap_max"):
+                continue
+            v = vec3(f"limits.{name}", raw)
             if min(v) <= 0:
-                raise ParameterError(f"limits.{name}", f"every component must be > 0, got {list(v)}")
+                raise ParameterError(f"limits.{name}", f"every component must be > 0 {unit}, got {list(v)}")
             if max(v) > top:
                 raise ParameterError(
                     f"limits.{name}", f"every component must be <= {top:g} {unit} (a quadrotor's range), got {list(v)}"
@@ -89,6 +111,24 @@ class Limits:
     @property
     def a_max_arr(self) -> NDArray[np.float64]:
         return np.asarray(self.a_max, dtype=float)
+
+    @property
+    def jerk_max_arr(self) -> NDArray[np.float64] | None:
+        """jerk_max as an array, or None when unset."""
+        return None if self.jerk_max is None else np.asarray(self.jerk_max, dtype=float)
+
+    @property
+    def snap_max_arr(self) -> NDArray[np.float64] | None:
+        """snap_max as an array, or None when unset."""
+        return None if self.snap_max is None else np.asarray(self.snap_max, dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON without the unset optional limits (documents written before them read the same)."""
+        out = to_dict(self)
+        for name in ("jerk_max", "snap_max"):
+            if out[name] is None:
+                del out[name]
+        return out
 
 
 @dataclass(frozen=True)

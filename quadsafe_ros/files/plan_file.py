@@ -12,7 +12,8 @@ without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
      "duration": 33.4,                      # T of the trajectory above
      "time_search": {"T_growth": 100.0, "T_scale": 54.2, "T_search": 33.4,
                      "growth_steps": 0, "allocation": "...", "log": [[stage, T], ...]},
-     "derivative_bounds": {"v_bound": [...], "a_lower": [...], "a_upper": [...]},
+     "derivative_bounds": {"v_bound": [...], "a_lower": [...], "a_upper": [...],
+                           "jerk_bound": [...], "snap_bound": [...]},   # the last two when set
      "gains": {...the GAINS.json document: gains, gamma1, gamma2, a_max, initial set,
                c1, c2, V2_bar, ..., L_p, L_v, L_f, method, seed...},
      "timing": {"tune_s": 0.2, "tube_s": 0.03, "trajectory_s": 0.7, ...},

@@ -9,7 +9,7 @@ A scenario file is YAML with four required keys and optional sections::
     obstacles:                                      # unsafe set X_u = union of boxes (3.2)-(3.3)
       - {lower: [1, 1, 0], upper: [1.5, 1.5, 5]}
     vehicle: {mass: 0.033, inertia: [2.31e-5, 2.31e-5, 4.125e-5]}   # diagonal or 3x3
-    limits: {v_max: [1, 1, 1], a_max: [0.1, 0.1, 9.9]}
+    limits: {v_max: [1, 1, 1], a_max: [0.1, 0.1, 9.9]}   # optional: jerk_max, snap_max (m/s^3, m/s^4)
     initial_set: {psi_bar: 0.005, alpha_psi: 0.4, V1_bar: 1.0e-4}
     loop: {control_rate: 100, pose_rate: 100, latency: 0.02, position_noise: 0.0005,
            attitude_noise: 0.002, rate_source: gyro, gyro_noise: 0.01, mode: onboard}
@@ -142,7 +142,7 @@ class Scenario:
             "target": self.target.to_dict(),
             "obstacles": [o.to_dict() for o in self.obstacles],
             "vehicle": vehicle,
-            "limits": to_dict(self.limits),
+            "limits": self.limits.to_dict(),
             "initial_set": to_dict(self.initial_set),
             "loop": to_dict(self.loop),
             "tuning": to_dict(self.tuning),

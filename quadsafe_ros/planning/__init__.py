@@ -19,12 +19,14 @@ safe_tube: the safe tube of boxes (thesis 3.1.2, Algorithm 1)
 verifier: the independent certificate check of a plan
     verify_plan             (3.7), the constraints of thesis 3.2 and Corollary 3, re-derived
     VerificationReport, Claim   its verdict, one claim at a time
+motion_limits: the derivative bounds of the LP (no cvxpy)
+    DerivativeBounds, derivative_bounds   v_max - L_v, (4.34), Corollary 3's m p_dd_3 >= L_f - m g + eps,
+                            and the optional limits.jerk_max / limits.snap_max
+    WELL_DEFINED_EPS        eps of Corollary 3
+    TrajectoryInfeasibleError   no trajectory meets the constraints of thesis 3.2
 bezier_lp: the LP of Algorithm 2 (imported on first use)
     BezierLP                the LP for one tube (built once, cvxpy DPP), and the minimum-time SOCP
     MinimumTime             the exact minimum total time of one allocation
-    DerivativeBounds, derivative_bounds   v_max - L_v, (4.34) and Corollary 3's m p_dd_3 >= L_f - m g + eps
-    WELL_DEFINED_EPS        eps of Corollary 3
-    TrajectoryInfeasibleError   no trajectory meets the constraints of thesis 3.2
 time_search: the total time (imported on first use)
     synthesize_trajectory   Algorithm 2's growth of T, then the shorter-time search
     TrajectoryResult        the curve, the growth rule's curve and the times found
@@ -41,6 +43,12 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from quadsafe_ros.lazy import lazy_exports
+from quadsafe_ros.planning.motion_limits import (
+    WELL_DEFINED_EPS,
+    DerivativeBounds,
+    TrajectoryInfeasibleError,
+    derivative_bounds,
+)
 from quadsafe_ros.planning.safe_tube import (
     NoPathFound,
     SafeTube,
@@ -52,14 +60,7 @@ from quadsafe_ros.planning.safe_tube import (
 from quadsafe_ros.planning.verifier import Claim, VerificationReport, verify_plan
 
 if TYPE_CHECKING:
-    from quadsafe_ros.planning.bezier_lp import (
-        WELL_DEFINED_EPS,
-        BezierLP,
-        DerivativeBounds,
-        MinimumTime,
-        TrajectoryInfeasibleError,
-        derivative_bounds,
-    )
+    from quadsafe_ros.planning.bezier_lp import BezierLP, MinimumTime
     from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
     from quadsafe_ros.planning.time_search import (
         TrajectoryResult,
@@ -71,17 +72,7 @@ if TYPE_CHECKING:
 
 # Names re-exported on first access (PEP 562): these modules import cvxpy.
 _LAZY = {
-    **dict.fromkeys(
-        (
-            "WELL_DEFINED_EPS",
-            "BezierLP",
-            "DerivativeBounds",
-            "MinimumTime",
-            "TrajectoryInfeasibleError",
-            "derivative_bounds",
-        ),
-        "quadsafe_ros.planning.bezier_lp",
-    ),
+    **dict.fromkeys(("BezierLP", "MinimumTime"), "quadsafe_ros.planning.bezier_lp"),
     **dict.fromkeys(
         ("TrajectoryResult", "TubeLike", "allocation_weights", "segment_usage", "synthesize_trajectory"),
         "quadsafe_ros.planning.time_search",
@@ -101,13 +92,14 @@ __all__ = [
     "verify_plan",
     "VerificationReport",
     "Claim",
-    # bezier_lp (lazy)
-    "BezierLP",
-    "MinimumTime",
+    # motion_limits
     "DerivativeBounds",
     "derivative_bounds",
     "WELL_DEFINED_EPS",
     "TrajectoryInfeasibleError",
+    # bezier_lp (lazy)
+    "BezierLP",
+    "MinimumTime",
     # time_search (lazy)
     "synthesize_trajectory",
     "TrajectoryResult",

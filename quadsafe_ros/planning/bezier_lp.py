@@ -19,6 +19,9 @@ seed-facts.md, "Trajectory constraints") is linear in the control points:
 * velocity: |p_dot| <= v_max - L_v componentwise, on the first-difference control
   points n Delta c / delta_i, so that the real velocity (within L_v of p_dot_d)
   stays under v_max;
+* optional jerk and snap limits (``limits.jerk_max``, ``limits.snap_max``, beyond the
+  thesis): |p_d^(3)| <= jerk_max and |p_d^(4)| <= snap_max componentwise, on the third- and
+  fourth-difference control points n!/(n-r)! Delta^r c / delta_i^r (r = 3, 4), like a_max;
 * final point in the last box (p_{N_s} +- r_{N_s}) and final velocity zero. We also
   set the final acceleration and jerk to zero, mirroring the initial conditions:
   the curve then ends at rest to third order, so holding the final point after T
@@ -49,7 +52,9 @@ shorter time built on these are in :mod:`quadsafe_ros.planning.time_search`.
 The problems are built once per tube with cvxpy Parameters (DPP): the boxes of the
 axis, the duration-dependent bounds and the junction ratios are parameters, so each
 re-solve for new durations or another axis only re-fills numbers.
-cvxpy is imported here only (DEVELOPERS.md architecture rules).
+cvxpy is imported here only (DEVELOPERS.md architecture rules). The derivative bounds
+(:class:`DerivativeBounds`, :func:`derivative_bounds`) live in
+:mod:`~quadsafe_ros.planning.motion_limits` and are re-exported here.
 """
 
 from __future__ import annotations
@@ -65,7 +70,12 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.parameters import Limits
+from quadsafe_ros.planning.motion_limits import (
+    WELL_DEFINED_EPS,
+    DerivativeBounds,
+    TrajectoryInfeasibleError,
+    derivative_bounds,
+)
 from quadsafe_ros.trajectories.bezier import difference_matrix, falling_factorial
 from quadsafe_ros.values import Array
 
@@ -81,9 +91,6 @@ __all__ = [
 ]
 
 
-WELL_DEFINED_EPS = 1e-4
-"""epsilon of Corollary 3 (N): m p_dd_3 >= L_f - m g + eps keeps the thrust direction well defined."""
-
 BOUND_TIGHTENING = 1e-5
 """Relative tightening of the velocity and acceleration bounds in the LP, so that a solution
 within the solver's tolerance, then polished onto the exact boxes and equalities
@@ -94,88 +101,6 @@ consecutive boxes may meet in a single face, and any shrinking would disconnect 
 
 CONTINUITY_ORDER = 4
 """C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
-
-
-class TrajectoryInfeasibleError(QuadsafeError):
-    """No trajectory meets the constraints of thesis 3.2 (for any T, or up to the cap)."""
-
-
-@dataclass(frozen=True)
-class DerivativeBounds:
-    """Componentwise bounds on p_dot_d and p_dd_d imposed by the LP.
-
-    ``v_bound`` = v_max - L_v; ``a_lower`` / ``a_upper`` combine (4.34)
-    |g e3 + p_dd| <= a_max with Corollary 3's m p_dd_3 >= L_f - m g + eps.
-    """
-
-    v_bound: tuple[float, float, float]
-    a_lower: tuple[float, float, float]
-    a_upper: tuple[float, float, float]
-
-    @property
-    def v(self) -> Array:
-        return np.asarray(self.v_bound, dtype=float)
-
-    @property
-    def lo(self) -> Array:
-        return np.asarray(self.a_lower, dtype=float)
-
-    @property
-    def hi(self) -> Array:
-        return np.asarray(self.a_upper, dtype=float)
-
-
-def derivative_bounds(
-    limits: Limits,
-    L_v: float,
-    L_f: float,
-    mass: float,
-    gravity: float = 9.81,
-    eps: float = WELL_DEFINED_EPS,
-) -> DerivativeBounds:
-    """The LP's derivative bounds from the limits and the uniform bounds L_v, L_f (4.59)-(4.60).
-
-    Raises :class:`TrajectoryInfeasibleError` when no trajectory can meet them for any T:
-    v_max <= L_v on some axis (no speed left for p_d), or zero acceleration (hover,
-    which p_d has at t = 0) not strictly inside the acceleration interval of some axis,
-    e.g. a_max_3 <= g (4.34) or L_f + eps >= m g (Corollary 3).
-    """
-    for name, value in (("L_v", L_v), ("L_f", L_f), ("mass", mass), ("gravity", gravity), ("eps", eps)):
-        positive = name in ("mass", "gravity")
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (positive and value == 0):
-            raise ParameterError(f"bounds.{name}", f"must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
-    v_max = limits.v_max_arr
-    a_max = limits.a_max_arr
-    vb = v_max - L_v
-    if np.any(vb <= 0):
-        ax = int(np.argmin(vb))
-        raise TrajectoryInfeasibleError(
-            f"limits.v_max: v_max[{'xyz'[ax]}] = {v_max[ax]:g} m/s <= L_v = {L_v:g} m/s, so no desired velocity "
-            "keeps the real one under v_max (|p_dot_d| <= v_max - L_v); use a larger v_max or gains with a smaller L_v"
-        )
-    g3 = np.array([0.0, 0.0, gravity])
-    lo = -a_max - g3
-    hi = a_max - g3
-    lo[2] = max(lo[2], (L_f + eps) / mass - gravity)
-    for ax in range(3):
-        if not lo[ax] < 0.0 < hi[ax]:
-            if ax == 2 and hi[2] <= 0.0:
-                why = (
-                    f"a_max[z] = {a_max[2]:g} m/s^2 <= g = {gravity:g}: hovering violates |g e3 + p_dd| <= a_max (4.34)"
-                )
-            elif ax == 2:
-                why = (
-                    f"L_f + eps = {L_f + eps:g} N >= m g = {mass * gravity:g} N: the well-definedness condition of "
-                    "Corollary 3 (m p_dd_3 >= L_f - m g + eps) excludes hovering"
-                )
-            else:
-                why = f"the acceleration interval [{lo[ax]:g}, {hi[ax]:g}] of axis {'xyz'[ax]} does not contain 0"
-            raise TrajectoryInfeasibleError(f"limits.a_max: no trajectory for any T: {why}")
-    return DerivativeBounds(
-        (float(vb[0]), float(vb[1]), float(vb[2])),
-        (float(lo[0]), float(lo[1]), float(lo[2])),
-        (float(hi[0]), float(hi[1]), float(hi[2])),
-    )
 
 
 def _pick(preferences: tuple[str, ...]) -> str:
@@ -195,7 +120,7 @@ class _AxisProblems:
       the reference durations whose bounds fill the same parameters.
     """
 
-    def __init__(self, S: int, Np: int, final_rest_order: int) -> None:
+    def __init__(self, S: int, Np: int, final_rest_order: int, higher: tuple[int, ...] = ()) -> None:
         n = Np - 1
         eye_s = sp.identity(S, format="csr")
         D1 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 1)), format="csr")
@@ -228,6 +153,11 @@ class _AxisProblems:
         self.alo = cp.Parameter(nonpos=True, name="a_lower")
         self.ahi = cp.Parameter(nonneg=True, name="a_upper")
         self.weights = cp.Parameter(S * (Np - 2), nonneg=True, name="effort_weights")
+        # Optional jerk (order 3) and snap (order 4) limits: rows scaled by n!/(n-r)!/delta_i^r.
+        self.higher = tuple(higher)
+        self.D_high = {r: sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, r)), format="csr") for r in self.higher}
+        self.s_high = {r: cp.Parameter(S * (Np - r), nonneg=True, name=f"scale_order{r}") for r in self.higher}
+        self.b_high = {r: cp.Parameter(nonneg=True, name=f"bound_order{r}") for r in self.higher}
         # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters.
         self.rho = (
             [cp.Parameter(S - 1, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)]
@@ -253,6 +183,15 @@ class _AxisProblems:
             cons += [acc >= self.alo, acc <= self.ahi]
             return cons
 
+        def higher_rows(x: cp.Variable) -> list[Any]:
+            out: list[Any] = []
+            for r in self.higher:
+                der = cp.multiply(self.s_high[r], self.D_high[r] @ x)
+                out += [der <= self.b_high[r], -der <= self.b_high[r]]
+            return out
+
+        self._higher_rows = higher_rows
+
         self._common = common
         self._D1, self._D2 = D1, D2
         self.x = cp.Variable(S * Np, name="control_points")
@@ -269,7 +208,7 @@ class _AxisProblems:
         if self._lp_cons is None:
             cons = self._common(self.x, 1.0)
             vel = cp.multiply(self.s1, self._D1 @ self.x)
-            self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb]
+            self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb] + self._higher_rows(self.x)
         return self._lp_cons
 
     @property
@@ -286,6 +225,7 @@ class _AxisProblems:
 
     @property
     def min_time(self) -> cp.Problem:
+        """The minimum-time SOCP without the jerk and snap rows (they are not convex in y, sigma)."""
         if self._min_time is None:
             cons = self._common(self.y, self.sigma)
             cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
@@ -345,6 +285,9 @@ class MinimumTime:
     control_points: Array
 
 
+MAX_BRACKET_FACTOR = 1e4
+"""With jerk/snap limits, give up when the LP is still infeasible at this multiple of the SOCP's lower bound."""
+
 MAX_LP_BYTES = 8 * 1024**3
 """Refuse a tube whose LP would need more memory than this (estimated by :func:`lp_memory_estimate`)."""
 
@@ -367,7 +310,8 @@ class BezierLP:
     * ``feasible(durations)``: do the constraints of thesis 3.2 admit a curve (axis by axis)?
     * ``solve(durations)``: the control points (S, Np, 3) minimising the acceleration
       effort, or None when infeasible;
-    * ``minimum_time(durations)``: the exact minimum T for the shape of ``durations``.
+    * ``minimum_time(durations)``: the exact minimum T for the shape of ``durations`` (one SOCP
+      per axis; with jerk/snap limits the SOCP's T is a lower bound, refined by LP bisection).
 
     One solver serves every problem (CLARABEL by default: the fastest here on these small
     LPs, and it also solves the SOCP), because cvxpy recompiles a problem whenever its
@@ -444,7 +388,7 @@ class BezierLP:
         if np.any(p0 < LO[0]) or np.any(p0 > HI[0]):
             raise TrajectoryInfeasibleError(f"tube: the start {p0.tolist()} is not inside box 0 (check 3.7)")
         self._LO, self._HI = LO, HI
-        self._problems = _AxisProblems(S, Np, final_rest_order)
+        self._problems = _AxisProblems(S, Np, final_rest_order, tuple(bounds.higher))
 
     # -- parameters ---------------------------------------------------------------------
     def _check_durations(self, durations: ArrayLike) -> Array:
@@ -467,6 +411,9 @@ class BezierLP:
         P.alo.value = b.lo[axis] * shrink
         P.ahi.value = b.hi[axis] * shrink
         P.weights.value = np.repeat(n / d, Np - 2)
+        for r, bound in b.higher.items():
+            P.s_high[r].value = np.repeat(falling_factorial(n, r) / d**r, Np - r)
+            P.b_high[r].value = bound[axis] * shrink
         if self.S > 1:
             rho = d[1:] / d[:-1]
             for k, par in enumerate(P.rho, start=1):
@@ -571,7 +518,35 @@ class BezierLP:
         T = float(axis_T.max())
         if not (math.isfinite(T) and T > 0.0):
             return None
+        if self.bounds.higher:
+            return self._minimum_time_higher(d_ref / T_ref, T)
         return MinimumTime(T, d_ref * (T / T_ref), (float(axis_T[0]), float(axis_T[1]), float(axis_T[2])), cps)
+
+    def _minimum_time_higher(self, q: Array, T_low: float, rtol: float = 2e-3) -> MinimumTime | None:
+        """Minimum T for durations q T with jerk/snap limits: bisection with the LP above the SOCP's bound.
+
+        The SOCP ignores the jerk and snap rows (they are not convex in (y, sigma)), so its T is a
+        lower bound; feasibility stays monotone in T (stretching scales the r-th derivative by
+        (T/T')^r), so a bracket [T_low, T_high] is grown by 1.5 and halved to ``rtol``.
+        """
+        lo_T, hi_T = T_low, T_low
+        if not self.feasible(q * hi_T):
+            while True:
+                lo_T, hi_T = hi_T, hi_T * 1.5
+                if hi_T > MAX_BRACKET_FACTOR * T_low:
+                    return None
+                if self.feasible(q * hi_T):
+                    break
+            while hi_T - lo_T > rtol * hi_T:
+                mid = 0.5 * (lo_T + hi_T)
+                if self.feasible(q * mid):
+                    hi_T = mid
+                else:
+                    lo_T = mid
+        cps = self.solve(q * hi_T, effort=False)
+        if cps is None:
+            return None
+        return MinimumTime(hi_T, q * hi_T, (hi_T, hi_T, hi_T), cps)
 
     def violation(self, control_points: Array, durations: Array, axes: tuple[int, ...] = (0, 1, 2)) -> float:
         """Largest violation of the constraints by these control points beyond rounding (<= 0: none).
@@ -596,6 +571,9 @@ class BezierLP:
         acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d[:, None, None] ** 2
         worst.append(float(np.max(acc / b.hi[ax])) - 1.0 - tol_rel)
         worst.append(float(np.max(acc / b.lo[ax])) - 1.0 - tol_rel)
+        for r, bound in b.higher.items():
+            der = np.abs(np.diff(c, n=r, axis=1)) * falling_factorial(n, r) / d[:, None, None] ** r
+            worst.append(float(np.max(der / bound[ax])) - 1.0 - tol_rel)
         for order in range(CONTINUITY_ORDER + 1):
             if self.S < 2:
                 break

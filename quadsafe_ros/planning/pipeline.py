@@ -146,11 +146,7 @@ def plan_mission(
         growth_steps=res.growth_steps,
         allocation=res.allocation,
         search_log=list(res.search_log),
-        derivative_bounds={
-            "v_bound": list(dbounds.v_bound),
-            "a_lower": list(dbounds.a_lower),
-            "a_upper": list(dbounds.a_upper),
-        },
+        derivative_bounds=dbounds.to_dict(),
         timing={
             "tune_s": tune_s,
             "tube_s": tube_s,

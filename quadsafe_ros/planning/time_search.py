@@ -118,7 +118,8 @@ def segment_usage(control_points: Array, durations: Array, bounds: DerivativeBou
     """Per segment, the largest fraction of the derivative bounds its control points use, as a time scale.
 
     u_i = max over axes and derivative control points of max(|p_dot| / v_bound,
-    sqrt(p_dd / a_upper or p_dd / a_lower)): stretching segment i alone by u_i (< 1)
+    sqrt(p_dd / a_upper or p_dd / a_lower), and the r-th root of the jerk / snap ratios when those
+    limits are set): stretching segment i alone by u_i (< 1)
     would make it just saturate. Shape (S,).
     """
     c = np.asarray(control_points, dtype=float)
@@ -127,7 +128,11 @@ def segment_usage(control_points: Array, durations: Array, bounds: DerivativeBou
     vel = np.abs(np.diff(c, axis=1)) * n / d / bounds.v
     acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d**2
     acc_ratio = np.where(acc > 0, acc / bounds.hi, acc / bounds.lo)
-    return np.asarray(np.maximum(vel.max(axis=(1, 2)), np.sqrt(np.maximum(acc_ratio.max(axis=(1, 2)), 0.0))))
+    usage = np.maximum(vel.max(axis=(1, 2)), np.sqrt(np.maximum(acc_ratio.max(axis=(1, 2)), 0.0)))
+    for r, bound in bounds.higher.items():  # jerk, snap: the r-th derivative scales as 1 / delta^r
+        der = np.abs(np.diff(c, n=r, axis=1)) * falling_factorial(n, r) / d**r / bound
+        usage = np.maximum(usage, der.max(axis=(1, 2)) ** (1.0 / r))
+    return np.asarray(usage)
 
 
 @dataclass

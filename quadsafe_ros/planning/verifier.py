@@ -16,7 +16,9 @@ re-checks, from those two alone, what the guarantee of the thesis rests on:
   points (which bounds the curve, by the convex hull property) and on the samples;
   p(0) = start with zero velocity, acceleration and jerk; the final point in the
   last box and in the shrunk target with zero velocity (and zero acceleration and
-  jerk if the plan says it ends at rest to that order).
+  jerk if the plan says it ends at rest to that order);
+* the optional limits.jerk_max and limits.snap_max (beyond the thesis) on the third and
+  fourth derivatives, componentwise, when the scenario sets them.
 
 None of the planner's code is used: curves are evaluated here by de Casteljau's
 algorithm on the difference control points, the sets are rebuilt from the
@@ -318,4 +320,23 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
                 worst >= need - BOUND_RTOL * m * g,
                 f"min m p_dd_3 = {worst:.6g} N, L_f - m g + eps = {need:.6g} N",
             )
+    _check_higher_limits(rep, sc, C, D, eta)
     return rep
+
+
+def _check_higher_limits(rep: VerificationReport, sc: Scenario, C: Array, D: Array, eta: Array) -> None:
+    """The optional limits.jerk_max / limits.snap_max on the derivative control points and on samples."""
+    for order, name, limit in ((3, "jerk", sc.limits.jerk_max), (4, "snap", sc.limits.snap_max)):
+        if limit is None:
+            continue
+        bound = np.asarray(limit, dtype=float)
+        S = C.shape[0]
+        cps = np.concatenate([_hodograph(C[i], D[i], order) for i in range(S)])
+        smp = np.concatenate([_de_casteljau(_hodograph(C[i], D[i], order), eta) for i in range(S)])
+        for label, values in (("control points", cps), ("samples", smp)):
+            use = float(np.max(np.abs(values) / bound))
+            rep.add(
+                f"trajectory: |p_d^({order})| <= {name}_max ({label})",
+                use <= 1 + BOUND_RTOL,
+                f"max |p_d^({order})| / {name}_max = {use:.6g}, {name}_max = {_fmt(bound)}",
+            )
