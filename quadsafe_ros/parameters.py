@@ -27,6 +27,8 @@ __all__ = [
     "JERK_MAX_LIMIT",
     "MAX_CONTROL_POINTS",
     "MAX_DURATION_S",
+    "MAX_TREE_EXTEND",
+    "MAX_TUBES",
     "MAX_VERTICES_LIMIT",
     "MIN_CONTROL_POINTS",
     "RATE_SOURCES",
@@ -264,14 +266,32 @@ class TuningParams:
         object.__setattr__(self, "weights", w)
 
 
+MAX_TUBES = 64
+"""Most candidate tubes (independent RRTs) one plan may compare."""
+MAX_TREE_EXTEND = 10.0
+"""Largest ``planner.tree_extend`` (the tree keeps growing to (1 + tree_extend) times its size)."""
+
+
 @dataclass(frozen=True)
 class PlannerParams:
-    """Modified RRT (Algorithm 1): alpha in [0, 1), N_sample max vertices, C_sample in (0, 1], seed."""
+    """Modified RRT (Algorithm 1) and the choice among candidate tubes.
+
+    Algorithm 1: alpha in [0, 1), N_sample max vertices, C_sample in (0, 1], seed. Beyond the thesis
+    (:mod:`~quadsafe_ros.planning.tube_search`): ``tubes`` independent RRTs (seeds derived from
+    ``seed``; 1 is the thesis's single tube) ranked by the exact minimum time of a curve through
+    them; ``tree_extend`` >= 0 keeps each tree growing after it reaches the target, to
+    (1 + tree_extend) times its size (at most max_vertices), for a shorter path; ``time_budget_s``
+    (None: no budget) stops comparing tubes and refining the time once spent, returning the best
+    plan found so far (the plan says so).
+    """
 
     alpha: float = 0.9
     max_vertices: int = 400
     c_sample: float = 0.9
     seed: int = 0
+    tubes: int = 4
+    tree_extend: float = 1.0
+    time_budget_s: float | None = None
 
     def __post_init__(self) -> None:
         a = finite_number("planner.alpha", self.alpha)
@@ -284,8 +304,27 @@ class PlannerParams:
         n = integer("planner.max_vertices", self.max_vertices, minimum=2)
         if n > MAX_VERTICES_LIMIT:
             raise ParameterError("planner.max_vertices", f"must be <= {MAX_VERTICES_LIMIT}, got {n}")
+        k = integer("planner.tubes", self.tubes, minimum=1)
+        if k > MAX_TUBES:
+            raise ParameterError("planner.tubes", f"must be <= {MAX_TUBES}, got {k}")
+        e = finite_number("planner.tree_extend", self.tree_extend, nonneg=True)
+        if e > MAX_TREE_EXTEND:
+            raise ParameterError("planner.tree_extend", f"must be <= {MAX_TREE_EXTEND:g}, got {e:g}")
+        if self.time_budget_s is not None:
+            tb = finite_number("planner.time_budget_s", self.time_budget_s, positive=True)
+            if tb > MAX_DURATION_S:
+                raise ParameterError("planner.time_budget_s", f"must be <= {MAX_DURATION_S:g} s, got {tb:g}")
+            object.__setattr__(self, "time_budget_s", tb)
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "c_sample", c)
+        object.__setattr__(self, "tree_extend", e)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON without an unset time budget (documents written before it read the same)."""
+        out = to_dict(self)
+        if out["time_budget_s"] is None:
+            del out["time_budget_s"]
+        return out
 
 
 @dataclass(frozen=True)

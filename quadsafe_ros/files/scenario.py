@@ -14,7 +14,8 @@ A scenario file is YAML with four required keys and optional sections::
     loop: {control_rate: 100, pose_rate: 100, latency: 0.02, position_noise: 0.0005,
            attitude_noise: 0.002, rate_source: gyro, gyro_noise: 0.01, mode: onboard}
     tuning: {gain_lower: 0.001, gain_upper: 0.05, weights: [1, 0, 0], method: ..., seed: 0}
-    planner: {alpha: 0.9, max_vertices: 400, c_sample: 0.9, seed: 0}
+    planner: {alpha: 0.9, max_vertices: 400, c_sample: 0.9, seed: 0,
+              tubes: 4, tree_extend: 1.0, time_budget_s: null}   # the last three beyond the thesis
     trajectory: {control_points: 15, T0: 100, alpha_T: 1.1}
 
 Omitted sections take the seed's values (thesis 5.1, ``../shared/reference/seed-facts.md``),
@@ -146,7 +147,7 @@ class Scenario:
             "initial_set": to_dict(self.initial_set),
             "loop": to_dict(self.loop),
             "tuning": to_dict(self.tuning),
-            "planner": to_dict(self.planner),
+            "planner": self.planner.to_dict(),
             "trajectory": to_dict(self.trajectory),
         }
 

@@ -60,12 +60,15 @@ cvxpy is imported here only (DEVELOPERS.md architecture rules). The derivative b
 from __future__ import annotations
 
 import math
+import time
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
 import cvxpy as cp
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
@@ -136,10 +139,12 @@ class _AxisProblems:
                 e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
                 f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
             junctions.append((e_end.tocsr(), f_start.tocsr()))
-        self._junctions_dense = [(e.toarray(), f.toarray()) for e, f in junctions]
+        self._junctions_sparse = junctions
         self._S, self._Np, self._rest = S, Np, final_rest_order
+        self.compiled: set[tuple[int, str]] = set()  # (problem, solver) pairs already compiled
+        self.owner: dict[tuple[int, str], object] = {}  # (problem, solver) -> the BezierLP that solved it last
         self._proj_key: bytes | None = None
-        self._proj: tuple[Array, Array, Array] = (np.zeros(0), np.zeros(0), np.zeros(0))
+        self._proj: tuple[sp.csr_matrix, Any, Array] = (sp.csr_matrix((0, 0)), None, np.zeros(0))
 
         self.lo = cp.Parameter(S * Np, name="box_lower")
         self.hi = cp.Parameter(S * Np, name="box_upper")
@@ -201,6 +206,13 @@ class _AxisProblems:
         self._min_time: cp.Problem | None = None
         self.y = cp.Variable(S * Np, name="scaled_control_points")
         self.sigma = cp.Variable(nonneg=True, name="sigma")
+        self._min_time_lp: cp.Problem | None = None
+        self.v_slope = cp.Parameter(nonneg=True, name="velocity_chord_slope")
+        self.v_icpt = cp.Parameter(nonneg=True, name="velocity_chord_intercept")
+        self.h_slope = {r: cp.Parameter(name=f"tangent_slope_order{r}") for r in self.higher}
+        self.h_icpt = {r: cp.Parameter(name=f"tangent_intercept_order{r}") for r in self.higher}
+        self.sig_lo = cp.Parameter(nonneg=True, name="sigma_lower")
+        self.sig_hi = cp.Parameter(nonneg=True, name="sigma_upper")
 
     # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
     # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.
@@ -232,31 +244,52 @@ class _AxisProblems:
             self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
         return self._min_time
 
-    def equality_projector(self, durations: Array) -> tuple[Array, Array, Array]:
-        """(A, A^T (A A^T)^-1, b without p0) of the equality constraints for these durations.
+    @property
+    def min_time_lp(self) -> cp.Problem:
+        """The minimum-time problem as an LP: the SOCP with sqrt(sigma) replaced by its chord.
+
+        On [sigma_lo, sigma_hi] the chord of the concave sqrt lies below it, and the tangent of
+        the convex sigma^(1 - r/2) (r = 3, 4: the jerk and snap rows, which scale as
+        sigma^(-1/2), sigma^(-1)) lies below it everywhere: every point of this LP is feasible
+        for the exact problem (an inner approximation, exact where the chord and tangent touch).
+        """
+        if self._min_time_lp is None:
+            cons = self._common(self.y, self.sigma)
+            cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.v_slope * self.sigma + self.v_icpt)
+            for r in self.higher:
+                der = cp.multiply(self.s_high[r], self.D_high[r] @ self.y)
+                cons.append(cp.abs(der) <= self.h_slope[r] * self.sigma + self.h_icpt[r])
+            cons += [self.sigma >= self.sig_lo, self.sigma <= self.sig_hi]
+            self._min_time_lp = cp.Problem(cp.Maximize(self.sigma), cons)
+        return self._min_time_lp
+
+    def equality_projector(self, durations: Array) -> tuple[sp.csr_matrix, Any, Array]:
+        """(A, Cholesky factor of A A^T, b without p0) of the equality constraints for these durations.
 
         Rows: the first four control points equal p0 (b holds 1 there, scaled by p0 by the
-        caller), the last ``final_rest_order`` + 1 are equal, and the five junction orders.
-        Cached for the last durations (the three axes share them).
+        caller), the last ``final_rest_order`` + 1 are equal, and the five junction orders,
+        which depend on the durations only through their ratios (the cache key, shared by the
+        three axes and by a curve stretched in time). A is sparse and the factor is SciPy's
+        (numpy's threaded BLAS costs more than these small products on a busy machine).
         """
-        key = durations.tobytes()
+        ratios = durations[1:] / durations[:-1] if durations.shape[0] > 1 else np.zeros(0)
+        key = np.round(ratios, 12).tobytes()
         if self._proj_key != key:
             S, Np, k = self._S, self._Np, self._rest
             N = S * Np
-            rows = [np.eye(4, N)]
+            rows = [sp.eye(4, N, format="csr")]
             last = N - 1
-            rows.append(np.eye(k, N, last - k) - np.eye(k, N, last - k + 1))
+            rows.append(sp.eye(k, N, last - k, format="csr") - sp.eye(k, N, last - k + 1, format="csr"))
             if S > 1:
-                rho = durations[1:] / durations[:-1]
-                for order, (e, f) in enumerate(self._junctions_dense):
-                    rows.append(rho[:, None] ** order * e - f)
-            A = np.vstack(rows)
+                for order, (e, f) in enumerate(self._junctions_sparse):
+                    rows.append(sp.diags(ratios**order) @ e - f)
+            A = sp.vstack(rows, format="csr")
             b = np.zeros(A.shape[0])
             b[:4] = 1.0
             # Rows are independent (C^4 junctions touch 5 points at each end of a segment,
             # the start 4, the end <= 4, and a segment has >= 10): A A^T is positive definite.
-            proj = A.T @ np.linalg.inv(A @ A.T)
-            self._proj_key, self._proj = key, (A, proj, b)
+            factor = scipy.linalg.cho_factor((A @ A.T).toarray())
+            self._proj_key, self._proj = key, (A, factor, b)
         return self._proj
 
     def project_on_equalities(self, x: Array, p0: float, durations: Array) -> Array:
@@ -267,8 +300,35 @@ class _AxisProblems:
         x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
         smaller than the relative tightening of the derivative bounds.
         """
-        A, proj, b = self.equality_projector(durations)
-        return np.asarray(x - proj @ (A @ x - b * p0))
+        A, factor, b = self.equality_projector(durations)
+        return np.asarray(x - A.T @ scipy.linalg.cho_solve(factor, A @ x - b * p0))
+
+
+SHAPE_CACHE_SIZE = 8
+"""Compiled problems kept per process, one entry per tube shape (segments, control points, rest order, limits)."""
+
+_SHAPES: OrderedDict[tuple[int, int, int, tuple[int, ...]], _AxisProblems] = OrderedDict()
+
+
+def axis_problems(S: int, Np: int, final_rest_order: int, higher: tuple[int, ...] = ()) -> _AxisProblems:
+    """The parametrised problems of one tube shape, compiled once per process (an LRU cache).
+
+    Everything that differs between two tubes of the same shape (the boxes, p0) and between two
+    time scales or allocations (the duration-dependent bounds, the junction ratios) is a cvxpy
+    Parameter (DPP: ``problem.is_dpp()``), so a second tube of the same shape, or a re-plan,
+    re-fills numbers and skips cvxpy's compilation, which dominates these small problems.
+    At most SHAPE_CACHE_SIZE shapes are kept.
+    """
+    key = (S, Np, final_rest_order, tuple(higher))
+    problems = _SHAPES.get(key)
+    if problems is None:
+        problems = _AxisProblems(S, Np, final_rest_order, tuple(higher))
+        _SHAPES[key] = problems
+        while len(_SHAPES) > SHAPE_CACHE_SIZE:
+            _SHAPES.popitem(last=False)
+    else:
+        _SHAPES.move_to_end(key)
+    return problems
 
 
 @dataclass(frozen=True)
@@ -370,7 +430,12 @@ class BezierLP:
             )
         self.S, self.Np, self.n = S, Np, Np - 1
         self.solves = 0
+        self._token = object()
+        self.compiles = 0
+        self.compile_cpu_s = 0.0
+        self.solve_cpu_s = 0.0
         self._axis_order = [0, 1, 2]
+        self._time_order = [0, 1, 2]  # minimum_time's axis order: the slowest last time first
 
         # Containment (3.7 and the convex hull property): segment i (0-based) in box i.
         lo_t = w - r
@@ -388,7 +453,7 @@ class BezierLP:
         if np.any(p0 < LO[0]) or np.any(p0 > HI[0]):
             raise TrajectoryInfeasibleError(f"tube: the start {p0.tolist()} is not inside box 0 (check 3.7)")
         self._LO, self._HI = LO, HI
-        self._problems = _AxisProblems(S, Np, final_rest_order, tuple(bounds.higher))
+        self._problems = axis_problems(S, Np, final_rest_order, tuple(bounds.higher))
 
     # -- parameters ---------------------------------------------------------------------
     def _check_durations(self, durations: ArrayLike) -> Array:
@@ -419,17 +484,37 @@ class BezierLP:
             for k, par in enumerate(P.rho, start=1):
                 par.value = rho**k
 
-    def _run(self, problem: cp.Problem, solver: str) -> bool:
-        """Solve; True only for a status of OPTIMAL (an inaccurate answer counts as a failure)."""
+    def _run(self, problem: cp.Problem, solver: str, *, inaccurate_ok: bool = False) -> bool:
+        """Solve; True for a status of OPTIMAL (and OPTIMAL_INACCURATE when ``inaccurate_ok``).
+
+        The first solve of a problem object (per solver) compiles it (cvxpy DPP); its CPU time
+        goes to ``compile_cpu_s``, every later one to ``solve_cpu_s`` (time.process_time).
+        """
         self.solves += 1
+        key = (id(problem), solver)
+        first = key not in self._problems.compiled
+        # The solver's own warm start (Clarabel updates its factorisation in place) assumes the
+        # sparsity of the last solve: only within one tube, whose boxes fix it.
+        warm = self._problems.owner.get(key) == self._token
+        self._problems.owner[key] = self._token
+        t0 = time.process_time()
         with warnings.catch_warnings():
-            # cvxpy warns on inaccurate solutions; those are treated as failures here.
+            # cvxpy warns on inaccurate solutions; those are treated as failures unless asked.
             warnings.simplefilter("ignore", UserWarning)
             try:
-                problem.solve(solver=solver)
+                problem.solve(solver=solver, warm_start=warm)
             except cp.error.SolverError:
                 return False
-        return problem.status == cp.OPTIMAL
+            finally:
+                spent = time.process_time() - t0
+                if first:
+                    self._problems.compiled.add(key)
+                    self.compile_cpu_s += spent
+                    self.compiles += 1
+                else:
+                    self.solve_cpu_s += spent
+        ok = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) if inaccurate_ok else (cp.OPTIMAL,)
+        return problem.status in ok
 
     # -- public -------------------------------------------------------------------------
     def feasible(self, durations: ArrayLike) -> bool:
@@ -477,29 +562,50 @@ class BezierLP:
 
         A solver's answer is within ~1e-9 of both convex sets; a few rounds bring it to
         rounding on the equalities and exactly into the boxes (both sets contain the true
-        solution, so alternating projections converge to a point of their intersection).
+        solution, so alternating projections converge to a point of their intersection),
+        then a few projections that move only the points off their box faces.
         """
         v = np.asarray(x, dtype=float)
         lo, hi = self._LO[:, axis], self._HI[:, axis]
         p0 = float(self.waypoints[0, axis])
         for _ in range(rounds):
             v = np.clip(self._problems.project_on_equalities(v, p0, durations), lo, hi)
+        # Where a point sits on its box, alternating projections converge slowly: project the
+        # equality residual onto the points off the boxes only (those on them stay put).
+        A, _, b = self._problems.equality_projector(durations)
+        for _ in range(3):
+            r = A @ v - b * p0
+            if float(np.max(np.abs(r), initial=0.0)) <= 1e-13 * (1.0 + float(np.max(np.abs(v)))):
+                break
+            free = (v > lo) & (v < hi)
+            AF = A[:, free]
+            gram = (AF @ AF.T).toarray()
+            try:
+                factor = scipy.linalg.cho_factor(gram)
+            except np.linalg.LinAlgError:
+                break
+            w = v.copy()
+            w[free] -= AF.T @ scipy.linalg.cho_solve(factor, r)
+            v = np.clip(w, lo, hi)
         return v
 
-    def minimum_time(self, durations: ArrayLike) -> MinimumTime | None:
+    def minimum_time(self, durations: ArrayLike, cutoff: float | None = None) -> MinimumTime | None:
         """The exact minimum total time for durations proportional to ``durations`` (one SOCP per axis).
 
         An axis on which the start lies in every box needs no motion (the constant curve is
         feasible for any T, and its SOCP would be unbounded): its minimum is 0. Returns None
         when no axis needs motion (no positive minimum), when the tube cannot host the
-        curve for any T (sigma* = 0) or when the solver fails.
+        curve for any T (sigma* = 0) or when the solver fails, and also as soon as one axis
+        needs more than ``cutoff`` seconds (the total can only be longer: ranking tubes stops
+        there). The axis that bound last is solved first.
         """
         d_ref = self._check_durations(durations)
         P = self._problems
         sigmas = np.full(3, np.inf)
         cps = np.empty((self.S, self.Np, 3))
         p0 = self.waypoints[0]
-        for axis in range(3):
+        T_ref = float(d_ref.sum())
+        for axis in list(self._time_order):
             if np.all(self._LO[:, axis] <= p0[axis]) and np.all(p0[axis] <= self._HI[:, axis]):
                 cps[:, :, axis] = p0[axis]
                 continue
@@ -511,10 +617,16 @@ class BezierLP:
                 return None
             sigmas[axis] = s
             cps[:, :, axis] = np.asarray(P.y.value).reshape(self.S, self.Np) / s
+            if cutoff is not None and T_ref / math.sqrt(s) > cutoff:
+                self._time_order.remove(axis)
+                self._time_order.insert(0, axis)
+                return None
         if np.all(np.isinf(sigmas)):
             return None
-        T_ref = float(d_ref.sum())
         axis_T = T_ref / np.sqrt(sigmas)
+        slowest = int(np.argmax(axis_T))
+        self._time_order.remove(slowest)
+        self._time_order.insert(0, slowest)
         T = float(axis_T.max())
         if not (math.isfinite(T) and T > 0.0):
             return None

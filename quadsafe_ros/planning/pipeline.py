@@ -3,10 +3,13 @@
 1. Bounds: the gains' uniform bounds L_p, L_v, L_f (Corollary 3), tuned first with
    :func:`~quadsafe_ros.bounds.autotune.autotune` (4.63) when no gains are given.
 2. Margin p_safe = L_p (3.1)-(3.4), checked against the scenario (:func:`check_margin`).
-3. Safe tube by the modified RRT (Algorithm 1, :func:`~quadsafe_ros.planning.safe_tube.safe_tube`).
-4. Piecewise Bezier trajectory by Algorithm 2 and the shorter-time search
+3. Safe tubes by the modified RRT (Algorithm 1): ``planner.tubes`` candidates ranked by the
+   exact minimum time of a curve through them
+   (:func:`~quadsafe_ros.planning.tube_search.plan_trajectory`).
+4. Piecewise Bezier trajectory by Algorithm 2 and the shorter-time search on the best
    (:func:`~quadsafe_ros.planning.time_search.synthesize_trajectory`), with the
-   derivative bounds v_max - L_v, (4.34) and Corollary 3's well-definedness.
+   derivative bounds v_max - L_v, (4.34), Corollary 3's well-definedness and the optional
+   jerk/snap limits.
 """
 
 from __future__ import annotations
@@ -96,13 +99,13 @@ def plan_mission(
     ``margin`` defaults to the certified L_p (the thesis's p_safe); a larger one is
     allowed (a smaller one would void the certificate and is refused).
     ``synthesis_options`` go to :func:`~quadsafe_ros.planning.time_search.synthesize_trajectory`.
-    Raises :class:`~quadsafe_ros.planning.safe_tube.NoPathFound`,
+    Raises :class:`~quadsafe_ros.planning.tube_diagnosis.NoSafeTube` (a
+    :class:`~quadsafe_ros.planning.safe_tube.NoPathFound` saying what to relax),
     :class:`~quadsafe_ros.planning.bezier_lp.TrajectoryInfeasibleError` or
     :class:`~quadsafe_ros.files.scenario.ScenarioError` naming the cause.
     """
     from quadsafe_ros.planning.bezier_lp import WELL_DEFINED_EPS, TrajectoryInfeasibleError, derivative_bounds
-    from quadsafe_ros.planning.safe_tube import safe_tube
-    from quadsafe_ros.planning.time_search import synthesize_trajectory
+    from quadsafe_ros.planning.tube_search import plan_trajectory
 
     bounds, gains_doc, tune_s = bounds_for(scenario, tune_result_or_gains)
     p_safe = bounds.L_p if margin is None else float(margin)
@@ -119,13 +122,11 @@ def plan_mission(
     except TrajectoryInfeasibleError as exc:
         raise TrajectoryInfeasibleError(f"{scenario.source}: {exc}") from None
 
-    t0 = time.perf_counter()
-    tube = safe_tube(scenario, p_safe)
-    tube_s = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    res = synthesize_trajectory(tube, dbounds, scenario.trajectory, time_search=time_search, **synthesis_options)
-    traj_s = time.perf_counter() - t0
+    cpu0 = time.process_time()
+    found = plan_trajectory(scenario, p_safe, dbounds, time_search=time_search, **synthesis_options)
+    plan_cpu = time.process_time() - cpu0
+    tube, res = found.tube, found.result
+    tube_s, traj_s = found.tube_s, found.rank_s + found.trajectory_s
 
     traj = res.trajectory
     return Plan(
@@ -153,13 +154,22 @@ def plan_mission(
             "trajectory_s": traj_s,
             "trajectory_growth_s": res.time_growth_s,
             "trajectory_search_s": res.time_search_s,
+            "tube_ranking_s": found.rank_s,
+            "planning_cpu_s": plan_cpu,
+            "lp_compile_cpu_s": found.compile_cpu_s,
+            "lp_solve_cpu_s": found.solve_cpu_s,
         },
         planner={
             "solver": res.solver,
-            "lp_solves": res.lp_solves,
+            "lp_solves": found.solves,
+            "lp_compiles": found.compiles,
             "vertices_explored": int(tube.vertices_explored),
             "tube_boxes": int(tube.n_boxes),
             "segments": traj.segment_count,
             "control_points_per_segment": traj.degree + 1,
+            "candidate_tubes": found.candidates,
+            "chosen_tube": found.chosen,
+            "rrt_seed": found.candidates[found.chosen]["seed"],
+            **({"time_budget": found.budget_note} if found.budget_note else {}),
         },
     )

@@ -73,7 +73,18 @@ from quadsafe_ros.values import Array
 
 Region = Literal["slab", "cube"]
 
-__all__ = ["NoPathFound", "SafeTube", "closest_point", "safe_radius", "safe_tube", "tube_invariants"]
+__all__ = [
+    "THIN_RADIUS",
+    "NoPathFound",
+    "RRTTree",
+    "SafeTube",
+    "closest_point",
+    "grow_tree",
+    "safe_radius",
+    "safe_tube",
+    "tree_tube",
+    "tube_invariants",
+]
 
 _AXES = np.arange(3)
 _BATCH = 64  # samples drawn per call to the generator (a constant, so results depend on the seed only)
@@ -166,17 +177,24 @@ class NoPathFound(QuadsafeError):  # noqa: N818 - the name is the planner contra
     """The RRT used up ``max_vertices`` without a vertex in the shrunk target X~_t (3.4)."""
 
     def __init__(
-        self, closest_distance: float, closest_vertex: ArrayLike, vertices_explored: int, margin: float, source: str
+        self,
+        closest_distance: float,
+        closest_vertex: ArrayLike,
+        vertices_explored: int,
+        margin: float,
+        source: str,
+        reason: str = "",
     ) -> None:
         self.closest_distance = float(closest_distance)
         self.closest_vertex = np.asarray(closest_vertex, dtype=float)
         self.vertices_explored = int(vertices_explored)
         self.margin = float(margin)
         self.source = source
+        self.reason = reason
         v = ", ".join(f"{x:.4g}" for x in self.closest_vertex)
         super().__init__(
             f"{source}: no safe tube to the target shrunk by the margin {self.margin:.6g} m within "
-            f"{self.vertices_explored} vertices; closest approach {self.closest_distance:.4g} m "
+            f"{self.vertices_explored} vertices{reason}; closest approach {self.closest_distance:.4g} m "
             f"(inf-norm) at vertex [{v}]. Raise planner.max_vertices, lower the margin, or check "
             f"that the target is reachable."
         )
@@ -184,7 +202,7 @@ class NoPathFound(QuadsafeError):  # noqa: N818 - the name is the planner contra
     def __reduce__(self) -> tuple[type[NoPathFound], tuple[Any, ...]]:
         return (
             type(self),
-            (self.closest_distance, self.closest_vertex, self.vertices_explored, self.margin, self.source),
+            (self.closest_distance, self.closest_vertex, self.vertices_explored, self.margin, self.source, self.reason),
         )
 
 
@@ -320,6 +338,7 @@ def safe_tube(
     *,
     region: Region = "slab",
     box_cost: float = 0.0,
+    thin_cost: float = 0.0,
 ) -> SafeTube:
     """Safe tube (3.7) for ``scenario`` with p_safe = ``margin``, by Algorithm 1 and a shortest path.
 
@@ -327,17 +346,45 @@ def safe_tube(
     ``region`` is the reading of the safe box (module docstring). The path over the tree
     minimises its Euclidean length plus ``box_cost`` metres per box: 0 (the default) gives the
     shortest path, a large value the fewest boxes (fewer Bezier segments, a slightly longer
-    path). The same arguments give the same tube. Raises
+    path). ``thin_cost`` (metres) is charged for entering a box per axis on which its radius is below
+    THIN_RADIUS, in proportion to the shortfall: a thin box forces the trajectory to nearly stop on
+    that axis (its control points must stay within the box), so paths through roomier boxes are
+    faster to fly. The same arguments give the same tube. Raises
     :class:`~quadsafe_ros.files.scenario.ScenarioError` when the margin does not fit the scenario
     (:func:`~quadsafe_ros.files.scenario.check_margin`) and :class:`NoPathFound` when no vertex reaches
     the shrunk target within max_vertices.
     """
     t_start = time.perf_counter()
+    for name, value in (("box_cost", box_cost), ("thin_cost", thin_cost)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < math.inf:
+            raise ParameterError(name, f"must be a finite number >= 0 (metres), got {value!r}")
+    tree = grow_tree(scenario, margin, config, region=region)
+    return tree_tube(tree, float(box_cost), float(thin_cost), t_start)
+
+
+def grow_tree(
+    scenario: Scenario,
+    margin: float,
+    config: PlannerParams | None = None,
+    *,
+    region: Region = "slab",
+    extend: float = 0.0,
+    deadline: float | None = None,
+) -> RRTTree:
+    """Algorithm 1's tree until a vertex lands in the shrunk target (see :func:`safe_tube`).
+
+    ``extend`` > 0 keeps growing it (uniform samples, the same rule for every new vertex) until it
+    has (1 + extend) times the vertices it had then, at most max_vertices: every vertex and box is
+    made as Algorithm 1 makes them, so the tube's guarantees (3.7) are unchanged, and the shortest
+    path over the denser graph is shorter. Past ``deadline`` (a time.perf_counter() value) it stops:
+    with the target reached it returns the tree so far, else it raises :class:`NoPathFound`.
+
+    Raises :class:`~quadsafe_ros.files.scenario.ScenarioError` for a margin that does not fit the
+    scenario and :class:`NoPathFound` when max_vertices are used up first.
+    """
     cfg = scenario.planner if config is None else config
     if region not in ("slab", "cube"):
         raise ParameterError("region", f"must be 'slab' or 'cube', got {region!r}")
-    if isinstance(box_cost, bool) or not isinstance(box_cost, (int, float)) or not 0 <= box_cost < math.inf:
-        raise ParameterError("box_cost", f"must be a finite number >= 0 (metres per box), got {box_cost!r}")
     check_margin(scenario, margin)
     m = float(margin)
     dom = scenario.domain.shrink(m)  # X~_o (3.1)
@@ -373,14 +420,22 @@ def safe_tube(
     # is one of those just made (strictly nearer: ties go to the older vertex, as the strict "<"
     # of line 11), or the first one in the target (line 18). That sample is redone on the next
     # pass. Few samples pick a box made in the same pass, so most passes accept most samples.
-    while not reached and n < n_max:
-        if n <= n_uniform:  # line 3: uniform samples while i <= C_sample N_sample
+    goal_n = n_max  # set once the target is reached, when extending
+    extending = False
+    out_of_time = False
+    while (not reached or extending) and n < min(n_max, goal_n):
+        if deadline is not None and time.perf_counter() > deadline:
+            out_of_time = True
+            break
+        if extending:
+            sampler, cap = uniform, n_max
+        elif n <= n_uniform:  # line 3: uniform samples while i <= C_sample N_sample
             sampler, cap = uniform, n_uniform - n + 1
         else:
             sampler, cap = goal, n_max
-        count = min(_pass_size(n), cap, n_max - n)
+        count = min(_pass_size(n), cap, min(n_max, goal_n) - n)
         pending = np.array(list(itertools.islice(sampler, count)))
-        while pending.shape[0] and not reached:
+        while pending.shape[0] and (extending or not reached):
             P = pending.shape[0]
             Pb = pending[:, None, :]
             # d' = ||x_s - ClosestPoint(x_s, R(x_j))||_inf for every sample and vertex (lines 8-14).
@@ -392,35 +447,73 @@ def safe_tube(
             clo, chi = cand - rc, cand + rc
             D_new = np.maximum(np.maximum(clo[None] - Pb, Pb - chi[None]), 0.0).max(axis=2)
             changed = (np.where(_EARLIER[:P, :P], D_new, np.inf) < d[:, None]).any(axis=1)
-            inside = ((cand >= tlo) & (cand <= thi)).all(axis=1)
+            inside = ((cand >= tlo) & (cand <= thi)).all(axis=1) & (not extending)
             first_change = int(np.argmax(changed)) if changed.any() else P
             first_reach = int(np.argmax(inside)) if inside.any() else P
             take = min(first_change, first_reach + 1)  # >= 1: the first sample never changes
             V[n : n + take], RAD[n : n + take] = cand[:take], rc[:take]
             LO[n : n + take], HI[n : n + take] = clo[:take], chi[:take]
             n += take
-            reached = first_reach < first_change
             pending = pending[take:]
+            if not extending and first_reach < first_change:
+                reached = True
+                if extend > 0.0:
+                    extending, goal_n = True, math.ceil((1.0 + extend) * n)
+                    break
 
     if not reached:
         d_t = np.max(np.maximum(np.maximum(tlo - V[:n], V[:n] - thi), 0.0), axis=1)
         k = int(np.argmin(d_t))
-        raise NoPathFound(float(d_t[k]), V[k], n, m, scenario.source)
+        why = " (the planning time budget ran out)" if out_of_time else ""
+        raise NoPathFound(float(d_t[k]), V[k], n, m, scenario.source, why)
 
+    return RRTTree(V[:n], RAD[:n], LO[:n], HI[:n], tlo, thi, float(np.linalg.norm(dhi - dlo)), m, n)
+
+
+THIN_RADIUS = 0.1
+"""Radius (m) below which :func:`safe_tube`'s ``thin_cost`` charges a box, per axis."""
+
+
+@dataclass(frozen=True)
+class RRTTree:
+    """What Algorithm 1 grew: vertices, their safe boxes (radii and corners), the shrunk target, the margin."""
+
+    V: Array
+    RAD: Array
+    LO: Array
+    HI: Array
+    tlo: Array
+    thi: Array
+    scale: float
+    margin: float
+    vertices: int
+
+
+def tree_tube(tree: RRTTree, box_cost: float = 0.0, thin_cost: float = 0.0, t_start: float | None = None) -> SafeTube:
+    """The tube of the cheapest path over a grown tree (:func:`safe_tube`'s last step, reusable per cost)."""
+    t0 = time.perf_counter() if t_start is None else t_start
     waypoints, radii = _shortest_tube(
-        V[:n], RAD[:n], LO[:n], HI[:n], tlo, thi, float(np.linalg.norm(dhi - dlo)), float(box_cost)
+        tree.V, tree.RAD, tree.LO, tree.HI, tree.tlo, tree.thi, tree.scale, box_cost, thin_cost
     )
     return SafeTube(
         waypoints=waypoints,
         radii=radii,
-        margin=m,
-        vertices_explored=n,
-        wall_time_s=time.perf_counter() - t_start,
+        margin=tree.margin,
+        vertices_explored=tree.vertices,
+        wall_time_s=time.perf_counter() - t0,
     )
 
 
 def _shortest_tube(
-    V: Array, RAD: Array, LO: Array, HI: Array, tlo: Array, thi: Array, scale: float, box_cost: float
+    V: Array,
+    RAD: Array,
+    LO: Array,
+    HI: Array,
+    tlo: Array,
+    thi: Array,
+    scale: float,
+    box_cost: float,
+    thin_cost: float = 0.0,
 ) -> tuple[Array, Array]:
     """Shortest path from vertex 0 over "x_j in R(x_i)" to a box meeting X~_t; waypoints and radii.
 
@@ -440,6 +533,9 @@ def _shortest_tube(
     # boxes (and keeps every weight > 0, which csgraph needs to tell an edge from no edge).
     per_box = box_cost + 1e-9 * max(scale, 1.0)
     weights = np.linalg.norm(V[cols] - V[rows], axis=1) + per_box
+    if thin_cost > 0.0:
+        shortfall = np.maximum(0.0, 1.0 - RAD / THIN_RADIUS).sum(axis=1)  # per box, 0..3
+        weights = weights + thin_cost * shortfall[cols]
     # The final box is R(x_i) cap X~_t; prefer vertices whose intersection has volume.
     ilo = np.maximum(LO, tlo)
     ihi = np.minimum(HI, thi)

@@ -40,12 +40,13 @@ from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.parameters import MAX_DURATION_S, TrajectoryParams
-from quadsafe_ros.planning.bezier_lp import BezierLP, DerivativeBounds, TrajectoryInfeasibleError
+from quadsafe_ros.planning.bezier_lp import BezierLP, DerivativeBounds, MinimumTime, TrajectoryInfeasibleError
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier, falling_factorial
 from quadsafe_ros.values import Array
 
 __all__ = [
     "TrajectoryResult",
+    "exact_time_scale",
     "TubeLike",
     "allocation_weights",
     "segment_usage",
@@ -159,6 +160,9 @@ class TrajectoryResult:
     solver: str
     final_rest_order: int
     search_log: list[tuple[str, float]] = field(default_factory=list)
+    compiles: int = 0
+    compile_cpu_s: float = 0.0
+    solve_cpu_s: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -179,11 +183,13 @@ def synthesize_trajectory(
     *,
     time_search: bool = True,
     final_rest_order: int = 3,
-    reallocation_rounds: int = 6,
-    shrink_passes: int = 1,
+    reallocation_rounds: int = 3,
+    shrink_passes: int = 0,
     solver: str | None = None,
     psi: float = 0.0,
     progress: bool = False,
+    deadline: float | None = None,
+    prepared: tuple[BezierLP, MinimumTime | None] | None = None,
 ) -> TrajectoryResult:
     """Algorithm 2 (thesis 3.2), then a search for a shorter total time (module docstring).
 
@@ -198,6 +204,9 @@ def synthesize_trajectory(
     Raises :class:`TrajectoryInfeasibleError` when the tube cannot host a C^4 curve with these
     end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS (nor up to
     MAX_DURATION_S) works. ``progress`` shows a tqdm bar (stderr) of a long synthesis.
+    ``deadline`` (a time.perf_counter() value) stops the re-allocation rounds once passed (the
+    curve found so far is returned); ``prepared`` is :func:`exact_time_scale`'s answer for this
+    tube, so that a tube already ranked by it is not solved twice.
     """
     cfg = config or TrajectoryParams()
     for name, value in (("reallocation_rounds", reallocation_rounds), ("shrink_passes", shrink_passes)):
@@ -215,9 +224,21 @@ def synthesize_trajectory(
             traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)", "none", final_rest_order
         )
     t_start = time.perf_counter()
-    lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    if prepared is not None:
+        lp, exact = prepared
+    else:
+        lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+        exact = None
     bar = _Progress(progress, lp)
     try:
+        if time_search and not shrink_passes:
+            if exact is None:
+                exact = lp.minimum_time(allocation_weights(waypoints, 1.0) * cfg.T0)
+            fast = _fast_search(
+                lp, exact, cfg, bounds, bar, t_start, final_rest_order, reallocation_rounds, psi, deadline
+            )
+            if fast is not None:
+                return fast
         return _synthesize(
             lp,
             waypoints,
@@ -233,6 +254,148 @@ def synthesize_trajectory(
         )
     finally:
         bar.close()
+
+
+def _growth_steps(T_min: float, cfg: TrajectoryParams) -> int:
+    """The k at which Algorithm 2's loop T = T0 alpha_T^k stops, given the exact minimum T_min.
+
+    Feasibility is monotone in T for fixed q (module docstring), so the loop stops at the first
+    k with T0 alpha_T^k >= T_min; the curve there is the minimum-time one stretched, no LP needed.
+    """
+    if T_min <= cfg.T0:
+        return 0
+    k = max(0, math.ceil(math.log(T_min / cfg.T0) / math.log(cfg.alpha_T)) - 1)
+    while cfg.T0 * cfg.alpha_T**k < T_min * (1.0 + 1e-9):
+        k += 1
+    return k
+
+
+def _checked_curve(lp: BezierLP, control_points: Array, durations: Array) -> Array | None:
+    """``control_points`` polished axis by axis at ``durations`` if they then meet every constraint exactly."""
+    out = np.empty_like(control_points)
+    for axis in range(3):
+        x = lp.polish(control_points[:, :, axis].reshape(-1), axis, durations)
+        out[:, :, axis] = x.reshape(lp.S, lp.Np)
+    return out if lp.violation(out, durations) <= 0.0 else None
+
+
+def _curve_at(lp: BezierLP, control_points: Array, durations: Array) -> tuple[Array, Array] | None:
+    """A valid curve at durations a hair longer than ``durations`` (the minimum-time curve stretched,
+    which keeps every bound since each contains 0), else the feasibility LP's curve there."""
+    for extra in (1e-4, 1e-3, 1e-2):
+        d = durations * (1.0 + extra)
+        cps = _checked_curve(lp, control_points, d)
+        if cps is not None:
+            return cps, d
+    for extra in (1e-3, 1e-2):
+        d = durations * (1.0 + extra)
+        cps = lp.solve(d, effort=False)
+        if cps is not None:
+            return cps, d
+    return None
+
+
+def exact_time_scale(
+    tube: TubeLike,
+    bounds: DerivativeBounds,
+    config: TrajectoryParams | None = None,
+    *,
+    final_rest_order: int = 3,
+    solver: str | None = None,
+    cutoff: float | None = None,
+) -> tuple[BezierLP, MinimumTime | None]:
+    """The LP of a tube and the exact minimum T of the thesis's allocation q ~ length (one SOCP per axis).
+
+    What :func:`synthesize_trajectory`'s search starts from, and a ranking of tubes by the time a
+    curve through them takes (before any re-allocation); pass the pair back as ``prepared``.
+    With ``cutoff``, None as soon as one axis needs longer (BezierLP.minimum_time).
+    """
+    cfg = config or TrajectoryParams()
+    w = np.asarray(tube.waypoints, dtype=float)
+    lp = BezierLP(w, tube.radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    return lp, lp.minimum_time(allocation_weights(w, 1.0) * cfg.T0, cutoff=cutoff)
+
+
+def _fast_search(
+    lp: BezierLP,
+    exact: MinimumTime | None,
+    cfg: TrajectoryParams,
+    bounds: DerivativeBounds,
+    bar: _Progress,
+    t_start: float,
+    final_rest_order: int,
+    reallocation_rounds: int,
+    psi: float,
+    deadline: float | None,
+) -> TrajectoryResult | None:
+    """The time search in few solves: exact time scale, then usage re-allocation (module docstring).
+
+    1. One SOCP per axis gives the exact minimum T of the thesis's allocation q ~ length; Algorithm 2's
+       growth rule stops at the first T0 alpha_T^k above it (:func:`_growth_steps`), and its curve is
+       the minimum-time curve stretched to that T (checked exactly), so the growth loop costs no solve.
+    2. Usage re-allocation: each segment's duration times its usage of the bounds, one SOCP per axis
+       per round, while T drops by more than REALLOCATION_GAIN.
+    3. The curve at the best durations is the minimum-time curve stretched by 1e-4 (polished and
+       checked exactly), else the feasibility LP's.
+    Returns None when a step fails (the caller then runs Algorithm 2's loop literally).
+    """
+    if exact is None:
+        return None
+    if exact.T > MAX_TIME_FACTOR * cfg.T0 or exact.T > MAX_DURATION_S:
+        return None  # Algorithm 2's loop, run literally, names the cause
+    bar("exact time scale", exact.T)
+    k = _growth_steps(exact.T, cfg)
+    T_growth = cfg.T0 * cfg.alpha_T**k
+    growth = _curve_at(lp, exact.control_points, exact.durations * (T_growth / exact.T) / (1.0 + 1e-4))
+    if growth is None:
+        return None
+    growth_traj = PiecewiseBezier(growth[0], growth[1], psi=psi)
+    time_growth = time.perf_counter() - t_start
+    t_search = time.perf_counter()
+    log: list[tuple[str, float]] = [("growth rule", growth_traj.duration), ("exact time scale", exact.T)]
+    allocation = "thesis allocation (q ~ length), exact time scale"
+    current = exact
+    for rnd in range(reallocation_rounds):
+        if deadline is not None and time.perf_counter() > deadline:
+            allocation += " (time budget spent: re-allocation stopped)"
+            log.append(("time budget spent", current.T))
+            break
+        usage = segment_usage(current.control_points, current.durations, bounds)
+        trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0))
+        bar(f"re-allocation {rnd + 1}", current.T if trial is None else trial.T)
+        if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
+            break
+        current = trial
+        allocation = f"usage re-allocation ({rnd + 1} rounds)"
+        log.append((f"re-allocation {rnd + 1}", trial.T))
+    final = _curve_at(lp, current.control_points, current.durations)
+    if final is None and current is not exact:
+        final = _curve_at(lp, exact.control_points, exact.durations)
+        allocation = "thesis allocation (q ~ length), exact time scale (the re-allocated curve failed the check)"
+    if final is None:
+        return None
+    traj = PiecewiseBezier(final[0], final[1], psi=psi)
+    bar("done", traj.duration)
+    if traj.duration > MAX_DURATION_S:
+        raise TrajectoryInfeasibleError(_too_long(traj.duration))
+    return TrajectoryResult(
+        trajectory=traj,
+        growth_trajectory=growth_traj,
+        T_growth=growth_traj.duration,
+        T_scale=exact.T,
+        T_search=traj.duration,
+        growth_steps=k,
+        lp_solves=lp.solves,
+        time_growth_s=time_growth,
+        time_search_s=time.perf_counter() - t_search,
+        allocation=allocation,
+        solver=lp.socp_solver,
+        final_rest_order=final_rest_order,
+        search_log=log,
+        compiles=lp.compiles,
+        compile_cpu_s=lp.compile_cpu_s,
+        solve_cpu_s=lp.solve_cpu_s,
+    )
 
 
 def _synthesize(
@@ -386,4 +549,7 @@ def _synthesize(
         solver=lp.solver if lp.socp_solver == lp.solver else f"{lp.solver} (SOCP: {lp.socp_solver})",
         final_rest_order=final_rest_order,
         search_log=log,
+        compiles=lp.compiles,
+        compile_cpu_s=lp.compile_cpu_s,
+        solve_cpu_s=lp.solve_cpu_s,
     )

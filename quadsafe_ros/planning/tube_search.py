@@ -1,0 +1,184 @@
+"""A short trajectory whatever the RRT's luck: several safe tubes, ranked, the best one fitted.
+
+The time of the trajectory depends on the tube far more than on the time search: one draw of
+Algorithm 1 on seed_5m gives T = 24 s, another 134 s. :func:`plan_trajectory` therefore
+
+1. grows ``planner.tubes`` independent trees by Algorithm 1 (seeds derived from
+   ``planner.seed`` by :func:`candidate_seed`; the first is ``planner.seed`` itself), each
+   grown on after it reaches the target to (1 + ``planner.tree_extend``) times its size, and
+   takes the shortest path over each (:func:`~quadsafe_ros.planning.safe_tube.grow_tree`,
+   :func:`~quadsafe_ros.planning.safe_tube.tree_tube`): every box is still made by
+   Algorithm 1's rule, so (3.7) holds for each candidate exactly as for the thesis's tube;
+2. ranks them by the exact minimum total time of a curve through them for the thesis's
+   allocation q ~ length (one SOCP per axis,
+   :func:`~quadsafe_ros.planning.time_search.exact_time_scale`): a cheap proxy (path length,
+   box sizes, a bound from v_max and a_max) ranks these tubes poorly, because thin boxes and
+   zig-zags between axes, which the time feels, are invisible to it;
+3. runs the time search (usage re-allocation) on the best-ranked tube, and on the next ones
+   when it fails.
+
+The compiled cvxpy problems are shared by every tube of the same shape (segments, control
+points), so ranking costs solves, not compilations, where shapes repeat. Deterministic: the
+same scenario and seed give the same plan. ``planner.time_budget_s`` stops the comparison (and
+the re-allocation) once spent and returns the best plan found so far, saying so. When no
+candidate finds a tube, :class:`NoSafeTube` says what to relax.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from quadsafe_ros.files.scenario import Scenario
+from quadsafe_ros.planning.bezier_lp import DerivativeBounds, TrajectoryInfeasibleError
+from quadsafe_ros.planning.safe_tube import NoPathFound, SafeTube, grow_tree, tree_tube
+from quadsafe_ros.planning.time_search import TrajectoryResult, exact_time_scale, synthesize_trajectory
+from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
+
+__all__ = ["NoSafeTube", "PlanSearch", "candidate_seed", "plan_trajectory"]
+
+
+def candidate_seed(seed: int, index: int) -> int:
+    """The RRT seed of candidate ``index`` of planner seed ``seed`` (candidate 0 uses ``seed``)."""
+    if index == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([abs(int(seed)), int(seed < 0), int(index)]).generate_state(1)[0])
+
+
+@dataclass
+class PlanSearch:
+    """The chosen tube and trajectory, and what the comparison saw.
+
+    ``candidates`` has one entry per tube tried: its RRT ``seed``, ``boxes``, ``vertices`` and
+    ``T_scale`` (None when no tube or no curve), in the order tried; ``chosen`` is the index of
+    the one fitted. ``budget_note`` is set when the time budget cut the search short.
+    """
+
+    tube: SafeTube
+    result: TrajectoryResult
+    candidates: list[dict[str, Any]] = field(default_factory=list)
+    chosen: int = 0
+    budget_note: str | None = None
+    tube_s: float = 0.0
+    rank_s: float = 0.0
+    trajectory_s: float = 0.0
+    solves: int = 0
+    compiles: int = 0
+    compile_cpu_s: float = 0.0
+    solve_cpu_s: float = 0.0
+
+
+def _past(deadline: float | None) -> bool:
+    return deadline is not None and time.perf_counter() > deadline
+
+
+def plan_trajectory(
+    scenario: Scenario,
+    margin: float,
+    bounds: DerivativeBounds,
+    *,
+    time_search: bool = True,
+    **synthesis_options: Any,
+) -> PlanSearch:
+    """Candidate tubes, ranked by their exact minimum time, and the time search on the best (module docstring).
+
+    Without ``time_search`` (the thesis's growth rule) only the first tube is built, as the thesis
+    does. Raises :class:`NoSafeTube` (a :class:`~quadsafe_ros.planning.safe_tube.NoPathFound`)
+    naming what to relax when no candidate reaches the target, and
+    :class:`~quadsafe_ros.planning.bezier_lp.TrajectoryInfeasibleError` when no candidate tube
+    hosts a curve.
+    """
+    cfg = scenario.planner
+    t_start = time.perf_counter()
+    deadline = None if cfg.time_budget_s is None else t_start + cfg.time_budget_s
+    count = cfg.tubes if time_search else 1
+    extend = cfg.tree_extend if time_search else 0.0
+    tubes: list[tuple[int, SafeTube]] = []
+    candidates: list[dict[str, Any]] = []
+    failures: list[NoPathFound] = []
+    budget_note: str | None = None
+    for j in range(count):
+        if j > 0 and _past(deadline) and tubes:
+            budget_note = f"time budget of {cfg.time_budget_s:g} s spent after {j} of {count} candidate tubes"
+            break
+        seed = candidate_seed(cfg.seed, j)
+        try:
+            tree = grow_tree(scenario, margin, replace(cfg, seed=seed), extend=extend, deadline=deadline)
+        except NoPathFound as exc:
+            failures.append(exc)
+            candidates.append({"seed": seed, "boxes": None, "vertices": exc.vertices_explored, "T_scale": None})
+            continue
+        tube = tree_tube(tree)
+        tubes.append((len(candidates), tube))
+        candidates.append({"seed": seed, "boxes": tube.n_boxes, "vertices": tube.vertices_explored, "T_scale": None})
+    tube_s = time.perf_counter() - t_start
+    if not tubes:
+        raise diagnose_no_tube(scenario, margin, failures, budget=cfg.time_budget_s if _past(deadline) else None)
+
+    t_rank = time.perf_counter()
+    opts = dict(synthesis_options)
+    cfg_t = scenario.trajectory
+    ranked: list[tuple[float, int, SafeTube, Any]] = []
+    if time_search and len(tubes) > 1:
+        best_T: float | None = None
+        for k, (idx, tube) in enumerate(tubes):
+            if k > 0 and _past(deadline):
+                budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent while ranking tubes"
+                break
+            prepared = exact_time_scale(
+                tube,
+                bounds,
+                cfg_t,
+                final_rest_order=opts.get("final_rest_order", 3),
+                solver=opts.get("solver"),
+                cutoff=best_T,  # an axis slower than the best so far: this tube cannot win
+            )
+            T = prepared[1].T if prepared[1] is not None else None
+            if T is not None:
+                best_T = T if best_T is None else min(best_T, T)
+            candidates[idx]["T_scale"] = T
+            ranked.append((np.inf if T is None else T, idx, tube, prepared))
+        ranked.sort(key=lambda item: (item[0], item[1]))
+    else:
+        idx, tube = tubes[0]
+        ranked.append((np.inf, idx, tube, None))
+    rank_s = time.perf_counter() - t_rank
+
+    t_traj = time.perf_counter()
+    errors: list[str] = []
+    # Solver figures of every LP built (the ranked ones included): (solves, compiles, compile s, solve s).
+    others = [prep[0] for _, _, _, prep in ranked if prep is not None]
+    for _, idx, tube, prepared in ranked:
+        try:
+            res = synthesize_trajectory(
+                tube, bounds, cfg_t, time_search=time_search, deadline=deadline, prepared=prepared, **opts
+            )
+        except TrajectoryInfeasibleError as exc:
+            errors.append(f"candidate {idx} (seed {candidates[idx]['seed']}): {exc}")
+            if _past(deadline):
+                break
+            continue
+        if any("time budget" in stage for stage, _ in res.search_log):
+            budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent during the time search"
+        lps = {id(lp): lp for lp in others}
+        extra = [lp for key, lp in lps.items() if prepared is None or key != id(prepared[0])]
+        return PlanSearch(
+            tube=tube,
+            result=res,
+            solves=res.lp_solves + sum(lp.solves for lp in extra),
+            compiles=res.compiles + sum(lp.compiles for lp in extra),
+            compile_cpu_s=res.compile_cpu_s + sum(lp.compile_cpu_s for lp in extra),
+            solve_cpu_s=res.solve_cpu_s + sum(lp.solve_cpu_s for lp in extra),
+            candidates=candidates,
+            chosen=idx,
+            budget_note=budget_note,
+            tube_s=tube_s,
+            rank_s=rank_s,
+            trajectory_s=time.perf_counter() - t_traj,
+        )
+    if len(errors) == 1:
+        raise TrajectoryInfeasibleError(errors[0].split(": ", 1)[1])
+    raise TrajectoryInfeasibleError("no candidate tube hosts a trajectory: " + "; ".join(errors))
