@@ -41,7 +41,8 @@ from benchmarks._reference_planner import reference_plan
 from quadsafe_ros.bounds.autotune import autotune
 from quadsafe_ros.files.plan_file import Plan
 from quadsafe_ros.files.scenario import Scenario, load_scenario
-from quadsafe_ros.planning import bezier_lp, derivative_bounds, synthesize_trajectory
+from quadsafe_ros.planning import derivative_bounds, synthesize_trajectory
+from quadsafe_ros.planning.axis_problems import clear_shape_cache
 from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
 from quadsafe_ros.planning.safe_tube import NoPathFound, safe_tube
 from quadsafe_ros.planning.tube_search import candidate_seed
@@ -67,7 +68,7 @@ def _plan_doc(sc: Scenario, margin: float, gains: dict[str, Any], tube: Any, cps
 
 def _run_planner(sc: Scenario, bounds: Any, warm: bool) -> dict[str, float]:
     if not warm:
-        bezier_lp._SHAPES.clear()
+        clear_shape_cache()
     c0 = time.process_time()
     plan = plan_mission(sc, bounds)
     cpu = time.process_time() - c0
@@ -84,7 +85,7 @@ def _run_planner(sc: Scenario, bounds: Any, warm: bool) -> dict[str, float]:
 
 
 def _run_before(sc: Scenario, margin: float, db: Any, gains: dict[str, Any]) -> dict[str, float] | None:
-    bezier_lp._SHAPES.clear()
+    clear_shape_cache()
     c0 = time.process_time()
     try:
         tube = safe_tube(sc, margin)

@@ -81,6 +81,15 @@ def run(args: argparse.Namespace) -> int:
             + (f", shorter search = {plan.T_search:.2f} s" if plan.T_search else "")
         )
         print(f"           T = {plan.duration:.2f} s ({plan.allocation})")
+        cands = plan.planner.get("candidate_tubes") or []
+        if len(cands) > 1:
+            ranked = ", ".join("-" if c.get("T_scale") is None else f"{c['T_scale']:.1f}" for c in cands)
+            print(
+                f"tubes      {len(cands)} candidates, exact time of each (s): {ranked}; chosen "
+                f"#{plan.planner.get('chosen_tube')} (RRT seed {plan.planner.get('rrt_seed')})"
+            )
+        if plan.planner.get("time_budget"):
+            print(f"note       {plan.planner['time_budget']}: this is the best plan found so far")
         if not args.no_verify:
             # What is checked is what a reader of the file will get: the document, read back.
             report = verify_plan(Plan.from_json(json.loads(json.dumps(plan.to_json()))), scenario)

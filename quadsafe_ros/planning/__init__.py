@@ -13,9 +13,12 @@ safe_tube: the safe tube of boxes (thesis 3.1.2, Algorithm 1)
     safe_tube               the modified RRT and a shortest path through its boxes (3.1)-(3.7)
     SafeTube                waypoints p_i and radii r_i meeting (3.7)
     NoPathFound             the RRT found no vertex in the shrunk target (3.4)
+    grow_tree, tree_tube, RRTTree   Algorithm 1's tree (optionally grown on), and a path over it
     closest_point           ClosestPoint(x, [[a, b]]) (3.8)
     safe_radius             the safe box R(y) sampled by Algorithm 1
     tube_invariants         every claim of (3.7) a tube violates, exactly
+tube_diagnosis: why no tube was found (no cvxpy)
+    NoSafeTube, diagnose_no_tube   "no safe tube" with what to relax (margin, domain, obstacles near start/target)
 verifier: the independent certificate check of a plan
     verify_plan             (3.7), the constraints of thesis 3.2 and Corollary 3, re-derived
     VerificationReport, Claim   its verdict, one claim at a time
@@ -29,10 +32,16 @@ bezier_lp: the LP of Algorithm 2 (imported on first use)
     MinimumTime             the exact minimum total time of one allocation
 time_search: the total time (imported on first use)
     synthesize_trajectory   Algorithm 2's growth of T, then the shorter-time search
+    exact_time_scale        a tube's LP and the exact minimum T of the thesis's allocation
     TrajectoryResult        the curve, the growth rule's curve and the times found
     allocation_weights      q_i of Algorithm 2, step 1
     segment_usage           how much of the derivative bounds each segment uses (re-allocation)
     TubeLike                what the synthesis reads from a tube: waypoints and radii (3.7)
+axis_problems: the compiled cvxpy problems of one tube shape, cached per process (imported on first use)
+    axis_problems, clear_shape_cache, AxisProblems
+tube_search: candidate tubes ranked by their exact minimum time (imported on first use)
+    plan_trajectory         several RRTs, ranked by the SOCP's minimum time, the time search on the best
+    PlanSearch, candidate_seed
 pipeline: scenario -> bounds -> tube -> trajectory -> plan (imported on first use)
     plan_mission            the whole pipeline, tuning the gains (4.63) when none are given
     bounds_for              the certified bounds (Corollary 3) and GAINS.json for a scenario
@@ -51,32 +60,48 @@ from quadsafe_ros.planning.motion_limits import (
 )
 from quadsafe_ros.planning.safe_tube import (
     NoPathFound,
+    RRTTree,
     SafeTube,
     closest_point,
+    grow_tree,
     safe_radius,
     safe_tube,
+    tree_tube,
     tube_invariants,
 )
+from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
 from quadsafe_ros.planning.verifier import Claim, VerificationReport, verify_plan
 
 if TYPE_CHECKING:
+    from quadsafe_ros.planning.axis_problems import AxisProblems, axis_problems, clear_shape_cache
     from quadsafe_ros.planning.bezier_lp import BezierLP, MinimumTime
     from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
     from quadsafe_ros.planning.time_search import (
         TrajectoryResult,
         TubeLike,
         allocation_weights,
+        exact_time_scale,
         segment_usage,
         synthesize_trajectory,
     )
+    from quadsafe_ros.planning.tube_search import PlanSearch, candidate_seed, plan_trajectory
 
 # Names re-exported on first access (PEP 562): these modules import cvxpy.
 _LAZY = {
     **dict.fromkeys(("BezierLP", "MinimumTime"), "quadsafe_ros.planning.bezier_lp"),
     **dict.fromkeys(
-        ("TrajectoryResult", "TubeLike", "allocation_weights", "segment_usage", "synthesize_trajectory"),
+        (
+            "TrajectoryResult",
+            "TubeLike",
+            "allocation_weights",
+            "exact_time_scale",
+            "segment_usage",
+            "synthesize_trajectory",
+        ),
         "quadsafe_ros.planning.time_search",
     ),
+    **dict.fromkeys(("AxisProblems", "axis_problems", "clear_shape_cache"), "quadsafe_ros.planning.axis_problems"),
+    **dict.fromkeys(("PlanSearch", "candidate_seed", "plan_trajectory"), "quadsafe_ros.planning.tube_search"),
     **dict.fromkeys(("bounds_for", "plan_mission"), "quadsafe_ros.planning.pipeline"),
 }
 
@@ -88,6 +113,12 @@ __all__ = [
     "closest_point",
     "safe_radius",
     "tube_invariants",
+    "grow_tree",
+    "tree_tube",
+    "RRTTree",
+    # tube_diagnosis
+    "NoSafeTube",
+    "diagnose_no_tube",
     # verifier
     "verify_plan",
     "VerificationReport",
@@ -106,6 +137,15 @@ __all__ = [
     "allocation_weights",
     "segment_usage",
     "TubeLike",
+    "exact_time_scale",
+    # axis_problems (lazy)
+    "AxisProblems",
+    "axis_problems",
+    "clear_shape_cache",
+    # tube_search (lazy)
+    "plan_trajectory",
+    "PlanSearch",
+    "candidate_seed",
     # pipeline (lazy)
     "plan_mission",
     "bounds_for",

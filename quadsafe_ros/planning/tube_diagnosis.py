@@ -7,6 +7,8 @@ few bounded checks and returns a :class:`NoSafeTube` whose message names the cau
 - the start's safe box R(p_0) (Algorithm 1) is degenerate: an obstacle inflated by the margin
   (3.2) touches the start, or the start sits on the shrunk domain's face (3.1);
 - the shrunk target X~_t (3.4) is mostly covered by inflated obstacles (sampled on a grid);
+- an inflated obstacle spans the whole shrunk domain across two axes with the start and the
+  target on either side: a wall (its gap to the domain's faces is below the margin);
 - a second tree with half the margin reaches the target (the margin is what closes the way:
   gains with a smaller L_p, ``quadsafe tune``, or a larger domain or target);
 - a second tree with four times the vertices reaches it (raise ``planner.max_vertices``).
@@ -82,6 +84,7 @@ def diagnose_no_tube(
     m = float(margin)
     if budget is not None:
         hints.append(f"planner.time_budget_s ({budget:g} s) ran out before a tree reached the target: raise it")
+        return NoSafeTube(base, hints, len(failures))
     dom = scenario.domain.shrink(m)
     tgt = scenario.target.shrink(m)
     olo, ohi = scenario.obstacle_bounds()
@@ -114,6 +117,19 @@ def diagnose_no_tube(
                 f"{covered:.0%} of the target shrunk by the margin lies inside {names} inflated by it: "
                 "enlarge the target, move those obstacles, or lower the margin"
             )
+    if dom is not None and tgt is not None and olo.shape[0]:
+        p0, tc = scenario.start_arr, 0.5 * (tgt.lo + tgt.hi)
+        for i in range(olo.shape[0]):
+            spans = (olo[i] <= dom.lo) & (ohi[i] >= dom.hi)
+            for k in range(3):
+                others = [a for a in range(3) if a != k]
+                between = (p0[k] <= olo[i, k] and tc[k] >= ohi[i, k]) or (tc[k] <= olo[i, k] and p0[k] >= ohi[i, k])
+                if bool(np.all(spans[others])) and between:
+                    hints.append(
+                        f"obstacles[{i}] inflated by the margin spans the whole domain across "
+                        f"{'xyz'[others[0]]} and {'xyz'[others[1]]}, a wall between the start and the target: "
+                        "leave a gap wider than twice the margin, enlarge the domain, or lower the margin"
+                    )
     if m > 0 and _reaches(scenario, 0.5 * m, scenario.planner.max_vertices):
         hints.append(
             f"with half the margin ({0.5 * m:.4g} m) a tree reaches the target: the margin closes the way "

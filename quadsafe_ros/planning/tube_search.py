@@ -20,7 +20,8 @@ Algorithm 1 on seed_5m gives T = 24 s, another 134 s. :func:`plan_trajectory` th
 The compiled cvxpy problems are shared by every tube of the same shape (segments, control
 points), so ranking costs solves, not compilations, where shapes repeat. Deterministic: the
 same scenario and seed give the same plan. ``planner.time_budget_s`` stops the comparison (and
-the re-allocation) once spent and returns the best plan found so far, saying so. When no
+the re-allocation) once spent and returns the best plan found so far, saying so (the first
+tube and its exact time scale are always computed, so there is one). When no
 candidate finds a tube, :class:`NoSafeTube` says what to relax.
 """
 
@@ -106,7 +107,11 @@ def plan_trajectory(
             break
         seed = candidate_seed(cfg.seed, j)
         try:
-            tree = grow_tree(scenario, margin, replace(cfg, seed=seed), extend=extend, deadline=deadline)
+            # The first tree always completes (bounded by max_vertices): a budget returns the best
+            # plan found so far, so there must be one.
+            tree = grow_tree(
+                scenario, margin, replace(cfg, seed=seed), extend=extend, deadline=deadline if j > 0 else None
+            )
         except NoPathFound as exc:
             failures.append(exc)
             candidates.append({"seed": seed, "boxes": None, "vertices": exc.vertices_explored, "T_scale": None})

@@ -1,0 +1,224 @@
+"""The compiled cvxpy problems of one tube shape (thesis 3.2), shared by every tube of that shape.
+
+:class:`AxisProblems` holds, for S segments of Np control points, the per-axis feasibility LP,
+effort LP and minimum-time SOCP of :mod:`~quadsafe_ros.planning.bezier_lp` with everything that
+differs between tubes (boxes, p0), time scales and allocations (duration-dependent bounds,
+junction ratios) as cvxpy Parameters (DPP), and the equality projector used to polish a
+solver's answer. :func:`axis_problems` keeps one per shape per process, so cvxpy compiles each
+problem once per shape. cvxpy is imported here and in bezier_lp only.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+from quadsafe_ros.trajectories.bezier import difference_matrix
+from quadsafe_ros.values import Array
+
+__all__ = ["CONTINUITY_ORDER", "SHAPE_CACHE_SIZE", "AxisProblems", "axis_problems", "clear_shape_cache"]
+
+
+CONTINUITY_ORDER = 4
+"""C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
+
+
+class AxisProblems:
+    """The per-axis problems of one tube shape (S segments, Np points), sharing their Parameters.
+
+    * ``feasibility``: the constraints of thesis 3.2 for one axis with zero objective;
+    * ``effort``: the same with the acceleration-effort objective;
+    * ``min_time``: the minimum-time SOCP of the module docstring (variables y, sigma) for
+      the reference durations whose bounds fill the same parameters.
+    """
+
+    def __init__(self, S: int, Np: int, final_rest_order: int, higher: tuple[int, ...] = ()) -> None:
+        n = Np - 1
+        eye_s = sp.identity(S, format="csr")
+        D1 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 1)), format="csr")
+        D2 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 2)), format="csr")
+        # Junction maps: row j of E_r takes the r-th difference at the end of segment j,
+        # row j of F_r the one at the start of segment j + 1.
+        junctions: list[tuple[sp.csr_matrix, sp.csr_matrix]] = []
+        for order in range(CONTINUITY_ORDER + 1):
+            dm = difference_matrix(Np, order)
+            e_end = sp.lil_matrix((max(S - 1, 0), S * Np))
+            f_start = sp.lil_matrix((max(S - 1, 0), S * Np))
+            for j in range(S - 1):
+                e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
+                f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
+            junctions.append((e_end.tocsr(), f_start.tocsr()))
+        self._junctions_sparse = junctions
+        self._S, self._Np, self._rest = S, Np, final_rest_order
+        self.compiled: set[tuple[int, str]] = set()  # (problem, solver) pairs already compiled
+        self.owner: dict[tuple[int, str], object] = {}  # (problem, solver) -> the BezierLP that solved it last
+        self._proj_key: bytes | None = None
+        self._proj: tuple[sp.csr_matrix, Any, Array] = (sp.csr_matrix((0, 0)), None, np.zeros(0))
+
+        self.lo = cp.Parameter(S * Np, name="box_lower")
+        self.hi = cp.Parameter(S * Np, name="box_upper")
+        self.p0 = cp.Parameter(name="p0")
+        # Derivative bounds in physical units (m/s, m/s^2): the rows are scaled by n / delta_i
+        # and n (n - 1) / delta_i^2 so the solver's absolute tolerances mean the same on
+        # every segment, however short.
+        self.s1 = cp.Parameter(S * (Np - 1), nonneg=True, name="velocity_scale")
+        self.s2 = cp.Parameter(S * (Np - 2), nonneg=True, name="acceleration_scale")
+        self.vb = cp.Parameter(nonneg=True, name="v_bound")
+        self.alo = cp.Parameter(nonpos=True, name="a_lower")
+        self.ahi = cp.Parameter(nonneg=True, name="a_upper")
+        self.weights = cp.Parameter(S * (Np - 2), nonneg=True, name="effort_weights")
+        # Optional jerk (order 3) and snap (order 4) limits: rows scaled by n!/(n-r)!/delta_i^r.
+        self.higher = tuple(higher)
+        self.D_high = {r: sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, r)), format="csr") for r in self.higher}
+        self.s_high = {r: cp.Parameter(S * (Np - r), nonneg=True, name=f"scale_order{r}") for r in self.higher}
+        self.b_high = {r: cp.Parameter(nonneg=True, name=f"bound_order{r}") for r in self.higher}
+        # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters.
+        self.rho = (
+            [cp.Parameter(S - 1, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)]
+            if S > 1
+            else []
+        )
+
+        def common(x: cp.Variable, scale: cp.Expression | float) -> list[Any]:
+            last = S * Np - 1
+            cons: list[Any] = [
+                x >= self.lo * scale if not isinstance(scale, float) else x >= self.lo,
+                x <= self.hi * scale if not isinstance(scale, float) else x <= self.hi,
+                x[0:4] == (self.p0 * scale if not isinstance(scale, float) else self.p0),
+                x[last - final_rest_order : last] == x[last - final_rest_order + 1 : last + 1],
+            ]
+            if S > 1:
+                e0, f0 = junctions[0]
+                cons.append(e0 @ x == f0 @ x)
+                for k, rho in enumerate(self.rho, start=1):
+                    ek, fk = junctions[k]
+                    cons.append(cp.multiply(rho, ek @ x) == fk @ x)
+            acc = cp.multiply(self.s2, D2 @ x)
+            cons += [acc >= self.alo, acc <= self.ahi]
+            return cons
+
+        def higher_rows(x: cp.Variable) -> list[Any]:
+            out: list[Any] = []
+            for r in self.higher:
+                der = cp.multiply(self.s_high[r], self.D_high[r] @ x)
+                out += [der <= self.b_high[r], -der <= self.b_high[r]]
+            return out
+
+        self._higher_rows = higher_rows
+
+        self._common = common
+        self._D1, self._D2 = D1, D2
+        self.x = cp.Variable(S * Np, name="control_points")
+        self._lp_cons: list[Any] | None = None
+        self._feasibility: cp.Problem | None = None
+        self._effort: cp.Problem | None = None
+        self._min_time: cp.Problem | None = None
+        self.y = cp.Variable(S * Np, name="scaled_control_points")
+        self.sigma = cp.Variable(nonneg=True, name="sigma")
+
+    # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
+    # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.
+    def _lp_constraints(self) -> list[Any]:
+        if self._lp_cons is None:
+            cons = self._common(self.x, 1.0)
+            vel = cp.multiply(self.s1, self._D1 @ self.x)
+            self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb] + self._higher_rows(self.x)
+        return self._lp_cons
+
+    @property
+    def feasibility(self) -> cp.Problem:
+        if self._feasibility is None:
+            self._feasibility = cp.Problem(cp.Minimize(0), self._lp_constraints())
+        return self._feasibility
+
+    @property
+    def effort(self) -> cp.Problem:
+        if self._effort is None:
+            self._effort = cp.Problem(cp.Minimize(self.weights @ cp.abs(self._D2 @ self.x)), self._lp_constraints())
+        return self._effort
+
+    @property
+    def min_time(self) -> cp.Problem:
+        """The minimum-time SOCP without the jerk and snap rows (they are not convex in y, sigma)."""
+        if self._min_time is None:
+            cons = self._common(self.y, self.sigma)
+            cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
+            self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
+        return self._min_time
+
+    def equality_projector(self, durations: Array) -> tuple[sp.csr_matrix, Any, Array]:
+        """(A, Cholesky factor of A A^T, b without p0) of the equality constraints for these durations.
+
+        Rows: the first four control points equal p0 (b holds 1 there, scaled by p0 by the
+        caller), the last ``final_rest_order`` + 1 are equal, and the five junction orders,
+        which depend on the durations only through their ratios (the cache key, shared by the
+        three axes and by a curve stretched in time). A is sparse and the factor is SciPy's
+        (numpy's threaded BLAS costs more than these small products on a busy machine).
+        """
+        ratios = durations[1:] / durations[:-1] if durations.shape[0] > 1 else np.zeros(0)
+        key = np.round(ratios, 12).tobytes()
+        if self._proj_key != key:
+            S, Np, k = self._S, self._Np, self._rest
+            N = S * Np
+            rows = [sp.eye(4, N, format="csr")]
+            last = N - 1
+            rows.append(sp.eye(k, N, last - k, format="csr") - sp.eye(k, N, last - k + 1, format="csr"))
+            if S > 1:
+                for order, (e, f) in enumerate(self._junctions_sparse):
+                    rows.append(sp.diags(ratios**order) @ e - f)
+            A = sp.vstack(rows, format="csr")
+            b = np.zeros(A.shape[0])
+            b[:4] = 1.0
+            # Rows are independent (C^4 junctions touch 5 points at each end of a segment,
+            # the start 4, the end <= 4, and a segment has >= 10): A A^T is positive definite.
+            factor = scipy.linalg.cho_factor((A @ A.T).toarray())
+            self._proj_key, self._proj = key, (A, factor, b)
+        return self._proj
+
+    def project_on_equalities(self, x: Array, p0: float, durations: Array) -> Array:
+        """Least-norm correction of one axis's control points onto the equality constraints.
+
+        Interior-point solvers meet the equalities (initial p0, final rest, junctions) to
+        about 1e-10 m, which the r-th derivative scales by ~n^r / delta^r; this projection
+        x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
+        smaller than the relative tightening of the derivative bounds.
+        """
+        A, factor, b = self.equality_projector(durations)
+        return np.asarray(x - A.T @ scipy.linalg.cho_solve(factor, A @ x - b * p0))
+
+
+SHAPE_CACHE_SIZE = 8
+"""Compiled problems kept per process, one entry per tube shape (segments, control points, rest order, limits)."""
+
+_SHAPES: OrderedDict[tuple[int, int, int, tuple[int, ...]], AxisProblems] = OrderedDict()
+
+
+def axis_problems(S: int, Np: int, final_rest_order: int, higher: tuple[int, ...] = ()) -> AxisProblems:
+    """The parametrised problems of one tube shape, compiled once per process (an LRU cache).
+
+    Everything that differs between two tubes of the same shape (the boxes, p0) and between two
+    time scales or allocations (the duration-dependent bounds, the junction ratios) is a cvxpy
+    Parameter (DPP: ``problem.is_dpp()``), so a second tube of the same shape, or a re-plan,
+    re-fills numbers and skips cvxpy's compilation, which dominates these small problems.
+    At most SHAPE_CACHE_SIZE shapes are kept.
+    """
+    key = (S, Np, final_rest_order, tuple(higher))
+    problems = _SHAPES.get(key)
+    if problems is None:
+        problems = AxisProblems(S, Np, final_rest_order, tuple(higher))
+        _SHAPES[key] = problems
+        while len(_SHAPES) > SHAPE_CACHE_SIZE:
+            _SHAPES.popitem(last=False)
+    else:
+        _SHAPES.move_to_end(key)
+    return problems
+
+
+def clear_shape_cache() -> None:
+    """Forget every compiled problem (the next plan compiles again, as a fresh process would)."""
+    _SHAPES.clear()
