@@ -45,14 +45,18 @@ class AxisProblems:
         # Junction maps: row j of E_r takes the r-th difference at the end of segment j,
         # row j of F_r the one at the start of segment j + 1.
         junctions: list[tuple[sp.csr_matrix, sp.csr_matrix]] = []
+        shape = (max(S - 1, 0), S * Np)
+        rows_j = np.arange(S - 1)
         for order in range(CONTINUITY_ORDER + 1):
             dm = difference_matrix(Np, order)
-            e_end = sp.lil_matrix((max(S - 1, 0), S * Np))
-            f_start = sp.lil_matrix((max(S - 1, 0), S * Np))
-            for j in range(S - 1):
-                e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
-                f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
-            junctions.append((e_end.tocsr(), f_start.tocsr()))
+            k = np.arange(order + 1)
+            # Row j: the last order + 1 points of segment j, and the first order + 1 of segment j + 1.
+            r_idx = np.repeat(rows_j, order + 1)
+            e_cols = (rows_j[:, None] * Np + n - order + k[None, :]).ravel()
+            f_cols = ((rows_j[:, None] + 1) * Np + k[None, :]).ravel()
+            e_end = sp.csr_matrix((np.tile(dm[-1][n - order :], S - 1), (r_idx, e_cols)), shape=shape)
+            f_start = sp.csr_matrix((np.tile(dm[0][: order + 1], S - 1), (r_idx, f_cols)), shape=shape)
+            junctions.append((e_end, f_start))
         self._junctions_sparse = junctions
         self._S, self._Np, self._rest = S, Np, final_rest_order
         self.compiled: set[tuple[int, str]] = set()  # (problem, solver) pairs already compiled

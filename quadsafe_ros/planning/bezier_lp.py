@@ -59,6 +59,7 @@ cvxpy is imported here only (DEVELOPERS.md architecture rules). The derivative b
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -100,8 +101,14 @@ the RRT places each waypoint on the boundary of the previous box (ClosestPoint, 
 consecutive boxes may meet in a single face, and any shrinking would disconnect them."""
 
 
+@functools.cache
+def _installed() -> tuple[str, ...]:
+    """cvxpy's installed solvers, asked once (each call tries to import every solver cvxpy knows)."""
+    return tuple(cp.installed_solvers())
+
+
 def _pick(preferences: tuple[str, ...]) -> str:
-    installed = cp.installed_solvers()
+    installed = _installed()
     for name in preferences:
         if name in installed:
             return name
@@ -192,9 +199,7 @@ class BezierLP:
         self.socp_solver = (
             self.solver if self.solver in ("CLARABEL", "ECOS", "SCS") else _pick(("CLARABEL", "ECOS", "SCS"))
         )
-        self.fallback_solvers = [
-            s for s in ("HIGHS", "SCIPY", "CLARABEL") if s != self.solver and s in cp.installed_solvers()
-        ]
+        self.fallback_solvers = [s for s in ("HIGHS", "SCIPY", "CLARABEL") if s != self.solver and s in _installed()]
         S = w.shape[0] - 1
         Np = control_points
         need = lp_memory_estimate(S, Np)
