@@ -83,9 +83,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"           T = {plan.duration:.2f} s ({plan.allocation})")
         cands = plan.planner.get("candidate_tubes") or []
         if len(cands) > 1:
-            ranked = ", ".join("-" if c.get("T_scale") is None else f"{c['T_scale']:.1f}" for c in cands)
+            ranked = ", ".join("-" if c.get("T_ranked") is None else f"{c['T_ranked']:.1f}" for c in cands)
             print(
-                f"tubes      {len(cands)} candidates, exact time of each (s): {ranked}; chosen "
+                f"tubes      {len(cands)} candidates, minimum time of each after one re-allocation (s): {ranked}; chosen "
                 f"#{plan.planner.get('chosen_tube')} (RRT seed {plan.planner.get('rrt_seed')})"
             )
         if plan.planner.get("time_budget"):

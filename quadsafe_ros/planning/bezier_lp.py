@@ -371,7 +371,9 @@ class BezierLP:
             v = np.clip(w, lo, hi)
         return v
 
-    def minimum_time(self, durations: ArrayLike, cutoff: float | None = None) -> MinimumTime | None:
+    def minimum_time(
+        self, durations: ArrayLike, cutoff: float | None = None, *, inaccurate_ok: bool = False
+    ) -> MinimumTime | None:
         """The exact minimum total time for durations proportional to ``durations`` (one SOCP per axis).
 
         An axis on which the start lies in every box needs no motion (the constant curve is
@@ -379,7 +381,8 @@ class BezierLP:
         when no axis needs motion (no positive minimum), when the tube cannot host the
         curve for any T (sigma* = 0) or when the solver fails, and also as soon as one axis
         needs more than ``cutoff`` seconds (the total can only be longer: ranking tubes stops
-        there). The axis that bound last is solved first.
+        there). The axis that bound last is solved first. ``inaccurate_ok`` accepts the solver's
+        OPTIMAL_INACCURATE (for a search whose curves are checked exactly afterwards).
         """
         d_ref = self._check_durations(durations)
         P = self._problems
@@ -392,7 +395,7 @@ class BezierLP:
                 cps[:, :, axis] = p0[axis]
                 continue
             self._set(axis, d_ref)
-            if not self._run(P.min_time, self.socp_solver):
+            if not self._run(P.min_time, self.socp_solver, inaccurate_ok=inaccurate_ok):
                 return None
             s = float(P.sigma.value) if P.sigma.value is not None else 0.0
             if not s > 0.0 or P.y.value is None:

@@ -45,6 +45,7 @@ from quadsafe_ros.trajectories.bezier import PiecewiseBezier, falling_factorial
 from quadsafe_ros.values import Array
 
 __all__ = [
+    "Prepared",
     "TrajectoryResult",
     "exact_time_scale",
     "TubeLike",
@@ -189,7 +190,7 @@ def synthesize_trajectory(
     psi: float = 0.0,
     progress: bool = False,
     deadline: float | None = None,
-    prepared: tuple[BezierLP, MinimumTime | None] | None = None,
+    prepared: Prepared | None = None,
 ) -> TrajectoryResult:
     """Algorithm 2 (thesis 3.2), then a search for a shorter total time (module docstring).
 
@@ -224,18 +225,17 @@ def synthesize_trajectory(
             traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)", "none", final_rest_order
         )
     t_start = time.perf_counter()
-    if prepared is not None:
-        lp, exact = prepared
-    else:
+    if prepared is None:
         lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
-        exact = None
+        prepared = Prepared(lp, None)
+    lp = prepared.lp
     bar = _Progress(progress, lp)
     try:
         if time_search and not shrink_passes:
-            if exact is None:
-                exact = lp.minimum_time(allocation_weights(waypoints, 1.0) * cfg.T0)
+            if prepared.exact is None and not prepared.done:
+                prepared.exact = lp.minimum_time(allocation_weights(waypoints, 1.0) * cfg.T0)
             fast = _fast_search(
-                lp, exact, cfg, bounds, bar, t_start, final_rest_order, reallocation_rounds, psi, deadline
+                prepared, cfg, bounds, bar, t_start, final_rest_order, reallocation_rounds, psi, deadline
             )
             if fast is not None:
                 return fast
@@ -295,6 +295,40 @@ def _curve_at(lp: BezierLP, control_points: Array, durations: Array) -> tuple[Ar
     return None
 
 
+@dataclass
+class Prepared:
+    """A tube's LP, the exact time scale of the thesis's allocation, and the re-allocation rounds done so far.
+
+    ``rounds`` are the successive improving minimum times (each > REALLOCATION_GAIN shorter than
+    the previous); ``done`` once a round brought no such gain (or failed, or was cut off).
+    """
+
+    lp: BezierLP
+    exact: MinimumTime | None
+    rounds: list[MinimumTime] = field(default_factory=list)
+    done: bool = False
+
+    @property
+    def T(self) -> float | None:
+        """The shortest minimum time found so far (None when not even the exact time scale exists)."""
+        if self.exact is None:
+            return None
+        return self.rounds[-1].T if self.rounds else self.exact.T
+
+
+def _reallocation_step(
+    lp: BezierLP, current: MinimumTime, bounds: DerivativeBounds, cutoff: float | None = None
+) -> MinimumTime | None:
+    """One usage re-allocation: durations times each segment's usage, the exact minimum again; None without gain."""
+    usage = segment_usage(current.control_points, current.durations, bounds)
+    # Re-allocated durations can be badly scaled: an inaccurate answer is taken, since every
+    # curve is checked exactly before it is used (and an earlier round's taken if it fails).
+    trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0), cutoff=cutoff, inaccurate_ok=True)
+    if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
+        return None
+    return trial
+
+
 def exact_time_scale(
     tube: TubeLike,
     bounds: DerivativeBounds,
@@ -302,23 +336,36 @@ def exact_time_scale(
     *,
     final_rest_order: int = 3,
     solver: str | None = None,
+    rounds: int = 0,
     cutoff: float | None = None,
-) -> tuple[BezierLP, MinimumTime | None]:
-    """The LP of a tube and the exact minimum T of the thesis's allocation q ~ length (one SOCP per axis).
+) -> Prepared:
+    """A tube's LP, the exact minimum T of the thesis's allocation q ~ length (one SOCP per axis), and
+    ``rounds`` usage re-allocation rounds (3 SOCPs each).
 
-    What :func:`synthesize_trajectory`'s search starts from, and a ranking of tubes by the time a
-    curve through them takes (before any re-allocation); pass the pair back as ``prepared``.
-    With ``cutoff``, None as soon as one axis needs longer (BezierLP.minimum_time).
+    What :func:`synthesize_trajectory`'s search starts from (pass it back as ``prepared``: nothing is
+    solved twice), and a ranking of tubes by the time a curve through them takes. ``cutoff`` stops the
+    last round as soon as one axis needs longer (the tube then cannot beat a ranking's best).
     """
     cfg = config or TrajectoryParams()
     w = np.asarray(tube.waypoints, dtype=float)
     lp = BezierLP(w, tube.radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
-    return lp, lp.minimum_time(allocation_weights(w, 1.0) * cfg.T0, cutoff=cutoff)
+    out = Prepared(lp, lp.minimum_time(allocation_weights(w, 1.0) * cfg.T0))
+    if out.exact is None or out.exact.T > MAX_DURATION_S:
+        out.done = True
+        return out
+    current = out.exact
+    for k in range(rounds):
+        step = _reallocation_step(lp, current, bounds, cutoff if k == rounds - 1 else None)
+        if step is None:
+            out.done = True
+            break
+        out.rounds.append(step)
+        current = step
+    return out
 
 
 def _fast_search(
-    lp: BezierLP,
-    exact: MinimumTime | None,
+    prepared: Prepared,
     cfg: TrajectoryParams,
     bounds: DerivativeBounds,
     bar: _Progress,
@@ -339,6 +386,7 @@ def _fast_search(
        checked exactly), else the feasibility LP's.
     Returns None when a step fails (the caller then runs Algorithm 2's loop literally).
     """
+    lp, exact = prepared.lp, prepared.exact
     if exact is None:
         return None
     if exact.T > MAX_TIME_FACTOR * cfg.T0 or exact.T > MAX_DURATION_S:
@@ -355,23 +403,34 @@ def _fast_search(
     log: list[tuple[str, float]] = [("growth rule", growth_traj.duration), ("exact time scale", exact.T)]
     allocation = "thesis allocation (q ~ length), exact time scale"
     current = exact
+    history: list[tuple[MinimumTime, str]] = [(exact, allocation)]
+    done = prepared.done
     for rnd in range(reallocation_rounds):
-        if deadline is not None and time.perf_counter() > deadline:
+        if rnd < len(prepared.rounds):  # done while ranking the tube
+            trial: MinimumTime | None = prepared.rounds[rnd]
+        elif done:
+            break
+        elif deadline is not None and time.perf_counter() > deadline:
             allocation += " (time budget spent: re-allocation stopped)"
             log.append(("time budget spent", current.T))
             break
-        usage = segment_usage(current.control_points, current.durations, bounds)
-        trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0))
+        else:
+            trial = _reallocation_step(lp, current, bounds)
         bar(f"re-allocation {rnd + 1}", current.T if trial is None else trial.T)
-        if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
+        if trial is None:
             break
         current = trial
         allocation = f"usage re-allocation ({rnd + 1} rounds)"
         log.append((f"re-allocation {rnd + 1}", trial.T))
-    final = _curve_at(lp, current.control_points, current.durations)
-    if final is None and current is not exact:
-        final = _curve_at(lp, exact.control_points, exact.durations)
-        allocation = "thesis allocation (q ~ length), exact time scale (the re-allocated curve failed the check)"
+        history.append((trial, allocation))
+    final = None
+    for h in range(len(history) - 1, -1, -1):  # the shortest first
+        found, allocation = history[h]
+        final = _curve_at(lp, found.control_points, found.durations)
+        if final is not None:
+            if h < len(history) - 1:
+                allocation += " (a later round's curve failed the exact check)"
+            break
     if final is None:
         return None
     traj = PiecewiseBezier(final[0], final[1], psi=psi)

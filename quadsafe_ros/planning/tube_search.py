@@ -9,13 +9,14 @@ Algorithm 1 on seed_5m gives T = 24 s, another 134 s. :func:`plan_trajectory` th
    takes the shortest path over each (:func:`~quadsafe_ros.planning.safe_tube.grow_tree`,
    :func:`~quadsafe_ros.planning.safe_tube.tree_tube`): every box is still made by
    Algorithm 1's rule, so (3.7) holds for each candidate exactly as for the thesis's tube;
-2. ranks them by the exact minimum total time of a curve through them for the thesis's
-   allocation q ~ length (one SOCP per axis,
-   :func:`~quadsafe_ros.planning.time_search.exact_time_scale`): a cheap proxy (path length,
-   box sizes, a bound from v_max and a_max) ranks these tubes poorly, because thin boxes and
-   zig-zags between axes, which the time feels, are invisible to it;
-3. runs the time search (usage re-allocation) on the best-ranked tube, and on the next ones
-   when it fails.
+2. ranks them by the exact minimum total time of a curve through them after one usage
+   re-allocation of the thesis's allocation q ~ length (two SOCPs per axis,
+   :func:`~quadsafe_ros.planning.time_search.exact_time_scale`; RANKING_ROUNDS): a cheap proxy
+   (path length, box sizes, a bound from v_max and a_max) ranks these tubes poorly (rank
+   correlation about 0.4 with the final T on seed_5m), because thin boxes and zig-zags between
+   axes, which the time feels, are invisible to it, and so does the thesis's allocation alone;
+3. continues the time search (usage re-allocation) on the best-ranked tube, and on the next
+   ones when it fails.
 
 The compiled cvxpy problems are shared by every tube of the same shape (segments, control
 points), so ranking costs solves, not compilations, where shapes repeat. Deterministic: the
@@ -42,6 +43,11 @@ from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
 __all__ = ["NoSafeTube", "PlanSearch", "candidate_seed", "plan_trajectory"]
 
 
+RANKING_ROUNDS = 1
+"""Usage re-allocation rounds done on every candidate before ranking: the thesis's allocation alone
+ranks tubes poorly (one whose exact time scale is the worst of four can end the shortest)."""
+
+
 def candidate_seed(seed: int, index: int) -> int:
     """The RRT seed of candidate ``index`` of planner seed ``seed`` (candidate 0 uses ``seed``)."""
     if index == 0:
@@ -53,9 +59,10 @@ def candidate_seed(seed: int, index: int) -> int:
 class PlanSearch:
     """The chosen tube and trajectory, and what the comparison saw.
 
-    ``candidates`` has one entry per tube tried: its RRT ``seed``, ``boxes``, ``vertices`` and
-    ``T_scale`` (None when no tube or no curve), in the order tried; ``chosen`` is the index of
-    the one fitted. ``budget_note`` is set when the time budget cut the search short.
+    ``candidates`` has one entry per tube tried: its RRT ``seed``, ``boxes``, ``vertices``,
+    ``T_scale`` (the exact time scale of the thesis's allocation) and ``T_ranked`` (after
+    RANKING_ROUNDS re-allocations, what the ranking compares; None when no tube, no curve, or
+    cut off as unable to win), in the order tried; ``chosen`` is the index of the one fitted. ``budget_note`` is set when the time budget cut the search short.
     """
 
     tube: SafeTube
@@ -114,11 +121,15 @@ def plan_trajectory(
             )
         except NoPathFound as exc:
             failures.append(exc)
-            candidates.append({"seed": seed, "boxes": None, "vertices": exc.vertices_explored, "T_scale": None})
+            candidates.append(
+                {"seed": seed, "boxes": None, "vertices": exc.vertices_explored, "T_scale": None, "T_ranked": None}
+            )
             continue
         tube = tree_tube(tree)
         tubes.append((len(candidates), tube))
-        candidates.append({"seed": seed, "boxes": tube.n_boxes, "vertices": tube.vertices_explored, "T_scale": None})
+        candidates.append(
+            {"seed": seed, "boxes": tube.n_boxes, "vertices": tube.vertices_explored, "T_scale": None, "T_ranked": None}
+        )
     tube_s = time.perf_counter() - t_start
     if not tubes:
         raise diagnose_no_tube(scenario, margin, failures, budget=cfg.time_budget_s if _past(deadline) else None)
@@ -139,12 +150,14 @@ def plan_trajectory(
                 cfg_t,
                 final_rest_order=opts.get("final_rest_order", 3),
                 solver=opts.get("solver"),
-                cutoff=best_T,  # an axis slower than the best so far: this tube cannot win
+                rounds=RANKING_ROUNDS,
+                cutoff=best_T,  # an axis slower than the best so far: this round cannot win
             )
-            T = prepared[1].T if prepared[1] is not None else None
+            T = prepared.T
             if T is not None:
                 best_T = T if best_T is None else min(best_T, T)
-            candidates[idx]["T_scale"] = T
+            candidates[idx]["T_scale"] = None if prepared.exact is None else prepared.exact.T
+            candidates[idx]["T_ranked"] = T
             ranked.append((np.inf if T is None else T, idx, tube, prepared))
         ranked.sort(key=lambda item: (item[0], item[1]))
     else:
@@ -155,7 +168,7 @@ def plan_trajectory(
     t_traj = time.perf_counter()
     errors: list[str] = []
     # Solver figures of every LP built (the ranked ones included): (solves, compiles, compile s, solve s).
-    others = [prep[0] for _, _, _, prep in ranked if prep is not None]
+    others = [prep.lp for _, _, _, prep in ranked if prep is not None]
     for _, idx, tube, prepared in ranked:
         try:
             res = synthesize_trajectory(
@@ -169,7 +182,7 @@ def plan_trajectory(
         if any("time budget" in stage for stage, _ in res.search_log):
             budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent during the time search"
         lps = {id(lp): lp for lp in others}
-        extra = [lp for key, lp in lps.items() if prepared is None or key != id(prepared[0])]
+        extra = [lp for key, lp in lps.items() if prepared is None or key != id(prepared.lp)]
         return PlanSearch(
             tube=tube,
             result=res,
