@@ -24,11 +24,15 @@ __all__ = [
     "ALPHA_T_MAX",
     "A_MAX_LIMIT",
     "FLIGHT_MODES",
+    "JERK_MAX_LIMIT",
     "MAX_CONTROL_POINTS",
     "MAX_DURATION_S",
+    "MAX_TREE_EXTEND",
+    "MAX_TUBES",
     "MAX_VERTICES_LIMIT",
     "MIN_CONTROL_POINTS",
     "RATE_SOURCES",
+    "SNAP_MAX_LIMIT",
     "T0_RANGE",
     "V_MAX_LIMIT",
     "InitialSetParams",
@@ -47,6 +51,10 @@ V_MAX_LIMIT = 100.0
 """Largest v_max component (m/s): racing quadrotors reach about 40 m/s, a Crazyflie a few."""
 A_MAX_LIMIT = 200.0
 """Largest a_max component (m/s^2, about 20 g; a_max bounds |g e3 + p_dd|, 4.34)."""
+JERK_MAX_LIMIT = 1.0e4
+"""Largest jerk_max component (m/s^3)."""
+SNAP_MAX_LIMIT = 1.0e6
+"""Largest snap_max component (m/s^4)."""
 MAX_CONTROL_POINTS = 200
 """Most control points per Bezier segment (degree 199; memory grows with their square)."""
 MIN_CONTROL_POINTS = 10
@@ -63,19 +71,35 @@ MAX_VERTICES_LIMIT = 1_000_000
 
 @dataclass(frozen=True)
 class Limits:
-    """v_max (m/s) and a_max (m/s^2), componentwise (thesis 5.1.1; a_max bounds |g e3 + p_dd|, 4.34).
+    """v_max (m/s), a_max (m/s^2) and the optional jerk_max (m/s^3), snap_max (m/s^4), componentwise.
 
-    Components in (0, V_MAX_LIMIT] and (0, A_MAX_LIMIT].
+    v_max and a_max are the thesis's (5.1.1; a_max bounds |g e3 + p_dd|, 4.34), components in
+    (0, V_MAX_LIMIT] and (0, A_MAX_LIMIT]. ``jerk_max`` and ``snap_max`` (beyond the thesis) bound
+    the third and fourth derivatives of the desired trajectory componentwise, imposed like a_max on
+    the Bezier control points of those derivatives (convex hull property); None (the default)
+    imposes nothing, so plans without them are the thesis's. Components in (0, JERK_MAX_LIMIT] and
+    (0, SNAP_MAX_LIMIT].
     """
 
     v_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
     a_max: tuple[float, float, float] = (0.1, 0.1, 9.9)
+    jerk_max: tuple[float, float, float] | None = None
+    snap_max: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        for name, top, unit in (("v_max", V_MAX_LIMIT, "m/s"), ("a_max", A_MAX_LIMIT, "m/s^2")):
-            v = vec3(f"limits.{name}", getattr(self, name))
+        checks = (
+            ("v_max", V_MAX_LIMIT, "m/s"),
+            ("a_max", A_MAX_LIMIT, "m/s^2"),
+            ("jerk_max", JERK_MAX_LIMIT, "m/s^3"),
+            ("snap_max", SNAP_MAX_LIMIT, "m/s^4"),
+        )
+        for name, top, unit in checks:
+            raw = getattr(self, name)
+            if raw is None and name in ("jerk_max", "snap_max"):
+                continue
+            v = vec3(f"limits.{name}", raw)
             if min(v) <= 0:
-                raise ParameterError(f"limits.{name}", f"every component must be > 0, got {list(v)}")
+                raise ParameterError(f"limits.{name}", f"every component must be > 0 {unit}, got {list(v)}")
             if max(v) > top:
                 raise ParameterError(
                     f"limits.{name}", f"every component must be <= {top:g} {unit} (a quadrotor's range), got {list(v)}"
@@ -89,6 +113,24 @@ class Limits:
     @property
     def a_max_arr(self) -> NDArray[np.float64]:
         return np.asarray(self.a_max, dtype=float)
+
+    @property
+    def jerk_max_arr(self) -> NDArray[np.float64] | None:
+        """jerk_max as an array, or None when unset."""
+        return None if self.jerk_max is None else np.asarray(self.jerk_max, dtype=float)
+
+    @property
+    def snap_max_arr(self) -> NDArray[np.float64] | None:
+        """snap_max as an array, or None when unset."""
+        return None if self.snap_max is None else np.asarray(self.snap_max, dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON without the unset optional limits (documents written before them read the same)."""
+        out = to_dict(self)
+        for name in ("jerk_max", "snap_max"):
+            if out[name] is None:
+                del out[name]
+        return out
 
 
 @dataclass(frozen=True)
@@ -224,14 +266,32 @@ class TuningParams:
         object.__setattr__(self, "weights", w)
 
 
+MAX_TUBES = 64
+"""Most candidate tubes (independent RRTs) one plan may compare."""
+MAX_TREE_EXTEND = 10.0
+"""Largest ``planner.tree_extend`` (the tree keeps growing to (1 + tree_extend) times its size)."""
+
+
 @dataclass(frozen=True)
 class PlannerParams:
-    """Modified RRT (Algorithm 1): alpha in [0, 1), N_sample max vertices, C_sample in (0, 1], seed."""
+    """Modified RRT (Algorithm 1) and the choice among candidate tubes.
+
+    Algorithm 1: alpha in [0, 1), N_sample max vertices, C_sample in (0, 1], seed. Beyond the thesis
+    (:mod:`~quadsafe_ros.planning.tube_search`): ``tubes`` independent RRTs (seeds derived from
+    ``seed``; 1 is the thesis's single tube) ranked by the exact minimum time of a curve through
+    them; ``tree_extend`` >= 0 keeps each tree growing after it reaches the target, to
+    (1 + tree_extend) times its size (at most max_vertices), for a shorter path; ``time_budget_s``
+    (None: no budget) stops comparing tubes and refining the time once spent, returning the best
+    plan found so far (the plan says so).
+    """
 
     alpha: float = 0.9
     max_vertices: int = 400
     c_sample: float = 0.9
     seed: int = 0
+    tubes: int = 4
+    tree_extend: float = 1.0
+    time_budget_s: float | None = None
 
     def __post_init__(self) -> None:
         a = finite_number("planner.alpha", self.alpha)
@@ -244,8 +304,27 @@ class PlannerParams:
         n = integer("planner.max_vertices", self.max_vertices, minimum=2)
         if n > MAX_VERTICES_LIMIT:
             raise ParameterError("planner.max_vertices", f"must be <= {MAX_VERTICES_LIMIT}, got {n}")
+        k = integer("planner.tubes", self.tubes, minimum=1)
+        if k > MAX_TUBES:
+            raise ParameterError("planner.tubes", f"must be <= {MAX_TUBES}, got {k}")
+        e = finite_number("planner.tree_extend", self.tree_extend, nonneg=True)
+        if e > MAX_TREE_EXTEND:
+            raise ParameterError("planner.tree_extend", f"must be <= {MAX_TREE_EXTEND:g}, got {e:g}")
+        if self.time_budget_s is not None:
+            tb = finite_number("planner.time_budget_s", self.time_budget_s, positive=True)
+            if tb > MAX_DURATION_S:
+                raise ParameterError("planner.time_budget_s", f"must be <= {MAX_DURATION_S:g} s, got {tb:g}")
+            object.__setattr__(self, "time_budget_s", tb)
         object.__setattr__(self, "alpha", a)
         object.__setattr__(self, "c_sample", c)
+        object.__setattr__(self, "tree_extend", e)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON without an unset time budget (documents written before it read the same)."""
+        out = to_dict(self)
+        if out["time_budget_s"] is None:
+            del out["time_budget_s"]
+        return out
 
 
 @dataclass(frozen=True)

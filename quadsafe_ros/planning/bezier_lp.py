@@ -19,6 +19,9 @@ seed-facts.md, "Trajectory constraints") is linear in the control points:
 * velocity: |p_dot| <= v_max - L_v componentwise, on the first-difference control
   points n Delta c / delta_i, so that the real velocity (within L_v of p_dot_d)
   stays under v_max;
+* optional jerk and snap limits (``limits.jerk_max``, ``limits.snap_max``, beyond the
+  thesis): |p_d^(3)| <= jerk_max and |p_d^(4)| <= snap_max componentwise, on the third- and
+  fourth-difference control points n!/(n-r)! Delta^r c / delta_i^r (r = 3, 4), like a_max;
 * final point in the last box (p_{N_s} +- r_{N_s}) and final velocity zero. We also
   set the final acceleration and jerk to zero, mirroring the initial conditions:
   the curve then ends at rest to third order, so holding the final point after T
@@ -49,24 +52,33 @@ shorter time built on these are in :mod:`quadsafe_ros.planning.time_search`.
 The problems are built once per tube with cvxpy Parameters (DPP): the boxes of the
 axis, the duration-dependent bounds and the junction ratios are parameters, so each
 re-solve for new durations or another axis only re-fills numbers.
-cvxpy is imported here only (DEVELOPERS.md architecture rules).
+cvxpy is imported here only (DEVELOPERS.md architecture rules). The derivative bounds
+(:class:`DerivativeBounds`, :func:`derivative_bounds`) live in
+:mod:`~quadsafe_ros.planning.motion_limits` and are re-exported here.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import time
 import warnings
 from dataclasses import dataclass
-from typing import Any
 
 import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
+import scipy.linalg
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.parameters import Limits
-from quadsafe_ros.trajectories.bezier import difference_matrix, falling_factorial
+from quadsafe_ros.planning.axis_problems import CONTINUITY_ORDER, axis_problems
+from quadsafe_ros.planning.motion_limits import (
+    WELL_DEFINED_EPS,
+    DerivativeBounds,
+    TrajectoryInfeasibleError,
+    derivative_bounds,
+)
+from quadsafe_ros.trajectories.bezier import falling_factorial
 from quadsafe_ros.values import Array
 
 __all__ = [
@@ -81,9 +93,6 @@ __all__ = [
 ]
 
 
-WELL_DEFINED_EPS = 1e-4
-"""epsilon of Corollary 3 (N): m p_dd_3 >= L_f - m g + eps keeps the thrust direction well defined."""
-
 BOUND_TIGHTENING = 1e-5
 """Relative tightening of the velocity and acceleration bounds in the LP, so that a solution
 within the solver's tolerance, then polished onto the exact boxes and equalities
@@ -92,243 +101,18 @@ the RRT places each waypoint on the boundary of the previous box (ClosestPoint, 
 consecutive boxes may meet in a single face, and any shrinking would disconnect them."""
 
 
-CONTINUITY_ORDER = 4
-"""C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
-
-
-class TrajectoryInfeasibleError(QuadsafeError):
-    """No trajectory meets the constraints of thesis 3.2 (for any T, or up to the cap)."""
-
-
-@dataclass(frozen=True)
-class DerivativeBounds:
-    """Componentwise bounds on p_dot_d and p_dd_d imposed by the LP.
-
-    ``v_bound`` = v_max - L_v; ``a_lower`` / ``a_upper`` combine (4.34)
-    |g e3 + p_dd| <= a_max with Corollary 3's m p_dd_3 >= L_f - m g + eps.
-    """
-
-    v_bound: tuple[float, float, float]
-    a_lower: tuple[float, float, float]
-    a_upper: tuple[float, float, float]
-
-    @property
-    def v(self) -> Array:
-        return np.asarray(self.v_bound, dtype=float)
-
-    @property
-    def lo(self) -> Array:
-        return np.asarray(self.a_lower, dtype=float)
-
-    @property
-    def hi(self) -> Array:
-        return np.asarray(self.a_upper, dtype=float)
-
-
-def derivative_bounds(
-    limits: Limits,
-    L_v: float,
-    L_f: float,
-    mass: float,
-    gravity: float = 9.81,
-    eps: float = WELL_DEFINED_EPS,
-) -> DerivativeBounds:
-    """The LP's derivative bounds from the limits and the uniform bounds L_v, L_f (4.59)-(4.60).
-
-    Raises :class:`TrajectoryInfeasibleError` when no trajectory can meet them for any T:
-    v_max <= L_v on some axis (no speed left for p_d), or zero acceleration (hover,
-    which p_d has at t = 0) not strictly inside the acceleration interval of some axis,
-    e.g. a_max_3 <= g (4.34) or L_f + eps >= m g (Corollary 3).
-    """
-    for name, value in (("L_v", L_v), ("L_f", L_f), ("mass", mass), ("gravity", gravity), ("eps", eps)):
-        positive = name in ("mass", "gravity")
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (positive and value == 0):
-            raise ParameterError(f"bounds.{name}", f"must be finite and {'> 0' if positive else '>= 0'}, got {value!r}")
-    v_max = limits.v_max_arr
-    a_max = limits.a_max_arr
-    vb = v_max - L_v
-    if np.any(vb <= 0):
-        ax = int(np.argmin(vb))
-        raise TrajectoryInfeasibleError(
-            f"limits.v_max: v_max[{'xyz'[ax]}] = {v_max[ax]:g} m/s <= L_v = {L_v:g} m/s, so no desired velocity "
-            "keeps the real one under v_max (|p_dot_d| <= v_max - L_v); use a larger v_max or gains with a smaller L_v"
-        )
-    g3 = np.array([0.0, 0.0, gravity])
-    lo = -a_max - g3
-    hi = a_max - g3
-    lo[2] = max(lo[2], (L_f + eps) / mass - gravity)
-    for ax in range(3):
-        if not lo[ax] < 0.0 < hi[ax]:
-            if ax == 2 and hi[2] <= 0.0:
-                why = (
-                    f"a_max[z] = {a_max[2]:g} m/s^2 <= g = {gravity:g}: hovering violates |g e3 + p_dd| <= a_max (4.34)"
-                )
-            elif ax == 2:
-                why = (
-                    f"L_f + eps = {L_f + eps:g} N >= m g = {mass * gravity:g} N: the well-definedness condition of "
-                    "Corollary 3 (m p_dd_3 >= L_f - m g + eps) excludes hovering"
-                )
-            else:
-                why = f"the acceleration interval [{lo[ax]:g}, {hi[ax]:g}] of axis {'xyz'[ax]} does not contain 0"
-            raise TrajectoryInfeasibleError(f"limits.a_max: no trajectory for any T: {why}")
-    return DerivativeBounds(
-        (float(vb[0]), float(vb[1]), float(vb[2])),
-        (float(lo[0]), float(lo[1]), float(lo[2])),
-        (float(hi[0]), float(hi[1]), float(hi[2])),
-    )
+@functools.cache
+def _installed() -> tuple[str, ...]:
+    """cvxpy's installed solvers, asked once (each call tries to import every solver cvxpy knows)."""
+    return tuple(cp.installed_solvers())
 
 
 def _pick(preferences: tuple[str, ...]) -> str:
-    installed = cp.installed_solvers()
+    installed = _installed()
     for name in preferences:
         if name in installed:
             return name
     raise QuadsafeError(f"cvxpy has none of the solvers {', '.join(preferences)} installed (found {installed})")
-
-
-class _AxisProblems:
-    """The per-axis problems of one tube shape (S segments, Np points), sharing their Parameters.
-
-    * ``feasibility``: the constraints of thesis 3.2 for one axis with zero objective;
-    * ``effort``: the same with the acceleration-effort objective;
-    * ``min_time``: the minimum-time SOCP of the module docstring (variables y, sigma) for
-      the reference durations whose bounds fill the same parameters.
-    """
-
-    def __init__(self, S: int, Np: int, final_rest_order: int) -> None:
-        n = Np - 1
-        eye_s = sp.identity(S, format="csr")
-        D1 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 1)), format="csr")
-        D2 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 2)), format="csr")
-        # Junction maps: row j of E_r takes the r-th difference at the end of segment j,
-        # row j of F_r the one at the start of segment j + 1.
-        junctions: list[tuple[sp.csr_matrix, sp.csr_matrix]] = []
-        for order in range(CONTINUITY_ORDER + 1):
-            dm = difference_matrix(Np, order)
-            e_end = sp.lil_matrix((max(S - 1, 0), S * Np))
-            f_start = sp.lil_matrix((max(S - 1, 0), S * Np))
-            for j in range(S - 1):
-                e_end[j, j * Np + n - order : (j + 1) * Np] = dm[-1][n - order :]
-                f_start[j, (j + 1) * Np : (j + 1) * Np + order + 1] = dm[0][: order + 1]
-            junctions.append((e_end.tocsr(), f_start.tocsr()))
-        self._junctions_dense = [(e.toarray(), f.toarray()) for e, f in junctions]
-        self._S, self._Np, self._rest = S, Np, final_rest_order
-        self._proj_key: bytes | None = None
-        self._proj: tuple[Array, Array, Array] = (np.zeros(0), np.zeros(0), np.zeros(0))
-
-        self.lo = cp.Parameter(S * Np, name="box_lower")
-        self.hi = cp.Parameter(S * Np, name="box_upper")
-        self.p0 = cp.Parameter(name="p0")
-        # Derivative bounds in physical units (m/s, m/s^2): the rows are scaled by n / delta_i
-        # and n (n - 1) / delta_i^2 so the solver's absolute tolerances mean the same on
-        # every segment, however short.
-        self.s1 = cp.Parameter(S * (Np - 1), nonneg=True, name="velocity_scale")
-        self.s2 = cp.Parameter(S * (Np - 2), nonneg=True, name="acceleration_scale")
-        self.vb = cp.Parameter(nonneg=True, name="v_bound")
-        self.alo = cp.Parameter(nonpos=True, name="a_lower")
-        self.ahi = cp.Parameter(nonneg=True, name="a_upper")
-        self.weights = cp.Parameter(S * (Np - 2), nonneg=True, name="effort_weights")
-        # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters.
-        self.rho = (
-            [cp.Parameter(S - 1, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)]
-            if S > 1
-            else []
-        )
-
-        def common(x: cp.Variable, scale: cp.Expression | float) -> list[Any]:
-            last = S * Np - 1
-            cons: list[Any] = [
-                x >= self.lo * scale if not isinstance(scale, float) else x >= self.lo,
-                x <= self.hi * scale if not isinstance(scale, float) else x <= self.hi,
-                x[0:4] == (self.p0 * scale if not isinstance(scale, float) else self.p0),
-                x[last - final_rest_order : last] == x[last - final_rest_order + 1 : last + 1],
-            ]
-            if S > 1:
-                e0, f0 = junctions[0]
-                cons.append(e0 @ x == f0 @ x)
-                for k, rho in enumerate(self.rho, start=1):
-                    ek, fk = junctions[k]
-                    cons.append(cp.multiply(rho, ek @ x) == fk @ x)
-            acc = cp.multiply(self.s2, D2 @ x)
-            cons += [acc >= self.alo, acc <= self.ahi]
-            return cons
-
-        self._common = common
-        self._D1, self._D2 = D1, D2
-        self.x = cp.Variable(S * Np, name="control_points")
-        self._lp_cons: list[Any] | None = None
-        self._feasibility: cp.Problem | None = None
-        self._effort: cp.Problem | None = None
-        self._min_time: cp.Problem | None = None
-        self.y = cp.Variable(S * Np, name="scaled_control_points")
-        self.sigma = cp.Variable(nonneg=True, name="sigma")
-
-    # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
-    # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.
-    def _lp_constraints(self) -> list[Any]:
-        if self._lp_cons is None:
-            cons = self._common(self.x, 1.0)
-            vel = cp.multiply(self.s1, self._D1 @ self.x)
-            self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb]
-        return self._lp_cons
-
-    @property
-    def feasibility(self) -> cp.Problem:
-        if self._feasibility is None:
-            self._feasibility = cp.Problem(cp.Minimize(0), self._lp_constraints())
-        return self._feasibility
-
-    @property
-    def effort(self) -> cp.Problem:
-        if self._effort is None:
-            self._effort = cp.Problem(cp.Minimize(self.weights @ cp.abs(self._D2 @ self.x)), self._lp_constraints())
-        return self._effort
-
-    @property
-    def min_time(self) -> cp.Problem:
-        if self._min_time is None:
-            cons = self._common(self.y, self.sigma)
-            cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
-            self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
-        return self._min_time
-
-    def equality_projector(self, durations: Array) -> tuple[Array, Array, Array]:
-        """(A, A^T (A A^T)^-1, b without p0) of the equality constraints for these durations.
-
-        Rows: the first four control points equal p0 (b holds 1 there, scaled by p0 by the
-        caller), the last ``final_rest_order`` + 1 are equal, and the five junction orders.
-        Cached for the last durations (the three axes share them).
-        """
-        key = durations.tobytes()
-        if self._proj_key != key:
-            S, Np, k = self._S, self._Np, self._rest
-            N = S * Np
-            rows = [np.eye(4, N)]
-            last = N - 1
-            rows.append(np.eye(k, N, last - k) - np.eye(k, N, last - k + 1))
-            if S > 1:
-                rho = durations[1:] / durations[:-1]
-                for order, (e, f) in enumerate(self._junctions_dense):
-                    rows.append(rho[:, None] ** order * e - f)
-            A = np.vstack(rows)
-            b = np.zeros(A.shape[0])
-            b[:4] = 1.0
-            # Rows are independent (C^4 junctions touch 5 points at each end of a segment,
-            # the start 4, the end <= 4, and a segment has >= 10): A A^T is positive definite.
-            proj = A.T @ np.linalg.inv(A @ A.T)
-            self._proj_key, self._proj = key, (A, proj, b)
-        return self._proj
-
-    def project_on_equalities(self, x: Array, p0: float, durations: Array) -> Array:
-        """Least-norm correction of one axis's control points onto the equality constraints.
-
-        Interior-point solvers meet the equalities (initial p0, final rest, junctions) to
-        about 1e-10 m, which the r-th derivative scales by ~n^r / delta^r; this projection
-        x - A^T (A A^T)^-1 (A x - b) makes them hold to rounding. The correction is far
-        smaller than the relative tightening of the derivative bounds.
-        """
-        A, proj, b = self.equality_projector(durations)
-        return np.asarray(x - proj @ (A @ x - b * p0))
 
 
 @dataclass(frozen=True)
@@ -344,6 +128,9 @@ class MinimumTime:
     axis_T: tuple[float, float, float]
     control_points: Array
 
+
+MAX_BRACKET_FACTOR = 1e4
+"""With jerk/snap limits, give up when the LP is still infeasible at this multiple of the SOCP's lower bound."""
 
 MAX_LP_BYTES = 8 * 1024**3
 """Refuse a tube whose LP would need more memory than this (estimated by :func:`lp_memory_estimate`)."""
@@ -367,7 +154,8 @@ class BezierLP:
     * ``feasible(durations)``: do the constraints of thesis 3.2 admit a curve (axis by axis)?
     * ``solve(durations)``: the control points (S, Np, 3) minimising the acceleration
       effort, or None when infeasible;
-    * ``minimum_time(durations)``: the exact minimum T for the shape of ``durations``.
+    * ``minimum_time(durations)``: the exact minimum T for the shape of ``durations`` (one SOCP
+      per axis; with jerk/snap limits the SOCP's T is a lower bound, refined by LP bisection).
 
     One solver serves every problem (CLARABEL by default: the fastest here on these small
     LPs, and it also solves the SOCP), because cvxpy recompiles a problem whenever its
@@ -411,9 +199,7 @@ class BezierLP:
         self.socp_solver = (
             self.solver if self.solver in ("CLARABEL", "ECOS", "SCS") else _pick(("CLARABEL", "ECOS", "SCS"))
         )
-        self.fallback_solvers = [
-            s for s in ("HIGHS", "SCIPY", "CLARABEL") if s != self.solver and s in cp.installed_solvers()
-        ]
+        self.fallback_solvers = [s for s in ("HIGHS", "SCIPY", "CLARABEL") if s != self.solver and s in _installed()]
         S = w.shape[0] - 1
         Np = control_points
         need = lp_memory_estimate(S, Np)
@@ -426,7 +212,12 @@ class BezierLP:
             )
         self.S, self.Np, self.n = S, Np, Np - 1
         self.solves = 0
+        self._token = object()
+        self.compiles = 0
+        self.compile_cpu_s = 0.0
+        self.solve_cpu_s = 0.0
         self._axis_order = [0, 1, 2]
+        self._time_order = [0, 1, 2]  # minimum_time's axis order: the slowest last time first
 
         # Containment (3.7 and the convex hull property): segment i (0-based) in box i.
         lo_t = w - r
@@ -444,7 +235,7 @@ class BezierLP:
         if np.any(p0 < LO[0]) or np.any(p0 > HI[0]):
             raise TrajectoryInfeasibleError(f"tube: the start {p0.tolist()} is not inside box 0 (check 3.7)")
         self._LO, self._HI = LO, HI
-        self._problems = _AxisProblems(S, Np, final_rest_order)
+        self._problems = axis_problems(S, Np, final_rest_order, tuple(bounds.higher))
 
     # -- parameters ---------------------------------------------------------------------
     def _check_durations(self, durations: ArrayLike) -> Array:
@@ -467,22 +258,45 @@ class BezierLP:
         P.alo.value = b.lo[axis] * shrink
         P.ahi.value = b.hi[axis] * shrink
         P.weights.value = np.repeat(n / d, Np - 2)
+        for r, bound in b.higher.items():
+            P.s_high[r].value = np.repeat(falling_factorial(n, r) / d**r, Np - r)
+            P.b_high[r].value = bound[axis] * shrink
         if self.S > 1:
             rho = d[1:] / d[:-1]
             for k, par in enumerate(P.rho, start=1):
                 par.value = rho**k
 
-    def _run(self, problem: cp.Problem, solver: str) -> bool:
-        """Solve; True only for a status of OPTIMAL (an inaccurate answer counts as a failure)."""
+    def _run(self, problem: cp.Problem, solver: str, *, inaccurate_ok: bool = False) -> bool:
+        """Solve; True for a status of OPTIMAL (and OPTIMAL_INACCURATE when ``inaccurate_ok``).
+
+        The first solve of a problem object (per solver) compiles it (cvxpy DPP); its CPU time
+        goes to ``compile_cpu_s``, every later one to ``solve_cpu_s`` (time.process_time).
+        """
         self.solves += 1
+        key = (id(problem), solver)
+        first = key not in self._problems.compiled
+        # The solver's own warm start (Clarabel updates its factorisation in place) assumes the
+        # sparsity of the last solve: only within one tube, whose boxes fix it.
+        warm = self._problems.owner.get(key) == self._token
+        self._problems.owner[key] = self._token
+        t0 = time.process_time()
         with warnings.catch_warnings():
-            # cvxpy warns on inaccurate solutions; those are treated as failures here.
+            # cvxpy warns on inaccurate solutions; those are treated as failures unless asked.
             warnings.simplefilter("ignore", UserWarning)
             try:
-                problem.solve(solver=solver)
+                problem.solve(solver=solver, warm_start=warm)
             except cp.error.SolverError:
                 return False
-        return problem.status == cp.OPTIMAL
+            finally:
+                spent = time.process_time() - t0
+                if first:
+                    self._problems.compiled.add(key)
+                    self.compile_cpu_s += spent
+                    self.compiles += 1
+                else:
+                    self.solve_cpu_s += spent
+        ok = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) if inaccurate_ok else (cp.OPTIMAL,)
+        return problem.status in ok
 
     # -- public -------------------------------------------------------------------------
     def feasible(self, durations: ArrayLike) -> bool:
@@ -530,48 +344,106 @@ class BezierLP:
 
         A solver's answer is within ~1e-9 of both convex sets; a few rounds bring it to
         rounding on the equalities and exactly into the boxes (both sets contain the true
-        solution, so alternating projections converge to a point of their intersection).
+        solution, so alternating projections converge to a point of their intersection),
+        then a few projections that move only the points off their box faces.
         """
         v = np.asarray(x, dtype=float)
         lo, hi = self._LO[:, axis], self._HI[:, axis]
         p0 = float(self.waypoints[0, axis])
         for _ in range(rounds):
             v = np.clip(self._problems.project_on_equalities(v, p0, durations), lo, hi)
+        # Where a point sits on its box, alternating projections converge slowly: project the
+        # equality residual onto the points off the boxes only (those on them stay put).
+        A, _, b = self._problems.equality_projector(durations)
+        for _ in range(3):
+            r = A @ v - b * p0
+            if float(np.max(np.abs(r), initial=0.0)) <= 1e-13 * (1.0 + float(np.max(np.abs(v)))):
+                break
+            free = (v > lo) & (v < hi)
+            AF = A[:, free]
+            gram = (AF @ AF.T).toarray()
+            try:
+                factor = scipy.linalg.cho_factor(gram)
+            except np.linalg.LinAlgError:
+                break
+            w = v.copy()
+            w[free] -= AF.T @ scipy.linalg.cho_solve(factor, r)
+            v = np.clip(w, lo, hi)
         return v
 
-    def minimum_time(self, durations: ArrayLike) -> MinimumTime | None:
+    def minimum_time(
+        self, durations: ArrayLike, cutoff: float | None = None, *, inaccurate_ok: bool = False
+    ) -> MinimumTime | None:
         """The exact minimum total time for durations proportional to ``durations`` (one SOCP per axis).
 
         An axis on which the start lies in every box needs no motion (the constant curve is
         feasible for any T, and its SOCP would be unbounded): its minimum is 0. Returns None
         when no axis needs motion (no positive minimum), when the tube cannot host the
-        curve for any T (sigma* = 0) or when the solver fails.
+        curve for any T (sigma* = 0) or when the solver fails, and also as soon as one axis
+        needs more than ``cutoff`` seconds (the total can only be longer: ranking tubes stops
+        there). The axis that bound last is solved first. ``inaccurate_ok`` accepts the solver's
+        OPTIMAL_INACCURATE (for a search whose curves are checked exactly afterwards).
         """
         d_ref = self._check_durations(durations)
         P = self._problems
         sigmas = np.full(3, np.inf)
         cps = np.empty((self.S, self.Np, 3))
         p0 = self.waypoints[0]
-        for axis in range(3):
+        T_ref = float(d_ref.sum())
+        for axis in list(self._time_order):
             if np.all(self._LO[:, axis] <= p0[axis]) and np.all(p0[axis] <= self._HI[:, axis]):
                 cps[:, :, axis] = p0[axis]
                 continue
             self._set(axis, d_ref)
-            if not self._run(P.min_time, self.socp_solver):
+            if not self._run(P.min_time, self.socp_solver, inaccurate_ok=inaccurate_ok):
                 return None
             s = float(P.sigma.value) if P.sigma.value is not None else 0.0
             if not s > 0.0 or P.y.value is None:
                 return None
             sigmas[axis] = s
             cps[:, :, axis] = np.asarray(P.y.value).reshape(self.S, self.Np) / s
+            if cutoff is not None and T_ref / math.sqrt(s) > cutoff:
+                self._time_order.remove(axis)
+                self._time_order.insert(0, axis)
+                return None
         if np.all(np.isinf(sigmas)):
             return None
-        T_ref = float(d_ref.sum())
         axis_T = T_ref / np.sqrt(sigmas)
+        slowest = int(np.argmax(axis_T))
+        self._time_order.remove(slowest)
+        self._time_order.insert(0, slowest)
         T = float(axis_T.max())
         if not (math.isfinite(T) and T > 0.0):
             return None
+        if self.bounds.higher:
+            return self._minimum_time_higher(d_ref / T_ref, T)
         return MinimumTime(T, d_ref * (T / T_ref), (float(axis_T[0]), float(axis_T[1]), float(axis_T[2])), cps)
+
+    def _minimum_time_higher(self, q: Array, T_low: float, rtol: float = 2e-3) -> MinimumTime | None:
+        """Minimum T for durations q T with jerk/snap limits: bisection with the LP above the SOCP's bound.
+
+        The SOCP ignores the jerk and snap rows (they are not convex in (y, sigma)), so its T is a
+        lower bound; feasibility stays monotone in T (stretching scales the r-th derivative by
+        (T/T')^r), so a bracket [T_low, T_high] is grown by 1.5 and halved to ``rtol``.
+        """
+        lo_T, hi_T = T_low, T_low
+        if not self.feasible(q * hi_T):
+            while True:
+                lo_T, hi_T = hi_T, hi_T * 1.5
+                if hi_T > MAX_BRACKET_FACTOR * T_low:
+                    return None
+                if self.feasible(q * hi_T):
+                    break
+            while hi_T - lo_T > rtol * hi_T:
+                mid = 0.5 * (lo_T + hi_T)
+                if self.feasible(q * mid):
+                    hi_T = mid
+                else:
+                    lo_T = mid
+        cps = self.solve(q * hi_T, effort=False)
+        if cps is None:
+            return None
+        return MinimumTime(hi_T, q * hi_T, (hi_T, hi_T, hi_T), cps)
 
     def violation(self, control_points: Array, durations: Array, axes: tuple[int, ...] = (0, 1, 2)) -> float:
         """Largest violation of the constraints by these control points beyond rounding (<= 0: none).
@@ -596,6 +468,9 @@ class BezierLP:
         acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d[:, None, None] ** 2
         worst.append(float(np.max(acc / b.hi[ax])) - 1.0 - tol_rel)
         worst.append(float(np.max(acc / b.lo[ax])) - 1.0 - tol_rel)
+        for r, bound in b.higher.items():
+            der = np.abs(np.diff(c, n=r, axis=1)) * falling_factorial(n, r) / d[:, None, None] ** r
+            worst.append(float(np.max(der / bound[ax])) - 1.0 - tol_rel)
         for order in range(CONTINUITY_ORDER + 1):
             if self.S < 2:
                 break

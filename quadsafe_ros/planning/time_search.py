@@ -40,12 +40,14 @@ from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.parameters import MAX_DURATION_S, TrajectoryParams
-from quadsafe_ros.planning.bezier_lp import BezierLP, DerivativeBounds, TrajectoryInfeasibleError
+from quadsafe_ros.planning.bezier_lp import BezierLP, DerivativeBounds, MinimumTime, TrajectoryInfeasibleError
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier, falling_factorial
 from quadsafe_ros.values import Array
 
 __all__ = [
+    "Prepared",
     "TrajectoryResult",
+    "exact_time_scale",
     "TubeLike",
     "allocation_weights",
     "segment_usage",
@@ -118,7 +120,8 @@ def segment_usage(control_points: Array, durations: Array, bounds: DerivativeBou
     """Per segment, the largest fraction of the derivative bounds its control points use, as a time scale.
 
     u_i = max over axes and derivative control points of max(|p_dot| / v_bound,
-    sqrt(p_dd / a_upper or p_dd / a_lower)): stretching segment i alone by u_i (< 1)
+    sqrt(p_dd / a_upper or p_dd / a_lower), and the r-th root of the jerk / snap ratios when those
+    limits are set): stretching segment i alone by u_i (< 1)
     would make it just saturate. Shape (S,).
     """
     c = np.asarray(control_points, dtype=float)
@@ -127,7 +130,11 @@ def segment_usage(control_points: Array, durations: Array, bounds: DerivativeBou
     vel = np.abs(np.diff(c, axis=1)) * n / d / bounds.v
     acc = np.diff(c, n=2, axis=1) * falling_factorial(n, 2) / d**2
     acc_ratio = np.where(acc > 0, acc / bounds.hi, acc / bounds.lo)
-    return np.asarray(np.maximum(vel.max(axis=(1, 2)), np.sqrt(np.maximum(acc_ratio.max(axis=(1, 2)), 0.0))))
+    usage = np.maximum(vel.max(axis=(1, 2)), np.sqrt(np.maximum(acc_ratio.max(axis=(1, 2)), 0.0)))
+    for r, bound in bounds.higher.items():  # jerk, snap: the r-th derivative scales as 1 / delta^r
+        der = np.abs(np.diff(c, n=r, axis=1)) * falling_factorial(n, r) / d**r / bound
+        usage = np.maximum(usage, der.max(axis=(1, 2)) ** (1.0 / r))
+    return np.asarray(usage)
 
 
 @dataclass
@@ -154,6 +161,9 @@ class TrajectoryResult:
     solver: str
     final_rest_order: int
     search_log: list[tuple[str, float]] = field(default_factory=list)
+    compiles: int = 0
+    compile_cpu_s: float = 0.0
+    solve_cpu_s: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -174,11 +184,13 @@ def synthesize_trajectory(
     *,
     time_search: bool = True,
     final_rest_order: int = 3,
-    reallocation_rounds: int = 6,
-    shrink_passes: int = 1,
+    reallocation_rounds: int = 3,
+    shrink_passes: int = 0,
     solver: str | None = None,
     psi: float = 0.0,
     progress: bool = False,
+    deadline: float | None = None,
+    prepared: Prepared | None = None,
 ) -> TrajectoryResult:
     """Algorithm 2 (thesis 3.2), then a search for a shorter total time (module docstring).
 
@@ -193,6 +205,9 @@ def synthesize_trajectory(
     Raises :class:`TrajectoryInfeasibleError` when the tube cannot host a C^4 curve with these
     end conditions for any T, or no T up to T0 alpha_T^MAX_GROWTH_STEPS (nor up to
     MAX_DURATION_S) works. ``progress`` shows a tqdm bar (stderr) of a long synthesis.
+    ``deadline`` (a time.perf_counter() value) stops the re-allocation rounds once passed (the
+    curve found so far is returned); ``prepared`` is :func:`exact_time_scale`'s answer for this
+    tube, so that a tube already ranked by it is not solved twice.
     """
     cfg = config or TrajectoryParams()
     for name, value in (("reallocation_rounds", reallocation_rounds), ("shrink_passes", shrink_passes)):
@@ -210,9 +225,20 @@ def synthesize_trajectory(
             traj, traj, cfg.T0, None, None, 0, 0, 0.0, 0.0, "stationary (start in target)", "none", final_rest_order
         )
     t_start = time.perf_counter()
-    lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    if prepared is None:
+        lp = BezierLP(waypoints, radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+        prepared = Prepared(lp, None)
+    lp = prepared.lp
     bar = _Progress(progress, lp)
     try:
+        if time_search and not shrink_passes:
+            if prepared.exact is None and not prepared.done:
+                prepared.exact = lp.minimum_time(allocation_weights(waypoints, 1.0) * cfg.T0)
+            fast = _fast_search(
+                prepared, cfg, bounds, bar, t_start, final_rest_order, reallocation_rounds, psi, deadline
+            )
+            if fast is not None:
+                return fast
         return _synthesize(
             lp,
             waypoints,
@@ -228,6 +254,207 @@ def synthesize_trajectory(
         )
     finally:
         bar.close()
+
+
+def _growth_steps(T_min: float, cfg: TrajectoryParams) -> int:
+    """The k at which Algorithm 2's loop T = T0 alpha_T^k stops, given the exact minimum T_min.
+
+    Feasibility is monotone in T for fixed q (module docstring), so the loop stops at the first
+    k with T0 alpha_T^k >= T_min; the curve there is the minimum-time one stretched, no LP needed.
+    """
+    if T_min <= cfg.T0:
+        return 0
+    k = max(0, math.ceil(math.log(T_min / cfg.T0) / math.log(cfg.alpha_T)) - 1)
+    while cfg.T0 * cfg.alpha_T**k < T_min * (1.0 + 1e-9):
+        k += 1
+    return k
+
+
+def _checked_curve(lp: BezierLP, control_points: Array, durations: Array) -> Array | None:
+    """``control_points`` polished axis by axis at ``durations`` if they then meet every constraint exactly."""
+    out = np.empty_like(control_points)
+    for axis in range(3):
+        x = lp.polish(control_points[:, :, axis].reshape(-1), axis, durations)
+        out[:, :, axis] = x.reshape(lp.S, lp.Np)
+    return out if lp.violation(out, durations) <= 0.0 else None
+
+
+def _curve_at(lp: BezierLP, control_points: Array, durations: Array) -> tuple[Array, Array] | None:
+    """A valid curve at durations a hair longer than ``durations`` (the minimum-time curve stretched,
+    which keeps every bound since each contains 0), else the feasibility LP's curve there."""
+    for extra in (1e-4, 1e-3, 1e-2):
+        d = durations * (1.0 + extra)
+        cps = _checked_curve(lp, control_points, d)
+        if cps is not None:
+            return cps, d
+    for extra in (1e-3, 1e-2):
+        d = durations * (1.0 + extra)
+        cps = lp.solve(d, effort=False)
+        if cps is not None:
+            return cps, d
+    return None
+
+
+@dataclass
+class Prepared:
+    """A tube's LP, the exact time scale of the thesis's allocation, and the re-allocation rounds done so far.
+
+    ``rounds`` are the successive improving minimum times (each > REALLOCATION_GAIN shorter than
+    the previous); ``done`` once a round brought no such gain (or failed, or was cut off).
+    """
+
+    lp: BezierLP
+    exact: MinimumTime | None
+    rounds: list[MinimumTime] = field(default_factory=list)
+    done: bool = False
+
+    @property
+    def T(self) -> float | None:
+        """The shortest minimum time found so far (None when not even the exact time scale exists)."""
+        if self.exact is None:
+            return None
+        return self.rounds[-1].T if self.rounds else self.exact.T
+
+
+def _reallocation_step(
+    lp: BezierLP, current: MinimumTime, bounds: DerivativeBounds, cutoff: float | None = None
+) -> MinimumTime | None:
+    """One usage re-allocation: durations times each segment's usage, the exact minimum again; None without gain."""
+    usage = segment_usage(current.control_points, current.durations, bounds)
+    # Re-allocated durations can be badly scaled: an inaccurate answer is taken, since every
+    # curve is checked exactly before it is used (and an earlier round's taken if it fails).
+    trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0), cutoff=cutoff, inaccurate_ok=True)
+    if trial is None or trial.T > current.T * (1.0 - REALLOCATION_GAIN):
+        return None
+    return trial
+
+
+def exact_time_scale(
+    tube: TubeLike,
+    bounds: DerivativeBounds,
+    config: TrajectoryParams | None = None,
+    *,
+    final_rest_order: int = 3,
+    solver: str | None = None,
+    rounds: int = 0,
+    cutoff: float | None = None,
+) -> Prepared:
+    """A tube's LP, the exact minimum T of the thesis's allocation q ~ length (one SOCP per axis), and
+    ``rounds`` usage re-allocation rounds (3 SOCPs each).
+
+    What :func:`synthesize_trajectory`'s search starts from (pass it back as ``prepared``: nothing is
+    solved twice), and a ranking of tubes by the time a curve through them takes. ``cutoff`` stops the
+    last round as soon as one axis needs longer (the tube then cannot beat a ranking's best).
+    """
+    cfg = config or TrajectoryParams()
+    w = np.asarray(tube.waypoints, dtype=float)
+    lp = BezierLP(w, tube.radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    out = Prepared(lp, lp.minimum_time(allocation_weights(w, 1.0) * cfg.T0))
+    if out.exact is None or out.exact.T > MAX_DURATION_S:
+        out.done = True
+        return out
+    current = out.exact
+    for k in range(rounds):
+        step = _reallocation_step(lp, current, bounds, cutoff if k == rounds - 1 else None)
+        if step is None:
+            out.done = True
+            break
+        out.rounds.append(step)
+        current = step
+    return out
+
+
+def _fast_search(
+    prepared: Prepared,
+    cfg: TrajectoryParams,
+    bounds: DerivativeBounds,
+    bar: _Progress,
+    t_start: float,
+    final_rest_order: int,
+    reallocation_rounds: int,
+    psi: float,
+    deadline: float | None,
+) -> TrajectoryResult | None:
+    """The time search in few solves: exact time scale, then usage re-allocation (module docstring).
+
+    1. One SOCP per axis gives the exact minimum T of the thesis's allocation q ~ length; Algorithm 2's
+       growth rule stops at the first T0 alpha_T^k above it (:func:`_growth_steps`), and its curve is
+       the minimum-time curve stretched to that T (checked exactly), so the growth loop costs no solve.
+    2. Usage re-allocation: each segment's duration times its usage of the bounds, one SOCP per axis
+       per round, while T drops by more than REALLOCATION_GAIN.
+    3. The curve at the best durations is the minimum-time curve stretched by 1e-4 (polished and
+       checked exactly), else the feasibility LP's.
+    Returns None when a step fails (the caller then runs Algorithm 2's loop literally).
+    """
+    lp, exact = prepared.lp, prepared.exact
+    if exact is None:
+        return None
+    if exact.T > MAX_TIME_FACTOR * cfg.T0 or exact.T > MAX_DURATION_S:
+        return None  # Algorithm 2's loop, run literally, names the cause
+    bar("exact time scale", exact.T)
+    k = _growth_steps(exact.T, cfg)
+    T_growth = cfg.T0 * cfg.alpha_T**k
+    growth = _curve_at(lp, exact.control_points, exact.durations * (T_growth / exact.T) / (1.0 + 1e-4))
+    if growth is None:
+        return None
+    growth_traj = PiecewiseBezier(growth[0], growth[1], psi=psi)
+    time_growth = time.perf_counter() - t_start
+    t_search = time.perf_counter()
+    log: list[tuple[str, float]] = [("growth rule", growth_traj.duration), ("exact time scale", exact.T)]
+    allocation = "thesis allocation (q ~ length), exact time scale"
+    current = exact
+    history: list[tuple[MinimumTime, str]] = [(exact, allocation)]
+    done = prepared.done
+    for rnd in range(reallocation_rounds):
+        if rnd < len(prepared.rounds):  # done while ranking the tube
+            trial: MinimumTime | None = prepared.rounds[rnd]
+        elif done:
+            break
+        elif deadline is not None and time.perf_counter() > deadline:
+            allocation += " (time budget spent: re-allocation stopped)"
+            log.append(("time budget spent", current.T))
+            break
+        else:
+            trial = _reallocation_step(lp, current, bounds)
+        bar(f"re-allocation {rnd + 1}", current.T if trial is None else trial.T)
+        if trial is None:
+            break
+        current = trial
+        allocation = f"usage re-allocation ({rnd + 1} rounds)"
+        log.append((f"re-allocation {rnd + 1}", trial.T))
+        history.append((trial, allocation))
+    final = None
+    for h in range(len(history) - 1, -1, -1):  # the shortest first
+        found, allocation = history[h]
+        final = _curve_at(lp, found.control_points, found.durations)
+        if final is not None:
+            if h < len(history) - 1:
+                allocation += " (a later round's curve failed the exact check)"
+            break
+    if final is None:
+        return None
+    traj = PiecewiseBezier(final[0], final[1], psi=psi)
+    bar("done", traj.duration)
+    if traj.duration > MAX_DURATION_S:
+        raise TrajectoryInfeasibleError(_too_long(traj.duration))
+    return TrajectoryResult(
+        trajectory=traj,
+        growth_trajectory=growth_traj,
+        T_growth=growth_traj.duration,
+        T_scale=exact.T,
+        T_search=traj.duration,
+        growth_steps=k,
+        lp_solves=lp.solves,
+        time_growth_s=time_growth,
+        time_search_s=time.perf_counter() - t_search,
+        allocation=allocation,
+        solver=lp.socp_solver,
+        final_rest_order=final_rest_order,
+        search_log=log,
+        compiles=lp.compiles,
+        compile_cpu_s=lp.compile_cpu_s,
+        solve_cpu_s=lp.solve_cpu_s,
+    )
 
 
 def _synthesize(
@@ -381,4 +608,7 @@ def _synthesize(
         solver=lp.solver if lp.socp_solver == lp.solver else f"{lp.solver} (SOCP: {lp.socp_solver})",
         final_rest_order=final_rest_order,
         search_log=log,
+        compiles=lp.compiles,
+        compile_cpu_s=lp.compile_cpu_s,
+        solve_cpu_s=lp.solve_cpu_s,
     )
