@@ -355,6 +355,7 @@ class CrazyflieLink:
                 arm_hold_s=0.0,
                 failsafe_on_violation=config.failsafe_on_violation,
                 failsafe_descent_s=config.land_duration_s,
+                require_go=False,  # the link arms only on the controller's ARMED, which took the operator's go
             )
         )
         self.trajectory: DesiredTrajectory | None = None

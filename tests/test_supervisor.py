@@ -12,16 +12,31 @@ def armed(config: SupervisorParams | None = None) -> Supervisor:
     s = Supervisor(config or SupervisorParams(pose_timeout_s=0.1, arm_hold_s=0.5))
     s.on_trajectory(0.0)
     s.on_pose(0.0)
-    assert s.tick(0.0) == FlightMode.ARMED
+    assert s.tick(0.0) == FlightMode.READY
+    assert s.on_go(0.0).success
+    assert s.mode == FlightMode.ARMED
     return s
 
 
-def test_waits_for_trajectory_and_pose() -> None:
+def test_waits_for_trajectory_and_pose_then_for_the_operators_go() -> None:
     s = Supervisor()
     s.on_pose(0.0)
     assert s.tick(0.0) == FlightMode.WAITING
+    assert not s.on_go(0.0).success  # no plan: go is refused
     s.on_trajectory(0.0)
-    assert s.tick(0.01) == FlightMode.ARMED
+    assert s.tick(0.01) == FlightMode.READY  # nothing arms on its own (issue 12)
+    for k in range(100):
+        s.on_pose(0.01 * k)
+        assert s.tick(0.01 * k) == FlightMode.READY
+    reply = s.on_go(1.0)
+    assert reply.success and "ARMED" in reply.message and s.mode == FlightMode.ARMED
+
+
+def test_without_require_go_it_arms_at_once() -> None:
+    s = Supervisor(SupervisorParams(require_go=False))
+    s.on_trajectory(0.0)
+    s.on_pose(0.0)
+    assert s.tick(0.0) == FlightMode.ARMED
 
 
 def test_tracking_starts_only_after_the_gate_held_for_arm_hold() -> None:

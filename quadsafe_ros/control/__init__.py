@@ -13,8 +13,15 @@ Judging mocap poses (:mod:`~quadsafe_ros.control.pose_filter`)
     PoseFilter, PoseFilterParams, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
     Supervisor, SupervisorParams, FlightMode     the arming gate of thesis 5.2 and the failsafes
+    OperatorReply, FLYING                        operator go / abort / emergency (issue 12)
+The operator's abort (:mod:`~quadsafe_ros.control.abort`)
+    AbortPlan, LANDING_SPEED, SMOOTHSTEP9_PEAK   hover, then straight down at a bounded speed
+Liveness (:mod:`~quadsafe_ros.control.liveness`)
+    SilenceWatch, wall_timeout, LIVENESS_RULES, LivenessRule, Reaction, Role, reaction,
+    HEARTBEAT_RATE_HZ, HEARTBEAT_TIMEOUT_S       heartbeats and the wall-clock watchdog, per pair
 """
 
+from quadsafe_ros.control.abort import LANDING_SPEED, SMOOTHSTEP9_PEAK, AbortPlan
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.geometric_controller import (
     ATTITUDE_MODES,
@@ -34,7 +41,18 @@ from quadsafe_ros.control.pose_filter import (
     RejectedPose,
     select_body,
 )
-from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
+from quadsafe_ros.control.liveness import (
+    HEARTBEAT_RATE_HZ,
+    HEARTBEAT_TIMEOUT_S,
+    LIVENESS_RULES,
+    LivenessRule,
+    Reaction,
+    Role,
+    SilenceWatch,
+    reaction,
+    wall_timeout,
+)
+from quadsafe_ros.control.supervisor import FLYING, FlightMode, OperatorReply, Supervisor, SupervisorParams
 from quadsafe_ros.control.tracking_errors import TrackingErrors, attitude_errors, rotation_errors, tracking_errors
 from quadsafe_ros.control.velocity_estimator import (
     PoseSample,
@@ -44,6 +62,20 @@ from quadsafe_ros.control.velocity_estimator import (
 )
 
 __all__ = [
+    "FLYING",
+    "HEARTBEAT_RATE_HZ",
+    "HEARTBEAT_TIMEOUT_S",
+    "LANDING_SPEED",
+    "LIVENESS_RULES",
+    "SMOOTHSTEP9_PEAK",
+    "AbortPlan",
+    "LivenessRule",
+    "OperatorReply",
+    "Reaction",
+    "Role",
+    "SilenceWatch",
+    "reaction",
+    "wall_timeout",
     "REJECT_REASONS",
     "UP_AXES",
     "AcceptedPose",

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from quadsafe_ros.control.abort import LANDING_SPEED, SMOOTHSTEP9_PEAK  # the abort lands the same way
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.model.flatness import flat_states
@@ -235,10 +236,6 @@ def hover_setpoint(position: ArrayLike, yaw: float) -> FullStateSetpoint:
     return FullStateSetpoint(p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _yaw_quaternion(y), (0.0, 0.0, 0.0))
 
 
-LANDING_SPEED = 0.5
-"""m/s: the default peak descent speed of :func:`landing_setpoint`."""
-SMOOTHSTEP9_PEAK = 315.0 / 128.0
-"""max S'(x) of the degree-9 smoothstep of Polynomial.rest_to_rest (at x = 1/2)."""
 
 
 def landing_duration(start_z: float, floor_z: float, duration: float, max_speed: float = LANDING_SPEED) -> float:
