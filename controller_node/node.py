@@ -33,7 +33,20 @@ reliable writer also serves best-effort readers):
 - ``controller_status`` (quadsafe_msgs/TrackingStatus): the supervisor's mode and reason,
   the controller's errors, V1, V2, L_p, L_v and ``trajectory_time`` (-1 unless tracking).
 
-Behaviour (thesis 5.2 and the supervisor): with a trajectory and fresh poses it hovers at
+Operator control and liveness (issue 12; wiring in controller_node/operator.py): with a
+trajectory and fresh poses it is READY and sends nothing until the operator's ``go``
+(``operator`` / ``/all/operator`` topics, quadsafe_msgs/OperatorCommand; on rclpy also the
+``go``, ``abort``, ``emergency`` std_srvs/Trigger services); ``auto_go`` (read-only, default
+false; the SIL and ``backend:=sim`` set it) arms without one. ``abort`` hovers where the
+vehicle is for ``abort_hover_s``, then lands straight down to the domain floor at <= 0.5 m/s
+(control.abort.AbortPlan; onboard as setpoints) and idles (LANDED); ``emergency`` is motors
+off / the idle setpoint, latched. A steady (wall-clock) timer runs the pose watchdog on wall
+time (liveness.wall_timeout: ``pose_timeout_s / min(1, real_time_factor)``, at least
+``wall_pose_timeout_min_s``): it fails safe when ``/clock`` stops. It publishes ``heartbeat``
+and watches the monitor's: silent for ``monitor_timeout_s`` (0: no monitor needed) aborts a
+flight and refuses go before one.
+
+Behaviour (thesis 5.2 and the supervisor): after go it hovers at
 p_d(0) (ARMED) and starts tracking only after the certified initial-state conditions
 (4.62) and the parameterised gate (defaults: the thesis's Webots thresholds) have held for
 ``arm_hold_s``; trajectory time then runs from that pose's stamp. A gate that has not held
@@ -59,10 +72,12 @@ from typing import Any, Literal
 
 import numpy as np
 
+from controller_node.operator import ControllerOperator
 from quadsafe_ros.bounds.initial_set import ArmingGate, certified_initial
 from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
-from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
+from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S
+from quadsafe_ros.control.supervisor import FLYING, FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FullStateSetpoint,
@@ -141,6 +156,20 @@ class ControllerNode:
             "gate_ew_energy_max", 3e-5, "arming gate: e_w^T J e_w / 2 <= this (thesis 5.2)", exclusive_minimum=0.0
         )
         watchdog_hz = param("watchdog_rate_hz", 50.0, "staleness watchdog rate [Hz]", exclusive_minimum=0.0)
+        self.auto_go: bool = param(
+            "auto_go", False, "arm without the operator's go (simulation only: the SIL and backend:=sim set it)"
+        )
+        abort_hover = param("abort_hover_s", 1.0, "an abort hovers this long, then lands [s]", minimum=0.0)
+        monitor_timeout = param(
+            "monitor_timeout_s",
+            HEARTBEAT_TIMEOUT_S,
+            "no monitor heartbeat for this long [s, wall]: abort a flight, refuse go (0: fly without a monitor)",
+            minimum=0.0,
+        )
+        rtf = param(
+            "real_time_factor", 1.0, "the sim's declared pace (0: unpaced); scales the wall pose timeout", minimum=0.0
+        )
+        wall_min = param("wall_pose_timeout_min_s", 0.5, "the wall-clock pose timeout's floor [s]", minimum=0.0)
         self.pwm_cap: str = param(
             "pwm_cap", "clip", "motor PWM cap: 'clip' or 'firmware' (keep torque)", choices=("clip", "firmware")
         )
@@ -199,6 +228,8 @@ class ControllerNode:
                 failsafe_on_violation=on_violation,
                 failsafe_thrust_ratio=fs_ratio,
                 failsafe_descent_s=fs_descent,
+                require_go=not self.auto_go,
+                abort_hover_s=abort_hover,
             )
         )
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
@@ -235,6 +266,13 @@ class ControllerNode:
         node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
         node.create_subscription(messages.TRACKING_STATUS, "tracking_status", self.on_tracking_status, qos.DEFAULT)
         node.create_timer(self._watchdog_period, self.on_watchdog)
+        self.operator = ControllerOperator(
+            self,
+            monitor_timeout_s=monitor_timeout,
+            real_time_factor=rtf,
+            wall_timeout_min_s=wall_min,
+            period_s=self._watchdog_period,
+        )
         log.info(
             f"controller up: scenario {self.scenario.name}, mode {self.mode}"
             + (f" (setpoints at {control_rate:g} Hz, lead {self.setpoint_lead * 1e3:g} ms)" if self.onboard else "")
@@ -255,7 +293,7 @@ class ControllerNode:
             self.node.logger.error(f"rejected trajectory: {exc}")
             return
         mode = self.supervisor.mode
-        if mode not in (FlightMode.WAITING, FlightMode.ARMED):
+        if mode not in (FlightMode.WAITING, FlightMode.READY, FlightMode.ARMED):
             self.node.logger.warning(
                 f"ignoring a new trajectory while {mode.name}: it is only accepted before tracking"
             )
@@ -307,11 +345,11 @@ class ControllerNode:
             return  # sim time has not started
         mode = self.supervisor.tick(now)
         self._report_mode()
-        if mode == FlightMode.FAILSAFE and (
+        if mode in (FlightMode.FAILSAFE, FlightMode.EMERGENCY, FlightMode.LANDED) and (
             self._last_cmd_t is None or now - self._last_cmd_t >= self._watchdog_period
         ):
-            # Poses stopped: keep the failsafe command flowing on the node's clock.
-            self._publish_failsafe(now)
+            # Poses stopped: keep the latched command flowing on the node's clock.
+            self._publish_latched(now)
 
     # ------------------------------------------------------------------ control
 
@@ -329,7 +367,7 @@ class ControllerNode:
     def _invalid_pose(self, reason: str) -> None:
         self.counts["invalid_poses"] += 1
         now = self.node.now()
-        if self.supervisor.mode in (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION):
+        if self.supervisor.mode in (*FLYING, FlightMode.ABORTING):
             self.supervisor.trigger_failsafe(now, f"invalid pose: {reason}")
             self._report_mode()
             self._publish_failsafe(now)
@@ -340,18 +378,25 @@ class ControllerNode:
         sup = self.supervisor
         self._last_state = state
         sup.on_pose(t)
+        self.operator.pose_heard()
         mode = sup.tick(t)
         traj = self.trajectory
-        if mode == FlightMode.FAILSAFE:
+        if mode == FlightMode.ABORTING and (plan := self.operator.abort_plan()).done(t - (sup.abort_start or t)):
+            sup.on_landed(t)
+            mode = sup.mode
+        if mode in (FlightMode.FAILSAFE, FlightMode.EMERGENCY, FlightMode.LANDED):
             self._report_mode()
-            self._publish_failsafe(t)
+            self._publish_latched(t)
             return
-        if traj is None or self._hover is None or mode == FlightMode.WAITING:
+        if traj is None or self._hover is None or mode in (FlightMode.WAITING, FlightMode.READY):
             self._report_mode()
             self._publish_status(t, None)
             return
         tt = sup.trajectory_time(t)
-        desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
+        if mode == FlightMode.ABORTING:
+            desired = plan.flat_output(t - (sup.abort_start or t))
+        else:
+            desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
         try:
             out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
             if mode == FlightMode.ARMED and self.hover_failsafe and valid:
@@ -414,6 +459,7 @@ class ControllerNode:
         self.pub_tt.publish(messages.thrust_torque_msg(self.node, t, float(f_out), tau_out, self.body_frame))
         self.pub_pwm.publish(messages.motor_pwm_msg(self.node, t, cmd.pwm, bool(cmd.saturated), self.body_frame))
         self._last_cmd_t = t
+        self.operator.command_sent()
         self.counts["commands"] += 1
 
     def _setpoint_for(self, t: float) -> FullStateSetpoint:
@@ -427,6 +473,10 @@ class ControllerNode:
         assert traj is not None
         if sup.mode == FlightMode.FAILSAFE:
             sp = self._failsafe_setpoint(t)
+        elif sup.mode == FlightMode.ABORTING:
+            sp = full_state_setpoint(
+                self.operator.abort_plan(), t - (sup.abort_start or t) + self.setpoint_lead, self.vehicle
+            )
         else:
             tt = sup.trajectory_time(t)
             if tt is None:
@@ -460,6 +510,22 @@ class ControllerNode:
                 self.node.logger.error(f"failsafe: no landing setpoint ({exc}): idle on the floor below")
         return idle_setpoint(floor, yaw, self.vehicle.gravity)
 
+    def _publish_latched(self, t: float) -> None:
+        """The command of a latched mode: the failsafe descent, or (EMERGENCY, LANDED) motors off."""
+        if self.supervisor.mode == FlightMode.FAILSAFE:
+            self._publish_failsafe(t)
+        else:
+            self._publish_off(t)
+            self._publish_status(t, None)
+
+    def _publish_off(self, t: float) -> None:
+        """All four motors 0; onboard also the idle setpoint on the floor below (the Lee thrust is 0 there)."""
+        self._publish_command(t, 0.0, np.zeros(3))
+        s = self._last_state
+        if self.pub_fs is not None and s is not None and np.all(np.isfinite(s.p)):
+            yaw = float(euler_zyx_from_rotation(s.R[0])[2])
+            self._publish_setpoint(t, idle_setpoint((s.p[0, 0], s.p[0, 1], self.floor_z), yaw, self.vehicle.gravity))
+
     def _publish_setpoint(self, t: float, sp: FullStateSetpoint) -> None:
         assert self.pub_fs is not None
         self.pub_fs.publish(messages.full_state_msg(self.node, t, sp, self.frame_id))
@@ -488,14 +554,7 @@ class ControllerNode:
         t = self.node.now()
         self.supervisor.trigger_failsafe(t, "shutdown: motors stopped")
         try:
-            self._publish_command(t, 0.0, np.zeros(3))
-            if self.pub_fs is not None:
-                s = self._last_state
-                if s is not None:  # onboard: idle on the floor below (thrust ~0: as the motors off)
-                    yaw = float(euler_zyx_from_rotation(s.R[0])[2])
-                    self._publish_setpoint(
-                        t, idle_setpoint((s.p[0, 0], s.p[0, 1], self.floor_z), yaw, self.vehicle.gravity)
-                    )
+            self._publish_off(t)
             self._publish_status(t, None)
             for pub in (self.pub_tt, self.pub_pwm, self.pub_status, self.pub_fs):
                 if pub is not None:
@@ -505,12 +564,12 @@ class ControllerNode:
             return
         self.node.logger.info("shutdown: published the stop command (all motors 0)")
 
-    def _publish_status(self, t: float, out: ControlOutput | None) -> None:
+    def _publish_status(self, t: float, out: ControlOutput | None, *, ack: str | None = None) -> None:
         sup = self.supervisor
         tt = sup.trajectory_time(t)
-        detail = sup.reason
+        detail = sup.reason if ack is None else ack  # ack: the answer to an operator command
         traj = self.trajectory
-        if traj is not None and tt is not None and tt >= traj.duration:
+        if ack is None and traj is not None and tt is not None and tt >= traj.duration:
             detail = f"trajectory complete (T = {traj.duration:.3f} s): holding the final point"
             if not self._complete_logged:
                 self._complete_logged = True

@@ -129,6 +129,12 @@ def test_tracking_status_state_constants() -> None:
     cls = types.idl_class("quadsafe_msgs/msg/TrackingStatus")
     assert (cls.WAITING, cls.ARMED, cls.TRACKING, cls.VIOLATION, cls.FAILSAFE) == (0, 1, 2, 3, 4)
     assert types.typestore().types["quadsafe_msgs/msg/TrackingStatus"].FAILSAFE == 4
+    from quadsafe_ros.control.supervisor import FlightMode
+
+    for mode in FlightMode:  # every supervisor mode is a constant of the message, same value
+        assert getattr(cls, mode.name) == int(mode)
+    op = types.idl_class("quadsafe_msgs/msg/OperatorCommand")
+    assert (op.GO, op.ABORT, op.EMERGENCY) == (1, 2, 3)
 
 
 # rosidl_adapter.parser's rules: colcon would reject the package otherwise.
@@ -249,8 +255,25 @@ def _examples() -> dict[str, st.SearchStrategy[dict]]:
                 "e_p": finite,
                 "e_w": finite,
                 "bound": finite,
-                "state": st.integers(0, 4),
+                "state": st.integers(0, 8),
                 "detail": st.text(max_size=30),
+            }
+        ),
+        "quadsafe_msgs/msg/OperatorCommand": st.fixed_dictionaries(
+            {
+                "header": header,
+                "command": st.integers(0, 255),
+                "nonce": st.integers(0, 2**64 - 1),
+                "sender": st.text(max_size=30),
+            }
+        ),
+        "quadsafe_msgs/msg/Heartbeat": st.fixed_dictionaries(
+            {
+                "header": header,
+                "role": st.sampled_from(["sim", "link", "controller", "monitor"]),
+                "node": st.text(max_size=30),
+                "state": st.integers(0, 255),
+                "sequence": st.integers(0, 2**32 - 1),
             }
         ),
     }

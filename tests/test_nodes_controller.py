@@ -53,8 +53,13 @@ def log(capsys: pytest.CaptureFixture[str]) -> LogCapture:
     return LogCapture(capsys)
 
 
+# The bench of these tests: no monitor, and the operator's go implied (operator control and
+# liveness have their own tests, test_nodes_operator.py).
+BENCH = ("-p", "auto_go:=true", "-p", "monitor_timeout_s:=0.0")
+
+
 def controller(*ros_args: str) -> tuple[ControllerNode, dict[str, Any]]:
-    node = make_node("controller", "-p", "failsafe_descent_s:=0.3", *ros_args)
+    node = make_node("controller", "-p", "failsafe_descent_s:=0.3", *BENCH, *ros_args)
     c = ControllerNode(node)
     return c, tap(c, "pub_tt", "pub_pwm", "pub_status")
 

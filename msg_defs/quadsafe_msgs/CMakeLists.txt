@@ -11,7 +11,9 @@ find_package(geometry_msgs REQUIRED)
 # Cyclone DDS backend and the bag writer: keep this list equal to msg/*.msg.
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/BezierTrajectory.msg"
+  "msg/Heartbeat.msg"
   "msg/MotorPwm.msg"
+  "msg/OperatorCommand.msg"
   "msg/SafeTube.msg"
   "msg/ThrustTorque.msg"
   "msg/TrackingStatus.msg"

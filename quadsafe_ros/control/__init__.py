@@ -32,15 +32,6 @@ from quadsafe_ros.control.geometric_controller import (
     desired_attitude,
     geometric_controller,
 )
-from quadsafe_ros.control.pose_filter import (
-    REJECT_REASONS,
-    UP_AXES,
-    AcceptedPose,
-    PoseFilter,
-    PoseFilterParams,
-    RejectedPose,
-    select_body,
-)
 from quadsafe_ros.control.liveness import (
     HEARTBEAT_RATE_HZ,
     HEARTBEAT_TIMEOUT_S,
@@ -51,6 +42,15 @@ from quadsafe_ros.control.liveness import (
     SilenceWatch,
     reaction,
     wall_timeout,
+)
+from quadsafe_ros.control.pose_filter import (
+    REJECT_REASONS,
+    UP_AXES,
+    AcceptedPose,
+    PoseFilter,
+    PoseFilterParams,
+    RejectedPose,
+    select_body,
 )
 from quadsafe_ros.control.supervisor import FLYING, FlightMode, OperatorReply, Supervisor, SupervisorParams
 from quadsafe_ros.control.tracking_errors import TrackingErrors, attitude_errors, rotation_errors, tracking_errors

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 from quadsafe_ros.control.supervisor import FLYING, FlightMode
 from quadsafe_ros.errors import ParameterError
@@ -44,14 +44,14 @@ control loop (the verified tube holds without it), so a second is a deliberate c
 between noticing its death and a false abort when a loaded machine delays a process."""
 
 
-class Role(str, Enum):
+class Role(StrEnum):
     SIM = "sim"
     LINK = "link"
     CONTROLLER = "controller"
     MONITOR = "monitor"
 
 
-class Reaction(str, Enum):
+class Reaction(StrEnum):
     NONE = "none"
     ABORT = "abort"  # hover, then land (ABORTING)
     REFUSE_GO = "refuse_go"  # nothing arms

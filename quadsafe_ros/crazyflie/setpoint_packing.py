@@ -236,8 +236,6 @@ def hover_setpoint(position: ArrayLike, yaw: float) -> FullStateSetpoint:
     return FullStateSetpoint(p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), _yaw_quaternion(y), (0.0, 0.0, 0.0))
 
 
-
-
 def landing_duration(start_z: float, floor_z: float, duration: float, max_speed: float = LANDING_SPEED) -> float:
     """How long :func:`landing_setpoint` takes: ``duration``, longer if needed to stay under ``max_speed``."""
     h = max(finite_number("landing.start_z", start_z) - finite_number("landing.floor_z", floor_z), 0.0)

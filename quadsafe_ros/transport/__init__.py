@@ -51,6 +51,11 @@ names.py:
     normalize_namespace*             '' -> '/', 'cf1' -> '/cf1'
     validate_node_name*              letters, digits, '_'
     dds_topic_name*                  '/cf1/pose' -> 'rt/cf1/pose'
+operator.py, the operator's commands and the heartbeats wired onto a node:
+    OperatorInbox                    <ns>/operator, /all/operator, <ns>/go|abort|emergency (rclpy)
+    HeartbeatPublisher               <ns>/heartbeat on a steady timer
+    watch_heartbeats                 steady receipt times of one role's heartbeats
+    OPERATOR_QOS, HEARTBEAT_QOS, OPERATOR_TOPIC, ALL_OPERATOR_TOPIC, HEARTBEAT_TOPIC, OPERATOR_SERVICES
 clock.py:
     seconds_to_stamp*                s -> (sec, nanosec)
     stamp_to_seconds*                (sec, nanosec) -> s

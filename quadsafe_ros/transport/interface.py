@@ -17,6 +17,11 @@ Both backends share the behaviour promised here (implemented once in ``guards.py
   constraints (a start-up override that breaks them is refused and the parameter holds
   its default), read-only once the node spins unless the node registered an applier
   (``apply_live``), and a new value that breaks them is refused with the reason;
+- ``create_steady_timer`` runs on a steady (monotonic wall) clock whatever ``use_sim_time``
+  says: it keeps firing when ``/clock`` stops (the liveness watchdogs, heartbeats);
+- ``create_trigger_service`` offers a std_srvs/srv/Trigger server on rclpy; the DDS backend
+  has no service types (rosbags knows Jazzy's messages only) and says so (False, one log
+  line): there, the same commands go over a topic (the controller's ``operator``);
 - ``spin()`` returns within 0.2 s of SIGINT or SIGTERM (``stopping.py``), once the
   callback that runs has finished (a signal never cuts a callback's outputs in two),
   with the node still usable, so that the caller can publish a last command before
@@ -123,7 +128,22 @@ class Node(Protocol):
         self, type_name: str, topic: str, callback: Callable[[Any], None], qos: QosProfile
     ) -> Subscription: ...
 
-    def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer: ...
+    def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
+        """A periodic timer on the node's ROS clock (sim time with use_sim_time: it stops when /clock does)."""
+        ...
+
+    def create_steady_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
+        """A periodic timer on a steady wall clock, whatever use_sim_time says (fires while /clock stands still)."""
+        ...
+
+    def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
+        """Offer a std_srvs/srv/Trigger service ``name`` answering ``callback()``'s (success, message).
+
+        True when offered; False (and an info log saying to use the topic instead) on a
+        backend without services (DDS). A QuadsafeError from the callback is logged and
+        answered as (False, its text).
+        """
+        ...
 
     def message(self, type_name: str) -> type:
         """The backend's message class for ``pkg/msg/Name``; ``cls()`` is a zero message."""

@@ -9,6 +9,10 @@ uint8 ARMED=1
 uint8 TRACKING=2
 uint8 VIOLATION=3
 uint8 FAILSAFE=4
+uint8 READY=5      # a plan and a fresh pose: waiting for the operator's go (nothing flies)
+uint8 ABORTING=6   # the operator's abort: hovering, then landing straight down
+uint8 LANDED=7     # the abort's landing is complete: motors idle (latched)
+uint8 EMERGENCY=8  # the operator's emergency: motors off (latched)
 
 std_msgs/Header header
 

@@ -300,9 +300,12 @@ class _DdsSubscription:
 
 
 class _DdsTimer:
-    def __init__(self, node: DdsNode, period_s: float, callback: Callable[[], None]) -> None:
+    def __init__(self, node: DdsNode, period_s: float, callback: Callable[[], None], *, steady: bool = False) -> None:
         clock = node._clock
-        start = clock.timer_now_ns() if clock.timers_can_run() else None
+        if steady:
+            start: int | None = time.monotonic_ns()
+        else:
+            start = clock.timer_now_ns() if clock.timers_can_run() else None
         self.schedule = TimerSchedule(period_s, start)
         self.period_s = float(period_s)
         self._fire = guarded_timer_callback(f"{period_s:g} s on {node.fully_qualified_name}", callback, node.logger)
@@ -344,6 +347,7 @@ class DdsNode:
         self._publishers: list[_DdsPublisher] = []
         self._subscriptions: list[_DdsSubscription] = []
         self._timers: list[_DdsTimer] = []
+        self._steady_timers: list[_DdsTimer] = []  # on time.monotonic_ns, whatever use_sim_time says
         self._ctx = _Context.get()
 
         from cyclonedds.core import GuardCondition, WaitSet
@@ -448,6 +452,19 @@ class DdsNode:
         self._timers.append(timer)
         return timer
 
+    def create_steady_timer(self, period_s: float, callback: Callable[[], None]) -> _DdsTimer:
+        self._check_alive()
+        timer = _DdsTimer(self, period_s, callback, steady=True)
+        self._steady_timers.append(timer)
+        return timer
+
+    def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
+        self.logger.info(
+            f"service {name!r} not offered: the DDS backend has no service types (std_srvs needs rclpy); "
+            "the same command goes over the topic"
+        )
+        return False
+
     def message(self, type_name: str) -> type:
         return idl_class(type_name)
 
@@ -482,6 +499,17 @@ class DdsNode:
         self._timers = [t for t in self._timers if not t.cancelled]
         return fired
 
+    def _run_steady_timers(self) -> int:
+        """Fire every due steady (wall-clock) timer once, on any clock; returns how many fired."""
+        now = time.monotonic_ns()
+        fired = 0
+        for timer in list(self._steady_timers):
+            if self._halted():
+                break
+            fired += timer.run_if_due(now)
+        self._steady_timers = [t for t in self._steady_timers if not t.cancelled]
+        return fired
+
     # ------------------------------------------------------------------ executor
 
     def ok(self) -> bool:
@@ -499,6 +527,11 @@ class DdsNode:
                 w = t.schedule.wait_ns(now)
                 if w is not None:
                     budget = min(budget, w / 1e9)
+        steady_now = time.monotonic_ns()
+        for t in self._steady_timers:
+            w = t.schedule.wait_ns(steady_now)
+            if w is not None:
+                budget = min(budget, w / 1e9)
         return min(budget, _MAX_WAIT_S)
 
     def spin_once(self, timeout_s: float = 0.1) -> None:
@@ -528,6 +561,7 @@ class DdsNode:
                         return
             if not self._clock.use_sim_time:
                 ran += self._run_timers()
+            ran += self._run_steady_timers()
             if ran or time.monotonic() >= deadline:
                 return
 
@@ -583,3 +617,4 @@ class DdsNode:
         self._subscriptions.clear()
         self._publishers.clear()
         self._timers.clear()
+        self._steady_timers.clear()

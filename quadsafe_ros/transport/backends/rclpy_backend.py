@@ -11,7 +11,10 @@ Every rclpy call here follows rclpy's Jazzy sources/documentation:
 - ``Node.create_publisher(msg_type, topic, qos_profile, *, ...)``,
   ``Node.create_subscription(msg_type, topic, callback, qos_profile, *, ...)``,
   ``Node.create_timer(timer_period_sec, callback, callback_group=None, clock=None,
-  autostart=True)``, ``Node.count_publishers(topic_name)``,
+  autostart=True)`` (``clock=rclpy.clock.Clock(clock_type=ClockType.STEADY_TIME)`` for a
+  timer on the steady clock, whatever use_sim_time says), ``Node.count_publishers(topic_name)``,
+  ``Node.create_service(srv_type, srv_name, callback)`` (``callback(request, response)
+  -> response``; std_srvs.srv.Trigger: response ``success``, ``message``),
   ``Node.resolve_topic_name(topic, *, only_expand=False)``, ``Node.destroy_node()``;
 - ``rclpy.qos.QoSProfile(history=, depth=, reliability=, durability=)`` with
   HistoryPolicy / ReliabilityPolicy / DurabilityPolicy;
@@ -120,13 +123,20 @@ class _RclpySubscription:
 
 
 class _RclpyTimer:
-    def __init__(self, owner: RclpyNode, period_s: float, callback: Callable[[], None]) -> None:
+    def __init__(
+        self, owner: RclpyNode, period_s: float, callback: Callable[[], None], *, steady: bool = False
+    ) -> None:
         if isinstance(period_s, bool) or not isinstance(period_s, (int, float)) or not math.isfinite(period_s):
             raise ParameterError("timer period", f"must be a finite number of seconds, got {period_s!r}")
         if period_s <= 0:
             raise ParameterError("timer period", f"must be > 0 s, got {period_s}")
         fire = guarded_timer_callback(f"{period_s:g} s on {owner.fully_qualified_name}", callback, owner.logger)
-        self._timer = owner._node.create_timer(float(period_s), fire)
+        clock = None
+        if steady:
+            from rclpy.clock import Clock, ClockType
+
+            clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = owner._node.create_timer(float(period_s), fire, clock=clock)
 
     def cancel(self) -> None:
         self._timer.cancel()
@@ -181,6 +191,7 @@ class RclpyNode:
         self.fully_qualified_name = self._node.get_fully_qualified_name()
         self.logger = self._node.get_logger()
         self._drops = DropLog(self.logger)
+        self._services: list[Any] = []  # rclpy Service objects, kept alive with the node
         self._params_checked = False
         self._shutdown = False
         self._live = LiveParameters(self.fully_qualified_name, self.logger)
@@ -304,6 +315,26 @@ class RclpyNode:
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> _RclpyTimer:
         return _RclpyTimer(self, period_s, callback)
+
+    def create_steady_timer(self, period_s: float, callback: Callable[[], None]) -> _RclpyTimer:
+        return _RclpyTimer(self, period_s, callback, steady=True)
+
+    def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
+        from std_srvs.srv import Trigger
+
+        logger = self.logger
+
+        def serve(request: Any, response: Any) -> Any:
+            try:
+                ok, text = callback()
+            except QuadsafeError as exc:
+                logger.error(f"service {name}: {exc}")
+                ok, text = False, str(exc)
+            response.success, response.message = bool(ok), str(text)
+            return response
+
+        self._services.append(self._node.create_service(Trigger, name, serve))
+        return True
 
     # ------------------------------------------------------------------ time
 

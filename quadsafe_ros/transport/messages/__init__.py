@@ -48,6 +48,13 @@ markers.py:
     plan_markers_msg                 the plan as a MarkerArray for RViz/Foxglove
 status.py:
     tracking_status_msg              TrackingStatus of errors, Lyapunov values, bounds
+operator.py:
+    OPERATOR_COMMAND, HEARTBEAT      quadsafe_msgs/OperatorCommand, Heartbeat
+    OPERATOR_COMMANDS                "go" / "abort" / "emergency" -> the message's constants
+    OperatorRequest                  command, nonce, sender of an OperatorCommand
+    operator_command_msg             (t, command, nonce, sender) -> OperatorCommand
+    operator_command_from_msg        OperatorCommand -> OperatorRequest (unknown command refused)
+    heartbeat_msg                    (t, role, node, state, sequence) -> Heartbeat
 clock.py:
     clock_msg                        rosgraph_msgs/Clock of sim time
 types.py (import it as ``messages.types``), the types generated from the ``.msg`` files:
@@ -84,6 +91,15 @@ from quadsafe_ros.transport.messages.common import (
     stamp_seconds,
 )
 from quadsafe_ros.transport.messages.markers import plan_markers_msg
+from quadsafe_ros.transport.messages.operator import (
+    HEARTBEAT,
+    OPERATOR_COMMAND,
+    OPERATOR_COMMANDS,
+    OperatorRequest,
+    heartbeat_msg,
+    operator_command_from_msg,
+    operator_command_msg,
+)
 from quadsafe_ros.transport.messages.poses import (
     PoseMeasurement,
     odometry_from_msg,
@@ -106,6 +122,13 @@ __all__ = [
     "BOUND_RTOL",
     "CLOCK",
     "FULL_STATE",
+    "HEARTBEAT",
+    "OPERATOR_COMMAND",
+    "OPERATOR_COMMANDS",
+    "OperatorRequest",
+    "heartbeat_msg",
+    "operator_command_from_msg",
+    "operator_command_msg",
     "MARKER",
     "MARKER_ARRAY",
     "MOTOR_PWM",
