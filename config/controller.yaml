@@ -24,6 +24,13 @@
     gate_psi_max: 2.0e-3
     gate_ew_energy_max: 3.0e-5
     watchdog_rate_hz: 50.0
+    # Operator control and liveness (issue 12). auto_go is for simulation only: the launch file
+    # sets it for backend:=sim (unless manual_go:=true) and forces it false for backend:=mocap.
+    auto_go: false                 # arm without the operator's go (quadsafe go / the go service)
+    abort_hover_s: 1.0             # [s] an abort hovers where it is, then lands straight down
+    monitor_timeout_s: 1.0         # [s, wall] no monitor heartbeat: abort a flight, refuse go (0: no monitor)
+    real_time_factor: 1.0          # the sim's pace (0: unpaced); the wall-clock pose timeout is
+    wall_pose_timeout_min_s: 0.5   # [s] pose_timeout_s / min(1, real_time_factor), at least this
     pwm_cap: clip                  # clip (each motor) or firmware (shift down, keep torque)
     quaternion_tolerance: 1.0e-3
     # Velocity estimator (pose_source: pose).

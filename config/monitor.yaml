@@ -9,3 +9,4 @@
     time_varying_slack: 0.01       # [m] absolute slack on norm_p L(V1(0), V2(0), t) only
     enforce_time_varying_bound: false  # true: ||e_p|| > norm_p L(t) + slack is a VIOLATION (failsafe); false: a warning
     quaternion_tolerance: 1.0e-3
+    controller_timeout_s: 1.0      # [s, wall] no controller heartbeat: logged and said in every status

@@ -33,7 +33,9 @@ Arming and failsafes use the project's one state machine,
 - TRACKING: from the controller's report ``stamp - trajectory_time`` on, trajectory time
   runs on this node's clock (same ROS clock);
 - FAILSAFE (latched), on: stale mocap (no pose for ``pose_timeout_s``), a monitor
-  VIOLATION (``failsafe_on_violation``), the controller reporting FAILSAFE / WAITING or
+  VIOLATION (``failsafe_on_violation``), the controller reporting FAILSAFE / WAITING /
+  READY, ABORTING / LANDED (the operator's abort: the action below), EMERGENCY (the
+  operator's emergency: stop setpoints at once, whatever ``failsafe_action`` says) or
   falling silent (``status_timeout_s``), a stale motor command (pwm modes,
   ``command_timeout_s``), cflib's ``connection_lost``, radio silence (no packet from the
   vehicle for ``link_timeout_s``), radio link quality below ``link_quality_min``, a
@@ -372,6 +374,7 @@ class CrazyflieLink:
         self._pose: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
         self._first_z: float | None = None
         self._status: tuple[float, int] | None = None  # (receipt time, controller state)
+        self._emergency = False  # the controller reported the operator's EMERGENCY: stop, never land
         self._pwm: tuple[float, NDArray[np.float64]] | None = None
         self._approach: tuple[float, Polynomial] | None = None
         self._failsafe_step = 0
@@ -483,8 +486,15 @@ class CrazyflieLink:
             if flying:
                 self.failsafe(now, f"controller failsafe: {detail}")
             return
-        if state == FlightMode.WAITING and flying:
+        if state in (FlightMode.WAITING, FlightMode.READY) and flying:
             self.failsafe(now, "the controller went back to WAITING (restarted or lost its trajectory)")
+            return
+        if state == FlightMode.EMERGENCY:  # the operator's emergency: motors off now, from any state
+            self._emergency = True
+            self.failsafe(now, f"operator emergency: {detail}")
+            return
+        if state in (FlightMode.ABORTING, FlightMode.LANDED) and flying:  # the operator's abort: land
+            self.failsafe(now, f"operator abort: {detail}")
             return
         if state in (FlightMode.ARMED, FlightMode.TRACKING):
             self._maybe_arm(now)
@@ -524,6 +534,9 @@ class CrazyflieLink:
         """One period of the failsafe action; returns what was sent."""
         if self.radio.lost_reason is not None:
             return "none (radio lost: the firmware's watchdog stops the motors)"
+        if self._emergency and self.config.mode != "motor_power_set":
+            self.radio.send_stop()
+            return "stop (emergency)"
         if self._failsafe_t0 is None:
             self._failsafe_t0 = now
         cfg = self.config

@@ -30,6 +30,7 @@ from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
+from quadsafe_ros.transport.operator import HeartbeatPublisher
 
 __all__ = ["CrazyflieLinkNode", "main"]
 
@@ -105,6 +106,7 @@ class CrazyflieLinkNode:
         if self.config.mode != "onboard":
             node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", self.on_pwm, qos.DEFAULT)
         node.create_timer(1.0 / self.config.rate_hz, self.on_timer)
+        self.heartbeat = HeartbeatPublisher(node, "link", lambda: int(self.link.supervisor.mode))  # liveness
         log.info(
             f"crazyflie_link up: {self.config.uri}, mode {self.config.mode}, {self.config.rate_hz:g} Hz, "
             f"failsafe '{self.config.failsafe_action}'; waiting for a trajectory and the controller's gate"

@@ -16,6 +16,13 @@ node keeps its params file's value (else its own default: scenario lab, uri
 radio://0/80/2M/E7E7E7E7E7, real_time_factor 1.0): the ``uri`` in a lab's params file
 is not replaced by a default radio address. ``use_sim_time`` follows the backend.
 
+Operator control (issue 12): the controller arms only on the operator's go
+(``quadsafe go --namespace /cf1`` or ``ros2 service call /cf1/go std_srvs/srv/Trigger``).
+With ``backend:=sim`` the launch sends it (``auto_go`` true) unless ``manual_go:=true``;
+with ``backend:=mocap`` (a real vehicle) go is always the operator's (``auto_go`` false,
+whatever a params file says). ``real_time_factor`` goes to the controller too (its
+wall-clock pose watchdog is scaled by it).
+
 The nodes are made by an OpaqueFunction, where the launch arguments are known, so that
 an argument left out adds nothing after the params file (a launch_ros parameter
 dictionary cannot leave out a key by substitution).
@@ -36,7 +43,7 @@ NODES = ("planner", "sim", "controller", "monitor", "mocap_bridge", "crazyflie_l
 OVERRIDES: dict[str, tuple[type, tuple[str, ...]]] = {
     "scenario": (str, ("planner", "sim", "controller", "monitor", "crazyflie_link")),
     "uri": (str, ("crazyflie_link",)),
-    "real_time_factor": (float, ("sim",)),
+    "real_time_factor": (float, ("sim", "controller")),
 }
 
 
@@ -46,6 +53,8 @@ def node_parameters(context: LaunchContext, name: str) -> list:
     extra: dict[str, object] = {}
     if name != "sim":  # the sim publishes /clock on wall time
         extra["use_sim_time"] = backend == "sim"
+    if name == "controller":  # the operator's go: automatic in simulation only (module docstring)
+        extra["auto_go"] = backend == "sim" and LaunchConfiguration("manual_go").perform(context) != "true"
     for argument, (kind, nodes) in OVERRIDES.items():
         value = LaunchConfiguration(argument).perform(context)
         if name in nodes and value != "":
@@ -140,6 +149,13 @@ def generate_launch_description() -> LaunchDescription:
             default_value="",
             description="the Crazyflie's cflib URI (backend:=mocap: crazyflie_link sends the commands); "
             "'' = the crazyflie_link params file's (else radio://0/80/2M/E7E7E7E7E7)",
+        ),
+        DeclareLaunchArgument(
+            "manual_go",
+            default_value="false",
+            choices=["true", "false"],
+            description="backend:=sim: wait for the operator's go (quadsafe go, or the go service) "
+            "instead of sending it automatically; backend:=mocap always waits",
         ),
         DeclareLaunchArgument(
             "real_time_factor",

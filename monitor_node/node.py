@@ -24,6 +24,11 @@ loop or a millimetre-accurate mocap can hold, so a sampled loop needs that much 
 uniform L_p, L_v that the safe tube relies on get no absolute slack). A violation is logged at
 error level naming the bound and the values (the first sample of each episode, then once
 per second while it lasts) and counted; the controller's supervisor acts on it.
+
+Liveness (issue 12): it publishes ``heartbeat`` (role monitor; the controller aborts a flight
+and refuses go when it falls silent) and watches the controller's: silent for
+``controller_timeout_s`` of wall time after it was heard, the monitor logs it at error level
+and says so in every tracking_status detail until it is heard again.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ import numpy as np
 
 from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, geometric_controller
+from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S, Role
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator
 from quadsafe_ros.errors import ParameterError, QuadsafeError
@@ -44,6 +50,7 @@ from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
+from quadsafe_ros.transport.operator import HeartbeatPublisher, PeerWatch
 from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
 from quadsafe_ros.values import finite_number
 
@@ -106,6 +113,12 @@ class MonitorNode:
             node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA.with_depth(100))
         node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
         node.create_subscription(messages.TRACKING_STATUS, "controller_status", self.on_controller_status, qos.DEFAULT)
+        self.controller_silence = ""  # said in every status while the controller's heartbeat is missing
+        self.heartbeat = HeartbeatPublisher(node, Role.MONITOR.value, lambda: int(self.controller_mode))
+        timeout = param(
+            "controller_timeout_s", HEARTBEAT_TIMEOUT_S, "controller heartbeat timeout [s, wall]", exclusive_minimum=0.0
+        )
+        self.controller_watch = PeerWatch(node, Role.CONTROLLER.value, timeout, self._on_controller_liveness)
         param.live("violation_tolerance", self._retune_tolerance)  # the other parameters are read-only
         node.logger.info(f"monitor up: scenario {self.scenario.name}, state from '{self.pose_source}'")
 
@@ -256,6 +269,15 @@ class MonitorNode:
             )
             self._last_tv_log = now
 
+    def _on_controller_liveness(self, alive: bool, silent_s: float) -> None:
+        """liveness rule monitor <- controller: report (log, and in every status detail)."""
+        if alive:
+            self.controller_silence = ""
+            self.node.logger.info("controller heartbeat heard again")
+        else:
+            self.controller_silence = f"controller silent: no heartbeat for {silent_s:.2f} s (wall)"
+            self.node.logger.error(f"{self.controller_silence} while it was {self.controller_mode.name}")
+
     def _retune_tolerance(self, value: float) -> None:
         """``violation_tolerance`` set while running: checked as BoundCheck checks it, used from the next sample on."""
         self.tolerance = finite_number("violation_tolerance", value, nonneg=True)
@@ -278,7 +300,7 @@ class MonitorNode:
             t,
             frame_id=self.frame_id,
             state=int(mode),
-            detail=detail,
+            detail=f"{detail}; {self.controller_silence}" if self.controller_silence else detail,
             trajectory_time=-1.0 if tt is None else tt,
             **(values or {}),
         )

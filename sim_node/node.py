@@ -92,6 +92,7 @@ from quadsafe_ros.sim.gyro import GyroModel
 from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
+from quadsafe_ros.transport.operator import HeartbeatPublisher
 
 __all__ = ["SimNode", "main"]
 
@@ -301,6 +302,7 @@ class SimNode:
         # The stepping timer runs on the wall clock of this process (the sim owns sim time).
         tick = self.dt / (self.rtf if self.rtf > 0 else 1.0)
         node.create_timer(max(tick, 1e-3), self.on_tick)
+        self.heartbeat = HeartbeatPublisher(node, "sim", lambda: 255)  # liveness (control.liveness): no mode
 
     # ------------------------------------------------------------------ setup
 

@@ -498,3 +498,22 @@ def test_link_quality_and_config_bounds() -> None:
         LinkParams(link_quality_min=120.0)
     with pytest.raises(ParameterError, match="rate_hz"):
         LinkParams(rate_hz=math.nan)
+
+
+@pytest.mark.parametrize(("state", "why"), [(FlightMode.ABORTING, "operator abort"), (FlightMode.LANDED, "abort")])
+def test_the_operators_abort_reported_by_the_controller_lands(rig: Any, peer: CrtpPeer, state: int, why: str) -> None:
+    r = rig()
+    _to_tracking(r)
+    r.link.on_controller_status(r.now, state, r.now, -1.0, "operator: abort")
+    r.run(1, pose=START)
+    assert r.link.supervisor.mode == FlightMode.FAILSAFE and why in r.link.supervisor.reason
+    _landing(peer, r)
+
+
+def test_the_operators_emergency_stops_at_once_even_with_the_land_action(rig: Any, peer: CrtpPeer) -> None:
+    r = rig()  # failsafe_action "land"
+    _to_tracking(r)
+    r.link.on_controller_status(r.now, FlightMode.EMERGENCY, r.now, -1.0, "operator: emergency")
+    r.run(3, pose=START)
+    assert r.link.supervisor.mode == FlightMode.FAILSAFE and "emergency" in r.link.supervisor.reason
+    assert peer.wait(lambda: len(peer.rx.stop) >= 2) and peer.rx.hl == []

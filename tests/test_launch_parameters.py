@@ -117,3 +117,14 @@ def test_real_time_factor_and_use_sim_time_in_the_sil(tmp_path: Path) -> None:
     assert resolve(sim_params=str(slow))["sim"]["real_time_factor"] == 0.5
     fast = resolve(sim_params=str(slow), real_time_factor="2")["sim"]["real_time_factor"]
     assert fast == 2.0 and isinstance(fast, float)
+
+
+def test_go_is_automatic_in_simulation_only_and_never_on_a_real_vehicle(tmp_path: Path) -> None:
+    """issue 12: nothing takes off without the operator's go on hardware, whatever a params file says."""
+    assert resolve()["controller"]["auto_go"] is True  # backend:=sim: the demo flies unattended
+    assert resolve(manual_go="true")["controller"]["auto_go"] is False
+    careless = tmp_path / "controller.yaml"
+    careless.write_text((CONFIG / "controller.yaml").read_text() + "    auto_go: true\n")
+    got = resolve(backend="mocap", controller_params=str(careless))
+    assert got["controller"]["auto_go"] is False
+    assert resolve(real_time_factor="0.5")["controller"]["real_time_factor"] == 0.5

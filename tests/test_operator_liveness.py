@@ -165,7 +165,7 @@ def test_abort_plan_hovers_then_descends_straight_down_at_a_bounded_speed(
     assert np.all(np.isfinite(f.p)) and np.all(np.isfinite(f.v))
     np.testing.assert_allclose(f.p[:, :2], np.broadcast_to(start[:2], (t.size, 2)))  # straight down
     assert np.all(np.linalg.norm(f.v, axis=1) <= LANDING_SPEED + 1e-9)
-    assert np.all(f.p[:, 2] <= z0 + 1e-12) and np.all(f.p[:, 2] >= min(z0, floor) - 1e-12)
+    assert np.all(f.p[:, 2] <= z0 + 1e-12) and np.all(f.p[:, 2] >= min(z0, floor))  # never below the floor
     np.testing.assert_allclose(f.p[t < hover], np.broadcast_to(start, (int(np.sum(t < hover)), 3)))
     np.testing.assert_allclose(f.p[-1], [0.3, -0.2, min(z0, floor)], atol=2e-6)
     assert np.all(np.diff(f.p[:, 2]) <= 1e-12)  # never climbs

@@ -29,6 +29,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "node": ("quadsafe_ros.cli.node", "run one node (planner, sim, controller, monitor, mocap_bridge) without ROS"),
     "bag": ("quadsafe_ros.cli.bag", "record or inspect rosbag2 (MCAP) bags over DDS"),
     "report": ("quadsafe_ros.cli.report", "draw the flight and error-vs-bound figures from a bag"),
+    "go": ("quadsafe_ros.cli.operator", "the operator's go: arm and fly the verified plan (a READY controller)"),
+    "abort": ("quadsafe_ros.cli.operator", "the operator's abort: hover where it is, then land straight down"),
+    "emergency": ("quadsafe_ros.cli.operator", "the operator's emergency: motors off, latched"),
 }
 
 
@@ -54,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     module = importlib.import_module(COMMANDS[name][0])
     sub = argparse.ArgumentParser(prog=f"quadsafe {name}", description=COMMANDS[name][1])
     module.add_arguments(sub)
+    sub.set_defaults(command_name=name)  # one module may serve several commands (go, abort, emergency)
     ns = sub.parse_args(args[1:])
     try:
         return int(module.run(ns))

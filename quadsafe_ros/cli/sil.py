@@ -4,7 +4,7 @@
                  [--gains GAINS.json] [--plan PLAN.json] [--real-time-factor X]
                  [--timeout S] [--seed S] [--mode onboard|offboard] [--noise POS[,ATT]]
                  [--latency S] [--dropout P] [--pose-rate HZ] [--hold S] [--log-dir DIR]
-                 [-p NODE:NAME:=VALUE ...]
+                 [--manual-go] [-p NODE:NAME:=VALUE ...]
 
 The loop flown is the scenario's (``loop:``, LoopParams; the defaults describe the lab):
 by default the hardware's own, ``onboard``: the controller streams full-state setpoints
@@ -26,6 +26,13 @@ command ``ros2 run`` takes, on Cyclone DDS pinned to loopback):
 3. planner_node: plans the scenario (or loads ``--plan``), verifies and publishes the
    latched tube and trajectory; the sim places the vehicle at p_d(0), the controller
    hovers there until the certified initial-state gate (4.62) holds, then tracks.
+
+Operator control (issue 12): the controller arms only on the operator's go. The SIL sends
+it (the controller's ``auto_go``) unless ``--manual-go``: then run ``quadsafe go
+--namespace NS`` (printed, with the DDS environment it needs) once the plan is up.
+Liveness timeouts (the controller's wall-clock pose watchdog floor, its monitor heartbeat
+timeout, the monitor's controller timeout) are LIVENESS_TIMEOUT_S here, as long as the
+sim's lockstep wait: a loaded machine may starve a process that long.
 
 Time: the graph runs on sim time as fast as the lockstep loop goes
 (``--real-time-factor 0``, the default) or paced at X sim seconds per wall second.
@@ -67,11 +74,23 @@ import numpy as np
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 
 ROLES = ("sim", "controller", "monitor")  # started before the planner
-STATE_NAMES = {0: "WAITING", 1: "ARMED", 2: "TRACKING", 3: "VIOLATION", 4: "FAILSAFE"}
+STATE_NAMES = {
+    0: "WAITING",
+    1: "ARMED",
+    2: "TRACKING",
+    3: "VIOLATION",
+    4: "FAILSAFE",
+    5: "READY",
+    6: "ABORTING",
+    7: "LANDED",
+    8: "EMERGENCY",
+}
 FAILSAFE = 4
+ENDS = (FAILSAFE, 7, 8)  # FAILSAFE, LANDED (after an abort), EMERGENCY: latched, the run ends after them
 FAILSAFE_RECORD_S = 6.0  # sim seconds recorded after a failsafe (the descent or landing, and resting)
 NEVER_ARMED_S = 60.0  # sim seconds (beyond T) to wait for the arming gate before giving up
 SUBSCRIBE_TIMEOUT_S = 60.0
+LIVENESS_TIMEOUT_S = 5.0  # wall: see the module docstring ("Operator control")
 LOCKSTEP_TIMEOUT_S = 5.0  # wall seconds the sim waits for the command answering a pose  # wall: node start-up (imports) and discovery on a loaded machine
 
 
@@ -118,6 +137,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--hold", type=float, default=1.0, help="sim seconds to hold the final point after T (default 1)"
     )
     parser.add_argument("--log-dir", default=None, help="node logs (default: the bag's parent folder)")
+    parser.add_argument(
+        "--manual-go",
+        action="store_true",
+        help="wait for the operator's go (quadsafe go --namespace NS) instead of sending it automatically",
+    )
     parser.add_argument(
         "-p",
         "--param",
@@ -238,7 +262,7 @@ class _StatusListener:
         self.trajectory_time = float(msg.trajectory_time)
         if self.tracking_since is None and self.trajectory_time >= 0.0:
             self.tracking_since = stamp - self.trajectory_time
-        if state == FAILSAFE and self.failsafe_at is None:
+        if state in ENDS and self.failsafe_at is None:
             self.failsafe_at, self.failsafe_detail = stamp, str(msg.detail)
 
     def spin_once(self, timeout_s: float) -> None:
@@ -378,8 +402,16 @@ def run(args: argparse.Namespace) -> int:
             "dropout_probability": float(args.dropout),
             "seed": int(args.seed),
         },
-        "controller": {**sim_time, "scenario": scenario_arg, "mode": args.mode},
-        "monitor": {**sim_time, "scenario": scenario_arg},
+        "controller": {
+            **sim_time,
+            "scenario": scenario_arg,
+            "mode": args.mode,
+            "auto_go": not args.manual_go,
+            "real_time_factor": float(args.real_time_factor),
+            "wall_pose_timeout_min_s": LIVENESS_TIMEOUT_S,
+            "monitor_timeout_s": LIVENESS_TIMEOUT_S,
+        },
+        "monitor": {**sim_time, "scenario": scenario_arg, "controller_timeout_s": LIVENESS_TIMEOUT_S},
     }
     procs = {
         name: NodeProcess(name, node_command(name, ns, params[name], extra.get(name, ())), log_dir / f"{name}.log")
@@ -397,6 +429,9 @@ def run(args: argparse.Namespace) -> int:
         f"{att_noise * 1e3:g} mrad, dropout {args.dropout:g}"
     )
     _say(f"bag {bag}, node logs {log_dir}/<node>.log")
+    if args.manual_go:
+        uri = f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']} " if env.get("CYCLONEDDS_URI") else ""
+        _say(f"--manual-go: the controller waits for it: {uri}ROS_DOMAIN_ID={domain} quadsafe go --namespace {ns}")
     with _Stop() as stop:
         return _fly(args, scenario, bag, ns, env, procs, stop, stop_all)
 

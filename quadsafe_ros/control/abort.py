@@ -83,4 +83,6 @@ class AbortPlan:
             out.psi[k] = desc.psi
             out.psi_dot[k] = desc.psi_dot
             out.psi_ddot[k] = desc.psi_ddot
+            # The polynomial's round-off (1e-14 m) must not put the point below the floor.
+            out.p[:, 2] = np.maximum(out.p[:, 2], self.end[2])
         return out

@@ -13,7 +13,9 @@
   :data:`HEARTBEAT_QOS`) at :data:`~quadsafe_ros.control.liveness.HEARTBEAT_RATE_HZ` on a
   steady timer, so that it keeps coming while ``/clock`` stands still.
 - :func:`watch_heartbeats`: calls back with the steady receipt time of each heartbeat of
-  one role (the receiver's clock, never the sender's stamp).
+  one role (the receiver's clock, never the sender's stamp); :class:`PeerWatch` feeds them
+  to a :class:`~quadsafe_ros.control.liveness.SilenceWatch` checked on a steady timer and
+  calls back on each change (silent / heard again).
 
 QoS, chosen deliberately: operator commands are reliable (a lost go or emergency would
 be silent), volatile (a controller that starts later must never act on an old go) and
@@ -28,7 +30,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from quadsafe_ros.control.liveness import HEARTBEAT_RATE_HZ
+from quadsafe_ros.control.liveness import HEARTBEAT_RATE_HZ, SilenceWatch
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.transport.interface import Node, Subscription
 from quadsafe_ros.transport.messages.operator import (
@@ -49,6 +51,7 @@ __all__ = [
     "OPERATOR_TOPIC",
     "HeartbeatPublisher",
     "OperatorInbox",
+    "PeerWatch",
     "watch_heartbeats",
 ]
 
@@ -133,3 +136,26 @@ def watch_heartbeats(node: Node, role: str, on_beat: Callable[[float], None]) ->
             on_beat(time.monotonic())
 
     return node.create_subscription(HEARTBEAT, HEARTBEAT_TOPIC, receive, HEARTBEAT_QOS.with_depth(10))
+
+
+class PeerWatch:
+    """One peer role's heartbeats against ``timeout_s`` of wall time; ``on_change(alive, silent_s)`` on each change."""
+
+    def __init__(
+        self,
+        node: Node,
+        role: str,
+        timeout_s: float,
+        on_change: Callable[[bool, float], None],
+        period_s: float = 1.0 / HEARTBEAT_RATE_HZ,
+    ) -> None:
+        self.watch = SilenceWatch(timeout_s)
+        self._on_change = on_change
+        watch_heartbeats(node, role, self.watch.heard)
+        self.timer = node.create_steady_timer(period_s, self.check)
+
+    def check(self) -> None:
+        now = time.monotonic()
+        alive = self.watch.changed(now)
+        if alive is not None:
+            self._on_change(alive, self.watch.silent_for(now))
