@@ -30,6 +30,9 @@ pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(240)]
 CURVE = line_trajectory(p0=(-0.5, -0.5, 1.0), p1=(-0.2, -0.6, 1.1), duration=3.0)
 
 
+SIL_LIVENESS = ("monitor_timeout_s:=5.0", "wall_pose_timeout_min_s:=5.0")
+
+
 def start(env: dict[str, str], name: str, *params: str) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={NS}"]
     for p in params:
@@ -56,8 +59,10 @@ def test_sim_and_controller_in_lockstep_track_within_L_p() -> None:
         sim_time = "use_sim_time:=true"
         procs = {
             "sim": start(env, "sim", "publish_clock:=true", "lockstep:=true", "real_time_factor:=0.0", "seed:=1"),
-            "controller": start(env, "controller", sim_time),
-            "monitor": start(env, "monitor", sim_time),
+            # The go is automatic in simulation (as quadsafe sil and backend:=sim give it); the liveness
+            # timeouts are the SIL's (a loaded machine may starve a process for seconds).
+            "controller": start(env, "controller", sim_time, "auto_go:=true", *SIL_LIVENESS),
+            "monitor": start(env, "monitor", sim_time, "controller_timeout_s:=5.0"),
         }
         try:
 

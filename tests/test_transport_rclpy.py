@@ -76,6 +76,8 @@ def create_subscription(
     raw=False,
 ): ...
 def create_timer(timer_period_sec, callback, callback_group=None, clock=None, autostart=True): ...
+def create_service(srv_type, srv_name, callback, *, qos_profile=None, callback_group=None): ...
+def Clock(*, clock_type=None): ...
 def count_publishers(topic_name): ...
 def resolve_topic_name(topic, *, only_expand=False): ...
 def destroy_node(): ...
@@ -136,6 +138,7 @@ CONSTRUCTORS = {
     "SetParametersResult": SetParametersResult,
     "Parameter": Parameter,
     "Time": Time,
+    "Clock": Clock,
     "get_message": get_message,
     "SingleThreadedExecutor": SingleThreadedExecutor,
 }
@@ -152,6 +155,7 @@ NODE_METHODS = {
         create_publisher,
         create_subscription,
         create_timer,
+        create_service,
         count_publishers,
         resolve_topic_name,
         destroy_node,
@@ -200,6 +204,8 @@ EXPECTED_IMPORTS = {
     "SingleThreadedExecutor": "rclpy.executors",
     "SignalHandlerOptions": "rclpy.signals",
     "Time": "builtin_interfaces.msg",
+    "Clock": "rclpy.clock",
+    "ClockType": "rclpy.clock",
     "get_message": "rosidl_runtime_py.utilities",
 }
 ENUM_MEMBERS = {
@@ -207,6 +213,7 @@ ENUM_MEMBERS = {
     "HistoryPolicy": {"KEEP_LAST", "KEEP_ALL", "SYSTEM_DEFAULT"},
     "ReliabilityPolicy": {"RELIABLE", "BEST_EFFORT", "SYSTEM_DEFAULT"},
     "DurabilityPolicy": {"TRANSIENT_LOCAL", "VOLATILE", "SYSTEM_DEFAULT"},
+    "ClockType": {"ROS_TIME", "SYSTEM_TIME", "STEADY_TIME"},
 }
 
 
@@ -271,6 +278,8 @@ def test_every_rclpy_call_matches_the_documented_signature() -> None:
         "owner._node.create_publisher",
         "owner._node.create_subscription",
         "owner._node.create_timer",
+        "self._node.create_service",
+        "Clock",
         "QoSProfile",
         "self._pub.wait_for_all_acked",
         "get_message",
@@ -343,3 +352,21 @@ def test_auto_backend_falls_back_to_dds_without_rclpy(monkeypatch: pytest.Monkey
     assert factory.rclpy_available() is False
     with pytest.raises(QuadsafeError, match="the rclpy transport needs ROS 2: source"):
         factory.create_node("x", argv=["prog"], backend="rclpy")
+
+
+def test_no_log_call_chooses_its_severity_at_run_time() -> None:
+    """rclpy's logger raises "Logger severity cannot be changed between calls" when one call site
+    logs at different severities (seen under Jazzy: a refused operator command killed the node).
+    A log call must name its level: no ``(log.info if ok else log.error)(...)``, no ``log = ...``."""
+    root = Path(adapter.__file__).resolve().parents[3]
+    levels = {"debug", "info", "warning", "warn", "error", "fatal"}
+    bad = []
+    for path in sorted(root.glob("*/**/*.py")):
+        if "tests" in path.parts or ".venv" in path.parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.IfExp):
+                sides = [node.body, node.orelse]
+                if all(isinstance(s, ast.Attribute) and s.attr in levels for s in sides):
+                    bad.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert not bad, bad

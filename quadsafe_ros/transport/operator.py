@@ -99,8 +99,12 @@ class OperatorInbox:
     def _dispatch(self, req: OperatorRequest) -> tuple[bool, str]:
         self.counts["commands"] += 1
         ok, text = self._handle(req)
-        log = self.node.logger.info if ok else self.node.logger.warning
-        log(f"operator {req.command} from {req.sender or '?'} (nonce {req.nonce}): {text}")
+        line = f"operator {req.command} from {req.sender or '?'} (nonce {req.nonce}): {text}"
+        # One severity per call site: rclpy's logger refuses a call site whose severity changes.
+        if ok:
+            self.node.logger.info(line)
+        else:
+            self.node.logger.warning(line)
         return ok, text
 
 
