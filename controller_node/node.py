@@ -605,8 +605,8 @@ class ControllerNode:
             return
         self._reported_mode = mode
         text = f"mode {mode.name}: {self.supervisor.reason}"
-        if mode == FlightMode.FAILSAFE:
-            self.node.logger.error(f"FAILSAFE: {self.supervisor.reason}")
+        if mode in (FlightMode.FAILSAFE, FlightMode.EMERGENCY):
+            self.node.logger.error(f"{mode.name}: {self.supervisor.reason}")
         elif mode == FlightMode.VIOLATION:
             self.node.logger.error(text)
         else:
