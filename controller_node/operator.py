@@ -130,11 +130,11 @@ class ControllerOperator:
             alive = self.monitor_watch.changed(wall)
             if alive is not None:
                 silent = self.monitor_watch.silent_for(wall)
-                detail = "heard again" if alive else f"no heartbeat for {silent:.2f} s of wall time"
+                detail = "heartbeat heard" if alive else f"no heartbeat for {silent:.2f} s of wall time"
                 if alive:  # (one severity per call site: rclpy refuses a changing one)
                     owner.node.logger.info(f"monitor {detail}")
                 else:
-                    owner.node.logger.error(f"monitor {detail}")
+                    owner.node.logger.error(f"monitor silent: {detail}")
                 sup.on_monitor_alive(now, alive, detail)
         if sup.mode in (*FLYING, FlightMode.ABORTING, FlightMode.READY):
             sup.on_pose_silence(now, self.pose_watch.silent_for(wall), self.wall_pose_timeout())

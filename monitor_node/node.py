@@ -273,7 +273,7 @@ class MonitorNode:
         """liveness rule monitor <- controller: report (log, and in every status detail)."""
         if alive:
             self.controller_silence = ""
-            self.node.logger.info("controller heartbeat heard again")
+            self.node.logger.info("controller heartbeat heard")
         else:
             self.controller_silence = f"controller silent: no heartbeat for {silent_s:.2f} s (wall)"
             self.node.logger.error(f"{self.controller_silence} while it was {self.controller_mode.name}")

@@ -208,7 +208,7 @@ def test_a_monitor_that_falls_silent_aborts_the_flight_and_go_needs_one(
         monitor.timer.cancel()  # the monitor dies
         assert spin([op.node, c.node], lambda: c.supervisor.mode == FlightMode.ABORTING, timeout=5)
         assert "monitor silent" in c.supervisor.reason
-        assert any("monitor no heartbeat" in ln for ln in log.lines("ERROR"))
+        assert any("monitor silent: no heartbeat" in ln for ln in log.lines("ERROR"))
         feed(c, t, 3)  # and it flies the abort
     finally:
         c.node.shutdown()
