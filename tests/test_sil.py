@@ -293,3 +293,45 @@ def test_an_existing_bag_is_never_overwritten(tmp_path: Path, capsys: pytest.Cap
     assert "holds more than a bag" in capsys.readouterr().err
     assert (tmp_path / "bag" / "keep.txt").read_text() == "earlier flight"
     assert cli_main(["sil", "no_such_scenario", "--bag", str(tmp_path / "b2")]) == 2
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+@pytest.mark.timeout(400)
+def test_with_manual_go_nothing_flies_until_quadsafe_go(env: dict[str, str], tmp_path: Path) -> None:
+    """issue 12: the vehicle took off on its own once a plan and a fresh pose existed."""
+    bag = tmp_path / "bag"
+    sil = Sil(env, "lab", "--bag", str(bag), "--timeout", "300", "--manual-go")
+    try:
+        hint = sil.wait_for_line(r"--manual-go: .*quadsafe go --namespace /cf1", timeout=60)
+        assert f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}" in hint
+        sil.wait_for_line(r"controller READY", timeout=300)
+        time.sleep(3.0)  # a plan and fresh poses for seconds: still nothing
+        before = sil.output
+        go = subprocess.run(
+            [sys.executable, "-m", "quadsafe_ros", "go", "--namespace", "/cf1", "--timeout", "60"],
+            env=env,
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert go.returncode == 0 and "/cf1: accepted: go accepted: ARMED" in go.stdout, go.stdout + go.stderr
+        sil.wait_for_line(r"controller ARMED", timeout=60)
+        sil.wait_for_line(r"controller TRACKING", timeout=300)
+        sil.proc.send_signal(signal.SIGINT)
+        code = sil.finish(timeout=120)
+    finally:
+        if sil.proc.poll() is None:
+            sil.proc.kill()
+    assert code == 130, sil.output
+    assert "controller ARMED" not in before and "controller TRACKING" not in before
+    msgs = read_all(bag)
+    status = msgs["/cf1/controller_status"]
+    first_command = stamp(msgs["/cf1/cmd_full_state"][0])
+    acked = [s for s in status if s.detail.startswith("operator go (nonce ")]
+    assert len(acked) == 1 and "accepted" in acked[0].detail
+    # READY (a plan, fresh poses) for seconds before the go, and not one command while READY.
+    ready = [stamp(s) for s in status if s.state == FlightMode.READY]
+    assert ready and max(ready) - min(ready) > 2.0 and max(ready) < stamp(acked[0])
+    assert first_command > max(ready)
