@@ -11,6 +11,7 @@ The core, in the thesis's order
     model/          vehicle, state, dynamics, flatness, motor mixing and PWM (2.1-2.2, 2.5, 5.3.3)
     control/        gains, tracking errors, the geometric controller, estimators,
                     the pose filter and the supervisor                     (2.3-2.4, 5.2)
+                    (operator go / abort / emergency, liveness: issue 12)
     bounds/         chapter 4: the reference formulas, uniform bounds (Theorem 4.3.1,
                     Corollaries 1-3), their closed form, Theorem 4.2.1, the Lyapunov
                     functions, the certified initial set and the autotuning (4.63)

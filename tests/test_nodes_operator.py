@@ -166,7 +166,8 @@ def test_abort_hovers_where_it_is_then_lands_straight_down_then_idles(domain: di
             assert z[0] == pytest.approx(here[2], abs=1e-3) and min(z) == 0.0 and np.all(np.diff(z) <= 1e-9)
             assert max(abs(sp.velocity[2]) for _, sp in sps) <= 0.5 + 1e-9
             assert sps[-1][1].acceleration == (0.0, 0.0, -LAB.vehicle.gravity)  # idle on the floor
-        assert not c.on_trajectory(trajectory_msg(c.node)) and c.supervisor.mode == FlightMode.LANDED
+        c.on_trajectory(trajectory_msg(c.node))  # a new plan after landing: ignored (latched)
+        assert c.supervisor.mode == FlightMode.LANDED
     finally:
         c.node.shutdown()
         op.node.shutdown()
