@@ -357,8 +357,9 @@ def main(argv: list[str] | None = None) -> int:
     domain = a.domain if a.domain is not None else int(os.environ.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN))
     with tempfile.TemporaryDirectory(prefix="bench-graph-") as tmp:
         work = Path(tmp)
-        env, where = loopback_environment(domain, work)
-        for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
+        env, where = loopback_environment(domain)
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
             os.environ[key] = env[key]  # this process is the mocap/planner end of the graph
         print("Node graph over DDS: pose -> controller_node (own process) -> MotorPwm, and CPU per node in SIL")
         print(f"  {describe_run(env, where)}")

@@ -90,11 +90,12 @@ def dds_env() -> Iterator[dict[str, str]]:
 class Peer:
     """A ``tests/dds_peer.py`` child process; its stdout lines are JSON events."""
 
-    def __init__(self, env: dict[str, str], *args: str, name: str = "peer") -> None:
+    def __init__(self, env: dict[str, str], *args: str, name: str = "peer", prefix: tuple[str, ...] = ()) -> None:
+        """``prefix``: a command the peer runs under, e.g. ``("ip", "netns", "exec", NS)``."""
         self.name = name
         self.args = list(args)
         self.proc = subprocess.Popen(
-            [sys.executable, str(PEER_SCRIPT), *args],
+            [*prefix, sys.executable, str(PEER_SCRIPT), *args],
             env=env,
             cwd=str(REPO_ROOT),
             stdout=subprocess.PIPE,

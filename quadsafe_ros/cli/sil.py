@@ -40,10 +40,13 @@ publishes its stop command), stragglers killed, and the recorder closes the bag 
 once every message the nodes sent has arrived. The summary (``quadsafe report`` prints
 the same) is computed from the bag.
 
-DDS: the processes talk over Cyclone DDS pinned to loopback (127.0.0.1, no multicast),
-on ``--domain`` (default $ROS_DOMAIN_ID or 0). With CYCLONEDDS_URI set, that configuration
-is used instead, e.g. to watch the flight from ``ros2 topic echo`` on a ROS 2 machine
-whose rmw_cyclonedds uses the same file.
+DDS: the processes talk over Cyclone DDS with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+(``--discovery-range``; whatever the environment says: every node runs on this machine),
+configured as rmw_cyclonedds does plus a loopback pin (no multicast, unicast to localhost,
+advertised and sent from 127.0.0.1; docs/lab_network.md), on ``--domain`` (default
+$ROS_DOMAIN_ID or 0). A CYCLONEDDS_URI set is combined after that, as rmw_cyclonedds
+combines it; ``--discovery-range SUBNET`` lets ``ros2 topic echo`` on another machine
+watch the flight.
 
 Exit status: 0 mission accomplished; 1 target not reached, a bound violated, a failsafe,
 a node crashed or the timeout; 2 bad input; 130 interrupted (the bag is complete).
@@ -65,6 +68,7 @@ from typing import Any
 import numpy as np
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.transport.discovery_options import DISCOVERY_RANGES
 
 ROLES = ("sim", "controller", "monitor")  # started before the planner
 STATE_NAMES = {0: "WAITING", 1: "ARMED", 2: "TRACKING", 3: "VIOLATION", 4: "FAILSAFE"}
@@ -83,6 +87,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--namespace", default="/cf1", help="the vehicle's namespace (default /cf1)")
     parser.add_argument("--domain", type=int, default=None, help="DDS domain id (default: $ROS_DOMAIN_ID or 0)")
+    parser.add_argument(
+        "--discovery-range",
+        choices=DISCOVERY_RANGES,
+        default="LOCALHOST",
+        help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST: the graph stays on this host)",
+    )
     parser.add_argument("--gains", default=None, help="GAINS.json to plan with (default: the planner tunes, 4.63)")
     parser.add_argument("--plan", default=None, help="PLAN.json to fly (default: the planner plans now)")
     parser.add_argument(
@@ -347,9 +357,10 @@ def run(args: argparse.Namespace) -> int:
     if bag.exists():
         _remove_old_bag(bag)  # --overwrite: only a folder that holds just a bag
     log_dir.mkdir(parents=True, exist_ok=True)
-    env, dds_where = loopback_environment(domain, log_dir)
+    env, dds_where = loopback_environment(domain, args.discovery_range)
     # This process records and listens on the same graph: the same configuration and domain.
-    for key in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
         os.environ[key] = env[key]
     ns = "/" + args.namespace.strip("/")
     scenario_arg = scenario.source if Path(scenario.source).is_file() else args.scenario

@@ -62,10 +62,19 @@ params.py, ``--ros-args`` and parameter files parsed as rcl does:
     load_params_file                 a ROS parameter YAML file
     param_type, parse_param_value    rcl's typing of values
     remove_ros_args                  argv without its ROS section
-loopback.py, Cyclone DDS pinned to 127.0.0.1:
-    CYCLONE_LOOPBACK_XML             the configuration
-    loopback_environment             the environment of a local graph's processes
-    write_loopback_config            the configuration as a file
+discovery_options.py, ROS 2's discovery variables as rcl and rmw_cyclonedds read them:
+    discovery_options_from_env       ROS_AUTOMATIC_DISCOVERY_RANGE, ROS_STATIC_PEERS, ROS_LOCALHOST_ONLY
+    DiscoveryOptions, DISCOVERY_RANGES  the range, the peers, rcl's warnings
+    rmw_config_fragment              rmw_cyclonedds' Cyclone XML for them
+    cyclone_config                   + loopback pin for LOCALHOST + CYCLONEDDS_URI
+    security_enabled                 ROS_SECURITY_ENABLE=true (SROS2)
+cyclone_domain.py, the Cyclone domain the DDS backend and the recorder join:
+    acquire_domain, DomainLease      create/join it configured from the environment; refuse SROS2
+    SECURITY_REFUSAL                 why the DDS backend cannot run secured
+loopback.py, local graphs (``quadsafe sil``, the graph benchmark):
+    loopback_environment             ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, domain, DDS backend
+    CYCLONE_LOOPBACK_XML             a Cyclone file pinned to 127.0.0.1 (the tests' CYCLONEDDS_URI)
+    write_loopback_config            that file written out
 discovery.py, the graph on plain DDS (what ``ros2 node list`` reads):
     DISCOVERY_TOPIC, DISCOVERY_TYPE  ``ros_discovery_info``, rmw_dds_common/ParticipantEntitiesInfo
     NodeEntities                     one node: namespace, name, reader and writer GUIDs

@@ -11,7 +11,9 @@ Supported, as ``ros2 run pkg node --ros-args ...`` accepts them:
   ``ros__parameters:``; nested maps below it are ``.``-separated parameter names;
 - ``-r __ns:=/cf1``, ``-r __node:=name`` (optionally ``node:__ns:=...``) and topic remaps
   ``-r from:=to``;
-- ``--log-level [name:=]LEVEL``; the logging/enclave flags are accepted and ignored.
+- ``--log-level [name:=]LEVEL``; ``-e/--enclave ENCLAVE`` (the SROS2 enclave: kept in
+  ``RosArgs.enclave``, the DDS participant's USER_DATA names it as rmw_cyclonedds does);
+  the other logging flags are accepted and ignored.
 
 Later arguments override earlier ones; within one file an exact node key overrides a
 wildcard key. Parameters are typed by their default; an override of another type, or
@@ -76,7 +78,7 @@ _C_FLOAT = re.compile(
 )
 _INT64_MAX = 2**63 - 1
 
-_IGNORED_FLAGS_WITH_VALUE = {"-e", "--enclave", "--log-config-file", "--log-file-name"}
+_IGNORED_FLAGS_WITH_VALUE = {"--log-config-file", "--log-file-name"}
 _IGNORED_FLAGS = {
     "--enable-rosout-logs",
     "--disable-rosout-logs",
@@ -277,6 +279,7 @@ class RosArgs:
     sources: list[tuple[str, str, Any]] = field(default_factory=list)
     remaps: list[Remap] = field(default_factory=list)
     log_level: str | None = None
+    enclave: str | None = None
     remaining: list[str] = field(default_factory=list)
 
     def node_name_and_namespace(self, name: str, namespace: str) -> tuple[str, str]:
@@ -314,6 +317,17 @@ class RosArgs:
                 for name, value in params.items():
                     out[name] = (value, f"--params-file {label} ({pat})")
         return out
+
+
+def _enclave(value: str) -> str:
+    """An SROS2 enclave name: absolute, like a namespace (rcl_enclave_name_validate)."""
+    if not value.startswith("/") or (value != "/" and value.endswith("/")) or "//" in value:
+        raise ParameterError("--enclave", f"must be an absolute name such as /quadsafe/controller, got {value!r}")
+    if not all(
+        part.replace("_", "a").isalnum() and not part[0].isdigit() for part in value.strip("/").split("/") if part
+    ):
+        raise ParameterError("--enclave", f"only letters, digits and '_' between '/', got {value!r}")
+    return value
 
 
 def _split_assign(arg: str, flag: str) -> tuple[str, str]:
@@ -370,6 +384,9 @@ def parse_ros_args(argv: Sequence[str] | None) -> RosArgs:
             if level.lower() not in LOG_LEVELS:
                 raise ParameterError("--log-level", f"unknown level {level!r}; use one of {', '.join(LOG_LEVELS)}")
             out.log_level = level.lower()
+            i += 2
+        elif a in ("-e", "--enclave"):
+            out.enclave = _enclave(value_of(a))
             i += 2
         elif a in _IGNORED_FLAGS_WITH_VALUE:
             value_of(a)

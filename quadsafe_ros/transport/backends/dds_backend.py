@@ -4,7 +4,11 @@ What makes a plain-DDS process indistinguishable from an rmw_cyclonedds one (see
 ../shared/reference/ros2-wire-facts.md, verified against a real Jazzy graph):
 
 - domain id from ROS_DOMAIN_ID; one DDS participant per process and domain, with
-  USER_DATA ``enclave=/;`` like rmw_cyclonedds, shared by every node in the process;
+  USER_DATA ``enclave=<--enclave or />;`` like rmw_cyclonedds, shared by every node in the
+  process; its Cyclone domain configured from ROS_AUTOMATIC_DISCOVERY_RANGE,
+  ROS_STATIC_PEERS (and the deprecated ROS_LOCALHOST_ONLY) before CYCLONEDDS_URI, as
+  rmw_cyclonedds does (cyclone_domain.py); ROS_SECURITY_ENABLE=true is refused (no
+  DDS-Security plugins in the Python binding);
 - topic ``rt/<fully qualified ROS name>``; type ``<pkg>::msg::dds_::<Name>_`` as a final
   (XCDR1), keyless struct generated from the .msg definitions (``types.idl_class``);
 - explicit QoS on both sides equal to the ROS profiles in ``qos.py``: reliability,
@@ -33,6 +37,7 @@ from typing import Any, ClassVar
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport import discovery
 from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp
+from quadsafe_ros.transport.cyclone_domain import acquire_domain
 from quadsafe_ros.transport.domain import domain_id_from_env
 from quadsafe_ros.transport.guards import (
     DropLog,
@@ -124,14 +129,14 @@ class _Context:
     _lock: ClassVar[threading.Lock] = threading.Lock()
 
     @classmethod
-    def get(cls) -> _Context:
+    def get(cls, enclave: str | None = None, logger: StderrLogger | None = None) -> _Context:
         domain = domain_id_from_env()
         with cls._lock:
             if domain not in cls._instances:
-                cls._instances[domain] = cls(domain)
+                cls._instances[domain] = cls(domain, enclave or "/", logger)
             return cls._instances[domain]
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, enclave: str = "/", logger: StderrLogger | None = None) -> None:
         try:
             from cyclonedds.domain import DomainParticipant
             from cyclonedds.pub import DataWriter
@@ -141,7 +146,16 @@ class _Context:
             raise QuadsafeError(f"{_NEEDS_CYCLONEDDS} ({exc})") from exc
 
         self.domain_id = domain_id
-        self.participant = DomainParticipant(domain_id, qos=Qos(Policy.Userdata(data=b"enclave=/;")))
+        self._lease = acquire_domain(domain_id)
+        for warning in self._lease.warnings:
+            (logger or StderrLogger("rcl")).warning(warning)
+        try:
+            self.participant = DomainParticipant(
+                domain_id, qos=Qos(Policy.Userdata(data=f"enclave={enclave};".encode()))
+            )
+        except Exception:
+            self._lease.release()
+            raise
         self.gid = self.participant.guid.bytes
         self._topics: dict[str, Any] = {}
         self.nodes: list[DdsNode] = []
@@ -193,6 +207,7 @@ class _Context:
         self._topics.clear()
         with contextlib.suppress(Exception):
             self.participant.__del__()
+        self._lease.release()
 
 
 def _raw_take(reader: Any, mask: int, n: int) -> list[tuple[bytes, Any]]:
@@ -344,7 +359,7 @@ class DdsNode:
         self._publishers: list[_DdsPublisher] = []
         self._subscriptions: list[_DdsSubscription] = []
         self._timers: list[_DdsTimer] = []
-        self._ctx = _Context.get()
+        self._ctx = _Context.get(ros_args.enclave, self.logger)
 
         from cyclonedds.core import GuardCondition, WaitSet
 

@@ -46,6 +46,7 @@ from rosbags.interfaces import QosDurability, QosHistory, QosLiveliness, QosReli
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport.bags.qos import INFINITE
 from quadsafe_ros.transport.bags.writer import BagWriter
+from quadsafe_ros.transport.cyclone_domain import acquire_domain
 from quadsafe_ros.transport.domain import domain_id_from_env
 from quadsafe_ros.transport.messages.types import idl_class, serialize, type_hash, typestore
 from quadsafe_ros.transport.names import dds_topic_name, resolve_topic
@@ -230,7 +231,14 @@ class BagRecorder:
 
     def run(self, duration_s: float | None = None) -> RecordStats:
         """Record until :meth:`stop` (or for ``duration_s`` seconds); always leaves a closed bag."""
-        participant = DomainParticipant(self.domain_id)
+        lease = acquire_domain(self.domain_id)  # discovery range/peers as the nodes' (cyclone_domain.py)
+        for warning in lease.warnings:
+            _log.warning("%s", warning)
+        try:
+            participant = DomainParticipant(self.domain_id)
+        except Exception:
+            lease.release()
+            raise
         builtin = BuiltinDataReader(participant, BuiltinTopicDcpsPublication)
         waitset = WaitSet(participant)
         waitset.attach(ReadCondition(builtin, _ANY_STATE))
@@ -254,6 +262,7 @@ class BagRecorder:
             self.stats.counts = {t: s.count for t, s in self._subs.items()}
             self.stats.types = {t: s.ros_type for t, s in self._subs.items()}
             del waitset, builtin, participant
+            lease.release()
         return self.stats
 
     # -- discovery
