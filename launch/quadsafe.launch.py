@@ -16,6 +16,14 @@ node keeps its params file's value (else its own default: scenario lab, uri
 radio://0/80/2M/E7E7E7E7E7, real_time_factor 1.0): the ``uri`` in a lab's params file
 is not replaced by a default radio address. ``use_sim_time`` follows the backend.
 
+Trust on the wire (docs/lab_network.md): ``discovery_range`` sets
+ROS_AUTOMATIC_DISCOVERY_RANGE for every node; left out, ``backend:=sim`` runs them with
+LOCALHOST (the whole graph is on this machine; sourcing Jazzy sets SUBNET otherwise) and
+``backend:=mocap`` keeps the environment's. ``enclaves:=/quadsafe`` runs each node in the
+SROS2 enclave ``/quadsafe/<node>`` (``--ros-args --enclave``); security itself is switched
+on by ROS_SECURITY_KEYSTORE, ROS_SECURITY_ENABLE=true and ROS_SECURITY_STRATEGY=Enforce in
+the environment, as for any ROS 2 node.
+
 The nodes are made by an OpaqueFunction, where the launch arguments are known, so that
 an argument left out adds nothing after the params file (a launch_ros parameter
 dictionary cannot leave out a key by substitution).
@@ -56,6 +64,24 @@ def node_parameters(context: LaunchContext, name: str) -> list:
     return params
 
 
+DISCOVERY_RANGES = ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT")
+
+
+def node_wire(context: LaunchContext, name: str) -> dict:
+    """Node keyword arguments for discovery range and SROS2 enclave (see the module docstring)."""
+    backend = LaunchConfiguration("backend").perform(context)
+    discovery = LaunchConfiguration("discovery_range").perform(context) or ("LOCALHOST" if backend == "sim" else "")
+    prefix = LaunchConfiguration("enclaves").perform(context).rstrip("/")
+    wire: dict = {}
+    if discovery:
+        if discovery not in DISCOVERY_RANGES:
+            raise ValueError(f"discovery_range: one of {', '.join(DISCOVERY_RANGES)}, got {discovery!r}")
+        wire["additional_env"] = {"ROS_AUTOMATIC_DISCOVERY_RANGE": discovery}
+    if prefix:
+        wire["ros_arguments"] = ["--enclave", f"{prefix}/{name}"]
+    return wire
+
+
 def _nodes(context: LaunchContext) -> list[Node]:
     backend = LaunchConfiguration("backend").perform(context)
     namespace = LaunchConfiguration("namespace")
@@ -67,6 +93,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
             namespace=namespace,
             parameters=node_parameters(context, "planner"),
             output="screen",
+            **node_wire(context, "planner"),
         ),
     ]
     if backend == "sim":
@@ -78,6 +105,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
                 namespace=namespace,
                 parameters=node_parameters(context, "sim"),
                 output="screen",
+                **node_wire(context, "sim"),
             )
         )
     else:
@@ -89,6 +117,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
                 namespace=namespace,
                 parameters=node_parameters(context, "mocap_bridge"),
                 output="screen",
+                **node_wire(context, "mocap_bridge"),
             ),
             Node(
                 package=PACKAGE,
@@ -97,6 +126,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
                 namespace=namespace,
                 parameters=node_parameters(context, "crazyflie_link"),
                 output="screen",
+                **node_wire(context, "crazyflie_link"),
             ),
         ]
     nodes += [
@@ -107,6 +137,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
             namespace=namespace,
             parameters=node_parameters(context, "controller"),
             output="screen",
+            **node_wire(context, "controller"),
         ),
         Node(
             package=PACKAGE,
@@ -115,6 +146,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
             namespace=namespace,
             parameters=node_parameters(context, "monitor"),
             output="screen",
+            **node_wire(context, "monitor"),
         ),
     ]
     return nodes
@@ -146,6 +178,18 @@ def generate_launch_description() -> LaunchDescription:
             default_value="",
             description="sim seconds per wall second (backend:=sim; 0 = as fast as possible); "
             "'' = the sim params file's (else 1.0)",
+        ),
+        DeclareLaunchArgument(
+            "discovery_range",
+            default_value="",
+            description="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (OFF, LOCALHOST, SUBNET, SYSTEM_DEFAULT); "
+            "'' = LOCALHOST for backend:=sim, the environment's for backend:=mocap",
+        ),
+        DeclareLaunchArgument(
+            "enclaves",
+            default_value="",
+            description="SROS2 enclave prefix: each node runs in <enclaves>/<node> (e.g. /quadsafe -> "
+            "/quadsafe/controller); '' = no --enclave",
         ),
     ]
     for name in NODES:

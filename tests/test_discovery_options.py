@@ -39,7 +39,7 @@ RMW_OFF_1234 = (
 )
 PIN = (
     '<CycloneDDS><Domain><General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>'
-    "<DontRoute>true</DontRoute></General></Domain></CycloneDDS>,"
+    "</General></Domain></CycloneDDS>,"
 )
 
 

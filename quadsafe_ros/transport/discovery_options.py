@@ -32,8 +32,10 @@ OFF               false           none                none       ``<Tag>ros_disc
 rmw_cyclonedds does not pin the network interface for ``LOCALHOST``: its participant still
 advertises and sends from the machine's external address. :func:`cyclone_config` adds one
 fragment of our own after rmw's when the user gave no ``CYCLONEDDS_URI`` (whose network
-settings are then the user's): ``NetworkInterface 127.0.0.1`` and ``DontRoute`` for
-``LOCALHOST``, so the participant advertises and sends from loopback only. Cyclone 11.0.1
+settings are then the user's): ``NetworkInterface 127.0.0.1`` for ``LOCALHOST``, so the
+participant advertises and sends from loopback only. (Not ``DontRoute``: a loopback
+socket with SO_DONTROUTE cannot reach an rmw_cyclonedds participant on this host, which
+advertises the machine's external address.) Cyclone 11.0.1
 (the one the cyclonedds Python package ships) still binds its unicast *receive* sockets to
 0.0.0.0 in every configuration (``ddsi_udp_create_conn``: ``bind_to_any`` for receiving);
 it does not take part in discovery with a participant it cannot reach on its interfaces
@@ -73,7 +75,6 @@ _PEER_RE = re.compile(r"^(?:[A-Za-z0-9](?:[A-Za-z0-9.\-_]*)|\[[0-9A-Fa-f:.%A-Za-
 _LOOPBACK_FRAGMENT = (
     "<CycloneDDS><Domain><General>"
     '<Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>'
-    "<DontRoute>true</DontRoute>"
     "</General></Domain></CycloneDDS>,"
 )
 
@@ -187,7 +188,7 @@ def rmw_config_fragment(options: DiscoveryOptions, pid: int | None = None) -> st
 def cyclone_config(options: DiscoveryOptions, env: Mapping[str, str] | None = None, *, pid: int | None = None) -> str:
     """The whole Cyclone configuration of a participant: rmw's fragment, our loopback pin, CYCLONEDDS_URI.
 
-    The loopback pin (``NetworkInterface 127.0.0.1`` and ``DontRoute``) is added for
+    The loopback pin (``NetworkInterface 127.0.0.1``) is added for
     ``LOCALHOST`` only when CYCLONEDDS_URI is unset: a user's file owns the interfaces.
     """
     env = os.environ if env is None else env
