@@ -169,7 +169,9 @@ def test_another_host_cannot_reach_a_localhost_participant() -> None:
         assert hostile.wait_event("timeout", timeout=60)["where"] == "match"  # it never saw our reader
 
 
-def test_static_peers_reach_a_host_that_never_multicasts() -> None:
+@pytest.mark.parametrize("discovery_range", ["SUBNET", "LOCALHOST"])
+def test_static_peers_reach_a_host_that_never_multicasts(discovery_range: str) -> None:
+    """SUBNET + peers, or LOCALHOST + peers ("this host and those": the lab recipe)."""
     with dds_domain() as base, two_hosts() as (ns_a, _addr_a, ns_b, addr_b), peers() as started:
         # The mocap PC only answers (no multicast, no peers); it is up before the lab PC starts,
         # as Cyclone repeats a participant's announcement to its peers only every SPDPInterval.
@@ -180,7 +182,7 @@ def test_static_peers_reach_a_host_that_never_multicasts() -> None:
         )  # fmt: skip
         started.append(mocap)
         mocap.wait_event("ready", timeout=60)
-        env_a = localhost_env(base, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=addr_b)
+        env_a = localhost_env(base, ROS_AUTOMATIC_DISCOVERY_RANGE=discovery_range, ROS_STATIC_PEERS=addr_b)
         sub = Peer(env_a, "sub", "--count", "5", "--timeout", "60", name="lab PC", prefix=("ip", "netns", "exec", ns_a))
         started.append(sub)
         assert sub.wait_event("exit", timeout=90)["received"] == 5

@@ -122,6 +122,9 @@ def test_the_loopback_pin_and_the_users_cyclonedds_uri() -> None:
     assert cyclone_config(loc, {}, pid=1) == RMW_LOCALHOST + PIN
     # A user's file comes last (it wins) and owns the interfaces: no pin then, as rmw.
     assert cyclone_config(loc, {"CYCLONEDDS_URI": "file:///lab.xml"}, pid=1) == RMW_LOCALHOST + "file:///lab.xml"
+    # LOCALHOST with static peers is "this host and those": they must stay reachable.
+    lab = opts(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS="192.168.1.20")
+    assert "NetworkInterface" not in cyclone_config(lab, {}, pid=1)
     sub = opts(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     assert cyclone_config(sub, {}, pid=1) == RMW_SUBNET
     assert cyclone_config(opts(ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT"), {"CYCLONEDDS_URI": "x.xml"}) == "x.xml"

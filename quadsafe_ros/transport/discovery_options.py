@@ -31,15 +31,16 @@ OFF               false           none                none       ``<Tag>ros_disc
 
 rmw_cyclonedds does not pin the network interface for ``LOCALHOST``: its participant still
 advertises and sends from the machine's external address. :func:`cyclone_config` adds one
-fragment of our own after rmw's when the user gave no ``CYCLONEDDS_URI`` (whose network
-settings are then the user's): ``NetworkInterface 127.0.0.1`` for ``LOCALHOST``, so the
-participant advertises and sends from loopback only. (Not ``DontRoute``: a loopback
-socket with SO_DONTROUTE cannot reach an rmw_cyclonedds participant on this host, which
-advertises the machine's external address.) Cyclone 11.0.1
-(the one the cyclonedds Python package ships) still binds its unicast *receive* sockets to
-0.0.0.0 in every configuration (``ddsi_udp_create_conn``: ``bind_to_any`` for receiving);
-it does not take part in discovery with a participant it cannot reach on its interfaces
-(docs/lab_network.md: measured from another network namespace).
+fragment of our own after rmw's for ``LOCALHOST`` when the user gave no ``CYCLONEDDS_URI``
+(whose network settings are then the user's) and no static peers (which must stay
+reachable): ``NetworkInterface 127.0.0.1``, so the participant advertises and sends from
+loopback only. (Not ``DontRoute``: a loopback socket with SO_DONTROUTE cannot reach an
+rmw_cyclonedds participant on this host, which advertises the machine's external address.)
+Cyclone 11.0.1 (the one the cyclonedds Python package ships) still binds its unicast
+*receive* sockets to 0.0.0.0 in every configuration (``ddsi_udp_create_conn``:
+``bind_to_any`` for receiving); it does not take part in discovery with a participant it
+cannot reach on its interfaces (docs/lab_network.md: measured from another network
+namespace).
 
 A static peer is written into the XML as rmw does, so it must be a host name or address
 (optionally with a port): anything else is refused naming ``ROS_STATIC_PEERS``, rather than
@@ -188,13 +189,15 @@ def rmw_config_fragment(options: DiscoveryOptions, pid: int | None = None) -> st
 def cyclone_config(options: DiscoveryOptions, env: Mapping[str, str] | None = None, *, pid: int | None = None) -> str:
     """The whole Cyclone configuration of a participant: rmw's fragment, our loopback pin, CYCLONEDDS_URI.
 
-    The loopback pin (``NetworkInterface 127.0.0.1``) is added for
-    ``LOCALHOST`` only when CYCLONEDDS_URI is unset: a user's file owns the interfaces.
+    The loopback pin (``NetworkInterface 127.0.0.1``) is added for ``LOCALHOST`` only when
+    there are no static peers (LOCALHOST with ROS_STATIC_PEERS means "this host and those",
+    which a loopback-only participant could not reach) and CYCLONEDDS_URI is unset (a
+    user's file owns the interfaces).
     """
     env = os.environ if env is None else env
     config = rmw_config_fragment(options, pid)
     user = env.get("CYCLONEDDS_URI", "")
-    if options.range == "LOCALHOST" and not user:
+    if options.range == "LOCALHOST" and not options.static_peers and not user:
         config += _LOOPBACK_FRAGMENT
     return config + user
 
