@@ -24,6 +24,14 @@ with ``backend:=mocap`` (a real vehicle) go is always the operator's (``auto_go`
 whatever a params file says). ``real_time_factor`` goes to the controller too (its
 wall-clock pose watchdog is scaled by it).
 
+Trust on the wire (docs/lab_network.md): ``discovery_range`` sets
+ROS_AUTOMATIC_DISCOVERY_RANGE for every node; left out, ``backend:=sim`` runs them with
+LOCALHOST (the whole graph is on this machine; sourcing Jazzy sets SUBNET otherwise) and
+``backend:=mocap`` keeps the environment's. ``enclaves:=/quadsafe`` runs each node in the
+SROS2 enclave ``/quadsafe/<node>`` (``--ros-args --enclave``); security itself is switched
+on by ROS_SECURITY_KEYSTORE, ROS_SECURITY_ENABLE=true and ROS_SECURITY_STRATEGY=Enforce in
+the environment, as for any ROS 2 node.
+
 The nodes are made by an OpaqueFunction, where the launch arguments are known, so that
 an argument left out adds nothing after the params file (a launch_ros parameter
 dictionary cannot leave out a key by substitution).
@@ -66,6 +74,24 @@ def node_parameters(context: LaunchContext, name: str) -> list:
     return params
 
 
+DISCOVERY_RANGES = ("OFF", "LOCALHOST", "SUBNET", "SYSTEM_DEFAULT")
+
+
+def node_wire(context: LaunchContext, name: str) -> dict:
+    """Node keyword arguments for discovery range and SROS2 enclave (see the module docstring)."""
+    backend = LaunchConfiguration("backend").perform(context)
+    discovery = LaunchConfiguration("discovery_range").perform(context) or ("LOCALHOST" if backend == "sim" else "")
+    prefix = LaunchConfiguration("enclaves").perform(context).rstrip("/")
+    wire: dict = {}
+    if discovery:
+        if discovery not in DISCOVERY_RANGES:
+            raise ValueError(f"discovery_range: one of {', '.join(DISCOVERY_RANGES)}, got {discovery!r}")
+        wire["additional_env"] = {"ROS_AUTOMATIC_DISCOVERY_RANGE": discovery}
+    if prefix:
+        wire["ros_arguments"] = ["--enclave", f"{prefix}/{name}"]
+    return wire
+
+
 def _nodes(context: LaunchContext) -> list[Node]:
     backend = LaunchConfiguration("backend").perform(context)
     namespace = LaunchConfiguration("namespace")
@@ -77,6 +103,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
             namespace=namespace,
             parameters=node_parameters(context, "planner"),
             output="screen",
+            **node_wire(context, "planner"),
         ),
     ]
     if backend == "sim":
@@ -88,6 +115,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
                 namespace=namespace,
                 parameters=node_parameters(context, "sim"),
                 output="screen",
+                **node_wire(context, "sim"),
             )
         )
     else:
@@ -99,6 +127,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
                 namespace=namespace,
                 parameters=node_parameters(context, "mocap_bridge"),
                 output="screen",
+                **node_wire(context, "mocap_bridge"),
             ),
             Node(
                 package=PACKAGE,
@@ -107,6 +136,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
                 namespace=namespace,
                 parameters=node_parameters(context, "crazyflie_link"),
                 output="screen",
+                **node_wire(context, "crazyflie_link"),
             ),
         ]
     nodes += [
@@ -117,6 +147,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
             namespace=namespace,
             parameters=node_parameters(context, "controller"),
             output="screen",
+            **node_wire(context, "controller"),
         ),
         Node(
             package=PACKAGE,
@@ -125,6 +156,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
             namespace=namespace,
             parameters=node_parameters(context, "monitor"),
             output="screen",
+            **node_wire(context, "monitor"),
         ),
     ]
     if LaunchConfiguration("rviz").perform(context).lower() in ("true", "1"):
@@ -195,6 +227,18 @@ def generate_launch_description() -> LaunchDescription:
             default_value="false",
             choices=["true", "false"],
             description="start RViz2 with this package's config/quadsafe.rviz (the plan, the vehicle, the errors)",
+        ),
+        DeclareLaunchArgument(
+            "discovery_range",
+            default_value="",
+            description="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (OFF, LOCALHOST, SUBNET, SYSTEM_DEFAULT); "
+            "'' = LOCALHOST for backend:=sim, the environment's for backend:=mocap",
+        ),
+        DeclareLaunchArgument(
+            "enclaves",
+            default_value="",
+            description="SROS2 enclave prefix: each node runs in <enclaves>/<node> (e.g. /quadsafe -> "
+            "/quadsafe/controller); '' = no --enclave",
         ),
     ]
     for name in NODES:
