@@ -32,6 +32,8 @@ from typing import Any
 from quadsafe_ros.bounds.loop_envelopes import Env, Inadmissible, InputErrorBounds, lyapunov_norms
 from quadsafe_ros.bounds.loop_errors import loop_context
 from quadsafe_ros.bounds.loop_fixed_point import Fixed, LoopBounds, result, solve
+from quadsafe_ros.bounds.loop_linear import linear_kernels
+from quadsafe_ros.bounds.loop_linear_fixed import MU_FRACTIONS, LinearLoopBounds, linear_result, solve_linear
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
@@ -40,6 +42,7 @@ from quadsafe_ros.parameters import LoopParams
 
 __all__ = [
     "LoopBounds",
+    "LinearLoopBounds",
     "LoopNotAdmissible",
     "loop_bounds",
     "loop_bounds_from_errors",
@@ -48,8 +51,9 @@ __all__ = [
     "STRUCTURES",
 ]
 
-STRUCTURES = ("V", "V1")
-"""What L' bounds: sqrt(V) = sqrt(V1 + V2) as in the thesis (reduces to it exactly), or sqrt(V1) alone (L10')."""
+STRUCTURES = ("V", "V1", "linear")
+"""The comparison behind the bounds: sqrt(V) = sqrt(V1 + V2) as in the thesis (reduces to it exactly), sqrt(V1)
+alone (L10'), or the linear comparison of the error dynamics (L25-L33, section 10: the tightest)."""
 RATE_QUANTITIES = ("control_rate", "pose_rate", "firmware_rate")
 ADMISSIBLE_QUANTITIES = ("latency", "position_noise", "attitude_noise", "gyro_noise", *RATE_QUANTITIES)
 _UNITS = {
@@ -96,10 +100,32 @@ def _check_inputs(bounds: Any, loop: Any, motion: Any, structure: str) -> None:
 
 def _try(
     bounds: UniformBounds, loop: LoopParams, motion: MotionLimits, estimator: VelocityEstimatorParams, structure: str
-) -> LoopBounds:
+) -> LoopBounds | LinearLoopBounds:
     ctx = loop_context(bounds, loop, motion, estimator)
+    if structure == "linear":
+        return _try_linear(bounds, loop, motion, ctx)
     st, step, it = solve(bounds, ctx, structure)
     return result(bounds, loop, motion, st, step, it, structure)
+
+
+def _try_linear(bounds: UniformBounds, loop: LoopParams, motion: MotionLimits, ctx: Any) -> LinearLoopBounds:
+    """The linear comparison (L32) at each decay rate of MU_FRACTIONS: the least L_p' (each is proven)."""
+    decay = linear_kernels(bounds).decay_att
+    best: LinearLoopBounds | None = None
+    failure: Inadmissible | None = None
+    for fr in MU_FRACTIONS:
+        try:
+            st, step, it = solve_linear(bounds, ctx, fr * decay)
+        except Inadmissible as exc:
+            failure = failure or exc
+            continue
+        out = linear_result(bounds, loop, motion, fr * decay, st, step, it)
+        if best is None or out.L_p < best.L_p:
+            best = out
+    if best is None:
+        assert failure is not None
+        raise failure
+    return best
 
 
 def loop_bounds(
@@ -110,7 +136,7 @@ def loop_bounds(
     estimator: VelocityEstimatorParams | None = None,
     structure: str = "V",
     explain: bool = True,
-) -> LoopBounds:
+) -> LoopBounds | LinearLoopBounds:
     """The loop's bounds L_p', L_v', L_f', L'(t) for the gains of ``bounds`` (the fixed point L23).
 
     ``motion`` bounds the trajectory's derivatives (:class:`MotionLimits`: from the trajectory,
@@ -150,6 +176,8 @@ def loop_bounds_from_errors(
     lp = loop or LoopParams.ideal()
     mo = motion or MotionLimits.hover()
     _check_inputs(bounds, lp, mo, structure)
+    if structure == "linear":
+        raise ParameterError("structure", "the linear comparison derives its input errors (loop_bounds); use V or V1")
     norms = lyapunov_norms(bounds)
     if errors.envelopes is not None:
         e = errors.envelopes
@@ -175,7 +203,7 @@ def loop_bounds_from_errors(
     except Inadmissible as exc:
         raise LoopNotAdmissible(f"errors ({exc.quantity})", str(exc), reason=str(exc)) from None
     out = result(bounds, lp, mo, st, step, it, structure)
-    return replace(out, errors=errors)
+    return replace(out, errors=errors)  # type: ignore[no-any-return]
 
 
 def _admissible(
@@ -302,7 +330,8 @@ def _explain(
     for q in candidates:
         cur = float(getattr(loop, q))
         try:
-            lim = largest_admissible(bounds, loop, q, motion=motion, estimator=est, structure=structure, rtol=1e-3)
+            rtol = 2e-2 if structure == "linear" else 1e-3  # the linear comparison costs ~1 s an evaluation
+            lim = largest_admissible(bounds, loop, q, motion=motion, estimator=est, structure=structure, rtol=rtol)
         except ParameterError:
             continue
         if q in RATE_QUANTITIES:

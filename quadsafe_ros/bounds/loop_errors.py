@@ -91,6 +91,7 @@ class LoopContext:
     g_tau: float
     g_w: float
     p_RW: float
+    tau_fb_w: float = 0.0  # max_i |kw^2 / J_i - kR|: the e_w part of d/dt(-kR e_R - kw e_w) without V2 (L19b)
 
 
 def loop_context(
@@ -136,21 +137,24 @@ def loop_context(
         g_tau=norms.g_tau,
         g_w=norms.g_w,
         p_RW=norms.p_RW,
+        tau_fb_w=max(abs(bounds.gains.kw**2 / j - bounds.gains.kR) for j in norms.j_eigs),
     )
 
 
 class Tube(NamedTuple):
     """Bounds on the tracking errors along the flight, the input of the chain (L17).
 
-    ``Vb`` >= ||e_v||, ``Fb`` >= ||kp e_p + kv e_v|| (sups), ``sigma`` >= sqrt(V2) (L6), and from
+    ``Vb`` >= ||e_v||, ``Fb`` >= ||kp e_p + kv e_v|| (sups), ``sigma`` >= sqrt(V2) (L6), (None: the linear comparison, L25, bounds e_R, e_w directly) and from
     it ``ER`` >= ||e_R||, ``EW`` >= ||e_w|| (envelopes); ``ER_cap`` >= sup ||e_R|| (< 1) and
     ``C_dev`` >= ||C(R, R_d) - I|| (both from Psi <= Psi_hat); ``df``, ``dtau`` the input errors
-    assumed, ``nu`` the look-back rate and ``mu`` the decay rate of the envelopes (L3).
+    assumed, ``nu`` the look-back rate and ``mu`` the decay rate of the envelopes (L3). ``E1`` >= ||e_v_dot||
+    and ``F1`` >= ||d/dt (kp e_p + kv e_v)|| where the linear comparison bounds them directly (L26b);
+    otherwise (L19) bounds them from Vb, Fb.
     """
 
     Vb: float
     Fb: float
-    sigma: Env
+    sigma: Env | None
     ER: Env
     EW: Env
     ER_cap: float
@@ -159,6 +163,8 @@ class Tube(NamedTuple):
     dtau: Env
     nu: float
     mu: float
+    E1: Env | None = None
+    F1: Env | None = None
 
 
 def c_dev(psi_hat: float) -> float:
@@ -279,25 +285,37 @@ def _chain_pass(
         )
     kappa, h, tan2, sphi = _tilt(F_lo, F_hi)
     c3 = 1.0 / math.cos(0.5 * math.asin(t.ER_cap))
-    sig, ER, EW = val(t.sigma), val(t.ER), val(t.EW)
+    ER, EW = val(t.ER), val(t.EW)
+    # (L19b) joint norms over the level set of V2 where sigma >= sqrt(V2) is known; the linear
+    # comparison (L25-L31) bounds e_R and e_w separately, and then the separate bounds serve
+    if t.sigma is not None:
+        sig = val(t.sigma)
+        EREW, JW, TAU_FB = sig * sig * x.p_RW, x.g_w * sig, x.g_tau * sig
+    else:
+        EREW = ER * EW
+        JW = x.J_inv_norm * (kR * ER + kw * EW)
+        TAU_FB = kw * kR * x.J_inv_norm * ER + x.tau_fb_w * EW
     df_in, dtau_in = val(t.df), val(t.dtau)
     out: dict[str, float] = {}
     fo: dict[str, float] = {}
     to: dict[str, float] = {}
 
     # (L19) the derivative chain along the tube
-    E1 = (t.Fb + F_hi * ER + df_in) / m  # ||e_v_dot||
-    F1 = kp * t.Vb + kv * E1 + m * mo.jerk  # ||F_d_dot||
+    if t.E1 is not None and t.F1 is not None:  # (L26b) the linear comparison's own bounds
+        E1 = val(t.E1)  # ||e_v_dot||
+        F1 = val(t.F1) + m * mo.jerk  # ||F_d_dot|| = ||-d/dt (kp e_p + kv e_v) + m p_d^(3)||
+    else:
+        E1 = (t.Fb + F_hi * ER + df_in) / m  # ||e_v_dot||
+        F1 = kp * t.Vb + kv * E1 + m * mo.jerk  # ||F_d_dot||
     u1 = F1 / F_lo  # ||u_dot||
     Wd0 = u1 / kappa  # ||omega_d||  (L18a)
     W0 = EW + Wd0  # ||omega||
-    EREW = sig * sig * x.p_RW  # ||e_R|| ||e_w||  (L19b)
     fdot = F1 + F_hi * (EREW + ER * Wd0)  # |d/dt (F_d . b3)|
     E2 = (fdot + F_hi * W0) / m + mo.jerk  # ||e_v_ddot||
     F2 = kp * E1 + kv * E2 + m * mo.snap  # ||F_d_ddot||
     u2 = direction_jet(F_lo, F1, F2)[1]  # ||u_ddot||
     lam0, lam1, Wd1, _ = minimal_frame_rates(h, tan2, u1, u2)  # |w3|, |w3_dot|, ||omega_d_dot||  (L18b)
-    W1 = x.g_w * sig + x.J_inv_norm * dtau_in + W0 * Wd0 + Wd1  # ||omega_dot||  (L19b)
+    W1 = JW + x.J_inv_norm * dtau_in + W0 * Wd0 + Wd1  # ||omega_dot||  (L19b)
 
     # (L3b) the mismatch between the model's and the flown e_v_dot
     eps_w = df_in * kv / (m * F_lo * kappa)
@@ -306,7 +324,7 @@ def _chain_pass(
     delta2 = diff + eps_w * Wd0
     out["eps_w"], out["delta2"] = eps_w, delta2
     # d/dt (-kR e_R - kw e_w) along the tube (L19b): the joint norm of its feedback part
-    TFB = x.g_tau * sig + kR * t.C_dev * EW + kR * eps_w + kw * x.J_inv_norm * dtau_in + kw * delta2
+    TFB = TAU_FB + kR * t.C_dev * EW + kR * eps_w + kw * x.J_inv_norm * dtau_in + kw * delta2
 
     # (L20a) the velocity estimate; the true acceleration is bounded by accel + ||e_v_dot||
     kal = x.kalman
