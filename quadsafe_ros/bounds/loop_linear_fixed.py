@@ -126,7 +126,9 @@ def evaluate(ub: UniformBounds, ctx: LoopContext, K: LinearKernels, mu: float, s
         curves[f"forced_{name}"] = forced
         tails[name] = K.conv_tail(name, W_free_env, mu) + K.conv_tail(name, W_rest_env, mu)
         tails[f"free_{name}"] = K.free_tail[name]
-        total = sx * curves[f"free_{name}"] + forced
+        # the sup of the piecewise bound of LinearLoopBounds._bound (the larger grid neighbour, L33)
+        fr_ = curves[f"free_{name}"]
+        total = sx * np.maximum(fr_, np.append(fr_[1:], fr_[-1])) + np.maximum(forced, np.append(forced[1:], forced[-1]))
         k = int(np.argmax(total))
         sups[name] = max(float(total[k]), sx * tails[f"free_{name}"] + tails[name])
         if name == "p":
