@@ -74,10 +74,8 @@ def test_translation_kernels_bound_the_exact_linear_error_system(tuned) -> None:
         # initial state on the ellipse V1 = x (one axis per direction), input the worst for e_p at t_n
         d = rng.normal(size=2)
         z0 = math.sqrt(x) * Mis @ (d / np.linalg.norm(d))
-        if trial < 3:
-            force = _worst_input(signed, ub) / m  # per axis: the input that maximises e_p(t_n)
-        else:
-            force = rng.uniform(-1.0, 1.0, n) * ub / m
+        # the input that maximises e_p(t_n), or a random one within the bound
+        force = _worst_input(signed, ub) / m if trial < 3 else rng.uniform(-1.0, 1.0, n) * ub / m
         z = np.zeros((n, 2))
         z[0] = z0
         # exact hold of the force over each step, the convolution's trapezoid is then an approximation

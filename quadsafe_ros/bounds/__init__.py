@@ -43,6 +43,9 @@ loop_envelopes: the vocabulary (L2-L4)
 loop_errors: the input errors on force and torque from the loop (L17-L22)
     input_error_bounds, Tube    delta_f, delta_tau for a tube of tracking-error bounds (default: the thesis's)
 loop_closed_form, loop_fixed_point: the closed form L'(t) (L12-L13) and the fixed point (L23) behind loop_bounds
+loop_linear, loop_linear_fixed: the linear comparison (structure "linear", section 10, L25-L33)
+    LinearLoopBounds            its result: L_p', L_v', L_f', the time-varying L_p'(V1(0), t), e_R and e_w envelopes
+    LinearKernels, linear_kernels   free responses and |impulse responses| of the linear error systems on a grid
 loop_measurements: the loop's timing and estimators (L16, L20)
     MotionLimits                bounds on the trajectory's derivatives (from a trajectory or declared)
     CommandAges, command_ages   how old the measurement behind the applied command can be
@@ -93,6 +96,8 @@ from quadsafe_ros.bounds.loop_bounds import (
 )
 from quadsafe_ros.bounds.loop_envelopes import Env, ErrorEnvelopes, InputErrorBounds, LyapunovNorms, lyapunov_norms
 from quadsafe_ros.bounds.loop_errors import Tube, input_error_bounds
+from quadsafe_ros.bounds.loop_linear import LinearKernels, linear_kernels
+from quadsafe_ros.bounds.loop_linear_fixed import LinearLoopBounds
 from quadsafe_ros.bounds.loop_measurements import (
     CommandAges,
     KalmanErrorGains,
@@ -197,6 +202,10 @@ __all__ = [
     "largest_admissible",
     "ADMISSIBLE_QUANTITIES",
     "STRUCTURES",
+    # loop_linear, loop_linear_fixed
+    "LinearLoopBounds",
+    "LinearKernels",
+    "linear_kernels",
     # loop_envelopes
     "InputErrorBounds",
     "Env",

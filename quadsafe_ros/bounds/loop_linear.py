@@ -30,10 +30,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import fftconvolve, lfilter
 
 from quadsafe_ros.bounds.loop_envelopes import Env, Inadmissible, lyapunov_norms
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
@@ -141,7 +141,10 @@ class LinearKernels:
     decay_att: float
     decay_trans: float
     _att: dict[str, Array] = field(default_factory=dict, repr=False)
-    _cache: dict[object, object] = field(default_factory=dict, repr=False)
+    _cache: dict[object, tuple[Array, Array]] = field(default_factory=dict, repr=False)
+    _fft: dict[tuple[str, ...], tuple[int, np.ndarray[Any, np.dtype[np.complex128]]]] = field(
+        default_factory=dict, repr=False
+    )
 
     def env_conv(self, name: str, u: Env, mu: float) -> Array:
         """(|k| * u)(t) for the envelope u(s) = c + q e^{-mu s}: the trapezoid rule of :func:`conv`, in O(n).
@@ -155,7 +158,7 @@ class LinearKernels:
             k = self.kernel(name)
             dt = self.dt
             cum = dt * (np.cumsum(k) - 0.5 * (k + k[0]))
-            S = lfilter([1.0], [1.0, -math.exp(-mu * dt)], k)
+            S = _fft_conv(k, np.exp(-mu * self.t))  # sum_i k_i e^{-mu (t_k - t_i)}
             G = dt * (S - 0.5 * (k + k[0] * np.exp(-mu * self.t)))
             cum[0] = G[0] = 0.0
             cache[key] = (np.maximum(cum, 0.0), np.maximum(G, 0.0))
@@ -169,11 +172,10 @@ class LinearKernels:
     def conv_many(self, names: tuple[str, ...], u: Array) -> dict[str, Array]:
         """:func:`conv` of several kernels with one input, sharing the input's FFT."""
         n = u.shape[0]
-        key = ("fft", names)
-        if key not in self._cache:
-            nfft = 1 << int(math.ceil(math.log2(2 * n)))
-            self._cache[key] = (nfft, np.fft.rfft(np.stack([self.kernel(k) for k in names]), nfft, axis=1))
-        nfft, H = self._cache[key]
+        if names not in self._fft:
+            nfft = 1 << math.ceil(math.log2(2 * n))
+            self._fft[names] = (nfft, np.fft.rfft(np.stack([self.kernel(k) for k in names]), nfft, axis=1))
+        nfft, H = self._fft[names]
         U = np.fft.rfft(u, nfft)
         full = np.fft.irfft(H * U[None, :], nfft, axis=1)[:, :n]
         out = {}
@@ -232,7 +234,7 @@ def linear_kernels(ub: UniformBounds, dt: float = 1e-3) -> LinearKernels:
     T = _DECAYS / decay_trans
     n = int(min(_MAX_POINTS, math.ceil(T / dt) + 1))
     dt = max(dt, T / (n - 1))
-    t = np.arange(n) * dt
+    t = np.asarray(np.arange(n) * dt, dtype=float)
     # translation (L26): per axis, then over the 6-dimensional ellipse V1 = z1^T M'_1 z1
     Pt = _powers(expm(A2 * dt), n)
     rows_p = np.array([1.0, 0.0])
@@ -350,10 +352,16 @@ def linear_kernels(ub: UniformBounds, dt: float = 1e-3) -> LinearKernels:
     )  # fmt: skip
 
 
+def _fft_conv(a: Array, b: Array) -> Array:
+    """sum_{i <= k} a_i b_{k-i} for k < len(a), by numpy's FFT (scipy.signal would load scipy.optimize)."""
+    n = a.shape[0]
+    nfft = 1 << math.ceil(math.log2(2 * n))
+    return np.asarray(np.fft.irfft(np.fft.rfft(a, nfft) * np.fft.rfft(b, nfft), nfft)[:n], dtype=float)
+
+
 def conv(kernel: Array, u: Array, dt: float) -> Array:
     """(|kernel| * u)(t_k) = int_0^t_k kernel(t_k - s) u(s) ds by the trapezoid rule, raised by QUAD_MARGIN (L33)."""
-    n = u.shape[0]
-    full = fftconvolve(kernel, u)[:n]
+    full = _fft_conv(kernel, u)
     out = dt * (full - 0.5 * (kernel[0] * u + kernel * u[0]))
     out[0] = 0.0
     return np.asarray(np.maximum(out, 0.0) * (1.0 + QUAD_MARGIN), dtype=float)

@@ -128,7 +128,9 @@ def evaluate(ub: UniformBounds, ctx: LoopContext, K: LinearKernels, mu: float, s
         tails[f"free_{name}"] = K.free_tail[name]
         # the sup of the piecewise bound of LinearLoopBounds._bound (the larger grid neighbour, L33)
         fr_ = curves[f"free_{name}"]
-        total = sx * np.maximum(fr_, np.append(fr_[1:], fr_[-1])) + np.maximum(forced, np.append(forced[1:], forced[-1]))
+        total = sx * np.maximum(fr_, np.append(fr_[1:], fr_[-1])) + np.maximum(
+            forced, np.append(forced[1:], forced[-1])
+        )
         k = int(np.argmax(total))
         sups[name] = max(float(total[k]), sx * tails[f"free_{name}"] + tails[name])
         if name == "p":

@@ -113,7 +113,8 @@ def loop_bounds_for(bounds: UniformBounds, loop: LoopParams, trajectory: Any) ->
             raise
         return None
     motion = module.MotionLimits.of_trajectory(trajectory)  # the plan's own |p_d''| .. |p_d^(5)|
-    result: LoopBoundsLike = module.loop_bounds(bounds, loop, motion=motion)
+    # the linear comparison (docs/loop_bounds.md section 10): the tightest proven structure
+    result: LoopBoundsLike = module.loop_bounds(bounds, loop, motion=motion, structure="linear")
     return result
 
 
