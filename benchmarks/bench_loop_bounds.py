@@ -10,13 +10,16 @@ kw=0.001 gamma1=0.5468 gamma2=0.6124), it prints for each loop
 - the same offboard (thrust/torque from the ground) with gyro and with mocap-differenced rates,
 - a fast offboard loop (1 kHz, 1 ms, 20 um, 0.3 mrad, 3 mrad/s) that the bounds do admit,
 
-and both structures of the bound (V: sqrt(V1 + V2) as the thesis, reduces to it at zero errors;
-V1: sqrt(V1) alone, tighter): L_p (ideal) against L_p', delta_f and delta_tau with their largest
+and the three structures of the bound (V: sqrt(V1 + V2) as the thesis, reduces to it at zero errors;
+V1: sqrt(V1) alone, tighter; linear: the linear comparison of section 10, tuned gains only): L_p (ideal) against L_p', delta_f and delta_tau with their largest
 terms (the sup, and the persistent part in brackets), the largest admissible latency with the
 other quantities as declared, and for an inadmissible loop the condition that fails. The
 trajectory's motion limits come from the seed's planned trajectory (``--no-plan``: a hover). Then
 the cost of one ``loop_bounds`` call, and the issue's targets (L_p' <= 0.2589 m, moonshot
-<= 0.2125 m, on seed_5m at 100 Hz, 20 ms, 0.5 mm + 2 mrad).
+<= 0.2125 m, on seed_5m at 100 Hz, 20 ms, 0.5 mm + 2 mrad), the lab loop's frontier under the linear
+comparison (the largest admissible value of each noise and of the latency, the others zero), and the
+conservatism (bound / worst observed ||e_p||) against the thesis's certificate of the seed plan
+(``--runs``, default 200 runs of the ideal loop).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import os
 import platform
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -58,6 +62,7 @@ FAST = LoopParams(
     firmware_rate=1000.0,
 )
 LOOPS = {
+    "ideal (LoopParams.ideal(): 10 kHz, exact, offboard)": LoopParams.ideal(),
     "lab onboard (100 Hz, 20 ms, 0.5 mm, 2 mrad, gyro)": LoopParams(),
     "offboard, gyro rates": LoopParams(mode="offboard"),
     "offboard, mocap rates": LoopParams(mode="offboard", rate_source="mocap"),
@@ -96,13 +101,14 @@ def _row(name: str, ub: UniformBounds, loop: LoopParams, motion: MotionLimits, s
 
 
 def _largest(ub: UniformBounds, loop: LoopParams, motion: MotionLimits, structure: str) -> str:
-    v = largest_admissible(ub, loop, "latency", motion=motion, structure=structure)
+    rtol = 2e-2 if structure == "linear" else 1e-3
+    v = largest_admissible(ub, loop, "latency", motion=motion, structure=structure, rtol=rtol)
     if v == -math.inf:
         return "none (not even 0 s with the rest as declared)"
     return "inf" if v == math.inf else f"{v * 1e3:.3g} ms"
 
 
-def _seed_motion(scenario, bounds: UniformBounds) -> tuple[MotionLimits, str]:
+def _seed_motion(scenario, bounds: UniformBounds) -> tuple[MotionLimits, str, object]:
     from quadsafe_ros.planning.pipeline import plan_mission
     from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 
@@ -113,6 +119,36 @@ def _seed_motion(scenario, bounds: UniformBounds) -> tuple[MotionLimits, str]:
     return (
         mo,
         f"seed trajectory planned with the tuned gains ({traj.segment_count} segments, T = {traj.duration:.1f} s, {time.perf_counter() - t0:.1f} s)",
+        traj,
+    )
+
+
+def _frontier(ub: UniformBounds) -> None:
+    """The lab loop under the linear comparison: the largest admissible value of one quantity, the others zero."""
+    lab = LoopParams()
+    quantities = ("position_noise", "attitude_noise", "gyro_noise", "latency")
+    print("\nlab loop (100 Hz, onboard), linear comparison, hover: largest admissible value, the other three zero")
+    for q in quantities:
+        zeros: dict[str, Any] = {k: 0.0 for k in quantities if k != q}
+        loop = replace(lab, **zeros)
+        t0 = time.perf_counter()
+        v = largest_admissible(ub, loop, q, motion=MotionLimits.hover(), structure="linear", rtol=2e-2)
+        shown = "none" if v == -math.inf else ("inf" if v == math.inf else f"{v:.3g}")
+        print(f"  {q}: {shown} (declared {getattr(lab, q):.3g}; {time.perf_counter() - t0:.0f} s)")
+
+
+def _conservatism(ub: UniformBounds, traj: object, motion: MotionLimits, runs: int) -> None:
+    """Bound / worst observed ||e_p|| against the thesis's certificate of the seed plan (the ideal loop)."""
+    from quadsafe_ros.validation.monte_carlo import certify
+
+    t0 = time.perf_counter()
+    cert = certify(traj, ub, runs=runs, seed=0)  # type: ignore[arg-type]
+    worst = float(cert.worst_observed()["e_p"])
+    lin = loop_bounds(ub, LoopParams.ideal(), motion=motion, structure="linear")
+    print(
+        f"\nideal certificate of the seed plan ({runs} runs, {time.perf_counter() - t0:.0f} s): worst ||e_p|| = "
+        f"{worst:.4f} m; conservatism L_p / worst: thesis {ub.L_p / worst:.2f} (L_p = {ub.L_p:.4f} m), "
+        f"linear comparison {lin.L_p / worst:.2f} (L_p' = {lin.L_p:.4f} m, ideal loop, the plan's motion limits)"
     )
 
 
@@ -122,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--quick", action="store_true", help="no planning (hover), fewer timing calls")
     parser.add_argument("--no-plan", action="store_true", help="motion limits of a hover instead of the seed plan")
+    parser.add_argument("--runs", type=int, default=200, help="runs of the ideal certificate for the conservatism")
     args = parser.parse_args(argv)
     from quadsafe_ros.bounds.autotune import autotune
 
@@ -135,9 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         sc.vehicle, ControlGains(0.05, 0.03, 0.005, 0.001), 0.5468, 0.6124, sc.limits, sc.initial_set
     )
     motions = [("hover", MotionLimits.hover())]
+    seed_traj = None
     if not (args.quick or args.no_plan):
         try:
-            mo, where = _seed_motion(sc, tuned)
+            mo, where, seed_traj = _seed_motion(sc, tuned)
             motions.insert(0, ("seed plan", mo))
             print(f"seed plan: {where}")
         except Exception as exc:  # the benchmark still reports the hover
@@ -155,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             f"gamma2={ub.gamma2:.4f}: ideal L_p = {ub.L_p:.4f} m, L_v = {ub.L_v:.4f} m/s, beta = {ub.beta:.3g}"
         )
         for label, motion in motions:
-            for structure in ("V", "V1"):
+            for structure in ("V", "V1", "linear") if gname == "tuned" else ("V", "V1"):
                 print(f"  {label}, structure {structure}:")
                 for name, loop in LOOPS.items():
                     ok = _row(name, ub, loop, motion, structure)
@@ -190,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
         loop_bounds(tuned, replace(FAST, latency=0.005), motion=motion, structure="V1")
     print(f"loop_bounds, inadmissible loop, explained (bisections): {time.perf_counter() - t0:.2f} s")
 
+    _frontier(tuned)
+    if seed_traj is not None:
+        _conservatism(tuned, seed_traj, motions[0][1], args.runs)
     met = any(lab_ok.values())
     print(
         f"\ntargets: L_p' on seed_5m at 100 Hz, 20 ms, 0.5 mm + 2 mrad <= {SEED_L_P} m (moonshot <= {MOONSHOT_L_P} m): "
