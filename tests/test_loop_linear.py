@@ -238,3 +238,17 @@ def test_the_linear_comparison_refuses_given_errors(tuned) -> None:
 
     with pytest.raises(ParameterError, match="structure"):
         loop_bounds_from_errors(tuned, InputErrorBounds(0.0, 0.0, {}), structure="linear")
+
+
+def test_the_margin_rule_names_the_bound_it_uses(tuned) -> None:
+    from quadsafe_ros.bounds import margin_for_loop
+    from quadsafe_ros.bounds.loop_report import IDEAL, LOOP, NOT_COVERED
+
+    hover = MotionLimits.hover()
+    ideal = margin_for_loop(tuned, LoopParams.ideal(), hover)
+    assert ideal.which == IDEAL and ideal.margin == tuned.L_p and "ideal loop" in ideal.line()
+    lab = margin_for_loop(tuned, LoopParams(), hover)
+    assert lab.which == NOT_COVERED and lab.margin == tuned.L_p and lab.reason and "NOT covered" in lab.line()
+    fast = margin_for_loop(tuned, FAST, hover)
+    assert fast.which == LOOP and fast.loop_bounds is not None and fast.margin == fast.loop_bounds.L_p
+    assert "L_p'" in fast.line() and f"{tuned.L_p:.4f}" in fast.line()

@@ -46,6 +46,8 @@ loop_closed_form, loop_fixed_point: the closed form L'(t) (L12-L13) and the fixe
 loop_linear, loop_linear_fixed: the linear comparison (structure "linear", section 10, L25-L33)
     LinearLoopBounds            its result: L_p', L_v', L_f', the time-varying L_p'(V1(0), t), e_R and e_w envelopes
     LinearKernels, linear_kernels   free responses and |impulse responses| of the linear error systems on a grid
+loop_report: which bound covers the scenario's loop (the planner's margin rule)
+    LoopMargin, margin_for_loop the loop's L_p' where admissible, else the ideal L_p, and which it is
 loop_measurements: the loop's timing and estimators (L16, L20)
     MotionLimits                bounds on the trajectory's derivatives (from a trajectory or declared)
     CommandAges, command_ages   how old the measurement behind the applied command can be
@@ -107,6 +109,7 @@ from quadsafe_ros.bounds.loop_measurements import (
     kalman_error_gains,
     rate_filter_gains,
 )
+from quadsafe_ros.bounds.loop_report import LoopMargin, margin_for_loop
 from quadsafe_ros.bounds.lyapunov import V1, V2, ErrorsLike, V, V1_from_arrays, V2_from_arrays, ew_energy
 from quadsafe_ros.bounds.reference import bound_L, bound_t_m, c1_c2, v2_bar
 from quadsafe_ros.bounds.theorem_421 import Theorem421Bound, theorem_421_bound
@@ -206,6 +209,8 @@ __all__ = [
     "LinearLoopBounds",
     "LinearKernels",
     "linear_kernels",
+    "LoopMargin",
+    "margin_for_loop",
     # loop_envelopes
     "InputErrorBounds",
     "Env",

@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,6 +34,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-verify", action="store_true", help="skip the independent check of the written plan")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _plan_for_loop(scenario: Any, gains: Any, plan: Any, **options: Any) -> tuple[Any, str]:
+    """Inflate by the loop's proven L_p' where the scenario's loop is admissible (docs/loop_bounds.md section 10).
+
+    The margin is max(L_p', L_p): safe for the loop as flown and for the ideal loop. L_p' depends on
+    the plan's motion limits, so a plan whose L_p' exceeds its margin is re-planned with that margin
+    (at most three times; a plan still short keeps the ideal margin and says so). Where the loop is
+    not admissible, or is the ideal loop, the margin stays the ideal L_p; the line says which.
+    """
+    from quadsafe_ros.bounds.loop_measurements import MotionLimits
+    from quadsafe_ros.bounds.loop_report import LOOP, margin_for_loop
+    from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
+
+    bounds = bounds_for(scenario, gains)[0]
+    lm = margin_for_loop(bounds, scenario.loop, MotionLimits.of_trajectory(plan.trajectory))
+    first = plan
+    for _ in range(3):
+        if lm.which != LOOP or lm.margin <= plan.margin:
+            break
+        plan = plan_mission(scenario, gains, margin=lm.margin, **options)
+        lm = margin_for_loop(bounds, scenario.loop, MotionLimits.of_trajectory(plan.trajectory))
+    if lm.which == LOOP and lm.margin > plan.margin:
+        return first, lm.line() + f"; re-planning did not settle (L_p' = {lm.margin:.4f} m > {plan.margin:.4f} m)"
+    return plan, lm.line()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -58,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"tuning gains for {scenario.name} (no --gains given) ...", flush=True)
         progress = not args.no_progress and sys.stderr.isatty()
         plan = plan_mission(scenario, gains, time_search=not args.no_time_search, progress=progress)
+        plan, loop_line = _plan_for_loop(scenario, gains, plan, time_search=not args.no_time_search, progress=progress)
         path = Path(args.out)
         t = plan.timing
         bounds = plan.gains
@@ -67,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
                 f"tuning     {t.get('tune_s', 0.0):.3f} s: L_p = {bounds['L_p']:.4f} m, L_v = {bounds['L_v']:.4f} m/s, "
                 f"L_f = {bounds['L_f']:.4g} N"
             )
+        print(loop_line)
         print(f"margin     p_safe = {plan.margin:.4f} m")
         print(
             f"tube       {plan.n_boxes} boxes, {t['tube_s']:.3f} s ({plan.planner.get('vertices_explored')} RRT vertices)"

@@ -92,4 +92,10 @@ def run(args: argparse.Namespace) -> int:
         f"V2_bar={b.V2_bar:.4g}; delay margin {margin:.4g} s >= {result.margin_factor:g} x loop.latency "
         f"{loop.latency:g} s ({describe_loop(loop)}; minimised the {result.objective_bounds} bounds); wrote {path}"
     )
+    # the loop's proven bound beside the thesis's (docs/loop_bounds.md section 10), for a hover: the
+    # plan's own motion limits are checked by quadsafe plan
+    from quadsafe_ros.bounds.loop_measurements import MotionLimits
+    from quadsafe_ros.bounds.loop_report import margin_for_loop
+
+    print(margin_for_loop(b, loop, MotionLimits.hover()).line() + " (hover motion)")
     return 0
