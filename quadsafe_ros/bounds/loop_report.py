@@ -39,18 +39,22 @@ class LoopMargin:
 
     def line(self) -> str:
         """One console line: L_p' beside the thesis's L_p, and the bound the margin is."""
+        return "bounds     " + self.text()
+
+    def text(self) -> str:
+        """:meth:`line` without its column label."""
         ideal = f"ideal-loop L_p = {self.ideal_L_p:.4f} m (Theorem 4.3.1)"
         if self.which == IDEAL:
-            return f"bounds     {ideal}; the scenario declares the ideal loop: margin = L_p"
+            return f"{ideal}; the scenario declares the ideal loop: margin = L_p"
         if self.which == LOOP:
             lb = self.loop_bounds
             assert lb is not None
             return (
-                f"bounds     loop L_p' = {lb.L_p:.4f} m, L_v' = {lb.L_v:.4f} m/s, L_f' = {lb.L_f:.4g} N "
+                f"loop L_p' = {lb.L_p:.4f} m, L_v' = {lb.L_v:.4f} m/s, L_f' = {lb.L_f:.4g} N "
                 f"(linear comparison, docs/loop_bounds.md section 10) beside the {ideal}: margin = L_p'"
             )
         return (
-            f"bounds     {ideal}; the loop as flown is NOT covered by a proven bound ({self.reason}): "
+            f"{ideal}; the loop as flown is NOT covered by a proven bound ({self.reason}): "
             "margin = the ideal L_p, which holds for the ideal loop only"
         )
 

@@ -85,17 +85,18 @@ def run(args: argparse.Namespace) -> int:
         raise QuadsafeError(f"loop.latency: {loop.latency:g} s is above the tuned gains' delay margin {margin} s")
     path = save_gains(args.out, result)
     g, b = result.gains, result.bounds
-    print(
-        f"tuned {scenario.name} with {result.method} (seed {result.seed}) in {result.wall_time_s:.3f} s: "
-        f"kp={g.kp:.6g} kv={g.kv:.6g} kR={g.kR:.6g} kw={g.kw:.6g} gamma1={result.gamma1:.4f} "
-        f"gamma2={result.gamma2:.4f}; L_p={b.L_p:.4f} m L_v={b.L_v:.4f} m/s L_f={b.L_f:.4g} N "
-        f"V2_bar={b.V2_bar:.4g}; delay margin {margin:.4g} s >= {result.margin_factor:g} x loop.latency "
-        f"{loop.latency:g} s ({describe_loop(loop)}; minimised the {result.objective_bounds} bounds); wrote {path}"
-    )
     # the loop's proven bound beside the thesis's (docs/loop_bounds.md section 10), for a hover: the
     # plan's own motion limits are checked by quadsafe plan
     from quadsafe_ros.bounds.loop_measurements import MotionLimits
     from quadsafe_ros.bounds.loop_report import margin_for_loop
 
-    print(margin_for_loop(b, loop, MotionLimits.hover()).line() + " (hover motion)")
+    loop_text = margin_for_loop(b, loop, MotionLimits.hover()).text() + " (hover motion)"
+    print(
+        f"tuned {scenario.name} with {result.method} (seed {result.seed}) in {result.wall_time_s:.3f} s: "
+        f"kp={g.kp:.6g} kv={g.kv:.6g} kR={g.kR:.6g} kw={g.kw:.6g} gamma1={result.gamma1:.4f} "
+        f"gamma2={result.gamma2:.4f}; L_p={b.L_p:.4f} m L_v={b.L_v:.4f} m/s L_f={b.L_f:.4g} N "
+        f"V2_bar={b.V2_bar:.4g}; delay margin {margin:.4g} s >= {result.margin_factor:g} x loop.latency "
+        f"{loop.latency:g} s ({describe_loop(loop)}; minimised the {result.objective_bounds} bounds); wrote {path}; "
+        f"{loop_text}"
+    )
     return 0
