@@ -54,16 +54,20 @@ from __future__ import annotations
 import dataclasses
 import functools
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
 
-from quadsafe_ros.bounds.initial_set import ArmingGate, certified_initial
+from quadsafe_ros.bounds.initial_set import ArmingGate
 from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.control.flight_status import status_detail, trajectory_complete
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
+from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
+from quadsafe_ros.control.violation_claims import ClaimParams, ViolationClaims
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FullStateSetpoint,
     full_state_setpoint,
@@ -79,6 +83,13 @@ from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
+from quadsafe_ros.validation.received_plan import (
+    MAX_RECEIVED_SEGMENTS,
+    PlanLimits,
+    Refused,
+    accept_trajectory,
+    size_refusal,
+)
 
 __all__ = ["ControllerNode", "main"]
 
@@ -150,6 +161,36 @@ class ControllerNode:
             "| ||q|| - 1 | above this is an invalid pose",
             exclusive_minimum=0.0,
         )
+        future_tol = param(
+            "pose_future_tolerance_s",
+            0.03,
+            "a pose stamped later than the clock + this is implausible (dropped) [s]",
+            minimum=0.0,
+        )
+        jump_noise = param(
+            "pose_position_noise_m",
+            0.01,
+            "position noise allowed on top of the jump the dynamics can make between two poses [m]",
+            minimum=0.0,
+        )
+        max_implausible = param(
+            "max_implausible_poses",
+            10,
+            "this many implausible poses in a row while flying -> failsafe (fewer: dropped, counted)",
+            minimum=1,
+        )
+        max_segments = param(
+            "max_trajectory_segments",
+            MAX_RECEIVED_SEGMENTS,
+            "a received trajectory with more segments is refused before verification",
+            minimum=1,
+        )
+        claim_window = param(
+            "violation_window_s", 0.1, "a monitor VIOLATION is corroborated by own errors this close [s]", minimum=0.0
+        )
+        claim_persist = param(
+            "violation_persist_s", 0.3, "uncorroborated VIOLATIONs act when uninterrupted this long [s]", minimum=0.0
+        )
         est = VelocityEstimatorParams(
             position_noise=param(
                 "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
@@ -164,6 +205,20 @@ class ControllerNode:
 
         self.scenario = load_scenario(scenario_name)
         self.vehicle = self.scenario.vehicle
+        self.plan_limits = PlanLimits.for_scenario(self.scenario, max_segments)
+        self.pose_gate = MeasurementGate(
+            PlausibilityParams.for_vehicle(
+                self.vehicle,
+                self.scenario.limits.v_max,
+                future_tolerance_s=future_tol,
+                position_noise=jump_noise,
+                quaternion_tol=self.quat_tol,
+                max_consecutive=max_implausible,
+            )
+        )
+        self.claims = ViolationClaims(ClaimParams(window_s=claim_window, persist_s=claim_persist))
+        self._trajectory_note = ""
+        self._drop_log_times: list[float] = []
         loop = self.scenario.loop
         self.mode: str = param(
             "mode",
@@ -215,7 +270,9 @@ class ControllerNode:
             "poses": 0,
             "invalid_poses": 0,
             "out_of_order": 0,
+            "implausible_poses": 0,
             "rejected_trajectories": 0,
+            "ignored_violations": 0,
             "commands": 0,
             "setpoints": 0,
         }
@@ -246,58 +303,95 @@ class ControllerNode:
     # ------------------------------------------------------------------ inputs
 
     def on_trajectory(self, msg: Any) -> None:
-        try:
-            cmd = messages.trajectory_from_msg(
-                msg, self.vehicle, self.scenario.limits.a_max, self.scenario.initial_set, expected_frame=self.frame_id
-            )
-        except ParameterError as exc:
-            self.counts["rejected_trajectories"] += 1
-            self.node.logger.error(f"rejected trajectory: {exc}")
-            return
+        """Fly a received trajectory only if validation.received_plan accepts it (verified, before the flight)."""
         mode = self.supervisor.mode
-        if mode not in (FlightMode.WAITING, FlightMode.ARMED):
-            self.node.logger.warning(
-                f"ignoring a new trajectory while {mode.name}: it is only accepted before tracking"
-            )
+        verdict = size_refusal(int(msg.num_segments), int(msg.points_per_segment), self.plan_limits)
+        if verdict is None:
+            try:
+                cmd = messages.trajectory_from_msg(
+                    msg,
+                    self.vehicle,
+                    self.scenario.limits.a_max,
+                    self.scenario.initial_set,
+                    expected_frame=self.frame_id,
+                )
+            except ParameterError as exc:
+                verdict = Refused(str(exc))
+            else:
+                t0 = time.perf_counter()
+                verdict = accept_trajectory(self.scenario, cmd.trajectory, cmd.bounds, mode, self.plan_limits)
+                verify_ms = (time.perf_counter() - t0) * 1e3
+        if isinstance(verdict, Refused):
+            self.counts["rejected_trajectories"] += 1
+            self._trajectory_note = f"refused a trajectory: {verdict.reason}"[:300]
+            self.node.logger.error(f"rejected trajectory: {verdict.reason}")
+            if mode != FlightMode.WAITING:
+                self._publish_status(self.node.now(), None)
             return
+        self._trajectory_note = ""
         self.trajectory = cmd
         p0 = cmd.trajectory.flat_output(0.0).p[0]
         self._hover = FlatOutput.constant(p0, cmd.trajectory.psi)
         self.supervisor.on_trajectory(self.node.now())
         b = cmd.bounds
         self.node.logger.info(
-            f"trajectory accepted: {cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
+            f"trajectory accepted: verified against scenario {self.scenario.name} "
+            f"({len(verdict.report.claims)} claims, {verify_ms:.1f} ms), "
+            f"{cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
             f"{np.round(p0, 3).tolist()}; gains kp={b.gains.kp:.4g} kv={b.gains.kv:.4g} kR={b.gains.kR:.4g} "
             f"kw={b.gains.kw:.4g}, L_p = {b.L_p:.4f} m; gate implies (4.62): {self.gate.implies_certified(b)}"
         )
 
     def on_pose(self, msg: Any) -> None:
+        now = self.node.now()
         try:
             meas = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self._invalid_pose(str(exc))
+            self._implausible(now, self.pose_gate.reject("malformed", str(exc), flying=self._flying()))
             return
-        if self._out_of_order(meas.t):
+        verdict = self.pose_gate.assess(now, meas.t, meas.p, meas.R, flying=self._flying())
+        if isinstance(verdict, Implausible):
+            self._implausible(now, verdict)
             return
+        if verdict.reanchored:
+            self.estimator = VelocityEstimator(self.estimator.config)
+        self.counts["poses"] += 1
         e = self.estimator.update(meas.t, meas.p, meas.R)
         self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
 
     def on_odom(self, msg: Any) -> None:
+        now = self.node.now()
         try:
             t, state = messages.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self._invalid_pose(str(exc))
+            self._implausible(now, self.pose_gate.reject("malformed", str(exc), flying=self._flying()))
             return
-        if self._out_of_order(t):
+        verdict = self.pose_gate.assess(now, t, state.p[0], state.R[0], state.v[0], flying=self._flying())
+        if isinstance(verdict, Implausible):
+            self._implausible(now, verdict)
             return
+        self.counts["poses"] += 1
         self._control(t, state, valid=True)
 
     def on_tracking_status(self, msg: Any) -> None:
-        if int(msg.state) != FlightMode.VIOLATION:
-            return
+        """The monitor's verdict: a VIOLATION acts only when control.violation_claims accepts it."""
         now = self.node.now()
+        stamp = messages.stamp_seconds(msg.header.stamp)
+        if int(msg.state) != FlightMode.VIOLATION:
+            self.claims.on_status(stamp)
+            return
+        verdict = self.claims.on_claim(now, stamp)
+        if not verdict.accepted:
+            self.counts["ignored_violations"] += 1
+            if self._log_due():
+                self.node.logger.warning(
+                    f"ignored a VIOLATION on tracking_status ({verdict.why}; "
+                    f"{self.counts['ignored_violations']} ignored so far): {msg.detail}"
+                )
+            return
         self.supervisor.on_violation(now, f"monitor: {msg.detail}")
         if self.supervisor.mode == FlightMode.FAILSAFE:
+            self.node.logger.error(f"monitor VIOLATION accepted: {verdict.why}")
             self._report_mode()
             self._publish_failsafe(now)
 
@@ -315,31 +409,41 @@ class ControllerNode:
 
     # ------------------------------------------------------------------ control
 
-    def _out_of_order(self, t: float) -> bool:
-        if self._last_pose_t is not None and t <= self._last_pose_t:
-            self.counts["out_of_order"] += 1
-            self.node.logger.warning(
-                f"ignored a pose stamped {t:.6f} s, not after the previous {self._last_pose_t:.6f} s"
-            )
+    def _flying(self) -> bool:
+        return self.supervisor.mode in (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION)
+
+    def _log_due(self) -> bool:
+        """At most 5 lines a second about dropped inputs (a flood must not flood the log)."""
+        now = time.monotonic()
+        self._drop_log_times = [x for x in self._drop_log_times if now - x < 1.0]
+        if len(self._drop_log_times) < 5:
+            self._drop_log_times.append(now)
             return True
-        self._last_pose_t = t
-        self.counts["poses"] += 1
         return False
 
-    def _invalid_pose(self, reason: str) -> None:
-        self.counts["invalid_poses"] += 1
-        now = self.node.now()
-        if self.supervisor.mode in (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION):
-            self.supervisor.trigger_failsafe(now, f"invalid pose: {reason}")
+    def _implausible(self, now: float, verdict: Implausible) -> None:
+        """A pose the plausibility model dropped: counted; a persistent fault while flying is a failsafe."""
+        key = {"malformed": "invalid_poses", "out_of_order": "out_of_order"}.get(verdict.reason, "implausible_poses")
+        self.counts[key] += 1
+        text = f"{verdict.reason}: {verdict.detail}"
+        if verdict.failsafe:
+            self.supervisor.trigger_failsafe(
+                now, f"persistent implausible poses ({verdict.consecutive} in a row), the last {text}"
+            )
             self._report_mode()
             self._publish_failsafe(now)
-        else:
-            self.node.logger.error(f"rejected pose: {reason}")
+        elif self._log_due():
+            total = self.pose_gate.implausible
+            if verdict.reason == "malformed":
+                self.node.logger.error(f"rejected pose: {verdict.detail} ({total} dropped so far)")
+            else:
+                self.node.logger.warning(f"dropped an implausible pose ({text}; {total} dropped so far)")
 
     def _control(self, t: float, state: QuadState, *, valid: bool) -> None:
         sup = self.supervisor
         self._last_state = state
-        sup.on_pose(t)
+        known = self.pose_gate.known_at()
+        sup.on_pose(t if known is None else known)
         mode = sup.tick(t)
         traj = self.trajectory
         if mode == FlightMode.FAILSAFE:
@@ -354,6 +458,14 @@ class ControllerNode:
         desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
         try:
             out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
+            if valid:  # the controller's own errors: what a monitor VIOLATION is weighed against
+                self.claims.record(
+                    t,
+                    float(np.linalg.norm(out.errors.e_p[0])),
+                    float(np.linalg.norm(out.errors.e_v[0])),
+                    traj.bounds.L_p,
+                    traj.bounds.L_v,
+                )
             if mode == FlightMode.ARMED and self.hover_failsafe and valid:
                 sup.on_hover(
                     t,
@@ -367,13 +479,7 @@ class ControllerNode:
                     self._publish_failsafe(t)
                     return
             if mode == FlightMode.ARMED:
-                gate_ok = bool(
-                    valid
-                    and t >= traj.start_time
-                    and self.gate.check(out.errors, traj.bounds)[0]
-                    and certified_initial(out.errors, traj.bounds)[0]
-                )
-                sup.on_gate(t, gate_ok)
+                sup.on_gate(t, self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time))
                 if sup.mode == FlightMode.TRACKING:
                     out = geometric_controller(
                         state, traj.trajectory.flat_output(0.0), traj.gains, traj.bounds.vehicle, self.attitude
@@ -508,13 +614,20 @@ class ControllerNode:
     def _publish_status(self, t: float, out: ControlOutput | None) -> None:
         sup = self.supervisor
         tt = sup.trajectory_time(t)
-        detail = sup.reason
         traj = self.trajectory
-        if traj is not None and tt is not None and tt >= traj.duration:
-            detail = f"trajectory complete (T = {traj.duration:.3f} s): holding the final point"
-            if not self._complete_logged:
-                self._complete_logged = True
-                self.node.logger.info(detail)
+        duration = None if traj is None else traj.duration
+        dropped = self.pose_gate.implausible
+        notes = (
+            self._trajectory_note,
+            f"dropped {dropped} implausible poses" if dropped else "",
+            f"ignored {self.counts['ignored_violations']} unconfirmed VIOLATIONs"
+            if self.counts["ignored_violations"]
+            else "",
+        )
+        detail = status_detail(sup.reason, tt, duration, notes)
+        if duration is not None and trajectory_complete(tt, duration) and not self._complete_logged:
+            self._complete_logged = True
+            self.node.logger.info(status_detail(sup.reason, tt, duration))
         values: dict[str, float] = {}
         if out is not None and traj is not None:
             e, b = out.errors, traj.bounds

@@ -36,7 +36,9 @@ from typing import Any
 import numpy as np
 
 from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.control.flight_status import status_detail
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, geometric_controller
+from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator
 from quadsafe_ros.errors import ParameterError, QuadsafeError
@@ -45,6 +47,13 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
+from quadsafe_ros.validation.received_plan import (
+    MAX_RECEIVED_SEGMENTS,
+    PlanLimits,
+    Refused,
+    accept_trajectory,
+    size_refusal,
+)
 from quadsafe_ros.values import finite_number
 
 __all__ = ["MonitorNode", "main"]
@@ -83,7 +92,27 @@ class MonitorNode:
             "| ||q|| - 1 | above this is invalid",
             exclusive_minimum=0.0,
         )
+        future_tol = param(
+            "pose_future_tolerance_s", 0.03, "a sample stamped later than the clock + this is dropped [s]", minimum=0.0
+        )
+        max_segments = param(
+            "max_trajectory_segments",
+            MAX_RECEIVED_SEGMENTS,
+            "a received trajectory with more segments is refused before verification",
+            minimum=1,
+        )
         self.scenario = load_scenario(scenario_name)
+        self.plan_limits = PlanLimits.for_scenario(self.scenario, max_segments)
+        self.gate = MeasurementGate(
+            PlausibilityParams.for_vehicle(
+                self.scenario.vehicle,
+                self.scenario.limits.v_max,
+                future_tolerance_s=future_tol,
+                quaternion_tol=self.quat_tol,
+            )
+        )
+        self._note = ""
+        self._last_drop_log = -float("inf")
         self.estimator = VelocityEstimator()
         self.trajectory: messages.TrajectoryCommand | None = None
         self._hover: FlatOutput | None = None
@@ -112,20 +141,27 @@ class MonitorNode:
     # ------------------------------------------------------------------ inputs
 
     def on_trajectory(self, msg: Any) -> None:
-        try:
-            cmd = messages.trajectory_from_msg(
-                msg,
-                self.scenario.vehicle,
-                self.scenario.limits.a_max,
-                self.scenario.initial_set,
-                expected_frame=self.frame_id,
-            )
-        except ParameterError as exc:
-            self.node.logger.error(f"rejected trajectory: {exc}")
+        """Check against a received trajectory only if validation.received_plan accepts it."""
+        mode = self.controller_mode if self.tracking_start is None else FlightMode.TRACKING  # the flight's state
+        verdict = size_refusal(int(msg.num_segments), int(msg.points_per_segment), self.plan_limits)
+        if verdict is None:
+            try:
+                cmd = messages.trajectory_from_msg(
+                    msg,
+                    self.scenario.vehicle,
+                    self.scenario.limits.a_max,
+                    self.scenario.initial_set,
+                    expected_frame=self.frame_id,
+                )
+            except ParameterError as exc:
+                verdict = Refused(str(exc))
+            else:
+                verdict = accept_trajectory(self.scenario, cmd.trajectory, cmd.bounds, mode, self.plan_limits)
+        if isinstance(verdict, Refused):
+            self._note = f"refused a trajectory: {verdict.reason}"[:300]
+            self.node.logger.error(f"rejected trajectory: {verdict.reason}")
             return
-        if self.tracking_start is not None:
-            self.node.logger.warning("ignoring a new trajectory while tracking one")
-            return
+        self._note = ""
         self.trajectory = cmd
         self.check = BoundCheck(
             cmd.bounds,
@@ -135,7 +171,8 @@ class MonitorNode:
         )
         self._hover = FlatOutput.constant(cmd.trajectory.flat_output(0.0).p[0], cmd.trajectory.psi)
         self.node.logger.info(
-            f"trajectory: T = {cmd.duration:.2f} s, L_p = {cmd.bounds.L_p:.4f} m, L_v = {cmd.bounds.L_v:.4f} m/s"
+            f"trajectory (verified against scenario {self.scenario.name}): T = {cmd.duration:.2f} s, "
+            f"L_p = {cmd.bounds.L_p:.4f} m, L_v = {cmd.bounds.L_v:.4f} m/s"
         )
 
     def on_controller_status(self, msg: Any) -> None:
@@ -151,23 +188,47 @@ class MonitorNode:
             self._find_x0y0(controller_values=(float(msg.v1), float(msg.v2)) if tt < 1e-9 else None)
 
     def on_odom(self, msg: Any) -> None:
+        now = self.node.now()
         try:
             t, state = messages.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self.node.logger.error(f"rejected odom: {exc}")
+            self._dropped(self.gate.reject("malformed", str(exc), flying=False), "odom")
+            return
+        verdict = self.gate.assess(now, t, state.p[0], state.R[0], state.v[0], flying=False)
+        if isinstance(verdict, Implausible):
+            self._dropped(verdict, "odom")
             return
         self._sample(t, state)
 
     def on_pose(self, msg: Any) -> None:
+        now = self.node.now()
         try:
             m = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self.node.logger.error(f"rejected pose: {exc}")
+            self._dropped(self.gate.reject("malformed", str(exc), flying=False), "pose")
             return
-        if self._last_t is not None and m.t <= self._last_t:
+        verdict = self.gate.assess(now, m.t, m.p, m.R, flying=False)
+        if isinstance(verdict, Implausible):
+            self._dropped(verdict, "pose")
             return
+        if verdict.reanchored:
+            self.estimator = VelocityEstimator(self.estimator.config)
         e = self.estimator.update(m.t, m.p, m.R)
         self._sample(m.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]))
+
+    def _dropped(self, verdict: Implausible, topic: str) -> None:
+        """An implausible sample: dropped (no verdict on it) and counted, logged at most once a second.
+
+        The monitor never fails safe on its input: the controller judges its own (a persistent
+        fault there is its failsafe); a stream the monitor cannot judge simply yields no verdicts.
+        """
+        now = time.monotonic()
+        if verdict.reason == "malformed" or now - self._last_drop_log >= 1.0:
+            self._last_drop_log = now
+            what = (
+                verdict.detail if verdict.reason == "malformed" else f"implausible ({verdict.reason}): {verdict.detail}"
+            )
+            self.node.logger.error(f"rejected {topic}: {what} ({self.gate.implausible} dropped so far)")
 
     # ------------------------------------------------------------------ checking
 
@@ -214,6 +275,15 @@ class MonitorNode:
         values["bound"] = check.position_bound(tt, self.initial.value) if tt is not None else b.L_p
         mode = self.controller_mode
         detail = self.controller_detail
+        if tt is None and mode == FlightMode.ARMED:
+            # The hover at p_d(0) before tracking: e_p against L_p about p_d(0), e_v against L_v.
+            hover = check.check_hover(e.e_p[0], e.e_v[0])
+            if hover.broken:
+                mode = FlightMode.VIOLATION
+                detail = f"violation #{check.violations} while ARMED: " + "; ".join(hover.broken)
+                self._log_violation(detail)
+            elif self._in_violation:
+                self._in_violation = False
         if tt is not None and mode in _TRACKING:
             verdict = check.check(tt, e.e_p[0], e.e_v[0], self.initial.value)
             if verdict.time_varying_exceeded is not None:
@@ -221,11 +291,7 @@ class MonitorNode:
             if verdict.broken:
                 mode = FlightMode.VIOLATION
                 detail = f"violation #{check.violations} at t = {tt:.3f} s: " + "; ".join(verdict.broken)
-                now = time.monotonic()
-                if not self._in_violation or now - self._last_violation_log >= 1.0:
-                    self.node.logger.error(f"BOUND VIOLATION {detail}")
-                    self._last_violation_log = now
-                self._in_violation = True
+                self._log_violation(detail)
             else:
                 if self._in_violation:
                     self.node.logger.warning(
@@ -238,6 +304,13 @@ class MonitorNode:
                         f"trajectory complete (T = {traj.duration:.3f} s); max ||e_p|| / L_p = {check.max_ratio:.3f}"
                     )
         self._publish(t, mode, detail, tt, values)
+
+    def _log_violation(self, detail: str) -> None:
+        now = time.monotonic()
+        if not self._in_violation or now - self._last_violation_log >= 1.0:
+            self.node.logger.error(f"BOUND VIOLATION {detail}")
+            self._last_violation_log = now
+        self._in_violation = True
 
     def _note_time_varying(self, tt: float, text: str) -> None:
         """An exceedance of the continuous-time L(t) alone: reported, not a VIOLATION.
@@ -273,12 +346,13 @@ class MonitorNode:
     def _publish(
         self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None
     ) -> None:
+        notes = [self._note, f"dropped {self.gate.implausible} implausible samples" if self.gate.implausible else ""]
         msg = messages.tracking_status_msg(
             self.node,
             t,
             frame_id=self.frame_id,
             state=int(mode),
-            detail=detail,
+            detail=status_detail(detail, None, None, notes),
             trajectory_time=-1.0 if tt is None else tt,
             **(values or {}),
         )

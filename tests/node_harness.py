@@ -6,7 +6,10 @@
 - ``Tap``: wraps a node's real publisher; every message still goes out over DDS, and the
   ones actually sent (not refused as non-finite) are kept for the test to inspect.
 - ``line_trajectory`` / ``trajectory_msg``: a short straight-line piecewise Bezier with the
-  seed's gains and the lab scenario's bounds, the input every node test starts from.
+  seed's gains and the bounds of the test scenario ``SCENARIO_FILE`` (tests/data/lab_line.yaml:
+  the lab's vehicle and loop, a target next to the start, so that these lines are verified plans,
+  as the controller and the monitor require), the input every node test starts from. Every node
+  of SCENARIO_NODES made by ``make_node`` is started with ``scenario:=SCENARIO_FILE``.
 - ``spin(nodes, until, timeout)``: run the nodes' callbacks until a condition holds.
 """
 
@@ -17,6 +20,7 @@ import gc
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,7 +35,9 @@ from quadsafe_ros.transport.guards import finite_check
 
 SEED_GAINS = ControlGains(kp=0.05, kv=0.03, kR=0.005, kw=0.001)  # thesis 5.1.2
 SEED_GAMMAS = (0.5468, 0.6124)
-LAB = load_scenario("lab")
+SCENARIO_FILE = str(Path(__file__).resolve().parent / "data" / "lab_line.yaml")
+LAB = load_scenario(SCENARIO_FILE)
+SCENARIO_NODES = ("controller", "monitor", "sim", "crazyflie_link")  # the nodes that declare ``scenario``
 ENV_KEYS = ("CYCLONEDDS_URI", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT")
 # The vehicle namespace of the tests: unique per test process, so that even a foreign graph on
 # the same domain id (a process that did not claim it) cannot cross-talk on our topics.
@@ -79,7 +85,9 @@ def in_process_domain() -> Iterator[dict[str, str]]:
 
 
 def make_node(name: str, *ros_args: str, namespace: str = NS) -> Any:
-    return create_node(name, argv=["test", "--ros-args", "-r", f"__ns:={namespace}", *ros_args], backend="dds")
+    scenario = ["-p", f"scenario:={SCENARIO_FILE}"] if name in SCENARIO_NODES else []
+    args = ["test", "--ros-args", "-r", f"__ns:={namespace}", *scenario, *ros_args]
+    return create_node(name, argv=args, backend="dds")
 
 
 class Tap:

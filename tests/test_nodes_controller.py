@@ -100,7 +100,7 @@ def thrust(m: Any) -> float:
 def arm(c: ControllerNode, taps: dict[str, Any]) -> float:
     """Trajectory, then hover poses at its start until tracking; returns the next stamp."""
     c.on_trajectory(trajectory_msg(c.node))
-    t = c.node.now() - 2.0  # stamps in the recent past: the watchdog sees them age
+    t = c.node.now() - 5.0  # stamps in the past (later feeds stay behind the clock): the watchdog sees them age
     for _ in range(100):
         t = feed(c, t, 1)
         if c.supervisor.mode == FlightMode.TRACKING:
@@ -110,7 +110,7 @@ def arm(c: ControllerNode, taps: dict[str, Any]) -> float:
 
 def test_no_command_without_a_trajectory(ctl: tuple[ControllerNode, dict[str, Any]]) -> None:
     c, taps = ctl
-    feed(c, c.node.now(), 20)
+    feed(c, c.node.now() - 1.0, 20)
     assert taps["pub_tt"].sent == [] and taps["pub_pwm"].sent == []
     assert set(states(taps)) == {FlightMode.WAITING}
 
@@ -118,7 +118,8 @@ def test_no_command_without_a_trajectory(ctl: tuple[ControllerNode, dict[str, An
 def test_arming_gate_holds_tracking_until_certified_for_arm_hold(domain: dict[str, str], log: LogCapture) -> None:
     # The poses jump 10 cm back to the start below, a velocity spike the hover check would take
     # for a diverging hover (Psi of R_d): here the gate alone is under test.
-    c, taps = controller("-p", "hover_failsafe:=false")
+    # (and pose_position_noise_m: a 10 cm jump in 10 ms is more than the plausibility model allows)
+    c, taps = controller("-p", "hover_failsafe:=false", "-p", "pose_position_noise_m:=0.05")
     c.on_trajectory(trajectory_msg(c.node))
     t0 = c.node.now() - 5.0
     # 10 cm off the start: V1 = kp |e_p|^2 / 2 = 2.5e-4 > V1_bar = 1e-4, so (4.62) fails: hover, never track.
@@ -154,7 +155,7 @@ def test_stale_pose_goes_to_the_failsafe_descent_then_motors_off(
     ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture
 ) -> None:
     c, taps = ctl
-    t_last = arm(c, taps) - 0.01  # poses stamped up to about 1.4 s ago: stale now
+    t_last = arm(c, taps) - 0.01  # poses stamped up to about 4.4 s ago: stale now
     c.on_watchdog()
     assert c.supervisor.mode == FlightMode.FAILSAFE and "stale pose" in c.supervisor.reason
     assert any("FAILSAFE: stale pose" in ln for ln in log.lines("ERROR"))
@@ -167,21 +168,28 @@ def test_stale_pose_goes_to_the_failsafe_descent_then_motors_off(
     # failsafe_descent_s = 0.3 s later (watchdog on the node clock): motors off, still latched.
     spin([c.node], lambda: list(taps["pub_pwm"].sent[-1].pwm) == [0, 0, 0, 0], timeout=2.0)
     assert list(taps["pub_pwm"].sent[-1].pwm) == [0, 0, 0, 0]
-    feed(c, c.node.now(), 5)  # fresh poses do not un-latch the failsafe
+    feed(c, c.node.now() - 0.05, 5)  # fresh poses do not un-latch the failsafe
     assert c.supervisor.mode == FlightMode.FAILSAFE and t_last < c.node.now()
 
 
-def test_invalid_pose_while_armed_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture) -> None:
+def test_one_invalid_pose_while_armed_is_dropped_a_persistent_one_is_a_failsafe(
+    ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture
+) -> None:
     c, taps = ctl
     c.on_trajectory(trajectory_msg(c.node))
-    t = feed(c, c.node.now(), 10)
+    t = feed(c, c.node.now() - 1.0, 10)
     assert c.supervisor.mode == FlightMode.ARMED
-    c.on_pose(pose(c, t, q=(0.0, 0.0, 0.0, 1.2)))
+    c.on_pose(pose(c, t, q=(0.0, 0.0, 0.0, 1.2)))  # one bad sample: dropped and counted
+    assert c.supervisor.mode == FlightMode.ARMED and c.counts["invalid_poses"] == 1
+    assert any("rejected pose: pose.pose.orientation" in ln and "norm 1.2" in ln for ln in log.lines("ERROR"))
+    t = feed(c, t + 0.01, 3)
+    assert c.supervisor.mode == FlightMode.ARMED and "dropped 1 implausible poses" in taps["pub_status"].sent[-1].detail
+    for k in range(10):  # max_implausible_poses in a row: persistent, a failsafe
+        c.on_pose(pose(c, t + k * 0.01, q=(0.0, 0.0, 0.0, 1.2)))
     assert c.supervisor.mode == FlightMode.FAILSAFE
-    assert "invalid pose: pose.pose.orientation" in c.supervisor.reason
-    assert "norm 1.2" in taps["pub_status"].sent[-1].detail
+    assert "persistent implausible poses (10 in a row)" in c.supervisor.reason and "norm 1.2" in c.supervisor.reason
     assert thrust(taps["pub_pwm"].sent[-1]) == pytest.approx(0.8 * M_G, rel=0.01)
-    assert any("FAILSAFE: invalid pose" in ln for ln in log.lines("ERROR"))
+    assert any("FAILSAFE: persistent implausible poses" in ln for ln in log.lines("ERROR"))
 
 
 def test_wrong_frame_or_non_unit_pose_while_waiting_is_rejected_and_logged(
@@ -199,25 +207,46 @@ def test_wrong_frame_or_non_unit_pose_while_waiting_is_rejected_and_logged(
 
 
 def test_controller_singularity_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]]) -> None:
-    c, taps = ctl
+    c, taps = controller("-p", "hover_failsafe:=false")
     c.on_trajectory(trajectory_msg(c.node))
-    t = feed(c, c.node.now(), 10)
-    # 10 m above p_d(0): F_d = m g e3 - kp e_p - kv e_v points straight down, where (2.28) is singular.
-    c.on_pose(pose(c, t, START + [0.0, 0.0, 10.0]))
+    t = feed(c, c.node.now() - 5.0, 10)
+    # Far above p_d(0) (climbing at 3 m/s, as fast as the plausibility model allows and more):
+    # F_d = m g e3 - kp e_p - kv e_v points straight down, where (2.28) is singular.
+    for k in range(1, 400):
+        c.on_pose(pose(c, t + k * 0.01, START + [0.0, 0.0, 0.03 * k]))
+        if c.supervisor.mode == FlightMode.FAILSAFE:
+            break
     assert c.supervisor.mode == FlightMode.FAILSAFE
     assert "controller singularity" in c.supervisor.reason and "straight down" in c.supervisor.reason
     assert taps["pub_status"].sent[-1].state == FlightMode.FAILSAFE
     assert thrust(taps["pub_pwm"].sent[-1]) == pytest.approx(0.8 * M_G, rel=0.01)
+    assert_commands_safe(taps)
+    c.node.shutdown()
+
+
+def drift(c: ControllerNode, t: float, offset: Any, n: int) -> float:
+    """n poses on the trajectory (trajectory time from the supervisor) moving linearly to p_d + offset."""
+    for k in range(1, n + 1):
+        tt = c.supervisor.trajectory_time(t)
+        assert tt is not None and c.trajectory is not None
+        p_d = c.trajectory.trajectory.flat_output(tt).p[0]
+        c.on_pose(pose(c, t, p_d + np.asarray(offset) * k / n))
+        t += 0.01
+    return t
 
 
 def test_monitor_violation_is_a_failsafe(ctl: tuple[ControllerNode, dict[str, Any]], log: LogCapture) -> None:
     c, taps = ctl
-    arm(c, taps)
-    ok = messages.tracking_status_msg(c.node, c.node.now(), frame_id="world", state=FlightMode.TRACKING, detail="")
+    t = arm(c, taps)
+    ok = messages.tracking_status_msg(c.node, t, frame_id="world", state=FlightMode.TRACKING, detail="")
     c.on_tracking_status(ok)
     assert c.supervisor.mode == FlightMode.TRACKING
+    # The vehicle really leaves the tube: the controller's own ||e_p|| reaches L_p, so the claim is corroborated.
+    L_p = c.trajectory.bounds.L_p if c.trajectory is not None else 0.0
+    t = drift(c, t, (0.0, 1.05 * L_p, 0.0), 60)
+    assert c.supervisor.mode == FlightMode.TRACKING  # the controller itself does not judge the bound
     bad = messages.tracking_status_msg(
-        c.node, c.node.now(), frame_id="world", state=FlightMode.VIOLATION, detail="||e_p|| = 0.4 m > L_p = 0.33 m"
+        c.node, t - 0.01, frame_id="world", state=FlightMode.VIOLATION, detail="||e_p|| = 0.4 m > L_p = 0.33 m"
     )
     c.on_tracking_status(bad)
     assert c.supervisor.mode == FlightMode.FAILSAFE
@@ -231,9 +260,14 @@ def test_violation_without_failsafe_keeps_tracking_reported(domain: dict[str, st
     c, taps = controller("-p", "failsafe_on_violation:=false")
     try:
         t = arm(c, taps)
-        c.on_tracking_status(
-            messages.tracking_status_msg(c.node, t, frame_id="world", state=FlightMode.VIOLATION, detail="x")
-        )
+        # A monitor that keeps reporting the violation (persistent: violation_persist_s = 0.3 s of claims).
+        now = c.node.now()
+        for k in range(6):
+            c.on_tracking_status(
+                messages.tracking_status_msg(
+                    c.node, now - 0.5 + 0.1 * k, frame_id="world", state=FlightMode.VIOLATION, detail="x"
+                )
+            )
         t = feed(c, t, 3)
         assert c.supervisor.mode == FlightMode.VIOLATION and states(taps)[-1] == FlightMode.VIOLATION
         assert taps["pub_status"].sent[-1].trajectory_time > 0.0  # still flying the trajectory

@@ -310,6 +310,17 @@ class ArmingGate:
         """True where the gate holds (vectorised; NaN never passes)."""
         return self.margins(errors, bounds).ok
 
+    def holds(self, errors: ErrorsLike, bounds: UniformBounds, *, valid: bool, t: float, start_time: float) -> bool:
+        """The controller's arming test while ARMED (thesis 5.2 and (4.62)) at the state stamped ``t``.
+
+        True when the state estimate is ``valid`` (the velocity estimator has converged), the
+        trajectory's ``start_time`` has come, and both this gate and the certified initial set
+        (4.62) hold at the first sample of ``errors``.
+        """
+        return bool(
+            valid and t >= start_time and self.check(errors, bounds)[0] and certified_initial(errors, bounds)[0]
+        )
+
     def implies_certified(self, bounds: UniformBounds) -> bool:
         """True when every state passing this gate also meets (4.62) for ``bounds``."""
         cert = ArmingGate.from_bounds(bounds)

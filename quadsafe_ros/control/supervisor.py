@@ -93,6 +93,7 @@ class Supervisor:
             self._hover_reached = False
 
     def on_pose(self, now: float) -> None:
+        """A plausible pose, known at ``now`` on the node's clock (MeasurementGate.known_at: never later)."""
         self._last_pose = now
 
     def on_gate(self, now: float, certified: bool) -> None:
@@ -160,10 +161,15 @@ class Supervisor:
         """Advance time-driven transitions (pose staleness, arming); returns the mode."""
         if self.mode == FlightMode.FAILSAFE:
             return self.mode
-        pose_fresh = self._last_pose is not None and now - self._last_pose <= self.config.pose_timeout_s
+        # A negative age (the last pose later than the clock: a clock that went back) is not fresh.
+        age = math.inf if self._last_pose is None else now - self._last_pose
+        pose_fresh = 0.0 <= age <= self.config.pose_timeout_s
         if self.mode in (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION) and not pose_fresh:
-            age = math.inf if self._last_pose is None else now - self._last_pose
-            self.trigger_failsafe(now, f"stale pose: none for {age:.3f} s (timeout {self.config.pose_timeout_s} s)")
+            if age < 0.0:
+                why = f"stale pose: the last one is {-age:.3f} s ahead of the clock"
+            else:
+                why = f"stale pose: none for {age:.3f} s (timeout {self.config.pose_timeout_s} s)"
+            self.trigger_failsafe(now, why)
         elif self.mode == FlightMode.WAITING and self._have_trajectory and pose_fresh:
             self.mode = FlightMode.ARMED
             self._armed_since = now

@@ -34,13 +34,14 @@ from typing import Any
 
 import numpy as np
 
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.files.plan_file import Plan
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.values import Array
 
-__all__ = ["Claim", "VerificationReport", "verify_plan"]
+__all__ = ["RECEIVED_EPS", "Claim", "VerificationReport", "verify_curve", "verify_plan"]
 
 POSITION_TOL = 1e-9
 """Metres of rounding allowed on containment claims."""
@@ -49,6 +50,8 @@ BOUND_RTOL = 1e-9
 JUNCTION_RTOL = 1e-6
 """Jumps at the junctions, relative to the scale of that derivative over the whole curve."""
 SAMPLES_PER_SEGMENT = 200
+RECEIVED_EPS = 1e-9
+"""N: eps of Corollary 3 for a received curve (the message does not carry the planner's; any eps > 0 will do)."""
 
 
 @dataclass(frozen=True)
@@ -123,14 +126,9 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     """
     rep = VerificationReport()
     sc = plan.load_scenario() if scenario is None else scenario
-    vehicle = sc.vehicle
-    m, g = vehicle.mass, vehicle.gravity
-    margin = plan.margin
-
-    # -- bound inputs ----------------------------------------------------------------
     bounds = None
     try:
-        gf = plan.gains_file(vehicle)
+        gf = plan.gains_file(sc.vehicle)
         bounds = gf.bounds
         rep.add(
             "gains: bounds recomputed",
@@ -141,6 +139,78 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         )
     except QuadsafeError as exc:
         rep.add("gains: bounds recomputed", False, f"the recorded gains do not reproduce their bounds: {exc}")
+    lo, hi = plan.tube_bounds()
+    _check_all(
+        rep,
+        sc,
+        bounds,
+        plan.margin,
+        lo,
+        hi,
+        plan.tube_centers,
+        plan.control_points,
+        plan.durations,
+        final_rest_order=plan.final_rest_order,
+        eps=plan.well_defined_eps,
+    )
+    return rep
+
+
+def verify_curve(
+    control_points: Array,
+    durations: Array,
+    scenario: Scenario,
+    bounds: UniformBounds,
+    *,
+    final_rest_order: int = 1,
+    eps: float = RECEIVED_EPS,
+) -> VerificationReport:
+    """Re-check a curve that comes without its tube (a received trajectory) against ``scenario``.
+
+    The claims are those of :func:`verify_plan` with the margin p_safe = L_p of ``bounds``
+    (the least that (3.1)-(3.4) allow) and, for the tube (3.7), the boxes the curve itself
+    implies: box i is the bounding box of segment i's control points (the curve lies in it by
+    the convex hull property), the last one the point p(T). A planner's trajectory passes:
+    its control points lie in its own tube's boxes, which contain these. ``bounds`` must be the
+    ones recomputed for this scenario's vehicle, a_max and initial set (trajectory_from_msg);
+    ``final_rest_order`` (1: v(T) = 0) and ``eps`` of Corollary 3 are what a message does not carry.
+    """
+    C = np.asarray(control_points, dtype=float)
+    D = np.asarray(durations, dtype=float)
+    rep = VerificationReport()
+    rep.add(
+        "gains: bounds recomputed",
+        True,
+        f"from the received gains for this scenario: L_p={bounds.L_p:.6g} m, L_v={bounds.L_v:.6g} m/s, "
+        f"L_f={bounds.L_f:.6g} N",
+    )
+    end = C[-1, -1]
+    lo = np.concatenate([C.min(axis=1), end[None]])
+    hi = np.concatenate([C.max(axis=1), end[None]])
+    waypoints = np.concatenate([C[:, 0], end[None]])
+    _check_all(
+        rep, scenario, bounds, float(bounds.L_p), lo, hi, waypoints, C, D, final_rest_order=final_rest_order, eps=eps
+    )
+    return rep
+
+
+def _check_all(
+    rep: VerificationReport,
+    sc: Scenario,
+    bounds: UniformBounds | None,
+    margin: float,
+    lo: Array,
+    hi: Array,
+    P: Array,
+    C: Array,
+    D: Array,
+    *,
+    final_rest_order: int,
+    eps: float,
+) -> None:
+    """Every claim after the gains: bound inputs, sets (3.1)-(3.4), tube (3.7), trajectory (thesis 3.2)."""
+    vehicle = sc.vehicle
+    m, g = vehicle.mass, vehicle.gravity
     if bounds is not None:
         same_a = np.allclose(bounds.a_max, sc.limits.a_max, rtol=1e-12, atol=0.0)
         rep.add(
@@ -168,8 +238,6 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     rep.add("shrunk domain (3.1) non-empty", dom is not None, f"domain shrunk by {margin:.6g} m")
     rep.add("shrunk target (3.4) non-empty", tgt is not None, f"target shrunk by {margin:.6g} m")
     inflated = [o.inflate(margin) for o in sc.obstacles]
-    lo, hi = plan.tube_bounds()
-    P = plan.tube_centers
     nb = P.shape[0]
 
     # -- tube (3.7) -------------------------------------------------------------------------
@@ -188,8 +256,10 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     hits = []
     for i in range(nb):
         for k, ob in enumerate(inflated):
-            overlap = np.minimum(hi[i], ob.hi) - np.maximum(lo[i], ob.lo)
-            if np.all(overlap > POSITION_TOL):
+            # The box meets the obstacle's interior: in every axis it reaches past the near face
+            # (a flat box, e.g. a received straight segment's, counts as much as a solid one).
+            if np.all(hi[i] > ob.lo + POSITION_TOL) and np.all(lo[i] < ob.hi - POSITION_TOL):
+                overlap = np.minimum(hi[i], ob.hi) - np.maximum(lo[i], ob.lo)
                 hits.append(f"box {i} x obstacles[{k}] (overlap {_fmt(overlap)} m)")
     rep.add(
         "tube: boxes avoid the inflated obstacles (3.2)",
@@ -201,8 +271,6 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         rep.add("tube: last box inside the shrunk target", ok, f"last box [{_fmt(lo[-1])}, {_fmt(hi[-1])}]")
 
     # -- trajectory -------------------------------------------------------------------------
-    C = plan.control_points
-    D = plan.durations
     S = C.shape[0]
     rep.add("trajectory: one segment per box", nb == S + 1 or (nb == 1 and S == 1), f"{S} segments, {nb} boxes")
     seg_box = [min(i, nb - 1) for i in range(S)]  # segment i (0-based) lies in box i
@@ -257,7 +325,7 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         f"p(T) = {_fmt(pT)}, last box {'contains' if in_last else 'does NOT contain'} it, "
         f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it",
     )
-    order = plan.final_rest_order
+    order = final_rest_order
     final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, order + 1)]
     names = ["|v(T)|", "|a(T)|", "|j(T)|"]
     label = {1: "v(T) = 0", 2: "v(T) = a(T) = 0", 3: "v(T) = a(T) = j(T) = 0"}[order]
@@ -292,7 +360,6 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         vb = sc.limits.v_max_arr - bounds.L_v
         a_max = sc.limits.a_max_arr
         g3 = np.array([0.0, 0.0, g])
-        eps = plan.well_defined_eps
         rep.add("trajectory: eps of Corollary 3 > 0", eps > 0, f"eps = {eps:.3g} N")
         vel_cp = np.concatenate([_hodograph(C[i], D[i], 1) for i in range(S)])
         acc_cp = np.concatenate([_hodograph(C[i], D[i], 2) for i in range(S)])
@@ -318,4 +385,3 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
                 worst >= need - BOUND_RTOL * m * g,
                 f"min m p_dd_3 = {worst:.6g} N, L_f - m g + eps = {need:.6g} N",
             )
-    return rep

@@ -71,6 +71,7 @@ class BoundCheck:
     violations: int = 0
     time_varying_exceedances: int = 0
     max_ratio: float = 0.0  # max over the checked samples of ||e_p|| / L_p
+    hover_reached: bool = False  # check_hover: the hover has been within its bounds
 
     def __post_init__(self) -> None:
         self.tolerance = finite_number("violation_tolerance", self.tolerance, nonneg=True)
@@ -107,6 +108,31 @@ class BoundCheck:
         if broken:
             self.violations += 1
         return SampleVerdict(ep, ev, bound, tuple(broken), exceeded)
+
+    def check_hover(self, e_p: ArrayLike, e_v: ArrayLike) -> SampleVerdict:
+        """Judge one sample of the hover at p_d(0) before tracking (ARMED): ||e_p|| <= L_p, ||e_v|| <= L_v.
+
+        No theorem covers the hover (Theorem 4.3.1 starts at the arming instant), but the safe
+        tube's first box is only L_p wide about p_d(0): once the hover has been within both bounds
+        (on hardware the approach from the floor comes first), leaving them is a VIOLATION, as
+        the controller's own Supervisor.on_hover judges it. Until then nothing is broken.
+        """
+        b = self.bounds
+        ep = float(np.linalg.norm(np.asarray(e_p, dtype=float)))
+        ev = float(np.linalg.norm(np.asarray(e_v, dtype=float)))
+        slack = 1.0 + self.tolerance
+        broken: list[str] = []
+        if ep > b.L_p * slack:
+            broken.append(f"hover: ||e_p|| = {ep:.4f} m > L_p = {b.L_p:.4f} m about p_d(0) (4.58)")
+        if ev > b.L_v * slack:
+            broken.append(f"hover: ||e_v|| = {ev:.4f} m/s > L_v = {b.L_v:.4f} m/s (4.59)")
+        if not broken:
+            self.hover_reached = True
+        elif not self.hover_reached:
+            broken = []
+        if broken:
+            self.violations += 1
+        return SampleVerdict(ep, ev, b.L_p, tuple(broken), None)
 
 
 @dataclass
