@@ -1,8 +1,9 @@
 """Closed loop over DDS: sim_node, controller_node and monitor_node as separate processes, in lockstep.
 
 The test process plays the planner (a latched BezierTrajectory with the lab scenario's
-bounds) and watches the graph. Every node runs with its defaults, i.e. the lab scenario's
-loop, the hardware's: the controller streams full-state setpoints (cmd_full_state) and the
+bounds) and watches the graph. Every node runs with its defaults on the harness's test scenario
+(tests/data/lab_line.yaml: the lab's vehicle and loop, a target the test's line ends in, so that
+the controller and the monitor verify and accept it), i.e. the lab scenario's loop, the hardware's: the controller streams full-state setpoints (cmd_full_state) and the
 sim flies them with the firmware's Lee at 500 Hz on a gyro and poses 20 ms late with
 0.5 mm / 2 mrad noise. The guarantee checked is the thesis's: once armed from a certified
 initial state, the vehicle tracks the trajectory with ||e_p|| <= L_p at every pose (checked
@@ -20,7 +21,17 @@ from typing import Any
 import numpy as np
 import pytest
 from dds_helpers import REPO_ROOT
-from node_harness import NS, all_finite, in_process_domain, lab_bounds, line_trajectory, make_node, spin, trajectory_msg
+from node_harness import (
+    NS,
+    SCENARIO_FILE,
+    all_finite,
+    in_process_domain,
+    lab_bounds,
+    line_trajectory,
+    make_node,
+    spin,
+    trajectory_msg,
+)
 
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.transport import messages, qos
@@ -32,7 +43,7 @@ CURVE = line_trajectory(p0=(-0.5, -0.5, 1.0), p1=(-0.2, -0.6, 1.1), duration=3.0
 
 def start(env: dict[str, str], name: str, *params: str) -> subprocess.Popen[str]:
     args = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={NS}"]
-    for p in params:
+    for p in (f"scenario:={SCENARIO_FILE}", *params):
         args += ["-p", p]
     return subprocess.Popen(args, env=env, cwd=REPO_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 

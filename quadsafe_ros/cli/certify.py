@@ -4,7 +4,8 @@
                      [--ideal] [--method lie_rk4|rk45] [--workers K] [--plot DIR]
 
 Samples N certified initial states (4.62) around the plan's start and simulates them
-along the plan's trajectory.
+along the plan's trajectory. The scenario is the file the plan names, as for ``quadsafe verify``
+(its embedded copy must equal it), or ``--scenario FILE``.
 
 By default the runs fly **the loop as flown**: the ``loop:`` section of the scenario the plan
 embeds (:class:`~quadsafe_ros.parameters.LoopParams`; zero-order hold at the control rate,
@@ -48,6 +49,11 @@ LOOP_BOUNDS_MODULE = "quadsafe_ros.bounds.loop_bounds"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("plan", help="PLAN.json from `quadsafe plan`")
     parser.add_argument("--gains", default=None, help="GAINS.json (default: the gains embedded in the plan)")
+    parser.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario YAML (default: the file the plan names; its embedded copy must equal it, as for verify)",
+    )
     parser.add_argument("--runs", type=int, default=20, help="closed-loop runs (default 20, as thesis 5.1.4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the initial-state sampler (default 0)")
     parser.add_argument("--out", "-o", required=True, help="CERT.json to write")
@@ -133,10 +139,13 @@ def _run(args: argparse.Namespace, outputs: RunOutputs, staged: Path, staged_plo
     from quadsafe_ros.files.atomic import write_json_atomic
     from quadsafe_ros.files.gains_file import load_gains
     from quadsafe_ros.files.plan_file import load_plan
+    from quadsafe_ros.files.plan_scenario import plan_scenario
     from quadsafe_ros.validation.monte_carlo import certify
 
     plan = load_plan(args.plan)
-    scenario = plan.load_scenario()
+    scenario, notes = plan_scenario(plan, args.scenario, args.plan)
+    for note in notes:
+        print(f"quadsafe certify: note: {note}", file=sys.stderr)
     vehicle = scenario.vehicle
     planned = plan.gains_file(vehicle)
     gains_file = planned if args.gains is None else load_gains(args.gains, vehicle)

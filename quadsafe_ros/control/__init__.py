@@ -11,10 +11,18 @@ Estimation from motion capture (:mod:`~quadsafe_ros.control.velocity_estimator`)
     VelocityEstimator, VelocityEstimatorParams, PoseSample, VelocityEstimate
 Judging mocap poses (:mod:`~quadsafe_ros.control.pose_filter`)
     PoseFilter, PoseFilterParams, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
+Plausibility of received poses (:mod:`~quadsafe_ros.control.measurement_plausibility`)
+    MeasurementGate, PlausibilityParams, Plausible, Implausible, IMPLAUSIBLE_REASONS
+                                stamps, frames, unit quaternions, jumps the dynamics cannot make
+Weighing the monitor's VIOLATION claims (:mod:`~quadsafe_ros.control.violation_claims`)
+    ViolationClaims, ClaimParams, ClaimVerdict   corroborated by own errors, or persistent
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
     Supervisor, SupervisorParams, FlightMode     the arming gate of thesis 5.2 and the failsafes
+The controller's status line (:mod:`~quadsafe_ros.control.flight_status`)
+    status_detail, trajectory_complete
 """
 
+from quadsafe_ros.control.flight_status import status_detail, trajectory_complete
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.geometric_controller import (
     ATTITUDE_MODES,
@@ -24,6 +32,13 @@ from quadsafe_ros.control.geometric_controller import (
     ControlOutput,
     desired_attitude,
     geometric_controller,
+)
+from quadsafe_ros.control.measurement_plausibility import (
+    IMPLAUSIBLE_REASONS,
+    Implausible,
+    MeasurementGate,
+    PlausibilityParams,
+    Plausible,
 )
 from quadsafe_ros.control.pose_filter import (
     REJECT_REASONS,
@@ -42,8 +57,19 @@ from quadsafe_ros.control.velocity_estimator import (
     VelocityEstimator,
     VelocityEstimatorParams,
 )
+from quadsafe_ros.control.violation_claims import ClaimParams, ClaimVerdict, ViolationClaims
 
 __all__ = [
+    "IMPLAUSIBLE_REASONS",
+    "Implausible",
+    "MeasurementGate",
+    "Plausible",
+    "PlausibilityParams",
+    "ClaimParams",
+    "ClaimVerdict",
+    "ViolationClaims",
+    "status_detail",
+    "trajectory_complete",
     "REJECT_REASONS",
     "UP_AXES",
     "AcceptedPose",

@@ -6,7 +6,10 @@ Scenario (:mod:`~quadsafe_ros.files.scenario`)
 GAINS.json (:mod:`~quadsafe_ros.files.gains_file`)
     load_gains, save_gains, gains_document, gains_from_document, GainsFile
 PLAN.json (:mod:`~quadsafe_ros.files.plan_file`)
-    load_plan, save_plan, Plan, PlanError
+    load_plan, save_plan, Plan, PlanError, scenario_digest
+The scenario a plan is checked against (:mod:`~quadsafe_ros.files.plan_scenario`)
+    plan_scenario               the file the plan names (its embedded copy must equal it) or --scenario
+    scenario_differences        the dotted keys where two scenario mappings differ
 Writing (:mod:`~quadsafe_ros.files.atomic`)
     write_json_atomic           the one atomic JSON writer (temporary file, then rename)
 Reading with bounded resources (:mod:`~quadsafe_ros.files.bounded`)
@@ -23,7 +26,8 @@ from quadsafe_ros.files.atomic import write_json_atomic
 from quadsafe_ros.files.bounded import BoundedLoader, compose_yaml, load_json, load_yaml, read_text
 from quadsafe_ros.files.gains_file import GainsFile, gains_document, gains_from_document, load_gains, save_gains
 from quadsafe_ros.files.outputs import OutputPathError, RunOutputs, check_output_file, check_output_folder
-from quadsafe_ros.files.plan_file import Plan, PlanError, load_plan, save_plan
+from quadsafe_ros.files.plan_file import Plan, PlanError, load_plan, save_plan, scenario_digest
+from quadsafe_ros.files.plan_scenario import plan_scenario, scenario_differences
 from quadsafe_ros.files.scenario import (
     Scenario,
     ScenarioError,
@@ -53,9 +57,12 @@ __all__ = [
     "load_plan",
     "load_scenario",
     "load_yaml",
+    "plan_scenario",
     "read_text",
     "save_gains",
     "save_plan",
+    "scenario_differences",
+    "scenario_digest",
     "scenario_from_mapping",
     "shipped_scenarios",
     "write_json_atomic",

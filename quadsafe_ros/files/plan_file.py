@@ -4,7 +4,8 @@ A plan records everything needed to fly the mission and to re-check its claims
 without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
 
     {"format": "quadsafe-plan", "version": 1,
-     "scenario": {"source": "seed_5m.yaml", "content": {...the scenario as a mapping...}},
+     "scenario": {"source": "seed_5m.yaml", "name": "seed_5m", "sha256": "...",   # the file it is for
+                  "content": {...the scenario as a mapping...}},
      "margin": 0.2121,                      # p_safe of (3.1)-(3.4), normally L_p
      "tube": [{"center": [x, y, z], "radius": [rx, ry, rz]}, ...],        # (3.7)
      "trajectory": {"durations": [...], "control_points": [[[x, y, z], ...], ...],
@@ -19,7 +20,9 @@ without the planner (:func:`~quadsafe_ros.planning.verifier.verify_plan`)::
      "planner": {"solver": "CLARABEL", "lp_solves": 67, "vertices_explored": 123}}
 
 The scenario is stored as content (not only its path) so the plan stays meaningful
-when the file changes or moves; the gains are the same document ``quadsafe tune``
+when the file changes or moves, with the SHA-256 of that content (``sha256``, absent from plans of
+older versions, which stay readable); what a plan is checked against is the *file* it names
+(:func:`~quadsafe_ros.files.plan_scenario.plan_scenario`), never the copy alone; the gains are the same document ``quadsafe tune``
 writes, so the bounds are recomputed from them, never trusted. Loading checks the
 structure (types, shapes, finiteness, consistent lengths, at most MAX_CONTROL_POINTS per
 segment and MAX_DURATION_S in total) within the bounded reader's limits
@@ -29,6 +32,8 @@ hold is :func:`verify_plan`'s job.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 from collections.abc import Mapping
@@ -48,7 +53,7 @@ from quadsafe_ros.parameters import MAX_CONTROL_POINTS, MAX_DURATION_S
 from quadsafe_ros.trajectories.bezier import PiecewiseBezier
 from quadsafe_ros.values import Array, finite_array, finite_number, vec3
 
-__all__ = ["FORMAT", "VERSION", "Plan", "PlanError", "load_plan", "save_plan"]
+__all__ = ["FORMAT", "VERSION", "Plan", "PlanError", "load_plan", "save_plan", "scenario_digest"]
 
 FORMAT = "quadsafe-plan"
 VERSION = 1
@@ -94,6 +99,7 @@ class Plan:
     timing: dict[str, float] = field(default_factory=dict)
     planner: dict[str, Any] = field(default_factory=dict)
     version: int = VERSION
+    scenario_sha256: str | None = None  # as read from the file (None: an older plan); to_json writes the digest
 
     def __post_init__(self) -> None:
         self._validate()
@@ -194,7 +200,12 @@ class Plan:
         return {
             "format": FORMAT,
             "version": self.version,
-            "scenario": {"source": self.scenario_source, "content": self.scenario},
+            "scenario": {
+                "source": self.scenario_source,
+                "name": self.scenario.get("name"),
+                "sha256": scenario_digest(self.scenario),
+                "content": self.scenario,
+            },
             "margin": self.margin,
             "tube": [
                 {"center": [float(x) for x in c], "radius": [float(x) for x in r]}
@@ -268,8 +279,13 @@ class Plan:
         gs = ts.get("growth_steps")
         if gs is not None and (isinstance(gs, bool) or not isinstance(gs, int)):
             raise PlanError("time_search.growth_steps", f"must be an integer, got {gs!r}")
+        digest = sc.get("sha256")
+        if digest is not None and not (isinstance(digest, str) and len(digest) == 64):
+            raise PlanError("scenario.sha256", f"must be a 64-digit hex string, got {digest!r}")
+        source = sc.get("source", "(unknown)")
         plan = cls(
-            scenario_source=sc.get("source", "(unknown)"),
+            scenario_sha256=digest,
+            scenario_source=source,
             scenario=dict(_mapping(sc["content"], "scenario.content")),
             margin=d["margin"],
             tube_centers=np.asarray(centers),
@@ -295,6 +311,12 @@ class Plan:
             if not math.isclose(T, plan.duration, rel_tol=1e-9, abs_tol=1e-12):
                 raise PlanError("duration", f"{T} is not the sum of trajectory.durations ({plan.duration})")
         return plan
+
+
+def scenario_digest(content: Mapping[str, Any]) -> str:
+    """SHA-256 (hex) of a scenario mapping in canonical JSON (sorted keys, no spaces): ``scenario.sha256``."""
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=False, default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def save_plan(path: str | os.PathLike[str], plan: Plan) -> Path:

@@ -18,6 +18,8 @@ safe_tube: the safe tube of boxes (thesis 3.1.2, Algorithm 1)
     tube_invariants         every claim of (3.7) a tube violates, exactly
 verifier: the independent certificate check of a plan
     verify_plan             (3.7), the constraints of thesis 3.2 and Corollary 3, re-derived
+    verify_curve            the same claims for a curve without its tube (a received trajectory)
+    RECEIVED_EPS            eps of Corollary 3 for a received curve
     VerificationReport, Claim   its verdict, one claim at a time
 bezier_lp: the LP of Algorithm 2 (imported on first use)
     BezierLP                the LP for one tube (built once, cvxpy DPP), and the minimum-time SOCP
@@ -49,7 +51,7 @@ from quadsafe_ros.planning.safe_tube import (
     safe_tube,
     tube_invariants,
 )
-from quadsafe_ros.planning.verifier import Claim, VerificationReport, verify_plan
+from quadsafe_ros.planning.verifier import RECEIVED_EPS, Claim, VerificationReport, verify_curve, verify_plan
 
 if TYPE_CHECKING:
     from quadsafe_ros.planning.bezier_lp import (
@@ -99,6 +101,8 @@ __all__ = [
     "tube_invariants",
     # verifier
     "verify_plan",
+    "verify_curve",
+    "RECEIVED_EPS",
     "VerificationReport",
     "Claim",
     # bezier_lp (lazy)

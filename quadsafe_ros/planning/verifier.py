@@ -18,8 +18,8 @@ re-checks, from those two alone, what the guarantee of the thesis rests on:
   last box and in the shrunk target with zero velocity (and zero acceleration and
   jerk if the plan says it ends at rest to that order).
 
-None of the planner's code is used: curves are evaluated here by de Casteljau's
-algorithm on the difference control points, the sets are rebuilt from the
+None of the planner's code is used: curves are evaluated here from the difference control
+points, sampled in the Bernstein basis and at the junctions by de Casteljau's algorithm, the sets are rebuilt from the
 scenario with :class:`~quadsafe_ros.geometry.boxes.Box`, and the bounds come from
 :func:`~quadsafe_ros.bounds.uniform_bounds.uniform_bounds` via the gains document.
 Tolerances are for rounding only: 1e-9 m for containment, a relative 1e-9 for the
@@ -95,22 +95,38 @@ class VerificationReport:
 
 # -- curve evaluation, independent of quadsafe_ros.trajectories.bezier -----------------------------------
 def _de_casteljau(points: Array, eta: Array) -> Array:
-    """Bezier curve with control points (M, 3) at parameters eta (K,), by repeated interpolation."""
-    b = np.broadcast_to(points, (eta.shape[0], *points.shape)).copy()
+    """Bezier curves with control points (..., M, 3) at parameters eta (K,): (..., K, 3), by repeated interpolation."""
+    lead = points.shape[:-2]
+    b = np.broadcast_to(points[..., None, :, :], (*lead, eta.shape[0], *points.shape[-2:])).copy()
     e = eta[:, None, None]
-    for m in range(points.shape[0] - 1, 0, -1):
-        b = (1.0 - e) * b[:, :m] + e * b[:, 1 : m + 1]
-    return np.asarray(b[:, 0])
+    for m in range(points.shape[-2] - 1, 0, -1):
+        b = (1.0 - e) * b[..., :m, :] + e * b[..., 1 : m + 1, :]
+    return np.asarray(b[..., 0, :])
 
 
-def _hodograph(points: Array, duration: float, order: int) -> Array:
-    """Control points of the order-th time derivative: n!/(n-r)!/delta^r times r-th differences."""
-    n = points.shape[0] - 1
+def _bernstein_samples(points: Array, eta: Array) -> Array:
+    """Bezier curves (..., M, 3) at eta (K,) as sums of the Bernstein basis C(n, k) eta^k (1 - eta)^(n - k): (..., K, 3).
+
+    The same polynomial as :func:`_de_casteljau` (to rounding), in one matrix product: the dense
+    sampling of every segment costs O(K M) per segment instead of O(K M^2).
+    """
+    n = points.shape[-2] - 1
+    k = np.arange(n + 1)
+    coeff = np.array([math.comb(n, int(i)) for i in k], dtype=float)
+    basis = coeff * eta[:, None] ** k * (1.0 - eta[:, None]) ** (n - k)  # (K, M)
+    return np.asarray(basis @ points)
+
+
+def _hodograph(points: Array, duration: Array | float, order: int) -> Array:
+    """Control points (..., M - r, 3) of the order-th time derivative of segments (..., M, 3) lasting ``duration``
+    (scalar or (...,)): n!/(n-r)!/delta^r times r-th differences."""
+    n = points.shape[-2] - 1
     d = points
-    scale = 1.0
+    delta = np.asarray(duration, dtype=float)[..., None, None]
+    scale = np.ones_like(delta)
     for k in range(order):
-        d = d[1:] - d[:-1]
-        scale *= (n - k) / duration
+        d = d[..., 1:, :] - d[..., :-1, :]
+        scale = scale * ((n - k) / delta)
     return np.asarray(d * scale)
 
 
@@ -274,7 +290,9 @@ def _check_all(
     S = C.shape[0]
     rep.add("trajectory: one segment per box", nb == S + 1 or (nb == 1 and S == 1), f"{S} segments, {nb} boxes")
     seg_box = [min(i, nb - 1) for i in range(S)]  # segment i (0-based) lies in box i
-    worst_cp = [(float(np.max(np.maximum(lo[b] - C[i], C[i] - hi[b]))), i) for i, b in enumerate(seg_box)]
+    blo, bhi = lo[seg_box][:, None, :], hi[seg_box][:, None, :]  # (S, 1, 3): the box of each segment
+    outside_cp = np.max(np.maximum(blo - C, C - bhi), axis=(1, 2))
+    worst_cp = [(float(w), i) for i, w in enumerate(outside_cp)]
     bad = [i for w, i in worst_cp if w > POSITION_TOL]
     rep.add(
         "trajectory: control points of segment i in box i-1",
@@ -287,12 +305,14 @@ def _check_all(
     )
 
     eta = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
-    samples: list[list[Array]] = [[_de_casteljau(_hodograph(C[i], D[i], r), eta) for i in range(S)] for r in range(3)]
-    bad_s = []
-    for i, b in enumerate(seg_box):
-        out = float(np.max(np.maximum(lo[b] - samples[0][i], samples[0][i] - hi[b])))
-        if out > POSITION_TOL:
-            bad_s.append(f"segment {i + 1} leaves box {b} by {out:.3g} m")
+    hods = [_hodograph(C, D, r) for r in range(5)]  # (S, Np - r, 3) each
+    samples = [_bernstein_samples(hods[r], eta) for r in range(3)]  # (S, K, 3) each
+    outside_s = np.max(np.maximum(blo - samples[0], samples[0] - bhi), axis=(1, 2))
+    bad_s = [
+        f"segment {i + 1} leaves box {b} by {float(outside_s[i]):.3g} m"
+        for i, b in enumerate(seg_box)
+        if outside_s[i] > POSITION_TOL
+    ]
     rep.add(
         "trajectory: sampled curve inside the tube",
         not bad_s,
@@ -301,12 +321,12 @@ def _check_all(
 
     # Initial and final conditions. Derivatives are compared with the scale of that
     # derivative over the whole curve (a jump of 1e-6 of it is rounding, not motion).
-    scales = [max(float(np.max(np.abs(_hodograph(C[i], D[i], r)))) for i in range(S)) for r in range(4)]
+    scales = [float(np.max(np.abs(hods[r]))) for r in range(4)]
 
     def small(value: Array, r: int) -> bool:
         return float(np.max(np.abs(value))) <= JUNCTION_RTOL * (1.0 + scales[r])
 
-    init = [_hodograph(C[0], D[0], r)[0] for r in range(4)]
+    init = [hods[r][0, 0] for r in range(4)]
     err_p0 = float(np.max(np.abs(init[0] - start)))
     ok = err_p0 <= POSITION_TOL and all(small(init[r], r) for r in (1, 2, 3))
     rep.add(
@@ -326,7 +346,7 @@ def _check_all(
         f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it",
     )
     order = final_rest_order
-    final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, order + 1)]
+    final = [hods[r][-1, -1] for r in range(1, order + 1)]
     names = ["|v(T)|", "|a(T)|", "|j(T)|"]
     label = {1: "v(T) = 0", 2: "v(T) = a(T) = 0", 3: "v(T) = a(T) = j(T) = 0"}[order]
     rep.add(
@@ -339,16 +359,16 @@ def _check_all(
     if S > 1:
         jumps = []
         for r in range(5):
-            hod = [_hodograph(C[i], D[i], r) for i in range(S)]
-            scale = max(float(np.max(np.abs(h))) for h in hod) + 1e-12
-            for i in range(S - 1):
-                left = _de_casteljau(hod[i], np.array([1.0]))[0]
-                right = _de_casteljau(hod[i + 1], np.array([0.0]))[0]
-                gap = float(np.max(np.abs(left - right)))
-                if gap > JUNCTION_RTOL * scale:
-                    jumps.append(
-                        f"order {r} at junction {i + 1} (t = {float(np.sum(D[: i + 1])):.4g} s): jump {gap:.3g} (scale {scale:.3g})"
-                    )
+            hod = hods[r]
+            scale = float(np.max(np.abs(hod))) + 1e-12
+            left = _de_casteljau(hod[:-1], np.array([1.0]))[:, 0]  # end of segment i
+            right = _de_casteljau(hod[1:], np.array([0.0]))[:, 0]  # start of segment i + 1
+            gaps = np.max(np.abs(left - right), axis=1)
+            for i in np.flatnonzero(gaps > JUNCTION_RTOL * scale):
+                jumps.append(
+                    f"order {r} at junction {i + 1} (t = {float(np.sum(D[: i + 1])):.4g} s): "
+                    f"jump {float(gaps[i]):.3g} (scale {scale:.3g})"
+                )
         rep.add(
             "trajectory: C^4 at every junction",
             not jumps,
@@ -361,10 +381,10 @@ def _check_all(
         a_max = sc.limits.a_max_arr
         g3 = np.array([0.0, 0.0, g])
         rep.add("trajectory: eps of Corollary 3 > 0", eps > 0, f"eps = {eps:.3g} N")
-        vel_cp = np.concatenate([_hodograph(C[i], D[i], 1) for i in range(S)])
-        acc_cp = np.concatenate([_hodograph(C[i], D[i], 2) for i in range(S)])
-        vel_s = np.concatenate(samples[1])
-        acc_s = np.concatenate(samples[2])
+        vel_cp = hods[1].reshape(-1, 3)
+        acc_cp = hods[2].reshape(-1, 3)
+        vel_s = samples[1].reshape(-1, 3)
+        acc_s = samples[2].reshape(-1, 3)
         for label, vel, acc in (("control points", vel_cp, acc_cp), ("samples", vel_s, acc_s)):
             v_use = float(np.max(np.abs(vel) / vb)) if np.all(vb > 0) else math.inf
             rep.add(

@@ -11,6 +11,9 @@ The checks of the loop as flown (:mod:`~quadsafe_ros.validation.loop_checks`)
     LoopBoundsLike, IdealLoopBounds, LOOP_CHECKS    what a loop certificate checks against
 Live bound check (:mod:`~quadsafe_ros.validation.bound_check`)
     BoundCheck, SampleVerdict, InitialValues, BoundsLike   each tracking sample against L_p, L_v and (4.48)
+Received trajectories (:mod:`~quadsafe_ros.validation.received_plan`)
+    accept_trajectory, size_refusal, PlanLimits, Accepted, Refused, MAX_RECEIVED_SEGMENTS
+                                              only a verified trajectory flies, and only before the flight
 Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdict`)
     summarize, MissionSummary, Mission, FlightLog, format_summary, box_distances
                                               reach-avoid verdict of any recorded flight (SIL or hardware)
@@ -35,8 +38,22 @@ from quadsafe_ros.validation.flight_verdict import (
 )
 from quadsafe_ros.validation.loop_checks import LOOP_CHECKS, IdealLoopBounds, LoopBoundsLike
 from quadsafe_ros.validation.monte_carlo import certify
+from quadsafe_ros.validation.received_plan import (
+    MAX_RECEIVED_SEGMENTS,
+    Accepted,
+    PlanLimits,
+    Refused,
+    accept_trajectory,
+    size_refusal,
+)
 
 __all__ = [
+    "MAX_RECEIVED_SEGMENTS",
+    "Accepted",
+    "PlanLimits",
+    "Refused",
+    "accept_trajectory",
+    "size_refusal",
     "BoundCheck",
     "BoundsLike",
     "InitialValues",
