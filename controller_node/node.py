@@ -6,10 +6,13 @@ Subscribes (topic names relative, so ``--ros-args -r __ns:=/cf1`` gives ``/cf1/p
   writer) with the velocity and body rates estimated here (VelocityEstimator), or ``odom``
   (nav_msgs/Odometry) with ``pose_source:=odom``;
 - ``trajectory`` (quadsafe_msgs/BezierTrajectory, latched): the curve and the gains and
-  bounds it is certified for; refused unless its bounds match this node's scenario
-  (vehicle, a_max, initial set) exactly;
+  bounds it is certified for; refused (logged, and in ``controller_status``) unless its bounds
+  match this node's scenario (vehicle, a_max, initial set) exactly, it passes the independent
+  verifier against this node's scenario and it arrives before the flight (WAITING):
+  validation.received_plan (size check first: ``max_trajectory_segments``);
 - ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable): the monitor's verdict; a
-  VIOLATION goes to :meth:`Supervisor.on_violation`.
+  VIOLATION goes to :meth:`Supervisor.on_violation` only when control.violation_claims
+  accepts it (corroborated by this node's own errors, or persistent); else ignored, counted.
 
 Publishes (reliable, keep-last 10: a lost command would stall a lockstep simulation and a
 reliable writer also serves best-effort readers):
@@ -40,7 +43,9 @@ p_d(0) (ARMED) and starts tracking only after the certified initial-state condit
 within ``arm_timeout_s`` of arming (default 60 s: on hardware the approach to p_d(0) comes
 first) and, with ``hover_failsafe``, a hover that diverges once established
 (||e_p|| > L_p or Psi > Psi_bar: Supervisor.on_hover) are failsafes too. Stale pose (none for
-``pose_timeout_s``), an invalid pose (wrong frame, non-unit quaternion), a controller
+``pose_timeout_s``), persistent implausible poses (control.measurement_plausibility: a future
+stamp, out of order, wrong frame, non-unit quaternion, a jump the dynamics cannot make; a single
+one is dropped and counted, ``max_implausible_poses`` in a row while flying fail safe), a controller
 singularity (2.28) or a monitor violation switch to the supervisor's failsafe command
 (a descent at ``failsafe_thrust_ratio`` m g with zero torque for ``failsafe_descent_s``,
 then motors off; onboard: the landing), latched and reported in ``controller_status``. On
@@ -54,7 +59,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import sys
-import time
 from collections.abc import Sequence
 from typing import Any, Literal
 
@@ -62,9 +66,14 @@ import numpy as np
 
 from quadsafe_ros.bounds.initial_set import ArmingGate
 from quadsafe_ros.bounds.lyapunov import V1, V2
-from quadsafe_ros.control.flight_status import status_detail, trajectory_complete
+from quadsafe_ros.control.flight_status import LogThrottle, input_notes, status_detail, trajectory_complete
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
-from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams
+from quadsafe_ros.control.measurement_plausibility import (
+    Implausible,
+    MeasurementGate,
+    PlausibilityParams,
+    Plausible,
+)
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.control.violation_claims import ClaimParams, ViolationClaims
@@ -83,13 +92,7 @@ from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
-from quadsafe_ros.validation.received_plan import (
-    MAX_RECEIVED_SEGMENTS,
-    PlanLimits,
-    Refused,
-    accept_trajectory,
-    size_refusal,
-)
+from quadsafe_ros.validation.received_plan import MAX_RECEIVED_SEGMENTS, PlanLimits, Refused, receive_trajectory
 
 __all__ = ["ControllerNode", "main"]
 
@@ -161,36 +164,12 @@ class ControllerNode:
             "| ||q|| - 1 | above this is an invalid pose",
             exclusive_minimum=0.0,
         )
-        future_tol = param(
-            "pose_future_tolerance_s",
-            0.03,
-            "a pose stamped later than the clock + this is implausible (dropped) [s]",
-            minimum=0.0,
-        )
-        jump_noise = param(
-            "pose_position_noise_m",
-            0.01,
-            "position noise allowed on top of the jump the dynamics can make between two poses [m]",
-            minimum=0.0,
-        )
-        max_implausible = param(
-            "max_implausible_poses",
-            10,
-            "this many implausible poses in a row while flying -> failsafe (fewer: dropped, counted)",
-            minimum=1,
-        )
-        max_segments = param(
-            "max_trajectory_segments",
-            MAX_RECEIVED_SEGMENTS,
-            "a received trajectory with more segments is refused before verification",
-            minimum=1,
-        )
-        claim_window = param(
-            "violation_window_s", 0.1, "a monitor VIOLATION is corroborated by own errors this close [s]", minimum=0.0
-        )
-        claim_persist = param(
-            "violation_persist_s", 0.3, "uncorroborated VIOLATIONs act when uninterrupted this long [s]", minimum=0.0
-        )
+        future_tol = param("pose_future_tolerance_s", 0.03, "later stamps are implausible [s]", minimum=0.0)
+        jump_noise = param("pose_position_noise_m", 0.01, "noise on top of a possible jump [m]", minimum=0.0)
+        max_implausible = param("max_implausible_poses", 10, "in a row while flying: failsafe", minimum=1)
+        max_segments = param("max_trajectory_segments", MAX_RECEIVED_SEGMENTS, "more: refused unverified", minimum=1)
+        claim_window = param("violation_window_s", 0.1, "own errors this close corroborate [s]", minimum=0.0)
+        claim_persist = param("violation_persist_s", 0.3, "else a VIOLATION stream this long acts [s]", minimum=0.0)
         est = VelocityEstimatorParams(
             position_noise=param(
                 "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
@@ -218,7 +197,7 @@ class ControllerNode:
         )
         self.claims = ViolationClaims(ClaimParams(window_s=claim_window, persist_s=claim_persist))
         self._trajectory_note = ""
-        self._drop_log_times: list[float] = []
+        self._throttle = LogThrottle()
         loop = self.scenario.loop
         self.mode: str = param(
             "mode",
@@ -305,26 +284,18 @@ class ControllerNode:
     def on_trajectory(self, msg: Any) -> None:
         """Fly a received trajectory only if validation.received_plan accepts it (verified, before the flight)."""
         mode = self.supervisor.mode
-        verdict = size_refusal(int(msg.num_segments), int(msg.points_per_segment), self.plan_limits)
-        if verdict is None:
-            try:
-                cmd = messages.trajectory_from_msg(
-                    msg,
-                    self.vehicle,
-                    self.scenario.limits.a_max,
-                    self.scenario.initial_set,
-                    expected_frame=self.frame_id,
-                )
-            except ParameterError as exc:
-                verdict = Refused(str(exc))
-            else:
-                t0 = time.perf_counter()
-                verdict = accept_trajectory(self.scenario, cmd.trajectory, cmd.bounds, mode, self.plan_limits)
-                verify_ms = (time.perf_counter() - t0) * 1e3
-        if isinstance(verdict, Refused):
+        cmd, verdict = receive_trajectory(
+            int(msg.num_segments),
+            int(msg.points_per_segment),
+            functools.partial(self._decode_trajectory, msg),
+            self.scenario,
+            mode,
+            self.plan_limits,
+        )
+        if isinstance(verdict, Refused) or cmd is None:
             self.counts["rejected_trajectories"] += 1
-            self._trajectory_note = f"refused a trajectory: {verdict.reason}"[:300]
-            self.node.logger.error(f"rejected trajectory: {verdict.reason}")
+            self._trajectory_note = getattr(verdict, "reason", "")
+            self.node.logger.error(f"rejected trajectory: {self._trajectory_note}")
             if mode != FlightMode.WAITING:
                 self._publish_status(self.node.now(), None)
             return
@@ -336,11 +307,15 @@ class ControllerNode:
         b = cmd.bounds
         self.node.logger.info(
             f"trajectory accepted: verified against scenario {self.scenario.name} "
-            f"({len(verdict.report.claims)} claims, {verify_ms:.1f} ms), "
+            f"({len(verdict.report.claims)} claims, {verdict.seconds * 1e3:.1f} ms), "
             f"{cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
             f"{np.round(p0, 3).tolist()}; gains kp={b.gains.kp:.4g} kv={b.gains.kv:.4g} kR={b.gains.kR:.4g} "
             f"kw={b.gains.kw:.4g}, L_p = {b.L_p:.4f} m; gate implies (4.62): {self.gate.implies_certified(b)}"
         )
+
+    def _decode_trajectory(self, msg: Any) -> messages.TrajectoryCommand:
+        a_max, cert = self.scenario.limits.a_max, self.scenario.initial_set
+        return messages.trajectory_from_msg(msg, self.vehicle, a_max, cert, expected_frame=self.frame_id)
 
     def on_pose(self, msg: Any) -> None:
         now = self.node.now()
@@ -349,13 +324,11 @@ class ControllerNode:
         except ParameterError as exc:
             self._implausible(now, self.pose_gate.reject("malformed", str(exc), flying=self._flying()))
             return
-        verdict = self.pose_gate.assess(now, meas.t, meas.p, meas.R, flying=self._flying())
-        if isinstance(verdict, Implausible):
-            self._implausible(now, verdict)
+        verdict = self._admit(now, meas.t, meas.p, meas.R)
+        if verdict is None:
             return
         if verdict.reanchored:
             self.estimator = VelocityEstimator(self.estimator.config)
-        self.counts["poses"] += 1
         e = self.estimator.update(meas.t, meas.p, meas.R)
         self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
 
@@ -366,12 +339,8 @@ class ControllerNode:
         except ParameterError as exc:
             self._implausible(now, self.pose_gate.reject("malformed", str(exc), flying=self._flying()))
             return
-        verdict = self.pose_gate.assess(now, t, state.p[0], state.R[0], state.v[0], flying=self._flying())
-        if isinstance(verdict, Implausible):
-            self._implausible(now, verdict)
-            return
-        self.counts["poses"] += 1
-        self._control(t, state, valid=True)
+        if self._admit(now, t, state.p[0], state.R[0], state.v[0]) is not None:
+            self._control(t, state, valid=True)
 
     def on_tracking_status(self, msg: Any) -> None:
         """The monitor's verdict: a VIOLATION acts only when control.violation_claims accepts it."""
@@ -383,7 +352,7 @@ class ControllerNode:
         verdict = self.claims.on_claim(now, stamp)
         if not verdict.accepted:
             self.counts["ignored_violations"] += 1
-            if self._log_due():
+            if self._throttle.due():
                 self.node.logger.warning(
                     f"ignored a VIOLATION on tracking_status ({verdict.why}; "
                     f"{self.counts['ignored_violations']} ignored so far): {msg.detail}"
@@ -412,14 +381,14 @@ class ControllerNode:
     def _flying(self) -> bool:
         return self.supervisor.mode in (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION)
 
-    def _log_due(self) -> bool:
-        """At most 5 lines a second about dropped inputs (a flood must not flood the log)."""
-        now = time.monotonic()
-        self._drop_log_times = [x for x in self._drop_log_times if now - x < 1.0]
-        if len(self._drop_log_times) < 5:
-            self._drop_log_times.append(now)
-            return True
-        return False
+    def _admit(self, now: float, t: float, p: Any, R: Any, v: Any = None) -> Plausible | None:
+        """The plausibility model's verdict on a decoded sample; None (handled) when it is dropped."""
+        verdict = self.pose_gate.assess(now, t, p, R, v, flying=self._flying())
+        if isinstance(verdict, Implausible):
+            self._implausible(now, verdict)
+            return None
+        self.counts["poses"] += 1
+        return verdict
 
     def _implausible(self, now: float, verdict: Implausible) -> None:
         """A pose the plausibility model dropped: counted; a persistent fault while flying is a failsafe."""
@@ -432,7 +401,7 @@ class ControllerNode:
             )
             self._report_mode()
             self._publish_failsafe(now)
-        elif self._log_due():
+        elif self._throttle.due():
             total = self.pose_gate.implausible
             if verdict.reason == "malformed":
                 self.node.logger.error(f"rejected pose: {verdict.detail} ({total} dropped so far)")
@@ -459,13 +428,7 @@ class ControllerNode:
         try:
             out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
             if valid:  # the controller's own errors: what a monitor VIOLATION is weighed against
-                self.claims.record(
-                    t,
-                    float(np.linalg.norm(out.errors.e_p[0])),
-                    float(np.linalg.norm(out.errors.e_v[0])),
-                    traj.bounds.L_p,
-                    traj.bounds.L_v,
-                )
+                self.claims.record_errors(t, out.errors, traj.bounds)
             if mode == FlightMode.ARMED and self.hover_failsafe and valid:
                 sup.on_hover(
                     t,
@@ -616,14 +579,7 @@ class ControllerNode:
         tt = sup.trajectory_time(t)
         traj = self.trajectory
         duration = None if traj is None else traj.duration
-        dropped = self.pose_gate.implausible
-        notes = (
-            self._trajectory_note,
-            f"dropped {dropped} implausible poses" if dropped else "",
-            f"ignored {self.counts['ignored_violations']} unconfirmed VIOLATIONs"
-            if self.counts["ignored_violations"]
-            else "",
-        )
+        notes = input_notes(self._trajectory_note, self.pose_gate.implausible, self.counts["ignored_violations"])
         detail = status_detail(sup.reason, tt, duration, notes)
         if duration is not None and trajectory_complete(tt, duration) and not self._complete_logged:
             self._complete_logged = True

@@ -5,6 +5,13 @@ mocap bridge's estimate) or ``pose`` (PoseStamped with its own velocity estimate
 ``trajectory`` (latched) and the controller's ``controller_status`` (which says when
 tracking started: trajectory time = stamp - (status stamp - status.trajectory_time)).
 
+Inputs are not trusted: a trajectory is checked against only if validation.received_plan
+accepts it (the independent verifier against this node's scenario, before the flight; refusals
+are logged and noted in the status detail), and a state sample only if the plausibility model
+(control.measurement_plausibility: stamp not in the future, in order, frame, unit quaternion,
+a motion the dynamics can make) admits it; a dropped sample yields no verdict and is counted
+("dropped N implausible poses" in the detail), so one bad odometry never becomes a VIOLATION.
+
 For every state sample it computes, with the core and nothing of its own:
 
 - the errors (2.17)-(2.20) against the same desired point as the controller, with the
@@ -15,7 +22,9 @@ For every state sample it computes, with the core and nothing of its own:
   instant (the sample stamped at the tracking start, else the controller's values).
 
 It publishes ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable) at the pose rate:
-the controller's mode, or VIOLATION when, while tracking, ||e_p|| > L_p, ||e_v|| > L_v or
+the controller's mode, or VIOLATION when, while ARMED (the hover at p_d(0), once it has been
+within the bounds: BoundCheck.check_hover), ||e_p|| > L_p or ||e_v|| > L_v about p_d(0), or
+while tracking, ||e_p|| > L_p, ||e_v|| > L_v or
 ||e_p|| > norm_p L(t) (the last only with ``enforce_time_varying_bound``; by default it is
 logged as a warning) (beyond ``violation_tolerance``, relative; the time-varying bound also
 beyond ``time_varying_slack``, absolute: L(t) holds for the continuous-time closed loop,
@@ -36,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from quadsafe_ros.bounds.lyapunov import V1, V2
-from quadsafe_ros.control.flight_status import status_detail
+from quadsafe_ros.control.flight_status import input_notes, status_detail
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, geometric_controller
 from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams
 from quadsafe_ros.control.supervisor import FlightMode
@@ -47,13 +56,7 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
-from quadsafe_ros.validation.received_plan import (
-    MAX_RECEIVED_SEGMENTS,
-    PlanLimits,
-    Refused,
-    accept_trajectory,
-    size_refusal,
-)
+from quadsafe_ros.validation.received_plan import MAX_RECEIVED_SEGMENTS, PlanLimits, Refused, receive_trajectory
 from quadsafe_ros.values import finite_number
 
 __all__ = ["MonitorNode", "main"]
@@ -143,23 +146,20 @@ class MonitorNode:
     def on_trajectory(self, msg: Any) -> None:
         """Check against a received trajectory only if validation.received_plan accepts it."""
         mode = self.controller_mode if self.tracking_start is None else FlightMode.TRACKING  # the flight's state
-        verdict = size_refusal(int(msg.num_segments), int(msg.points_per_segment), self.plan_limits)
-        if verdict is None:
-            try:
-                cmd = messages.trajectory_from_msg(
-                    msg,
-                    self.scenario.vehicle,
-                    self.scenario.limits.a_max,
-                    self.scenario.initial_set,
-                    expected_frame=self.frame_id,
-                )
-            except ParameterError as exc:
-                verdict = Refused(str(exc))
-            else:
-                verdict = accept_trajectory(self.scenario, cmd.trajectory, cmd.bounds, mode, self.plan_limits)
-        if isinstance(verdict, Refused):
-            self._note = f"refused a trajectory: {verdict.reason}"[:300]
-            self.node.logger.error(f"rejected trajectory: {verdict.reason}")
+        sc = self.scenario
+        cmd, verdict = receive_trajectory(
+            int(msg.num_segments),
+            int(msg.points_per_segment),
+            lambda: messages.trajectory_from_msg(
+                msg, sc.vehicle, sc.limits.a_max, sc.initial_set, expected_frame=self.frame_id
+            ),
+            sc,
+            mode,
+            self.plan_limits,
+        )
+        if isinstance(verdict, Refused) or cmd is None:
+            self._note = getattr(verdict, "reason", "")
+            self.node.logger.error(f"rejected trajectory: {self._note}")
             return
         self._note = ""
         self.trajectory = cmd
@@ -346,7 +346,7 @@ class MonitorNode:
     def _publish(
         self, t: float, mode: FlightMode, detail: str, tt: float | None = None, values: dict[str, float] | None = None
     ) -> None:
-        notes = [self._note, f"dropped {self.gate.implausible} implausible samples" if self.gate.implausible else ""]
+        notes = input_notes(self._note, self.gate.implausible, 0)
         msg = messages.tracking_status_msg(
             self.node,
             t,

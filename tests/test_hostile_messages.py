@@ -389,7 +389,7 @@ def test_one_future_stamped_odometry_to_the_monitor_is_dropped_not_a_violation(
             tt = 0.01 * k - 0.04
             m.on_odom(odom(m, t0 + 0.01 * k, lab_plan.trajectory.flat_output(tt).p[0]))
         assert all(int(s.state) != FlightMode.VIOLATION for s in out.sent)
-        assert m.gate.counts["future"] == 1 and "dropped 1 implausible samples" in out.sent[-1].detail
+        assert m.gate.counts["future"] == 1 and "dropped 1 implausible poses" in out.sent[-1].detail
     finally:
         m.node.shutdown()
 

@@ -6,9 +6,11 @@ glance; the judgement of what to say is here, not in the node (DEVELOPERS.md).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
-__all__ = ["status_detail", "trajectory_complete"]
+__all__ = ["LogThrottle", "input_notes", "status_detail", "trajectory_complete"]
 
 
 def trajectory_complete(trajectory_time: float | None, duration: float) -> bool:
@@ -28,3 +30,29 @@ def status_detail(reason: str, trajectory_time: float | None, duration: float | 
         text = reason
     extra = [n for n in notes if n]
     return " | ".join([text, *extra])
+
+
+def input_notes(refusal: str, dropped: int, ignored: int) -> tuple[str, ...]:
+    """The status notes about a node's inputs: the last refused trajectory, dropped samples, ignored claims."""
+    return (
+        f"refused a trajectory: {refusal}"[:300] if refusal else "",
+        f"dropped {dropped} implausible poses" if dropped else "",
+        f"ignored {ignored} unconfirmed VIOLATIONs" if ignored else "",
+    )
+
+
+@dataclass
+class LogThrottle:
+    """At most ``per_second`` log lines a second about dropped inputs: a flood must not flood the log."""
+
+    per_second: int = 5
+    _times: list[float] = field(default_factory=list)
+
+    def due(self, now: float | None = None) -> bool:
+        """Whether a line may be logged now (wall clock, time.monotonic, unless ``now`` is given)."""
+        t = time.monotonic() if now is None else now
+        self._times = [x for x in self._times if t - x < 1.0]
+        if len(self._times) < self.per_second:
+            self._times.append(t)
+            return True
+        return False

@@ -33,7 +33,11 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
+import numpy as np
+
+from quadsafe_ros.control.tracking_errors import TrackingErrors
 from quadsafe_ros.errors import ParameterError
 
 __all__ = ["ClaimParams", "ClaimVerdict", "ViolationClaims"]
@@ -95,6 +99,12 @@ class ViolationClaims:
         horizon = max(self.params.window_s, self.params.max_claim_age_s) * 2.0
         while own and own[0][0] < t - horizon:
             own.popleft()
+
+    def record_errors(self, t: float, errors: TrackingErrors, bounds: Any) -> None:
+        """:meth:`record` from the controller's errors (first sample) and its bounds (``L_p``, ``L_v``)."""
+        ep = float(np.linalg.norm(errors.e_p[0]))
+        ev = float(np.linalg.norm(errors.e_v[0]))
+        self.record(t, ep, ev, float(bounds.L_p), float(bounds.L_v))
 
     def on_status(self, stamp: float) -> None:
         """A non-violation status from the monitor: the run of claims is interrupted."""

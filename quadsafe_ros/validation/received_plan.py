@@ -28,7 +28,10 @@ obstacle of this scenario). Operator go (issue 12 item 2) and SROS2 permissions 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol, TypeVar
 
 import numpy as np
 
@@ -46,6 +49,7 @@ __all__ = [
     "PlanLimits",
     "Refused",
     "accept_trajectory",
+    "receive_trajectory",
     "size_refusal",
 ]
 
@@ -87,6 +91,7 @@ class Accepted:
     """A received trajectory that passed every check; ``report`` is the verifier's."""
 
     report: VerificationReport
+    seconds: float = 0.0  # wall time of the verification (what the callback that called it waited)
 
     ok = True
 
@@ -135,7 +140,9 @@ def accept_trajectory(
         return refusal
     if curve.duration > lim.max_duration_s:
         return Refused(f"lasts {curve.duration:g} s, more than {lim.max_duration_s:g} s: not verified")
+    t0 = time.perf_counter()
     report = verify_curve(cp, curve.durations, scenario, bounds)
+    seconds = time.perf_counter() - t0
     if not report.ok:
         failed = "; ".join(f"{c.name}: {c.detail}" for c in report.failed[:3])
         more = len(report.failed) - 3
@@ -143,4 +150,38 @@ def accept_trajectory(
             f"fails verification against scenario {scenario.name} ({len(report.failed)} of {len(report.claims)} "
             f"claims): {failed}" + (f"; and {more} more" if more > 0 else "")
         )
-    return Accepted(report)
+    return Accepted(report, seconds)
+
+
+class _Decoded(Protocol):
+    @property
+    def trajectory(self) -> PiecewiseBezier: ...
+    @property
+    def bounds(self) -> UniformBounds: ...
+
+
+D = TypeVar("D", bound=_Decoded)
+
+
+def receive_trajectory(
+    num_segments: int,
+    points_per_segment: int,
+    decode: Callable[[], D],
+    scenario: Scenario,
+    mode: FlightMode,
+    limits: PlanLimits,
+) -> tuple[D | None, Accepted | Refused]:
+    """A received message's fate: the size check, then ``decode`` (ParameterError: refused by name), then accept.
+
+    ``decode`` is the transport's (trajectory_from_msg for the node's vehicle, a_max, initial set
+    and frame); it is only called when the sizes pass. Returns the decoded command when accepted.
+    """
+    refusal = size_refusal(num_segments, points_per_segment, limits)
+    if refusal is not None:
+        return None, refusal
+    try:
+        cmd = decode()
+    except ParameterError as exc:
+        return None, Refused(str(exc))
+    verdict = accept_trajectory(scenario, cmd.trajectory, cmd.bounds, mode, limits)
+    return (cmd if isinstance(verdict, Accepted) else None), verdict
