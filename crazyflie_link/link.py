@@ -32,8 +32,9 @@ Arming and failsafes use the project's one state machine,
   ``motor_power_set`` forwards the (capped) command;
 - TRACKING: from the controller's report ``stamp - trajectory_time`` on, trajectory time
   runs on this node's clock (same ROS clock);
-- FAILSAFE (latched), on: stale mocap (no pose for ``pose_timeout_s``), a monitor
-  VIOLATION (``failsafe_on_violation``), the controller reporting FAILSAFE / WAITING or
+- FAILSAFE (latched), on: stale mocap (no pose for ``pose_timeout_s``), a persistent stream
+  of monitor VIOLATIONs (``failsafe_on_violation``; a single one is ignored and counted:
+  :meth:`CrazyflieLink.on_monitor_status`), the controller reporting FAILSAFE / WAITING or
   falling silent (``status_timeout_s``), a stale motor command (pwm modes,
   ``command_timeout_s``), cflib's ``connection_lost``, radio silence (no packet from the
   vehicle for ``link_timeout_s``), radio link quality below ``link_quality_min``, a
@@ -65,6 +66,7 @@ from numpy.typing import NDArray
 
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
+from quadsafe_ros.control.violation_claims import ViolationClaims
 from quadsafe_ros.crazyflie.firmware_gains import LEE_CONTROLLER, lee_firmware_gains
 from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint, full_state_setpoint
@@ -357,6 +359,7 @@ class CrazyflieLink:
                 failsafe_descent_s=config.land_duration_s,
             )
         )
+        self.claims = ViolationClaims()
         self.trajectory: DesiredTrajectory | None = None
         self.gains: ControlGains | None = None
         self.configured: dict[str, float] = {}
@@ -495,9 +498,23 @@ class CrazyflieLink:
             self.supervisor.tracking_start = stamp - trajectory_time  # the controller's t = 0, on the shared clock
             self._log("info", f"controller is tracking: trajectory time {trajectory_time:.3f} s at arming")
 
-    def on_monitor_status(self, now: float, state: int, detail: str) -> None:
-        if state == FlightMode.VIOLATION:
-            self.supervisor.on_violation(now, f"monitor: {detail}")
+    def on_monitor_status(self, now: float, state: int, detail: str, stamp: float | None = None) -> None:
+        """The monitor's TrackingStatus (``stamp``: its header's, default ``now``).
+
+        Anyone on the domain can publish it (issue 12): the link has no errors of its own to
+        corroborate a VIOLATION with, so it acts only on a persistent stream of them
+        (control.violation_claims); a genuine violation reaches it at once anyway, as the
+        controller's FAILSAFE (the controller corroborates the claim with its own errors).
+        """
+        t = now if stamp is None else stamp
+        if state != FlightMode.VIOLATION:
+            self.claims.on_status(t)
+            return
+        verdict = self.claims.on_claim(now, t)
+        if verdict.accepted:
+            self.supervisor.on_violation(now, f"monitor: {detail} ({verdict.why})")
+        else:
+            self.counts["ignored_violations"] = self.counts.get("ignored_violations", 0) + 1
 
     def on_pwm_command(self, now: float, pwm: NDArray[Any] | list[int]) -> None:
         self._pwm = (now, np.asarray(pwm, dtype=float))

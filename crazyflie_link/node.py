@@ -147,7 +147,9 @@ class CrazyflieLinkNode:
         )
 
     def on_monitor_status(self, msg: Any) -> None:
-        self.link.on_monitor_status(self.node.now(), int(msg.state), msg.detail)
+        self.link.on_monitor_status(
+            self.node.now(), int(msg.state), msg.detail, messages.stamp_seconds(msg.header.stamp)
+        )
 
     def on_pwm(self, msg: Any) -> None:
         try:

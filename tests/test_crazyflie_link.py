@@ -324,10 +324,24 @@ def test_stop_action_cuts_the_motors_at_once(rig: Any, peer: CrtpPeer) -> None:
     assert peer.wait(lambda: len(peer.rx.stop) >= 3) and peer.rx.hl == []
 
 
+def violations(r: Any, detail: str, n: int = 7) -> None:
+    """A monitor that keeps reporting a violation (stamps 0.05 s apart: persistent after 0.3 s)."""
+    for k in range(n):
+        r.link.on_monitor_status(r.now, VIOLATION, detail, r.now - 0.05 * (n - 1 - k))
+
+
+def test_one_monitor_violation_is_ignored_and_counted(rig: Any, peer: CrtpPeer) -> None:
+    r = rig()
+    _to_tracking(r)
+    r.link.on_monitor_status(r.now, VIOLATION, "forged", r.now)
+    r.run(3, pose=START, status=(TRACKING, 0.2))
+    assert r.link.supervisor.mode == FlightMode.TRACKING and r.link.counts["ignored_violations"] == 1
+
+
 def test_monitor_violation_lands(rig: Any, peer: CrtpPeer) -> None:
     r = rig()
     _to_tracking(r)
-    r.link.on_monitor_status(r.now, VIOLATION, "||e_p|| = 0.31 m > L_p = 0.26 m")
+    violations(r, "||e_p|| = 0.31 m > L_p = 0.26 m")
     r.run(1, pose=START, status=(TRACKING, 0.2))
     assert r.link.supervisor.mode == FlightMode.FAILSAFE and "L_p" in r.link.supervisor.reason
     _landing(peer, r)
@@ -336,7 +350,7 @@ def test_monitor_violation_lands(rig: Any, peer: CrtpPeer) -> None:
 def test_violation_without_failsafe_is_reported_and_tracking_goes_on(rig: Any, peer: CrtpPeer) -> None:
     r = rig(failsafe_on_violation=False)
     _to_tracking(r)
-    r.link.on_monitor_status(r.now, VIOLATION, "||e_p|| > L_p")
+    violations(r, "||e_p|| > L_p")
     r.run(5, pose=START, status=(TRACKING, 0.2))
     assert r.link.supervisor.mode == FlightMode.VIOLATION and set(r.sent[-5:]) == {"full_state"}
 
