@@ -26,6 +26,13 @@
     watchdog_rate_hz: 50.0
     pwm_cap: clip                  # clip (each motor) or firmware (shift down, keep torque)
     quaternion_tolerance: 1.0e-3
+    # Trust (issue 12): received trajectories and poses, the monitor's VIOLATIONs.
+    max_trajectory_segments: 1000  # more: refused before verification (also capped by planner.max_vertices - 1)
+    pose_future_tolerance_s: 0.03  # [s] a pose stamped later than the clock + this is implausible (dropped)
+    pose_position_noise_m: 0.01    # [m] allowed on top of the jump the dynamics can make between two poses
+    max_implausible_poses: 10      # implausible poses in a row while flying: failsafe (fewer: dropped, counted)
+    violation_window_s: 0.1        # [s] own errors this close to a VIOLATION's stamp corroborate it (>= 0.9 of a bound)
+    violation_persist_s: 0.3       # [s] else VIOLATIONs uninterrupted this long act
     # Velocity estimator (pose_source: pose).
     estimator_position_noise: 1.0e-3
     estimator_accel_noise: 0.5

@@ -9,3 +9,5 @@
     time_varying_slack: 0.01       # [m] absolute slack on norm_p L(V1(0), V2(0), t) only
     enforce_time_varying_bound: false  # true: ||e_p|| > norm_p L(t) + slack is a VIOLATION (failsafe); false: a warning
     quaternion_tolerance: 1.0e-3
+    max_trajectory_segments: 1000  # more: refused before verification (also capped by planner.max_vertices - 1)
+    pose_future_tolerance_s: 0.03  # [s] a sample stamped later than the clock + this is dropped

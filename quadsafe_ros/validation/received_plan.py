@@ -11,8 +11,11 @@ call :func:`accept_trajectory`, which
 2. refuses it by its size before any expensive check (:func:`size_refusal`): more segments than
    the scenario's planner can produce (a tube has at most ``planner.max_vertices`` boxes, one
    segment per box but the last) or than ``max_segments``, more control points per segment than
-   MAX_CONTROL_POINTS, longer than MAX_DURATION_S. The verification below costs about 0.1 ms per
-   segment (200 samples each, benchmarks/bench_received_plan.py), so the cap bounds it too;
+   MAX_CONTROL_POINTS, longer than MAX_DURATION_S. The verification below costs about 10 ms for
+   the lab plan (5 segments) and 0.2 s at the lab's cap of 399 segments
+   (benchmarks/bench_received_plan.py, a loaded 2-core machine), so the cap bounds it too. It
+   runs in the node's callback, but only while WAITING (the mode check comes first): nothing is
+   flying then, and during a flight a trajectory is refused at once;
 3. re-runs the independent verifier on it against the node's own scenario
    (:func:`~quadsafe_ros.planning.verifier.verify_curve`, the claims ``quadsafe verify`` checks:
    start, tube in the shrunk domain and clear of the inflated obstacles, end in the shrunk target,
