@@ -324,8 +324,8 @@ def test_stop_action_cuts_the_motors_at_once(rig: Any, peer: CrtpPeer) -> None:
     assert peer.wait(lambda: len(peer.rx.stop) >= 3) and peer.rx.hl == []
 
 
-def violations(r: Any, detail: str, n: int = 7) -> None:
-    """A monitor that keeps reporting a violation (stamps 0.05 s apart: persistent after 0.3 s)."""
+def violations(r: Any, detail: str, n: int = 8) -> None:
+    """A monitor that keeps reporting a violation (stamps 0.05 s apart over 0.35 s: persistent after 0.3 s)."""
     for k in range(n):
         r.link.on_monitor_status(r.now, VIOLATION, detail, r.now - 0.05 * (n - 1 - k))
 

@@ -17,13 +17,16 @@ from typing import Any
 
 import numpy as np
 import pytest
-from node_harness import LAB, NS, LogCapture, all_finite, in_process_domain, make_node, spin
+from node_harness import NS, LogCapture, all_finite, in_process_domain, make_node, spin
 
 import quadsafe_ros
 from planner_node.node import PlannerNode, main
 from quadsafe_ros.files.plan_file import Plan, save_plan
+from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.planning.pipeline import plan_mission
 from quadsafe_ros.transport import messages, qos
+
+LAB = load_scenario("lab")  # the planner node's default (not the harness's test scenario)
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(180)]
 
