@@ -10,3 +10,5 @@
     enforce_time_varying_bound: false  # true: ||e_p|| > norm_p L(t) + slack is a VIOLATION (failsafe); false: a warning
     quaternion_tolerance: 1.0e-3
     controller_timeout_s: 1.0      # [s, wall] no controller heartbeat: logged and said in every status
+    max_trajectory_segments: 1000  # more: refused before verification (also capped by planner.max_vertices - 1)
+    pose_future_tolerance_s: 0.03  # [s] a sample stamped later than the clock + this is dropped

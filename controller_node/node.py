@@ -6,10 +6,13 @@ Subscribes (topic names relative, so ``--ros-args -r __ns:=/cf1`` gives ``/cf1/p
   writer) with the velocity and body rates estimated here (VelocityEstimator), or ``odom``
   (nav_msgs/Odometry) with ``pose_source:=odom``;
 - ``trajectory`` (quadsafe_msgs/BezierTrajectory, latched): the curve and the gains and
-  bounds it is certified for; refused unless its bounds match this node's scenario
-  (vehicle, a_max, initial set) exactly;
+  bounds it is certified for; refused (logged, and in ``controller_status``) unless its bounds
+  match this node's scenario (vehicle, a_max, initial set) exactly, it passes the independent
+  verifier against this node's scenario and it arrives before the flight (WAITING):
+  validation.received_plan (size check first: ``max_trajectory_segments``);
 - ``tracking_status`` (quadsafe_msgs/TrackingStatus, reliable): the monitor's verdict; a
-  VIOLATION goes to :meth:`Supervisor.on_violation`.
+  VIOLATION goes to :meth:`Supervisor.on_violation` only when control.violation_claims
+  accepts it (corroborated by this node's own errors, or persistent); else ignored, counted.
 
 Publishes (reliable, keep-last 10: a lost command would stall a lockstep simulation and a
 reliable writer also serves best-effort readers):
@@ -53,7 +56,9 @@ p_d(0) (ARMED) and starts tracking only after the certified initial-state condit
 within ``arm_timeout_s`` of arming (default 60 s: on hardware the approach to p_d(0) comes
 first) and, with ``hover_failsafe``, a hover that diverges once established
 (||e_p|| > L_p or Psi > Psi_bar: Supervisor.on_hover) are failsafes too. Stale pose (none for
-``pose_timeout_s``), an invalid pose (wrong frame, non-unit quaternion), a controller
+``pose_timeout_s``), persistent implausible poses (control.measurement_plausibility: a future
+stamp, out of order, wrong frame, non-unit quaternion, a jump the dynamics cannot make; a single
+one is dropped and counted, ``max_implausible_poses`` in a row while flying fail safe), a controller
 singularity (2.28) or a monitor violation switch to the supervisor's failsafe command
 (a descent at ``failsafe_thrust_ratio`` m g with zero torque for ``failsafe_descent_s``,
 then motors off; onboard: the landing), latched and reported in ``controller_status``. On
@@ -72,12 +77,14 @@ from typing import Any, Literal
 
 import numpy as np
 
+from controller_node.intake import ControllerIntake
 from controller_node.operator import ControllerOperator
-from quadsafe_ros.bounds.initial_set import ArmingGate, certified_initial
+from quadsafe_ros.bounds.initial_set import ArmingGate
 from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.control.flight_status import input_notes, status_detail, trajectory_complete
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
 from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S
-from quadsafe_ros.control.supervisor import FLYING, FlightMode, Supervisor, SupervisorParams
+from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FullStateSetpoint,
@@ -94,6 +101,7 @@ from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
+from quadsafe_ros.validation.received_plan import Refused, receive_trajectory
 
 __all__ = ["ControllerNode", "main"]
 
@@ -193,6 +201,7 @@ class ControllerNode:
 
         self.scenario = load_scenario(scenario_name)
         self.vehicle = self.scenario.vehicle
+        self.intake = ControllerIntake.declare(self, param, self.scenario, self.quat_tol)
         loop = self.scenario.loop
         self.mode: str = param(
             "mode",
@@ -246,7 +255,9 @@ class ControllerNode:
             "poses": 0,
             "invalid_poses": 0,
             "out_of_order": 0,
+            "implausible_poses": 0,
             "rejected_trajectories": 0,
+            "ignored_violations": 0,
             "commands": 0,
             "setpoints": 0,
         }
@@ -264,7 +275,9 @@ class ControllerNode:
         else:
             node.create_subscription(messages.ODOM, "odom", self.on_odom, qos.SENSOR_DATA)
         node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
-        node.create_subscription(messages.TRACKING_STATUS, "tracking_status", self.on_tracking_status, qos.DEFAULT)
+        node.create_subscription(
+            messages.TRACKING_STATUS, "tracking_status", self.intake.on_tracking_status, qos.DEFAULT
+        )
         node.create_timer(self._watchdog_period, self.on_watchdog)
         self.operator = ControllerOperator(
             self,
@@ -284,60 +297,65 @@ class ControllerNode:
     # ------------------------------------------------------------------ inputs
 
     def on_trajectory(self, msg: Any) -> None:
-        try:
-            cmd = messages.trajectory_from_msg(
-                msg, self.vehicle, self.scenario.limits.a_max, self.scenario.initial_set, expected_frame=self.frame_id
-            )
-        except ParameterError as exc:
-            self.counts["rejected_trajectories"] += 1
-            self.node.logger.error(f"rejected trajectory: {exc}")
-            return
+        """Fly a received trajectory only if validation.received_plan accepts it (verified, before the flight)."""
         mode = self.supervisor.mode
-        if mode not in (FlightMode.WAITING, FlightMode.READY, FlightMode.ARMED):
-            self.node.logger.warning(
-                f"ignoring a new trajectory while {mode.name}: it is only accepted before tracking"
-            )
+        cmd, verdict = receive_trajectory(
+            int(msg.num_segments),
+            int(msg.points_per_segment),
+            functools.partial(self._decode_trajectory, msg),
+            self.scenario,
+            mode,
+            self.intake.plan_limits,
+        )
+        if isinstance(verdict, Refused) or cmd is None:
+            self.counts["rejected_trajectories"] += 1
+            self.intake.trajectory_note = getattr(verdict, "reason", "")
+            self.node.logger.error(f"rejected trajectory: {self.intake.trajectory_note}")
+            if mode != FlightMode.WAITING:
+                self._publish_status(self.node.now(), None)
             return
+        self.intake.trajectory_note = ""
         self.trajectory = cmd
         p0 = cmd.trajectory.flat_output(0.0).p[0]
         self._hover = FlatOutput.constant(p0, cmd.trajectory.psi)
         self.supervisor.on_trajectory(self.node.now())
         b = cmd.bounds
         self.node.logger.info(
-            f"trajectory accepted: {cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
+            f"trajectory accepted: verified against scenario {self.scenario.name} "
+            f"({len(verdict.report.claims)} claims, {verdict.seconds * 1e3:.1f} ms), "
+            f"{cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
             f"{np.round(p0, 3).tolist()}; gains kp={b.gains.kp:.4g} kv={b.gains.kv:.4g} kR={b.gains.kR:.4g} "
             f"kw={b.gains.kw:.4g}, L_p = {b.L_p:.4f} m; gate implies (4.62): {self.gate.implies_certified(b)}"
         )
 
+    def _decode_trajectory(self, msg: Any) -> messages.TrajectoryCommand:
+        a_max, cert = self.scenario.limits.a_max, self.scenario.initial_set
+        return messages.trajectory_from_msg(msg, self.vehicle, a_max, cert, expected_frame=self.frame_id)
+
     def on_pose(self, msg: Any) -> None:
+        now = self.node.now()
         try:
             meas = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self._invalid_pose(str(exc))
+            self.intake.malformed(now, str(exc))
             return
-        if self._out_of_order(meas.t):
+        verdict = self.intake.admit(now, meas.t, meas.p, meas.R)
+        if verdict is None:
             return
+        if verdict.reanchored:
+            self.estimator = VelocityEstimator(self.estimator.config)
         e = self.estimator.update(meas.t, meas.p, meas.R)
         self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
 
     def on_odom(self, msg: Any) -> None:
+        now = self.node.now()
         try:
             t, state = messages.odometry_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self._invalid_pose(str(exc))
+            self.intake.malformed(now, str(exc))
             return
-        if self._out_of_order(t):
-            return
-        self._control(t, state, valid=True)
-
-    def on_tracking_status(self, msg: Any) -> None:
-        if int(msg.state) != FlightMode.VIOLATION:
-            return
-        now = self.node.now()
-        self.supervisor.on_violation(now, f"monitor: {msg.detail}")
-        if self.supervisor.mode == FlightMode.FAILSAFE:
-            self._report_mode()
-            self._publish_failsafe(now)
+        if self.intake.admit(now, t, state.p[0], state.R[0], state.v[0]) is not None:
+            self._control(t, state, valid=True)
 
     def on_watchdog(self) -> None:
         now = self.node.now()
@@ -353,31 +371,11 @@ class ControllerNode:
 
     # ------------------------------------------------------------------ control
 
-    def _out_of_order(self, t: float) -> bool:
-        if self._last_pose_t is not None and t <= self._last_pose_t:
-            self.counts["out_of_order"] += 1
-            self.node.logger.warning(
-                f"ignored a pose stamped {t:.6f} s, not after the previous {self._last_pose_t:.6f} s"
-            )
-            return True
-        self._last_pose_t = t
-        self.counts["poses"] += 1
-        return False
-
-    def _invalid_pose(self, reason: str) -> None:
-        self.counts["invalid_poses"] += 1
-        now = self.node.now()
-        if self.supervisor.mode in (*FLYING, FlightMode.ABORTING):
-            self.supervisor.trigger_failsafe(now, f"invalid pose: {reason}")
-            self._report_mode()
-            self._publish_failsafe(now)
-        else:
-            self.node.logger.error(f"rejected pose: {reason}")
-
     def _control(self, t: float, state: QuadState, *, valid: bool) -> None:
         sup = self.supervisor
         self._last_state = state
-        sup.on_pose(t)
+        known = self.intake.pose_gate.known_at()
+        sup.on_pose(t if known is None else known)
         self.operator.pose_heard()
         mode = sup.tick(t)
         traj = self.trajectory
@@ -399,6 +397,8 @@ class ControllerNode:
             desired = self._hover if tt is None else traj.trajectory.flat_output(tt)
         try:
             out = geometric_controller(state, desired, traj.gains, traj.bounds.vehicle, self.attitude)
+            if valid:  # the controller's own errors: what a monitor VIOLATION is weighed against
+                self.intake.claims.record_errors(t, out.errors, traj.bounds)
             if mode == FlightMode.ARMED and self.hover_failsafe and valid:
                 sup.on_hover(
                     t,
@@ -412,13 +412,7 @@ class ControllerNode:
                     self._publish_failsafe(t)
                     return
             if mode == FlightMode.ARMED:
-                gate_ok = bool(
-                    valid
-                    and t >= traj.start_time
-                    and self.gate.check(out.errors, traj.bounds)[0]
-                    and certified_initial(out.errors, traj.bounds)[0]
-                )
-                sup.on_gate(t, gate_ok)
+                sup.on_gate(t, self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time))
                 if sup.mode == FlightMode.TRACKING:
                     out = geometric_controller(
                         state, traj.trajectory.flat_output(0.0), traj.gains, traj.bounds.vehicle, self.attitude
@@ -567,13 +561,16 @@ class ControllerNode:
     def _publish_status(self, t: float, out: ControlOutput | None, *, ack: str | None = None) -> None:
         sup = self.supervisor
         tt = sup.trajectory_time(t)
-        detail = sup.reason if ack is None else ack  # ack: the answer to an operator command
         traj = self.trajectory
-        if ack is None and traj is not None and tt is not None and tt >= traj.duration:
-            detail = f"trajectory complete (T = {traj.duration:.3f} s): holding the final point"
-            if not self._complete_logged:
-                self._complete_logged = True
-                self.node.logger.info(detail)
+        duration = None if traj is None else traj.duration
+        notes = input_notes(
+            self.intake.trajectory_note, self.intake.pose_gate.implausible, self.counts["ignored_violations"]
+        )
+        # ack: the answer to an operator command, what `quadsafe go|abort|emergency` waits for
+        detail = status_detail(sup.reason, tt, duration, notes) if ack is None else ack
+        if duration is not None and trajectory_complete(tt, duration) and not self._complete_logged:
+            self._complete_logged = True
+            self.node.logger.info(status_detail(sup.reason, tt, duration))
         values: dict[str, float] = {}
         if out is not None and traj is not None:
             e, b = out.errors, traj.bounds

@@ -51,14 +51,28 @@ def pose(c: ControllerNode, t: float, p: Any = START) -> Any:
 
 
 def feed(c: ControllerNode, t0: float, n: int, p: Any = START, dt: float = 0.01) -> float:
+    """n poses dt apart from t0, the node's ROS clock following them as a lockstep sim's /clock
+    would: a second of poses fed in a few milliseconds is neither from the future (the
+    plausibility model drops those) nor stale. The steady (wall) clock runs on untouched."""
     for k in range(n):
-        c.on_pose(pose(c, t0 + k * dt, p))
+        t = t0 + k * dt
+        c.node.now = lambda t=t: t
+        c.on_pose(pose(c, t, p))
+    fed[id(c)] = t0 + (n - 1) * dt
     return t0 + n * dt
+
+
+fed: dict[int, float] = {}  # the last stamp fed to each controller
+
+
+def clock(c: ControllerNode) -> float:
+    """The node's own ROS clock (feed() makes ``now`` follow the poses), never before the last pose fed."""
+    return max(type(c.node).now(c.node), fed.get(id(c), -np.inf) + 0.03)
 
 
 def ready(c: ControllerNode) -> float:
     c.on_trajectory(trajectory_msg(c.node))
-    t = feed(c, c.node.now() - 0.02, 2)
+    t = feed(c, clock(c) - 0.02, 2)
     assert c.supervisor.mode == FlightMode.READY, c.supervisor.reason
     return t
 
@@ -119,7 +133,7 @@ def test_go_is_refused_before_a_plan_with_the_reason(domain: dict[str, str]) -> 
     c, taps = controller(*NO_MONITOR)
     op = Operator()
     try:
-        feed(c, c.node.now() - 0.02, 2)
+        feed(c, clock(c) - 0.02, 2)
         nonce = op.send(c, "go")
         assert spin([op.node, c.node], lambda: bool(acks(taps, nonce)), timeout=10)
         assert "refused: go refused: not ready" in acks(taps, nonce)[0]
@@ -242,7 +256,7 @@ def test_the_wall_clock_watchdog_fails_safe_when_clock_stops(domain: dict[str, s
         assert spin([probe, c.node], lambda: c.supervisor.mode == FlightMode.FAILSAFE, timeout=3.0)
         took = time.monotonic() - wall0
         assert 0.45 <= took <= 1.5  # wall_timeout(0.1 s, rtf 1, floor 0.5 s) = 0.5 s, at 50 Hz
-        assert "wall time" in c.supervisor.reason and c.node.now() == pytest.approx(100.0)
+        assert "wall time" in c.supervisor.reason and c.node.now() == pytest.approx(t - 0.01)  # ROS time stood still
         n = len(taps["pub_pwm"].sent)
         spin([probe, c.node], timeout=0.3)
         assert len(taps["pub_pwm"].sent) > n  # the failsafe command keeps flowing on the steady timer

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 from backend_harness import BACKENDS, backend_env
-from node_harness import LAB, trajectory_msg
+from node_harness import LAB, SCENARIO_FILE, trajectory_msg
 
 from controller_node.node import ControllerNode
 from quadsafe_ros.control.supervisor import FlightMode
@@ -63,7 +63,8 @@ def test_a_steady_timer_fires_while_sim_time_stands_still(backend: str) -> None:
 
 
 def ready_controller(backend: str) -> ControllerNode:
-    c = ControllerNode(make(backend, "controller", "-p", "monitor_timeout_s:=0.0"))
+    # The harness's scenario: the straight-line test trajectory verifies against it (not against lab).
+    c = ControllerNode(make(backend, "controller", "-p", "monitor_timeout_s:=0.0", "-p", f"scenario:={SCENARIO_FILE}"))
     c.on_trajectory(trajectory_msg(c.node))
     c.on_pose(messages.pose_stamped_msg(c.node, c.node.now(), np.asarray(LAB.start), np.eye(3), "world"))
     assert c.supervisor.mode == FlightMode.READY

@@ -11,6 +11,11 @@ Estimation from motion capture (:mod:`~quadsafe_ros.control.velocity_estimator`)
     VelocityEstimator, VelocityEstimatorParams, PoseSample, VelocityEstimate
 Judging mocap poses (:mod:`~quadsafe_ros.control.pose_filter`)
     PoseFilter, PoseFilterParams, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
+Plausibility of received poses (:mod:`~quadsafe_ros.control.measurement_plausibility`)
+    MeasurementGate, PlausibilityParams, Plausible, Implausible, IMPLAUSIBLE_REASONS
+                                stamps, frames, unit quaternions, jumps the dynamics cannot make
+Weighing the monitor's VIOLATION claims (:mod:`~quadsafe_ros.control.violation_claims`)
+    ViolationClaims, ClaimParams, ClaimVerdict   corroborated by own errors, or persistent
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
     Supervisor, SupervisorParams, FlightMode     the arming gate of thesis 5.2 and the failsafes
     OperatorReply, FLYING                        operator go / abort / emergency (issue 12)
@@ -19,9 +24,12 @@ The operator's abort (:mod:`~quadsafe_ros.control.abort`)
 Liveness (:mod:`~quadsafe_ros.control.liveness`)
     SilenceWatch, wall_timeout, LIVENESS_RULES, LivenessRule, Reaction, Role, reaction,
     HEARTBEAT_RATE_HZ, HEARTBEAT_TIMEOUT_S       heartbeats and the wall-clock watchdog, per pair
+The controller's status line (:mod:`~quadsafe_ros.control.flight_status`)
+    status_detail, trajectory_complete
 """
 
 from quadsafe_ros.control.abort import LANDING_SPEED, SMOOTHSTEP9_PEAK, AbortPlan
+from quadsafe_ros.control.flight_status import status_detail, trajectory_complete
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.geometric_controller import (
     ATTITUDE_MODES,
@@ -43,6 +51,13 @@ from quadsafe_ros.control.liveness import (
     reaction,
     wall_timeout,
 )
+from quadsafe_ros.control.measurement_plausibility import (
+    IMPLAUSIBLE_REASONS,
+    Implausible,
+    MeasurementGate,
+    PlausibilityParams,
+    Plausible,
+)
 from quadsafe_ros.control.pose_filter import (
     REJECT_REASONS,
     UP_AXES,
@@ -60,6 +75,7 @@ from quadsafe_ros.control.velocity_estimator import (
     VelocityEstimator,
     VelocityEstimatorParams,
 )
+from quadsafe_ros.control.violation_claims import ClaimParams, ClaimVerdict, ViolationClaims
 
 __all__ = [
     "FLYING",
@@ -76,6 +92,16 @@ __all__ = [
     "SilenceWatch",
     "reaction",
     "wall_timeout",
+    "IMPLAUSIBLE_REASONS",
+    "Implausible",
+    "MeasurementGate",
+    "Plausible",
+    "PlausibilityParams",
+    "ClaimParams",
+    "ClaimVerdict",
+    "ViolationClaims",
+    "status_detail",
+    "trajectory_complete",
     "REJECT_REASONS",
     "UP_AXES",
     "AcceptedPose",

@@ -21,6 +21,8 @@ tube_diagnosis: why no tube was found (no cvxpy)
     NoSafeTube, diagnose_no_tube   "no safe tube" with what to relax (margin, domain, obstacles near start/target)
 verifier: the independent certificate check of a plan
     verify_plan             (3.7), the constraints of thesis 3.2 and Corollary 3, re-derived
+    verify_curve            the same claims for a curve without its tube (a received trajectory)
+    RECEIVED_EPS            eps of Corollary 3 for a received curve
     VerificationReport, Claim   its verdict, one claim at a time
 motion_limits: the derivative bounds of the LP (no cvxpy)
     DerivativeBounds, derivative_bounds   v_max - L_v, (4.34), Corollary 3's m p_dd_3 >= L_f - m g + eps,
@@ -70,7 +72,7 @@ from quadsafe_ros.planning.safe_tube import (
     tube_invariants,
 )
 from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
-from quadsafe_ros.planning.verifier import Claim, VerificationReport, verify_plan
+from quadsafe_ros.planning.verifier import RECEIVED_EPS, Claim, VerificationReport, verify_curve, verify_plan
 
 if TYPE_CHECKING:
     from quadsafe_ros.planning.axis_problems import AxisProblems, axis_problems, clear_shape_cache
@@ -121,6 +123,8 @@ __all__ = [
     "diagnose_no_tube",
     # verifier
     "verify_plan",
+    "verify_curve",
+    "RECEIVED_EPS",
     "VerificationReport",
     "Claim",
     # motion_limits

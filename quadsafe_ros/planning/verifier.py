@@ -20,8 +20,8 @@ re-checks, from those two alone, what the guarantee of the thesis rests on:
 * the optional limits.jerk_max and limits.snap_max (beyond the thesis) on the third and
   fourth derivatives, componentwise, when the scenario sets them.
 
-None of the planner's code is used: curves are evaluated here by de Casteljau's
-algorithm on the difference control points, the sets are rebuilt from the
+None of the planner's code is used: curves are evaluated here from the difference control
+points, sampled in the Bernstein basis and at the junctions by de Casteljau's algorithm, the sets are rebuilt from the
 scenario with :class:`~quadsafe_ros.geometry.boxes.Box`, and the bounds come from
 :func:`~quadsafe_ros.bounds.uniform_bounds.uniform_bounds` via the gains document.
 Tolerances are for rounding only: 1e-9 m for containment, a relative 1e-9 for the
@@ -36,13 +36,14 @@ from typing import Any
 
 import numpy as np
 
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.files.plan_file import Plan
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.values import Array
 
-__all__ = ["Claim", "VerificationReport", "verify_plan"]
+__all__ = ["RECEIVED_EPS", "Claim", "VerificationReport", "verify_curve", "verify_plan"]
 
 POSITION_TOL = 1e-9
 """Metres of rounding allowed on containment claims."""
@@ -51,6 +52,8 @@ BOUND_RTOL = 1e-9
 JUNCTION_RTOL = 1e-6
 """Jumps at the junctions, relative to the scale of that derivative over the whole curve."""
 SAMPLES_PER_SEGMENT = 200
+RECEIVED_EPS = 1e-9
+"""N: eps of Corollary 3 for a received curve (the message does not carry the planner's; any eps > 0 will do)."""
 
 
 @dataclass(frozen=True)
@@ -94,22 +97,38 @@ class VerificationReport:
 
 # -- curve evaluation, independent of quadsafe_ros.trajectories.bezier -----------------------------------
 def _de_casteljau(points: Array, eta: Array) -> Array:
-    """Bezier curve with control points (M, 3) at parameters eta (K,), by repeated interpolation."""
-    b = np.broadcast_to(points, (eta.shape[0], *points.shape)).copy()
+    """Bezier curves with control points (..., M, 3) at parameters eta (K,): (..., K, 3), by repeated interpolation."""
+    lead = points.shape[:-2]
+    b = np.broadcast_to(points[..., None, :, :], (*lead, eta.shape[0], *points.shape[-2:])).copy()
     e = eta[:, None, None]
-    for m in range(points.shape[0] - 1, 0, -1):
-        b = (1.0 - e) * b[:, :m] + e * b[:, 1 : m + 1]
-    return np.asarray(b[:, 0])
+    for m in range(points.shape[-2] - 1, 0, -1):
+        b = (1.0 - e) * b[..., :m, :] + e * b[..., 1 : m + 1, :]
+    return np.asarray(b[..., 0, :])
 
 
-def _hodograph(points: Array, duration: float, order: int) -> Array:
-    """Control points of the order-th time derivative: n!/(n-r)!/delta^r times r-th differences."""
-    n = points.shape[0] - 1
+def _bernstein_samples(points: Array, eta: Array) -> Array:
+    """Bezier curves (..., M, 3) at eta (K,) as sums of the Bernstein basis C(n, k) eta^k (1 - eta)^(n - k): (..., K, 3).
+
+    The same polynomial as :func:`_de_casteljau` (to rounding), in one matrix product: the dense
+    sampling of every segment costs O(K M) per segment instead of O(K M^2).
+    """
+    n = points.shape[-2] - 1
+    k = np.arange(n + 1)
+    coeff = np.array([math.comb(n, int(i)) for i in k], dtype=float)
+    basis = coeff * eta[:, None] ** k * (1.0 - eta[:, None]) ** (n - k)  # (K, M)
+    return np.asarray(basis @ points)
+
+
+def _hodograph(points: Array, duration: Array | float, order: int) -> Array:
+    """Control points (..., M - r, 3) of the order-th time derivative of segments (..., M, 3) lasting ``duration``
+    (scalar or (...,)): n!/(n-r)!/delta^r times r-th differences."""
+    n = points.shape[-2] - 1
     d = points
-    scale = 1.0
+    delta = np.asarray(duration, dtype=float)[..., None, None]
+    scale = np.ones_like(delta)
     for k in range(order):
-        d = d[1:] - d[:-1]
-        scale *= (n - k) / duration
+        d = d[..., 1:, :] - d[..., :-1, :]
+        scale = scale * ((n - k) / delta)
     return np.asarray(d * scale)
 
 
@@ -125,14 +144,9 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     """
     rep = VerificationReport()
     sc = plan.load_scenario() if scenario is None else scenario
-    vehicle = sc.vehicle
-    m, g = vehicle.mass, vehicle.gravity
-    margin = plan.margin
-
-    # -- bound inputs ----------------------------------------------------------------
     bounds = None
     try:
-        gf = plan.gains_file(vehicle)
+        gf = plan.gains_file(sc.vehicle)
         bounds = gf.bounds
         rep.add(
             "gains: bounds recomputed",
@@ -143,6 +157,78 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         )
     except QuadsafeError as exc:
         rep.add("gains: bounds recomputed", False, f"the recorded gains do not reproduce their bounds: {exc}")
+    lo, hi = plan.tube_bounds()
+    _check_all(
+        rep,
+        sc,
+        bounds,
+        plan.margin,
+        lo,
+        hi,
+        plan.tube_centers,
+        plan.control_points,
+        plan.durations,
+        final_rest_order=plan.final_rest_order,
+        eps=plan.well_defined_eps,
+    )
+    return rep
+
+
+def verify_curve(
+    control_points: Array,
+    durations: Array,
+    scenario: Scenario,
+    bounds: UniformBounds,
+    *,
+    final_rest_order: int = 1,
+    eps: float = RECEIVED_EPS,
+) -> VerificationReport:
+    """Re-check a curve that comes without its tube (a received trajectory) against ``scenario``.
+
+    The claims are those of :func:`verify_plan` with the margin p_safe = L_p of ``bounds``
+    (the least that (3.1)-(3.4) allow) and, for the tube (3.7), the boxes the curve itself
+    implies: box i is the bounding box of segment i's control points (the curve lies in it by
+    the convex hull property), the last one the point p(T). A planner's trajectory passes:
+    its control points lie in its own tube's boxes, which contain these. ``bounds`` must be the
+    ones recomputed for this scenario's vehicle, a_max and initial set (trajectory_from_msg);
+    ``final_rest_order`` (1: v(T) = 0) and ``eps`` of Corollary 3 are what a message does not carry.
+    """
+    C = np.asarray(control_points, dtype=float)
+    D = np.asarray(durations, dtype=float)
+    rep = VerificationReport()
+    rep.add(
+        "gains: bounds recomputed",
+        True,
+        f"from the received gains for this scenario: L_p={bounds.L_p:.6g} m, L_v={bounds.L_v:.6g} m/s, "
+        f"L_f={bounds.L_f:.6g} N",
+    )
+    end = C[-1, -1]
+    lo = np.concatenate([C.min(axis=1), end[None]])
+    hi = np.concatenate([C.max(axis=1), end[None]])
+    waypoints = np.concatenate([C[:, 0], end[None]])
+    _check_all(
+        rep, scenario, bounds, float(bounds.L_p), lo, hi, waypoints, C, D, final_rest_order=final_rest_order, eps=eps
+    )
+    return rep
+
+
+def _check_all(
+    rep: VerificationReport,
+    sc: Scenario,
+    bounds: UniformBounds | None,
+    margin: float,
+    lo: Array,
+    hi: Array,
+    P: Array,
+    C: Array,
+    D: Array,
+    *,
+    final_rest_order: int,
+    eps: float,
+) -> None:
+    """Every claim after the gains: bound inputs, sets (3.1)-(3.4), tube (3.7), trajectory (thesis 3.2)."""
+    vehicle = sc.vehicle
+    m, g = vehicle.mass, vehicle.gravity
     if bounds is not None:
         same_a = np.allclose(bounds.a_max, sc.limits.a_max, rtol=1e-12, atol=0.0)
         rep.add(
@@ -170,8 +256,6 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     rep.add("shrunk domain (3.1) non-empty", dom is not None, f"domain shrunk by {margin:.6g} m")
     rep.add("shrunk target (3.4) non-empty", tgt is not None, f"target shrunk by {margin:.6g} m")
     inflated = [o.inflate(margin) for o in sc.obstacles]
-    lo, hi = plan.tube_bounds()
-    P = plan.tube_centers
     nb = P.shape[0]
 
     # -- tube (3.7) -------------------------------------------------------------------------
@@ -190,8 +274,10 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     hits = []
     for i in range(nb):
         for k, ob in enumerate(inflated):
-            overlap = np.minimum(hi[i], ob.hi) - np.maximum(lo[i], ob.lo)
-            if np.all(overlap > POSITION_TOL):
+            # The box meets the obstacle's interior: in every axis it reaches past the near face
+            # (a flat box, e.g. a received straight segment's, counts as much as a solid one).
+            if np.all(hi[i] > ob.lo + POSITION_TOL) and np.all(lo[i] < ob.hi - POSITION_TOL):
+                overlap = np.minimum(hi[i], ob.hi) - np.maximum(lo[i], ob.lo)
                 hits.append(f"box {i} x obstacles[{k}] (overlap {_fmt(overlap)} m)")
     rep.add(
         "tube: boxes avoid the inflated obstacles (3.2)",
@@ -203,12 +289,12 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         rep.add("tube: last box inside the shrunk target", ok, f"last box [{_fmt(lo[-1])}, {_fmt(hi[-1])}]")
 
     # -- trajectory -------------------------------------------------------------------------
-    C = plan.control_points
-    D = plan.durations
     S = C.shape[0]
     rep.add("trajectory: one segment per box", nb == S + 1 or (nb == 1 and S == 1), f"{S} segments, {nb} boxes")
     seg_box = [min(i, nb - 1) for i in range(S)]  # segment i (0-based) lies in box i
-    worst_cp = [(float(np.max(np.maximum(lo[b] - C[i], C[i] - hi[b]))), i) for i, b in enumerate(seg_box)]
+    blo, bhi = lo[seg_box][:, None, :], hi[seg_box][:, None, :]  # (S, 1, 3): the box of each segment
+    outside_cp = np.max(np.maximum(blo - C, C - bhi), axis=(1, 2))
+    worst_cp = [(float(w), i) for i, w in enumerate(outside_cp)]
     bad = [i for w, i in worst_cp if w > POSITION_TOL]
     rep.add(
         "trajectory: control points of segment i in box i-1",
@@ -221,12 +307,14 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     )
 
     eta = np.linspace(0.0, 1.0, SAMPLES_PER_SEGMENT)
-    samples: list[list[Array]] = [[_de_casteljau(_hodograph(C[i], D[i], r), eta) for i in range(S)] for r in range(3)]
-    bad_s = []
-    for i, b in enumerate(seg_box):
-        out = float(np.max(np.maximum(lo[b] - samples[0][i], samples[0][i] - hi[b])))
-        if out > POSITION_TOL:
-            bad_s.append(f"segment {i + 1} leaves box {b} by {out:.3g} m")
+    hods = [_hodograph(C, D, r) for r in range(5)]  # (S, Np - r, 3) each
+    samples = [_bernstein_samples(hods[r], eta) for r in range(3)]  # (S, K, 3) each
+    outside_s = np.max(np.maximum(blo - samples[0], samples[0] - bhi), axis=(1, 2))
+    bad_s = [
+        f"segment {i + 1} leaves box {b} by {float(outside_s[i]):.3g} m"
+        for i, b in enumerate(seg_box)
+        if outside_s[i] > POSITION_TOL
+    ]
     rep.add(
         "trajectory: sampled curve inside the tube",
         not bad_s,
@@ -235,12 +323,12 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
 
     # Initial and final conditions. Derivatives are compared with the scale of that
     # derivative over the whole curve (a jump of 1e-6 of it is rounding, not motion).
-    scales = [max(float(np.max(np.abs(_hodograph(C[i], D[i], r)))) for i in range(S)) for r in range(4)]
+    scales = [float(np.max(np.abs(hods[r]))) for r in range(4)]
 
     def small(value: Array, r: int) -> bool:
         return float(np.max(np.abs(value))) <= JUNCTION_RTOL * (1.0 + scales[r])
 
-    init = [_hodograph(C[0], D[0], r)[0] for r in range(4)]
+    init = [hods[r][0, 0] for r in range(4)]
     err_p0 = float(np.max(np.abs(init[0] - start)))
     ok = err_p0 <= POSITION_TOL and all(small(init[r], r) for r in (1, 2, 3))
     rep.add(
@@ -259,8 +347,8 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         f"p(T) = {_fmt(pT)}, last box {'contains' if in_last else 'does NOT contain'} it, "
         f"shrunk target {'contains' if in_tgt else 'does NOT contain'} it",
     )
-    order = plan.final_rest_order
-    final = [_hodograph(C[-1], D[-1], r)[-1] for r in range(1, order + 1)]
+    order = final_rest_order
+    final = [hods[r][-1, -1] for r in range(1, order + 1)]
     names = ["|v(T)|", "|a(T)|", "|j(T)|"]
     label = {1: "v(T) = 0", 2: "v(T) = a(T) = 0", 3: "v(T) = a(T) = j(T) = 0"}[order]
     rep.add(
@@ -273,16 +361,16 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
     if S > 1:
         jumps = []
         for r in range(5):
-            hod = [_hodograph(C[i], D[i], r) for i in range(S)]
-            scale = max(float(np.max(np.abs(h))) for h in hod) + 1e-12
-            for i in range(S - 1):
-                left = _de_casteljau(hod[i], np.array([1.0]))[0]
-                right = _de_casteljau(hod[i + 1], np.array([0.0]))[0]
-                gap = float(np.max(np.abs(left - right)))
-                if gap > JUNCTION_RTOL * scale:
-                    jumps.append(
-                        f"order {r} at junction {i + 1} (t = {float(np.sum(D[: i + 1])):.4g} s): jump {gap:.3g} (scale {scale:.3g})"
-                    )
+            hod = hods[r]
+            scale = float(np.max(np.abs(hod))) + 1e-12
+            left = _de_casteljau(hod[:-1], np.array([1.0]))[:, 0]  # end of segment i
+            right = _de_casteljau(hod[1:], np.array([0.0]))[:, 0]  # start of segment i + 1
+            gaps = np.max(np.abs(left - right), axis=1)
+            for i in np.flatnonzero(gaps > JUNCTION_RTOL * scale):
+                jumps.append(
+                    f"order {r} at junction {i + 1} (t = {float(np.sum(D[: i + 1])):.4g} s): "
+                    f"jump {float(gaps[i]):.3g} (scale {scale:.3g})"
+                )
         rep.add(
             "trajectory: C^4 at every junction",
             not jumps,
@@ -294,12 +382,11 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
         vb = sc.limits.v_max_arr - bounds.L_v
         a_max = sc.limits.a_max_arr
         g3 = np.array([0.0, 0.0, g])
-        eps = plan.well_defined_eps
         rep.add("trajectory: eps of Corollary 3 > 0", eps > 0, f"eps = {eps:.3g} N")
-        vel_cp = np.concatenate([_hodograph(C[i], D[i], 1) for i in range(S)])
-        acc_cp = np.concatenate([_hodograph(C[i], D[i], 2) for i in range(S)])
-        vel_s = np.concatenate(samples[1])
-        acc_s = np.concatenate(samples[2])
+        vel_cp = hods[1].reshape(-1, 3)
+        acc_cp = hods[2].reshape(-1, 3)
+        vel_s = samples[1].reshape(-1, 3)
+        acc_s = samples[2].reshape(-1, 3)
         for label, vel, acc in (("control points", vel_cp, acc_cp), ("samples", vel_s, acc_s)):
             v_use = float(np.max(np.abs(vel) / vb)) if np.all(vb > 0) else math.inf
             rep.add(
@@ -320,19 +407,17 @@ def verify_plan(plan: Plan, scenario: Scenario | None = None) -> VerificationRep
                 worst >= need - BOUND_RTOL * m * g,
                 f"min m p_dd_3 = {worst:.6g} N, L_f - m g + eps = {need:.6g} N",
             )
-    _check_higher_limits(rep, sc, C, D, eta)
-    return rep
+    _check_higher_limits(rep, sc, hods, eta)
 
 
-def _check_higher_limits(rep: VerificationReport, sc: Scenario, C: Array, D: Array, eta: Array) -> None:
+def _check_higher_limits(rep: VerificationReport, sc: Scenario, hods: list[Array], eta: Array) -> None:
     """The optional limits.jerk_max / limits.snap_max on the derivative control points and on samples."""
     for order, name, limit in ((3, "jerk", sc.limits.jerk_max), (4, "snap", sc.limits.snap_max)):
         if limit is None:
             continue
         bound = np.asarray(limit, dtype=float)
-        S = C.shape[0]
-        cps = np.concatenate([_hodograph(C[i], D[i], order) for i in range(S)])
-        smp = np.concatenate([_de_casteljau(_hodograph(C[i], D[i], order), eta) for i in range(S)])
+        cps = hods[order].reshape(-1, 3)
+        smp = _bernstein_samples(hods[order], eta).reshape(-1, 3)
         for label, values in (("control points", cps), ("samples", smp)):
             use = float(np.max(np.abs(values) / bound))
             rep.add(
