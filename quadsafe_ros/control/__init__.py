@@ -9,6 +9,7 @@ The geometric controller on SO(3) (:mod:`~quadsafe_ros.control.geometric_control
     ControllerSingularity, ATTITUDE_MODES, FORCE_TOL, SINGULAR_TOL
 Estimation from motion capture (:mod:`~quadsafe_ros.control.velocity_estimator`)
     VelocityEstimator, VelocityEstimatorParams, PoseSample, VelocityEstimate
+    BatchVelocityEstimator  the same filter for N runs sampled together (VelocityEstimator is N = 1)
 Judging mocap poses (:mod:`~quadsafe_ros.control.pose_filter`)
     PoseFilter, PoseFilterParams, AcceptedPose, RejectedPose, select_body, REJECT_REASONS, UP_AXES
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
@@ -37,6 +38,7 @@ from quadsafe_ros.control.pose_filter import (
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
 from quadsafe_ros.control.tracking_errors import TrackingErrors, attitude_errors, rotation_errors, tracking_errors
 from quadsafe_ros.control.velocity_estimator import (
+    BatchVelocityEstimator,
     PoseSample,
     VelocityEstimate,
     VelocityEstimator,
@@ -54,6 +56,7 @@ __all__ = [
     "ATTITUDE_MODES",
     "FORCE_TOL",
     "SINGULAR_TOL",
+    "BatchVelocityEstimator",
     "ControlGains",
     "ControlOutput",
     "ControllerSingularity",
