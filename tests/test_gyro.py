@@ -32,7 +32,7 @@ def test_constant_bias_and_white_noise_have_their_statistics() -> None:
     # The mean is the bias (standard error 0.003 / sqrt(6000) = 4e-5), the spread the noise.
     np.testing.assert_allclose(err.mean(axis=0), [0.002, -0.001, 0.0005], atol=2e-4)
     np.testing.assert_allclose(err.std(axis=0), 0.003, rtol=0.05)
-    np.testing.assert_array_equal(g.bias, [0.002, -0.001, 0.0005])  # constant: no walk
+    np.testing.assert_array_equal(g.bias, [[0.002, -0.001, 0.0005]])  # constant: no walk (one run)
 
 
 @settings(max_examples=60, deadline=None)
@@ -57,10 +57,10 @@ def test_the_bias_random_walk_wanders_with_its_density_and_stays_bounded() -> No
     density, bound = 0.002, 0.01
     g = GyroModel(rng=np.random.default_rng(2), bias=np.zeros(3), bias_bound=bound, bias_random_walk=density)
     steps = []
-    prev = g.bias
+    prev = g.bias[0]
     for _ in range(20000):
         g.measure(np.zeros(3), DT)
-        b = g.bias
+        b = g.bias[0]
         steps.append(b - prev)
         prev = b
     s = np.array(steps)
@@ -102,3 +102,22 @@ def test_bad_settings_are_refused_by_name() -> None:
         GyroModel.from_error_bound(-0.01, rng=rng)
     with pytest.raises(ParameterError, match="^dt"):
         GyroModel(rng=rng, bias_bound=0.01, bias_random_walk=0.01).measure(np.zeros(3), 0.0)
+
+
+def test_n_runs_are_n_one_run_gyros_and_the_shapes_say_which() -> None:
+    """One batched model: run i of N reads as the one-run gyro on run i's Generator, (N, 3) in and out."""
+    seeds = np.random.SeedSequence(11).spawn(4)
+    batch = GyroModel.from_error_bound(0.02, rng=[np.random.default_rng(s) for s in seeds], random_walk=0.003)
+    singles = [GyroModel.from_error_bound(0.02, rng=np.random.default_rng(s), random_walk=0.003) for s in seeds]
+    w = np.random.default_rng(0).normal(size=(4, 3))
+    for _ in range(50):
+        out = batch.measure(w, DT)
+        assert out.shape == (4, 3)
+        for i, g in enumerate(singles):
+            np.testing.assert_array_equal(out[i], g.measure(w[i], DT))
+    assert batch.n == 4 and batch.bias.shape == (4, 3)
+    with pytest.raises(ParameterError, match="^omega"):
+        batch.measure(np.zeros(3), DT)  # four runs need four rows
+    sampled = GyroModel.within_bound(np.random.default_rng(1).spawn(4), np.random.default_rng(2).spawn(4), 0.02)
+    assert sampled.error_bound == pytest.approx(0.02)
+    assert np.all(np.abs(sampled.measure(w) - w) <= 0.02 * (1 + 1e-12))

@@ -38,13 +38,14 @@ sampled_loop: the loop as flown (issue 11), N runs at once
     OnboardLaw, OffboardLaw the controllers it takes (the firmware's Lee is handed in by the caller)
     DEFAULT_MAX_STEP        the longest integration sub-step between two events [s]
 loop_measurement: what that loop measures
-    BoundedNoise, BatchGyroModel  errors within the declared bounds, one Generator per run
-    BatchVelocityEstimator  the velocity estimator (Kalman + rate low-pass) for N runs
+    BoundedNoise            errors within the declared bounds, one Generator per run
     NOISE_DISTRIBUTIONS     "uniform", "truncated_normal"
 loop_timeline: the event times of that loop (no public names)
     TIME_TOL                two times closer than this are one instant
 gyro: the vehicle's rate gyro
-    GyroModel               body rates + bias (constant or random walk) + clipped white noise, within a bound
+    GyroModel               body rates + bias + noise within a bound, for N runs (N = 1: one vehicle):
+                            from_error_bound (a real gyro: walk, clipped white noise), within_bound
+                            (errors sampled in the bound, the certificate's runs)
 (The Crazyflie's onboard firmware that reads the gyro is in the crazyflie chapter:
 quadsafe_ros.crazyflie.onboard_firmware.)
 """
@@ -55,7 +56,7 @@ from quadsafe_ros.sim.ground_contact import GroundContact
 from quadsafe_ros.sim.gyro import GyroModel
 from quadsafe_ros.sim.input_hooks import InputHook, motor_saturation
 from quadsafe_ros.sim.integrators import INTEGRATORS, AccelField, lie_rk4_step
-from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BatchGyroModel, BatchVelocityEstimator, BoundedNoise
+from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BoundedNoise
 from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel, MocapSample
 from quadsafe_ros.sim.result import SimResult
 from quadsafe_ros.sim.rigid_body import RigidBodySim
@@ -100,8 +101,6 @@ __all__ = [
     "DEFAULT_MAX_STEP",
     # loop_measurement
     "BoundedNoise",
-    "BatchGyroModel",
-    "BatchVelocityEstimator",
     "NOISE_DISTRIBUTIONS",
     "TIME_TOL",
     # gyro
