@@ -128,15 +128,41 @@ class LoopParams:
       setpoints the ground sends.
     - ``pose_rate`` (Hz): the motion-capture pose rate (at most ``control_rate`` is useful).
     - ``latency`` (s): the worst time from a pose's measurement to the command computed from
-      it acting on the motors (mocap processing + network + controller + radio).
+      it acting on the motors (mocap processing + network + waiting for the computing tick +
+      controller + radio).
     - ``position_noise`` (m): a bound on the error of one mocap position sample, per axis.
     - ``attitude_noise`` (rad): a bound on the angle of the error of one mocap attitude.
-    - ``rate_source``: where the body rates come from: ``gyro`` (the vehicle's IMU, which
-      the firmware's attitude loop uses in ``onboard`` mode) or ``mocap`` (differenced poses).
+    - ``rate_source``: where the body rates come from: ``gyro`` (the vehicle's IMU) or
+      ``mocap`` (differenced poses, through the estimator's low-pass). Only ``offboard``
+      has a choice: ``onboard`` the firmware's attitude loop reads its own gyro, so
+      ``mode: onboard`` with ``rate_source: mocap`` describes a loop that cannot be flown
+      and is refused (``loop.rate_source``), rather than certified as the gyro loop it
+      would really be.
     - ``gyro_noise`` (rad/s): a bound on the gyro's error (noise and residual bias) per axis.
     - ``mode``: ``onboard`` (the firmware's Lee controller at ``firmware_rate`` from full-state
       setpoints) or ``offboard`` (thrust/torque or PWM computed on the ground at ``control_rate``).
     - ``firmware_rate`` (Hz): the firmware's attitude-loop rate (``onboard`` mode).
+
+    Three time scales follow from these (properties), each read one way everywhere:
+
+    - :attr:`hold` = 1 / control_rate: how long one command (onboard: one setpoint) is held
+      before the next is computed, the zero-order hold of the actuation.
+    - :attr:`feedback_period` = 1 / min(control_rate, pose_rate) = max(hold, 1 / pose_rate):
+      how long a command computed from one pose acts before it is replaced by one computed
+      from a newer pose: a command can only react to a new measurement, so the feedback is
+      sampled at the slower of the two streams. It is the sampling period h of the delay
+      margin's lifted loop (:mod:`quadsafe_ros.bounds.delay_margin`). It equals the hold
+      when poses come at least as fast as commands (offboard requires pose_rate <= control_rate,
+      so offboard it is the pose period).
+    - :attr:`worst_age` = latency + feedback_period: the oldest the measurement behind the
+      command acting on the motors can be (A_pos of the loop bounds, L16). A pose's command
+      acts at most ``latency`` after the pose was measured and keeps acting until the command
+      from the next pose used replaces it, at most ``latency`` after that pose, which is one
+      feedback period later (schedules whose rates are whole multiples of one another, as the
+      sampled-loop simulator flies them). Not latency + hold + pose period: the latency
+      already includes the wait for the computing tick, so adding a hold as well would count
+      it twice. (Onboard, the firmware's own attitude loop recomputes every 1 / firmware_rate
+      from its gyro: that loop's age is its tick, not this.)
     """
 
     control_rate: float = 100.0
@@ -160,6 +186,12 @@ class LoopParams:
             )
         if self.mode not in FLIGHT_MODES:
             raise ParameterError("loop.mode", f"must be one of {', '.join(FLIGHT_MODES)}, got {self.mode!r}")
+        if self.mode == "onboard" and self.rate_source != "gyro":
+            raise ParameterError(
+                "loop.rate_source",
+                f"{self.rate_source!r} with mode 'onboard': the firmware's attitude loop reads its own gyro; "
+                "declare rate_source: gyro (its error bound is gyro_noise), or fly mode: offboard for mocap rates",
+            )
         if self.pose_rate > self.control_rate * (1.0 + 1e-9) and self.mode == "offboard":
             # a pose the controller never reads is not a measurement of this loop
             raise ParameterError(
@@ -172,13 +204,19 @@ class LoopParams:
 
     @property
     def hold(self) -> float:
-        """The zero-order-hold interval 1 / control_rate (s)."""
+        """The zero-order hold of one command, 1 / control_rate (s) (class docstring)."""
         return 1.0 / self.control_rate
 
     @property
+    def feedback_period(self) -> float:
+        """How long a command from one pose acts before one from a newer pose replaces it (s):
+        1 / min(control_rate, pose_rate) (class docstring)."""
+        return 1.0 / min(self.control_rate, self.pose_rate)
+
+    @property
     def worst_age(self) -> float:
-        """The oldest measurement a command can still act on: latency + one hold + one pose period (s)."""
-        return self.latency + 1.0 / self.control_rate + 1.0 / self.pose_rate
+        """The oldest the measurement behind the command acting can be (s): latency + feedback_period (L16)."""
+        return self.latency + self.feedback_period
 
     @classmethod
     def ideal(cls) -> LoopParams:

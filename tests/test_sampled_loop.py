@@ -15,24 +15,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
-from quadsafe_ros.cli.certify import firmware_lee_law
 from quadsafe_ros.control.gains import ControlGains
-from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
+from quadsafe_ros.control.velocity_estimator import BatchVelocityEstimator, VelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
+from quadsafe_ros.crazyflie.onboard_firmware import firmware_lee_law
 from quadsafe_ros.crazyflie.setpoint_packing import full_state_from_flat, packed_values
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3, log_so3
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21
 from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams
-from quadsafe_ros.sim import (
-    BatchGyroModel,
-    BatchVelocityEstimator,
-    BoundedNoise,
-    full_state_targets,
-    simulate,
-    simulate_loop,
-)
+from quadsafe_ros.sim import BoundedNoise, GyroModel, full_state_targets, simulate, simulate_loop
 from quadsafe_ros.trajectories.reference import Circle, Hover
 
 TUNED_GAINS = ControlGains(0.05, 0.0197, 0.0333, 0.001027)
@@ -148,10 +141,10 @@ def test_measurement_errors_stay_within_their_bounds(bound, shape, distribution,
     size = np.linalg.norm(draws, axis=-1) if shape == "ball" else np.abs(draws)
     assert np.all(size <= bound * (1 + 1e-12))
     assert np.max(size) > 0.4 * bound  # the bound is used, not a much smaller spread
-    gyro = BatchGyroModel(np.random.default_rng(seed).spawn(3), np.random.default_rng(seed + 1).spawn(3), bound)
+    gyro = GyroModel.within_bound(np.random.default_rng(seed).spawn(3), np.random.default_rng(seed + 1).spawn(3), bound)
     w = np.random.default_rng(seed).normal(size=(3, 3))
     for _ in range(20):
-        assert np.all(np.abs(gyro.read(w) - w) <= bound * (1 + 1e-12))
+        assert np.all(np.abs(gyro.measure(w) - w) <= bound * (1 + 1e-12))
 
 
 def test_a_runs_errors_do_not_depend_on_its_batch():
@@ -276,7 +269,6 @@ def test_the_setpoint_carries_what_the_radio_packs():
     ("loop", "kwargs", "field"),
     [
         (LoopParams(), {}, "onboard_law"),
-        (LoopParams(rate_source="mocap"), {"onboard_law": firmware_lee_law(TUNED)}, "loop.rate_source"),
         (LoopParams(firmware_rate=250.0), {"onboard_law": firmware_lee_law(TUNED)}, "loop.firmware_rate"),
         (LoopParams(mode="offboard"), {"noise": "laplace"}, "noise"),
         (LoopParams(mode="offboard"), {"max_step": 0.0}, "max_step"),

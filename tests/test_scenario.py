@@ -377,6 +377,8 @@ def test_the_loop_section_describes_a_crazyflie_lab_by_default(tmp_path):
         ("loop: {latency: -0.01}", "loop.latency", "must be >= 0"),
         ("loop: {control_rate: 0}", "loop.control_rate", "must be > 0"),
         ("loop: {rate_source: imu}", "loop.rate_source", "must be one of gyro, mocap"),
+        ("loop: {rate_source: mocap}", "loop.rate_source", "'mocap' with mode 'onboard': the firmware's attitude"),
+        ("loop: {rate_source: mocap, mode: onboard}", "loop.rate_source", "declare rate_source: gyro"),
         ("loop: {mode: manual}", "loop.mode", "must be one of onboard, offboard"),
         ("loop: {position_noise: true}", "loop.position_noise", "must be a number"),
         ("loop: {pose_rate: 200, mode: offboard}", "loop.pose_rate", "must be <= control_rate"),

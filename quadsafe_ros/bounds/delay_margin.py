@@ -8,7 +8,8 @@ question about that loop: is it still stable, and up to which latency?
 The model is :mod:`quadsafe_ros.bounds.hover_loop`: (2.23), or the firmware's Lee, on the
 rigid body (2.5)-(2.8) linearised about hover, per axis (x-pitch, y-roll, yaw, z), with
 what the controller measures (delayed poses through the estimator, a fresh gyro, or the
-firmware's own attitude loop onboard) and the hold period h = 1 / min(control_rate, pose_rate).
+firmware's own attitude loop onboard) and the hold period h = ``loop.feedback_period``
+= 1 / min(control_rate, pose_rate) (a command can only react to a new pose).
 
 **The lifted model** (Astrom and Wittenmark, *Computer-Controlled Systems*, 3rd ed., 2.3:
 sampling with a time delay, extended to a fractional measurement delay). Write
@@ -49,7 +50,6 @@ from quadsafe_ros.bounds.hover_loop import (
     LoopAxis,
     Measurement,
     check_measurement,
-    hold_period,
     kalman_gain,
     linear_torque,
     loop_axes,
@@ -293,7 +293,7 @@ class _Model:
         measurement: Measurement,
         estimator: VelocityEstimatorParams | None,
     ) -> None:
-        self.h = hold_period(loop)
+        self.h = loop.feedback_period
         self.axes = loop_axes(gains, vehicle, loop, self.h, measurement, estimator)
         self.props = [_Propagator(a, self.h) for a in self.axes]
 

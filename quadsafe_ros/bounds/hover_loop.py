@@ -28,7 +28,8 @@ e_R' + kR e_R = 0 and m e_v' = -kp e_p - kv e_v + m g e_R. The firmware's Lee co
 feed-forward: tau_2 = -kR (theta - theta_d) - kw w.
 
 **The loop as flown** (``LoopParams``): commands change at t_k = k h,
-h = 1 / min(control_rate, pose_rate) (a command can only react to a new pose), and are held
+h = ``loop.feedback_period`` = 1 / min(control_rate, pose_rate) (a command can only react to a
+new pose), and are held
 in between (zero-order hold). The command acting from t_k is computed from the pose taken at
 t_k - tau (``latency``, the pose-to-command latency). What the controller measures:
 
@@ -72,7 +73,6 @@ __all__ = [
     "Measurement",
     "check_measurement",
     "describe_loop",
-    "hold_period",
     "kalman_gain",
     "linear_torque",
     "loop_axes",
@@ -324,11 +324,6 @@ def describe_loop(loop: LoopParams) -> str:
             f"onboard: the firmware's attitude loop at {loop.firmware_rate:g} Hz on the gyro, position at {rate:g} Hz"
         )
     return f"offboard at {rate:g} Hz, body rates from {'the gyro' if loop.rate_source == 'gyro' else 'mocap poses'}"
-
-
-def hold_period(loop: LoopParams) -> float:
-    """h = 1 / min(control_rate, pose_rate) (s): a command can only react to a new pose."""
-    return 1.0 / min(loop.control_rate, loop.pose_rate)
 
 
 def check_measurement(measurement: str) -> Measurement:

@@ -80,7 +80,7 @@ def command_ages(loop: LoopParams) -> CommandAges:
     each pose). ``onboard``, the firmware recomputes thrust and torque every 1/firmware_rate
     from its own attitude estimate and gyro, so the attitude loop's age is that hold alone.
     """
-    a_pos = loop.latency + max(1.0 / loop.control_rate, 1.0 / loop.pose_rate)
+    a_pos = loop.worst_age  # latency + max(1/control_rate, 1/pose_rate)
     a_att = 1.0 / loop.firmware_rate if loop.mode == "onboard" else a_pos
     return CommandAges(position=a_pos, attitude=a_att)
 

@@ -20,7 +20,7 @@ come from one numpy Generator per run (``rng``), ``noise`` "uniform" or "truncat
     controller (2.23), ``offboard_law`` to replace it) is evaluated on the estimate at c_j
     against the desired flat output at c_j, as the controller node does (its desired point
     is the one of the pose's stamp). The estimate is the velocity estimator's
-    (:class:`~quadsafe_ros.sim.loop_measurement.BatchVelocityEstimator`: Kalman position and
+    (:class:`~quadsafe_ros.control.velocity_estimator.BatchVelocityEstimator`: Kalman position and
     velocity, predicted to c_j) with the last pose's attitude, and body rates from the gyro
     read at c_j (``rate_source: gyro``) or the estimator's low-passed differenced attitudes
     (``mocap``). The command acts from c_j + latency to c_{j+1} + latency (zero-order hold).
@@ -36,8 +36,8 @@ come from one numpy Generator per run (``rng``), ``noise`` "uniform" or "truncat
     every tick. At every tick k / firmware_rate ``onboard_law`` (the firmware's controller,
     e.g. the Lee controller of ``crazyflie.firmware_gains``: the sim layer does not import
     the firmware's side, the caller hands it in) maps that estimate and the setpoint in
-    force to (f, tau), held to the next tick. ``rate_source: mocap`` is refused here: the
-    firmware's attitude loop reads the gyro.
+    force to (f, tau), held to the next tick. (``rate_source`` is ``gyro``: LoopParams refuses
+    ``mocap`` onboard, since the firmware's attitude loop reads its own gyro.)
 
 Start (t = 0). The estimators have converged on the vehicle while it hovered before
 tracking (the arming gate waits for that): they start from the true state at t = 0 (as if
@@ -70,7 +70,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES
-from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
+from quadsafe_ros.control.velocity_estimator import BatchVelocityEstimator, VelocityEstimatorParams
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3
 from quadsafe_ros.model.dynamics import dynamics_state
@@ -80,15 +80,10 @@ from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import LoopParams, to_dict
 from quadsafe_ros.sim.batch import _run_parallel
 from quadsafe_ros.sim.closed_loop import _check_problem, _control, _RunsFailedError
+from quadsafe_ros.sim.gyro import GyroModel
 from quadsafe_ros.sim.input_hooks import _saturate
 from quadsafe_ros.sim.integrators import _nonfinite_rows, lie_rk4_step
-from quadsafe_ros.sim.loop_measurement import (
-    NOISE_DISTRIBUTIONS,
-    BatchGyroModel,
-    BatchVelocityEstimator,
-    BoundedNoise,
-    run_generators,
-)
+from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BoundedNoise, run_generators
 from quadsafe_ros.sim.loop_timeline import Timeline, build_timeline, grid
 from quadsafe_ros.sim.result import SimResult, _Failures, _Recorder, _result
 from quadsafe_ros.trajectories.flat_output import DesiredTrajectory, FlatOutput
@@ -222,18 +217,12 @@ def simulate_loop(
     x0 = _check_problem(initial, trajectory, gains, vehicle)
     if not isinstance(loop, LoopParams):
         raise ParameterError("loop", f"must be LoopParams, got {type(loop).__name__}")
-    if loop.mode == "onboard":
-        if loop.rate_source != "gyro":
-            raise ParameterError(
-                "loop.rate_source",
-                f"{loop.rate_source!r} with mode 'onboard': the firmware's attitude loop reads the gyro; "
-                "declare rate_source: gyro (or fly offboard)",
-            )
+    if loop.mode == "onboard":  # (rate_source is the gyro: LoopParams refuses mocap rates onboard)
         if onboard_law is None or not callable(onboard_law):
             raise ParameterError(
                 "onboard_law",
                 "mode 'onboard' needs the firmware's controller (estimate, setpoint) -> (f, tau), "
-                "e.g. quadsafe_ros.cli.certify.firmware_lee_law(bounds)",
+                "e.g. quadsafe_ros.crazyflie.onboard_firmware.firmware_lee_law(bounds)",
             )
         ratio = loop.firmware_rate / loop.control_rate
         if abs(ratio - round(ratio)) > 1e-9 * ratio:
@@ -302,7 +291,7 @@ class _LoopRun:
         self.att_noise = BoundedNoise(
             [s[1] for s in streams], loop.attitude_noise, shape="ball", distribution=job.noise
         )
-        self.gyro = BatchGyroModel(
+        self.gyro = GyroModel.within_bound(
             [s[2] for s in streams], [s[3] for s in streams], loop.gyro_noise, distribution=job.noise
         )
         self.estimator = BatchVelocityEstimator(job.estimator)
@@ -493,7 +482,7 @@ class _LoopRun:
         assert self.job.onboard_law is not None
         s = self.state
         p, v = self.estimator.predict(t)
-        est = QuadState(p, v, s.R @ self.att_err, self.gyro.read(s.w))
+        est = QuadState(p, v, s.R @ self.att_err, self.gyro.measure(s.w))
         self.ticks += 1
         if self.ticks % self.note_every == 1 or self.note_every == 1:
             self._note_errors(est)
@@ -503,7 +492,7 @@ class _LoopRun:
     def _control_at(self, t: float, desired: FlatOutput) -> tuple[Array, Array]:
         s = self.state
         p, v = self.estimator.predict(t)
-        w = self.gyro.read(s.w) if self.job.loop.rate_source == "gyro" else self.estimator.w
+        w = self.gyro.measure(s.w) if self.job.loop.rate_source == "gyro" else self.estimator.w
         est = QuadState(p, v, self.last_R, w)
         self._note_errors(est)
         return self._offboard_command(t, est, desired)
