@@ -33,7 +33,8 @@ import numpy as np
 
 from quadsafe_ros.bounds.initial_set import sample_certified_initial_states
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
-from quadsafe_ros.cli.certify import firmware_lee_law, loop_bounds_for
+from quadsafe_ros.cli.certify import loop_bounds_for
+from quadsafe_ros.crazyflie.onboard_firmware import firmware_lee_law
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.plan_file import load_plan
 from quadsafe_ros.files.scenario import load_scenario

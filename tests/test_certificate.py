@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
-from quadsafe_ros.cli.certify import firmware_lee_law
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
+from quadsafe_ros.crazyflie.onboard_firmware import firmware_lee_law
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21

@@ -39,7 +39,6 @@ if TYPE_CHECKING:
     from quadsafe_ros.bounds.uniform_bounds import UniformBounds
     from quadsafe_ros.files.outputs import RunOutputs
     from quadsafe_ros.parameters import LoopParams
-    from quadsafe_ros.sim.sampled_loop import OnboardLaw
     from quadsafe_ros.validation.loop_checks import LoopBoundsLike
 
 LOOP_BOUNDS_MODULE = "quadsafe_ros.bounds.loop_bounds"
@@ -78,28 +77,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def firmware_lee_law(bounds: UniformBounds, *, L_p: float | None = None, L_v: float | None = None) -> OnboardLaw:
-    """The firmware's Lee controller (``crazyflie.firmware_gains``) for these gains, as the sampled loop's onboard law.
-
-    ``ctrlLee`` gains from :func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_gains`
-    (refused if its error clamps could act inside L_p, L_v), evaluated by
-    :func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_control` on the firmware's
-    estimate and the full-state setpoint in force (position, velocity, acceleration, the
-    yaw of its attitude and its yaw rate; no jerk, so no other rate feed-forward).
-    """
-    from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
-
-    fw = lee_firmware_gains(bounds.gains, bounds.vehicle, L_p=L_p, L_v=L_v)
-
-    def law(estimate: Any, setpoint: Any) -> tuple[Any, Any]:
-        out = lee_firmware_control(
-            estimate, fw, setpoint.position, setpoint.velocity, setpoint.acceleration, setpoint.yaw, setpoint.yaw_rate
-        )
-        return out.thrust, out.torque
-
-    return law
-
-
 def loop_bounds_for(bounds: UniformBounds, loop: LoopParams, trajectory: Any) -> LoopBoundsLike | None:
     """The loop's bounds from ``quadsafe_ros.bounds.loop_bounds`` where that module exists, else None.
 
@@ -129,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, outputs: RunOutputs, staged: Path, staged_plots: Path | None) -> int:
+    from quadsafe_ros.crazyflie.onboard_firmware import firmware_lee_law
     from quadsafe_ros.errors import ParameterError, QuadsafeError
     from quadsafe_ros.files.atomic import write_json_atomic
     from quadsafe_ros.files.gains_file import load_gains

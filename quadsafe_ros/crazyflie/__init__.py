@@ -16,6 +16,7 @@ Full-state setpoints (:mod:`~quadsafe_ros.crazyflie.setpoint_packing`)
     SetpointRangeError, FULL_STATE_TYPE, FULL_STATE_FORMAT, INT16_MIN, INT16_MAX
 The onboard loop (:mod:`~quadsafe_ros.crazyflie.onboard_firmware`), for the SIL
     OnboardFirmware                          setpoints and extposes in; ctrlLee on a gyro at the firmware rate
+    firmware_lee_law                         ctrlLee of certified bounds as the sampled loop's onboard law
 """
 
 from quadsafe_ros.crazyflie.firmware_gains import (
@@ -27,7 +28,7 @@ from quadsafe_ros.crazyflie.firmware_gains import (
     lee_firmware_control,
     lee_firmware_gains,
 )
-from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware
+from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware, firmware_lee_law
 from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FULL_STATE_FORMAT,
@@ -62,6 +63,7 @@ __all__ = [
     "LeeFirmwareGains",
     "LeeFirmwareOutput",
     "OnboardFirmware",
+    "firmware_lee_law",
     "SetpointRangeError",
     "certified_gains_from_lee",
     "compress_quaternion",

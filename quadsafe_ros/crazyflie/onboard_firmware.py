@@ -33,25 +33,68 @@ So the attitude and position the Lee law sees lag the truth by the pose latency,
 gyro's error enters both the rate feedback and the attitude between poses. Left out:
 the accelerometer, the Kalman's weighting of extpose against the IMU (here the pose is
 trusted fully on arrival), the gyro's low-pass filter, float32 arithmetic.
+
+:func:`firmware_lee_law` is the same Lee law as the sampled-loop simulator's ``onboard_law``
+(:func:`quadsafe_ros.sim.sampled_loop.simulate_loop`, which the certificate runs): the
+``ctrlLee`` values of a certified trajectory are made in one place,
+:func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_gains` of the certified gains with
+its clamps checked against the certified L_p, L_v, as crazyflie_link writes them and as the
+SIL's firmware (sim_node) is configured.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
-from quadsafe_ros.crazyflie.firmware_gains import LeeFirmwareGains, LeeFirmwareOutput, lee_firmware_control
+from quadsafe_ros.crazyflie.firmware_gains import (
+    LeeFirmwareGains,
+    LeeFirmwareOutput,
+    lee_firmware_control,
+    lee_firmware_gains,
+)
 from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint, decode_full_state, encode_full_state
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation, exp_so3, rotation_from_quaternion
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.sim.gyro import GyroModel
+from quadsafe_ros.sim.sampled_loop import OnboardLaw
 from quadsafe_ros.values import Array, finite_number
 
-__all__ = ["OnboardFirmware"]
+__all__ = ["OnboardFirmware", "firmware_lee_law"]
+
+
+def firmware_lee_law(bounds: UniformBounds, *, L_p: float | None = None, L_v: float | None = None) -> OnboardLaw:
+    """The firmware's Lee controller for these certified gains, as the sampled loop's onboard law.
+
+    ``ctrlLee`` gains from :func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_gains`
+    (refused if its error clamps could act inside L_p, L_v: the bounds' own unless others,
+    e.g. the loop's, are given), evaluated by
+    :func:`~quadsafe_ros.crazyflie.firmware_gains.lee_firmware_control` on the firmware's
+    estimate and the full-state setpoint in force (position, velocity, acceleration, the
+    yaw of its attitude and its yaw rate; no jerk, so no other rate feed-forward).
+    """
+    if not isinstance(bounds, UniformBounds):
+        raise ParameterError("bounds", f"must be UniformBounds, got {type(bounds).__name__}")
+    fw = lee_firmware_gains(
+        bounds.gains,
+        bounds.vehicle,
+        L_p=bounds.L_p if L_p is None else L_p,
+        L_v=bounds.L_v if L_v is None else L_v,
+    )
+
+    def law(estimate: Any, setpoint: Any) -> tuple[Any, Any]:
+        out = lee_firmware_control(
+            estimate, fw, setpoint.position, setpoint.velocity, setpoint.acceleration, setpoint.yaw, setpoint.yaw_rate
+        )
+        return out.thrust, out.torque
+
+    return law
 
 
 class OnboardFirmware:
