@@ -11,7 +11,7 @@ import types
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from quadsafe_ros.bounds import BoundProblem, closed_form_bounds, uniform_bounds
@@ -26,6 +26,7 @@ from quadsafe_ros.bounds.autotune import (
 )
 from quadsafe_ros.bounds.delay_margin import delay_margin
 from quadsafe_ros.bounds.loop_tuning import NoAdmissibleGainsError, loop_bounds_available, tune_for_loop
+from quadsafe_ros.bounds.reference import bound_t_m
 from quadsafe_ros.cli import main
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.errors import ParameterError, QuadsafeError
@@ -41,7 +42,32 @@ SEED_L_P = 0.2589  # thesis 5.1.2: the seed's tuned bound
 ATTAINABLE_L_P = 0.2122  # seed-facts: "a global optimizer over the same box reaches about 0.212 m"
 
 
+def _t_m_sensitivity(ref, x: float) -> float:
+    """sum_i |d t_m / d ln p_i| over the inputs p of (4.57) (alpha_0, alpha_2, beta, y = V2_bar), by differences.
+
+    Steps keep D = 2 beta - alpha_0 >= 0 (beta up, alpha_0 down: alpha_0 = min(., 2 beta) may sit on 2 beta).
+    """
+    h = 1e-6
+
+    def t(y=ref.V2_bar, a0=ref.alpha_0, a2=ref.alpha_2, b=ref.beta):
+        return float(bound_t_m(x, y, a0, a2, b))
+
+    t0 = t()
+    one_sided = abs(t(b=ref.beta * (1 + h)) - t0) + abs(t(a0=ref.alpha_0 * (1 - h)) - t0)
+    two_sided = 0.5 * (abs(t(a2=ref.alpha_2 * (1 + h)) - t(a2=ref.alpha_2 * (1 - h))))
+    two_sided += 0.5 * abs(t(y=ref.V2_bar * (1 + h)) - t(y=ref.V2_bar * (1 - h)))
+    return (one_sided + two_sided) / h
+
+
 @settings(max_examples=60, deadline=None)
+@example(  # a corner (kappa ~ 1e10) where t_m differs by 2e-6 relative, as its inputs may: failed at rel=1e-7
+    lk=(math.log(1e-3), math.log(1e-3), math.log(1e-3), math.log(0.5)),
+    g=(0.4034442046907006, 0.08756202774484494),
+    j=(1e-05, 0.001, 1e-05),
+    r=(-0.5086223496893867, -2.4226544846289446, -2.103136776974601),
+    mass=2.0,
+    w=(1.0, 0.0, 0.0),
+)
 @given(
     lk=st.tuples(*[st.floats(math.log(1e-3), math.log(0.5))] * 4),
     g=st.tuples(st.floats(0.01, 0.99), st.floats(0.01, 0.99)),
@@ -76,7 +102,12 @@ def test_closed_form_objective_equals_the_straightforward_one(lk, g, j, r, mass,
     # alpha_1 / beta is amplified by the exponential of (4.50)).
     for name in ("L_p", "L_v", "L_f"):
         assert math.log(float(getattr(cf, name))) == pytest.approx(math.log(getattr(ref, name)), rel=rel, abs=1e-9)
-    assert float(cf.t_m) == pytest.approx(ref.t_m, rel=1e-7, abs=1e-12)
+    # t_m (4.57) is one function (bound_t_m) of (alpha_0, alpha_2, beta, V2_bar) on both sides:
+    # it can differ by as much as those do (rel, as asserted above), amplified by its own
+    # sensitivity to them (about 1 in relative terms, much more where ln(X/Y) or D cancels),
+    # with a factor 2 for the first-order estimate.
+    t_tol = 2.0 * _t_m_sensitivity(ref, CERT.V1_bar) * max(rel, 1e-9) + 1e-12
+    assert abs(float(cf.t_m) - ref.t_m) <= t_tol, (float(cf.t_m), ref.t_m, t_tol)
     objective = straightforward_objective(vehicle, A_MAX, CERT, w)
     expected = objective([*(math.exp(v) for v in lk), g[0], g[1]])
     assert float(cf.log_objective(w)) == pytest.approx(math.log(expected), rel=rel, abs=1e-9)
