@@ -41,8 +41,8 @@ t_k - tau (``latency``, the pose-to-command latency). What the controller measur
 - ``mode: offboard, rate_source: gyro``: the same, except that body rates are measured at
   t_k, without the mocap latency;
 - ``mode: onboard``: the firmware closes the attitude loop itself at ``firmware_rate``, on its
-  own attitude estimate and the gyro (no mocap latency, whatever ``rate_source`` says: the
-  firmware's Lee reads the gyro); only its position loop runs on the delayed poses
+  own attitude estimate and the gyro (no mocap latency; LoopParams allows only
+  ``rate_source: gyro`` onboard, since the firmware's Lee reads the gyro); only its position loop runs on the delayed poses
   (position and velocity ``latency`` old, modelled exact), at h; theta_d and the thrust are
   held between updates. The firmware's attitude loop restarts its phase at each t_k (exact
   when firmware_rate / control_rate is an integer, as for 500 / 100 Hz);
