@@ -28,7 +28,8 @@ e_R' + kR e_R = 0 and m e_v' = -kp e_p - kv e_v + m g e_R. The firmware's Lee co
 feed-forward: tau_2 = -kR (theta - theta_d) - kw w.
 
 **The loop as flown** (``LoopParams``): commands change at t_k = k h,
-h = 1 / min(control_rate, pose_rate) (a command can only react to a new pose), and are held
+h = ``loop.feedback_period`` = 1 / min(control_rate, pose_rate) (a command can only react to a
+new pose), and are held
 in between (zero-order hold). The command acting from t_k is computed from the pose taken at
 t_k - tau (``latency``, the pose-to-command latency). What the controller measures:
 
@@ -40,8 +41,8 @@ t_k - tau (``latency``, the pose-to-command latency). What the controller measur
 - ``mode: offboard, rate_source: gyro``: the same, except that body rates are measured at
   t_k, without the mocap latency;
 - ``mode: onboard``: the firmware closes the attitude loop itself at ``firmware_rate``, on its
-  own attitude estimate and the gyro (no mocap latency, whatever ``rate_source`` says: the
-  firmware's Lee reads the gyro); only its position loop runs on the delayed poses
+  own attitude estimate and the gyro (no mocap latency; LoopParams allows only
+  ``rate_source: gyro`` onboard, since the firmware's Lee reads the gyro); only its position loop runs on the delayed poses
   (position and velocity ``latency`` old, modelled exact), at h; theta_d and the thrust are
   held between updates. The firmware's attitude loop restarts its phase at each t_k (exact
   when firmware_rate / control_rate is an integer, as for 500 / 100 Hz);
@@ -72,7 +73,6 @@ __all__ = [
     "Measurement",
     "check_measurement",
     "describe_loop",
-    "hold_period",
     "kalman_gain",
     "linear_torque",
     "loop_axes",
@@ -324,11 +324,6 @@ def describe_loop(loop: LoopParams) -> str:
             f"onboard: the firmware's attitude loop at {loop.firmware_rate:g} Hz on the gyro, position at {rate:g} Hz"
         )
     return f"offboard at {rate:g} Hz, body rates from {'the gyro' if loop.rate_source == 'gyro' else 'mocap poses'}"
-
-
-def hold_period(loop: LoopParams) -> float:
-    """h = 1 / min(control_rate, pose_rate) (s): a command can only react to a new pose."""
-    return 1.0 / min(loop.control_rate, loop.pose_rate)
 
 
 def check_measurement(measurement: str) -> Measurement:
