@@ -93,6 +93,7 @@ def test_the_rviz_config_names_only_topics_we_publish_with_matching_types_and_du
 
 
 def test_the_foxglove_layout_names_only_topics_and_fields_we_publish() -> None:
+    pytest.importorskip("rosbags", reason="the message definitions come from the rosbags typestore")
     layout = json.loads((REPO / "config" / "quadsafe.foxglove.json").read_text())
     named: set[str] = set()
     for panel in layout["configById"].values():
@@ -127,6 +128,7 @@ def test_the_launch_file_rewrites_the_rviz_namespace() -> None:
 
 @pytest.fixture
 def domain() -> Iterator[dict[str, str]]:
+    pytest.importorskip("cyclonedds", reason="these nodes run on the DDS backend")
     with in_process_domain() as env:
         yield env
 
@@ -142,6 +144,7 @@ def tf_pose(msg: Any) -> tuple[str, str, np.ndarray, np.ndarray]:
     )
 
 
+@pytest.mark.dds
 def test_the_sim_broadcasts_world_to_vehicle_equal_to_its_odometry(domain: Any) -> None:
     from sim_node.node import SimNode
 
@@ -160,6 +163,7 @@ def test_the_sim_broadcasts_world_to_vehicle_equal_to_its_odometry(domain: Any) 
     assert messages.stamp_seconds(taps["pub_tf"].sent[-1].transforms[0].header.stamp) == pytest.approx(t_odom)
 
 
+@pytest.mark.dds
 def test_the_bridge_broadcasts_under_a_child_frame_of_its_own(domain: Any) -> None:
     from mocap_bridge.node import MocapBridge, RawPose
 
@@ -174,6 +178,7 @@ def test_the_bridge_broadcasts_under_a_child_frame_of_its_own(domain: Any) -> No
     np.testing.assert_allclose(p, [0.1, 0.2, 1.0])
 
 
+@pytest.mark.dds
 def test_the_monitor_shows_its_verdict_by_the_vehicle(domain: Any) -> None:
     from monitor_node.node import MonitorNode
     from quadsafe_ros.model.state import QuadState
