@@ -71,16 +71,20 @@ def launch_nodes(path: Path) -> list[dict[str, Any]]:
 
 
 def declared(path: Path) -> dict[str, Any]:
-    """{parameter: default (or ... when not a literal)} of every param("name", default, ...) call."""
+    """{parameter: default (or ... when not a literal)} of every param("name", default, ...) call
+    in the node's module and the wiring modules it always builds (controller_node/intake.py and
+    operator.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet)."""
     out: dict[str, Any] = {}
-    for call in ast.walk(ast.parse(path.read_text())):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "param" and call.args:
-            first = call.args[0]
-            if isinstance(first, ast.Constant) and isinstance(first.value, str):
-                try:
-                    out[first.value] = ast.literal_eval(call.args[1])
-                except ValueError:
-                    out[first.value] = ...
+    wiring = {"controller_node": ("intake.py", "operator.py")}.get(path.parent.name, ())
+    for module in (path, *(path.parent / w for w in wiring)):
+        for call in ast.walk(ast.parse(module.read_text())):
+            if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "param" and call.args:
+                first = call.args[0]
+                if isinstance(first, ast.Constant) and isinstance(first.value, str):
+                    try:
+                        out[first.value] = ast.literal_eval(call.args[1])
+                    except ValueError:
+                        out[first.value] = ...
     if path == NODE_FILES["crazyflie_link"]:
         # The link declares one parameter per LinkParams field (read_config), with its default.
         from crazyflie_link.link import LinkParams
