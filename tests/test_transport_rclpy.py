@@ -361,9 +361,11 @@ def test_no_log_call_chooses_its_severity_at_run_time() -> None:
     root = Path(adapter.__file__).resolve().parents[3]
     levels = {"debug", "info", "warning", "warn", "error", "fatal"}
     bad = []
-    for path in sorted(root.glob("*/**/*.py")):
-        if "tests" in path.parts or ".venv" in path.parts:
-            continue
+    # The project's own packages only: a checkout also holds virtual environments (.venv,
+    # .venv-pinned, ...) whose site-packages are not ours (nor all UTF-8).
+    packages = ("quadsafe_ros", "planner_node", "sim_node", "controller_node", "monitor_node")
+    packages += ("mocap_bridge", "crazyflie_link", "launch")
+    for path in sorted(p for pkg in packages for p in (root / pkg).glob("**/*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.IfExp):
                 sides = [node.body, node.orelse]
