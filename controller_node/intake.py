@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 from quadsafe_ros.control.flight_status import LogThrottle
 from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams, Plausible
-from quadsafe_ros.control.supervisor import FLYING, FlightMode, Supervisor
+from quadsafe_ros.control.supervisor import AIRBORNE, FlightMode, Supervisor
 from quadsafe_ros.control.violation_claims import ClaimParams, ViolationClaims
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.transport import Node, ParameterReader, messages
@@ -70,7 +70,7 @@ class ControllerIntake:
         return cls(owner, gate, claims, PlanLimits.for_scenario(scenario, max_segments))
 
     def flying(self) -> bool:
-        return self.owner.supervisor.mode in (*FLYING, FlightMode.ABORTING)
+        return self.owner.supervisor.mode in AIRBORNE
 
     def admit(self, now: float, t: float, p: Any, R: Any, v: Any = None) -> Plausible | None:
         """The plausibility model's verdict on a decoded sample; None (handled) when it is dropped."""

@@ -24,7 +24,7 @@ import numpy as np
 
 from quadsafe_ros.control.abort import AbortPlan
 from quadsafe_ros.control.liveness import Role, SilenceWatch, wall_timeout
-from quadsafe_ros.control.supervisor import FLYING, FlightMode, OperatorReply, Supervisor
+from quadsafe_ros.control.supervisor import AIRBORNE, FlightMode, OperatorReply, Supervisor
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import Node
@@ -136,7 +136,7 @@ class ControllerOperator:
                 else:
                     owner.node.logger.error(f"monitor silent: {detail}")
                 sup.on_monitor_alive(now, alive, detail)
-        if sup.mode in (*FLYING, FlightMode.ABORTING, FlightMode.READY):
+        if sup.mode in (*AIRBORNE, FlightMode.READY):
             sup.on_pose_silence(now, self.pose_watch.silent_for(wall), self.wall_pose_timeout())
         owner._report_mode()
         if sup.mode in _LATCHED_OUTPUT and (

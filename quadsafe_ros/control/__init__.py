@@ -19,7 +19,7 @@ Weighing the monitor's VIOLATION claims (:mod:`~quadsafe_ros.control.violation_c
     ViolationClaims, ClaimParams, ClaimVerdict   corroborated by own errors, or persistent
 Supervision (:mod:`~quadsafe_ros.control.supervisor`)
     Supervisor, SupervisorParams, FlightMode     the arming gate of thesis 5.2 and the failsafes
-    OperatorReply, FLYING                        operator go / abort / emergency (issue 12)
+    OperatorReply, FLYING, AIRBORNE              operator go / abort / emergency (issue 12)
 The operator's abort (:mod:`~quadsafe_ros.control.abort`)
     AbortPlan, LANDING_SPEED, SMOOTHSTEP9_PEAK   hover, then straight down at a bounded speed
 Liveness (:mod:`~quadsafe_ros.control.liveness`)
@@ -68,7 +68,7 @@ from quadsafe_ros.control.pose_filter import (
     RejectedPose,
     select_body,
 )
-from quadsafe_ros.control.supervisor import FLYING, FlightMode, OperatorReply, Supervisor, SupervisorParams
+from quadsafe_ros.control.supervisor import AIRBORNE, FLYING, FlightMode, OperatorReply, Supervisor, SupervisorParams
 from quadsafe_ros.control.tracking_errors import TrackingErrors, attitude_errors, rotation_errors, tracking_errors
 from quadsafe_ros.control.velocity_estimator import (
     BatchVelocityEstimator,
@@ -80,6 +80,7 @@ from quadsafe_ros.control.velocity_estimator import (
 from quadsafe_ros.control.violation_claims import ClaimParams, ClaimVerdict, ViolationClaims
 
 __all__ = [
+    "AIRBORNE",
     "FLYING",
     "HEARTBEAT_RATE_HZ",
     "HEARTBEAT_TIMEOUT_S",

@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from quadsafe_ros.control.supervisor import FLYING, FlightMode
+from quadsafe_ros.control.supervisor import AIRBORNE, FlightMode
 from quadsafe_ros.errors import ParameterError
 
 __all__ = [
@@ -130,7 +130,7 @@ def reaction(observer: Role, silent: Role, mode: FlightMode) -> Reaction:
     """What ``observer`` does when ``silent`` falls silent while the vehicle is in ``mode`` (the table)."""
     for rule in LIVENESS_RULES:
         if rule.observer == observer and rule.silent == silent:
-            return rule.flying if mode in (*FLYING, FlightMode.ABORTING) else rule.grounded
+            return rule.flying if mode in AIRBORNE else rule.grounded
     return Reaction.NONE
 
 

@@ -67,6 +67,9 @@ class FlightMode(IntEnum):
 
 FLYING = (FlightMode.ARMED, FlightMode.TRACKING, FlightMode.VIOLATION)
 """Modes in which the vehicle flies under the controller's law (an abort lands from these)."""
+AIRBORNE = (*FLYING, FlightMode.ABORTING)
+"""Modes in which the vehicle is in the air: flying, or landing after an abort (a lost pose or a
+persistent fault is a failsafe in each)."""
 _LATCHED = (FlightMode.FAILSAFE, FlightMode.LANDED, FlightMode.EMERGENCY)
 
 
@@ -256,7 +259,7 @@ class Supervisor:
         """
         if silent_s <= timeout_s:
             return
-        if self.mode in (*FLYING, FlightMode.ABORTING):
+        if self.mode in AIRBORNE:
             self.trigger_failsafe(
                 now, f"no pose for {silent_s:.3f} s of wall time (wall-clock timeout {timeout_s:g} s; /clock stopped?)"
             )
@@ -277,7 +280,7 @@ class Supervisor:
         # A negative age (the last pose later than the clock: a clock that went back) is not fresh.
         age = math.inf if self._last_pose is None else now - self._last_pose
         pose_fresh = 0.0 <= age <= self.config.pose_timeout_s
-        if self.mode in (*FLYING, FlightMode.ABORTING) and not pose_fresh:
+        if self.mode in AIRBORNE and not pose_fresh:
             if age < 0.0:
                 why = f"stale pose: the last one is {-age:.3f} s ahead of the clock"
             else:
