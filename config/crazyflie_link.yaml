@@ -33,3 +33,7 @@
     motor_power_rate_hz: 10.0         # motorPowerSet writes take ~15 ms each
     connect_timeout_s: 20.0
     quaternion_tolerance: 1.0e-3
+    # pose plausibility (as the controller's): implausible poses are not forwarded to the estimator
+    pose_future_tolerance_s: 0.03  # [s] a pose stamped later than the clock + this is implausible (dropped)
+    pose_position_noise_m: 0.01    # [m] allowed on top of the jump the dynamics can make between two poses
+    max_implausible_poses: 10      # implausible poses in a row while flying: failsafe (fewer: dropped, counted)

@@ -12,3 +12,4 @@
     controller_timeout_s: 1.0      # [s, wall] no controller heartbeat: logged and said in every status
     max_trajectory_segments: 1000  # more: refused before verification (also capped by planner.max_vertices - 1)
     pose_future_tolerance_s: 0.03  # [s] a sample stamped later than the clock + this is dropped
+    pose_position_noise_m: 0.01    # [m] allowed on top of the jump the dynamics can make between two poses

@@ -14,11 +14,12 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from quadsafe_ros.control.flight_status import LogThrottle
-from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams, Plausible
+from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, Plausible
 from quadsafe_ros.control.supervisor import AIRBORNE, FlightMode, Supervisor
 from quadsafe_ros.control.violation_claims import ClaimParams, ViolationClaims
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.transport import Node, ParameterReader, messages
+from quadsafe_ros.transport.pose_gate import MAX_IMPLAUSIBLE_DOC, declare_pose_gate
 from quadsafe_ros.validation.received_plan import MAX_RECEIVED_SEGMENTS, PlanLimits
 
 __all__ = ["ControllerIntake"]
@@ -50,22 +51,11 @@ class ControllerIntake:
     def declare(
         cls, owner: _Controller, param: ParameterReader, scenario: Scenario, quat_tol: float
     ) -> ControllerIntake:
-        future_tol = param("pose_future_tolerance_s", 0.03, "later stamps are implausible [s]", minimum=0.0)
-        jump_noise = param("pose_position_noise_m", 0.01, "noise on top of a possible jump [m]", minimum=0.0)
-        max_implausible = param("max_implausible_poses", 10, "in a row while flying: failsafe", minimum=1)
+        max_implausible = param("max_implausible_poses", 10, MAX_IMPLAUSIBLE_DOC, minimum=1)
+        gate = declare_pose_gate(param, scenario, quat_tol, max_consecutive=max_implausible)
         max_segments = param("max_trajectory_segments", MAX_RECEIVED_SEGMENTS, "more: refused unverified", minimum=1)
         claim_window = param("violation_window_s", 0.1, "own errors this close corroborate [s]", minimum=0.0)
         claim_persist = param("violation_persist_s", 0.3, "else a VIOLATION stream this long acts [s]", minimum=0.0)
-        gate = MeasurementGate(
-            PlausibilityParams.for_vehicle(
-                scenario.vehicle,
-                scenario.limits.v_max,
-                future_tolerance_s=future_tol,
-                position_noise=jump_noise,
-                quaternion_tol=quat_tol,
-                max_consecutive=max_implausible,
-            )
-        )
         claims = ViolationClaims(ClaimParams(window_s=claim_window, persist_s=claim_persist))
         return cls(owner, gate, claims, PlanLimits.for_scenario(scenario, max_segments))
 

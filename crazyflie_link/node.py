@@ -2,8 +2,9 @@
 
 Subscribes (relative names, so ``-r __ns:=/cf1`` gives ``/cf1/...``):
 
-- ``pose`` (PoseStamped, the mocap bridge's; sensor-data reader): freshness for the
-  supervisor and, with ``forward_pose``, the Crazyflie's external pose (extpose);
+- ``pose`` (PoseStamped, the mocap bridge's; sensor-data reader): judged by the plausibility
+  model (transport/pose_gate.py, as the controller does), then freshness for the supervisor and,
+  with ``forward_pose``, the Crazyflie's external pose (extpose);
 - ``trajectory`` (BezierTrajectory, latched): refused unless certified for this node's
   scenario (as the controller node does); its gains are what ``onboard`` writes to ctrlLee;
 - ``controller_status`` (TrackingStatus): the controller node's gate, ARMED / TRACKING;
@@ -26,11 +27,15 @@ from collections.abc import Sequence
 from typing import Any
 
 from crazyflie_link.link import CflibRadio, CrazyflieLink, LinkParams, Radio
+from quadsafe_ros.control.flight_status import LogThrottle
+from quadsafe_ros.control.measurement_plausibility import Implausible
+from quadsafe_ros.control.supervisor import AIRBORNE
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher
+from quadsafe_ros.transport.pose_gate import MAX_IMPLAUSIBLE_DOC, declare_pose_gate
 
 __all__ = ["CrazyflieLinkNode", "main"]
 
@@ -87,7 +92,16 @@ class CrazyflieLinkNode:
         )
         self.scenario = load_scenario(scenario_name)
         log = node.logger
-        self.counts = {"poses": 0, "invalid_poses": 0, "rejected_trajectories": 0, "invalid_commands": 0}
+        max_implausible = param("max_implausible_poses", 10, MAX_IMPLAUSIBLE_DOC, minimum=1)
+        self.pose_gate = declare_pose_gate(param, self.scenario, self.quat_tol, max_consecutive=max_implausible)
+        self.throttle = LogThrottle()
+        self.counts = {
+            "poses": 0,
+            "invalid_poses": 0,
+            "implausible_poses": 0,
+            "rejected_trajectories": 0,
+            "invalid_commands": 0,
+        }
         if radio is None:
             cflib_radio = CflibRadio(self.config.uri)
             log.info(f"connecting to {self.config.uri} (mode {self.config.mode}) ...")
@@ -115,14 +129,32 @@ class CrazyflieLinkNode:
     # ------------------------------------------------------------------ inputs
 
     def on_pose(self, msg: Any) -> None:
+        """A mocap pose: judged by the plausibility model before it counts as fresh or reaches the
+        Crazyflie's estimator (a spoofed or glitched pose forwarded as extpose would steer the
+        firmware's own position estimate)."""
+        now = self.node.now()
+        flying = self.link.supervisor.mode in AIRBORNE
         try:
             meas = messages.pose_stamped_from_msg(msg, expected_frame=self.frame_id, tol=self.quat_tol)
         except ParameterError as exc:
-            self.counts["invalid_poses"] += 1
-            self.node.logger.error(f"rejected pose: {exc}")
+            self._implausible(now, self.pose_gate.reject("malformed", str(exc), flying=flying))
+            return
+        verdict = self.pose_gate.assess(now, meas.t, meas.p, meas.R, flying=flying)
+        if isinstance(verdict, Implausible):
+            self._implausible(now, verdict)
             return
         self.counts["poses"] += 1
-        self.link.on_pose(self.node.now(), meas.p, quaternion_from_rotation(meas.R))
+        self.link.on_pose(now, meas.p, quaternion_from_rotation(meas.R))
+
+    def _implausible(self, now: float, verdict: Implausible) -> None:
+        """A dropped pose: counted and (throttled) logged; a persistent run while flying is the link's failsafe."""
+        self.counts["invalid_poses" if verdict.reason == "malformed" else "implausible_poses"] += 1
+        text = f"{verdict.reason}: {verdict.detail}"
+        if verdict.failsafe:
+            self.link.failsafe(now, f"persistent implausible poses ({verdict.consecutive} in a row), the last {text}")
+            self._publish()
+        elif self.throttle.due():
+            self.node.logger.warning(f"dropped a pose ({text}; {self.pose_gate.implausible} dropped so far)")
 
     def on_trajectory(self, msg: Any) -> None:
         sc = self.scenario

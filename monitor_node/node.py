@@ -56,7 +56,7 @@ from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.flight_status import input_notes, status_detail
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, geometric_controller
 from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S, Role
-from quadsafe_ros.control.measurement_plausibility import Implausible, MeasurementGate, PlausibilityParams
+from quadsafe_ros.control.measurement_plausibility import Implausible
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.control.velocity_estimator import VelocityEstimator
 from quadsafe_ros.errors import ParameterError, QuadsafeError
@@ -65,6 +65,7 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher, PeerWatch
+from quadsafe_ros.transport.pose_gate import declare_pose_gate
 from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
 from quadsafe_ros.validation.received_plan import MAX_RECEIVED_SEGMENTS, PlanLimits, Refused, receive_trajectory
 from quadsafe_ros.values import finite_number
@@ -105,9 +106,6 @@ class MonitorNode:
             "| ||q|| - 1 | above this is invalid",
             exclusive_minimum=0.0,
         )
-        future_tol = param(
-            "pose_future_tolerance_s", 0.03, "a sample stamped later than the clock + this is dropped [s]", minimum=0.0
-        )
         max_segments = param(
             "max_trajectory_segments",
             MAX_RECEIVED_SEGMENTS,
@@ -116,14 +114,7 @@ class MonitorNode:
         )
         self.scenario = load_scenario(scenario_name)
         self.plan_limits = PlanLimits.for_scenario(self.scenario, max_segments)
-        self.gate = MeasurementGate(
-            PlausibilityParams.for_vehicle(
-                self.scenario.vehicle,
-                self.scenario.limits.v_max,
-                future_tolerance_s=future_tol,
-                quaternion_tol=self.quat_tol,
-            )
-        )
+        self.gate = declare_pose_gate(param, self.scenario, self.quat_tol)
         self._note = ""
         self._last_drop_log = -float("inf")
         self.estimator = VelocityEstimator()

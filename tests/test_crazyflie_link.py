@@ -479,6 +479,18 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
         assert len(peer.rx.extpose) == n_ext
         modes = [m.state for m in taps["pub_status"].sent]
         assert modes[-1] == ARMED and "hovering" in taps["pub_status"].sent[-1].detail
+        # an implausible pose (stamped 1 s ahead, or 10 m away) never reaches the firmware's
+        # estimator; a persistent run of them while flying is the link's failsafe
+        ln.on_pose(messages.pose_stamped_msg(node, node.now() + 1.0, START, np.eye(3), "world"))
+        ln.on_pose(messages.pose_stamped_msg(node, node.now(), START + [10.0, 0.0, 0.0], np.eye(3), "world"))
+        assert ln.counts["implausible_poses"] == 2 and ln.link.supervisor.mode == ARMED
+        time.sleep(0.05)
+        assert len(peer.rx.extpose) == n_ext
+        for _ in range(10):
+            ln.on_pose(messages.pose_stamped_msg(node, node.now() + 1.0, START, np.eye(3), "world"))
+        assert ln.link.supervisor.mode == FlightMode.FAILSAFE
+        assert "persistent implausible poses" in taps["pub_status"].sent[-1].detail
+        assert len(peer.rx.extpose) == n_ext
     finally:
         ln.shutdown()
         node.shutdown()

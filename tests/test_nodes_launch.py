@@ -75,8 +75,14 @@ def declared(path: Path) -> dict[str, Any]:
     in the node's module and the wiring modules it always builds (controller_node/intake.py and
     operator.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet)."""
     out: dict[str, Any] = {}
-    wiring = {"controller_node": ("intake.py", "operator.py")}.get(path.parent.name, ())
-    for module in (path, *(path.parent / w for w in wiring)):
+    wiring = [path.parent / w for w in {"controller_node": ("intake.py", "operator.py")}.get(path.parent.name, ())]
+    # The shared declarations (transport/pose_gate.py) count for every node whose wiring uses them.
+    shared = [
+        m
+        for m in (REPO / "quadsafe_ros" / "transport" / "pose_gate.py",)
+        if any(f"quadsafe_ros.transport.{m.stem} import" in w.read_text() for w in (path, *wiring))
+    ]
+    for module in (path, *wiring, *shared):
         for call in ast.walk(ast.parse(module.read_text())):
             if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "param" and call.args:
                 first = call.args[0]
