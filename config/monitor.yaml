@@ -13,3 +13,7 @@
     max_trajectory_segments: 1000  # more: refused before verification (also capped by planner.max_vertices - 1)
     pose_future_tolerance_s: 0.03  # [s] a sample stamped later than the clock + this is dropped
     pose_position_noise_m: 0.01    # [m] allowed on top of the jump the dynamics can make between two poses
+    # Velocity estimator (pose_source: pose), as the controller's.
+    estimator_position_noise: 1.0e-3
+    estimator_accel_noise: 0.5
+    estimator_rate_time_constant: 0.02

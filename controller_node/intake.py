@@ -19,7 +19,7 @@ from quadsafe_ros.control.supervisor import AIRBORNE, FlightMode, Supervisor
 from quadsafe_ros.control.violation_claims import ClaimParams, ViolationClaims
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.transport import Node, ParameterReader, messages
-from quadsafe_ros.transport.pose_gate import MAX_IMPLAUSIBLE_DOC, declare_pose_gate
+from quadsafe_ros.transport.shared_parameters import MAX_IMPLAUSIBLE_DOC, declare_pose_gate
 from quadsafe_ros.validation.received_plan import MAX_RECEIVED_SEGMENTS, PlanLimits
 
 __all__ = ["ControllerIntake"]

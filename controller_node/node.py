@@ -85,7 +85,7 @@ from quadsafe_ros.control.flight_status import input_notes, status_detail, traje
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
 from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S
 from quadsafe_ros.control.supervisor import FlightMode, Supervisor, SupervisorParams
-from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FullStateSetpoint,
     full_state_setpoint,
@@ -101,6 +101,7 @@ from quadsafe_ros.model.motor_mixing import pwm_command, pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
+from quadsafe_ros.transport.shared_parameters import declare_velocity_estimator
 from quadsafe_ros.validation.received_plan import Refused, receive_trajectory
 
 __all__ = ["ControllerNode", "main"]
@@ -187,17 +188,7 @@ class ControllerNode:
             "| ||q|| - 1 | above this is an invalid pose",
             exclusive_minimum=0.0,
         )
-        est = VelocityEstimatorParams(
-            position_noise=param(
-                "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
-            ),
-            accel_noise=param(
-                "estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0
-            ),
-            rate_time_constant=param(
-                "estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0
-            ),
-        )
+        est = declare_velocity_estimator(param)
 
         self.scenario = load_scenario(scenario_name)
         self.vehicle = self.scenario.vehicle

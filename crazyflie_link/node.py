@@ -3,7 +3,7 @@
 Subscribes (relative names, so ``-r __ns:=/cf1`` gives ``/cf1/...``):
 
 - ``pose`` (PoseStamped, the mocap bridge's; sensor-data reader): judged by the plausibility
-  model (transport/pose_gate.py, as the controller does), then freshness for the supervisor and,
+  model (transport/shared_parameters.py, as the controller does), then freshness for the supervisor and,
   with ``forward_pose``, the Crazyflie's external pose (extpose);
 - ``trajectory`` (BezierTrajectory, latched): refused unless certified for this node's
   scenario (as the controller node does); its gains are what ``onboard`` writes to ctrlLee;
@@ -35,7 +35,7 @@ from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import quaternion_from_rotation
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher
-from quadsafe_ros.transport.pose_gate import MAX_IMPLAUSIBLE_DOC, declare_pose_gate
+from quadsafe_ros.transport.shared_parameters import MAX_IMPLAUSIBLE_DOC, declare_pose_gate
 
 __all__ = ["CrazyflieLinkNode", "main"]
 

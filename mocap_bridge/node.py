@@ -56,9 +56,10 @@ from mocap_bridge.sources import (
     RawPose,
 )
 from quadsafe_ros.control.pose_filter import REJECT_REASONS, PoseFilter, PoseFilterParams, RejectedPose
-from quadsafe_ros.control.velocity_estimator import VelocityEstimator, VelocityEstimatorParams
+from quadsafe_ros.control.velocity_estimator import VelocityEstimator
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
+from quadsafe_ros.transport.shared_parameters import declare_velocity_estimator
 
 __all__ = [
     "NAMED_POSE_ARRAY",
@@ -143,17 +144,7 @@ class MocapBridge:
         stats_period: float = param(
             "stats_period_s", 5.0, "period of the rejection summary log [s]", exclusive_minimum=0.0
         )
-        est = VelocityEstimatorParams(
-            position_noise=param(
-                "estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0
-            ),
-            accel_noise=param(
-                "estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0
-            ),
-            rate_time_constant=param(
-                "estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0
-            ),
-        )
+        est = declare_velocity_estimator(param)
         self.body = body or default_child_frame(node.namespace)
         self.child_frame_id = child or self.body
         if source is None:

@@ -65,7 +65,7 @@ from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher, PeerWatch
-from quadsafe_ros.transport.pose_gate import declare_pose_gate
+from quadsafe_ros.transport.shared_parameters import declare_pose_gate, declare_velocity_estimator
 from quadsafe_ros.validation.bound_check import BoundCheck, InitialValues
 from quadsafe_ros.validation.received_plan import MAX_RECEIVED_SEGMENTS, PlanLimits, Refused, receive_trajectory
 from quadsafe_ros.values import finite_number
@@ -117,7 +117,7 @@ class MonitorNode:
         self.gate = declare_pose_gate(param, self.scenario, self.quat_tol)
         self._note = ""
         self._last_drop_log = -float("inf")
-        self.estimator = VelocityEstimator()
+        self.estimator = VelocityEstimator(declare_velocity_estimator(param))
         self.trajectory: messages.TrajectoryCommand | None = None
         self._hover: FlatOutput | None = None
         self.controller_mode = FlightMode.WAITING

@@ -70,27 +70,34 @@ def launch_nodes(path: Path) -> list[dict[str, Any]]:
     return out
 
 
+def _param_calls(tree: ast.AST) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "param" and call.args:
+            first = call.args[0]
+            if isinstance(first, ast.Constant) and isinstance(first.value, str):
+                try:
+                    out[first.value] = ast.literal_eval(call.args[1])
+                except ValueError:
+                    out[first.value] = ...
+    return out
+
+
+SHARED = REPO / "quadsafe_ros" / "transport" / "shared_parameters.py"
+
+
 def declared(path: Path) -> dict[str, Any]:
     """{parameter: default (or ... when not a literal)} of every param("name", default, ...) call
     in the node's module and the wiring modules it always builds (controller_node/intake.py and
-    operator.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet)."""
+    operator.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet),
+    and in the functions of transport/shared_parameters.py that they call."""
     out: dict[str, Any] = {}
     wiring = [path.parent / w for w in {"controller_node": ("intake.py", "operator.py")}.get(path.parent.name, ())]
-    # The shared declarations (transport/pose_gate.py) count for every node whose wiring uses them.
-    shared = [
-        m
-        for m in (REPO / "quadsafe_ros" / "transport" / "pose_gate.py",)
-        if any(f"quadsafe_ros.transport.{m.stem} import" in w.read_text() for w in (path, *wiring))
-    ]
-    for module in (path, *wiring, *shared):
-        for call in ast.walk(ast.parse(module.read_text())):
-            if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "param" and call.args:
-                first = call.args[0]
-                if isinstance(first, ast.Constant) and isinstance(first.value, str):
-                    try:
-                        out[first.value] = ast.literal_eval(call.args[1])
-                    except ValueError:
-                        out[first.value] = ...
+    trees = [ast.parse(m.read_text()) for m in (path, *wiring)]
+    called = {getattr(c.func, "id", "") for t in trees for c in ast.walk(t) if isinstance(c, ast.Call)}
+    shared = [f for f in ast.parse(SHARED.read_text()).body if isinstance(f, ast.FunctionDef) and f.name in called]
+    for tree in (*trees, *shared):
+        out.update(_param_calls(tree))
     if path == NODE_FILES["crazyflie_link"]:
         # The link declares one parameter per LinkParams field (read_config), with its default.
         from crazyflie_link.link import LinkParams

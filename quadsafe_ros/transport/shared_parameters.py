@@ -1,19 +1,25 @@
-"""The pose plausibility gate's parameters, declared the same way by every node that takes poses.
+"""Parameters that several nodes declare alike: one name, default, range and description each.
 
-The controller, the monitor and crazyflie_link judge incoming poses with one core model,
-:class:`~quadsafe_ros.control.measurement_plausibility.MeasurementGate` (issue 12: future stamps,
-out-of-order samples, jumps beyond the dynamics, malformed poses). This module declares its
-parameters once, with one name, default and description each, so that a params file sets them
-alike for every node and ``ros2 param describe`` says the same thing everywhere.
+- The pose plausibility gate (:func:`declare_pose_gate`): the controller, the monitor and
+  crazyflie_link judge incoming poses with one core model,
+  :class:`~quadsafe_ros.control.measurement_plausibility.MeasurementGate` (issue 12: future stamps,
+  out-of-order samples, jumps beyond the dynamics, malformed poses).
+- The velocity estimator (:func:`declare_velocity_estimator`): the controller, the monitor and
+  the mocap bridge estimate velocity and body rates from poses with
+  :class:`~quadsafe_ros.control.velocity_estimator.VelocityEstimator`.
+
+Declared once here, so that a params file sets them alike for every node and ``ros2 param
+describe`` says the same thing everywhere.
 """
 
 from __future__ import annotations
 
 from quadsafe_ros.control.measurement_plausibility import MeasurementGate, PlausibilityParams
+from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.transport.parameter_reader import ParameterReader
 
-__all__ = ["MAX_IMPLAUSIBLE_DOC", "declare_pose_gate"]
+__all__ = ["MAX_IMPLAUSIBLE_DOC", "declare_pose_gate", "declare_velocity_estimator"]
 
 
 MAX_IMPLAUSIBLE_DOC = "this many implausible poses in a row while flying: failsafe"
@@ -46,4 +52,15 @@ def declare_pose_gate(
             quaternion_tol=quat_tol,
             **overrides,
         )
+    )
+
+
+def declare_velocity_estimator(param: ParameterReader) -> VelocityEstimatorParams:
+    """The estimator's tuning (its Kalman filter's noise model and the body-rate low-pass)."""
+    return VelocityEstimatorParams(
+        position_noise=param("estimator_position_noise", 1e-3, "mocap position noise std [m]", exclusive_minimum=0.0),
+        accel_noise=param(
+            "estimator_accel_noise", 0.5, "white-acceleration density [m/s^2/sqrt(Hz)]", exclusive_minimum=0.0
+        ),
+        rate_time_constant=param("estimator_rate_time_constant", 0.02, "body-rate low-pass [s]", exclusive_minimum=0.0),
     )
