@@ -150,3 +150,24 @@ def test_missing_files_are_reported(tmp_path: Path, capsys) -> None:
     assert "nope.yaml" in capsys.readouterr().err
     assert main(["verify", str(tmp_path / "nope.json")]) == 2
     assert "cannot read the plan" in capsys.readouterr().err
+
+
+def test_a_shipped_scenario_is_named_portably_and_found_on_another_machine(
+    planned: tuple[Path, Path, str], tmp_path: Path, capsys
+) -> None:
+    """A plan of a shipped scenario names it ``seed_5m``, not this install's absolute path, so a
+    colleague's ``quadsafe verify`` finds the file; a plan written by an older version with
+    another machine's install path still resolves to the shipped file (its content is checked)."""
+    doc = json.loads(planned[0].read_text())
+    assert doc["scenario"]["source"] == "seed_5m"
+    assert main(["verify", str(planned[0]), "-q"]) == 0
+    doc["scenario"]["source"] = "/home/someone/.venv/lib/python3.12/site-packages/quadsafe_ros/scenarios/seed_5m.yaml"
+    moved = tmp_path / "PLAN.json"
+    moved.write_text(json.dumps(doc))
+    assert main(["verify", str(moved), "-q"]) == 0
+    capsys.readouterr()
+    user = tmp_path / "mine.yaml"
+    user.write_text("x: 1\n")
+    from quadsafe_ros.files.scenario import portable_source
+
+    assert portable_source(str(user)) == str(user)  # any other file: as given

@@ -73,6 +73,11 @@ def _find_file(source: str, plan_path: str | None) -> str:
     for c in candidates:
         if c.is_file():
             return str(c)
+    p = Path(source)
+    if p.parent.name == "scenarios" and p.parent.parent.name == "quadsafe_ros" and p.name.endswith(".yaml"):
+        # a shipped scenario recorded by its install path on another machine (plans written before
+        # portable_source): the shipped file of that name; its content is still checked key by key
+        return p.name[: -len(".yaml")]
     return source  # load_scenario resolves a shipped name ("lab") or says what is missing
 
 

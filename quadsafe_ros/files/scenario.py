@@ -68,6 +68,7 @@ __all__ = [
     "ScenarioError",
     "check_margin",
     "load_scenario",
+    "portable_source",
     "scenario_from_mapping",
     "shipped_scenarios",
 ]
@@ -195,6 +196,18 @@ def shipped_scenarios() -> list[str]:
     """Names of the scenarios shipped in ``quadsafe_ros/scenarios`` (e.g. ``seed_5m``, ``lab``)."""
     folder = importlib.resources.files("quadsafe_ros") / "scenarios"
     return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def portable_source(source: str) -> str:
+    """How a plan names its scenario file so that it resolves on another machine: a shipped
+    scenario by its name (``lab``; the installed file's absolute path differs between machines
+    and installs), any other file as given."""
+    p = Path(source)
+    if p.name.endswith(".yaml") and p.is_absolute():
+        resource = importlib.resources.files("quadsafe_ros") / "scenarios" / p.name
+        if resource.is_file() and Path(str(resource)).resolve() == p.resolve():
+            return p.name[: -len(".yaml")]
+    return source
 
 
 def _resolve(path: str | os.PathLike[str]) -> tuple[str, str]:

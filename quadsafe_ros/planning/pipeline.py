@@ -23,7 +23,7 @@ from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.gains_file import GainsFile, gains_document
 from quadsafe_ros.files.plan_file import Plan
-from quadsafe_ros.files.scenario import Scenario, ScenarioError, check_margin
+from quadsafe_ros.files.scenario import Scenario, ScenarioError, check_margin, portable_source
 
 if TYPE_CHECKING:
     from quadsafe_ros.bounds.autotune import TuneResult
@@ -130,7 +130,7 @@ def plan_mission(
 
     traj = res.trajectory
     return Plan(
-        scenario_source=scenario.source,
+        scenario_source=portable_source(scenario.source),
         scenario=scenario.to_dict(),
         margin=p_safe,
         tube_centers=np.asarray(tube.waypoints, dtype=float),
