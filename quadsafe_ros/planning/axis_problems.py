@@ -61,6 +61,7 @@ class AxisProblems:
         self._S, self._Np, self._rest = S, Np, final_rest_order
         self.compiled: set[tuple[int, str]] = set()  # (problem, solver) pairs already compiled
         self.owner: dict[tuple[int, str], object] = {}  # (problem, solver) -> the BezierLP that solved it last
+        self._filled: dict[str, object] = {}  # Parameter name -> key of the value it holds (fill)
         self._proj_key: bytes | None = None
         self._proj: tuple[sp.csr_matrix, Any, Array] = (sp.csr_matrix((0, 0)), None, np.zeros(0))
 
@@ -124,6 +125,27 @@ class AxisProblems:
         self._min_time: cp.Problem | None = None
         self.y = cp.Variable(S * Np, name="scaled_control_points")
         self.sigma = cp.Variable(nonneg=True, name="sigma")
+
+    def _parameter(self, name: str) -> cp.Parameter:
+        if name.startswith("rho"):
+            return self.rho[int(name[3:]) - 1]
+        if name.startswith("s_high"):
+            return self.s_high[int(name[6:])]
+        if name.startswith("b_high"):
+            return self.b_high[int(name[6:])]
+        par: cp.Parameter = getattr(self, name)
+        return par
+
+    def fill(self, name: str, key: object, value: Any) -> None:
+        """Set Parameter ``name`` to ``value()`` unless it already holds the value made for ``key``.
+
+        ``key`` identifies the value (the caller's LP and axis, or the durations' bytes); a Parameter
+        assigned under the same key is left alone, since cvxpy validates every assignment.
+        """
+        if self._filled.get(name) == key:
+            return
+        self._parameter(name).value = value()
+        self._filled[name] = key
 
     # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
     # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.

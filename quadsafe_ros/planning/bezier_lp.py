@@ -101,6 +101,16 @@ the RRT places each waypoint on the boundary of the previous box (ClosestPoint, 
 consecutive boxes may meet in a single face, and any shrinking would disconnect them."""
 
 
+FAST_OPTIONS: dict[str, dict[str, object]] = {"CLARABEL": {"iterative_refinement_enable": False}}
+"""Solver settings of a first attempt. Clarabel's iterative refinement of each KKT solve takes 40 % of
+a solve of these small, well-scaled problems and buys accuracy far below what matters: every answer
+used is polished and re-checked exactly (:meth:`BezierLP.violation`), and a solve that ends neither
+OPTIMAL nor INFEASIBLE is repeated with the solver's defaults (:data:`CAREFUL_OPTIONS`)."""
+
+CAREFUL_OPTIONS: dict[str, dict[str, object]] = {"CLARABEL": {"iterative_refinement_enable": True}}
+"""The solver's default settings, spelled out so that a cached solver (cvxpy's warm start) takes them."""
+
+
 @functools.cache
 def _installed() -> tuple[str, ...]:
     """cvxpy's installed solvers, asked once (each call tries to import every solver cvxpy knows)."""
@@ -212,6 +222,7 @@ class BezierLP:
             )
         self.S, self.Np, self.n = S, Np, Np - 1
         self.solves = 0
+        self.retries = 0  # solves repeated with CAREFUL_OPTIONS
         self._token = object()
         self.compiles = 0
         self.compile_cpu_s = 0.0
@@ -245,26 +256,36 @@ class BezierLP:
         return d
 
     def _set(self, axis: int, d: Array) -> None:
+        """Fill the shared Parameters for one axis and durations, skipping those already holding these values.
+
+        The Parameters belong to the shape's :class:`~quadsafe_ros.planning.axis_problems.AxisProblems`,
+        shared by every tube of that shape: the box and bound values are keyed by this LP and the
+        axis, the duration-dependent ones by the durations' bytes (cvxpy validates every assignment,
+        which costs as much as a tenth of a solve when all of them are re-filled).
+        """
         P = self._problems
         n, Np = self.n, self.Np
         b = self.bounds
         shrink = 1.0 - BOUND_TIGHTENING
-        P.lo.value = self._LO[:, axis]
-        P.hi.value = self._HI[:, axis]
-        P.p0.value = float(self.waypoints[0, axis])
-        P.s1.value = np.repeat(n / d, Np - 1)
-        P.s2.value = np.repeat(falling_factorial(n, 2) / d**2, Np - 2)
-        P.vb.value = b.v[axis] * shrink
-        P.alo.value = b.lo[axis] * shrink
-        P.ahi.value = b.hi[axis] * shrink
-        P.weights.value = np.repeat(n / d, Np - 2)
+        fill = P.fill
+        axis_key = (self._token, axis)
+        fill("lo", axis_key, lambda: self._LO[:, axis])
+        fill("hi", axis_key, lambda: self._HI[:, axis])
+        fill("p0", axis_key, lambda: float(self.waypoints[0, axis]))
+        fill("vb", axis_key, lambda: b.v[axis] * shrink)
+        fill("alo", axis_key, lambda: b.lo[axis] * shrink)
+        fill("ahi", axis_key, lambda: b.hi[axis] * shrink)
+        d_key = d.tobytes()
+        fill("s1", d_key, lambda: np.repeat(n / d, Np - 1))
+        fill("s2", d_key, lambda: np.repeat(falling_factorial(n, 2) / d**2, Np - 2))
+        fill("weights", d_key, lambda: np.repeat(n / d, Np - 2))
         for r, bound in b.higher.items():
-            P.s_high[r].value = np.repeat(falling_factorial(n, r) / d**r, Np - r)
-            P.b_high[r].value = bound[axis] * shrink
+            fill(f"s_high{r}", d_key, lambda r=r: np.repeat(falling_factorial(n, r) / d**r, Np - r))
+            fill(f"b_high{r}", axis_key, lambda bound=bound: bound[axis] * shrink)
         if self.S > 1:
             rho = d[1:] / d[:-1]
-            for k, par in enumerate(P.rho, start=1):
-                par.value = rho**k
+            for k in range(1, CONTINUITY_ORDER + 1):
+                fill(f"rho{k}", d_key, lambda k=k: rho**k)
 
     def _run(self, problem: cp.Problem, solver: str, *, inaccurate_ok: bool = False) -> bool:
         """Solve; True for a status of OPTIMAL (and OPTIMAL_INACCURATE when ``inaccurate_ok``).
@@ -284,7 +305,11 @@ class BezierLP:
             # cvxpy warns on inaccurate solutions; those are treated as failures unless asked.
             warnings.simplefilter("ignore", UserWarning)
             try:
-                problem.solve(solver=solver, warm_start=warm)
+                problem.solve(solver=solver, warm_start=warm, **FAST_OPTIONS.get(solver, {}))
+                if solver in CAREFUL_OPTIONS and problem.status not in (cp.OPTIMAL, cp.INFEASIBLE):
+                    self.solves += 1
+                    self.retries += 1
+                    problem.solve(solver=solver, warm_start=warm, **CAREFUL_OPTIONS[solver])
             except cp.error.SolverError:
                 return False
             finally:
