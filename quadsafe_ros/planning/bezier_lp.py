@@ -396,6 +396,18 @@ class BezierLP:
             v = np.clip(w, lo, hi)
         return v
 
+    @property
+    def slowest_axis(self) -> int:
+        """The axis :meth:`minimum_time` solves first: the slowest of its last answer, or the one that hit the cutoff."""
+        return self._time_order[0]
+
+    def prefer_axis(self, axis: int) -> None:
+        """Solve ``axis`` first in :meth:`minimum_time` (the one expected to bind: a cutoff then stops soonest)."""
+        if axis not in (0, 1, 2):
+            raise ParameterError("axis", f"must be 0, 1 or 2, got {axis!r}")
+        self._time_order.remove(axis)
+        self._time_order.insert(0, axis)
+
     def minimum_time(
         self, durations: ArrayLike, cutoff: float | None = None, *, inaccurate_ok: bool = False
     ) -> MinimumTime | None:

@@ -13,12 +13,19 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.parameters import Limits
 from quadsafe_ros.values import Array
 
-__all__ = ["WELL_DEFINED_EPS", "DerivativeBounds", "TrajectoryInfeasibleError", "derivative_bounds"]
+__all__ = [
+    "WELL_DEFINED_EPS",
+    "DerivativeBounds",
+    "TrajectoryInfeasibleError",
+    "derivative_bounds",
+    "stop_and_go_times",
+]
 
 
 WELL_DEFINED_EPS = 1e-4
@@ -128,3 +135,24 @@ def derivative_bounds(
         None if jerk is None else (float(jerk[0]), float(jerk[1]), float(jerk[2])),
         None if snap is None else (float(snap[0]), float(snap[1]), float(snap[2])),
     )
+
+
+def stop_and_go_times(waypoints: ArrayLike, bounds: DerivativeBounds) -> Array:
+    """Per segment and axis, the rest-to-rest time of the straight line p_{i-1} -> p_i under the bounds, shape (S, 3).
+
+    A double integrator on one axis covering |dp| from rest to rest with |p_dot| <= v and the
+    acceleration in [a_lower, a_upper] (bang-bang, and cruising at v where the distance allows):
+    t = v_peak (1/a_1 + 1/a_2) with v_peak = min(v, sqrt(2 |dp| / (1/a_1 + 1/a_2))), plus
+    (|dp| - v^2 (1/a_1 + 1/a_2) / 2) / v of cruise, where a_1 speeds up along dp and a_2 slows down.
+    Jerk and snap limits are ignored. No LP: the candidate tubes' cheap ranking
+    (:mod:`~quadsafe_ros.planning.tube_search`) sums max over axes per segment, the time of flying
+    the polyline stopping at every waypoint, and reads the axis that needs the most time.
+    """
+    w = np.asarray(waypoints, dtype=float)
+    dp = np.diff(w, axis=0)
+    dist = np.abs(dp)
+    k = 1.0 / bounds.hi[None, :] - 1.0 / bounds.lo[None, :]  # speeding up and slowing down, either direction
+    v = bounds.v[None, :]
+    v_peak = np.minimum(v, np.sqrt(2.0 * dist / k))
+    cruise = np.maximum(dist - 0.5 * v**2 * k, 0.0) / v
+    return np.asarray(v_peak * k + cruise)

@@ -321,6 +321,10 @@ def _reallocation_step(
 ) -> MinimumTime | None:
     """One usage re-allocation: durations times each segment's usage, the exact minimum again; None without gain."""
     usage = segment_usage(current.control_points, current.durations, bounds)
+    # A round is kept only when it gains REALLOCATION_GAIN: once one axis needs longer, the
+    # others need not be solved (the total is the slowest axis's time).
+    gain_cut = current.T * (1.0 - REALLOCATION_GAIN)
+    cutoff = gain_cut if cutoff is None else min(cutoff, gain_cut)
     # Re-allocated durations can be badly scaled: an inaccurate answer is taken, since every
     # curve is checked exactly before it is used (and an earlier round's taken if it fails).
     trial = lp.minimum_time(current.durations * np.clip(usage, 0.25, 1.0), cutoff=cutoff, inaccurate_ok=True)
@@ -338,17 +342,21 @@ def exact_time_scale(
     solver: str | None = None,
     rounds: int = 0,
     cutoff: float | None = None,
+    first_axis: int | None = None,
 ) -> Prepared:
     """A tube's LP, the exact minimum T of the thesis's allocation q ~ length (one SOCP per axis), and
     ``rounds`` usage re-allocation rounds (3 SOCPs each).
 
     What :func:`synthesize_trajectory`'s search starts from (pass it back as ``prepared``: nothing is
     solved twice), and a ranking of tubes by the time a curve through them takes. ``cutoff`` stops the
-    last round as soon as one axis needs longer (the tube then cannot beat a ranking's best).
+    last round as soon as one axis needs longer (the tube then cannot beat a ranking's best);
+    ``first_axis`` is solved first (the one expected to bind, so that a cutoff stops soonest).
     """
     cfg = config or TrajectoryParams()
     w = np.asarray(tube.waypoints, dtype=float)
     lp = BezierLP(w, tube.radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    if first_axis is not None:
+        lp.prefer_axis(first_axis)
     out = Prepared(lp, lp.minimum_time(allocation_weights(w, 1.0) * cfg.T0))
     if out.exact is None or out.exact.T > MAX_DURATION_S:
         out.done = True

@@ -36,12 +36,19 @@ import numpy as np
 
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.planning.bezier_lp import DerivativeBounds, TrajectoryInfeasibleError
+from quadsafe_ros.planning.motion_limits import stop_and_go_times
 from quadsafe_ros.planning.safe_tube import NoPathFound, SafeTube, grow_tree, tree_tube
 from quadsafe_ros.planning.time_search import TrajectoryResult, exact_time_scale, synthesize_trajectory
 from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
 
 __all__ = ["NoSafeTube", "PlanSearch", "candidate_seed", "plan_trajectory"]
 
+
+PROXY_SLACK = 0.2
+"""Candidate tubes whose stop-and-go time (:func:`~quadsafe_ros.planning.motion_limits.stop_and_go_times`,
+no LP) exceeds the best one's by more than this fraction are not solved: on seed_5m and the lab
+scenario (planner seeds 0-9, four tubes each) none of them was the best after the time search, and
+leaving them out saves a quarter of the ranking's solves on seed_5m."""
 
 RANKING_ROUNDS = 1
 """Usage re-allocation rounds done on every candidate before ranking: the thesis's allocation alone
@@ -139,9 +146,24 @@ def plan_trajectory(
     cfg_t = scenario.trajectory
     ranked: list[tuple[float, int, SafeTube, Any]] = []
     if time_search and len(tubes) > 1:
+        # The stop-and-go time of each tube's polyline (no LP) orders the exact evaluations and
+        # leaves out the tubes far behind the best; the exact ranking below decides.
+        per_axis = [stop_and_go_times(tube.waypoints, bounds) for _, tube in tubes]
+        proxies = [float(t.max(axis=1).sum()) for t in per_axis]
+        for (idx, _), proxy in zip(tubes, proxies, strict=True):
+            candidates[idx]["T_proxy"] = proxy
+        best_proxy = min(proxies)
+        order = sorted(range(len(tubes)), key=lambda k: (proxies[k], tubes[k][0]))
         best_T: float | None = None
-        for k, (idx, tube) in enumerate(tubes):
-            if k > 0 and _past(deadline):
+        slow_axis: int | None = None
+        pruned: list[tuple[float, int, SafeTube, Any]] = []
+        for rank, k in enumerate(order):
+            idx, tube = tubes[k]
+            if proxies[k] > (1.0 + PROXY_SLACK) * best_proxy:
+                # Not solved; still tried (last) should every ranked tube fail to host a curve.
+                pruned.append((np.inf, idx, tube, None))
+                continue
+            if rank > 0 and _past(deadline):
                 budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent while ranking tubes"
                 break
             prepared = exact_time_scale(
@@ -152,7 +174,10 @@ def plan_trajectory(
                 solver=opts.get("solver"),
                 rounds=RANKING_ROUNDS,
                 cutoff=best_T,  # an axis slower than the best so far: this round cannot win
+                # The axis that bound the last tube (else the polyline's slowest): a cutoff stops soonest.
+                first_axis=slow_axis if slow_axis is not None else int(np.argmax(per_axis[k].sum(axis=0))),
             )
+            slow_axis = prepared.lp.slowest_axis
             T = prepared.T
             if T is not None:
                 best_T = T if best_T is None else min(best_T, T)
@@ -160,6 +185,7 @@ def plan_trajectory(
             candidates[idx]["T_ranked"] = T
             ranked.append((np.inf if T is None else T, idx, tube, prepared))
         ranked.sort(key=lambda item: (item[0], item[1]))
+        ranked += pruned
     else:
         idx, tube = tubes[0]
         ranked.append((np.inf, idx, tube, None))
