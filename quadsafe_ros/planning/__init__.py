@@ -28,6 +28,7 @@ motion_limits: the derivative bounds of the LP (no cvxpy)
     DerivativeBounds, derivative_bounds   v_max - L_v, (4.34), Corollary 3's m p_dd_3 >= L_f - m g + eps,
                             and the optional limits.jerk_max / limits.snap_max
     WELL_DEFINED_EPS        eps of Corollary 3
+    stop_and_go_times       rest-to-rest time of each segment per axis (the tubes' cheap ranking)
     TrajectoryInfeasibleError   no trajectory meets the constraints of thesis 3.2
 bezier_lp: the LP of Algorithm 2 (imported on first use)
     BezierLP                the LP for one tube (built once, cvxpy DPP), and the minimum-time SOCP
@@ -42,7 +43,8 @@ time_search: the total time (imported on first use)
 axis_problems: the compiled cvxpy problems of one tube shape, cached per process (imported on first use)
     axis_problems, clear_shape_cache, AxisProblems
 tube_search: candidate tubes ranked by their exact minimum time (imported on first use)
-    plan_trajectory         several RRTs, ranked by the SOCP's minimum time, the time search on the best
+    plan_trajectory         several RRTs, ordered by stop-and-go time, ranked by the SOCP's minimum time,
+                            the time search on the best
     PlanSearch, candidate_seed
 pipeline: scenario -> bounds -> tube -> trajectory -> plan (imported on first use)
     plan_mission            the whole pipeline, tuning the gains (4.63) when none are given
@@ -59,6 +61,7 @@ from quadsafe_ros.planning.motion_limits import (
     DerivativeBounds,
     TrajectoryInfeasibleError,
     derivative_bounds,
+    stop_and_go_times,
 )
 from quadsafe_ros.planning.safe_tube import (
     NoPathFound,
@@ -132,6 +135,7 @@ __all__ = [
     "derivative_bounds",
     "WELL_DEFINED_EPS",
     "TrajectoryInfeasibleError",
+    "stop_and_go_times",
     # bezier_lp (lazy)
     "BezierLP",
     "MinimumTime",

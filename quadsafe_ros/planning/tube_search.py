@@ -9,7 +9,12 @@ Algorithm 1 on seed_5m gives T = 24 s, another 134 s. :func:`plan_trajectory` th
    takes the shortest path over each (:func:`~quadsafe_ros.planning.safe_tube.grow_tree`,
    :func:`~quadsafe_ros.planning.safe_tube.tree_tube`): every box is still made by
    Algorithm 1's rule, so (3.7) holds for each candidate exactly as for the thesis's tube;
-2. ranks them by the exact minimum total time of a curve through them after one usage
+2. orders them by the stop-and-go time of their polyline (no LP,
+   :func:`~quadsafe_ros.planning.motion_limits.stop_and_go_times`) and leaves out those more than
+   PROXY_SLACK behind the best on it (too coarse to rank them: rank correlation 0.65 with the final
+   T on seed_5m, negative on the lab scenario; but over planner seeds 0-9 on both, no tube that far
+   behind was the best after the time search); then
+   ranks the others by the exact minimum total time of a curve through them after one usage
    re-allocation of the thesis's allocation q ~ length (two SOCPs per axis,
    :func:`~quadsafe_ros.planning.time_search.exact_time_scale`; RANKING_ROUNDS): a cheap proxy
    (path length, box sizes, a bound from v_max and a_max) ranks these tubes poorly (rank
@@ -67,7 +72,8 @@ class PlanSearch:
     """The chosen tube and trajectory, and what the comparison saw.
 
     ``candidates`` has one entry per tube tried: its RRT ``seed``, ``boxes``, ``vertices``,
-    ``T_scale`` (the exact time scale of the thesis's allocation) and ``T_ranked`` (after
+    ``T_proxy`` (the stop-and-go time, when tubes were compared), ``T_scale`` (the exact time scale of
+    the thesis's allocation; None when not solved) and ``T_ranked`` (after
     RANKING_ROUNDS re-allocations, what the ranking compares; None when no tube, no curve, or
     cut off as unable to win), in the order tried; ``chosen`` is the index of the one fitted. ``budget_note`` is set when the time budget cut the search short.
     """
