@@ -90,18 +90,25 @@ def test_a_seed_5m_plan_passes_the_verifier_in_few_solves_and_a_short_time(seed_
     report = verify_plan(plan, sc)
     assert report.ok, str(report)
     # planner seed 0: 32.8 s before issue 14's CPU work, 32.9 s after (another rounding path); the
-    # thesis's growth rule gives 100 s on the same tube. Four tubes took 22 solves, now 17.
+    # thesis's growth rule gives 100 s on the same tube. Four tubes took 22 solves, now 13.
     assert plan.duration <= 34.0
-    assert plan.planner["lp_solves"] <= 20
+    assert plan.planner["lp_solves"] <= 16
 
 
 def test_tubes_far_behind_on_the_stop_and_go_time_are_not_solved(seed_plan) -> None:
     _, plan = seed_plan
     cands = [c for c in plan.planner["candidate_tubes"] if c["boxes"] is not None]
     best = min(c["T_proxy"] for c in cands)
+    solved = [c for c in cands if "not_solved" not in c]
     for c in cands:
-        solved = c["T_scale"] is not None
-        assert solved == (c["T_proxy"] <= (1.0 + PROXY_SLACK) * best)
+        if c["T_proxy"] > (1.0 + PROXY_SLACK) * best:
+            assert "stop-and-go" in c["not_solved"] and c["T_scale"] is None
+        elif "not_solved" in c:
+            assert "ranking budget" in c["not_solved"] and c["T_scale"] is None
+        else:
+            assert c["T_scale"] is not None
+    # The tube with the best stop-and-go time is always solved, and it is not solved alone here.
+    assert any(c["T_proxy"] == best for c in solved) and len(solved) >= 2
     chosen = plan.planner["candidate_tubes"][plan.planner["chosen_tube"]]
     assert chosen["T_ranked"] == min(c["T_ranked"] for c in cands if c["T_ranked"] is not None)
 

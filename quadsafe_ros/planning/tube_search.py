@@ -55,6 +55,12 @@ no LP) exceeds the best one's by more than this fraction are not solved: on seed
 scenario (planner seeds 0-9, four tubes each) none of them was the best after the time search, and
 leaving them out saves a quarter of the ranking's solves on seed_5m."""
 
+RANKING_SEGMENTS = 24
+"""Candidate tubes after the first (in stop-and-go order) are solved while their segments add up to
+at most this many: the ranking's CPU grows with the segments solved. Small tubes (the lab scenario:
+4-7 segments) are all compared, large ones (seed_5m: 12-24) two at a time, which over planner seeds
+0-9 still found the tube the full comparison finds."""
+
 RANKING_ROUNDS = 1
 """Usage re-allocation rounds done on every candidate before ranking: the thesis's allocation alone
 ranks tubes poorly (one whose exact time scale is the worst of four can end the shortest)."""
@@ -72,7 +78,8 @@ class PlanSearch:
     """The chosen tube and trajectory, and what the comparison saw.
 
     ``candidates`` has one entry per tube tried: its RRT ``seed``, ``boxes``, ``vertices``,
-    ``T_proxy`` (the stop-and-go time, when tubes were compared), ``T_scale`` (the exact time scale of
+    ``T_proxy`` (the stop-and-go time, when tubes were compared; ``not_solved`` says why a tube was
+    left out of the exact ranking), ``T_scale`` (the exact time scale of
     the thesis's allocation; None when not solved) and ``T_ranked`` (after
     RANKING_ROUNDS re-allocations, what the ranking compares; None when no tube, no curve, or
     cut off as unable to win), in the order tried; ``chosen`` is the index of the one fitted. ``budget_note`` is set when the time budget cut the search short.
@@ -163,12 +170,22 @@ def plan_trajectory(
         best_T: float | None = None
         slow_axis: int | None = None
         pruned: list[tuple[float, int, SafeTube, Any]] = []
+        extra_segments = 0  # segments of the tubes solved after the first
         for rank, k in enumerate(order):
             idx, tube = tubes[k]
+            segments = tube.waypoints.shape[0] - 1
+            skip = None
             if proxies[k] > (1.0 + PROXY_SLACK) * best_proxy:
+                skip = f"stop-and-go time more than {PROXY_SLACK:.0%} above the best"
+            elif ranked and extra_segments + segments > RANKING_SEGMENTS:
+                skip = f"ranking budget of {RANKING_SEGMENTS} segments beyond the first tube spent"
+            if skip is not None:
                 # Not solved; still tried (last) should every ranked tube fail to host a curve.
+                candidates[idx]["not_solved"] = skip
                 pruned.append((np.inf, idx, tube, None))
                 continue
+            if ranked:
+                extra_segments += segments
             if rank > 0 and _past(deadline):
                 budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent while ranking tubes"
                 break
