@@ -5,8 +5,9 @@
 The gains are tuned once per scenario (not timed here, see bench_tune). Then for planner seeds
 0..N-1 (default 10) on seed_5m and the shipped lab scenario it runs, in the same process:
 
-- **planner** (``plan_mission`` as shipped: ``planner.tubes`` candidate tubes ranked by the exact
-  minimum time of a curve through them, the time search on the best), *cold*: the per-process
+- **planner** (``plan_mission`` as shipped: ``planner.tubes`` candidate tubes ordered by their
+  stop-and-go time (no LP), the promising ones ranked by the exact minimum time of a curve through
+  them, the time search on the best; "tubes solved" counts those ranked exactly), *cold*: the per-process
   cache of compiled cvxpy problems emptied before each plan, as a user's first ``quadsafe plan``;
   then *warm*: the same plan again (what a planner node re-planning pays);
 - **before**: this branch's former planner, one RRT tube and the former search (exact time scale,
@@ -81,6 +82,7 @@ def _run_planner(sc: Scenario, bounds: Any, warm: bool) -> dict[str, float]:
         "compile_cpu": t["lp_compile_cpu_s"],
         "compiles": float(plan.planner.get("lp_compiles", 0)),
         "ok": float(verify_plan(plan, sc).ok),
+        "tubes_solved": float(sum(c.get("T_scale") is not None for c in plan.planner["candidate_tubes"])),
     }
 
 
@@ -151,6 +153,8 @@ def _row(name: str, rows: list[dict[str, float]], ref: list[dict[str, float]] | 
         + (f", per compile {1e3 * np.median(comp):5.1f} ms" if comp else "")
         + f" | verified {ok}/{len(rows)}"
     )
+    if any("tubes_solved" in r for r in rows):
+        line += f" | tubes solved {np.mean([r['tubes_solved'] for r in rows]):.1f}"
     if ref:
         rT = np.nanmedian([r["T"] for r in ref])
         rc = np.median([r["cpu"] for r in ref])
