@@ -129,14 +129,16 @@ def test_two_tubes_of_one_shape_never_see_each_others_parameters() -> None:
     assert abs(first_a.T - first_b.T) > 1e-3 * first_a.T  # two different tubes, two different answers
 
 
-def test_an_answer_left_inaccurate_by_the_fast_settings_is_solved_again(monkeypatch) -> None:
+@pytest.mark.parametrize("max_iter", [0, 2])
+def test_an_answer_left_inaccurate_by_the_fast_settings_is_solved_again(monkeypatch, max_iter: int) -> None:
     w, r = tube(5, 3)
     q = np.full(3, 5.0)
     clear_shape_cache()
     reference = BezierLP(w, r, BOUNDS, 12).minimum_time(q)
     clear_shape_cache()
-    # A first attempt cut to 2 interior-point iterations cannot finish; the retry gets the defaults.
-    monkeypatch.setitem(bezier_lp_module.FAST_OPTIONS, "CLARABEL", {"max_iter": 2})
+    # A first attempt cut to 0 or 2 interior-point iterations cannot finish (cvxpy raises, or reports
+    # the iteration limit); the retry gets the defaults.
+    monkeypatch.setitem(bezier_lp_module.FAST_OPTIONS, "CLARABEL", {"max_iter": max_iter})
     monkeypatch.setitem(bezier_lp_module.CAREFUL_OPTIONS, "CLARABEL", {"max_iter": 200})
     lp = BezierLP(w, r, BOUNDS, 12, solver="CLARABEL")
     again = lp.minimum_time(q)

@@ -105,7 +105,8 @@ FAST_OPTIONS: dict[str, dict[str, object]] = {"CLARABEL": {"iterative_refinement
 """Solver settings of a first attempt. Clarabel's iterative refinement of each KKT solve takes 40 % of
 a solve of these small, well-scaled problems and buys accuracy far below what matters: every answer
 used is polished and re-checked exactly (:meth:`BezierLP.violation`), and a solve that ends neither
-OPTIMAL nor INFEASIBLE is repeated with the solver's defaults (:data:`CAREFUL_OPTIONS`)."""
+OPTIMAL nor INFEASIBLE (or that the solver gives up on) is repeated with the solver's defaults
+(:data:`CAREFUL_OPTIONS`)."""
 
 CAREFUL_OPTIONS: dict[str, dict[str, object]] = {"CLARABEL": {"iterative_refinement_enable": True}}
 """The solver's default settings, spelled out so that a cached solver (cvxpy's warm start) takes them."""
@@ -305,11 +306,17 @@ class BezierLP:
             # cvxpy warns on inaccurate solutions; those are treated as failures unless asked.
             warnings.simplefilter("ignore", UserWarning)
             try:
-                problem.solve(solver=solver, warm_start=warm, **FAST_OPTIONS.get(solver, {}))
-                if solver in CAREFUL_OPTIONS and problem.status not in (cp.OPTIMAL, cp.INFEASIBLE):
+                try:
+                    problem.solve(solver=solver, warm_start=warm, **FAST_OPTIONS.get(solver, {}))
+                    raised = False
+                except cp.error.SolverError:
+                    raised = True
+                if solver in CAREFUL_OPTIONS and (raised or problem.status not in (cp.OPTIMAL, cp.INFEASIBLE)):
                     self.solves += 1
                     self.retries += 1
                     problem.solve(solver=solver, warm_start=warm, **CAREFUL_OPTIONS[solver])
+                elif raised:
+                    return False
             except cp.error.SolverError:
                 return False
             finally:
