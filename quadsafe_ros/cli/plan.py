@@ -112,9 +112,15 @@ def run(args: argparse.Namespace) -> int:
         cands = plan.planner.get("candidate_tubes") or []
         if len(cands) > 1:
             ranked = ", ".join("-" if c.get("T_ranked") is None else f"{c['T_ranked']:.1f}" for c in cands)
+            skipped = sum("not_solved" in c for c in cands)
             print(
                 f"tubes      {len(cands)} candidates, minimum time of each after one re-allocation (s): {ranked}; chosen "
                 f"#{plan.planner.get('chosen_tube')} (RRT seed {plan.planner.get('rrt_seed')})"
+                + (
+                    f"; {skipped} not solved (stop-and-go time or ranking budget, PLAN.json says which)"
+                    if skipped
+                    else ""
+                )
             )
         if plan.planner.get("time_budget"):
             print(f"note       {plan.planner['time_budget']}: this is the best plan found so far")
