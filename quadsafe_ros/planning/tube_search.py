@@ -9,7 +9,12 @@ Algorithm 1 on seed_5m gives T = 24 s, another 134 s. :func:`plan_trajectory` th
    takes the shortest path over each (:func:`~quadsafe_ros.planning.safe_tube.grow_tree`,
    :func:`~quadsafe_ros.planning.safe_tube.tree_tube`): every box is still made by
    Algorithm 1's rule, so (3.7) holds for each candidate exactly as for the thesis's tube;
-2. ranks them by the exact minimum total time of a curve through them after one usage
+2. orders them by the stop-and-go time of their polyline (no LP,
+   :func:`~quadsafe_ros.planning.motion_limits.stop_and_go_times`) and leaves out those more than
+   PROXY_SLACK behind the best on it (too coarse to rank them: rank correlation 0.65 with the final
+   T on seed_5m, negative on the lab scenario; but over planner seeds 0-9 on both, no tube that far
+   behind was the best after the time search); then
+   ranks the others by the exact minimum total time of a curve through them after one usage
    re-allocation of the thesis's allocation q ~ length (two SOCPs per axis,
    :func:`~quadsafe_ros.planning.time_search.exact_time_scale`; RANKING_ROUNDS): a cheap proxy
    (path length, box sizes, a bound from v_max and a_max) ranks these tubes poorly (rank
@@ -36,12 +41,25 @@ import numpy as np
 
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.planning.bezier_lp import DerivativeBounds, TrajectoryInfeasibleError
+from quadsafe_ros.planning.motion_limits import stop_and_go_times
 from quadsafe_ros.planning.safe_tube import NoPathFound, SafeTube, grow_tree, tree_tube
 from quadsafe_ros.planning.time_search import TrajectoryResult, exact_time_scale, synthesize_trajectory
 from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
 
 __all__ = ["NoSafeTube", "PlanSearch", "candidate_seed", "plan_trajectory"]
 
+
+PROXY_SLACK = 0.2
+"""Candidate tubes whose stop-and-go time (:func:`~quadsafe_ros.planning.motion_limits.stop_and_go_times`,
+no LP) exceeds the best one's by more than this fraction are not solved: on seed_5m and the lab
+scenario (planner seeds 0-9, four tubes each) none of them was the best after the time search, and
+leaving them out saves a quarter of the ranking's solves on seed_5m."""
+
+RANKING_SEGMENTS = 24
+"""Candidate tubes after the first (in stop-and-go order) are solved while their segments add up to
+at most this many: the ranking's CPU grows with the segments solved. Small tubes (the lab scenario:
+4-7 segments) are all compared, large ones (seed_5m: 12-24) two at a time, which over planner seeds
+0-9 still found the tube the full comparison finds."""
 
 RANKING_ROUNDS = 1
 """Usage re-allocation rounds done on every candidate before ranking: the thesis's allocation alone
@@ -60,7 +78,9 @@ class PlanSearch:
     """The chosen tube and trajectory, and what the comparison saw.
 
     ``candidates`` has one entry per tube tried: its RRT ``seed``, ``boxes``, ``vertices``,
-    ``T_scale`` (the exact time scale of the thesis's allocation) and ``T_ranked`` (after
+    ``T_proxy`` (the stop-and-go time, when tubes were compared; ``not_solved`` says why a tube was
+    left out of the exact ranking), ``T_scale`` (the exact time scale of
+    the thesis's allocation; None when not solved) and ``T_ranked`` (after
     RANKING_ROUNDS re-allocations, what the ranking compares; None when no tube, no curve, or
     cut off as unable to win), in the order tried; ``chosen`` is the index of the one fitted. ``budget_note`` is set when the time budget cut the search short.
     """
@@ -139,9 +159,34 @@ def plan_trajectory(
     cfg_t = scenario.trajectory
     ranked: list[tuple[float, int, SafeTube, Any]] = []
     if time_search and len(tubes) > 1:
+        # The stop-and-go time of each tube's polyline (no LP) orders the exact evaluations and
+        # leaves out the tubes far behind the best; the exact ranking below decides.
+        per_axis = [stop_and_go_times(tube.waypoints, bounds) for _, tube in tubes]
+        proxies = [float(t.max(axis=1).sum()) for t in per_axis]
+        for (idx, _), proxy in zip(tubes, proxies, strict=True):
+            candidates[idx]["T_proxy"] = proxy
+        best_proxy = min(proxies)
+        order = sorted(range(len(tubes)), key=lambda k: (proxies[k], tubes[k][0]))
         best_T: float | None = None
-        for k, (idx, tube) in enumerate(tubes):
-            if k > 0 and _past(deadline):
+        slow_axis: int | None = None
+        pruned: list[tuple[float, int, SafeTube, Any]] = []
+        extra_segments = 0  # segments of the tubes solved after the first
+        for rank, k in enumerate(order):
+            idx, tube = tubes[k]
+            segments = tube.waypoints.shape[0] - 1
+            skip = None
+            if proxies[k] > (1.0 + PROXY_SLACK) * best_proxy:
+                skip = f"stop-and-go time more than {PROXY_SLACK:.0%} above the best"
+            elif ranked and extra_segments + segments > RANKING_SEGMENTS:
+                skip = f"ranking budget of {RANKING_SEGMENTS} segments beyond the first tube spent"
+            if skip is not None:
+                # Not solved; still tried (last) should every ranked tube fail to host a curve.
+                candidates[idx]["not_solved"] = skip
+                pruned.append((np.inf, idx, tube, None))
+                continue
+            if ranked:
+                extra_segments += segments
+            if rank > 0 and _past(deadline):
                 budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent while ranking tubes"
                 break
             prepared = exact_time_scale(
@@ -152,7 +197,10 @@ def plan_trajectory(
                 solver=opts.get("solver"),
                 rounds=RANKING_ROUNDS,
                 cutoff=best_T,  # an axis slower than the best so far: this round cannot win
+                # The axis that bound the last tube (else the polyline's slowest): a cutoff stops soonest.
+                first_axis=slow_axis if slow_axis is not None else int(np.argmax(per_axis[k].sum(axis=0))),
             )
+            slow_axis = prepared.lp.slowest_axis
             T = prepared.T
             if T is not None:
                 best_T = T if best_T is None else min(best_T, T)
@@ -160,6 +208,7 @@ def plan_trajectory(
             candidates[idx]["T_ranked"] = T
             ranked.append((np.inf if T is None else T, idx, tube, prepared))
         ranked.sort(key=lambda item: (item[0], item[1]))
+        ranked += pruned
     else:
         idx, tube = tubes[0]
         ranked.append((np.inf, idx, tube, None))
