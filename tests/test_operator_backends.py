@@ -2,9 +2,9 @@
 
 Runs on Cyclone DDS (CI) and on real rclpy where it is importable (a sourced Jazzy; skipped
 in CI): a steady timer fires while sim time stands still (no /clock), and the operator's
-commands reach the controller's supervisor through the topic on both backends and through
-``<ns>/go`` / ``<ns>/abort`` / ``<ns>/emergency`` (std_srvs/srv/Trigger, called by a real rclpy
-client) on rclpy, where the DDS backend says it offers no services.
+commands reach the controller's supervisor through the topic and through ``<ns>/go`` /
+``<ns>/abort`` / ``<ns>/emergency`` (std_srvs/srv/Trigger, called through the transport's own
+client, ``create_client``) on both backends.
 """
 
 from __future__ import annotations
@@ -79,32 +79,26 @@ def test_go_over_the_topic_on_both_backends(backend: str) -> None:
         assert spin([op, c.node], lambda: pub.get_subscription_count() > 0, 20)
         pub.publish(messages.operator_command_msg(op, op.now(), "go", 77, "test"))
         assert spin([op, c.node], lambda: c.supervisor.mode == FlightMode.ARMED, 10), c.supervisor.reason
-        assert c.operator.inbox.services == ([] if backend == "dds" else ["go", "abort", "emergency"])
+        assert c.operator.inbox.services == ["go", "abort", "emergency"]
     finally:
         c.node.shutdown()
         op.shutdown()
 
 
-def test_trigger_services_under_rclpy(backend: str) -> None:
-    if backend != "rclpy":
-        pytest.skip("the DDS backend offers no services (covered by test_go_over_the_topic_on_both_backends)")
-    import rclpy
-    from std_srvs.srv import Trigger
-
+def test_trigger_services_on_both_backends(backend: str) -> None:
     c = ready_controller(backend)
-    client_node = rclpy.create_node("operator_client")
+    client_node = make(backend, "operator_client")
+    request = client_node.service_types("std_srvs/srv/Trigger")[0]
     try:
 
         def call(name: str) -> Any:
-            cli = client_node.create_client(Trigger, f"{NS}/{name}")
-            assert cli.wait_for_service(timeout_sec=10.0), name
-            fut = cli.call_async(Trigger.Request())
-            deadline = time.monotonic() + 10.0
-            while not fut.done() and time.monotonic() < deadline:
-                rclpy.spin_once(client_node, timeout_sec=0.01)
-                c.node.spin_once(0.01)
-            assert fut.done(), name
-            return fut.result()
+            cli = client_node.create_client("std_srvs/srv/Trigger", f"{NS}/{name}")
+            assert spin([client_node, c.node], cli.service_is_ready, 10), name
+            done: list[tuple[Any, str]] = []
+            cli.call_async(request(), lambda r, why: done.append((r, why)), 10.0)
+            assert spin([client_node, c.node], lambda: bool(done), 10), name
+            assert done[0][1] == "", done
+            return done[0][0]
 
         r = call("go")
         assert r.success and "ARMED" in r.message and c.supervisor.mode == FlightMode.ARMED
@@ -115,5 +109,5 @@ def test_trigger_services_under_rclpy(backend: str) -> None:
         r = call("emergency")
         assert r.success and c.supervisor.mode == FlightMode.EMERGENCY
     finally:
-        client_node.destroy_node()
+        client_node.shutdown()
         c.node.shutdown()

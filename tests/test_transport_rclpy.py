@@ -21,10 +21,13 @@ from typing import Any
 import pytest
 
 import quadsafe_ros.transport.backends.rclpy_backend as adapter
+import quadsafe_ros.transport.backends.rclpy_services as services_adapter
 from quadsafe_ros.errors import QuadsafeError
 
 SOURCE = Path(adapter.__file__).read_text()
-TREE = ast.parse(SOURCE)
+# The adapter's services (rclpy_services.py) are checked with it: one tree, two modules.
+SERVICES_SOURCE = Path(services_adapter.__file__).read_text()
+TREE = ast.Module(body=[*ast.parse(SOURCE).body, *ast.parse(SERVICES_SOURCE).body], type_ignores=[])
 
 
 # --- rclpy (Jazzy) signatures, as declared in its sources ---------------------------------
@@ -77,6 +80,18 @@ def create_subscription(
 ): ...
 def create_timer(timer_period_sec, callback, callback_group=None, clock=None, autostart=True): ...
 def create_service(srv_type, srv_name, callback, *, qos_profile=None, callback_group=None): ...
+def create_client(srv_type, srv_name, *, qos_profile=None, callback_group=None): ...
+def create_guard_condition(callback, callback_group=None): ...
+def destroy_timer(timer): ...
+def resolve_service_name(service, *, only_expand=False): ...
+def get_service(identifier): ...
+def service_is_ready(): ...
+def call_async(request): ...
+def remove_pending_request(future): ...
+def add_done_callback(callback): ...
+def cancelled(): ...
+def result(): ...
+def trigger(): ...
 def Clock(*, clock_type=None): ...
 def count_publishers(topic_name): ...
 def resolve_topic_name(topic, *, only_expand=False): ...
@@ -140,6 +155,7 @@ CONSTRUCTORS = {
     "Time": Time,
     "Clock": Clock,
     "get_message": get_message,
+    "get_service": get_service,
     "SingleThreadedExecutor": SingleThreadedExecutor,
 }
 NODE_METHODS = {
@@ -156,6 +172,10 @@ NODE_METHODS = {
         create_subscription,
         create_timer,
         create_service,
+        create_client,
+        create_guard_condition,
+        destroy_timer,
+        resolve_service_name,
         count_publishers,
         resolve_topic_name,
         destroy_node,
@@ -182,6 +202,11 @@ RECEIVERS = {
     "self._pub": PUBLISHER_METHODS,
     "self._timer": TIMER_METHODS,
     "self._executor": EXECUTOR_METHODS,
+    "self._client": {f.__name__: f for f in (service_is_ready, call_async, remove_pending_request)},
+    "call.future": {"add_done_callback": add_done_callback},
+    "future": {f.__name__: f for f in (cancelled, result)},
+    "call.timer": TIMER_METHODS,
+    "self._wake": {"trigger": trigger},
 }
 
 # Names the adapter imports from rclpy & co., and from where they must come.
@@ -207,6 +232,7 @@ EXPECTED_IMPORTS = {
     "Clock": "rclpy.clock",
     "ClockType": "rclpy.clock",
     "get_message": "rosidl_runtime_py.utilities",
+    "get_service": "rosidl_runtime_py.utilities",
 }
 ENUM_MEMBERS = {
     "SignalHandlerOptions": {"NO", "SIGINT", "SIGTERM", "ALL"},
@@ -283,6 +309,12 @@ def test_every_rclpy_call_matches_the_documented_signature() -> None:
         "QoSProfile",
         "self._pub.wait_for_all_acked",
         "get_message",
+        "get_service",
+        "owner._node.create_client",
+        "owner._node.create_guard_condition",
+        "self._client.call_async",
+        "self._client.remove_pending_request",
+        "call.future.add_done_callback",
     ):
         assert any(f == needed for f, _ in _calls()), needed
 

@@ -13,8 +13,11 @@ interface.py, the Protocols nodes program against:
     Publisher*                       publish (refuses non-finite), subscription count, acks
     Subscription*                    publisher count
     Timer*                           cancel
+    ServiceClient*                   service_is_ready, call_async (on_done in the spin thread)
     Node*                            parameters (declare with constraints, set, apply_live),
-                                     endpoints, messages, time, spin, shutdown
+                                     endpoints, services (service_types, create_service,
+                                     create_client, create_trigger_service), messages,
+                                     time, spin, shutdown
 factory.py, the only module that imports the backends (lazily):
     create_node*                     a node on rclpy or DDS ("auto", QUADSAFE_TRANSPORT)
     run_node*                        a node process's life: --help, build, spin, on_exit,
@@ -32,10 +35,18 @@ guards.py, the behaviour both backends share:
     guarded_subscription_callback*   drop non-finite messages, log QuadsafeErrors, keep spinning
     guarded_timer_callback*          log a timer's QuadsafeErrors, keep spinning
     refuse_non_finite*               the publishers' NaN check
+    guarded_service_callback         a server's callback: bad request/exception -> zero response
+    trigger_callback                 () -> (success, message) as a std_srvs/Trigger server
+remote_parameters.py, another node's parameters through its parameter services:
+    set_remote_parameters*           <target>/set_parameters: typed values, per-parameter reasons
+    get_remote_parameters*           <target>/get_parameters: name -> value
+    parameter_services               '/crazyflie_server' -> its set/get_parameters service names
+    PARAMETER_TYPES                  rcl_interfaces ParameterType -> ParameterValue field
 qos.py* (the module is re-exported: ``qos.LATCHED``):
     QosProfile                       reliability, durability, keep-last depth
     DEFAULT, SENSOR_DATA             rclpy's default and sensor-data profiles
     LATCHED, CLOCK                   transient-local depth 1; rclpy's /clock subscription
+    SERVICES                         rmw_qos_profile_services_default (every service endpoint)
 parameter_reader.py:
     ParameterReader*                 declare a node's parameters with validation; .live()
     default_child_frame*             the vehicle's frame name from the namespace
@@ -52,7 +63,7 @@ names.py:
     validate_node_name*              letters, digits, '_'
     dds_topic_name*                  '/cf1/pose' -> 'rt/cf1/pose'
 operator.py, the operator's commands and the heartbeats wired onto a node:
-    OperatorInbox                    <ns>/operator, /all/operator, <ns>/go|abort|emergency (rclpy)
+    OperatorInbox                    <ns>/operator, /all/operator, <ns>/go|abort|emergency (Trigger)
     HeartbeatPublisher               <ns>/heartbeat on a steady timer
     watch_heartbeats                 steady receipt times of one role's heartbeats
     OPERATOR_QOS, HEARTBEAT_QOS, OPERATOR_TOPIC, ALL_OPERATOR_TOPIC, HEARTBEAT_TOPIC, OPERATOR_SERVICES
@@ -102,7 +113,7 @@ from quadsafe_ros.transport.guards import (
     guarded_timer_callback,
     refuse_non_finite,
 )
-from quadsafe_ros.transport.interface import Logger, Node, Publisher, Subscription, Timer
+from quadsafe_ros.transport.interface import Logger, Node, Publisher, ServiceClient, Subscription, Timer
 from quadsafe_ros.transport.names import (
     dds_topic_name,
     fully_qualified_node_name,
@@ -111,6 +122,7 @@ from quadsafe_ros.transport.names import (
     validate_node_name,
 )
 from quadsafe_ros.transport.parameter_reader import ParameterReader, default_child_frame
+from quadsafe_ros.transport.remote_parameters import get_remote_parameters, set_remote_parameters
 
 __all__ = [
     "BackendName",
@@ -119,6 +131,7 @@ __all__ = [
     "Node",
     "ParameterReader",
     "Publisher",
+    "ServiceClient",
     "Subscription",
     "Timer",
     "create_node",
@@ -127,6 +140,7 @@ __all__ = [
     "domain_id_from_env",
     "finite_check",
     "fully_qualified_node_name",
+    "get_remote_parameters",
     "guarded_subscription_callback",
     "guarded_timer_callback",
     "normalize_namespace",
@@ -136,6 +150,7 @@ __all__ = [
     "resolve_topic",
     "run_node",
     "seconds_to_stamp",
+    "set_remote_parameters",
     "stamp_to_seconds",
     "validate_node_name",
 ]

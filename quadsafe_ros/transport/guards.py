@@ -6,7 +6,12 @@
   callbacks so a non-finite message is dropped and a QuadsafeError is logged, not fatal
   (except the types of :data:`NAN_CARRIES_MEANING`, whose NaNs are data the consumer judges
   element by element);
-- :func:`refuse_non_finite` is the publishers' check: a NaN never reaches the vehicle.
+- :func:`refuse_non_finite` is the publishers' check: a NaN never reaches the vehicle;
+- :func:`guarded_service_callback` wraps a service server's callback: a request with a
+  non-finite float, an exception, or a response that is not one (or not finite) is logged
+  and answered with a zero response, never fatal;
+- :func:`trigger_callback` turns ``callback() -> (success, message)`` into a
+  std_srvs/srv/Trigger server callback (``create_trigger_service`` on both backends).
 """
 
 from __future__ import annotations
@@ -21,15 +26,17 @@ from typing import Any
 import numpy as np
 
 from quadsafe_ros.errors import QuadsafeError
-from quadsafe_ros.transport.interface import Logger
+from quadsafe_ros.transport.interface import Logger, Node
 
 __all__ = [
     "NAN_CARRIES_MEANING",
     "DropLog",
     "finite_check",
+    "guarded_service_callback",
     "guarded_subscription_callback",
     "guarded_timer_callback",
     "refuse_non_finite",
+    "trigger_callback",
 ]
 
 
@@ -164,3 +171,56 @@ def refuse_non_finite(topic: str, msg: Any, logger: Logger, type_name: str = "")
         return True
     logger.error(f"refused to publish on {topic}: non-finite value in field {bad}")
     return False
+
+
+def guarded_service_callback(
+    service: str, callback: Callable[[Any], Any], response_cls: type, logger: Logger
+) -> Callable[[Any], Any]:
+    """``callback(request) -> response`` made safe for a server (both backends; see the module docstring)."""
+
+    def serve(request: Any) -> Any:
+        bad = finite_check(request)
+        if bad is not None:
+            logger.warning(f"service {service}: non-finite value in request field {bad}; answering a zero response")
+            return response_cls()
+        try:
+            response = callback(request)
+        except Exception as exc:  # never kills the node: logged, a zero response goes back
+            logger.error(f"service {service}: callback raised {type(exc).__name__}: {exc}; answering a zero response")
+            return response_cls()
+        if not isinstance(response, response_cls):
+            logger.error(
+                f"service {service}: callback returned {type(response).__name__}, not a {response_cls.__name__};"
+                " answering a zero response"
+            )
+            return response_cls()
+        bad = finite_check(response)
+        if bad is not None:
+            logger.error(f"service {service}: non-finite value in response field {bad}; answering a zero response")
+            return response_cls()
+        return response
+
+    return serve
+
+
+def trigger_callback(
+    name: str, callback: Callable[[], tuple[bool, str]], logger: Logger, node: Node
+) -> Callable[[Any], Any]:
+    """A std_srvs/srv/Trigger server callback answering ``callback()``'s (success, message).
+
+    A QuadsafeError from ``callback`` is logged and answered as (False, its text); any other
+    exception is the server's to handle (``create_service``: logged, a zero response).
+    """
+    response_cls = node.service_types("std_srvs/srv/Trigger")[1]
+
+    def serve(request: Any) -> Any:
+        try:
+            ok, text = callback()
+        except QuadsafeError as exc:
+            logger.error(f"service {name}: {exc}")
+            ok, text = False, str(exc)
+        response = response_cls()
+        response.success, response.message = bool(ok), str(text)
+        return response
+
+    return serve

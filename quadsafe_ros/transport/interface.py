@@ -1,4 +1,4 @@
-"""The transport interface the nodes use: Protocols only (Logger, Publisher, Subscription, Timer, Node).
+"""The transport interface the nodes use: Protocols only (Logger, Publisher, Subscription, Timer, ServiceClient, Node).
 
 Two backends implement it: real rclpy on a Jazzy machine (``backends/rclpy_backend.py``)
 and Cyclone DDS speaking the ROS 2 wire format without ROS (``backends/dds_backend.py``).
@@ -19,9 +19,15 @@ Both backends share the behaviour promised here (implemented once in ``guards.py
   (``apply_live``), and a new value that breaks them is refused with the reason;
 - ``create_steady_timer`` runs on a steady (monotonic wall) clock whatever ``use_sim_time``
   says: it keeps firing when ``/clock`` stops (the liveness watchdogs, heartbeats);
-- ``create_trigger_service`` offers a std_srvs/srv/Trigger server on rclpy; the DDS backend
-  has no service types (rosbags knows Jazzy's messages only) and says so (False, one log
-  line): there, the same commands go over a topic (the controller's ``operator``);
+- services (``create_service``, ``create_client``) work alike on both backends, with any
+  service type the backend knows (rclpy: the installed packages; DDS: the ``.srv`` files
+  under ``msg_defs/third_party``: std_srvs, rcl_interfaces' parameter services,
+  crazyflie_interfaces): QoS ``rmw_qos_profile_services_default``; a server's callback runs
+  in the spin thread, and an exception in it is logged and answered with a zero response;
+  a client's ``call_async`` never raises and its ``on_done`` runs in the spin thread exactly
+  once per call (reply, timeout on the steady clock, no server, or a refused request), never
+  after ``shutdown()``; requests and replies holding a non-finite float are refused like
+  messages; ``create_trigger_service`` is ``create_service`` for std_srvs/srv/Trigger;
 - ``spin()`` returns within 0.2 s of SIGINT or SIGTERM (``stopping.py``), once the
   callback that runs has finished (a signal never cuts a callback's outputs in two),
   with the node still usable, so that the caller can publish a last command before
@@ -38,7 +44,7 @@ from quadsafe_ros.transport.qos import QosProfile
 if TYPE_CHECKING:
     from quadsafe_ros.transport.parameter_rules import ParameterConstraints
 
-__all__ = ["Logger", "Node", "Publisher", "Subscription", "Timer"]
+__all__ = ["Logger", "Node", "Publisher", "ServiceClient", "Subscription", "Timer"]
 
 
 class Logger(Protocol):
@@ -70,6 +76,24 @@ class Subscription(Protocol):
 
 class Timer(Protocol):
     def cancel(self) -> None: ...
+
+
+class ServiceClient(Protocol):
+    """A client of one service (``Node.create_client``)."""
+
+    def service_is_ready(self) -> bool:
+        """A server is matched (its request reader and reply writer): a request sent now reaches it."""
+        ...
+
+    def call_async(self, request: Any, on_done: Callable[[Any | None, str], None], timeout_s: float) -> None:
+        """Send request; later, in the node's spin thread, on_done(response, "") on a reply or
+        on_done(None, reason) on timeout / no server. Never raises into the caller's thread.
+
+        No server ready when called, a request of the wrong class or with a non-finite float,
+        or a ``timeout_s`` that is not a finite number > 0: ``on_done(None, reason)`` at the
+        next spin, nothing sent. ``timeout_s`` runs on the steady clock.
+        """
+        ...
 
 
 class Node(Protocol):
@@ -136,12 +160,24 @@ class Node(Protocol):
         """A periodic timer on a steady wall clock, whatever use_sim_time says (fires while /clock stands still)."""
         ...
 
+    def service_types(self, srv_type: str) -> tuple[type, type]:
+        """'pkg/srv/Name' -> (Request, Response) classes; cls() is a zero message. QuadsafeError if unknown."""
+        ...
+
+    def create_service(self, srv_type: str, name: str, callback: Callable[[Any], Any]) -> bool:
+        """callback(request) -> response; an exception in it is logged and answered with a zero response
+        (never kills the node). False (logged) if it cannot be offered."""
+        ...
+
+    def create_client(self, srv_type: str, name: str) -> ServiceClient:
+        """A client of service ``name`` (resolved and remapped like a topic); QuadsafeError for an unknown type."""
+        ...
+
     def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
         """Offer a std_srvs/srv/Trigger service ``name`` answering ``callback()``'s (success, message).
 
-        True when offered; False (and an info log saying to use the topic instead) on a
-        backend without services (DDS). A QuadsafeError from the callback is logged and
-        answered as (False, its text).
+        ``create_service`` underneath (True when offered). A QuadsafeError from the callback
+        is logged and answered as (False, its text).
         """
         ...
 

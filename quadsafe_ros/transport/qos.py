@@ -10,6 +10,8 @@ lifespan and liveliness lease infinite, liveliness automatic).
 - TF: what tf2_ros's TransformBroadcaster offers on ``/tf`` (reliable, volatile, keep-last 100).
 - CLOCK: what rclpy's TimeSource subscribes ``/clock`` with
   (``QoSProfile(depth=1, reliability=BEST_EFFORT)``, volatile).
+- SERVICES: ``rmw_qos_profile_services_default``, every service's request and reply
+  endpoints (reliable, volatile, keep-last 10).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Literal
 
 from quadsafe_ros.errors import ParameterError
 
-__all__ = ["CLOCK", "DEFAULT", "LATCHED", "SENSOR_DATA", "TF", "QosProfile"]
+__all__ = ["CLOCK", "DEFAULT", "LATCHED", "SENSOR_DATA", "SERVICES", "TF", "QosProfile"]
 
 Reliability = Literal["reliable", "best_effort"]
 Durability = Literal["volatile", "transient_local"]
@@ -61,3 +63,4 @@ SENSOR_DATA = QosProfile("best_effort", "volatile", 5)
 LATCHED = QosProfile("reliable", "transient_local", 1)
 TF = QosProfile("reliable", "volatile", 100)
 CLOCK = QosProfile("best_effort", "volatile", 1)
+SERVICES = QosProfile("reliable", "volatile", 10)

@@ -18,7 +18,9 @@ What makes a plain-DDS process indistinguishable from an rmw_cyclonedds one (see
 - samples are taken as raw CDR and filtered on ``valid_data`` (a writer leaving produces
   an invalid "no writers" sample), then deserialised one by one: a sample that fails to
   deserialise, or holds a non-finite float, is dropped with a warning naming the topic;
-- the process appears in ``ros2 node list`` through ``ros_discovery_info`` (discovery.py).
+- the process appears in ``ros2 node list`` through ``ros_discovery_info`` (discovery.py);
+- services (``create_service`` / ``create_client``) as rmw_cyclonedds sends them: request and
+  reply topics, rmw's request header, its client/service ids (dds_services.py).
 
 Callbacks and timers run from ``spin()``/``spin_once()`` in the caller's thread: a
 WaitSet with one ReadCondition per reader and a GuardCondition for shutdown blocks until
@@ -28,7 +30,6 @@ data arrives or the next timer is due, so delivery latency is one wake-up, not a
 from __future__ import annotations
 
 import contextlib
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -36,6 +37,9 @@ from typing import Any, ClassVar
 
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport import discovery
+from quadsafe_ros.transport.backends.console import StderrLogger
+from quadsafe_ros.transport.backends.dds_endpoints import dds_qos, raw_take
+from quadsafe_ros.transport.backends.dds_services import DdsClient, DdsService
 from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp
 from quadsafe_ros.transport.cyclone_domain import acquire_domain
 from quadsafe_ros.transport.domain import domain_id_from_env
@@ -44,8 +48,9 @@ from quadsafe_ros.transport.guards import (
     guarded_subscription_callback,
     guarded_timer_callback,
     refuse_non_finite,
+    trigger_callback,
 )
-from quadsafe_ros.transport.messages.types import idl_class, normalize_type_name, type_hash
+from quadsafe_ros.transport.messages.types import idl_class, normalize_type_name, service_type_names
 from quadsafe_ros.transport.names import dds_topic_name, resolve_topic
 from quadsafe_ros.transport.parameter_rules import LiveParameters, ParameterConstraints, plain_value
 from quadsafe_ros.transport.params import ParameterStore, node_identity, param_type, parse_ros_args
@@ -61,65 +66,6 @@ _NEEDS_CYCLONEDDS = (
     "(or source ROS 2 Jazzy to run on rclpy)"
 )
 _TAKE_BATCH = 32
-_LEVELS = {"debug": 10, "info": 20, "warn": 30, "error": 40, "fatal": 50}
-
-
-def dds_qos(profile: QosProfile, type_name: str, *, writer: bool) -> Any:
-    """The Cyclone QoS for a ROS profile, as rmw_cyclonedds sets it (see module docstring)."""
-    from cyclonedds.qos import Policy, Qos
-    from cyclonedds.util import duration
-
-    infinite = duration(infinite=True)
-    policies: list[Any] = [
-        Policy.Reliability.Reliable(max_blocking_time=infinite)
-        if profile.reliability == "reliable"
-        else Policy.Reliability.BestEffort,
-        Policy.Durability.TransientLocal if profile.durability == "transient_local" else Policy.Durability.Volatile,
-        Policy.History.KeepLast(profile.depth),
-        Policy.Deadline(deadline=infinite),
-        Policy.Lifespan(lifespan=infinite),
-        Policy.Liveliness.Automatic(lease_duration=infinite),
-        Policy.Userdata(data=f"typehash={type_hash(type_name)};".encode()),
-        Policy.DataRepresentation(use_cdrv0_representation=True),
-    ]
-    if writer and profile.durability == "transient_local":
-        policies.append(
-            Policy.DurabilityService(
-                cleanup_delay=0,
-                history=Policy.History.KeepLast(profile.depth),
-                max_samples=-1,
-                max_instances=-1,
-                max_samples_per_instance=-1,
-            )
-        )
-    return Qos(*policies)
-
-
-class StderrLogger:
-    """ROS-style console logging: ``[INFO] [<unix time>] [<logger name>]: message`` on stderr."""
-
-    def __init__(self, name: str, level: str = "info") -> None:
-        self.name = name
-        self.level = _LEVELS.get(level, 20)
-
-    def _log(self, level: int, tag: str, msg: str) -> None:
-        if level < self.level:
-            return
-        t = time.time_ns()
-        sys.stderr.write(f"[{tag}] [{t // 1_000_000_000}.{t % 1_000_000_000:09d}] [{self.name}]: {msg}\n")
-        sys.stderr.flush()
-
-    def debug(self, msg: str) -> None:
-        self._log(10, "DEBUG", msg)
-
-    def info(self, msg: str) -> None:
-        self._log(20, "INFO", msg)
-
-    def warning(self, msg: str) -> None:
-        self._log(30, "WARN", msg)
-
-    def error(self, msg: str) -> None:
-        self._log(40, "ERROR", msg)
 
 
 class _Context:
@@ -158,11 +104,19 @@ class _Context:
             raise
         self.gid = self.participant.guid.bytes
         self._topics: dict[str, Any] = {}
+        self._endpoint_ids = 0
         self.nodes: list[DdsNode] = []
         graph_topic: Any = Topic(self.participant, discovery.DISCOVERY_TOPIC, idl_class(discovery.DISCOVERY_TYPE))
         self._graph_writer = DataWriter(self.participant, graph_topic, qos=discovery.discovery_qos(writer=True))
 
-    def topic(self, dds_name: str, type_name: str) -> Any:
+    def next_endpoint_id(self) -> int:
+        """A new per-process counter value for a client's or server's id (rmw's ``client_service_id``)."""
+        with type(self)._lock:
+            self._endpoint_ids += 1
+            return self._endpoint_ids
+
+    def topic(self, dds_name: str, type_name: str, cls: type | None = None) -> Any:
+        """The DDS topic ``dds_name`` of ``type_name`` (data type ``cls``, default ``idl_class(type_name)``)."""
         from cyclonedds.topic import Topic
 
         key = dds_name
@@ -173,7 +127,7 @@ class _Context:
                     f"topic {dds_name}: already used with type {existing[1]} in this process, not {type_name}"
                 )
             return existing[0]
-        topic: Any = Topic(self.participant, dds_name, idl_class(type_name))
+        topic: Any = Topic(self.participant, dds_name, cls or idl_class(type_name))
         self._topics[key] = (topic, type_name)
         return topic
 
@@ -208,22 +162,6 @@ class _Context:
         with contextlib.suppress(Exception):
             self.participant.__del__()
         self._lease.release()
-
-
-def _raw_take(reader: Any, mask: int, n: int) -> list[tuple[bytes, Any]]:
-    """Take up to n samples as (raw CDR with header, SampleInfo), without deserialising.
-
-    DataReader.take() deserialises a whole batch and one malformed sample would lose
-    the others, so we use the same C call it uses and deserialise sample by sample.
-    """
-    from cyclonedds._clayer import ddspy_take
-
-    ret = ddspy_take(reader._ref, mask, n)
-    if isinstance(ret, int):
-        from cyclonedds.core import DDSException
-
-        raise DDSException(ret, "Occurred while taking data")
-    return ret
 
 
 class _DdsPublisher:
@@ -296,7 +234,7 @@ class _DdsSubscription:
         """Take what is waiting and run the callback per valid sample; returns how many ran."""
         ran = 0
         while True:
-            batch = _raw_take(self.reader, self.mask, 1 if one_at_a_time else _TAKE_BATCH)
+            batch = raw_take(self.reader, self.mask, 1 if one_at_a_time else _TAKE_BATCH)
             if not batch:
                 return ran
             for data, info in batch:
@@ -365,6 +303,8 @@ class DdsNode:
         self._subscriptions: list[_DdsSubscription] = []
         self._timers: list[_DdsTimer] = []
         self._steady_timers: list[_DdsTimer] = []  # on time.monotonic_ns, whatever use_sim_time says
+        self._services: list[DdsService] = []
+        self._clients: list[DdsClient] = []
         self._ctx = _Context.get(ros_args.enclave, self.logger)
 
         from cyclonedds.core import GuardCondition, WaitSet
@@ -389,9 +329,14 @@ class DdsNode:
         return discovery.NodeEntities(
             namespace=self.namespace,
             name=self.name,
-            reader_gids=[s.reader.guid.bytes for s in self._subscriptions],
-            writer_gids=[p.writer.guid.bytes for p in self._publishers],
+            reader_gids=[s.reader.guid.bytes for s in self._subscriptions]
+            + [e.reader_gid for e in self._service_endpoints()],
+            writer_gids=[p.writer.guid.bytes for p in self._publishers]
+            + [e.writer_gid for e in self._service_endpoints()],
         )
+
+    def _service_endpoints(self) -> list[DdsService | DdsClient]:
+        return [*self._services, *self._clients]
 
     # ------------------------------------------------------------------ parameters
 
@@ -475,12 +420,32 @@ class DdsNode:
         self._steady_timers.append(timer)
         return timer
 
+    def service_types(self, srv_type: str) -> tuple[type, type]:
+        req_name, resp_name = service_type_names(srv_type)
+        return idl_class(req_name), idl_class(resp_name)
+
+    def create_service(self, srv_type: str, name: str, callback: Callable[[Any], Any]) -> bool:
+        self._check_alive()
+        try:
+            service = DdsService(self, srv_type, self._resolve(name), callback)
+        except QuadsafeError as exc:  # an unknown type, an invalid name, the topic taken by another type
+            self.logger.error(f"service {name!r} not offered: {exc}")
+            return False
+        self._services.append(service)
+        self._waitset.attach(service.condition)
+        self._ctx.publish_graph()
+        return True
+
+    def create_client(self, srv_type: str, name: str) -> DdsClient:
+        self._check_alive()
+        client = DdsClient(self, srv_type, self._resolve(name))
+        self._clients.append(client)
+        self._waitset.attach(client.condition)
+        self._ctx.publish_graph()
+        return client
+
     def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
-        self.logger.info(
-            f"service {name!r} not offered: the DDS backend has no service types (std_srvs needs rclpy); "
-            "the same command goes over the topic"
-        )
-        return False
+        return self.create_service("std_srvs/srv/Trigger", name, trigger_callback(name, callback, self.logger, self))
 
     def message(self, type_name: str) -> type:
         return idl_class(type_name)
@@ -549,7 +514,16 @@ class DdsNode:
             w = t.schedule.wait_ns(steady_now)
             if w is not None:
                 budget = min(budget, w / 1e9)
+        for c in self._clients:
+            due = c.next_deadline()
+            if due is not None:
+                budget = min(budget, max(0.0, due - steady_now / 1e9))
         return min(budget, _MAX_WAIT_S)
+
+    def _wake(self) -> None:
+        """Wake the WaitSet: a client has a result to deliver (thread-safe)."""
+        with contextlib.suppress(Exception):
+            self._guard.set(True)
 
     def spin_once(self, timeout_s: float = 0.1) -> None:
         """Wait up to ``timeout_s`` for work, then run every ready callback and due timer."""
@@ -576,6 +550,18 @@ class DdsNode:
                     ran += sub.dispatch(one_at_a_time=sub is getattr(self, "_clock_sub", None))
                     if self._halted():
                         return
+                for service in list(self._services):
+                    ran += service.dispatch()
+                    if self._halted():
+                        return
+                for client in list(self._clients):
+                    ran += client.dispatch()
+                    if self._halted():
+                        return
+            for client in list(self._clients):
+                ran += client.complete()  # timeouts, and calls refused before they were sent
+                if self._halted():
+                    return
             if not self._clock.use_sim_time:
                 ran += self._run_timers()
             ran += self._run_steady_timers()
@@ -631,6 +617,12 @@ class DdsNode:
         for sub in self._subscriptions:
             with contextlib.suppress(Exception):
                 self._waitset.detach(sub.condition)
+        for endpoint in self._service_endpoints():
+            with contextlib.suppress(Exception):
+                self._waitset.detach(endpoint.condition)
+            endpoint.close()
+        self._services.clear()
+        self._clients.clear()
         self._subscriptions.clear()
         self._publishers.clear()
         self._timers.clear()

@@ -14,7 +14,7 @@ Every rclpy call here follows rclpy's Jazzy sources/documentation:
   autostart=True)`` (``clock=rclpy.clock.Clock(clock_type=ClockType.STEADY_TIME)`` for a
   timer on the steady clock, whatever use_sim_time says), ``Node.count_publishers(topic_name)``,
   ``Node.create_service(srv_type, srv_name, callback)`` (``callback(request, response)
-  -> response``; std_srvs.srv.Trigger: response ``success``, ``message``),
+  -> response``), ``Node.resolve_service_name(service)``, clients in ``rclpy_services.py``,
   ``Node.resolve_topic_name(topic, *, only_expand=False)``, ``Node.destroy_node()``;
 - ``rclpy.qos.QoSProfile(history=, depth=, reliability=, durability=)`` with
   HistoryPolicy / ReliabilityPolicy / DurabilityPolicy;
@@ -49,12 +49,15 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
+from quadsafe_ros.transport.backends.rclpy_services import RclpyClient, service_class
 from quadsafe_ros.transport.clock import seconds_to_stamp
 from quadsafe_ros.transport.guards import (
     DropLog,
+    guarded_service_callback,
     guarded_subscription_callback,
     guarded_timer_callback,
     refuse_non_finite,
+    trigger_callback,
 )
 from quadsafe_ros.transport.messages.types import normalize_type_name
 from quadsafe_ros.transport.parameter_rules import LiveParameters, ParameterConstraints, plain_value
@@ -202,6 +205,7 @@ class RclpyNode:
         self.logger = self._node.get_logger()
         self._drops = DropLog(self.logger)
         self._services: list[Any] = []  # rclpy Service objects, kept alive with the node
+        self._clients: list[RclpyClient] = []
         self._params_checked = False
         self._shutdown = False
         self._live = LiveParameters(self.fully_qualified_name, self.logger)
@@ -339,22 +343,28 @@ class RclpyNode:
     def create_steady_timer(self, period_s: float, callback: Callable[[], None]) -> _RclpyTimer:
         return _RclpyTimer(self, period_s, callback, steady=True)
 
-    def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
-        from std_srvs.srv import Trigger
+    def service_types(self, srv_type: str) -> tuple[type, type]:
+        srv = service_class(srv_type)
+        return srv.Request, srv.Response
 
-        logger = self.logger
-
-        def serve(request: Any, response: Any) -> Any:
-            try:
-                ok, text = callback()
-            except QuadsafeError as exc:
-                logger.error(f"service {name}: {exc}")
-                ok, text = False, str(exc)
-            response.success, response.message = bool(ok), str(text)
-            return response
-
-        self._services.append(self._node.create_service(Trigger, name, serve))
+    def create_service(self, srv_type: str, name: str, callback: Callable[[Any], Any]) -> bool:
+        try:
+            srv = service_class(srv_type)
+            fqn = self._node.resolve_service_name(name)
+            serve = guarded_service_callback(fqn, callback, srv.Response, self.logger)
+            self._services.append(self._node.create_service(srv, name, lambda request, _response: serve(request)))
+        except Exception as exc:  # an unknown type, an invalid name (rclpy's exceptions)
+            self.logger.error(f"service {name!r} not offered: {exc}")
+            return False
         return True
+
+    def create_client(self, srv_type: str, name: str) -> RclpyClient:
+        client = RclpyClient(self, srv_type, name)
+        self._clients.append(client)
+        return client
+
+    def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
+        return self.create_service("std_srvs/srv/Trigger", name, trigger_callback(name, callback, self.logger, self))
 
     # ------------------------------------------------------------------ time
 
@@ -408,6 +418,8 @@ class RclpyNode:
         if self._shutdown:
             return
         self._shutdown = True
+        for client in self._clients:
+            client.close()  # calls in flight: timers cancelled, no on_done after shutdown
         self._executor.remove_node(self._node)
         self._executor.shutdown(timeout_sec=0.0)
         self._node.destroy_node()

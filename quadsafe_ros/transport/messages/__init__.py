@@ -62,6 +62,8 @@ clock.py:
     clock_msg                        rosgraph_msgs/Clock of sim time
 types.py (import it as ``messages.types``), the types generated from the ``.msg`` files:
     idl_class, typestore, type_hash, serialize, to_dict, from_dict, normalize_type_name, ...
+    service_type_names, normalize_service_type, idl_service_wire_class: the .srv types
+    (msg_defs/third_party/<pkg>/srv) as request/response message types
 """
 
 from quadsafe_ros.transport.messages.clock import clock_msg

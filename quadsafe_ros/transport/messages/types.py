@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import re
 import threading
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -40,9 +41,12 @@ __all__ = [
     "idl_deserialize",
     "idl_from_dict",
     "idl_from_rosbags",
+    "idl_service_wire_class",
+    "normalize_service_type",
     "normalize_type_name",
     "our_type_names",
     "serialize",
+    "service_type_names",
     "to_dict",
     "type_hash",
     "typestore",
@@ -71,13 +75,68 @@ _FLOAT_BASES = {"float32", "float64"}
 
 
 def normalize_type_name(name: str) -> str:
-    """``pkg/Name`` or ``pkg/msg/Name`` -> ``pkg/msg/Name`` (the typestore's key)."""
-    parts = name.strip("/").split("/")
+    """``pkg/Name`` or ``pkg/msg/Name`` -> ``pkg/msg/Name`` (the typestore's key).
+
+    A service's request or response type, ``pkg/srv/Name_Request`` / ``_Response``, is a
+    message type too (see :func:`service_type_names`).
+    """
+    parts = name.strip("/").split("/") if isinstance(name, str) else []
     if len(parts) == 2:
         return f"{parts[0]}/msg/{parts[1]}"
     if len(parts) == 3 and parts[1] == "msg":
         return "/".join(parts)
+    if len(parts) == 3 and parts[1] == "srv" and parts[2].endswith(("_Request", "_Response")):
+        return "/".join(parts)
     raise QuadsafeError(f"message type {name!r}: expected 'pkg/msg/Name' or 'pkg/Name'")
+
+
+def normalize_service_type(name: str) -> str:
+    """``pkg/Name`` or ``pkg/srv/Name`` -> ``pkg/srv/Name``; QuadsafeError naming it otherwise."""
+    parts = name.strip("/").split("/") if isinstance(name, str) else []
+    if len(parts) == 2:
+        parts = [parts[0], "srv", parts[1]]
+    if len(parts) != 3 or parts[1] != "srv" or not all(parts):
+        raise QuadsafeError(f"service type {name!r}: expected 'pkg/srv/Name' or 'pkg/Name'")
+    return "/".join(parts)
+
+
+def service_type_names(name: str) -> tuple[str, str]:
+    """``pkg/srv/Name`` -> (``pkg/srv/Name_Request``, ``pkg/srv/Name_Response``), both known to the typestore.
+
+    QuadsafeError when the service type is unknown (not under msg_defs/third_party/<pkg>/srv).
+    """
+    srv = normalize_service_type(name)
+    request, response = f"{srv}_Request", f"{srv}_Response"
+    if request not in typestore().fielddefs or response not in typestore().fielddefs:
+        raise QuadsafeError(f"service type {srv!r}: unknown (no .srv file for it under msg_defs/third_party)")
+    return request, response
+
+
+def _srv_types(text: str, name: str) -> dict[str, Any]:
+    """The request and response types of one ``.srv`` text, as rosidl builds them.
+
+    rosbags parses ``.msg`` text only: the two halves around the ``---`` line are parsed
+    as messages (references to the package's own messages resolve as in a .msg) and then
+    named ``pkg/srv/<Name>_Request`` / ``_Response``; an empty half gets rosidl's single
+    ``uint8 structure_needs_at_least_one_member`` field, as std_msgs/Empty has, so the
+    wire bytes and the RIHS01 hash are Jazzy's.
+    """
+    from rosbags.interfaces import Nodetype
+    from rosbags.typesys import get_types_from_msg
+
+    halves = re.split(r"^---[ \t]*$", text, maxsplit=1, flags=re.MULTILINE)
+    if len(halves) != 2:
+        raise QuadsafeError(f"service type {name}: its .srv text has no '---' line")
+    pkg, _, short = name.split("/")
+    out: dict[str, Any] = {}
+    for half, suffix in zip(halves, ("_Request", "_Response"), strict=True):
+        parsed = get_types_from_msg(half.strip("\n") + "\n", f"{pkg}/msg/{short}{suffix}")
+        consts, fields = parsed.pop(f"{pkg}/msg/{short}{suffix}")
+        if not fields:
+            fields = [("structure_needs_at_least_one_member", (Nodetype.BASE, ("uint8", 0)))]
+        out[f"{pkg}/srv/{short}{suffix}"] = (consts, fields)
+        out.update(parsed)
+    return out
 
 
 _STORE_LOCK = threading.Lock()
@@ -99,6 +158,10 @@ def typestore() -> Any:
             name = f"{path.parent.parent.name}/msg/{path.stem}"
             if name not in store.fielddefs:
                 defs.update(get_types_from_msg(path.read_text(encoding="utf-8"), name))
+        # Service types (msg_defs/third_party/<pkg>/srv/*.srv: std_srvs, rcl_interfaces'
+        # parameter services, crazyflie_interfaces): Jazzy's typestore has no services.
+        for path in sorted(THIRD_PARTY_DIR.glob("*/srv/*.srv")):
+            defs.update(_srv_types(path.read_text(encoding="utf-8"), f"{path.parent.parent.name}/srv/{path.stem}"))
         store.register(defs)
         return store
 
@@ -130,9 +193,9 @@ def type_hash(name: str) -> str:
 
 
 def dds_type_name(name: str) -> str:
-    """ROS type ``pkg/msg/Name`` -> DDS type ``pkg::msg::dds_::Name_``."""
-    pkg, _, short = normalize_type_name(name).split("/")
-    return f"{pkg}::msg::dds_::{short}_"
+    """ROS type ``pkg/msg/Name`` -> DDS type ``pkg::msg::dds_::Name_`` (``pkg/srv/N_Request`` -> ``pkg::srv::dds_::N_Request_``)."""
+    pkg, kind, short = normalize_type_name(name).split("/")
+    return f"{pkg}::{kind}::dds_::{short}_"
 
 
 # ---------------------------------------------------------------------------- rosbags path
@@ -321,20 +384,43 @@ def idl_class(name: str) -> type:
         return _IDL_CACHE[name]
 
 
-def _build_idl_class(name: str) -> type:
+def idl_service_wire_class(name: str) -> type:
+    """The DDS topic type of a service request/reply as rmw_cyclonedds sends it (cached).
+
+    ``pkg/srv/N_Request`` -> struct ``pkg::srv::dds_::N_Request_`` { uint64 client guid;
+    int64 sequence number; the request's fields }: rmw_cyclonedds's ``cdds_request_header_t``
+    ahead of the message (ros2-wire-facts.md). Only the topic's type: the samples are
+    written and read as raw CDR (``transport/backends/dds_services.py``), and the user sees
+    :func:`idl_class`'s plain request/response classes.
+    """
+    name = normalize_type_name(name)
+    if name.split("/")[1] != "srv":
+        raise QuadsafeError(f"{name}: not a service request or response type")
+    key = f"{name}#wire"
+    with _IDL_LOCK:
+        if key not in _IDL_CACHE:
+            _IDL_CACHE[key] = _build_idl_class(name, rmw_header=True)
+        return _IDL_CACHE[key]
+
+
+def _build_idl_class(name: str, *, rmw_header: bool = False) -> type:
     from cyclonedds.idl import IdlMeta, IdlStruct, types
     from rosbags.interfaces import Nodetype
 
     t: Any = types  # cyclonedds' type constructors are subscripted at runtime
 
     constants, fields = _fielddefs(name)
-    pkg, _, short = name.split("/")
-    clsname = f"{pkg}__msg__{short}"
+    pkg, kind, short = name.split("/")
+    clsname = f"{pkg}__{kind}__{short}{'__wire' if rmw_header else ''}"
     ns: Any = IdlMeta.__prepare__(clsname, (IdlStruct,), typename=dds_type_name(name))
     ns["__module__"] = __name__
     ns["__qualname__"] = clsname
     ns["__idl_annotations__"]["extensibility"] = "final"
     ns["__msgtype__"] = name
+    if rmw_header:
+        for hname, htype in (("rmw_client_guid", t.uint64), ("rmw_sequence_number", t.int64)):
+            ns["__annotations__"][hname] = htype
+            ns[hname] = dataclasses.field(default=0)
     for fname, desc in fields:
         kind, spec = desc
         factory: Callable[[], Any]

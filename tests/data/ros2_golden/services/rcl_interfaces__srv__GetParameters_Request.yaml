@@ -1,0 +1,3 @@
+names:
+- flag
+- gain

@@ -1,0 +1,5 @@
+results:
+- successful: true
+  reason: ''
+- successful: false
+  reason: read-only

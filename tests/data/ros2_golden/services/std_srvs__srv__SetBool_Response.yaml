@@ -1,0 +1,2 @@
+success: true
+message: armed

@@ -1,0 +1,2 @@
+success: false
+message: not now
