@@ -6,7 +6,7 @@ Everything judged here is judged by the core: the supervisor (go / abort / emerg
 module only connects them to the graph:
 
 - the operator's commands: ``operator`` and ``/all/operator`` (quadsafe_msgs/OperatorCommand)
-  and, on rclpy, the ``go`` / ``abort`` / ``emergency`` services (std_srvs/Trigger). Each
+  and the ``go`` / ``abort`` / ``emergency`` services (std_srvs/Trigger, both backends). Each
   answer is also published as a ``controller_status`` whose detail names the command and
   its nonce (``operator go (nonce 17): accepted: ...``): the CLI's acknowledgement;
 - this node's heartbeat (role ``controller``) and the watch of the monitor's;

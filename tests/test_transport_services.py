@@ -64,14 +64,21 @@ def spin(nodes: list[Any], until: Callable[[], bool], timeout: float) -> bool:
 # ------------------------------------------------------------------ types (no DDS needed)
 
 
+@pytest.fixture
+def typestore() -> None:
+    """The types come from rosbags (and their classes from cyclonedds): both absent under a bare Jazzy venv."""
+    pytest.importorskip("rosbags")
+    pytest.importorskip("cyclonedds")
+
+
 @pytest.mark.parametrize("name", sorted(n for n in HASHES if n.endswith(("_Request", "_Response"))))
-def test_service_types_hash_as_jazzy_installs_them(name: str) -> None:
+def test_service_types_hash_as_jazzy_installs_them(typestore: None, name: str) -> None:
     """The _Request / _Response halves of each .srv (what USER_DATA carries) hash as the real packages'."""
     assert types.type_hash(name) == HASHES[name]
 
 
 @pytest.mark.parametrize("path", SERVICE_GOLDEN, ids=lambda p: p.stem)
-def test_service_messages_reproduce_rclpy_bytes(path: Path) -> None:
+def test_service_messages_reproduce_rclpy_bytes(typestore: None, path: Path) -> None:
     name = type_of(path)
     raw = path.read_bytes()
     assert types.serialize(types.idl_from_dict(name, golden_values(path)), name) == raw
@@ -81,7 +88,32 @@ def test_service_messages_reproduce_rclpy_bytes(path: Path) -> None:
     assert types.idl_class(name).__idl_typename__ == f"{pkg}::srv::dds_::{short}_"
 
 
-def test_service_type_names_and_errors() -> None:
+SHARED_CRAZYSWARM2 = REPO_ROOT.parent / "shared" / "ros2-golden" / "crazyswarm2"
+
+
+@pytest.mark.skipif(not SHARED_CRAZYSWARM2.is_dir(), reason="the shared ground-truth directory is not on this machine")
+def test_vendored_crazyswarm2_services_are_the_shared_copy() -> None:
+    """The vendored request bytes are the shared ones, and our .srv copies have the installed fields."""
+    full = json.loads((SHARED_CRAZYSWARM2 / "index.json").read_text())
+    ours = json.loads((GOLDEN_DIR / "crazyswarm2" / "services" / "index.json").read_text())
+    for name, info in ours["messages"].items():
+        assert full["messages"][name] == info
+        for suffix in (".cdr", ".yaml"):
+            vendored = GOLDEN_DIR / "crazyswarm2" / "services" / f"{info['file']}{suffix}"
+            assert vendored.read_bytes() == (SHARED_CRAZYSWARM2 / f"{info['file']}{suffix}").read_bytes()
+    assert all(full["type_hashes"][k] == v for k, v in ours["type_hashes"].items())
+
+    def fields(text: str) -> list[str]:
+        return [ln.split("#")[0].strip() for ln in text.splitlines() if ln.split("#")[0].strip()]
+
+    copies = sorted((REPO_ROOT / "msg_defs" / "third_party" / "crazyflie_interfaces" / "srv").glob("*.srv"))
+    assert {p.stem for p in copies} == {"Arm", "Land", "NotifySetpointsStop", "Takeoff", "GoTo"}
+    for path in copies:
+        upstream = SHARED_CRAZYSWARM2 / "definitions" / "crazyflie_interfaces" / "srv" / path.name
+        assert fields(path.read_text()) == fields(upstream.read_text())
+
+
+def test_service_type_names_and_errors(typestore: None) -> None:
     assert types.service_type_names("std_srvs/SetBool") == (
         "std_srvs/srv/SetBool_Request",
         "std_srvs/srv/SetBool_Response",

@@ -2,8 +2,8 @@
 
 - :class:`OperatorInbox`: subscribes ``<ns>/operator`` and the global ``/all/operator``
   (quadsafe_msgs/OperatorCommand, :data:`OPERATOR_QOS`) and offers ``<ns>/go``,
-  ``<ns>/abort``, ``<ns>/emergency`` (std_srvs/srv/Trigger) where the backend has services
-  (rclpy; the DDS backend says it has none and the topics carry the same commands). Each
+  ``<ns>/abort``, ``<ns>/emergency`` (std_srvs/srv/Trigger, on both backends; one that cannot
+  be offered is logged and left out of ``services``, the topics carry the same commands). Each
   command reaches ``handle`` once: a nonce already seen on a topic is ignored (a
   duplicated or replayed delivery), an unknown command is logged and refused.
   ``all/`` follows Crazyswarm2 (its crazyflie_server takes ``all/cmd_full_state`` and
@@ -65,7 +65,7 @@ SEEN_NONCES = 1024  # nonces remembered for the duplicate check
 
 
 class OperatorInbox:
-    """The operator's commands for one controller: topics (both backends) and services (rclpy)."""
+    """The operator's commands for one controller: topics and Trigger services (both backends)."""
 
     def __init__(self, node: Node, handle: Callable[[OperatorRequest], tuple[bool, str]]) -> None:
         self.node = node
