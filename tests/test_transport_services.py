@@ -25,6 +25,8 @@ import pytest
 import yaml
 from backend_harness import BACKENDS, backend_env
 from dds_helpers import GOLDEN_DIR, REPO_ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from node_harness import in_process_domain
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
@@ -64,7 +66,7 @@ def spin(nodes: list[Any], until: Callable[[], bool], timeout: float) -> bool:
 # ------------------------------------------------------------------ types (no DDS needed)
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def typestore() -> None:
     """The types come from rosbags (and their classes from cyclonedds): both absent under a bare Jazzy venv."""
     pytest.importorskip("rosbags")
@@ -127,6 +129,51 @@ def test_service_type_names_and_errors(typestore: None) -> None:
     wire = types.idl_service_wire_class("std_srvs/srv/SetBool_Request")
     assert wire.__idl_typename__ == "std_srvs::srv::dds_::SetBool_Request_"
     assert list(wire.__annotations__)[:3] == ["rmw_client_guid", "rmw_sequence_number", "data"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    guid=st.integers(0, 2**64 - 1),
+    seq=st.integers(-(2**63), 2**63 - 1),
+    group_mask=st.integers(0, 255),
+    height=st.floats(-1e6, 1e6, width=32),
+    sec=st.integers(-(2**31), 2**31 - 1),
+    nanosec=st.integers(0, 2**32 - 1),
+)
+def test_rmw_header_framing_round_trips(
+    typestore: None, guid: int, seq: int, group_mask: int, height: float, sec: int, nanosec: int
+) -> None:
+    """Header + request and back: the header as sent, the request's fields unchanged (alignment kept)."""
+    from quadsafe_ros.transport.backends.dds_services import _split, _wire
+
+    name = "crazyflie_interfaces/srv/Land_Request"
+    values = {"group_mask": group_mask, "height": height, "duration": {"sec": sec, "nanosec": nanosec}}
+    body = types.serialize(types.idl_from_dict(name, values), name)
+    data = _wire((guid, seq), body)
+    assert len(data) % 4 == 0 and data[4:20] == guid.to_bytes(8, "little") + seq.to_bytes(8, "little", signed=True)
+    header, back = _split(data)
+    assert header == (guid, seq)
+    assert types.to_dict(types.idl_deserialize(back, name)) == values
+    wire_cls: Any = types.idl_service_wire_class(name)
+    decoded = wire_cls.deserialize(data, has_header=True)  # the DDS topic type reads the same bytes
+    assert (decoded.rmw_client_guid, decoded.rmw_sequence_number, decoded.height) == (guid, seq, height)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    value=st.one_of(
+        st.booleans(),
+        st.integers(-(2**63), 2**63 - 1),
+        st.floats(allow_nan=False, allow_infinity=False),
+        st.text(max_size=20),
+    )
+)
+def test_a_remote_parameter_value_is_typed_as_rclpy_types_it(value: Any) -> None:
+    from quadsafe_ros.transport.remote_parameters import PARAMETER_TYPES, _typed
+
+    kind, field, sent = _typed("p", value)
+    expected = {bool: 1, int: 2, float: 3, str: 4}[type(value)]
+    assert (kind, field, sent) == (expected, PARAMETER_TYPES[expected], value)
 
 
 # ------------------------------------------------------------------ DDS backend, one process
