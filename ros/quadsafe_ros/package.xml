@@ -16,6 +16,9 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
+  <!-- services: the operator's Trigger services, remote parameters (transport/remote_parameters.py) -->
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <!-- Third-party interfaces the nodes use (copies in msg_defs/third_party serve the DDS
        backend; under rclpy the real packages provide the types): motion_capture_tracking's
        /poses for mocap_bridge, Crazyswarm2's FullState for the onboard mode. -->
