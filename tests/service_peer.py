@@ -5,6 +5,7 @@
   /svc/set_bool    std_srvs/srv/SetBool: success = data, message "data was <data>"
   /svc/explode     std_srvs/srv/Trigger whose callback raises RuntimeError (zero response)
   /svc/arm         crazyflie_interfaces/srv/Arm: counts the requests, prints each
+  /svc/server/set_parameters  rcl_interfaces/srv/SetParameters: accepts all but "locked"
 
 prints ``{"event": "ready"}`` and one ``{"event": "request", ...}`` line per request, and
 exits after --timeout seconds or when its stdin closes (the test went away).
@@ -47,10 +48,23 @@ def main() -> int:
         emit("request", service="arm", arm=bool(req.arm))
         return arm_response()
 
+    set_params_response = node.service_types("rcl_interfaces/srv/SetParameters")[1]
+    result = node.message("rcl_interfaces/msg/SetParametersResult")
+
+    def set_parameters(req: Any) -> Any:
+        emit("parameters", names=[p.name for p in req.parameters], types=[int(p.value.type) for p in req.parameters])
+        return set_params_response(
+            results=[
+                result(successful=p.name != "locked", reason="locked" if p.name == "locked" else "")
+                for p in req.parameters
+            ]
+        )
+
     ok = [
         node.create_service("std_srvs/srv/SetBool", "set_bool", set_bool),
         node.create_service("std_srvs/srv/Trigger", "explode", explode),
         node.create_service("crazyflie_interfaces/srv/Arm", "arm", arm),
+        node.create_service("rcl_interfaces/srv/SetParameters", "~/set_parameters", set_parameters),
     ]
     emit("ready", offered=ok)
     stdin_closed = threading.Event()

@@ -418,7 +418,13 @@ def test_services_across_two_processes(dds: dict[str, str]) -> None:
     peer = ServicePeer(dds)
     node = dds_node("caller")
     try:
-        assert peer.next() == {"event": "ready", "offered": [True, True, True]}
+        assert peer.next() == {"event": "ready", "offered": [True, True, True, True]}
+        # Straight away, before discovery has matched anything: the call waits for the server.
+        params: list[tuple[dict[str, str], str]] = []
+        set_remote_parameters(node, "/svc/server", {"a": 1.5, "locked": True}, lambda f, w: params.append((f, w)), 20.0)
+        assert spin([node], lambda: bool(params), 25)
+        assert params == [({"locked": "locked"}, "")]
+        assert peer.next() == {"event": "parameters", "names": ["a", "locked"], "types": [3, 1]}
         set_bool = node.create_client("std_srvs/srv/SetBool", "/svc/set_bool")
         explode = node.create_client("std_srvs/srv/Trigger", "/svc/explode")
         arm = node.create_client("crazyflie_interfaces/srv/Arm", "/svc/arm")
@@ -495,7 +501,7 @@ def test_remote_parameters_against_a_dds_server(dds: Any) -> None:
         values = {"flag": True, "count": -7, "gain": 0.25, "label": "cf1"}  # the golden request's values
         set_remote_parameters(caller, "/nobody", values, lambda f, why: results.append((f, why)), 1.0)
         assert spin([caller, server], lambda: bool(results), 5)
-        assert "/nobody/set_parameters: no server" in results[0][1]
+        assert "/nobody/set_parameters: no server" in results[0][1]  # after waiting 1 s for one
         assert results[0][0] == dict.fromkeys(values, results[0][1])
         set_remote_parameters(caller, "crazyflie_server", values, lambda f, why: results.append((f, why)), 5.0)
         assert spin([caller, server], lambda: len(results) == 2, 10)
@@ -596,8 +602,7 @@ def test_remote_parameters_against_a_real_rclpy_node() -> None:
                 return False
 
             results: list[tuple[dict[str, str], str]] = []
-            probe = caller.create_client("rcl_interfaces/srv/SetParameters", "/param_target/set_parameters")
-            assert spin_both(probe.service_is_ready, 20)
+            # No wait for discovery here: the first call waits for the server itself.
             values = {"gain": 0.5, "flag": True, "label": "y", "count": 3}
             set_remote_parameters(caller, "/param_target", values, lambda f, why: results.append((f, why)), 10.0)
             assert spin_both(lambda: bool(results), 20)

@@ -11,6 +11,9 @@ parameters from the controller).
   (2, ``integer_value``), float -> PARAMETER_DOUBLE (3, ``double_value``), str ->
   PARAMETER_STRING (4, ``string_value``); any other value, or a non-finite float, is refused
   before anything is sent (ParameterError naming the parameter);
+- like ``ros2 param set``, a call waits (within ``timeout_s``, on the steady clock) for the
+  target's service to be matched before it sends: a first call right after start-up, while
+  discovery is still under way, does not fail for "no server";
 - ``on_done`` runs once in the node's spin thread: for a set, ``on_done(failures, reason)``
   with ``failures`` mapping every parameter that was not set to the server's reason (empty:
   all set) and ``reason`` empty when the server answered; when the call itself failed (no
@@ -24,6 +27,7 @@ One client per (node, target, service) is kept for the node's lifetime: a retry 
 from __future__ import annotations
 
 import math
+import time
 import weakref
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -56,6 +60,7 @@ PARAMETER_TYPES: dict[int, str] = {
     9: "string_array_value",
 }
 _INT64 = (-(2**63), 2**63 - 1)
+_READY_POLL_S = 0.02
 
 _CLIENTS: weakref.WeakKeyDictionary[Any, dict[str, ServiceClient]] = weakref.WeakKeyDictionary()
 
@@ -75,6 +80,25 @@ def _client(node: Node, srv_type: str, service: str) -> ServiceClient:
     if service not in per_node:
         per_node[service] = node.create_client(srv_type, service)
     return per_node[service]
+
+
+def _call_when_ready(
+    node: Node, client: ServiceClient, request: Any, on_done: Callable[[Any, str], None], timeout_s: float
+) -> None:
+    """``client.call_async`` once the server is matched, all within ``timeout_s`` (steady clock)."""
+    bad_timeout = isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not 0 < timeout_s < math.inf
+    if bad_timeout or client.service_is_ready():
+        client.call_async(request, on_done, timeout_s)  # call_async reports a bad timeout itself
+        return
+    deadline = time.monotonic() + timeout_s
+
+    def poll() -> None:
+        left = deadline - time.monotonic()
+        if client.service_is_ready() or left <= 0:
+            timer.cancel()
+            client.call_async(request, on_done, left if left > 0 else 1e-9)
+
+    timer = node.create_steady_timer(_READY_POLL_S, poll)
 
 
 def _typed(name: str, value: Any) -> tuple[int, str, Any]:
@@ -142,7 +166,7 @@ def set_remote_parameters(
             return
         on_done({n: str(r.reason) or "refused" for n, r in zip(names, results, strict=True) if not r.successful}, "")
 
-    _client(node, "rcl_interfaces/srv/SetParameters", service).call_async(request, done, timeout_s)
+    _call_when_ready(node, _client(node, "rcl_interfaces/srv/SetParameters", service), request, done, timeout_s)
 
 
 def _plain(value: Any) -> Any:
@@ -178,4 +202,4 @@ def get_remote_parameters(
             return
         on_done({n: _plain(v) for n, v in zip(wanted, values, strict=True)}, "")
 
-    _client(node, "rcl_interfaces/srv/GetParameters", service).call_async(request, done, timeout_s)
+    _call_when_ready(node, _client(node, "rcl_interfaces/srv/GetParameters", service), request, done, timeout_s)
