@@ -33,6 +33,7 @@ from quadsafe_ros.bounds.loop_envelopes import Env, Inadmissible, InputErrorBoun
 from quadsafe_ros.bounds.loop_errors import loop_context
 from quadsafe_ros.bounds.loop_fixed_point import Fixed, LoopBounds, result, solve
 from quadsafe_ros.bounds.loop_linear import linear_kernels
+from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds, lifted_loop_bounds
 from quadsafe_ros.bounds.loop_linear_fixed import MU_FRACTIONS, LinearLoopBounds, linear_result, solve_linear
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
@@ -43,6 +44,7 @@ from quadsafe_ros.parameters import LoopParams
 __all__ = [
     "LoopBounds",
     "LinearLoopBounds",
+    "LiftedLoopBounds",
     "LoopNotAdmissible",
     "loop_bounds",
     "loop_bounds_from_errors",
@@ -51,9 +53,11 @@ __all__ = [
     "STRUCTURES",
 ]
 
-STRUCTURES = ("V", "V1", "linear")
+STRUCTURES = ("V", "V1", "linear", "lifted")
 """The comparison behind the bounds: sqrt(V) = sqrt(V1 + V2) as in the thesis (reduces to it exactly), sqrt(V1)
-alone (L10'), or the linear comparison of the error dynamics (L25-L33, section 10: the tightest)."""
+alone (L10'), the linear comparison of the error dynamics (L25-L33, section 10), or the lifted sampled loop
+(L34-L42, section 11: hold, latency, estimator and firmware inside the linear dynamics; a bound for the
+linearised loop, its remainder L38 not closed, so ``LiftedLoopBounds.proven`` is False)."""
 RATE_QUANTITIES = ("control_rate", "pose_rate", "firmware_rate")
 ADMISSIBLE_QUANTITIES = ("latency", "position_noise", "attitude_noise", "gyro_noise", *RATE_QUANTITIES)
 _UNITS = {
@@ -100,7 +104,9 @@ def _check_inputs(bounds: Any, loop: Any, motion: Any, structure: str) -> None:
 
 def _try(
     bounds: UniformBounds, loop: LoopParams, motion: MotionLimits, estimator: VelocityEstimatorParams, structure: str
-) -> LoopBounds | LinearLoopBounds:
+) -> LoopBounds | LinearLoopBounds | LiftedLoopBounds:
+    if structure == "lifted":
+        return lifted_loop_bounds(bounds, loop, motion, estimator)
     ctx = loop_context(bounds, loop, motion, estimator)
     if structure == "linear":
         return _try_linear(bounds, loop, motion, ctx)
@@ -136,7 +142,7 @@ def loop_bounds(
     estimator: VelocityEstimatorParams | None = None,
     structure: str = "V",
     explain: bool = True,
-) -> LoopBounds | LinearLoopBounds:
+) -> LoopBounds | LinearLoopBounds | LiftedLoopBounds:
     """The loop's bounds L_p', L_v', L_f', L'(t) for the gains of ``bounds`` (the fixed point L23).
 
     ``motion`` bounds the trajectory's derivatives (:class:`MotionLimits`: from the trajectory,
@@ -176,8 +182,8 @@ def loop_bounds_from_errors(
     lp = loop or LoopParams.ideal()
     mo = motion or MotionLimits.hover()
     _check_inputs(bounds, lp, mo, structure)
-    if structure == "linear":
-        raise ParameterError("structure", "the linear comparison derives its input errors (loop_bounds); use V or V1")
+    if structure in ("linear", "lifted"):
+        raise ParameterError("structure", f"the {structure} structure derives its own input bounds (loop_bounds); use V or V1")
     norms = lyapunov_norms(bounds)
     if errors.envelopes is not None:
         e = errors.envelopes

@@ -62,8 +62,9 @@ INPUTS = ("n_pos", "w_ref", "n_att", "n_gyro", "da", "vsaw", "jd", "aref", "f_re
 (its Kalman response), attitude noise, gyro error (per tick), the stale setpoint's acceleration, the
 extrapolated estimate against the held position setpoint, the reference's jerk (horizontal) or the
 stale acceleration within a tick (vertical), and the remainders: force, torque, attitude rate (L38)."""
-OUTPUTS = ("p", "v", "th", "w", "tau", "fb")
-"""Outputs (L37): e_p, e_v, the tilt error e_theta, the body rate, the firmware's torque, the force feedback."""
+OUTPUTS = ("p", "v", "f", "th", "w", "tau", "fb")
+"""Outputs (L37): e_p, e_v, kp e_p + kv e_v, the tilt error e_theta, the body rate, the firmware's torque, the force
+feedback fb (acceleration units; the firmware's F_d minus the setpoint's acceleration and gravity)."""
 
 
 @dataclass(frozen=True)
@@ -267,6 +268,9 @@ def _axis(name: str, gains: ControlGains, vehicle: VehicleParams, tm: LiftedTimi
             e = np.zeros(n)
             e[i] = 1.0
             o[nm] = (e, {})
+        e = np.zeros(n)
+        e[0], e[1] = gains.kp, gains.kv
+        o["f"] = (e, {})  # kp e_p + kv e_v (L_f', 4.60)
         for nm, (C, D) in outs.items():
             Dq = {k: v.copy() for k, v in D.items()}
             if q == 0:

@@ -98,6 +98,9 @@ class MotionLimits:
     ||p_d'''''|| (needed offboard only, where the feed-forward J R^T R_d omega_d_dot of (2.23) is
     held). ``rigorous`` says whether they were proven (hull of Bezier control points, exact
     polynomial extrema, a hover) or only sampled; ``source`` says where they come from.
+    ``speed`` bounds ||p_d'|| (m/s) where known (None: not declared); the lifted bound
+    (``docs/loop_bounds.md`` section 11) needs it (the firmware extrapolates its estimate, not the
+    held position setpoint).
     """
 
     accel: float
@@ -106,15 +109,18 @@ class MotionLimits:
     crackle: float = 0.0
     rigorous: bool = field(default=True, compare=False)
     source: str = field(default="declared", compare=False)
+    speed: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("accel", "jerk", "snap", "crackle"):
             object.__setattr__(self, name, finite_number(f"motion.{name}", getattr(self, name), nonneg=True))
+        if self.speed is not None:
+            object.__setattr__(self, "speed", finite_number("motion.speed", self.speed, nonneg=True))
 
     @classmethod
     def hover(cls) -> MotionLimits:
         """A hover: every derivative zero."""
-        return cls(0.0, 0.0, 0.0, 0.0, source="hover")
+        return cls(0.0, 0.0, 0.0, 0.0, source="hover", speed=0.0)
 
     @classmethod
     def from_limits(
@@ -134,7 +140,8 @@ class MotionLimits:
         if a[2] < g:
             raise ParameterError("limits.a_max", f"a_max[2] = {a[2]} < g = {g}: the trajectory could not hover")
         accel = math.sqrt(float(a[0]) ** 2 + float(a[1]) ** 2 + (float(a[2]) - g) ** 2)
-        return cls(accel, jerk, snap, crackle, source="declared from limits.a_max")
+        speed = float(np.linalg.norm(limits.v_max_arr)) if isinstance(limits, Limits) else None
+        return cls(accel, jerk, snap, crackle, source="declared from limits.a_max", speed=speed)
 
     @classmethod
     def of_trajectory(cls, trajectory: DesiredTrajectory, *, samples: int = 20001) -> MotionLimits:
@@ -149,20 +156,23 @@ class MotionLimits:
             return cls.hover()
         if isinstance(trajectory, PiecewiseBezier):
             vals = []
-            for order in (2, 3, 4, 5):
+            for order in (1, 2, 3, 4, 5):
                 if order > trajectory.degree:
                     vals.append(0.0)
                     continue
                 cp = trajectory.derivative_control_points(order)
                 vals.append(float(np.max(np.linalg.norm(cp, axis=-1))))
-            return cls(vals[0], vals[1], vals[2], vals[3], source=f"Bezier hull ({trajectory.segment_count} segments)")
+            return cls(
+                vals[1], vals[2], vals[3], vals[4], source=f"Bezier hull ({trajectory.segment_count} segments)",
+                speed=vals[0],
+            )  # fmt: skip
         if isinstance(trajectory, Polynomial):
             T = trajectory.duration
             vals = []
-            for order in (2, 3, 4, 5):
+            for order in (1, 2, 3, 4, 5):
                 per_axis = [_poly_abs_max(axis.deriv(order), T) for axis in trajectory.axes]
                 vals.append(math.sqrt(sum(v * v for v in per_axis)))
-            return cls(vals[0], vals[1], vals[2], vals[3], source="polynomial extrema")
+            return cls(vals[1], vals[2], vals[3], vals[4], source="polynomial extrema", speed=vals[0])
         t = np.linspace(0.0, trajectory.duration, samples)
         out = trajectory.flat_output(t)
         dt = t[1] - t[0] if samples > 1 else 1.0
@@ -172,6 +182,7 @@ class MotionLimits:
             float(np.max(np.linalg.norm(out.j, axis=1))),
             float(np.max(np.linalg.norm(out.s, axis=1))),
             float(np.max(np.linalg.norm(crackle, axis=1))),
+            speed=float(np.max(np.linalg.norm(out.v, axis=1))),
             rigorous=False,
             source=f"sampled at {samples} times",
         )
@@ -182,6 +193,7 @@ class MotionLimits:
             "jerk": self.jerk,
             "snap": self.snap,
             "crackle": self.crackle,
+            "speed": self.speed,
             "rigorous": self.rigorous,
             "source": self.source,
         }

@@ -1,10 +1,12 @@
-"""Which bound covers the scenario's loop, side by side with the thesis's (``docs/loop_bounds.md`` section 10).
+"""Which bound covers the scenario's loop, side by side with the thesis's (``docs/loop_bounds.md`` sections 10-11).
 
-:func:`margin_for_loop` is the rule the planner and the CLIs share: the loop's proven bound L_p'
-(the linear comparison, L25-L33) where the loop is admissible; the thesis's ideal-loop L_p where the
-scenario declares the ideal loop (or none); and, where the loop is not admissible, the ideal L_p with
-a statement that no proven bound covers the loop as flown. :class:`LoopMargin` says which, and
-:meth:`LoopMargin.line` is the console line of ``quadsafe tune``, ``plan`` and ``certify``.
+:func:`margin_for_loop` is the rule the planner and the CLIs share: the tightest of the loop's
+*proven* bounds L_p' that admits the loop (the linear comparison, L25-L33; the lifted bound of section
+11, L34-L42, once its remainder L38 is closed: until then ``LiftedLoopBounds.proven`` is False and it is
+shown beside the others, never taken); the thesis's ideal-loop L_p where the scenario declares the ideal
+loop (or none); and, where no proven bound admits the loop, the ideal L_p with a statement that no
+proven bound covers the loop as flown. :class:`LoopMargin` says which, and :meth:`LoopMargin.line` is
+the console line of ``quadsafe tune``, ``plan`` and ``certify``.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from quadsafe_ros.bounds.loop_bounds import LoopNotAdmissible, loop_bounds
+from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds
 from quadsafe_ros.bounds.loop_linear_fixed import LinearLoopBounds
+from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.parameters import LoopParams
@@ -34,8 +38,10 @@ class LoopMargin:
     margin: float
     which: str
     ideal_L_p: float
-    loop_bounds: LinearLoopBounds | None
+    loop_bounds: LinearLoopBounds | LiftedLoopBounds | None
     reason: str = ""
+    lifted: LiftedLoopBounds | None = None
+    """The lifted bound (section 11) where it could be computed: shown beside the margin; the margin only if proven."""
 
     def line(self) -> str:
         """One console line: L_p' beside the thesis's L_p, and the bound the margin is."""
@@ -44,18 +50,27 @@ class LoopMargin:
     def text(self) -> str:
         """:meth:`line` without its column label."""
         ideal = f"ideal-loop L_p = {self.ideal_L_p:.4f} m (Theorem 4.3.1)"
+        lifted = ""
+        if self.lifted is not None and self.lifted is not self.loop_bounds:
+            lf = self.lifted
+            lifted = (
+                f"; lifted L_p' = {lf.L_p:.4f} m (section 11"
+                + ("" if lf.proven else ": linearised loop, remainder not closed, not a proof")
+                + ")"
+            )
         if self.which == IDEAL:
             return f"{ideal}; the scenario declares the ideal loop: margin = L_p"
         if self.which == LOOP:
             lb = self.loop_bounds
             assert lb is not None
+            where = "lifted loop, section 11" if lb.structure == "lifted" else "linear comparison, section 10"
             return (
                 f"loop L_p' = {lb.L_p:.4f} m, L_v' = {lb.L_v:.4f} m/s, L_f' = {lb.L_f:.4g} N "
-                f"(linear comparison, docs/loop_bounds.md section 10) beside the {ideal}: margin = L_p'"
+                f"({where} of docs/loop_bounds.md) beside the {ideal}: margin = L_p'{lifted}"
             )
         return (
             f"{ideal}; the loop as flown is NOT covered by a proven bound ({self.reason}): "
-            "margin = the ideal L_p, which holds for the ideal loop only"
+            f"margin = the ideal L_p, which holds for the ideal loop only{lifted}"
         )
 
 
@@ -63,9 +78,22 @@ def margin_for_loop(bounds: UniformBounds, loop: LoopParams | None, motion: Moti
     """The margin rule (module docstring) for the gains of ``bounds``, the scenario's ``loop`` and ``motion``."""
     if loop is None or loop == LoopParams.ideal():
         return LoopMargin(bounds.L_p, IDEAL, bounds.L_p, None)
+    lifted: LiftedLoopBounds | None = None
+    try:
+        lf = loop_bounds(bounds, loop, motion=motion, structure="lifted", explain=False)
+        assert isinstance(lf, LiftedLoopBounds)
+        lifted = lf
+    except ParameterError:  # not a loop the lifted model describes (offboard, rates), or unstable
+        lifted = None
+    proven: list[LinearLoopBounds | LiftedLoopBounds] = [lifted] if lifted is not None and lifted.proven else []
+    reason = ""
     try:
         lb = loop_bounds(bounds, loop, motion=motion, structure="linear", explain=False)
+        assert isinstance(lb, LinearLoopBounds)
+        proven.append(lb)
     except LoopNotAdmissible as exc:
-        return LoopMargin(bounds.L_p, NOT_COVERED, bounds.L_p, None, exc.reason or str(exc))
-    assert isinstance(lb, LinearLoopBounds)
-    return LoopMargin(lb.L_p, LOOP, bounds.L_p, lb)
+        reason = exc.reason or str(exc)
+    if not proven:
+        return LoopMargin(bounds.L_p, NOT_COVERED, bounds.L_p, None, reason, lifted)
+    best = min(proven, key=lambda b: b.L_p)
+    return LoopMargin(best.L_p, LOOP, bounds.L_p, best, "", lifted)

@@ -1,0 +1,262 @@
+"""The lifted bound of the loop as flown: free response plus l1 gains times input bounds (``docs/loop_bounds.md`` section 11).
+
+For the lifted linear loop of :mod:`quadsafe_ros.bounds.loop_lifted` (hold, latency, the Kalman
+filter, the firmware's attitude loop *inside* the dynamics), every output at a tick is the free
+response of the initial state plus convolutions of the bounded inputs with the periodic impulse
+responses. So, with the inputs' bounds (the loop's noise bounds, the trajectory's motion limits):
+
+    ||e_p(t_i)|| <= F_p(V1(0), t_i) + sqrt(P_xy(t_i)^2 + P_z(t_i)^2)                           (L41)
+
+F_p the worst free response over the certified initial set (4.62) (L40), P_xy and P_z the sums over
+the input symbols of their bound times the weighted l1 norm of the responses to inputs in [0, t_i]
+(L37): per symbol the x-y pair takes ||.|| of a 2-vector input (a ball: the attitude noise's angle,
+the motion limits) or sqrt(2) times a per-component bound (position noise, gyro); the vertical axis
+adds in quadrature. Between ticks (L42): the larger neighbour plus delta/2 times a bound on the
+derivative, itself from the dynamics (e_p' = e_v, e_v' = g e_theta or the vertical force, ...).
+
+What is proven, and what is not (:attr:`LiftedLoopBounds.proven`): (L41)-(L42) bound the errors of
+the *linearised* lifted loop exactly (up to the numerical margins of L39). The nonlinear loop's
+errors differ from it by the response to the linearisation's remainder (L38: the motion along the
+trajectory against hover, C - I, w x J w, the large-angle terms), which this module does not close
+(section 11, "What is not done"): the bound is reported beside the proven ones, never used as the
+planner's margin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from quadsafe_ros.bounds.loop_envelopes import Inadmissible
+from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, LiftedGains, lifted_gains
+from quadsafe_ros.bounds.loop_measurements import MotionLimits
+from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
+from quadsafe_ros.parameters import LoopParams
+from quadsafe_ros.values import Array
+
+__all__ = ["LiftedLoopBounds", "lifted_loop_bounds", "COMPONENT_SYMBOLS", "input_bounds"]
+
+COMPONENT_SYMBOLS = ("eta_p", "eta_g")
+"""Input symbols bounded per component (LoopParams: position_noise, gyro_noise per axis); the others are balls."""
+
+NOT_CLOSED = (
+    "the linearisation's remainder (L38) is not closed: a bound for the linearised lifted loop, not a proof "
+    "for the nonlinear one"
+)
+
+
+def input_bounds(loop: LoopParams, motion: MotionLimits) -> dict[str, float]:
+    """The bound of each input symbol (L36): the loop's noise bounds and the motion limits (A8, A13)."""
+    if motion.speed is None:
+        raise Inadmissible("motion.speed", "the lifted bound needs a bound on the reference's speed (motion.speed)")
+    return {
+        "eta_p": loop.position_noise,
+        "eta_R": loop.attitude_noise,
+        "eta_g": loop.gyro_noise,
+        "jerk": motion.jerk,
+        "speed": float(motion.speed),
+        "accel": motion.accel,
+    }
+
+
+def _free_maps(ub: UniformBounds) -> tuple[Array, Array, float, float, float]:
+    """(T, M2^-1/2, ER0, EW0 / sqrt(J_xx), sqrt(V1_bar)): the certified set (4.62) in the lifted axis's coordinates (L40).
+
+    Columns of T: (e_p, e_v, e_R, e_w) -> (e_p, e_v, e_theta, w) per horizontal axis, linearised about
+    hover (A11: the reference at rest at t = 0): theta = e_R + theta_d, theta_d = -(kp e_p + kv e_v)/(m g)
+    (2.28), w = e_w + theta_d' with the model's e_v' = g theta (2.26).
+    """
+    veh = ub.vehicle
+    m, g = veh.mass, veh.gravity
+    kp, kv = ub.gains.kp, ub.gains.kv
+    T = np.array(
+        [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [-kp / (m * g), -kv / (m * g), 1.0, 0.0],
+            [(kv / m) * kp / (m * g), -kp / (m * g) + (kv / m) * kv / (m * g), -kv / m, 1.0],
+        ]
+    )
+    M2 = np.asarray(ub.M1p, dtype=float)[np.ix_([0, 3], [0, 3])]
+    w, V = np.linalg.eigh(0.5 * (M2 + M2.T))
+    Mis = (V / np.sqrt(w)) @ V.T
+    iset = ub.initial_set
+    s0 = iset.alpha_psi * iset.psi_bar
+    ER0 = math.sqrt(s0 * (2.0 - s0))
+    EW0 = math.sqrt(2.0 * ub.gains.kR * (1.0 - iset.alpha_psi) * iset.psi_bar)
+    return T, Mis, ER0, EW0 / math.sqrt(float(veh.J[0, 0])), math.sqrt(ub.V1_bar)
+
+
+def _free(G: LiftedGains, ub: UniformBounds, out: str) -> tuple[Array, Array]:
+    """(per unit sqrt(V1(0)) part, attitude part) of the worst free response of ``out`` (L40), (H + 1, N) each.
+
+    V1 part: sup over sum_i z_i^T M2 z_i <= 1 of ||(a_x . z_x, a_y . z_y, a_z . z_z)|| = max over the
+    axes of ||M2^-1/2 a||; attitude part (x-y only): |coefficient of e_R| ER0 + |of e_w| EW0 / sqrt(J_xx).
+    """
+    T, Mis, ER0, EW0, _ = _free_maps(ub)
+    fx = G.free["x-pitch"][out] @ T
+    v1 = np.linalg.norm(fx[..., :2] @ Mis, axis=-1)
+    if out in G.free["z"]:
+        v1 = np.maximum(v1, np.linalg.norm(G.free["z"][out][..., :2] @ Mis, axis=-1))
+    att = np.abs(fx[..., 2]) * ER0 + np.abs(fx[..., 3]) * EW0
+    tail = G.free_tail["x-pitch"][out] * (1.0 + float(np.abs(T).sum()))
+    v1[-1] = np.maximum(v1[-1], tail)  # beyond the horizon (L39)
+    return v1 * (1.0 + LIFT_MARGIN), att * (1.0 + LIFT_MARGIN)
+
+
+def _inputs(G: LiftedGains, out: str, U: dict[str, float], axes: tuple[str, ...] = ("x-pitch", "z")) -> tuple[Array, Array, dict[str, float]]:
+    """(P_xy, P_z) (H + 1, N) of (L41) and each symbol's share of sup P_xy (its l1 gain times its bound)."""
+    Pxy = np.zeros(1)
+    Pz = np.zeros(1)
+    share: dict[str, float] = {}
+    for sym, u in U.items():
+        k = math.sqrt(2.0) if sym in COMPONENT_SYMBOLS else 1.0
+        cx = G.cum["x-pitch"].get(out, {}).get(sym)
+        if cx is not None and u > 0.0 and "x-pitch" in axes:
+            Pxy = Pxy + k * u * cx
+            share[sym] = k * u * float(np.max(cx[-1]))
+        cz = G.cum["z"].get(out, {}).get(sym)
+        if cz is not None and u > 0.0 and "z" in axes:
+            Pz = Pz + u * cz
+            share[f"z.{sym}"] = u * float(np.max(cz[-1]))
+    return np.broadcast_to(Pxy, _shape(G)), np.broadcast_to(Pz, _shape(G)), share
+
+
+def _shape(G: LiftedGains) -> tuple[int, int]:
+    return G.free["x-pitch"]["p"].shape[:2]
+
+
+@dataclass(frozen=True, eq=False)
+class LiftedLoopBounds:
+    """The lifted bound (L41)-(L42) of the loop as flown, beside the thesis's (``ideal``).
+
+    ``L_p``, ``L_v``, ``L_f`` bound ||e_p||, ||e_v||, ||kp e_p + kv e_v|| of the linearised lifted loop
+    for every start in the certified set (4.62), every t >= 0 (ticks and between), every noise
+    sequence within the loop's bounds and every reference within ``motion``; ``terms`` each input's
+    share of L_p (and ``free`` the free response's sup); ``proven`` False: the remainder (L38) is not
+    closed (:data:`NOT_CLOSED`). :meth:`position_bound` is the time-varying bound L_p'(V1(0), t).
+    """
+
+    ideal: UniformBounds
+    loop: LoopParams
+    motion: MotionLimits
+    L_p: float
+    L_v: float
+    L_f: float
+    t_m: float
+    L_inf: float
+    free: float
+    terms: dict[str, float]
+    gains: LiftedGains = field(repr=False)
+    proven: bool = False
+    remainder: str = NOT_CLOSED
+    structure: str = "lifted"
+    _curves: dict[str, Array] = field(default_factory=dict, repr=False)
+    _isc: dict[str, float] = field(default_factory=dict, repr=False)
+
+    def _bound(self, name: str, x: ArrayLike, t: ArrayLike) -> Array:
+        xa = np.sqrt(np.maximum(np.asarray(x, dtype=float), 0.0))
+        ta = np.asarray(t, dtype=float)
+        d = self.gains.timing.delta
+        v1 = self._curves[f"{name}_v1"].ravel()
+        rest = self._curves[f"{name}_rest"].ravel()
+        n = v1.size
+        i = np.clip(np.floor(ta / d + 1e-9).astype(np.int64), 0, n - 1)
+        j = np.minimum(i + 1, n - 1)
+        inside = np.maximum(xa * v1[i] + rest[i], xa * v1[j] + rest[j])
+        late = ta >= (n - 1) * d
+        tail = xa * v1[-1] + rest[-1]  # the last row holds the whole past (L39)
+        out = np.where(late, np.maximum(inside, tail), inside) + self._isc[name]
+        return np.asarray(out, dtype=float)
+
+    def position_bound(self, x: ArrayLike, y: ArrayLike, t: ArrayLike) -> Array:
+        """||e_p(t)|| <= sqrt(V1(0)) F_p,V1(t) + F_p,att(t) + inputs(t) (L41), between ticks (L42). Broadcasts.
+
+        ``y`` (V2(0)) is accepted for the interface: the attitude part is that of the whole certified set.
+        """
+        np.asarray(y, dtype=float)
+        return self._bound("p", x, t)
+
+    def velocity_bound(self, x: ArrayLike, y: ArrayLike, t: ArrayLike) -> Array:
+        """||e_v(t)|| bounded as :meth:`position_bound` (L41, L42)."""
+        return self._bound("v", x, t)
+
+    def to_dict(self) -> dict[str, Any]:
+        from quadsafe_ros.parameters import to_dict as params_dict
+
+        G = self.gains
+        return {
+            "L_p": self.L_p,
+            "L_v": self.L_v,
+            "L_f": self.L_f,
+            "L_inf": self.L_inf,
+            "t_m": self.t_m,
+            "free": self.free,
+            "terms": dict(self.terms),
+            "structure": self.structure,
+            "proven": self.proven,
+            "remainder": self.remainder,
+            "spectral_radius": dict(G.radius),
+            "contraction": {k: {"kappa": v[0], "periods": v[1]} for k, v in G.contraction.items()},
+            "horizon_periods": dict(G.periods),
+            "loop": params_dict(self.loop),
+            "motion": self.motion.to_dict(),
+            "ideal": self.ideal.to_dict(),
+        }
+
+
+def lifted_loop_bounds(
+    ub: UniformBounds,
+    loop: LoopParams,
+    motion: MotionLimits,
+    estimator: VelocityEstimatorParams | None = None,
+) -> LiftedLoopBounds:
+    """The lifted bound (L41)-(L42) for the gains, vehicle and initial set of ``ub``; raises Inadmissible."""
+    G = lifted_gains(ub.gains, ub.vehicle, loop, estimator)
+    U = input_bounds(loop, motion)
+    sx = math.sqrt(ub.V1_bar)
+    tm = G.timing
+    d = tm.delta
+    g = ub.vehicle.gravity
+    sup: dict[str, float] = {}
+    curves: dict[str, Array] = {}
+    share_p: dict[str, float] = {}
+    for out in ("p", "v", "f", "th", "w", "tau"):
+        v1, att = _free(G, ub, out)
+        axes = ("x-pitch", "z") if out in ("p", "v", "f") else ("x-pitch",)
+        Pxy, Pz, share = _inputs(G, out, U, axes)
+        rest = att + np.sqrt(Pxy**2 + Pz**2)
+        curves[f"{out}_v1"], curves[f"{out}_rest"] = v1, rest
+        sup[out] = float(np.max(sx * v1 + rest))
+        if out == "p":
+            share_p = share
+            share_p["free"] = float(np.max(sx * v1 + att))
+    Pxy, Pz, _ = _inputs(G, "fb", U, ("z",))
+    v1z = np.linalg.norm(G.free["z"]["fb"][..., :2] @ _free_maps(ub)[1], axis=-1) * (1.0 + LIFT_MARGIN)
+    fb_z = float(np.max(sx * v1z + Pz))
+    # (L42) between ticks: |f| <= max of the neighbours + (delta/2) sup |f'| on the tick, f' from the dynamics
+    J = float(ub.vehicle.J[0, 0])
+    W_tick = sup["w"] + d * sup["tau"] / J  # ||w_xy|| within a tick (the torque is held)
+    TH_tick = sup["th"] + 0.5 * d * (W_tick + motion.jerk / g)  # e_theta' = w - j_d / g
+    A_xy = g * TH_tick  # e_v' = g e_theta (x-y)
+    A_z = fb_z + motion.jerk * (max(tm.age) + d)  # e_v' = fb + a_d(c_j) - a_d(t) (z)
+    A = math.hypot(A_xy, A_z)
+    V_tick = sup["v"] + 0.5 * d * A
+    isc = {"p": 0.5 * d * V_tick, "v": 0.5 * d * A}
+    L_p = sup["p"] + isc["p"]
+    L_v = V_tick
+    L_f = sup["f"] + 0.5 * d * (ub.gains.kp * V_tick + ub.gains.kv * A)
+    total = sx * curves["p_v1"] + curves["p_rest"]
+    k = int(np.argmax(total))
+    n_rows, N = total.shape
+    t_m = (k // N * N + k % N) * d if k // N < n_rows - 1 else math.inf
+    L_inf = float(np.max(curves["p_rest"][-1] - _free(G, ub, "p")[1][-1]))
+    return LiftedLoopBounds(
+        ideal=ub, loop=loop, motion=motion, L_p=L_p, L_v=L_v, L_f=L_f, t_m=t_m, L_inf=L_inf,
+        free=share_p.pop("free"), terms=share_p, gains=G, _curves=curves, _isc=isc,
+    )  # fmt: skip
