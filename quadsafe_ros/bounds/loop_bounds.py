@@ -32,8 +32,8 @@ from typing import Any
 from quadsafe_ros.bounds.loop_envelopes import Env, Inadmissible, InputErrorBounds, lyapunov_norms
 from quadsafe_ros.bounds.loop_errors import loop_context
 from quadsafe_ros.bounds.loop_fixed_point import Fixed, LoopBounds, result, solve
-from quadsafe_ros.bounds.loop_linear import linear_kernels
 from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds, lifted_loop_bounds
+from quadsafe_ros.bounds.loop_linear import linear_kernels
 from quadsafe_ros.bounds.loop_linear_fixed import MU_FRACTIONS, LinearLoopBounds, linear_result, solve_linear
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
@@ -183,7 +183,9 @@ def loop_bounds_from_errors(
     mo = motion or MotionLimits.hover()
     _check_inputs(bounds, lp, mo, structure)
     if structure in ("linear", "lifted"):
-        raise ParameterError("structure", f"the {structure} structure derives its own input bounds (loop_bounds); use V or V1")
+        raise ParameterError(
+            "structure", f"the {structure} structure derives its own input bounds (loop_bounds); use V or V1"
+        )
     norms = lyapunov_norms(bounds)
     if errors.envelopes is not None:
         e = errors.envelopes

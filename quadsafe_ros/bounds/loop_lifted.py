@@ -165,7 +165,9 @@ class LiftedAxis:
     kick: dict[str, Array] = field(default_factory=dict)
 
 
-def _axis(name: str, gains: ControlGains, vehicle: VehicleParams, tm: LiftedTiming, est: VelocityEstimatorParams) -> LiftedAxis:
+def _axis(
+    name: str, gains: ControlGains, vehicle: VehicleParams, tm: LiftedTiming, est: VelocityEstimatorParams
+) -> LiftedAxis:
     """The horizontal (x-pitch: (e_p, e_v, e_theta, w)) or vertical (z: (e_p, e_v)) axis (L35)-(L36)."""
     m, g = vehicle.mass, vehicle.gravity
     Kp, Kd = gains.kp / m, gains.kv / m

@@ -109,7 +109,9 @@ def _free(G: LiftedGains, ub: UniformBounds, out: str) -> tuple[Array, Array]:
     return v1 * (1.0 + LIFT_MARGIN), att * (1.0 + LIFT_MARGIN)
 
 
-def _inputs(G: LiftedGains, out: str, U: dict[str, float], axes: tuple[str, ...] = ("x-pitch", "z")) -> tuple[Array, Array, dict[str, float]]:
+def _inputs(
+    G: LiftedGains, out: str, U: dict[str, float], axes: tuple[str, ...] = ("x-pitch", "z")
+) -> tuple[Array, Array, dict[str, float]]:
     """(P_xy, P_z) (H + 1, N) of (L41) and each symbol's share of sup P_xy (its l1 gain times its bound)."""
     Pxy = np.zeros(1)
     Pz = np.zeros(1)

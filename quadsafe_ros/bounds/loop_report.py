@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from quadsafe_ros.bounds.loop_bounds import LoopNotAdmissible, loop_bounds
 from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds
 from quadsafe_ros.bounds.loop_linear_fixed import LinearLoopBounds
-from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.parameters import LoopParams
 
 __all__ = ["LoopMargin", "margin_for_loop", "IDEAL", "LOOP", "NOT_COVERED"]
