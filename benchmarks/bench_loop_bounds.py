@@ -152,6 +152,113 @@ def _conservatism(ub: UniformBounds, traj: object, motion: MotionLimits, runs: i
     )
 
 
+LIFTED_GAINS = (
+    ("tuned", None),
+    ("kp 0.1 kv 0.06 kR 0.05 kw 0.0015", ControlGains(0.1, 0.06, 0.05, 0.0015)),
+    ("kp 0.2 kv 0.08 kR 0.05 kw 0.0015", ControlGains(0.2, 0.08, 0.05, 0.0015)),
+    ("kp 0.2 kv 0.12 kR 0.08 kw 0.002", ControlGains(0.2, 0.12, 0.08, 0.002)),
+)
+
+
+def _lifted_worst(
+    ub: UniformBounds, traj: Any, runs: int, t_final: float, loop: LoopParams
+) -> tuple[float, float, float]:
+    """Worst ||e_p||, ||e_v|| and worst ratio to L_p'(t) over simulated flights of the lab loop (nonlinear, onboard)."""
+    from quadsafe_ros.bounds.initial_set import sample_certified_initial_states
+    from quadsafe_ros.crazyflie.onboard_firmware import firmware_lee_law
+    from quadsafe_ros.sim import simulate_loop
+
+    rng = np.random.default_rng(0)
+    s = sample_certified_initial_states(traj, ub, runs, rng, p_halfwidth=0.05, w_halfwidth=2.5)
+    res = simulate_loop(
+        s.states, traj, ub.gains, ub.vehicle, loop, rng=np.random.default_rng(1), t_final=t_final,
+        onboard_law=firmware_lee_law(ub, L_p=1.0, L_v=1.0),
+    )  # fmt: skip
+    ep = np.linalg.norm(res.errors.e_p, axis=-1)
+    ev = np.linalg.norm(res.errors.e_v, axis=-1)
+    return float(np.nanmax(ep)), float(np.nanmax(ev)), float(np.asarray(s.margins.V1).max())
+
+
+def _lifted(tuned: UniformBounds, sc: Any, motions: list[tuple[str, MotionLimits]], seed_traj: Any, runs: int) -> None:
+    """Section 11: the lifted bound of the lab loop beside the ideal L_p and section 10's linear comparison."""
+    from quadsafe_ros.bounds.loop_lifted import lifted_radius
+    from quadsafe_ros.bounds.loop_lifted_bounds import lifted_loop_bounds
+    from quadsafe_ros.trajectories.reference import Hover
+
+    lab = LoopParams()
+    print(
+        "\nlifted sampled loop (docs/loop_bounds.md section 11; remainder L38 NOT closed: a bound for the linearised loop)"
+    )
+    radius = lifted_radius(tuned.gains, tuned.vehicle, lab)
+    print(f"  lab loop, tuned gains: period-map spectral radius {radius:.6f} at 20 ms (stable)")
+    for label, mo in motions:
+        t0 = time.perf_counter()
+        lb = lifted_loop_bounds(tuned, lab, mo)
+        terms = ", ".join(f"{k} {v:.4f}" for k, v in sorted(lb.terms.items(), key=lambda kv: -kv[1])[:6])
+        try:
+            lin = f"{loop_bounds(tuned, lab, motion=mo, structure='linear', explain=False).L_p:.4f} m"
+        except LoopNotAdmissible:
+            lin = "not admissible"
+        print(
+            f"  {label}: L_p' = {lb.L_p:.4f} m, L_v' = {lb.L_v:.4f} m/s, L_f' = {lb.L_f:.4g} N, t_m' = {lb.t_m:.3g} s "
+            f"({time.perf_counter() - t0:.1f} s); free response {lb.free:.4f} m; shares of L_p' (x-y pair, z.: vertical): {terms}"
+        )
+        print(f"    beside: ideal-loop L_p = {tuned.L_p:.4f} m (Theorem 4.3.1), linear comparison (section 10): {lin}")
+        verdict = "met" if lb.L_p <= SEED_L_P else "NOT met"
+        moon = "met" if lb.L_p <= MOONSHOT_L_P else "not met"
+        print(f"    target L_p' <= {SEED_L_P} m: {verdict} (moonshot {MOONSHOT_L_P} m: {moon}) for the linearised loop")
+        for q, cap in (("latency", 0.3), ("position_noise", 0.05), ("attitude_noise", 0.2), ("gyro_noise", 1.0)):
+            lo, hi = 0.0, cap
+            if lifted_loop_bounds(tuned, replace(lab, **{q: 0.0}), mo).L_p > SEED_L_P:
+                print(f"    largest {q} with L_p' <= {SEED_L_P} m (the rest as declared): none")
+                continue
+            for _ in range(10 if q == "latency" else 14):
+                mid = 0.5 * (lo + hi)
+                try:
+                    ok = lifted_loop_bounds(tuned, replace(lab, **{q: mid}), mo).L_p <= SEED_L_P
+                except LoopNotAdmissible:
+                    ok = False
+                lo, hi = (mid, hi) if ok else (lo, mid)
+            print(
+                f"    largest {q} with L_p' <= {SEED_L_P} m (the rest as declared): {lo:.4g} (declared {getattr(lab, q):g})"
+            )
+    hover = Hover(np.zeros(3) + np.array([0.0, 0.0, 1.0]), duration=6.0)
+    t0 = time.perf_counter()
+    worst_p, worst_v, _ = _lifted_worst(tuned, hover, runs, 6.0, lab)
+    lb = lifted_loop_bounds(tuned, lab, MotionLimits.hover())
+    print(
+        f"  conservatism, hover ({runs} nonlinear onboard flights of 6 s from demanding certified states, noise uniform, "
+        f"{time.perf_counter() - t0:.0f} s): worst ||e_p|| = {worst_p:.4f} m, ||e_v|| = {worst_v:.4f} m/s; "
+        f"L_p' / worst = {lb.L_p / worst_p:.2f}, L_v' / worst = {lb.L_v / worst_v:.2f}"
+    )
+    if seed_traj is not None:
+        n_plan = max(2, runs // 20)
+        t0 = time.perf_counter()
+        worst_p, worst_v, _ = _lifted_worst(tuned, seed_traj, n_plan, float(seed_traj.duration), lab)
+        mo = MotionLimits.of_trajectory(seed_traj)
+        lb = lifted_loop_bounds(tuned, lab, mo)
+        print(
+            f"  conservatism, seed plan ({n_plan} flights, {time.perf_counter() - t0:.0f} s): worst ||e_p|| = {worst_p:.4f} m; "
+            f"L_p' / worst = {lb.L_p / worst_p:.2f}"
+        )
+    print(
+        "  gains (lifted L_p' of the lab loop; ideal L_p for the scenario's initial set; gains outside the box marked):"
+    )
+    for name, g in LIFTED_GAINS:
+        ub = (
+            tuned if g is None else uniform_bounds(sc.vehicle, g, tuned.gamma1, tuned.gamma2, sc.limits, sc.initial_set)
+        )
+        row = []
+        for label, mo in motions:
+            row.append(f"{label} {lifted_loop_bounds(ub, lab, mo).L_p:.4f} m")
+        box = (
+            ""
+            if max(ub.gains.kp, ub.gains.kv, ub.gains.kR, ub.gains.kw) <= sc.tuning.gain_upper
+            else " (outside the box)"
+        )
+        print(f"    {name}{box}: {', '.join(row)}; ideal L_p {ub.L_p:.4f} m")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.bench_loop_bounds", description=__doc__.split("\n\n")[0]
@@ -159,6 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="no planning (hover), fewer timing calls")
     parser.add_argument("--no-plan", action="store_true", help="motion limits of a hover instead of the seed plan")
     parser.add_argument("--runs", type=int, default=200, help="runs of the ideal certificate for the conservatism")
+    parser.add_argument("--lifted-only", action="store_true", help="only the lifted bound of section 11")
+    parser.add_argument("--lifted-runs", type=int, default=100, help="nonlinear flights for the lifted conservatism")
     args = parser.parse_args(argv)
     from quadsafe_ros.bounds.autotune import autotune
 
@@ -184,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"motion limits, {label}: accel {mo.accel:.3g}, jerk {mo.jerk:.3g}, snap {mo.snap:.3g}, crackle {mo.crackle:.3g}"
         )
+    if args.lifted_only:
+        _lifted(tuned, sc, motions, seed_traj, args.lifted_runs)
+        return 0
     admissible_case: tuple[UniformBounds, LoopParams, str, MotionLimits] | None = None
     lab_ok: dict[tuple[str, str, str], bool] = {}
     for gname, ub in (("tuned", tuned), ("thesis", thesis)):
@@ -229,6 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"loop_bounds, inadmissible loop, explained (bisections): {time.perf_counter() - t0:.2f} s")
 
     _frontier(tuned)
+    _lifted(tuned, sc, motions, seed_traj, args.lifted_runs)
     if seed_traj is not None:
         _conservatism(tuned, seed_traj, motions[0][1], args.runs)
     met = any(lab_ok.values())

@@ -51,6 +51,10 @@ __all__ = [
     "lifted_gains",
     "INPUTS",
     "OUTPUTS",
+    "SYMBOLS",
+    "lifted_radius",
+    "lifted_delay_margin",
+    "initial_columns",
 ]
 
 LIFT_MARGIN = 1e-2
@@ -420,7 +424,10 @@ def _radius(ax: LiftedAxis, tm: LiftedTiming) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(P))))
 
 
-def _axis_gains(ax: LiftedAxis, tm: LiftedTiming, g: float, periods: int | None, chunk: int = 256):
+def _axis_gains(
+    ax: LiftedAxis, tm: LiftedTiming, g: float, periods: int, chunk: int = 256
+) -> tuple[dict[str, dict[str, Array]], dict[str, Array], dict[str, float], float, tuple[float, int], int]:
+    """(cum, free, free_tail, radius, (kappa, n0), horizon) of one axis (L37, L39, L40); see :class:`LiftedGains`."""
     N = tm.N
     n = ax.A[0].shape[0]
     slots = _slots(ax, tm)
@@ -457,7 +464,7 @@ def _axis_gains(ax: LiftedAxis, tm: LiftedTiming, g: float, periods: int | None,
     rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
     if not rho < 1.0:
         raise Inadmissible("stability", f"the lifted {ax.name} loop is not stable (period-map radius {rho:.6f})")
-    H = periods if periods is not None else int(min(60000, max(400, math.ceil(32.0 / -math.log(rho)))))
+    H = periods
     # slot weights per symbol (S,) and the reference acceleration pairs
     wsym = {s: np.zeros(S) for s in SYMBOLS}
     kick_w = {s: np.zeros(ax.n_plant) for s in SYMBOLS}
@@ -551,3 +558,44 @@ def lifted_gains(
         c, f, ft, rho, k, H = _axis_gains(ax, tm, vehicle.gravity, periods)
         cum[ax.name], free[ax.name], ftail[ax.name], radius[ax.name], contr[ax.name], per[ax.name] = c, f, ft, rho, k, H
     return LiftedGains(tm, per, cum, free, ftail, radius, contr)
+
+
+def lifted_radius(
+    gains: ControlGains, vehicle: VehicleParams, loop: LoopParams, estimator: VelocityEstimatorParams | None = None
+) -> float:
+    """The largest spectral radius of the axes' period maps (L36): < 1 iff the lifted loop is stable."""
+    tm = lifted_timing(loop)
+    return max(_radius(ax, tm) for ax in lifted_axes(gains, vehicle, loop, estimator))
+
+
+def lifted_delay_margin(
+    gains: ControlGains,
+    vehicle: VehicleParams,
+    loop: LoopParams,
+    estimator: VelocityEstimatorParams | None = None,
+    *,
+    max_latency: float = 1.0,
+    resolution: float = 1e-4,
+) -> float:
+    """The largest latency (s, at most ``max_latency``) up to which the lifted loop of ``loop`` is stable (L36).
+
+    A scan in steps of a tenth of the hold, then bisection of the first unstable step to ``resolution``.
+    """
+    from dataclasses import replace
+
+    def stable(lat: float) -> bool:
+        return lifted_radius(gains, vehicle, replace(loop, latency=lat), estimator) < 1.0
+
+    if not stable(0.0):
+        return 0.0
+    step = 0.1 / loop.control_rate
+    lo = 0.0
+    while lo < max_latency:
+        hi = min(lo + step, max_latency)
+        if not stable(hi):
+            while hi - lo > resolution:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+            return lo
+        lo = hi
+    return max_latency

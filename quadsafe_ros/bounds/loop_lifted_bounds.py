@@ -25,7 +25,7 @@ planner's margin.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -219,7 +219,9 @@ def lifted_loop_bounds(
     estimator: VelocityEstimatorParams | None = None,
 ) -> LiftedLoopBounds:
     """The lifted bound (L41)-(L42) for the gains, vehicle and initial set of ``ub``; raises Inadmissible."""
-    G = lifted_gains(ub.gains, ub.vehicle, loop, estimator)
+    # the gains depend on the loop's timing only: one cache entry for every noise bound
+    timing_only = replace(loop, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0)
+    G = lifted_gains(ub.gains, ub.vehicle, timing_only, estimator)
     U = input_bounds(loop, motion)
     sx = math.sqrt(ub.V1_bar)
     tm = G.timing
