@@ -37,6 +37,7 @@ import numpy as np
 
 from quadsafe_ros.bounds import (
     InputErrorBounds,
+    LiftedLoopBounds,
     LoopNotAdmissible,
     MotionLimits,
     UniformBounds,
@@ -87,6 +88,7 @@ def _row(name: str, ub: UniformBounds, loop: LoopParams, motion: MotionLimits, s
             f"delta_tau {e.delta_tau:.3g} N m [{e.delta_tau_persistent:.2g}] ({_terms(e, 'tau.')})"
         )
         return False
+    assert not isinstance(lb, LiftedLoopBounds)
     e = lb.errors
     t_m = f"{lb.t_m:.3g} s" if math.isfinite(lb.t_m) else "inf (the ultimate bound)"
     print(
@@ -160,6 +162,11 @@ LIFTED_GAINS = (
 )
 
 
+def _set(loop: LoopParams, quantity: str, value: float) -> LoopParams:
+    changes: dict[str, Any] = {quantity: value}
+    return replace(loop, **changes)
+
+
 def _lifted_worst(
     ub: UniformBounds, traj: Any, runs: int, t_final: float, loop: LoopParams
 ) -> tuple[float, float, float]:
@@ -209,13 +216,13 @@ def _lifted(tuned: UniformBounds, sc: Any, motions: list[tuple[str, MotionLimits
         print(f"    target L_p' <= {SEED_L_P} m: {verdict} (moonshot {MOONSHOT_L_P} m: {moon}) for the linearised loop")
         for q, cap in (("latency", 0.3), ("position_noise", 0.05), ("attitude_noise", 0.2), ("gyro_noise", 1.0)):
             lo, hi = 0.0, cap
-            if lifted_loop_bounds(tuned, replace(lab, **{q: 0.0}), mo).L_p > SEED_L_P:
+            if lifted_loop_bounds(tuned, _set(lab, q, 0.0), mo).L_p > SEED_L_P:
                 print(f"    largest {q} with L_p' <= {SEED_L_P} m (the rest as declared): none")
                 continue
             for _ in range(10 if q == "latency" else 14):
                 mid = 0.5 * (lo + hi)
                 try:
-                    ok = lifted_loop_bounds(tuned, replace(lab, **{q: mid}), mo).L_p <= SEED_L_P
+                    ok = lifted_loop_bounds(tuned, _set(lab, q, mid), mo).L_p <= SEED_L_P
                 except LoopNotAdmissible:
                     ok = False
                 lo, hi = (mid, hi) if ok else (lo, mid)
@@ -328,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         for _ in range(n):
             lb = loop_bounds(ub, loop, motion=motion, structure=structure)
+        assert not isinstance(lb, LiftedLoopBounds)
         dt = (time.perf_counter() - t0) / n
         print(f"\nloop_bounds, admissible loop: {dt * 1e3:.2f} ms per call ({lb.iterations} fixed-point iterations)")
     t0 = time.perf_counter()

@@ -46,8 +46,13 @@ loop_closed_form, loop_fixed_point: the closed form L'(t) (L12-L13) and the fixe
 loop_linear, loop_linear_fixed: the linear comparison (structure "linear", section 10, L25-L33)
     LinearLoopBounds            its result: L_p', L_v', L_f', the time-varying L_p'(V1(0), t), e_R and e_w envelopes
     LinearKernels, linear_kernels   free responses and |impulse responses| of the linear error systems on a grid
+loop_lifted, loop_lifted_bounds: the lifted sampled loop (structure "lifted", section 11, L34-L42)
+    LiftedLoopBounds, lifted_loop_bounds   L_p', L_v', L_f', L_p'(V1(0), t) of the linearised lifted loop
+                                (hold, latency, estimator, firmware inside the dynamics; proven False: remainder L38 open)
+    LiftedGains, lifted_gains   the l1 norms of its impulse responses per input symbol, tails, free responses
+    LiftedAxis, lifted_axes, LiftedTiming, lifted_timing, lifted_radius, LIFT_MARGIN   the model, its timing, stability
 loop_report: which bound covers the scenario's loop (the planner's margin rule)
-    LoopMargin, margin_for_loop the loop's L_p' where admissible, else the ideal L_p, and which it is
+    LoopMargin, margin_for_loop the tightest proven L_p' where admissible, else the ideal L_p, and which it is
 loop_measurements: the loop's timing and estimators (L16, L20)
     MotionLimits                bounds on the trajectory's derivatives (from a trajectory or declared)
     CommandAges, command_ages   how old the measurement behind the applied command can be
@@ -98,6 +103,17 @@ from quadsafe_ros.bounds.loop_bounds import (
 )
 from quadsafe_ros.bounds.loop_envelopes import Env, ErrorEnvelopes, InputErrorBounds, LyapunovNorms, lyapunov_norms
 from quadsafe_ros.bounds.loop_errors import Tube, input_error_bounds
+from quadsafe_ros.bounds.loop_lifted import (
+    LIFT_MARGIN,
+    LiftedAxis,
+    LiftedGains,
+    LiftedTiming,
+    lifted_axes,
+    lifted_gains,
+    lifted_radius,
+    lifted_timing,
+)
+from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds, lifted_loop_bounds
 from quadsafe_ros.bounds.loop_linear import LinearKernels, linear_kernels
 from quadsafe_ros.bounds.loop_linear_fixed import LinearLoopBounds
 from quadsafe_ros.bounds.loop_measurements import (
@@ -211,6 +227,17 @@ __all__ = [
     "linear_kernels",
     "LoopMargin",
     "margin_for_loop",
+    # loop_lifted, loop_lifted_bounds
+    "LiftedLoopBounds",
+    "lifted_loop_bounds",
+    "LiftedGains",
+    "lifted_gains",
+    "LiftedAxis",
+    "lifted_axes",
+    "LiftedTiming",
+    "lifted_timing",
+    "lifted_radius",
+    "LIFT_MARGIN",
     # loop_envelopes
     "InputErrorBounds",
     "Env",

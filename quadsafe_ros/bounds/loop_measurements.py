@@ -187,7 +187,7 @@ class MotionLimits:
             source=f"sampled at {samples} times",
         )
 
-    def to_dict(self) -> dict[str, float | bool | str]:
+    def to_dict(self) -> dict[str, float | bool | str | None]:
         return {
             "accel": self.accel,
             "jerk": self.jerk,
