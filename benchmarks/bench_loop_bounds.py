@@ -214,12 +214,12 @@ def _lifted(tuned: UniformBounds, sc: Any, motions: list[tuple[str, MotionLimits
         verdict = "met" if lb.L_p <= SEED_L_P else "NOT met"
         moon = "met" if lb.L_p <= MOONSHOT_L_P else "not met"
         print(f"    target L_p' <= {SEED_L_P} m: {verdict} (moonshot {MOONSHOT_L_P} m: {moon}) for the linearised loop")
-        for q, cap in (("latency", 0.3), ("position_noise", 0.05), ("attitude_noise", 0.2), ("gyro_noise", 1.0)):
+        for q, cap in (("latency", 0.08), ("position_noise", 0.05), ("attitude_noise", 0.2), ("gyro_noise", 1.0)):
             lo, hi = 0.0, cap
             if lifted_loop_bounds(tuned, _set(lab, q, 0.0), mo).L_p > SEED_L_P:
                 print(f"    largest {q} with L_p' <= {SEED_L_P} m (the rest as declared): none")
                 continue
-            for _ in range(10 if q == "latency" else 14):
+            for _ in range(6 if q == "latency" else 12):
                 mid = 0.5 * (lo + hi)
                 try:
                     ok = lifted_loop_bounds(tuned, _set(lab, q, mid), mo).L_p <= SEED_L_P
