@@ -248,3 +248,42 @@ def test_bad_input_names_the_field():
         loop_bounds(TUNED, LoopParams(mode="offboard"), motion=MotionLimits.hover(), structure="lifted")
     with pytest.raises(ParameterError, match="motion.speed"):
         loop_bounds(TUNED, LAB, motion=MotionLimits(0.1, 0.1, 0.1), structure="lifted", explain=False)
+
+
+def _worst_w(q1: float, q2: float, h: float) -> tuple[float, float]:
+    """w = int_0^h (s, 1) a ds for the acceleration a(s) = sign(q1 s + q2), |a| <= 1 (s = c_j - t, the pose's age)."""
+
+    def integrals(lo: float, hi: float, sign: float) -> tuple[float, float]:
+        return sign * (hi * hi - lo * lo) / 2.0, sign * (hi - lo)
+
+    s0 = -q2 / q1 if q1 != 0.0 else -1.0
+    if 0.0 < s0 < h:
+        a = integrals(0.0, s0, math.copysign(1.0, q2))
+        b = integrals(s0, h, math.copysign(1.0, q1 * h + q2))
+        return a[0] + b[0], a[1] + b[1]
+    return integrals(0.0, h, math.copysign(1.0, q1 * h / 2.0 + q2))
+
+
+def test_the_reference_acceleration_through_the_filter_attains_its_bound():
+    """(L36)-(L37): the bang-bang acceleration sign(q1 s + q2) per pose period reaches accel int |q1 s + q2| ds summed."""
+    G = lifted_gains(GAINS, CRAZYFLIE_21, LAB)
+    tm = G.timing
+    ax = lifted_axes(GAINS, CRAZYFLIE_21, LAB)[0]
+    n_per, p = 200, 2
+    i_out = n_per * tm.N + p
+    C, _ = ax.out[p]["p"]
+    lam = C.copy()
+    pairs: dict[int, tuple[float, float]] = {}
+    for i in range(i_out - 1, -1, -1):
+        q = i % tm.N
+        if "w_ref" in ax.B[q]:
+            pairs[i] = (float(lam @ ax.B[q]["w_ref"][:, 0]), float(lam @ ax.B[q]["w_ref"][:, 1]))
+        lam = lam @ ax.A[q]
+    z = np.zeros(ax.A[0].shape[0])
+    for i in range(i_out):
+        u = {"w_ref": np.array(_worst_w(*pairs[i], tm.h))} if i in pairs else {}
+        z = _step(ax, i % tm.N, z, u)
+    worst = float(C @ z)
+    bound = float(G.cum["x-pitch"]["p"]["accel"][n_per, p])
+    assert worst <= bound
+    assert worst >= bound / (1.0 + LIFT_MARGIN) * (1.0 - 1e-9)
