@@ -287,3 +287,32 @@ def test_the_reference_acceleration_through_the_filter_attains_its_bound():
     bound = float(G.cum["x-pitch"]["p"]["accel"][n_per, p])
     assert worst <= bound
     assert worst >= bound / (1.0 + LIFT_MARGIN) * (1.0 - 1e-9)
+
+
+def test_the_missing_feed_forward_through_the_acceleration_attains_its_bound():
+    """(L37b): the rate feed-forward's input, the tick mean of j_d/g = (a_{i+1} - a_i)/(delta g), is bounded by
+    accel times the kernel's total variation; the acceleration samples sign-matched to it (piecewise linear
+    between ticks, so the tick mean is exact and the kick zero) reach that bound, for an output at the horizon."""
+    G = lifted_gains(GAINS, CRAZYFLIE_21, LAB)
+    tm = G.timing
+    ax = lifted_axes(GAINS, CRAZYFLIE_21, LAB)[0]
+    H = G.periods["x-pitch"]
+    p = 1
+    i_out = H * tm.N + p
+    resp = _response_to(ax, tm, "jd", "p", i_out)
+    g, d = CRAZYFLIE_21.gravity, tm.delta
+    c = np.zeros(i_out + 2)
+    for (i, _), k in resp.items():
+        c[i + 1] += k / (d * g)
+        c[i] -= k / (d * g)
+    c[0] = 0.0
+    a = np.sign(c)  # a_m = accel sign(c_m), accel = 1
+    z = np.zeros(ax.A[0].shape[0])
+    for i in range(i_out):
+        z = _step(ax, i % tm.N, z, {"jd": np.array([(a[i + 1] - a[i]) / (d * g)])})
+    worst = float(ax.out[p]["p"][0] @ z)
+    bound = float(G.cum["x-pitch"]["p"]["sbp_accel"][-1, p])
+    assert worst <= bound
+    assert worst >= bound / (1.0 + LIFT_MARGIN) * (1.0 - 1e-6)
+    # and it is the tighter of the two bounds of this input for the seed plan's limits (accel 1.5, jerk 5)
+    assert 1.5 * bound < 5.0 * float(G.cum["x-pitch"]["p"]["jerk_ff"][-1, p])

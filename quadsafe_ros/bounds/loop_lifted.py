@@ -308,12 +308,12 @@ def lifted_axes(
     return _axis("x-pitch", gains, vehicle, tm, est), _axis("z", gains, vehicle, tm, est)
 
 
-SYMBOLS = ("eta_p", "eta_R", "eta_g", "jerk", "speed", "accel", "F_rem", "T_rem", "R_rem")
+SYMBOLS = ("eta_p", "eta_R", "eta_g", "jerk", "jerk_ff", "jerk_kick", "speed", "accel", "F_rem", "T_rem", "R_rem")
 """What each input's bound is a multiple of (L36, L38): the noise bounds, the motion limits, the remainders' bounds."""
 
 # kind -> (symbol, per-phase weight function of the timing); the kicks of _split_continuous separately
 _KIND_SYMBOL = {
-    "n_pos": "eta_p", "n_att": "eta_R", "n_gyro": "eta_g", "da": "jerk", "aref": "jerk", "jd": "jerk",
+    "n_pos": "eta_p", "n_att": "eta_R", "n_gyro": "eta_g", "da": "jerk", "aref": "jerk", "jd": "jerk_ff",
     "vsaw": "speed", "w_ref": "accel", "f_rem": "F_rem", "t_rem": "T_rem", "r_rem": "R_rem",
 }  # fmt: skip
 
@@ -470,16 +470,18 @@ def _axis_gains(
     kick_w = {s: np.zeros(ax.n_plant) for s in SYMBOLS}
     for kind, vec in ax.kick.items():
         sym = _KIND_SYMBOL[kind]
-        # the kick's bound: per unit of the source's bound (the source's phase weight times its symbol)
-        kick_w[sym] = kick_w[sym] + vec[: ax.n_plant] * (1.0 if kind != "jd" else 1.0 / g)
+        # the kick's bound (L35): int |P_k - mean P_k| times sup |u - c| for any constant c (the kick of a
+        # constant is zero): the rate feed-forward j_d / g, |.| <= jerk / g; the vertical stale acceleration
+        # a_d(c_j) - a_d(t) varies by at most jerk delta over the tick: sup |u - c| <= jerk delta / 2
+        if sym in ("jerk", "jerk_ff"):
+            sym = "jerk_kick"
+            vec = vec * (1.0 / g if kind == "jd" else 0.5 * tm.delta)
+        kick_w[sym] = kick_w[sym] + vec[: ax.n_plant]
     w_pairs = []
     for si, (k, q, c) in enumerate(slots):
         if k == "kick":
             for s in SYMBOLS:
-                wk = kick_w[s][c]
-                if s == "jerk" and ax.name == "z":  # the stale acceleration's kick scales with its age
-                    wk = kick_w[s][c] * (tm.age[q] + tm.delta)
-                wsym[s][si] = wk
+                wsym[s][si] = kick_w[s][c]
         elif k == "w_ref":
             if c == 0:
                 w_pairs.append(si)
@@ -489,6 +491,13 @@ def _axis_gains(
     Wmat = np.stack([wsym[s] for s in SYMBOLS], axis=1)  # (S, nsym)
     cum = {nm: np.zeros((H + 1, N, len(SYMBOLS))) for nm in names}
     free = {nm: np.zeros((H + 1, N, k0)) for nm in names}
+    # signed responses to the reference's stale-acceleration and feed-forward inputs, per input phase (L37b)
+    sbp_kinds = [k for k in ("jd",) if any(k in Bq for Bq in ax.B)]
+    sbp_idx = {
+        k: np.array([next(i for i, sl in enumerate(slots) if sl == (k, q, 0)) for q in range(N)]) for k in sbp_kinds
+    }
+    sbp_outs = [nm for nm in ("p", "v", "f") if nm in names]
+    signed = {(nm, k): np.zeros((H + 1, N, N)) for nm in sbp_outs for k in sbp_kinds}
 
     def absorb(row: int, Yblk: dict[str, Array]) -> None:
         for nm in names:
@@ -499,6 +508,9 @@ def _axis_gains(
                 A[..., SYMBOLS.index("accel")] += acc
             cum[nm][row : row + A.shape[0]] = A
             free[nm][row : row + A.shape[0]] = Yn[..., S:]
+            if nm in sbp_outs:
+                for k in sbp_kinds:
+                    signed[(nm, k)][row : row + A.shape[0]] = Yn[..., sbp_idx[k]]
 
     absorb(0, {nm: Y0[nm][None] for nm in names})
     powers = np.empty((chunk, n, n))
@@ -532,9 +544,38 @@ def _axis_gains(
         c[-1] += Ga[:, None] * tail_sym[None, :]
         c *= 1.0 + LIFT_MARGIN
         out_cum[nm] = {s: c[:, :, i] for i, s in enumerate(SYMBOLS) if np.any(c[-1, :, i])}
+        if nm in sbp_outs and sbp_kinds:
+            tail_k = {k: float(tails[sbp_idx[k]].sum()) for k in sbp_kinds}
+            acc = _summation_by_parts(signed[(nm, "jd")], tm, g, H, Ga, tail_k["jd"])
+            out_cum[nm]["sbp_accel"] = np.broadcast_to(acc * (1.0 + LIFT_MARGIN), (H + 1, N))
         out_free[nm] = free[nm]
         out_ftail[nm] = float(np.max(Ga)) * float(np.max(tails[S:]))
     return out_cum, out_free, out_ftail, rho, (kappa, n0), H
+
+
+def _summation_by_parts(signed: Array, tm: LiftedTiming, g: float, H: int, Ga: Array, tail: float) -> Array:
+    """(L37b) The missing rate feed-forward through the acceleration: its l1 factor per output phase.
+
+    The input is the tick's mean of j_d/g, exactly (a_{i+1} - a_i)/(delta g) with a_m = a_d(t_m) (a_m = 0 for
+    t_m <= 0, A11), so its response sum_i k_i (a_{i+1} - a_i)/(delta g) = sum_m a_m (k_{m-1} - k_m)/(delta g)
+    is at most accel sum_m |k_{m-1} - k_m|/(delta g): the kernel's total variation instead of its l1 norm
+    (for an output after the whole horizon; a shorter history is a part of the same sum; beyond the horizon
+    each k appears twice). ``signed`` (H + 1, N_out, N_in) are the signed responses by lag in periods.
+    (The stale setpoint acceleration a_i - a_{pose(i)} does not telescope so: a_{pose(i)} is held over the
+    pose's N ticks; its jerk bound stays.)
+    """
+    N = tm.N
+    acc = np.zeros(N)
+    for p in range(N):
+        T_out = H * N + p
+        i = np.arange(T_out + 1)
+        k = signed[H - i // N, p, i % N] / (tm.delta * g)
+        c = np.zeros(T_out + 2)
+        c[i + 1] += k
+        c[i] -= k
+        c[0] = 0.0  # a_0 = a_d(0) = 0 (A11)
+        acc[p] = float(np.abs(c).sum()) + 2.0 * Ga[p] * tail / (tm.delta * g)
+    return acc
 
 
 @lru_cache(maxsize=16)

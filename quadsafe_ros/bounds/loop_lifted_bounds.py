@@ -59,6 +59,8 @@ def input_bounds(loop: LoopParams, motion: MotionLimits) -> dict[str, float]:
         "eta_R": loop.attitude_noise,
         "eta_g": loop.gyro_noise,
         "jerk": motion.jerk,
+        "jerk_ff": motion.jerk,
+        "jerk_kick": motion.jerk,
         "speed": float(motion.speed),
         "accel": motion.accel,
     }
@@ -117,15 +119,22 @@ def _inputs(
     Pz = np.zeros(1)
     share: dict[str, float] = {}
     for sym, u in U.items():
-        k = math.sqrt(2.0) if sym in COMPONENT_SYMBOLS else 1.0
-        cx = G.cum["x-pitch"].get(out, {}).get(sym)
-        if cx is not None and u > 0.0 and "x-pitch" in axes:
-            Pxy = Pxy + k * u * cx
-            share[sym] = k * u * float(np.max(cx[-1]))
-        cz = G.cum["z"].get(out, {}).get(sym)
-        if cz is not None and u > 0.0 and "z" in axes:
-            Pz = Pz + u * cz
-            share[f"z.{sym}"] = u * float(np.max(cz[-1]))
+        for axis, prefix in (("x-pitch", ""), ("z", "z.")):
+            # the x-y pair: a ball input as it is, a per-component bound times sqrt(2); the vertical axis alone
+            k = math.sqrt(2.0) if sym in COMPONENT_SYMBOLS and axis == "x-pitch" else 1.0
+            cum = G.cum[axis].get(out, {})
+            cx = cum.get(sym)
+            if cx is None or u <= 0.0 or axis not in axes:
+                continue
+            term = k * u * cx
+            if sym == "jerk_ff" and "sbp_accel" in cum:
+                # (L37b) the same input bounded through the acceleration (summation by parts): the smaller holds
+                term = np.minimum(term, U["accel"] * cum["sbp_accel"])
+            if axis == "z":
+                Pz = Pz + term
+            else:
+                Pxy = Pxy + term
+            share[prefix + sym] = float(np.max(term[-1]))
     return np.broadcast_to(Pxy, _shape(G)), np.broadcast_to(Pz, _shape(G)), share
 
 
