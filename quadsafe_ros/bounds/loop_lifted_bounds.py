@@ -106,8 +106,11 @@ def _free(G: LiftedGains, ub: UniformBounds, out: str) -> tuple[Array, Array]:
     if out in G.free["z"]:
         v1 = np.maximum(v1, np.linalg.norm(G.free["z"][out][..., :2] @ Mis, axis=-1))
     att = np.abs(fx[..., 2]) * ER0 + np.abs(fx[..., 3]) * EW0
-    tail = G.free_tail["x-pitch"][out] * (1.0 + float(np.abs(T).sum()))
-    v1[-1] = np.maximum(v1[-1], tail)  # beyond the horizon (L39)
+    # beyond the horizon (L39): every unit column's response is below free_tail, so each coefficient is
+    # below free_tail times the column sums of |T| (at most 1 + sum |T|)
+    tail = max(G.free_tail["x-pitch"][out], G.free_tail["z"].get(out, 0.0)) * (1.0 + float(np.abs(T).sum()))
+    v1[-1] = np.maximum(v1[-1], tail * float(np.linalg.norm(Mis, 2)) * 2.0)
+    att[-1] = np.maximum(att[-1], tail * (ER0 + EW0))
     return v1 * (1.0 + LIFT_MARGIN), att * (1.0 + LIFT_MARGIN)
 
 
