@@ -2,7 +2,8 @@
 
 - the lifted model *is* the simulated onboard loop in the small: the sampled-loop simulator
   (sim/sampled_loop with the firmware's Lee at 500 Hz, 20 ms latency, the estimator on arrival)
-  from a small perturbation follows the lifted model's free response to 1e-4 (L34-L36, L40);
+  from a small perturbation follows the lifted model's free response to 1e-4, and along a moving
+  reference its response to the reference's exogenous inputs to 1e-4 (L34-L36, L40);
 - the l1 gains (L37) against brute force: the lifted system driven by the sign-matched worst-case
   input reaches the bound to the margin and never exceeds it, random bounded inputs stay below it;
 - between ticks (L42): the continuous plant on a fine grid stays below the bound there;
@@ -316,3 +317,64 @@ def test_the_missing_feed_forward_through_the_acceleration_attains_its_bound():
     assert worst >= bound / (1.0 + LIFT_MARGIN) * (1.0 - 1e-6)
     # and it is the tighter of the two bounds of this input for the seed plan's limits (accel 1.5, jerk 5)
     assert 1.5 * bound < 5.0 * float(G.cum["x-pitch"]["p"]["jerk_ff"][-1, p])
+
+
+def test_a_moving_reference_enters_the_lifted_model_as_its_exogenous_inputs():
+    """(L35)-(L36) for a moving reference: the simulator along x(t) = c t^4 (from rest, A11) follows the lifted model
+    driven by the stale acceleration, the feed-forward (tick means and kicks), the extrapolation against the
+    held setpoint, the filter's reference integrals and the setpoint's rounding, computed from the trajectory."""
+    from quadsafe_ros.bounds.loop_lifted import _split_continuous
+    from quadsafe_ros.trajectories.reference import Polynomial
+
+    c4, T = 0.005, 2.0
+    traj = Polynomial([[0.0, 0.0, 0.0, 0.0, c4], [0.0], [1.0]], duration=T)
+    G = lifted_gains(GAINS, CRAZYFLIE_21, QUIET)
+    tm = G.timing
+    ax = lifted_axes(GAINS, CRAZYFLIE_21, QUIET)[0]
+    m, g, d, h = CRAZYFLIE_21.mass, CRAZYFLIE_21.gravity, tm.delta, tm.h
+    Kp, Kd = GAINS.kp / m, GAINS.kv / m
+
+    def pva(t: float) -> tuple[float, float, float, float]:
+        t = max(t, 0.0)
+        return c4 * t**4, 4 * c4 * t**3, 12 * c4 * t**2, 24 * c4 * t
+
+    def q(x: float) -> float:
+        return round(x / 1e-3) * 1e-3
+
+    A = _plant(ax)
+    b_jd = np.array([0.0, 0.0, -1.0, 0.0])
+    _, dev = _split_continuous(A, b_jd, d)
+    s_fine = np.linspace(0.0, d, 41)
+    P_fine = np.stack([expm(A * (d - s)) @ b_jd for s in s_fine])
+    ticks = round(T / d)
+    z = np.zeros(ax.A[0].shape[0])
+    y = np.zeros(ticks)
+    for i in range(ticks):
+        qph, P = i % tm.N, i // tm.N
+        cj = (P - tm.reg[qph]) * h
+        pj, vj, aj, _ = pva(cj)
+        t_i = i * d
+        u = {
+            "da": np.array([(pva(t_i)[2] - aj) / g]),
+            "vsaw": np.array([vj * tm.ext[qph]]),
+            "q_set": np.array([(Kp * (q(pj) - pj) + Kd * (q(vj) - vj) + (q(aj) - aj)) / (Kp + Kd + 1.0)]),
+            "jd": np.array([(pva(t_i + d)[2] - pva(t_i)[2]) / (d * g)]),
+        }
+        if qph == 0:
+            r = np.linspace(max(t_i - h, 0.0), t_i, 401) if t_i > 0 else np.zeros(2)
+            acc = np.array([pva(x)[2] for x in r])
+            u["w_ref"] = np.array([np.trapezoid((t_i - r) * acc, r), np.trapezoid(acc, r)])
+        y[i] = _output(ax, qph, "p", z, u)
+        z = _step(ax, qph, z, u)
+        jf = np.array([pva(t_i + s)[3] / g for s in s_fine])
+        kick = np.trapezoid(P_fine * (jf - u["jd"][0])[:, None], s_fine, axis=0)
+        assert np.all(np.abs(kick) <= dev * 24 * c4 / g * d + 1e-15)  # |j - mean| <= snap delta
+        z[:4] += kick
+    res = simulate_loop(
+        QuadState(np.array([[0.0, 0.0, 1.0]]), np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, 3))), traj,
+        GAINS, CRAZYFLIE_21, QUIET, rng=np.random.default_rng(0), t_final=T, onboard_law=firmware_lee_law(TUNED),
+        record_dt=d,
+    )  # fmt: skip
+    sim = res.errors.e_p[:ticks, 0, 0]
+    assert np.max(np.abs(sim)) > 1e-3  # the reference does move the error
+    assert np.max(np.abs(y - sim)) <= 1e-3 * np.max(np.abs(sim))  # 7e-5 when written: the rest is nonlinear

@@ -52,6 +52,7 @@ __all__ = [
     "INPUTS",
     "OUTPUTS",
     "SYMBOLS",
+    "SETPOINT_QUANTUM",
     "lifted_radius",
     "lifted_delay_margin",
     "initial_columns",
@@ -61,9 +62,9 @@ LIFT_MARGIN = 1e-2
 """Relative margin on every l1 norm and free response (L39): float rounding of ~1e5 matrix products and the tail."""
 
 _TOL = 1e-9
-INPUTS = ("n_pos", "w_ref", "n_att", "n_gyro", "da", "vsaw", "jd", "aref", "f_rem", "t_rem", "r_rem")
+INPUTS = ("n_pos", "w_ref", "n_att", "n_gyro", "q_set", "da", "vsaw", "jd", "aref", "f_rem", "t_rem", "r_rem")
 """Input kinds (L36): position noise (per pose), the reference's acceleration integrals over a pose period
-(its Kalman response), attitude noise, gyro error (per tick), the stale setpoint's acceleration, the
+(its Kalman response), attitude noise, gyro error, the setpoint's quantisation (per tick), the stale setpoint's acceleration, the
 extrapolated estimate against the held position setpoint, the reference's jerk (horizontal) or the
 stale acceleration within a tick (vertical), and the remainders: force, torque, attitude rate (L38)."""
 OUTPUTS = ("p", "v", "f", "th", "w", "tau", "fb")
@@ -233,7 +234,9 @@ def _axis(
         C_fb = np.zeros(n)
         C_fb[base] = C_fb[base + 2] = -Kp
         C_fb[base + 1] = C_fb[base + 3] = -Kd - Kp * ext
-        D_fb = {"vsaw": np.array([-Kp])}
+        # the setpoint's quantisation (the radio's int16 units, A6'): p_d, v_d, a_d rounded by at most Q/2 each,
+        # so fb gains Kp dp + Kd dv + da: one input of bound Q/2 per axis scaled by (Kp + Kd + 1)
+        D_fb = {"vsaw": np.array([-Kp]), "q_set": np.array([Kp + Kd + 1.0])}
         # (3) plant over the tick
         P = np.eye(n)
         Bp: dict[str, Array] = {}
@@ -244,7 +247,7 @@ def _axis(
             C_tau[3] = -kw
             C_tau += (kR / g) * C_fb
             D_tau = {"n_att": np.array([-kR]), "da": np.array([-kR]), "n_gyro": np.array([-kw]),
-                     "vsaw": (kR / g) * D_fb["vsaw"]}  # fmt: skip
+                     "vsaw": (kR / g) * D_fb["vsaw"], "q_set": (kR / g) * D_fb["q_set"]}  # fmt: skip
             P[:npl, :] = 0.0
             P[:npl, :npl] = Ad
             P[:npl, :] += np.outer(G_tau, C_tau)
@@ -261,6 +264,7 @@ def _axis(
             P[:npl, :npl] = Ad
             P[:npl, :] += np.outer(G_a, C_fb)
             Bp["vsaw"] = np.outer(G_a, D_fb["vsaw"])
+            Bp["q_set"] = np.outer(G_a, D_fb["q_set"])
             Bp["aref"] = G_a[:, None]
             Bp["f_rem"] = G_f[:, None]
             outs = {"fb": (C_fb, D_fb)}
@@ -308,13 +312,17 @@ def lifted_axes(
     return _axis("x-pitch", gains, vehicle, tm, est), _axis("z", gains, vehicle, tm, est)
 
 
-SYMBOLS = ("eta_p", "eta_R", "eta_g", "jerk", "jerk_ff", "jerk_kick", "speed", "accel", "F_rem", "T_rem", "R_rem")
+SYMBOLS = (
+    "eta_p", "eta_R", "eta_g", "quantum", "jerk", "jerk_ff", "jerk_kick", "speed", "accel", "F_rem", "T_rem", "R_rem",
+)  # fmt: skip
+SETPOINT_QUANTUM = 1e-3
+"""The full-state setpoint's int16 units (m, m/s, m/s^2; crazyflie-facts): each value is off by at most half of it."""
 """What each input's bound is a multiple of (L36, L38): the noise bounds, the motion limits, the remainders' bounds."""
 
 # kind -> (symbol, per-phase weight function of the timing); the kicks of _split_continuous separately
 _KIND_SYMBOL = {
     "n_pos": "eta_p", "n_att": "eta_R", "n_gyro": "eta_g", "da": "jerk", "aref": "jerk", "jd": "jerk_ff",
-    "vsaw": "speed", "w_ref": "accel", "f_rem": "F_rem", "t_rem": "T_rem", "r_rem": "R_rem",
+    "vsaw": "speed", "w_ref": "accel", "q_set": "quantum", "f_rem": "F_rem", "t_rem": "T_rem", "r_rem": "R_rem",
 }  # fmt: skip
 
 

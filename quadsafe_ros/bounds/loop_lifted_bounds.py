@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.bounds.loop_envelopes import Inadmissible
-from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, LiftedGains, lifted_gains
+from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, SETPOINT_QUANTUM, LiftedGains, lifted_gains
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
@@ -41,8 +41,9 @@ from quadsafe_ros.values import Array
 
 __all__ = ["LiftedLoopBounds", "lifted_loop_bounds", "COMPONENT_SYMBOLS", "input_bounds"]
 
-COMPONENT_SYMBOLS = ("eta_p", "eta_g")
-"""Input symbols bounded per component (LoopParams: position_noise, gyro_noise per axis); the others are balls."""
+COMPONENT_SYMBOLS = ("eta_p", "eta_g", "quantum")
+"""Input symbols bounded per component (LoopParams: position_noise, gyro_noise per axis; the setpoint's rounding);
+the others are balls."""
 
 NOT_CLOSED = (
     "the linearisation's remainder (L38) is not closed: a bound for the linearised lifted loop, not a proof "
@@ -58,6 +59,7 @@ def input_bounds(loop: LoopParams, motion: MotionLimits) -> dict[str, float]:
         "eta_p": loop.position_noise,
         "eta_R": loop.attitude_noise,
         "eta_g": loop.gyro_noise,
+        "quantum": 0.5 * SETPOINT_QUANTUM,
         "jerk": motion.jerk,
         "jerk_ff": motion.jerk,
         "jerk_kick": motion.jerk,
