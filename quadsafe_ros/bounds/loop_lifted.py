@@ -54,7 +54,6 @@ __all__ = [
     "SYMBOLS",
     "SETPOINT_QUANTUM",
     "lifted_radius",
-    "lifted_delay_margin",
     "initial_columns",
 ]
 
@@ -615,36 +614,3 @@ def lifted_radius(
     """The largest spectral radius of the axes' period maps (L36): < 1 iff the lifted loop is stable."""
     tm = lifted_timing(loop)
     return max(_radius(ax, tm) for ax in lifted_axes(gains, vehicle, loop, estimator))
-
-
-def lifted_delay_margin(
-    gains: ControlGains,
-    vehicle: VehicleParams,
-    loop: LoopParams,
-    estimator: VelocityEstimatorParams | None = None,
-    *,
-    max_latency: float = 1.0,
-    resolution: float = 1e-4,
-) -> float:
-    """The largest latency (s, at most ``max_latency``) up to which the lifted loop of ``loop`` is stable (L36).
-
-    A scan in steps of a tenth of the hold, then bisection of the first unstable step to ``resolution``.
-    """
-    from dataclasses import replace
-
-    def stable(lat: float) -> bool:
-        return lifted_radius(gains, vehicle, replace(loop, latency=lat), estimator) < 1.0
-
-    if not stable(0.0):
-        return 0.0
-    step = 0.1 / loop.control_rate
-    lo = 0.0
-    while lo < max_latency:
-        hi = min(lo + step, max_latency)
-        if not stable(hi):
-            while hi - lo > resolution:
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-            return lo
-        lo = hi
-    return max_latency

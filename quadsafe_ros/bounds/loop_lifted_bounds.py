@@ -32,14 +32,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.bounds.loop_envelopes import Inadmissible
-from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, SETPOINT_QUANTUM, LiftedGains, lifted_gains
+from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, SETPOINT_QUANTUM, LiftedGains, lifted_gains, lifted_radius
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
+from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.velocity_estimator import VelocityEstimatorParams
+from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import LoopParams
 from quadsafe_ros.values import Array
 
-__all__ = ["LiftedLoopBounds", "lifted_loop_bounds", "COMPONENT_SYMBOLS", "input_bounds"]
+__all__ = ["LiftedLoopBounds", "lifted_loop_bounds", "lifted_delay_margin", "COMPONENT_SYMBOLS", "input_bounds"]
 
 COMPONENT_SYMBOLS = ("eta_p", "eta_g", "quantum")
 """Input symbols bounded per component (LoopParams: position_noise, gyro_noise per axis; the setpoint's rounding);
@@ -278,3 +280,36 @@ def lifted_loop_bounds(
         ideal=ub, loop=loop, motion=motion, L_p=L_p, L_v=L_v, L_f=L_f, t_m=t_m, L_inf=L_inf,
         free=share_p.pop("free"), terms=share_p, gains=G, _curves=curves, _isc=isc,
     )  # fmt: skip
+
+
+def lifted_delay_margin(
+    gains: ControlGains,
+    vehicle: VehicleParams,
+    loop: LoopParams,
+    estimator: VelocityEstimatorParams | None = None,
+    *,
+    max_latency: float = 1.0,
+    resolution: float = 1e-4,
+) -> float:
+    """The largest latency (s, at most ``max_latency``) up to which the lifted loop of ``loop`` is stable (L36).
+
+    A scan in steps of a tenth of the hold, then bisection of the first unstable step to ``resolution``.
+    """
+    from dataclasses import replace
+
+    def stable(lat: float) -> bool:
+        return lifted_radius(gains, vehicle, replace(loop, latency=lat), estimator) < 1.0
+
+    if not stable(0.0):
+        return 0.0
+    step = 0.1 / loop.control_rate
+    lo = 0.0
+    while lo < max_latency:
+        hi = min(lo + step, max_latency)
+        if not stable(hi):
+            while hi - lo > resolution:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+            return lo
+        lo = hi
+    return max_latency
