@@ -54,7 +54,7 @@ NOT_CLOSED = (
 
 
 def input_bounds(loop: LoopParams, motion: MotionLimits) -> dict[str, float]:
-    """The bound of each input symbol (L36): the loop's noise bounds and the motion limits (A8, A13)."""
+    """The bound of each input symbol (L36): the loop's noise bounds and the motion limits (A8, A12)."""
     if motion.speed is None:
         raise Inadmissible("motion.speed", "the lifted bound needs a bound on the reference's speed (motion.speed)")
     return {
