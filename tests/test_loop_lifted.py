@@ -233,7 +233,8 @@ def test_the_lab_loop_flown_nonlinearly_stays_within_the_lifted_bound(lab):
     V1 = np.asarray(s.margins.V1, dtype=float)
     bound = lab.position_bound(V1[None, :], 0.0, res.t[:, None])
     assert np.all(ep <= bound)
-    assert np.max(ep) >= 0.1 * lab.L_p  # demanding enough to mean something
+    # demanding enough to mean something (when written: 0.62 of L_p', 0.955 of L_p'(t) at its closest)
+    assert np.max(ep) >= 0.4 * lab.L_p and np.max(ep / bound) >= 0.5
 
 
 def test_margin_for_loop_shows_the_lifted_bound_beside_and_never_takes_an_unproven_one(lab):
