@@ -3,6 +3,9 @@
 Scenario (:mod:`~quadsafe_ros.files.scenario`)
     load_scenario, scenario_from_mapping, shipped_scenarios, Scenario, ScenarioError
     check_margin                the margin p_safe against the domain, target and start (3.1)-(3.4)
+Roster (:mod:`~quadsafe_ros.files.roster`): several vehicles in one room
+    load_roster, Roster, RosterVehicle, RosterError
+    roster_reference            ``ROSTER#NAME``, the scenario reference load_scenario reads for a vehicle
 GAINS.json (:mod:`~quadsafe_ros.files.gains_file`)
     load_gains, save_gains, gains_document, gains_from_document, GainsFile
 PLAN.json (:mod:`~quadsafe_ros.files.plan_file`)
@@ -28,6 +31,7 @@ from quadsafe_ros.files.gains_file import GainsFile, gains_document, gains_from_
 from quadsafe_ros.files.outputs import OutputPathError, RunOutputs, check_output_file, check_output_folder
 from quadsafe_ros.files.plan_file import Plan, PlanError, load_plan, save_plan, scenario_digest
 from quadsafe_ros.files.plan_scenario import plan_scenario, scenario_differences
+from quadsafe_ros.files.roster import Roster, RosterError, RosterVehicle, load_roster, roster_reference
 from quadsafe_ros.files.scenario import (
     Scenario,
     ScenarioError,
@@ -43,6 +47,9 @@ __all__ = [
     "OutputPathError",
     "Plan",
     "PlanError",
+    "Roster",
+    "RosterError",
+    "RosterVehicle",
     "RunOutputs",
     "Scenario",
     "ScenarioError",
@@ -55,10 +62,12 @@ __all__ = [
     "load_gains",
     "load_json",
     "load_plan",
+    "load_roster",
     "load_scenario",
     "load_yaml",
     "plan_scenario",
     "read_text",
+    "roster_reference",
     "save_gains",
     "save_plan",
     "scenario_differences",

@@ -39,7 +39,7 @@ import difflib
 import importlib.resources
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,6 +68,7 @@ __all__ = [
     "ScenarioError",
     "check_margin",
     "load_scenario",
+    "register_reference_loader",
     "scenario_from_mapping",
     "shipped_scenarios",
 ]
@@ -218,11 +219,28 @@ def _resolve(path: str | os.PathLike[str]) -> tuple[str, str]:
         raise ScenarioError(label, exc.key, exc.problem) from None
 
 
+_REFERENCE_LOADERS: list[Callable[[str], Scenario | None]] = []
+
+
+def register_reference_loader(loader: Callable[[str], Scenario | None]) -> None:
+    """Let :func:`load_scenario` read another form of scenario reference (``loader`` returns None when
+    the text is not its form). :mod:`~quadsafe_ros.files.roster` registers ``ROSTER#NAME``."""
+    if loader not in _REFERENCE_LOADERS:
+        _REFERENCE_LOADERS.append(loader)
+
+
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
     """Read and validate a scenario file, or a shipped scenario by name (``"seed_5m"``, ``"lab"``).
 
-    A path to an existing file wins over a shipped name. Raises :class:`ScenarioError`.
+    A path to an existing file wins over a shipped name, and both over a registered reference
+    (``ROSTER.yaml#cf2``: vehicle cf2's scenario in a roster, :mod:`~quadsafe_ros.files.roster`).
+    Raises :class:`ScenarioError`.
     """
+    if not Path(path).is_file():
+        for loader in _REFERENCE_LOADERS:
+            found = loader(str(path))
+            if found is not None:
+                return found
     label, text = _resolve(path)
     data = _parse_yaml(text, label)
     if data is None:

@@ -24,6 +24,11 @@ verifier: the independent certificate check of a plan
     verify_curve            the same claims for a curve without its tube (a received trajectory)
     RECEIVED_EPS            eps of Corollary 3 for a received curve
     VerificationReport, Claim   its verdict, one claim at a time
+fleet: several vehicles (a roster), tubes kept apart by their summed margins (no cvxpy until it plans)
+    plan_fleet              each vehicle planned around the earlier tubes and the later starts/targets
+    FleetPlan, FleetMember, FleetPlanningError, reserved_obstacles
+fleet_verifier: the independent check of a fleet's (static) separation
+    verify_fleet, FleetReport, pair_gaps
 motion_limits: the derivative bounds of the LP (no cvxpy)
     DerivativeBounds, derivative_bounds   v_max - L_v, (4.34), Corollary 3's m p_dd_3 >= L_f - m g + eps,
                             and the optional limits.jerk_max / limits.snap_max
@@ -54,6 +59,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from quadsafe_ros.lazy import lazy_exports
+from quadsafe_ros.planning.fleet import FleetMember, FleetPlan, FleetPlanningError, plan_fleet, reserved_obstacles
+from quadsafe_ros.planning.fleet_verifier import FleetReport, pair_gaps, verify_fleet
 from quadsafe_ros.planning.motion_limits import (
     WELL_DEFINED_EPS,
     DerivativeBounds,
@@ -127,6 +134,16 @@ __all__ = [
     "RECEIVED_EPS",
     "VerificationReport",
     "Claim",
+    # fleet
+    "plan_fleet",
+    "FleetPlan",
+    "FleetMember",
+    "FleetPlanningError",
+    "reserved_obstacles",
+    # fleet_verifier
+    "verify_fleet",
+    "FleetReport",
+    "pair_gaps",
     # motion_limits
     "DerivativeBounds",
     "derivative_bounds",

@@ -18,7 +18,7 @@ setup(
     version="0.1.0",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*", "msg_defs", *NODE_PACKAGES]),
     package_data={
-        PACKAGE: ["scenarios/*.yaml", "py.typed"],
+        PACKAGE: ["scenarios/*.yaml", "scenarios/rosters/*.yaml", "py.typed"],
         "msg_defs": ["quadsafe_msgs/msg/*.msg", "third_party/*/msg/*.msg"],
     },
     data_files=[
