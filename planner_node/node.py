@@ -17,6 +17,15 @@ late joiners and bags all get them:
 - ``path`` (nav_msgs/Path): the trajectory sampled ``path_samples_per_segment`` per segment;
 - ``markers`` (visualization_msgs/MarkerArray): tube, obstacles, inflated obstacles,
   target, domain and the trajectory as a line strip.
+
+With ``roster`` (a roster file or shipped name, quadsafe_ros.files.roster) the node plans every
+vehicle of the roster once, as a fleet (planning.plan_fleet: each tube kept apart from the
+others by the summed margins, a static separation, checked independently by
+planning.verify_fleet), and publishes each vehicle's four topics in its namespace:
+``/<name>/safe_tube``, ``/<name>/trajectory``, ... (the node itself runs in ``/``; a relative
+name ``cf1/trajectory``). ``scenario`` and ``plan_file`` are not used then (each vehicle's
+scenario is the roster's ``ROSTER#NAME``); ``gains_file`` is used for every vehicle.
+A fleet that cannot be separated is refused with the vehicles and what to relax (exit code 2).
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ from quadsafe_ros.planning.pipeline import plan_mission
 from quadsafe_ros.planning.verifier import VerificationReport, verify_plan
 from quadsafe_ros.transport import Node, ParameterReader, messages, qos, run_node
 
-__all__ = ["PlannerNode", "PlanRefused", "main"]
+__all__ = ["PlanPublication", "PlannerNode", "PlanRefused", "main"]
 
 
 class PlanRefused(QuadsafeError):  # noqa: N818 - reads as what happened
@@ -49,12 +58,17 @@ class PlanRefused(QuadsafeError):  # noqa: N818 - reads as what happened
 
 
 class PlannerNode:
-    """Plans (or loads), verifies and publishes the mission."""
+    """Plans (or loads), verifies and publishes the mission: one vehicle, or (``roster``) a fleet."""
 
     def __init__(self, node: Node) -> None:
         self.node = node
         param = ParameterReader(node)
         self.params = param
+        roster: str = param(
+            "roster",
+            "",
+            "roster file or shipped name: plan its vehicles as a fleet and publish each in /<name> ('' = one)",
+        )
         scenario_name: str = param(
             "scenario", "lab", "scenario file or shipped name (the room the plan is verified against)"
         )
@@ -67,6 +81,10 @@ class PlannerNode:
         self.start_delay: float = param(
             "start_delay_s", 0.0, "earliest tracking start after publishing [s] (0: when armed)", minimum=0.0
         )
+        self.publications: list[PlanPublication] = []
+        if roster:
+            self._plan_fleet(roster, gains_file, plan_file)
+            return
 
         log = node.logger
         self.scenario: Scenario = load_scenario(scenario_name)
@@ -92,16 +110,60 @@ class PlannerNode:
             f"{self.plan.n_boxes} boxes, {self.plan.n_segments} segments, T = {self.plan.duration:.2f} s, "
             f"margin {self.plan.margin:.4f} m, L_p = {self.bounds.L_p:.4f} m"
         )
+        self.publications.append(PlanPublication(self, node, self.plan, self.scenario, self.bounds))
+        self.publish()
+
+    def _plan_fleet(self, roster_name: str, gains_file: str, plan_file: str) -> None:
+        """Every vehicle of the roster, planned once as a fleet (planning.fleet), each published in /<name>."""
+        from quadsafe_ros.files.roster import load_roster, resolve_roster
+        from quadsafe_ros.planning.fleet import plan_fleet
+        from quadsafe_ros.transport.vehicle_view import vehicle_views
+
+        log = self.node.logger
+        if plan_file:
+            raise QuadsafeError("plan_file: a roster is planned as a fleet here (give no plan_file with a roster)")
+        roster = load_roster(resolve_roster(roster_name))
+        first = roster.vehicles[0].scenario.vehicle
+        gains = load_gains(gains_file, first) if gains_file else None
+        log.info(f"planning the fleet of roster {roster.name}: {', '.join(roster.names)} (in roster order)")
+        fleet = plan_fleet(roster, gains)
+        for claim in fleet.report.claims:
+            log.info(f"fleet claim holds: {claim}")
+        views = vehicle_views(self.node, fleet.names)
+        for view, m in zip(views, fleet.members, strict=True):
+            report = verify_plan(m.plan, m.scenario)
+            if not report.ok:  # plan_fleet verified it; a node never publishes what it did not check
+                raise PlanRefused(report)
+            bounds = m.plan.gains_file(m.scenario.vehicle).bounds
+            log.info(
+                f"{m.name}: plan verified ({len(report.claims)} claims): {m.plan.n_boxes} boxes, "
+                f"T = {m.plan.duration:.2f} s, margin {m.plan.margin:.4f} m"
+            )
+            self.publications.append(PlanPublication(self, view, m.plan, m.scenario, bounds))
+        log.info(f"fleet planned and verified in {fleet.planning_s:.2f} s: {fleet.report}")
+        self.publish()
+
+    def publish(self) -> None:
+        for pub in self.publications:
+            pub.publish()
+        self.node.logger.info("published safe_tube, trajectory, path and markers (latched)")
+
+
+class PlanPublication:
+    """One vehicle's latched plan topics (in the node's namespace, or the vehicle's for a fleet)."""
+
+    def __init__(self, owner: PlannerNode, node: Node, plan: Plan, scenario: Scenario, bounds: UniformBounds) -> None:
+        self.owner, self.node, self.plan, self.scenario, self.bounds = owner, node, plan, scenario, bounds
         self.pub_tube = node.create_publisher(messages.SAFE_TUBE, "safe_tube", qos.LATCHED)
         self.pub_traj = node.create_publisher(messages.TRAJECTORY, "trajectory", qos.LATCHED)
         self.pub_path = node.create_publisher(messages.PATH, "path", qos.LATCHED)
         self.pub_markers = node.create_publisher(messages.MARKER_ARRAY, "markers", qos.LATCHED)
-        self.publish()
 
     def publish(self) -> None:
-        node, plan, frame = self.node, self.plan, self.frame_id
+        node, plan, frame = self.node, self.plan, self.owner.frame_id
         stamp = node.now()
-        start = stamp + self.start_delay if self.start_delay > 0 else 0.0
+        delay = self.owner.start_delay
+        start = stamp + delay if delay > 0 else 0.0
         curve = plan.trajectory
         lo, hi = plan.tube_bounds()
         sc = self.scenario
@@ -112,10 +174,11 @@ class PlannerNode:
         self.pub_traj.publish(
             messages.trajectory_msg(node, curve, self.bounds, stamp=stamp, start_time=start, frame_id=frame)
         )
+        per_segment = self.owner.per_segment
         self.pub_path.publish(
-            messages.path_msg(node, curve, stamp=stamp, start_time=start, frame_id=frame, per_segment=self.per_segment)
+            messages.path_msg(node, curve, stamp=stamp, start_time=start, frame_id=frame, per_segment=per_segment)
         )
-        _, points = curve.sample(self.per_segment)
+        _, points = curve.sample(per_segment)
         self.pub_markers.publish(
             messages.plan_markers_msg(
                 node,
@@ -133,7 +196,6 @@ class PlannerNode:
                 domain_upper=np.asarray(sc.domain.upper),
             )
         )
-        node.logger.info("published safe_tube, trajectory, path and markers (latched)")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -95,6 +95,7 @@ from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher
+from sim_node.fleet import FleetSim
 
 __all__ = ["SimNode", "main"]
 
@@ -108,8 +109,9 @@ COMMAND_SOURCES = ("full_state", "thrust_torque", "pwm")
 class SimNode:
     """The simulated vehicle: commands in, mocap-like pose and true odometry out."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, fleet: FleetSim | None = None) -> None:
         self.node = node
+        self.fleet = fleet  # a roster's vehicle: the fleet's clock steps it (sim_node/fleet.py)
         param = ParameterReader(node)
         self.params = param
         scenario_name = param(
@@ -280,7 +282,8 @@ class SimNode:
         self.pub_tf = node.create_publisher(messages.TF, "/tf", qos.TF) if self.publish_tf else None
         # /clock: reliable, depth 1. rclpy's and rclcpp's time sources read it best-effort depth 1;
         # a reliable writer serves them and any reliable reader (a recorder) alike.
-        self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS) if self.publish_clock else None
+        own_clock = self.publish_clock and fleet is None
+        self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS) if own_clock else None
         if self.command_source == "full_state":
             messages.ensure_message_type(node, messages.FULL_STATE)
             node.create_subscription(messages.FULL_STATE, "cmd_full_state", self.on_full_state, qos.DEFAULT)
@@ -306,7 +309,8 @@ class SimNode:
         )
         # The stepping timer runs on the wall clock of this process (the sim owns sim time).
         tick = self.dt / (self.rtf if self.rtf > 0 else 1.0)
-        node.create_timer(max(tick, 1e-3), self.on_tick)
+        if fleet is None:
+            node.create_timer(max(tick, 1e-3), self.on_tick)
         self.heartbeat = HeartbeatPublisher(node, "sim", lambda: 255)  # liveness (control.liveness): no mode
 
     # ------------------------------------------------------------------ setup
@@ -319,7 +323,7 @@ class SimNode:
         self.mocap.reset(self.sim.state, 0.0)
         if self.firmware is not None:
             self.firmware.reset()
-        self._epoch = 0.0 if self.publish_clock else self.node.now()
+        self._epoch = self.fleet.time() if self.fleet is not None else 0.0 if self.publish_clock else self.node.now()
         self._anchor_wall, self._anchor_step = time.monotonic(), 0
         self.node.logger.info(
             f"vehicle placed at {np.round(p, 3).tolist()} (yaw {yaw:g} rad), held until the first command; "
@@ -422,27 +426,18 @@ class SimNode:
             self.node.logger.info("lockstep engaged: each pose now waits for the command answering it")
         if self._awaiting is not None and self.hold.stamp >= self._awaiting - STAMP_TOL:
             self._awaiting = None
-            if self.rtf == 0.0:
-                self._advance_pose_period()  # as fast as possible: step right away
+            if self.fleet is not None:
+                self.fleet.answered()  # the fleet steps once every vehicle is answered
+            elif self.rtf == 0.0:
+                self.advance_pose_period()  # as fast as possible: step right away
 
     # ------------------------------------------------------------------ stepping
 
     def on_tick(self) -> None:
-        if self.sim is None:
+        if self.sim is None or self.lockstep_waiting():
             return
-        if self._awaiting is not None:
-            if time.monotonic() - self._awaiting_since < self.lockstep_timeout:
-                return
-            self.counts["lockstep_timeouts"] += 1
-            self.node.logger.warning(
-                f"lockstep: no command stamped >= {self._awaiting:.4f} s within {self.lockstep_timeout:g} s wall; "
-                "running free until commands come back"
-            )
-            self._awaiting = None
-            self._engaged = False
-            self._reanchor()
         if self.lockstep and self._engaged and self.rtf == 0.0:
-            self._advance_pose_period()  # after a dropped pose nothing is awaited: step on
+            self.advance_pose_period()  # after a dropped pose nothing is awaited: step on
             return
         pace = self.rtf if self.rtf > 0 else 1.0
         due = int((time.monotonic() - self._anchor_wall) * pace / self.dt) - (self.step_index - self._anchor_step)
@@ -459,10 +454,31 @@ class SimNode:
         if target > self.step_index:
             self._step_to(target)
 
+    def lockstep_waiting(self) -> bool:
+        """True while the command answering the last pose is awaited (lockstep); after
+        ``lockstep_timeout_s`` of wall time it logs, stops waiting and runs free (False)."""
+        if self._awaiting is None:
+            return False
+        if time.monotonic() - self._awaiting_since < self.lockstep_timeout:
+            return True
+        self.counts["lockstep_timeouts"] += 1
+        self.node.logger.warning(
+            f"lockstep: no command stamped >= {self._awaiting:.4f} s within {self.lockstep_timeout:g} s wall; "
+            "running free until commands come back"
+        )
+        self._awaiting = None
+        self._engaged = False
+        self._reanchor()
+        return False
+
     def _reanchor(self) -> None:
         self._anchor_wall, self._anchor_step = time.monotonic(), self.step_index
 
-    def _advance_pose_period(self) -> None:
+    def fleet_state(self) -> tuple[bool, bool]:
+        """(awaiting the command answering the last pose, lockstep engaged): for the fleet's clock."""
+        return self._awaiting is not None, self.lockstep and self._engaged
+
+    def advance_pose_period(self) -> None:
         """Step to the next pose instant (lockstep)."""
         self._step_to((self.step_index // self.substeps + 1) * self.substeps)
 
@@ -594,9 +610,17 @@ class SimNode:
                 self._awaiting = None  # already answered (a command stamped ahead)
 
 
+def build(node: Node) -> SimNode | FleetSim:
+    """One vehicle in the node's namespace, or (``roster`` given) every vehicle of a roster on one /clock."""
+    roster = node.declare_parameter(
+        "roster", "", "roster file or shipped name: simulate all its vehicles here, on one /clock ('' = one vehicle)"
+    )
+    return FleetSim(node, roster, SimNode) if roster else SimNode(node)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``ros2 run quadsafe_ros sim_node [--ros-args ...]`` / ``quadsafe node sim``."""
-    return run_node("sim", SimNode, argv)
+    return run_node("sim", build, argv)
 
 
 if __name__ == "__main__":

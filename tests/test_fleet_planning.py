@@ -52,7 +52,10 @@ def boxes(draw: st.DrawFn) -> Box:
 @given(st.lists(boxes(), min_size=1, max_size=4), st.lists(boxes(), min_size=1, max_size=4), st.floats(0.01, 0.5))
 def test_pair_gaps_agree_with_the_definition(a: list[Box], b: list[Box], need: float) -> None:
     gaps = pair_gaps(
-        np.array([x.lo for x in a]), np.array([x.hi for x in a]), np.array([x.lo for x in b]), np.array([x.hi for x in b])
+        np.array([x.lo for x in a]),
+        np.array([x.hi for x in a]),
+        np.array([x.lo for x in b]),
+        np.array([x.hi for x in b]),
     )
     for i, x in enumerate(a):
         for j, y in enumerate(b):
@@ -90,7 +93,9 @@ def test_a_tube_moved_into_the_other_fails_the_check(shipped_fleet) -> None:  # 
     gap = shipped_fleet.report.gaps[("cf1", "cf2")]
     need = shipped_fleet.report.needed[("cf1", "cf2")]
     # Push cf2's tube towards cf1's until the gap is 1 mm short of the summed margins.
-    moved = dataclasses.replace(b.plan, tube_centers=b.plan.tube_centers - _towards(a.plan, b.plan) * (gap - need + 1e-3))
+    moved = dataclasses.replace(
+        b.plan, tube_centers=b.plan.tube_centers - _towards(a.plan, b.plan) * (gap - need + 1e-3)
+    )
     rep = verify_fleet([("cf1", a.plan), ("cf2", moved)], shipped_fleet.roster.clearance)
     assert not rep.ok and rep.failed[0].name == "separation cf1-cf2"
     assert "needed" in rep.failed[0].detail
@@ -158,7 +163,7 @@ def test_reserved_obstacles_cover_earlier_tubes_and_later_starts_and_targets(shi
     res = reserved_obstacles([("cf1", a.plan)], [("cf3", b.scenario, 0.2)], c)
     tubes = [r for r in res if r[0] == "cf1"]
     assert len(tubes) == a.plan.n_boxes
-    lo, hi = a.plan.tube_bounds()
+    lo, _ = a.plan.tube_bounds()
     assert np.allclose(tubes[0][2].lo, lo[0] - a.plan.margin - c)
     starts = [r for r in res if r[1] == "start"]
     assert starts[0][2].contains(b.scenario.start) and np.allclose(starts[0][2].radius, 0.25)

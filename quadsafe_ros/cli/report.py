@@ -1,6 +1,6 @@
 """``quadsafe report``: the figures and the reach-avoid verdict of a recorded flight.
 
-    quadsafe report BAG --out DIR [--namespace /cf1] [--scenario SCENARIO] [--t-show S]
+    quadsafe report BAG --out DIR [--namespace /cf1] [--scenario SCENARIO | --roster ROSTER] [--t-show S]
 
 Reads a rosbag2 bag (``quadsafe sil``'s, ``quadsafe bag record``'s or ``ros2 bag
 record``'s) with the vehicle's ``odom``, the monitor's ``tracking_status``, the
@@ -19,6 +19,13 @@ The obstacles, target and domain come from ``--scenario`` when given, else from 
 planner's markers in the bag (a zero-width obstacle is drawn 5 mm wide there, so its
 distances are then up to 2.5 mm short). The namespace is found from the bag's
 ``.../trajectory`` topic when there is only one.
+
+Several vehicles (a fleet's bag, ``quadsafe sil --roster``): without ``--namespace`` each
+vehicle with a ``.../trajectory`` topic is judged on its own, its figures named after it
+(``cf1_flight_3d.png``, ``cf1_errors.png``, ...), its summary printed under its name, then
+the closest approach of every two vehicles (ground truth, :mod:`quadsafe_ros.validation.fleet_verdict`)
+against the roster's clearance; ``--roster`` gives each vehicle's exact scenario and the
+clearance. Exit 0 only when every vehicle's mission holds.
 """
 
 from __future__ import annotations
@@ -49,6 +56,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scenario", default=None, help="scenario file or shipped name (default: obstacles from the bag's markers)"
     )
     parser.add_argument(
+        "--roster",
+        default=None,
+        help="a fleet's roster: each vehicle's scenario and the clearance (default: the markers)",
+    )
+    parser.add_argument(
         "--t-show", type=float, default=None, help="errors figure: only the first S seconds (thesis 5.8 shows 13 s)"
     )
 
@@ -67,6 +79,14 @@ class RecordedFlight:
 
 def _stamp(header: Any) -> float:
     return float(header.stamp.sec) + float(header.stamp.nanosec) * 1e-9
+
+
+def vehicle_namespaces(bag: str | Path) -> list[str]:
+    """The namespaces of the bag's vehicles (each with a quadsafe_msgs/BezierTrajectory ``.../trajectory``)."""
+    from quadsafe_ros.transport.bags import bag_info
+
+    topics = {t.name: t.type for t in bag_info(bag).topics}
+    return sorted(t[: -len("/trajectory")] for t, ty in topics.items() if ty == TRAJECTORY_TYPE)
 
 
 def _namespace(topics: dict[str, str], given: str | None, bag: str | Path = "") -> str:
@@ -230,11 +250,124 @@ def draw(flight: RecordedFlight, out: str | Path, *, t_show: float | None = None
     )
 
 
+def judge_fleet(
+    bag: str | Path,
+    namespaces: list[str],
+    *,
+    scenarios: dict[str, Any] | None = None,
+    clearance: float = 0.0,
+    out: str | Path | None = None,
+    t_show: float | None = None,
+) -> tuple[bool, list[str], list[Path]]:
+    """Each vehicle's verdict and every pair's closest approach: (all missions hold, summary lines, figures).
+
+    ``scenarios`` maps a vehicle name to its scenario (default: its markers); ``out`` is where
+    the figures go, each named after its vehicle (None: no figures).
+    """
+    from quadsafe_ros.validation.fleet_verdict import closest_approach, format_approach
+    from quadsafe_ros.validation.flight_verdict import format_summary, summarize
+
+    ok = True
+    lines: list[str] = []
+    paths: list[Path] = []
+    flights: dict[str, RecordedFlight] = {}
+    from quadsafe_ros.transport.bags import bag_info
+
+    all_counts = {t.name: t.message_count for t in bag_info(bag).topics}
+    vehicle_ns = tuple(f"{ns}/" for ns in namespaces)
+    for ns in namespaces:
+        name = ns.strip("/")
+        # this vehicle's topics and the shared ones (/clock, /tf), not the other vehicles'
+        counts = {t: n for t, n in all_counts.items() if t.startswith(f"{ns}/") or not t.startswith(vehicle_ns)}
+        flight = load_flight(bag, namespace=ns, scenario=(scenarios or {}).get(name), counts=counts)
+        summary = summarize(flight.log, flight.mission)
+        ok = ok and summary.ok
+        flights[name] = flight
+        lines.append(f"vehicle {name}:")
+        lines.append(format_summary(summary))
+        if out is not None:
+            from quadsafe_ros.plots.flight_report import save_flight_report
+
+            paths += save_flight_report(
+                out,
+                flight.log,
+                flight.mission,
+                flight.trajectory,
+                flight.tube_lower,
+                flight.tube_upper,
+                t_show=t_show,
+                prefix=f"{name}_",
+            )
+    names = list(flights)
+    if len(names) > 1:
+        lines.append("between vehicles (the recorded tubes; the ground truth):")
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                tube_line, apart = tube_separation(flights[a], flights[b], a, b, clearance)
+                ok = ok and apart
+                lines.append(tube_line)
+                fa, fb = flights[a].log, flights[b].log
+                lines.append(
+                    format_approach(closest_approach(a, fa.odom_t, fa.position, b, fb.odom_t, fb.position, clearance))
+                )
+    return ok, lines, paths
+
+
+def tube_separation(fa: RecordedFlight, fb: RecordedFlight, a: str, b: str, clearance: float) -> tuple[str, bool]:
+    """Whether two recorded tubes (safe_tube) are apart by m_a + m_b + clearance (planning.fleet_verifier's test)."""
+    from quadsafe_ros.planning.fleet_verifier import pair_gaps
+    from quadsafe_ros.planning.verifier import POSITION_TOL
+
+    ma, mb = fa.mission.margin, fb.mission.margin
+    if ma is None or mb is None or not len(fa.tube_lower) or not len(fb.tube_lower):
+        return f"  {a}-{b:<14} tubes: not recorded (no safe_tube in the bag): separation not checked", False
+    gap = float(pair_gaps(fa.tube_lower, fa.tube_upper, fb.tube_lower, fb.tube_upper).min())
+    need = ma + mb + clearance
+    apart = gap >= need - POSITION_TOL
+    verdict = "disjoint" if apart else "NOT SEPARATED"
+    return (
+        f"  {a}-{b:<14} tubes {gap:.3f} m apart (closest boxes), needed m_{a} + m_{b} + clearance = "
+        f"{ma:.3f} + {mb:.3f} + {clearance:g} = {need:.3f} m: {verdict}",
+        apart,
+    )
+
+
+def _run_fleet(args: argparse.Namespace, namespaces: list[str]) -> int:
+    from quadsafe_ros.files.outputs import RunOutputs
+    from quadsafe_ros.files.roster import load_roster
+
+    roster = load_roster(args.roster) if args.roster else None
+    scenarios = {v.name: v.scenario for v in roster.vehicles} if roster else None
+    with RunOutputs() as outputs:
+        staged = outputs.folder(args.out, "--out", figures=True)
+        ok, lines, paths = judge_fleet(
+            args.bag,
+            namespaces,
+            scenarios=scenarios,
+            clearance=roster.clearance if roster else 0.0,
+            out=staged,
+            t_show=args.t_show,
+        )
+        outputs.commit()
+    for path in paths:
+        print(f"wrote {Path(args.out) / path.name}")
+    print("\n".join(lines))
+    return 0 if ok else 1
+
+
 def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.files.outputs import RunOutputs
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.validation.flight_verdict import format_summary, summarize
 
+    if args.namespace is None and args.scenario is None:
+        found = vehicle_namespaces(args.bag)
+        if len(found) > 1 or args.roster:
+            return _run_fleet(args, found)
+    elif args.roster:
+        from quadsafe_ros.errors import ParameterError
+
+        raise ParameterError("--roster", "judges every vehicle of the bag: give it without --namespace and --scenario")
     with RunOutputs() as outputs:
         staged = outputs.folder(args.out, "--out", figures=True)  # checked before the bag is read
         scenario = load_scenario(args.scenario) if args.scenario else None

@@ -33,6 +33,7 @@ vehicle (``vehicles[1].start: ... is inside obstacles[0] ...``).
 from __future__ import annotations
 
 import difflib
+import importlib.resources
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -58,7 +59,9 @@ __all__ = [
     "RosterError",
     "RosterVehicle",
     "load_roster",
+    "resolve_roster",
     "roster_reference",
+    "shipped_rosters",
     "split_reference",
 ]
 
@@ -311,8 +314,35 @@ def roster_from_mapping(data: Any, source: str) -> Roster:
     return Roster(name=name, source=file, vehicles=tuple(vehicles), clearance=clearance)
 
 
+def shipped_rosters() -> list[str]:
+    """Names of the rosters shipped in ``quadsafe_ros/scenarios/rosters`` (e.g. ``lab_pair``)."""
+    folder = importlib.resources.files("quadsafe_ros") / "scenarios" / "rosters"
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def resolve_roster(path: str | Path) -> Path:
+    """The absolute path of a roster file, or of a shipped roster by name (``lab_pair``); a file wins.
+
+    Nodes and plans name a vehicle's scenario ``<this path>#<vehicle>``, readable from any folder.
+    """
+    p = Path(path)
+    if p.is_file():
+        return p.resolve()
+    name = p.name[: -len(".yaml")] if p.name.endswith(".yaml") else p.name
+    resource = importlib.resources.files("quadsafe_ros") / "scenarios" / "rosters" / f"{name}.yaml"
+    if p.parent == Path(".") and resource.is_file():
+        return Path(str(resource)).resolve()
+    problem = "no such file" if not p.exists() else "not a regular file"
+    raise RosterError(str(path), "(file)", f"{problem}, and not a shipped roster name ({', '.join(shipped_rosters())})")
+
+
 def load_roster(path: str | Path) -> Roster:
-    """Read and validate a roster file (module docstring). Raises :class:`RosterError`."""
+    """Read and validate a roster file, or a shipped roster by name (module docstring). Raises :class:`RosterError`.
+
+    A shipped name is read from its absolute path (:func:`resolve_roster`), a file as given.
+    """
+    if not Path(path).is_file():
+        path = resolve_roster(path)
     label = str(path)
     try:
         text = read_text(path, what="the roster", max_bytes=MAX_YAML_BYTES)

@@ -214,8 +214,10 @@ def save_flight_report(
     *,
     t_show: float | None = None,
     dpi: int = 120,
+    prefix: str = "",
 ) -> list[Path]:
-    """Write flight_3d.png, errors.png and pwm.png into ``directory``; returns their paths."""
+    """Write flight_3d.png, errors.png and pwm.png (each name after ``prefix``: ``cf1_errors.png``
+    for one vehicle of a fleet) into ``directory``; returns their paths."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     figures = [("flight_3d.png", plot_flight(log, mission, trajectory, tube_lower, tube_upper))]
@@ -224,7 +226,7 @@ def save_flight_report(
         figures.append(("pwm.png", plot_pwm(log)))
     paths = []
     for name, fig in figures:
-        path = out / name
+        path = out / f"{prefix}{name}"
         fig.savefig(path, dpi=dpi)
         paths.append(path)
     return paths
