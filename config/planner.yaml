@@ -1,6 +1,7 @@
 # planner_node parameters (ROS 2 params file; /** applies to the node in any namespace).
 /**:
   ros__parameters:
+    roster: ""                     # a roster (several vehicles): plan them as a fleet, each published in /<name>
     scenario: lab                  # scenario file or shipped name (lab, seed_5m); the plan is verified against it
     gains_file: ""                 # GAINS.json from `quadsafe tune` ("" = tune now, thesis 4.63)
     plan_file: ""                  # PLAN.json from `quadsafe plan` ("" = plan now)

@@ -4,6 +4,7 @@
 # Set any of the commented parameters to override the scenario.
 /**:
   ros__parameters:
+    roster: ""                     # a roster (several vehicles): simulate them all here, on one /clock
     scenario: lab                  # the launch file passes its scenario argument
     frame_id: world
     child_frame_id: ""             # "" = the namespace's last token (cf1), else base_link

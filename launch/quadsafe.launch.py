@@ -32,6 +32,15 @@ SROS2 enclave ``/quadsafe/<node>`` (``--ros-args --enclave``); security itself i
 on by ROS_SECURITY_KEYSTORE, ROS_SECURITY_ENABLE=true and ROS_SECURITY_STRATEGY=Enforce in
 the environment, as for any ROS 2 node.
 
+Several vehicles (issue 13 item 5): ``roster:=FILE`` (or a shipped roster, ``lab_pair``) flies
+every vehicle of the roster (quadsafe_ros/files/roster.py): one planner_node in ``/`` plans
+them once as a fleet (their tubes kept apart by the summed margins) and publishes each plan in
+``/<name>``; with ``backend:=sim`` one sim_node in ``/`` simulates them all on the one /clock
+(lockstep with every controller); per vehicle a controller_node and a monitor_node in
+``/<name>`` with the scenario ``ROSTER#<name>`` (with ``backend:=mocap`` also its mocap_bridge
+and crazyflie_link, given the vehicle's ``uri``). ``namespace``, ``scenario``, ``uri`` and
+``rviz`` are not used then.
+
 The nodes are made by an OpaqueFunction, where the launch arguments are known, so that
 an argument left out adds nothing after the params file (a launch_ros parameter
 dictionary cannot leave out a key by substitution).
@@ -94,6 +103,9 @@ def node_wire(context: LaunchContext, name: str) -> dict:
 
 def _nodes(context: LaunchContext) -> list[Node]:
     backend = LaunchConfiguration("backend").perform(context)
+    roster = LaunchConfiguration("roster").perform(context)
+    if roster:
+        return _fleet_nodes(context, roster)
     namespace = LaunchConfiguration("namespace")
     nodes = [
         Node(
@@ -164,6 +176,91 @@ def _nodes(context: LaunchContext) -> list[Node]:
     return nodes
 
 
+def _fleet_nodes(context: LaunchContext, roster_name: str) -> list[Node]:
+    """A roster's vehicles (module docstring, "Several vehicles"): one planner and (sim) one sim in /,
+    per vehicle /<name> its controller and monitor (mocap: its bridge and link, with its URI)."""
+    from quadsafe_ros.files.roster import load_roster, resolve_roster
+
+    backend = LaunchConfiguration("backend").perform(context)
+    path = str(resolve_roster(roster_name))  # absolute: every node reads the same file
+    roster = load_roster(path)
+    sim = backend == "sim"
+    auto_go = sim and LaunchConfiguration("manual_go").perform(context) != "true"
+    rtf = LaunchConfiguration("real_time_factor").perform(context)
+    rtf_param = {"real_time_factor": ParameterValue(LaunchConfiguration("real_time_factor"), value_type=float)}
+
+    def params(name: str, extra: dict) -> dict:
+        """The keywords every fleet node shares: its params file, then the fleet's values."""
+        return {
+            "parameters": [LaunchConfiguration(f"{name}_params"), extra],
+            "output": "screen",
+            **node_wire(context, name),
+        }
+
+    rtf_given = rtf_param if rtf else {}
+    nodes = [
+        Node(
+            package=PACKAGE,
+            executable="planner_node",
+            name="planner",
+            namespace="/",
+            **params("planner", {"roster": path, "use_sim_time": sim}),
+        )
+    ]
+    if sim:
+        nodes.append(
+            Node(
+                package=PACKAGE,
+                executable="sim_node",
+                name="sim",
+                namespace="/",
+                **params("sim", {"roster": path, **rtf_given}),
+            )
+        )
+    for v in roster.vehicles:
+        ref = v.scenario.source
+        if not sim:
+            nodes.append(
+                Node(
+                    package=PACKAGE,
+                    executable="mocap_bridge",
+                    name="mocap_bridge",
+                    namespace=v.name,
+                    **params("mocap_bridge", {"use_sim_time": False}),
+                )
+            )
+            link = {"use_sim_time": False, "scenario": ref, "uri": v.uri}
+            nodes.append(
+                Node(
+                    package=PACKAGE,
+                    executable="crazyflie_link",
+                    name="crazyflie_link",
+                    namespace=v.name,
+                    **params("crazyflie_link", link),
+                )
+            )
+        ctl = {"use_sim_time": sim, "scenario": ref, "auto_go": auto_go, **rtf_given}
+        nodes.append(
+            Node(
+                package=PACKAGE,
+                executable="controller_node",
+                name="controller",
+                namespace=v.name,
+                **params("controller", ctl),
+            )
+        )
+        nodes.append(
+            Node(
+                package=PACKAGE,
+                executable="monitor_node",
+                name="monitor",
+                namespace=v.name,
+                **params("monitor", {"use_sim_time": sim, "scenario": ref}),
+            )
+        )
+    return nodes
+
+
 def rviz_config_for(template: str, namespace: str) -> str:
     """The shipped RViz config (written for /cf1) with its topics in ``namespace``."""
     ns = "/" + namespace.strip("/")
@@ -198,6 +295,12 @@ def generate_launch_description() -> LaunchDescription:
             description="sim: software-in-the-loop vehicle; mocap: motion-capture bridge",
         ),
         DeclareLaunchArgument("namespace", default_value="cf1", description="the vehicle's namespace"),
+        DeclareLaunchArgument(
+            "roster",
+            default_value="",
+            description="a roster file or shipped name (lab_pair): fly all its vehicles, each in /<name> "
+            "(one planner and one sim for all; namespace, scenario and uri are then the roster's)",
+        ),
         DeclareLaunchArgument(
             "scenario",
             default_value="",

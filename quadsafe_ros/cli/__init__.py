@@ -25,7 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("quadsafe_ros.cli.plan", "synthesise the safe tube and Bezier trajectory, write PLAN.json"),
     "verify": ("quadsafe_ros.cli.verify", "re-check every claim of a plan against its scenario"),
     "certify": ("quadsafe_ros.cli.certify", "Monte Carlo certificate of the tracking bounds along a plan"),
-    "sil": ("quadsafe_ros.cli.sil", "fly a scenario with the node suite as separate processes over DDS"),
+    # sil_fleet: the sil command with --roster (several vehicles), else cli/sil.py's one vehicle
+    "sil": ("quadsafe_ros.cli.sil_fleet", "fly a scenario (or a roster's vehicles) with the node suite over DDS"),
     "node": ("quadsafe_ros.cli.node", "run one node (planner, sim, controller, monitor, mocap_bridge) without ROS"),
     "bag": ("quadsafe_ros.cli.bag", "record or inspect rosbag2 (MCAP) bags over DDS"),
     "report": ("quadsafe_ros.cli.report", "draw the flight and error-vs-bound figures from a bag"),

@@ -103,9 +103,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "scenario", nargs="?", default=None, help="scenario YAML file, or a shipped scenario name (seed_5m, lab)"
     )
-    parser.add_argument(
-        "--roster", default=None, help="fly every vehicle of a roster file or shipped roster (lab_pair) instead"
-    )
     parser.add_argument("--bag", required=True, help="bag directory to create (must not exist)")
     parser.add_argument(
         "--overwrite", action="store_true", help="replace an existing bag directory (only one holding just a bag)"
@@ -350,10 +347,6 @@ def run(args: argparse.Namespace) -> int:
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.transport import domain_id_from_env
 
-    if args.roster is not None:  # several vehicles: quadsafe_ros/cli/sil_fleet.py
-        from quadsafe_ros.cli.sil_fleet import run as run_fleet
-
-        return run_fleet(args)
     if args.scenario is None:
         raise ParameterError("scenario", "give a scenario file or shipped name (or --roster for several vehicles)")
     scenario = load_scenario(args.scenario)

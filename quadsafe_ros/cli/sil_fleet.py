@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import quadsafe_ros.cli.sil as sil
 from quadsafe_ros.cli.sil import (
     FAILSAFE_RECORD_S,
     LIVENESS_TIMEOUT_S,
@@ -51,12 +52,27 @@ from quadsafe_ros.cli.sil import (
 )
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 
-__all__ = ["run"]
+__all__ = ["add_arguments", "run", "run_fleet"]
 
 VEHICLE_TOPICS = ("pose", "odom", "controller_status", "tracking_status")
 
 
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``quadsafe sil``'s arguments (cli/sil.py) and ``--roster``."""
+    sil.add_arguments(parser)
+    parser.add_argument(
+        "--roster", default=None, help="fly every vehicle of a roster file or shipped roster (lab_pair) instead"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
+    """``quadsafe sil``: a roster's vehicles with ``--roster``, else one vehicle (cli/sil.py)."""
+    if getattr(args, "roster", None) is None:
+        return sil.run(args)
+    return run_fleet(args)
+
+
+def run_fleet(args: argparse.Namespace) -> int:
     from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command
     from quadsafe_ros.files.outputs import check_output_folder
     from quadsafe_ros.files.roster import load_roster, resolve_roster
