@@ -612,7 +612,8 @@ class SimNode:
 
 def build(node: Node) -> SimNode | FleetSim:
     """One vehicle in the node's namespace, or (``roster`` given) every vehicle of a roster on one /clock."""
-    roster: str = ParameterReader(node)(
+    param = ParameterReader(node)
+    roster: str = param(
         "roster", "", "roster file or shipped name: simulate all its vehicles here, on one /clock ('' = one vehicle)"
     )
     return FleetSim(node, roster, SimNode) if roster else SimNode(node)
