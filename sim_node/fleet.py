@@ -39,6 +39,7 @@ __all__ = ["FLEET_PARAMETERS", "FleetSim"]
 
 FLEET_PARAMETERS = ("publish_clock", "lockstep", "real_time_factor", "lockstep_timeout_s")
 MAX_CATCH_UP_PERIODS = 10  # pose periods per tick when behind; beyond that the clock re-anchors (logged)
+REANCHOR_LOG_S = 10.0  # wall seconds between two "behind wall time" warnings (a loaded machine re-anchors often)
 CLOCK_QOS = qos.QosProfile("reliable", "volatile", 1)  # as one sim's /clock (sim_node/node.py)
 
 
@@ -89,6 +90,7 @@ class FleetSim:
             )
         self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS)
         self._anchor_wall, self._anchor_k = time.monotonic(), 0
+        self._reanchors, self._reanchor_logged = 0, float("-inf")
         tick = self.vehicles[0].dt / (self.rtf if self.rtf > 0 else 1.0)
         node.create_timer(max(tick, 1e-3), self.on_tick)
         node.logger.info(
@@ -141,8 +143,15 @@ class FleetSim:
         pace = self.rtf if self.rtf > 0 else 1.0
         due = int((time.monotonic() - self._anchor_wall) * pace / self.pose_period) - (self.k - self._anchor_k)
         if due > MAX_CATCH_UP_PERIODS:
-            self.node.logger.warning(f"sim clock is {due} pose periods behind wall time: re-anchoring")
-            self._anchor_wall, self._anchor_k = time.monotonic(), self.k
+            self._reanchors += 1
+            now = time.monotonic()
+            if now - self._reanchor_logged >= REANCHOR_LOG_S:
+                self._reanchor_logged = now
+                self.node.logger.warning(
+                    f"sim clock is {due} pose periods behind wall time: re-anchoring (time runs slower than "
+                    f"real_time_factor {self.rtf:g}; {self._reanchors} times so far, logged every {REANCHOR_LOG_S:g} s)"
+                )
+            self._anchor_wall, self._anchor_k = now, self.k
             due = 1
         for _ in range(max(due, 0)):
             self._advance()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 cyclonedds = pytest.importorskip("cyclonedds")
@@ -86,3 +88,22 @@ def test_topics_of_a_view_are_the_vehicles_on_the_wire() -> None:
             assert got and got[0] == "hi"
         finally:
             node.shutdown()
+
+
+def test_the_planner_refuses_a_roster_it_cannot_separate_naming_the_vehicles(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from planner_node.node import main as planner_main
+
+    roster = tmp_path / "crossing.yaml"
+    roster.write_text(
+        "scenario: lab\n"
+        "vehicles:\n"
+        "  - {name: cf1, uri: usb://0, start: [-0.6, -0.6, 1.0], target: {lower: [0.3, 0.3, 0.8], upper: [0.85, 0.85, 1.4]}}\n"
+        "  - {name: cf2, uri: usb://1, start: [-0.6, -0.3, 1.0]}\n"
+    )
+    with in_process_domain():
+        code = planner_main(["planner", "--ros-args", "-p", f"roster:={roster}"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "fleet: cf1:" in err and "cf2's start" in err and "summed margins" in err
