@@ -135,6 +135,7 @@ def test_report_judges_each_vehicle_with_figures_named_by_vehicle(
     assert "mission lab/cf1: OK" in text and "mission lab/cf2: OK" in text
     assert "clearance = 0.212 + 0.212 + 0.05" in text
     names = sorted(p.name for p in out.iterdir())
+    assert "fleet.png" in names
     for v in ("cf1", "cf2"):
         assert {f"{v}_flight_3d.png", f"{v}_errors.png", f"{v}_pwm.png"} <= set(names)
     # one vehicle alone, as before

@@ -22,7 +22,8 @@ distances are then up to 2.5 mm short). The namespace is found from the bag's
 
 Several vehicles (a fleet's bag, ``quadsafe sil --roster``): without ``--namespace`` each
 vehicle with a ``.../trajectory`` topic is judged on its own, its figures named after it
-(``cf1_flight_3d.png``, ``cf1_errors.png``, ...), its summary printed under its name, then
+(``cf1_flight_3d.png``, ``cf1_errors.png``, ...), its summary printed under its name, all of
+them in ``fleet.png`` (every tube, its margin and path, top and side views), then
 the closest approach of every two vehicles (ground truth, :mod:`quadsafe_ros.validation.fleet_verdict`)
 against the roster's clearance; ``--roster`` gives each vehicle's exact scenario and the
 clearance. Exit 0 only when every vehicle's mission holds.
@@ -299,6 +300,11 @@ def judge_fleet(
                 prefix=f"{name}_",
             )
     names = list(flights)
+    if out is not None and len(names) > 1:
+        from quadsafe_ros.plots.fleet_report import FleetMemberView, save_fleet_figure
+
+        views = [FleetMemberView(n, f.log, f.mission, f.tube_lower, f.tube_upper) for n, f in flights.items()]
+        paths.append(save_fleet_figure(out, views, f"fleet: {', '.join(names)} (clearance {clearance:g} m)"))
     if len(names) > 1:
         lines.append("between vehicles (the recorded tubes; the ground truth):")
         for i, a in enumerate(names):

@@ -80,6 +80,9 @@ loopback.py, local graphs (``quadsafe sil``, the graph benchmark):
     loopback_environment             ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, domain, DDS backend
     CYCLONE_LOOPBACK_XML             a Cyclone file pinned to 127.0.0.1 (the tests' CYCLONEDDS_URI)
     write_loopback_config            that file written out
+vehicle_view.py, one node serving several vehicles (a roster's sim and planner):
+    VehicleView, vehicle_views       a Node per vehicle: topics under <vehicle>/, parameters
+                                     <vehicle>.<name> defaulting to the node's <name>
 discovery.py, the graph on plain DDS (what ``ros2 node list`` reads):
     DISCOVERY_TOPIC, DISCOVERY_TYPE  ``ros_discovery_info``, rmw_dds_common/ParticipantEntitiesInfo
     NodeEntities                     one node: namespace, name, reader and writer GUIDs

@@ -17,6 +17,8 @@ Received trajectories (:mod:`~quadsafe_ros.validation.received_plan`)
 Mission verdict of a flown mission (:mod:`~quadsafe_ros.validation.flight_verdict`)
     summarize, MissionSummary, Mission, FlightLog, format_summary, box_distances
                                               reach-avoid verdict of any recorded flight (SIL or hardware)
+Between the vehicles of a fleet (:mod:`~quadsafe_ros.validation.fleet_verdict`)
+    closest_approach, Approach, format_approach   how close two recorded vehicles came, against the clearance
 """
 
 from quadsafe_ros.validation.bound_check import BoundCheck, BoundsLike, InitialValues, SampleVerdict
@@ -28,6 +30,7 @@ from quadsafe_ros.validation.certificate import (
     CheckedBounds,
     check_assumptions,
 )
+from quadsafe_ros.validation.fleet_verdict import Approach, closest_approach, format_approach
 from quadsafe_ros.validation.flight_verdict import (
     FlightLog,
     Mission,
@@ -66,6 +69,9 @@ __all__ = [
     "IdealLoopBounds",
     "LOOP_CHECKS",
     "LoopBoundsLike",
+    "Approach",
+    "closest_approach",
+    "format_approach",
     "FlightLog",
     "Mission",
     "MissionSummary",
