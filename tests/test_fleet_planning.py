@@ -171,35 +171,41 @@ def test_reserved_obstacles_cover_earlier_tubes_and_later_starts_and_targets(shi
     assert np.allclose(target[2].lo, np.asarray(b.scenario.target.lower) + 0.2 - 0.25)
 
 
-side = st.sampled_from([-1.0, 1.0])
+sign = st.sampled_from([-1.0, 1.0])
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def _mirror(p: list[float], sx: float, sy: float, swap: bool) -> list[float]:
+    x, y, z = p[0] * sx, p[1] * sy, p[2]
+    return [y, x, z] if swap else [x, y, z]
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    st.tuples(side, side),
-    st.floats(-0.15, 0.15),
-    st.floats(-0.15, 0.15),
-    st.floats(0.7, 1.2),
+    st.tuples(sign, sign, st.booleans()),
+    st.floats(0.0, 0.5),
+    st.floats(0.0, 0.5),
+    st.tuples(st.floats(0.7, 1.2), st.floats(0.7, 1.2)),
     st.floats(0.0, 0.1),
 )
 def test_random_pairs_are_separated_or_refused(
-    corner: tuple[float, float], dx: float, dy: float, z: float, clearance: float
+    symmetry: tuple[float, float, bool], a: float, b: float, z: tuple[float, float], clearance: float
 ) -> None:
-    """Two vehicles on random starts and targets in the lab: separated and verified, or refused by name."""
-    sx, sy = corner
-    starts = [[0.6 * sx + dx, 0.6 * sy + dy, z], [-0.6 * sx - dy, 0.6 * sy + dx, z]]
-    targets = [
-        ([0.6 * -sx - 0.27, 0.6 * sy - 0.27, 0.8], [0.6 * -sx + 0.27, 0.6 * sy + 0.27, 1.4]),
-        ([0.6 * sx - 0.27, 0.6 * -sy - 0.27, 0.8], [0.6 * sx + 0.27, 0.6 * -sy + 0.27, 1.4]),
-    ]
-    try:
-        roster = _roster(starts, targets, clearance)
-    except Exception:  # a start drawn inside the pillar: not a fleet question
-        return
+    """Two vehicles in lanes either side of the pillar, the lanes drawn closer by a and b (up to
+    crossing each other's starts), in any mirror image of the room: the fleet is separated and
+    every plan verified, or it is refused naming the vehicle."""
+    sx, sy, swap = symmetry
+    starts = [_mirror([-0.6, -0.6 + a, z[0]], sx, sy, swap), _mirror([0.6, 0.6 - b, z[1]], sx, sy, swap)]
+    centres = [_mirror([0.55, -0.55 + a, 1.1], sx, sy, swap), _mirror([-0.55, 0.55 - b, 1.1], sx, sy, swap)]
+    h = np.array([0.27, 0.27, 0.3])
+    targets = [(list(np.asarray(c) - h), list(np.asarray(c) + h)) for c in centres]
+    roster = _roster(starts, targets, clearance)
     try:
         fleet = plan_fleet(roster)
     except FleetPlanningError as exc:
+        # lanes whose centres stay >= 0.9 m apart (twice the summed margins) must be planned
+        assert a + b > 0.3, f"lanes {1.2 - a - b:.2f} m apart refused: {exc}"
         assert exc.vehicle in ("cf1", "cf2") and str(exc).startswith(f"fleet: {exc.vehicle}: ")
+        assert set(exc.others) <= {"cf1", "cf2"} - {exc.vehicle}
         return
     assert fleet.report.ok
     need = fleet.members[0].plan.margin + fleet.members[1].plan.margin + clearance

@@ -160,6 +160,9 @@ def run_fleet(args: argparse.Namespace) -> int:
         f"loop {args.mode}, pose {args.pose_rate:g} Hz, latency {args.latency * 1e3:g} ms"
     )
     _say(f"bag {bag}, node logs {log_dir}/<node>.log")
+    if args.manual_go:
+        uri = f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']} " if env.get("CYCLONEDDS_URI") else ""
+        _say(f"--manual-go: the controllers wait for it: {uri}ROS_DOMAIN_ID={domain} quadsafe go --all")
     with _Stop() as stop:
         return _fly(args, roster, bag, env, procs, stop)
 

@@ -51,6 +51,7 @@ from quadsafe_ros.files.roster import Roster
 from quadsafe_ros.files.scenario import Scenario
 from quadsafe_ros.geometry.boxes import Box
 from quadsafe_ros.planning.fleet_verifier import FleetReport, verify_fleet
+from quadsafe_ros.planning.verifier import POSITION_TOL
 
 if TYPE_CHECKING:
     from quadsafe_ros.bounds.uniform_bounds import UniformBounds
@@ -226,8 +227,7 @@ def plan_fleet(
         done.append((v.name, plan))
         members.append(FleetMember(name=v.name, scenario=sc, plan=plan))
     fleet_report = verify_fleet([(m.name, m.plan) for m in members], c)
-    if not fleet_report.ok:
-        raise FleetPlanningError(
-            fleet_report.failed[0].name, [], f"the fleet fails the independent separation check: {fleet_report}"
-        )
+    if not fleet_report.ok:  # the planner's obstacles did not keep them apart: never hand out such a fleet
+        a, b = next(pair for pair, gap in fleet_report.gaps.items() if gap < fleet_report.needed[pair] - POSITION_TOL)
+        raise FleetPlanningError(b, [a], f"the fleet fails the independent separation check: {fleet_report}")
     return FleetPlan(roster=roster, members=tuple(members), report=fleet_report, planning_s=time.perf_counter() - t0)
