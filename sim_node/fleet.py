@@ -4,7 +4,8 @@
 :mod:`quadsafe_ros.files.roster`) runs one :class:`~sim_node.node.SimNode` per vehicle, each
 seeing a node of its own in ``/<vehicle>`` (:class:`~quadsafe_ros.transport.vehicle_view.VehicleView`:
 topics ``/cf2/pose``, ``/cf2/odom``, ...; parameters ``cf2.seed`` defaulting to the node's
-``seed``; scenario ``ROSTER#cf2``), while this node owns the one sim clock:
+``seed`` plus the vehicle's index, so that no two draw the same noise; scenario ``ROSTER#cf2``),
+while this node owns the one sim clock:
 
 - ``/clock`` is published here, once per pose period, before the vehicles' poses of that
   instant (two sims each publishing /clock would make time jump for every node);
@@ -63,11 +64,19 @@ class FleetSim:
         names = self.roster.names
         fixed = {n: {"scenario": roster_reference(str(path), n)} for n in names}
         views = vehicle_views(
-            node, names, shared=FLEET_PARAMETERS, shared_defaults={"publish_clock": True}, fixed=fixed
+            node,
+            names,
+            shared=FLEET_PARAMETERS,
+            shared_defaults={"publish_clock": True},
+            fixed=fixed,
+            derived={"seed": lambda seed, i: int(seed) + i},  # each vehicle its own noise draws
         )
         self.k = 0  # pose periods since the clock started
-        self.pose_period = 0.0  # known once the first vehicle is built (FleetSim.time is not called before)
+        self.pose_period = 0.0  # known once the first vehicle is built (time() is 0 before: k = 0)
         self._clock_started = False
+        # before the vehicles: one placed at construction (start_at_trajectory false) starts the clock
+        self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS)
+        self._anchor_wall, self._anchor_k = time.monotonic(), 0
         self.vehicles: list[_Vehicle] = []
         for view in views:
             v = make_vehicle(view, self)
@@ -88,8 +97,6 @@ class FleetSim:
             raise QuadsafeError(
                 "publish_clock: a roster's vehicles fly on the one sim clock this node publishes: set it true"
             )
-        self.pub_clock = node.create_publisher(messages.CLOCK, "/clock", CLOCK_QOS)
-        self._anchor_wall, self._anchor_k = time.monotonic(), 0
         self._reanchors, self._reanchor_logged = 0, float("-inf")
         tick = self.vehicles[0].dt / (self.rtf if self.rtf > 0 else 1.0)
         node.create_timer(max(tick, 1e-3), self.on_tick)

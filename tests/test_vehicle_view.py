@@ -107,3 +107,13 @@ def test_the_planner_refuses_a_roster_it_cannot_separate_naming_the_vehicles(
     err = capsys.readouterr().err
     assert code == 2, err
     assert "fleet: cf1:" in err and "cf2's start" in err and "summed margins" in err
+
+
+def test_a_derived_default_follows_the_nodes_value_and_the_vehicle_index() -> None:
+    with in_process_domain():
+        node = _node("seed:=5", "cf3.seed:=40")
+        try:
+            views = vehicle_views(node, ["cf1", "cf2", "cf3"], derived={"seed": lambda s, i: s + i})
+            assert [ParameterReader(v)("seed", 0, "noise seed") for v in views] == [5, 6, 40]
+        finally:
+            node.shutdown()

@@ -132,8 +132,6 @@ def run_fleet(args: argparse.Namespace) -> int:
         "dropout_probability": float(args.dropout),
         "seed": int(args.seed),
     }
-    # each vehicle its own noise stream (the node-level seed would give both the same draws)
-    sim_params.update({f"{v.name}.seed": int(args.seed) + i for i, v in enumerate(roster.vehicles) if i > 0})
     procs["sim"] = NodeProcess("sim", node_command("sim", "/", sim_params, extra.get("sim", ())), log_dir / "sim.log")
     for v in roster.vehicles:
         ref = v.scenario.source

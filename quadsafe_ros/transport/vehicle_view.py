@@ -13,7 +13,8 @@ A :class:`VehicleView` wraps the node that really exists (one process, one parti
   was declared with (the first vehicle's) counts as not given: each vehicle keeps its own
   default (a default read from its scenario, e.g. its mass). Names in ``shared`` are the
   node's only (one value for the fleet: the clock's), ``shared_defaults`` their defaults;
-  ``fixed`` defaults (per vehicle) win over the node's value (each vehicle's scenario);
+  ``fixed`` defaults (per vehicle) win over the node's value (each vehicle's scenario), and a
+  ``derived`` default is computed from the node's value and the vehicle's index (its seed);
 - ``namespace`` ``/<vehicle>`` (the vehicle's frame name follows from it), a logger that
   prefixes ``[<vehicle>]``; time, timers, messages and spinning are the node's.
 """
@@ -75,7 +76,13 @@ class VehicleView:
     """A fleet member's node (module docstring); satisfies the :class:`~quadsafe_ros.transport.interface.Node` protocol."""
 
     def __init__(
-        self, node: Node, vehicle: str, params: _NodeParameters, fixed: Mapping[str, Any] | None = None
+        self,
+        node: Node,
+        vehicle: str,
+        params: _NodeParameters,
+        fixed: Mapping[str, Any] | None = None,
+        index: int = 0,
+        derived: Mapping[str, Callable[[Any, int], Any]] | None = None,
     ) -> None:
         base = normalize_namespace(node.namespace)
         self.vehicle = vehicle
@@ -86,6 +93,8 @@ class VehicleView:
         self._node = node
         self._params = params
         self._fixed = dict(fixed or {})
+        self._index = index
+        self._derived = dict(derived or {})
         self._logger = _PrefixLogger(node.logger, f"[{vehicle}] ")
 
     @property
@@ -125,7 +134,12 @@ class VehicleView:
         fleet_value, given = self._params.value(name, default, description, ignore_override, constraints)
         if name in self._params.shared:
             return fleet_value
-        own_default = self._fixed.get(name, fleet_value if given else default)
+        if name in self._fixed:
+            own_default = self._fixed[name]
+        elif name in self._derived:
+            own_default = self._derived[name](fleet_value, self._index)
+        else:
+            own_default = fleet_value if given else default
         return self._node.declare_parameter(
             self.parameter_name(name),
             own_default,
@@ -196,8 +210,10 @@ def vehicle_views(
     shared: Collection[str] = (),
     shared_defaults: Mapping[str, Any] | None = None,
     fixed: Mapping[str, Mapping[str, Any]] | None = None,
+    derived: Mapping[str, Callable[[Any, int], Any]] | None = None,
 ) -> list[VehicleView]:
-    """One :class:`VehicleView` per vehicle of ``node`` (module docstring); ``fixed[vehicle]`` its own defaults."""
+    """One :class:`VehicleView` per vehicle of ``node`` (module docstring); ``fixed[vehicle]`` its own
+    defaults, ``derived[name](node value, vehicle index)`` the default of ``name`` for each vehicle."""
     params = _NodeParameters(node, shared, shared_defaults or {})
     fixed = fixed or {}
-    return [VehicleView(node, v, params, fixed.get(v)) for v in vehicles]
+    return [VehicleView(node, v, params, fixed.get(v), i, derived) for i, v in enumerate(vehicles)]
