@@ -18,10 +18,12 @@ The core, in the thesis's order
     sim/            integrators on SO(3), the batched closed loop, the rigid-body sim
                     with ground contact, the mocap measurement model and the gyro (2.5-2.8)
     planning/       chapter 3: safe tube (Algorithm 1), Bezier LP (Algorithm 2), the
-                    time search, the pipeline and the independent verifier
+                    time search, the pipeline and the independent verifier; a fleet's
+                    tubes kept apart by the summed margins, and its independent check
     validation/     the Monte Carlo certificate (5.1.4-5.1.5) and the mission verdict of
-                    a recorded flight
-    files/          scenario, GAINS.json, PLAN.json and the one atomic JSON writer
+                    a recorded flight (and the closest approach of two vehicles)
+    files/          scenario, roster (several vehicles), GAINS.json, PLAN.json and the one
+                    atomic JSON writer
     crazyflie/      the firmware's side: ctrlLee gain mapping, full-state setpoint packing,
                     the onboard loop (firmware Lee on a gyro and extpose) for the SIL
 Shared by every layer
