@@ -210,3 +210,12 @@ def test_radio_uris_are_checked_field_by_field(channel: int, rate: str, address:
 def test_roster_errors_are_quadsafe_errors() -> None:
     with pytest.raises(QuadsafeError):
         roster_from_mapping({"vehicles": "cf1"}, "inline")
+
+
+def test_a_shipped_rosters_vehicle_is_named_portably() -> None:
+    """Plans name a shipped roster's vehicle ``lab_pair#cf1`` (not this install's path), and that name loads."""
+    from quadsafe_ros.files.scenario import load_scenario, portable_source
+
+    sc = load_scenario("lab_pair#cf1")
+    assert portable_source(sc.source) == "lab_pair#cf1"
+    assert load_scenario("lab_pair#cf1").start == sc.start

@@ -132,11 +132,16 @@ def roster_reference(roster_file: str, name: str) -> str:
 
 
 def split_reference(reference: str) -> tuple[str, str] | None:
-    """(roster file, vehicle name) of ``ROSTER#NAME`` when ROSTER is an existing file, else None."""
+    """(roster file, vehicle name) of ``ROSTER#NAME`` when ROSTER is an existing file or a shipped
+    roster's name (``lab_pair#cf1``, as plans record it: :func:`~quadsafe_ros.files.scenario.portable_source`), else None."""
     text = str(reference)
     file, sep, name = text.rpartition(REFERENCE_SEPARATOR)
-    if not sep or not file or not Path(file).is_file():
+    if not sep or not file:
         return None
+    if not Path(file).is_file():
+        if Path(file).parent != Path(".") or file not in shipped_rosters():
+            return None
+        file = str(resolve_roster(file))
     return file, name
 
 

@@ -201,13 +201,15 @@ def shipped_scenarios() -> list[str]:
 
 def portable_source(source: str) -> str:
     """How a plan names its scenario file so that it resolves on another machine: a shipped
-    scenario by its name (``lab``; the installed file's absolute path differs between machines
-    and installs), any other file as given."""
-    p = Path(source)
+    scenario (or a vehicle of a shipped roster, ``lab_pair#cf1``) by its name (the installed
+    file's absolute path differs between machines and installs), any other file as given."""
+    file, sep, vehicle = source.rpartition("#") if "#" in source else (source, "", "")
+    p = Path(file)
     if p.name.endswith(".yaml") and p.is_absolute():
-        resource = importlib.resources.files("quadsafe_ros") / "scenarios" / p.name
-        if resource.is_file() and Path(str(resource)).resolve() == p.resolve():
-            return p.name[: -len(".yaml")]
+        for folder in (("scenarios",), ("scenarios", "rosters")):
+            resource = importlib.resources.files("quadsafe_ros").joinpath(*folder, p.name)
+            if resource.is_file() and Path(str(resource)).resolve() == p.resolve():
+                return p.name[: -len(".yaml")] + sep + vehicle
     return source
 
 
