@@ -32,7 +32,9 @@ reliable writer also serves best-effort readers):
   ``failsafe_descent_s``, longer if needed to stay under 0.5 m/s) then the idle setpoint on
   the floor (motors idle). Crazyswarm2's crazyflie_server subscribes the same topic and type;
   cmd_thrust_torque and cmd_pwm are still published (the ground's law (2.23), what the
-  offboard modes fly);
+  offboard modes fly). Client mode (``server: crazyswarm2``, controller_node/server_client.py):
+  the stream goes to a running crazyflie_server, configured first (Lee, the certified gains,
+  arm); the failsafes call its notify_setpoints_stop + land, an emergency its emergency;
 - ``controller_status`` (quadsafe_msgs/TrackingStatus): the supervisor's mode and reason,
   the controller's errors, V1, V2, L_p, L_v and ``trajectory_time`` (-1 unless tracking).
 
@@ -79,6 +81,7 @@ import numpy as np
 
 from controller_node.intake import ControllerIntake
 from controller_node.operator import ControllerOperator
+from controller_node.server_client import ControllerServerClient
 from quadsafe_ros.bounds.initial_set import ArmingGate
 from quadsafe_ros.bounds.lyapunov import V1, V2
 from quadsafe_ros.control.flight_status import input_notes, status_detail, trajectory_complete
@@ -139,7 +142,10 @@ class ControllerNode:
         self.frame_id: str = param("frame_id", "world", "world frame (ENU) of poses and trajectory")
         self.child_frame_id: str = param("child_frame_id", "", "body frame of the commands ('' = namespace name)")
         self.pose_source: str = param(
-            "pose_source", "pose", "'pose' (PoseStamped + own estimate) or 'odom'", choices=("pose", "odom")
+            "pose_source",
+            "pose",
+            "'pose' (PoseStamped + own estimate), 'odom' or 'named_pose_array' (/poses, motion_capture_tracking)",
+            choices=("pose", "odom", "named_pose_array"),
         )
         self.attitude: str = param(
             "attitude", "minimal", "desired attitude R_d: 'minimal' (2.28) or 'yaw' (2.45)", choices=ATTITUDE_MODES
@@ -270,9 +276,11 @@ class ControllerNode:
         if self.onboard:
             messages.ensure_message_type(node, messages.FULL_STATE)
             self.pub_fs = node.create_publisher(messages.FULL_STATE, "cmd_full_state", qos.DEFAULT)
+        # Crazyswarm2 client mode, and poses from /poses with pose_source named_pose_array
+        self.server = ControllerServerClient.declare(self, param, self.onboard)
         if self.pose_source == "pose":
             node.create_subscription(messages.POSE, "pose", self.on_pose, qos.SENSOR_DATA)
-        else:
+        elif self.pose_source == "odom":
             node.create_subscription(messages.ODOM, "odom", self.on_odom, qos.SENSOR_DATA)
         node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
         node.create_subscription(
@@ -339,6 +347,10 @@ class ControllerNode:
         except ParameterError as exc:
             self.intake.malformed(now, str(exc))
             return
+        self.on_measurement(now, meas)
+
+    def on_measurement(self, now: float, meas: messages.PoseMeasurement) -> None:
+        """A decoded pose (PoseStamped, or a /poses body): admitted by the intake, then estimated and flown."""
         verdict = self.intake.admit(now, meas.t, meas.p, meas.R)
         if verdict is None:
             return
@@ -420,6 +432,11 @@ class ControllerNode:
                     self._log_arming(out)
         except QuadsafeError as exc:  # ControllerSingularity, or a refused non-finite computation
             sup.trigger_failsafe(t, f"controller singularity: {exc}")
+            self._report_mode()
+            self._publish_failsafe(t)
+            return
+        if self.server is not None and (why := self.server.on_flight(sup.mode, traj.bounds)):
+            sup.trigger_failsafe(t, why)
             self._report_mode()
             self._publish_failsafe(t)
             return
@@ -509,6 +526,8 @@ class ControllerNode:
         if self.supervisor.mode == FlightMode.FAILSAFE:
             self._publish_failsafe(t)
         else:
+            if self.server is not None and self.supervisor.mode == FlightMode.EMERGENCY:
+                self.server.on_emergency()
             self._publish_off(t)
             self._publish_status(t, None)
 
@@ -522,12 +541,16 @@ class ControllerNode:
 
     def _publish_setpoint(self, t: float, sp: FullStateSetpoint) -> None:
         assert self.pub_fs is not None
+        if self.server is not None and not self.server.allows_setpoint():
+            return  # client mode: not configured and armed yet, or the server's landing took over
         self.pub_fs.publish(messages.full_state_msg(self.node, t, sp, self.frame_id))
         self.counts["setpoints"] += 1
 
     def _publish_failsafe(self, t: float) -> None:
         hover = self.vehicle.mass * self.vehicle.gravity
         self._publish_command(t, self.supervisor.failsafe_thrust(t, hover), np.zeros(3))
+        if self.server is not None:
+            self.server.on_failsafe()
         if self.onboard:
             self._publish_setpoint(t, self._failsafe_setpoint(t))
         self._publish_status(t, None)

@@ -17,7 +17,11 @@ when ``loop.mode`` is onboard, the hardware default, else ``thrust_torque``):
   motor_mixing.pwm_to_wrench): the offboard modes;
 
 and ``trajectory`` (latched) to place the vehicle at its start (and, onboard, for the
-firmware's gains). Publishes, at ``pose_rate``:
+firmware's gains). With ``server: crazyswarm2`` it also plays Crazyswarm2's crazyflie_server
+(quadsafe_ros/transport/server_standin.py, crazyflie/standin_server.py): the firmware's gains
+and controller then come from the parameters a client sets on /crazyflie_server (a setpoint
+is refused unless Lee is selected and the vehicle armed), ``arm``, ``land``, ``takeoff``,
+``notify_setpoints_stop`` and ``emergency`` are served, and ``status`` and ``/poses`` published. Publishes, at ``pose_rate``:
 
 - ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with noise
   (position, attitude; Gaussian, the loop's error bounds as standard deviations), latency
@@ -82,6 +86,7 @@ import numpy as np
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
 from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware
+from quadsafe_ros.crazyflie.standin_server import StandInServer
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import rotation_from_euler_zyx
@@ -95,6 +100,7 @@ from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher
+from quadsafe_ros.transport.server_standin import StandInWiring, position_and_yaw
 
 __all__ = ["SimNode", "main"]
 
@@ -213,6 +219,16 @@ class SimNode:
             "lockstep_timeout_s", 1.0, "wall time to wait for a command [s]", exclusive_minimum=0.0
         )
         self.ground_z: float = param("ground_z", 0.0, "floor height [m]")
+        server: str = param(
+            "server",
+            "",
+            "'crazyswarm2': also play crazyflie_server (its services, parameters, status, /poses)",
+            choices=("", "crazyswarm2"),
+        )
+        if server and self.command_source != "full_state":
+            server = param._reject(
+                "server", "the stand-in server flies cmd_full_state: needs command_source full_state", ""
+            )
 
         if self.lockstep and not self.publish_clock:
             self.lockstep = param._reject(
@@ -271,6 +287,7 @@ class SimNode:
         self._anchor_step = 0
         self._stale_logged = False
         self._no_gains_logged = False
+        self._refusal_logged = ""
         self.counts = {"poses": 0, "dropped_poses": 0, "commands": 0, "rejected_commands": 0, "lockstep_timeouts": 0}
         self.landed = False
 
@@ -290,6 +307,15 @@ class SimNode:
             node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", self.on_pwm, qos.DEFAULT)
         if self.start_at_trajectory or self.onboard:
             node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
+        self.standin: StandInWiring | None = None  # server: crazyswarm2 (quadsafe_ros/transport/server_standin.py)
+        if server:
+            self.standin = StandInWiring(
+                node,
+                StandInServer(self.child_frame_id, self.vehicle),
+                now=lambda: self.t,
+                where=lambda: position_and_yaw(self.firmware, self.mocap.truth),
+                stamp=lambda t: self._epoch + t,
+            )
         if self.start_at_trajectory:
             node.logger.info("waiting for a trajectory to place the vehicle at its start")
         else:
@@ -329,7 +355,7 @@ class SimNode:
         self._publish_measurements()
 
     def on_trajectory(self, msg: Any) -> None:
-        if self.onboard:
+        if self.onboard and self.standin is None:  # the stand-in server's gains come from its parameters
             self._configure_firmware(msg)
         if self.sim is not None or not self.start_at_trajectory:
             return  # placed already: later trajectories do not teleport the vehicle
@@ -378,6 +404,16 @@ class SimNode:
             self.counts["rejected_commands"] += 1
             self.node.logger.error(f"rejected setpoint: {exc}")
             return
+        if self.standin is not None:
+            self.firmware, why = self.standin.on_setpoint(
+                self.firmware, lambda gains: OnboardFirmware(gains, self.gyro, rate=self.firmware_rate)
+            )
+            if why is not None:
+                self.counts["rejected_commands"] += 1
+                if why != self._refusal_logged:
+                    self._refusal_logged = why
+                    self.node.logger.error(f"stand-in crazyflie_server: setpoint not flown: {why}")
+                return
         if self.firmware is None:
             self.counts["rejected_commands"] += 1
             if not self._no_gains_logged:
@@ -515,6 +551,11 @@ class SimNode:
         applied = self.hold.output(self.t)
         if applied is None:
             return None  # before the first command the initial state is held
+        if self.standin is not None:
+            if self.standin.server.emergency:
+                return 0.0, np.zeros(3)  # the server's emergency stop: motors off, latched
+            if self.step_index % self.fw_steps == 0 and self.standin.tick(self.t, self.firmware):
+                self.hold.receive(self.hold.stamp, 0.0, np.zeros(3), self.t)  # the high-level commander flies
         if self.hold.stale(self.t) and not self._stale_logged:
             self._stale_logged = True
             age = self.hold.age(self.t)
@@ -586,8 +627,10 @@ class SimNode:
             self.firmware.receive_pose(t, sample.t, sample.p, sample.R)  # the extpose, on arrival
         stamp = self._epoch + sample.t
         self.pub_pose.publish(messages.pose_stamped_msg(self.node, stamp, sample.p, sample.R, self.frame_id))
+        if self.standin is not None:
+            self.standin.publish_poses(stamp, sample.p, sample.R, self.frame_id)
         self.counts["poses"] += 1
-        if self.lockstep and self._engaged:
+        if self.lockstep and self._engaged and not (self.standin is not None and self.standin.commands_itself(t)):
             self._awaiting = stamp
             self._awaiting_since = time.monotonic()
             if self.hold.stamp >= self._awaiting - STAMP_TOL:
