@@ -17,6 +17,16 @@ node keeps its params file's value (else its own default: scenario lab, uri
 radio://0/80/2M/E7E7E7E7E7, real_time_factor 1.0): the ``uri`` in a lab's params file
 is not replaced by a default radio address. ``use_sim_time`` follows the backend.
 
+``backend:=crazyswarm2`` (issue 13, next to a running ``ros2 launch crazyflie launch.py``)
+starts only the planner, controller and monitor: the lab's crazyflie_server flies the
+vehicle and motion_capture_tracking tracks it, so no mocap_bridge and no crazyflie_link run.
+The controller streams cmd_full_state to the server (``server:=crazyswarm2``, onboard
+mode), configures it at go (Lee, the certified gains, arm) and calls its
+notify_setpoints_stop/land/emergency in a failsafe; ``lab_layout`` says where its poses
+come from (``motion_capture_tracking``: ``/poses``; ``server_pose``: the server's
+``/<name>/pose``); the monitor reads the server's ``odom``. Nothing of ours publishes on a
+name the server writes (pose, odom, status, /tf of <name>). Go is the operator's.
+
 Operator control (issue 12): the controller arms only on the operator's go
 (``quadsafe go --namespace /cf1`` or ``ros2 service call /cf1/go std_srvs/srv/Trigger``).
 With ``backend:=sim`` the launch sends it (``auto_go`` true) unless ``manual_go:=true``;
@@ -64,6 +74,8 @@ def node_parameters(context: LaunchContext, name: str) -> list:
         extra["use_sim_time"] = backend == "sim"
     if name == "controller":  # the operator's go: automatic in simulation only (module docstring)
         extra["auto_go"] = backend == "sim" and LaunchConfiguration("manual_go").perform(context) != "true"
+    if backend == "crazyswarm2" and name == "controller":  # client mode (module docstring)
+        extra.update(server="crazyswarm2", mode="onboard", pose_source=client_pose_source(context))
     for argument, (kind, nodes) in OVERRIDES.items():
         value = LaunchConfiguration(argument).perform(context)
         if name in nodes and value != "":
@@ -92,6 +104,17 @@ def node_wire(context: LaunchContext, name: str) -> dict:
     return wire
 
 
+LAB_LAYOUTS = ("motion_capture_tracking", "server_pose")  # quadsafe_ros.transport.crazyswarm2.LAB_LAYOUTS
+
+
+def client_pose_source(context: LaunchContext) -> str:
+    """backend:=crazyswarm2: the controller's pose_source for ``lab_layout`` (transport.crazyswarm2.layout_pose_source)."""
+    layout = LaunchConfiguration("lab_layout").perform(context)
+    if layout not in LAB_LAYOUTS:
+        raise ValueError(f"lab_layout: one of {', '.join(LAB_LAYOUTS)}, got {layout!r}")
+    return "named_pose_array" if layout == "motion_capture_tracking" else "pose"
+
+
 def _nodes(context: LaunchContext) -> list[Node]:
     backend = LaunchConfiguration("backend").perform(context)
     namespace = LaunchConfiguration("namespace")
@@ -106,7 +129,9 @@ def _nodes(context: LaunchContext) -> list[Node]:
             **node_wire(context, "planner"),
         ),
     ]
-    if backend == "sim":
+    if backend == "crazyswarm2":
+        pass  # client mode: the lab's crazyflie_server and motion_capture_tracking run; no sim, bridge or link
+    elif backend == "sim":
         nodes.append(
             Node(
                 package=PACKAGE,
@@ -194,8 +219,16 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument(
             "backend",
             default_value="sim",
-            choices=["sim", "mocap"],
-            description="sim: software-in-the-loop vehicle; mocap: motion-capture bridge",
+            choices=["sim", "mocap", "crazyswarm2"],
+            description="sim: software-in-the-loop vehicle; mocap: motion-capture bridge; crazyswarm2: client "
+            "of a running crazyflie_server (ros2 launch crazyflie launch.py)",
+        ),
+        DeclareLaunchArgument(
+            "lab_layout",
+            default_value="motion_capture_tracking",
+            choices=list(LAB_LAYOUTS),
+            description="backend:=crazyswarm2: poses from motion_capture_tracking's /poses, or the server's "
+            "/<name>/pose (server_pose)",
         ),
         DeclareLaunchArgument("namespace", default_value="cf1", description="the vehicle's namespace"),
         DeclareLaunchArgument(

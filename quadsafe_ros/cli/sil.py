@@ -130,6 +130,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "thrust/torque from the ground (default: the scenario's loop.mode)",
     )
     parser.add_argument(
+        "--link",
+        choices=("direct", "crazyswarm2"),
+        default="direct",
+        help="direct: the sim takes the controller's commands; crazyswarm2: the sim also plays crazyflie_server "
+        "and the controller runs in client mode (parameters, arm, /poses, notify_setpoints_stop + land; onboard)",
+    )
+    parser.add_argument(
         "--noise",
         default=None,
         metavar="POS[,ATT]",
@@ -352,6 +359,8 @@ def run(args: argparse.Namespace) -> int:
         args.pose_rate = loop.pose_rate
     if args.mode is None:
         args.mode = loop.mode
+    if args.link == "crazyswarm2" and args.mode != "onboard":
+        raise ParameterError("--link", "crazyswarm2 streams full-state setpoints: it needs --mode onboard")
     for name in ("real_time_factor", "latency", "dropout", "hold"):
         _check_positive(f"--{name.replace('_', '-')}", getattr(args, name), zero=True)
     for name in ("timeout", "pose_rate"):
@@ -424,6 +433,9 @@ def run(args: argparse.Namespace) -> int:
         },
         "monitor": {**sim_time, "scenario": scenario_arg, "controller_timeout_s": LIVENESS_TIMEOUT_S},
     }
+    if args.link == "crazyswarm2":  # the stand-in server and the client mode (issue 13)
+        params["sim"]["server"] = "crazyswarm2"
+        params["controller"].update(server="crazyswarm2", pose_source="named_pose_array")
     procs = {
         name: NodeProcess(name, node_command(name, ns, params[name], extra.get(name, ())), log_dir / f"{name}.log")
         for name in (*ROLES, "planner")
@@ -471,6 +483,8 @@ def _fly(
         topics = ["pose", "odom", "cmd_thrust_torque", "cmd_pwm", "controller_status", "tracking_status"]
         if args.mode == "onboard":
             topics.append("cmd_full_state")
+        if args.link == "crazyswarm2":
+            topics.append("status")
         needed = {f"{ns}/{t}" for t in topics}
         needed.add("/clock")
         deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
