@@ -44,3 +44,10 @@
     estimator_position_noise: 1.0e-3
     estimator_accel_noise: 0.5
     estimator_rate_time_constant: 0.02
+    # Crazyswarm2 client mode (issue 13; backend:=crazyswarm2 sets server and pose_source).
+    server: ""                     # "crazyswarm2": configure and fly through a running crazyflie_server
+    server_node: crazyflie_server  # the server node holding <name>.params.<group>.<param>
+    server_timeout_s: 2.0          # [s] a server call unanswered this long fails (no setpoint streamed)
+    server_arm: true               # call arm after the parameters (Crazyflie 2.1 Brushless)
+    vehicle_name: ""               # the name at the server and in /poses ('' = the namespace's last token)
+    poses_topic: /poses            # pose_source named_pose_array: motion_capture_tracking's NamedPoseArray

@@ -38,3 +38,5 @@
     real_time_factor: 1.0          # 0 = as fast as the graph can go (lockstep only)
     lockstep_timeout_s: 1.0        # wall time to wait for the command answering a pose
     ground_z: 0.0
+    # Crazyswarm2 stand-in (issue 13): also play crazyflie_server (services, parameters, status, /poses).
+    server: ""                     # "crazyswarm2": the firmware's gains and controller come from the client

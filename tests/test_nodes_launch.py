@@ -72,10 +72,11 @@ def launch_nodes(path: Path) -> list[dict[str, Any]]:
 
 def declared(path: Path) -> dict[str, Any]:
     """{parameter: default (or ... when not a literal)} of every param("name", default, ...) call
-    in the node's module and the wiring modules it always builds (controller_node/intake.py and
+    in the node's module and the wiring modules it always builds (controller_node/intake.py,
+    server_client.py and
     operator.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet)."""
     out: dict[str, Any] = {}
-    wiring = {"controller_node": ("intake.py", "operator.py")}.get(path.parent.name, ())
+    wiring = {"controller_node": ("intake.py", "operator.py", "server_client.py")}.get(path.parent.name, ())
     for module in (path, *(path.parent / w for w in wiring)):
         for call in ast.walk(ast.parse(module.read_text())):
             if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "param" and call.args:
