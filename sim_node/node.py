@@ -17,11 +17,8 @@ when ``loop.mode`` is onboard, the hardware default, else ``thrust_torque``):
   motor_mixing.pwm_to_wrench): the offboard modes;
 
 and ``trajectory`` (latched) to place the vehicle at its start (and, onboard, for the
-firmware's gains). With ``server: crazyswarm2`` it also plays Crazyswarm2's crazyflie_server
-(quadsafe_ros/transport/server_standin.py, crazyflie/standin_server.py): the firmware's gains
-and controller then come from the parameters a client sets on /crazyflie_server (a setpoint
-is refused unless Lee is selected and the vehicle armed), ``arm``, ``land``, ``takeoff``,
-``notify_setpoints_stop`` and ``emergency`` are served, and ``status`` and ``/poses`` published. Publishes, at ``pose_rate``:
+firmware's gains). ``server: crazyswarm2``: it also plays Crazyswarm2's crazyflie_server (gains,
+controller, arming, land... from a client: quadsafe_ros/transport/server_standin.py). Publishes, at ``pose_rate``:
 
 - ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with noise
   (position, attitude; Gaussian, the loop's error bounds as standard deviations), latency
@@ -287,7 +284,6 @@ class SimNode:
         self._anchor_step = 0
         self._stale_logged = False
         self._no_gains_logged = False
-        self._refusal_logged = ""
         self.counts = {"poses": 0, "dropped_poses": 0, "commands": 0, "rejected_commands": 0, "lockstep_timeouts": 0}
         self.landed = False
 
@@ -408,11 +404,8 @@ class SimNode:
             self.firmware, why = self.standin.on_setpoint(
                 self.firmware, lambda gains: OnboardFirmware(gains, self.gyro, rate=self.firmware_rate)
             )
-            if why is not None:
+            if why is not None:  # logged by the stand-in (once per reason)
                 self.counts["rejected_commands"] += 1
-                if why != self._refusal_logged:
-                    self._refusal_logged = why
-                    self.node.logger.error(f"stand-in crazyflie_server: setpoint not flown: {why}")
                 return
         if self.firmware is None:
             self.counts["rejected_commands"] += 1
@@ -466,6 +459,8 @@ class SimNode:
     def on_tick(self) -> None:
         if self.sim is None:
             return
+        if self.standin is not None and self.standin.commands_itself(self.t):
+            self._awaiting = None  # the stand-in server's high-level commander flies: no client command due
         if self._awaiting is not None:
             if time.monotonic() - self._awaiting_since < self.lockstep_timeout:
                 return

@@ -247,6 +247,11 @@ class StandInServer:
         self._notified_at = None
         self.flying = True
 
+    @property
+    def notified(self) -> bool:
+        """notify_setpoints_stop was called and no low-level setpoint came since."""
+        return self._notified_at is not None
+
     def high_level_active(self, t: float) -> bool:
         """Whether the high-level commander flies now (after notify_setpoints_stop and its validity, a plan)."""
         if self._high_level is None or self.emergency:

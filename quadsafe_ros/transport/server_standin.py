@@ -93,6 +93,7 @@ class StandInWiring:
     ) -> None:
         self.node, self.server = node, server
         self.now, self.where, self.stamp = now, where, stamp
+        self._refusal_logged = ""
         name = server.name
         ensure_message_type(node, STATUS)
         ensure_message_type(node, NAMED_POSE_ARRAY)
@@ -131,7 +132,11 @@ class StandInWiring:
         """A cmd_full_state arrived: (the firmware to fly it, with the gains in force; None) or (firmware, why not)."""
         why = self.server.low_level_refusal()
         if why is not None:
+            if why != self._refusal_logged:  # once per reason: setpoints come at 100 Hz
+                self._refusal_logged = why
+                self.node.logger.error(f"stand-in crazyflie_server: setpoint not flown: {why}")
             return firmware, why
+        self._refusal_logged = ""
         gains, note = self.server.lee_gains()
         assert gains is not None
         if firmware is None:
@@ -159,8 +164,8 @@ class StandInWiring:
         return True
 
     def commands_itself(self, t: float) -> bool:
-        """Whether the vehicle needs no client command now (high-level commander or emergency stop)."""
-        return self.server.emergency or self.server.high_level_active(t)
+        """Whether no client command is due now (the stream was stopped, the high-level commander flies, emergency)."""
+        return self.server.emergency or self.server.notified or self.server.high_level_active(t)
 
     def _offer(self, kind: str, name: str, handle: Callable[[Any, Any], None]) -> bool:
         _, response_cls = self.node.service_types(kind)  # type: ignore[attr-defined]
