@@ -71,3 +71,127 @@ def test_the_controller_takes_its_body_from_poses_and_refuses_it_position_only(d
     finally:
         mocap.node.shutdown()
         c.node.shutdown()
+
+
+# ---------------------------------------------------------------------- the stand-in and the link
+
+LOCKSTEP = ("-p", "publish_clock:=true", "-p", "lockstep:=true", "-p", "real_time_factor:=0.0")
+CLIENT = ("-p", "server:=crazyswarm2", "-p", "pose_source:=named_pose_array", "-p", "use_sim_time:=true")
+
+
+def standin(*ros_args: str) -> Any:
+    from sim_node.node import SimNode
+
+    return SimNode(make_node("sim", "-p", "server:=crazyswarm2", *LOCKSTEP, *ros_args))
+
+
+def client(*ros_args: str) -> tuple[ControllerNode, Any]:
+    from node_harness import tap
+
+    c = ControllerNode(make_node("controller", *BENCH, *CLIENT, "-p", "failsafe_descent_s:=0.5", *ros_args))
+    c.pub_fs = tap(c, "pub_fs")["pub_fs"]
+    return c, c.pub_fs
+
+
+def give_trajectory(*nodes: Any) -> None:
+    from node_harness import trajectory_msg
+
+    for n in nodes:
+        n.on_trajectory(trajectory_msg(n.node))
+
+
+def test_at_go_the_client_selects_lee_sets_the_gains_arms_then_streams(domain: dict[str, str]) -> None:
+    from node_harness import all_finite, lab_bounds
+
+    from quadsafe_ros.control.supervisor import FlightMode
+    from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
+
+    sim = standin()
+    c, fs = client()
+    try:
+        give_trajectory(sim, c)
+        nodes = [sim.node, c.node]
+        assert spin(nodes, lambda: c.supervisor.mode == FlightMode.TRACKING, 30.0), c.supervisor.reason
+        server = sim.standin.server
+        events = server.events
+        arm = events.index("arm(True)")
+        params = [e for e in events[:arm] if e.startswith("param ")]
+        assert params[-1] == "param stabilizer.controller = 5" and len(params) == 24
+        # Nothing was streamed before the server answered the arm request (the link's order).
+        assert sim.firmware is not None and c.server is not None and c.server.link.ready
+        b = lab_bounds()
+        assert sim.firmware.gains == lee_firmware_gains(b.gains, LAB.vehicle, L_p=b.L_p, L_v=b.L_v)
+        assert sim.counts["rejected_commands"] == 0 and len(fs.sent) > 0 and all_finite(fs.sent)
+        assert c.server.link.calls[:2] == ["set_parameters(24)", "arm"]
+        # A failsafe: notify_setpoints_stop, then land; the stream ends once the stop is acknowledged.
+        c.supervisor.trigger_failsafe(c.node.now(), "test: failsafe")
+        assert spin(nodes, lambda: any(e.startswith("land(") for e in server.events), 10.0)
+        tail = server.events[server.events.index("arm(True)") + 1 :]
+        assert tail[0] == "notify_setpoints_stop(100)" and tail[1].startswith("land(0.04, ")
+        n = len(fs.sent)
+        assert spin(nodes, lambda: sim.landed, 30.0)
+        assert len(fs.sent) == n  # no setpoint after the stop took the high-level commander's landing
+        assert sim.mocap.truth.p[0, 2] == pytest.approx(0.0)
+        assert all_finite(fs.sent)
+    finally:
+        c.node.shutdown()
+        sim.node.shutdown()
+
+
+def test_a_refused_parameter_fails_safe_naming_it_and_nothing_is_streamed(domain: dict[str, str]) -> None:
+    from quadsafe_ros.control.supervisor import FlightMode
+
+    sim = standin()
+    c, fs = client("-p", "vehicle_name:=cf_other", "-p", "pose_source:=pose")  # not a vehicle of this server
+    try:
+        give_trajectory(sim, c)
+        nodes = [sim.node, c.node]
+        assert spin(nodes, lambda: c.supervisor.mode == FlightMode.FAILSAFE, 30.0)
+        reason = c.supervisor.reason
+        assert "crazyflie_server" in reason and "cf_other.params.ctrlLee" in reason and "not declared" in reason
+        assert fs.sent == [] and "arm(True)" not in sim.standin.server.events
+    finally:
+        c.node.shutdown()
+        sim.node.shutdown()
+
+
+def test_no_server_or_a_mute_one_times_out_with_a_clear_reason(domain: dict[str, str]) -> None:
+    """No crazyflie_server at all: the parameter call fails within server_timeout_s; nothing streams."""
+    from quadsafe_ros.control.supervisor import FlightMode
+
+    feeder = PosesPublisher()
+    c, fs = client("-p", "server_timeout_s:=0.3", "-p", "use_sim_time:=false")
+    try:
+        give_trajectory(c)
+        nodes = [c.node, feeder.node]
+        spin(nodes, lambda: feeder.pub.get_subscription_count() > 0, 10.0)
+
+        def fed() -> bool:
+            feeder.frame(c.node.now(), [(NAME, START, None)])
+            return c.supervisor.mode == FlightMode.FAILSAFE
+
+        assert spin(nodes, fed, 20.0), c.supervisor.reason
+        assert "crazyflie_server" in c.supervisor.reason and "set" in c.supervisor.reason
+        assert fs.sent == []
+    finally:
+        feeder.node.shutdown()
+        c.node.shutdown()
+
+
+def test_a_setpoint_is_refused_by_the_stand_in_until_lee_and_arming(domain: dict[str, str]) -> None:
+    from quadsafe_ros.crazyflie.setpoint_packing import hover_setpoint
+
+    sim = standin()
+    try:
+        give_trajectory(sim)
+        sp = messages.full_state_msg(sim.node, 0.0, hover_setpoint(START, 0.0), "world")
+        sim.on_full_state(sp)
+        assert sim.counts["rejected_commands"] == 1 and sim.firmware is None and sim.hold.received_at is None
+        sim.standin.server.arm(True)
+        sim.on_full_state(sp)
+        assert sim.counts["rejected_commands"] == 2  # the default controller (0) is not Lee
+        assert sim.standin.server.set_parameter(f"{NAME}.params.stabilizer.controller", 5) is None
+        sim.on_full_state(sp)
+        assert sim.counts["rejected_commands"] == 2 and sim.firmware is not None
+    finally:
+        sim.node.shutdown()
