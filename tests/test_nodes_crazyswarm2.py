@@ -105,6 +105,7 @@ def test_at_go_the_client_selects_lee_sets_the_gains_arms_then_streams(domain: d
 
     from quadsafe_ros.control.supervisor import FlightMode
     from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
+    from quadsafe_ros.crazyflie.server_parameters import lee_server_parameters
 
     sim = standin()
     c, fs = client()
@@ -116,13 +117,15 @@ def test_at_go_the_client_selects_lee_sets_the_gains_arms_then_streams(domain: d
         events = server.events
         arm = events.index("arm(True)")
         params = [e for e in events[:arm] if e.startswith("param ")]
-        assert params[-1] == "param stabilizer.controller = 5" and len(params) == 24
+        count = len(lee_server_parameters(NAME, lee_firmware_gains(lab_bounds().gains, LAB.vehicle)))
+        assert params[-1] == "param stabilizer.controller = 5" and len(params) == count
         # Nothing was streamed before the server answered the arm request (the link's order).
         assert sim.firmware is not None and c.server is not None and c.server.link.ready
         b = lab_bounds()
         assert sim.firmware.gains == lee_firmware_gains(b.gains, LAB.vehicle, L_p=b.L_p, L_v=b.L_v)
+        # The stand-in refuses (counts) a setpoint before arm and Lee: none came before both.
         assert sim.counts["rejected_commands"] == 0 and len(fs.sent) > 0 and all_finite(fs.sent)
-        assert c.server.link.calls[:2] == ["set_parameters(24)", "arm"]
+        assert c.server.link.calls[:2] == [f"set_parameters({count})", "arm"]
         # A failsafe: notify_setpoints_stop, then land; the stream ends once the stop is acknowledged.
         c.supervisor.trigger_failsafe(c.node.now(), "test: failsafe")
         assert spin(nodes, lambda: any(e.startswith("land(") for e in server.events), 10.0)

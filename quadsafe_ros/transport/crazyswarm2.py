@@ -90,6 +90,7 @@ SERVICE_TYPES = {
     "emergency": EMPTY_SRV,
 }
 """The services the client mode and the stand-in use, by name, with their types."""
+SET_PARAMETERS_SRV = "rcl_interfaces/srv/SetParameters"
 SERVICE_POLL_S = 0.05
 """s: how often a call waits for its service to appear (discovery), up to the link's timeout."""
 
@@ -187,6 +188,9 @@ class ServerLink:
             for srv, kind in SERVICE_TYPES.items()
             if srv != "takeoff"
         }
+        self._parameters_client = node.create_client(  # type: ignore[attr-defined]
+            SET_PARAMETERS_SRV, f"{self.server_node}/set_parameters"
+        )
 
     # ------------------------------------------------------------------ state
 
@@ -230,7 +234,16 @@ class ServerLink:
         self._log(
             "info", f"setting {len(values)} parameters on {self.server_node} (ctrlLee.*, stabilizer.controller = 5)"
         )
-        set_remote_parameters(self.node, self.server_node, values, self._on_parameters, self.timeout_s)
+
+        def send() -> None:
+            set_remote_parameters(self.node, self.server_node, values, self._on_parameters, self.timeout_s)
+
+        self._when_ready(
+            self._parameters_client,
+            f"{self.server_node}/set_parameters",
+            send,
+            lambda why: self._on_parameters({}, why),
+        )
 
     def _on_parameters(self, failures: dict[str, str], reason: str) -> None:
         if self.state != LinkState.CONFIGURING:
@@ -308,28 +321,35 @@ class ServerLink:
 
     def _call(self, srv: str, fill: Callable[[Any], Any], on_done: Callable[[Any, str], None]) -> None:
         client = self.clients[srv]
-        name = f"{_ns(self.vehicle)}/{srv}"
         self.calls.append(srv)
-        if not client.service_is_ready():
-            # Discovery may still be under way: wait up to timeout_s (steady clock) for the server.
-            waited = [0.0]
+        self._when_ready(
+            client,
+            f"{_ns(self.vehicle)}/{srv}",
+            lambda: self._send(srv, client, fill, on_done),
+            lambda why: on_done(None, why),
+        )
 
-            def poll() -> None:
-                waited[0] += SERVICE_POLL_S
-                if client.service_is_ready():
-                    timer.cancel()
-                    self._send(srv, client, fill, on_done)
-                elif waited[0] >= self.timeout_s:
-                    timer.cancel()
-                    on_done(
-                        None,
-                        f"service {name} is not available within {self.timeout_s:g} s "
-                        f"(is crazyflie_server running for {self.vehicle}?)",
-                    )
-
-            timer = self.node.create_steady_timer(SERVICE_POLL_S, poll)
+    def _when_ready(self, client: Any, name: str, then: Callable[[], None], fail: Callable[[str], None]) -> None:
+        """``then()`` once ``client``'s service is matched (discovery may still run), else ``fail(why)``
+        after timeout_s of the steady clock."""
+        if client.service_is_ready():
+            then()
             return
-        self._send(srv, client, fill, on_done)
+        waited = [0.0]
+
+        def poll() -> None:
+            waited[0] += SERVICE_POLL_S
+            if client.service_is_ready():
+                timer.cancel()
+                then()
+            elif waited[0] >= self.timeout_s:
+                timer.cancel()
+                fail(
+                    f"service {name} is not available within {self.timeout_s:g} s "
+                    f"(is crazyflie_server running for {self.vehicle}?)"
+                )
+
+        timer = self.node.create_steady_timer(SERVICE_POLL_S, poll)
 
     def _send(self, srv: str, client: Any, fill: Callable[[Any], Any], on_done: Callable[[Any, str], None]) -> None:
         name = f"{_ns(self.vehicle)}/{srv}"

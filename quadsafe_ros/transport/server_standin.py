@@ -27,7 +27,7 @@ from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware
 from quadsafe_ros.crazyflie.standin_server import StandInServer
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation
 from quadsafe_ros.transport import qos
-from quadsafe_ros.transport.crazyswarm2 import POSES_TOPIC, SERVER_NODE, SERVICE_TYPES
+from quadsafe_ros.transport.crazyswarm2 import POSES_TOPIC, SERVER_NODE, SERVICE_TYPES, SET_PARAMETERS_SRV
 from quadsafe_ros.transport.interface import Node
 from quadsafe_ros.transport.messages.common import ensure_message_type
 from quadsafe_ros.transport.messages.crazyswarm2 import (
@@ -40,7 +40,6 @@ from quadsafe_ros.transport.messages.crazyswarm2 import (
 
 __all__ = ["SET_PARAMETERS_SRV", "StandInWiring", "parameter_value", "position_and_yaw"]
 
-SET_PARAMETERS_SRV = "rcl_interfaces/srv/SetParameters"
 # rcl_interfaces/msg/ParameterType
 _BOOL, _INTEGER, _DOUBLE, _STRING = 1, 2, 3, 4
 
