@@ -14,6 +14,12 @@ Full-state setpoints (:mod:`~quadsafe_ros.crazyflie.setpoint_packing`)
     packed_values, encode_full_state, decode_full_state             the radio packing (int16 mm, ...)
     compress_quaternion, decompress_quaternion                      quatcompress.h, both ways
     SetpointRangeError, FULL_STATE_TYPE, FULL_STATE_FORMAT, INT16_MIN, INT16_MAX
+Crazyswarm2's crazyflie_server (:mod:`~quadsafe_ros.crazyflie.server_parameters`)
+    lee_server_parameters                    ``<name>.params.ctrlLee.*`` + stabilizer.controller = 5
+    server_parameter_name, split_server_parameter, server_landing, LandRequest
+    CONTROLLER_PARAMETER, NOTIFY_REMAIN_VALID_MS, LAND_HEIGHT_ABOVE_FLOOR
+The stand-in server for the SIL (:mod:`~quadsafe_ros.crazyflie.standin_server`)
+    StandInServer, SupervisorInfo, FIRMWARE_PARAMETERS   parameters, arming, Lee only, high-level landing
 The onboard loop (:mod:`~quadsafe_ros.crazyflie.onboard_firmware`), for the SIL
     OnboardFirmware                          setpoints and extposes in; ctrlLee on a gyro at the firmware rate
     firmware_lee_law                         ctrlLee of certified bounds as the sampled loop's onboard law
@@ -30,6 +36,16 @@ from quadsafe_ros.crazyflie.firmware_gains import (
 )
 from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware, firmware_lee_law
 from quadsafe_ros.crazyflie.pwm_packet import legacy_pwm_packet
+from quadsafe_ros.crazyflie.server_parameters import (
+    CONTROLLER_PARAMETER,
+    LAND_HEIGHT_ABOVE_FLOOR,
+    NOTIFY_REMAIN_VALID_MS,
+    LandRequest,
+    lee_server_parameters,
+    server_landing,
+    server_parameter_name,
+    split_server_parameter,
+)
 from quadsafe_ros.crazyflie.setpoint_packing import (
     FULL_STATE_FORMAT,
     FULL_STATE_TYPE,
@@ -50,8 +66,20 @@ from quadsafe_ros.crazyflie.setpoint_packing import (
     landing_setpoint,
     packed_values,
 )
+from quadsafe_ros.crazyflie.standin_server import FIRMWARE_PARAMETERS, StandInServer, SupervisorInfo
 
 __all__ = [
+    "CONTROLLER_PARAMETER",
+    "FIRMWARE_PARAMETERS",
+    "LAND_HEIGHT_ABOVE_FLOOR",
+    "NOTIFY_REMAIN_VALID_MS",
+    "LandRequest",
+    "StandInServer",
+    "SupervisorInfo",
+    "lee_server_parameters",
+    "server_landing",
+    "server_parameter_name",
+    "split_server_parameter",
     "FIRMWARE_GRAVITY",
     "FULL_STATE_FORMAT",
     "FULL_STATE_TYPE",

@@ -56,6 +56,14 @@ operator.py, the operator's commands and the heartbeats wired onto a node:
     HeartbeatPublisher               <ns>/heartbeat on a steady timer
     watch_heartbeats                 steady receipt times of one role's heartbeats
     OPERATOR_QOS, HEARTBEAT_QOS, OPERATOR_TOPIC, ALL_OPERATOR_TOPIC, HEARTBEAT_TOPIC, OPERATOR_SERVICES
+crazyswarm2.py, the Crazyswarm2 client mode (issue 13):
+    SERVER_NODE, POSES_TOPIC, LAB_LAYOUTS, SERVICE_TYPES   the server's names; the lab layouts
+    server_outputs, server_inputs, server_services         its topics (type, QoS) and services per vehicle
+    colliding_topics, layout_pose_source                   our names against its; layout -> pose_source
+    ServerLink, LinkState            Lee parameters + arm at go; notify_setpoints_stop + land; emergency
+server_standin.py, the stand-in crazyflie_server on a node (sim_node server:=crazyswarm2):
+    StandInWiring                    its services, /crazyflie_server/set_parameters, status, /poses
+    parameter_value, position_and_yaw
 clock.py:
     seconds_to_stamp*                s -> (sec, nanosec)
     stamp_to_seconds*                (sec, nanosec) -> s

@@ -58,6 +58,12 @@ operator.py:
     operator_command_msg             (t, command, nonce, sender) -> OperatorCommand
     operator_command_from_msg        OperatorCommand -> OperatorRequest (unknown command refused)
     heartbeat_msg                    (t, role, node, state, sequence) -> Heartbeat
+crazyswarm2.py:
+    STATUS, NAMED_POSE_ARRAY         crazyflie_interfaces/Status, motion_capture_tracking's NamedPoseArray
+    ARM_SRV, LAND_SRV, TAKEOFF_SRV, NOTIFY_SETPOINTS_STOP_SRV, EMPTY_SRV   the server's service types
+    status_msg, named_pose_array_msg                 what the server / motion_capture_tracking publish
+    named_pose_measurement           one body of a NamedPoseArray -> PoseMeasurement (position only refused)
+    fill_arm_request, fill_land_request, fill_notify_request, duration_seconds
 clock.py:
     clock_msg                        rosgraph_msgs/Clock of sim time
 types.py (import it as ``messages.types``), the types generated from the ``.msg`` files:
@@ -94,6 +100,22 @@ from quadsafe_ros.transport.messages.common import (
     ensure_message_type,
     stamp_seconds,
 )
+from quadsafe_ros.transport.messages.crazyswarm2 import (
+    ARM_SRV,
+    EMPTY_SRV,
+    LAND_SRV,
+    NAMED_POSE_ARRAY,
+    NOTIFY_SETPOINTS_STOP_SRV,
+    STATUS,
+    TAKEOFF_SRV,
+    duration_seconds,
+    fill_arm_request,
+    fill_land_request,
+    fill_notify_request,
+    named_pose_array_msg,
+    named_pose_measurement,
+    status_msg,
+)
 from quadsafe_ros.transport.messages.markers import plan_markers_msg, status_text_marker_msg
 from quadsafe_ros.transport.messages.operator import (
     HEARTBEAT,
@@ -124,6 +146,20 @@ from quadsafe_ros.transport.messages.trajectory import (
 from quadsafe_ros.transport.messages.tube import safe_tube_from_msg, safe_tube_msg
 
 __all__ = [
+    "ARM_SRV",
+    "EMPTY_SRV",
+    "LAND_SRV",
+    "NAMED_POSE_ARRAY",
+    "NOTIFY_SETPOINTS_STOP_SRV",
+    "STATUS",
+    "TAKEOFF_SRV",
+    "duration_seconds",
+    "fill_arm_request",
+    "fill_land_request",
+    "fill_notify_request",
+    "named_pose_array_msg",
+    "named_pose_measurement",
+    "status_msg",
     "BOUND_RTOL",
     "CLOCK",
     "FULL_STATE",
