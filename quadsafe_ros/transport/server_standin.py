@@ -203,6 +203,8 @@ class StandInWiring:
             result.reason = why or ""
             if why:
                 self.node.logger.warning(f"stand-in crazyflie_server: refused {parameter.name}: {why}")
+            else:  # as the server logs "Update parameter ..."
+                self.node.logger.info(f"stand-in crazyflie_server: {self.server.events[-1]}")
             results.append(result)
         response.results = results
         return response
