@@ -63,6 +63,7 @@ from quadsafe_ros.transport.messages.crazyswarm2 import (
     fill_land_request,
     fill_notify_request,
 )
+from quadsafe_ros.transport.remote_parameters import set_remote_parameters
 
 __all__ = [
     "LAB_LAYOUTS",
@@ -184,13 +185,11 @@ class ServerLink:
         self.calls: list[str] = []
         """Requests sent, in order (for the log and the tests)."""
         self.clients = {
-            srv: node.create_client(kind, f"{_ns(vehicle)}/{srv}")  # type: ignore[attr-defined]
+            srv: node.create_client(kind, f"{_ns(vehicle)}/{srv}")
             for srv, kind in SERVICE_TYPES.items()
             if srv != "takeoff"
         }
-        self._parameters_client = node.create_client(  # type: ignore[attr-defined]
-            SET_PARAMETERS_SRV, f"{self.server_node}/set_parameters"
-        )
+        self._parameters_client = node.create_client(SET_PARAMETERS_SRV, f"{self.server_node}/set_parameters")
 
     # ------------------------------------------------------------------ state
 
@@ -227,8 +226,6 @@ class ServerLink:
         except QuadsafeError as exc:
             self._fail(f"no Lee parameters for the certified gains: {exc}")
             return
-        from quadsafe_ros.transport.remote_parameters import set_remote_parameters  # type: ignore[import-not-found]
-
         self.state = LinkState.CONFIGURING
         self.calls.append(f"set_parameters({len(values)})")
         self._log(
@@ -249,7 +246,10 @@ class ServerLink:
         if self.state != LinkState.CONFIGURING:
             return
         if failures or reason:
-            what = "; ".join(f"{k}: {v}" for k, v in sorted(failures.items()))
+            items = sorted(failures.items())
+            what = "; ".join(f"{k}: {v}" for k, v in items[:2]) + (
+                f"; and {len(items) - 2} more" if len(items) > 2 else ""
+            )
             self._fail(
                 f"{self.server_node} refused the Lee parameters ({what or reason}); nothing is streamed"
                 if failures
@@ -353,7 +353,7 @@ class ServerLink:
 
     def _send(self, srv: str, client: Any, fill: Callable[[Any], Any], on_done: Callable[[Any, str], None]) -> None:
         name = f"{_ns(self.vehicle)}/{srv}"
-        request_cls, _ = self.node.service_types(SERVICE_TYPES[srv])  # type: ignore[attr-defined]
+        request_cls, _ = self.node.service_types(SERVICE_TYPES[srv])
         try:
             request = fill(request_cls())
         except QuadsafeError as exc:

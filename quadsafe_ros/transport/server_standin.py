@@ -110,7 +110,7 @@ class StandInWiring:
         self.offered: dict[str, bool] = {}
         for srv, handle in handlers.items():
             self.offered[f"/{name}/{srv}"] = self._offer(SERVICE_TYPES[srv], f"/{name}/{srv}", handle)
-        self.offered[f"/{SERVER_NODE}/set_parameters"] = node.create_service(  # type: ignore[attr-defined]
+        self.offered[f"/{SERVER_NODE}/set_parameters"] = node.create_service(
             SET_PARAMETERS_SRV, f"/{SERVER_NODE}/set_parameters", self._set_parameters
         )
         missing = [n for n, ok in self.offered.items() if not ok]
@@ -167,7 +167,7 @@ class StandInWiring:
         return self.server.emergency or self.server.notified or self.server.high_level_active(t)
 
     def _offer(self, kind: str, name: str, handle: Callable[[Any, Any], None]) -> bool:
-        _, response_cls = self.node.service_types(kind)  # type: ignore[attr-defined]
+        _, response_cls = self.node.service_types(kind)
 
         def callback(request: Any) -> Any:
             response = response_cls()
@@ -177,7 +177,7 @@ class StandInWiring:
             )
             return response
 
-        return bool(self.node.create_service(kind, name, callback))  # type: ignore[attr-defined]
+        return bool(self.node.create_service(kind, name, callback))
 
     def _land(self, req: Any, _res: Any) -> None:
         p, yaw = self.where()
@@ -192,7 +192,7 @@ class StandInWiring:
             self.node.logger.warning(f"stand-in crazyflie_server: {why}")
 
     def _set_parameters(self, request: Any) -> Any:
-        _, response_cls = self.node.service_types(SET_PARAMETERS_SRV)  # type: ignore[attr-defined]
+        _, response_cls = self.node.service_types(SET_PARAMETERS_SRV)
         result_cls = self.node.message("rcl_interfaces/msg/SetParametersResult")
         response = response_cls()
         results = []
