@@ -198,3 +198,44 @@ def test_a_setpoint_is_refused_by_the_stand_in_until_lee_and_arming(domain: dict
         assert sim.counts["rejected_commands"] == 2 and sim.firmware is not None
     finally:
         sim.node.shutdown()
+
+
+def _published(node: Any) -> set[str]:
+    """Every topic a DdsNode writes (its publishers, resolved names)."""
+    return {p.topic for p in node._publishers}
+
+
+def test_in_client_mode_nothing_of_ours_publishes_on_a_name_the_server_writes(domain: dict[str, str]) -> None:
+    """The nodes backend:=crazyswarm2 starts (planner, controller, monitor), built as the launch builds
+    them, against the server's and motion_capture_tracking's outputs (transport.crazyswarm2.server_outputs).
+    The planner plans at start-up (minutes), so its topics are read from its source instead."""
+    import ast
+    from pathlib import Path
+
+    from monitor_node.node import MonitorNode
+    from quadsafe_ros.transport.crazyswarm2 import colliding_topics, server_inputs, server_outputs
+
+    c = ControllerNode(make_node("controller", *CLIENT))
+    m = MonitorNode(make_node("monitor"))
+    try:
+        ours = _published(c.node) | _published(m.node)
+        planner_src = (Path(__file__).resolve().parent.parent / "planner_node" / "node.py").read_text()
+        for call in ast.walk(ast.parse(planner_src)):
+            if isinstance(call, ast.Call) and getattr(call.func, "attr", "") == "create_publisher":
+                topic = call.args[1]
+                assert isinstance(topic, ast.Constant) and isinstance(topic.value, str)
+                ours.add(topic.value if topic.value.startswith("/") else f"{NS}/{topic.value}")
+        assert f"{NS}/cmd_full_state" in ours and f"{NS}/trajectory" in ours and f"{NS}/controller_status" in ours
+        assert colliding_topics(ours, NAME) == []
+        # What we write that the server reads: the setpoint stream only, with the server's type and QoS.
+        shared = ours & set(server_inputs(NAME))
+        assert shared == {f"{NS}/cmd_full_state"}
+        (pub,) = [p for p in c.node._publishers if p.topic == f"{NS}/cmd_full_state"]
+        kind, profile = server_inputs(NAME)[f"{NS}/cmd_full_state"]
+        assert pub.type_name == kind and pub.qos == profile == qos.DEFAULT  # SystemDefaultsQoS: reliable, depth 10
+        # The layout's poses are read, never written.
+        assert "/poses" not in ours and "/tf" not in ours and f"{NS}/pose" not in ours
+        assert set(server_outputs(NAME)) >= {f"{NS}/pose", f"{NS}/odom", f"{NS}/status"}
+    finally:
+        m.node.shutdown()
+        c.node.shutdown()
