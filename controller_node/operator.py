@@ -28,6 +28,7 @@ from quadsafe_ros.control.supervisor import AIRBORNE, FlightMode, OperatorReply,
 from quadsafe_ros.geometry.so3 import euler_zyx_from_rotation
 from quadsafe_ros.model.state import QuadState
 from quadsafe_ros.transport import Node
+from quadsafe_ros.transport.crazyswarm2 import CLIENT_MODE_SERVICE_PREFIX
 from quadsafe_ros.transport.messages import OperatorRequest
 from quadsafe_ros.transport.operator import HeartbeatPublisher, OperatorInbox, watch_heartbeats
 
@@ -76,7 +77,9 @@ class ControllerOperator:
             sup.on_monitor_alive(node.now(), False, "not heard yet")
             watch_heartbeats(node, Role.MONITOR.value, self.monitor_watch.heard)
         self.heartbeat = HeartbeatPublisher(node, Role.CONTROLLER.value, lambda: int(owner.supervisor.mode))
-        self.inbox = OperatorInbox(node, self.on_command)
+        # Beside a Crazyswarm2 server (which offers <name>/emergency itself): quadsafe_go, ... instead.
+        prefix = CLIENT_MODE_SERVICE_PREFIX if getattr(owner, "server", None) is not None else ""
+        self.inbox = OperatorInbox(node, self.on_command, service_prefix=prefix)
         node.create_steady_timer(period_s, self.on_steady)
 
     # ------------------------------------------------------------------ inputs

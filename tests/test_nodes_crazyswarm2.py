@@ -151,18 +151,24 @@ def test_a_refused_parameter_fails_safe_naming_it_and_nothing_is_streamed(domain
         nodes = [sim.node, c.node]
         assert spin(nodes, lambda: c.supervisor.mode == FlightMode.FAILSAFE, 30.0)
         reason = c.supervisor.reason
-        assert "crazyflie_server" in reason and "cf_other.params.ctrlLee" in reason and "not declared" in reason
+        assert "did not take the Lee parameters (cf_other.params.ctrlLee." in reason and "not declared" in reason
         assert fs.sent == [] and "arm(True)" not in sim.standin.server.events
     finally:
         c.node.shutdown()
         sim.node.shutdown()
 
 
-def test_no_server_or_a_mute_one_times_out_with_a_clear_reason(domain: dict[str, str]) -> None:
-    """No crazyflie_server at all: the parameter call fails within server_timeout_s; nothing streams."""
+@pytest.mark.parametrize("server", ["none", "mute"])
+def test_no_server_or_a_mute_one_times_out_with_a_clear_reason(domain: dict[str, str], server: str) -> None:
+    """No crazyflie_server at all, or one that never answers (a node offering set_parameters that is
+    never spun): the parameter call fails within server_timeout_s with the reason; nothing streams."""
     from quadsafe_ros.control.supervisor import FlightMode
 
     feeder = PosesPublisher()
+    mute = None
+    if server == "mute":
+        mute = make_node("crazyflie_server", namespace="/")
+        assert mute.create_service("rcl_interfaces/srv/SetParameters", "/crazyflie_server/set_parameters", lambda r: r)
     c, fs = client("-p", "server_timeout_s:=0.3", "-p", "use_sim_time:=false")
     try:
         give_trajectory(c)
@@ -174,9 +180,14 @@ def test_no_server_or_a_mute_one_times_out_with_a_clear_reason(domain: dict[str,
             return c.supervisor.mode == FlightMode.FAILSAFE
 
         assert spin(nodes, fed, 20.0), c.supervisor.reason
-        assert "crazyflie_server" in c.supervisor.reason and "set" in c.supervisor.reason
-        assert fs.sent == []
+        reason = c.supervisor.reason
+        assert reason.startswith("crazyflie_server: ") and "Lee parameters" in reason
+        assert ("not available within 0.3 s" if server == "none" else "timed out") in reason
+        print(f"{server}: {reason}")
+        assert fs.sent == [] and c.server is not None and c.server.link.calls == ["set_parameters(26)"]
     finally:
+        if mute is not None:
+            mute.shutdown()
         feeder.node.shutdown()
         c.node.shutdown()
 
@@ -233,9 +244,117 @@ def test_in_client_mode_nothing_of_ours_publishes_on_a_name_the_server_writes(do
         (pub,) = [p for p in c.node._publishers if p.topic == f"{NS}/cmd_full_state"]
         kind, profile = server_inputs(NAME)[f"{NS}/cmd_full_state"]
         assert pub.type_name == kind and pub.qos == profile == qos.DEFAULT  # SystemDefaultsQoS: reliable, depth 10
+        # Services: the server offers <name>/emergency (std_srvs/Empty): ours are quadsafe_go, ... here.
+        from quadsafe_ros.transport.crazyswarm2 import SERVER_SERVICE_NAMES
+
+        offered = {f"{NS}/{name}" for name in c.operator.inbox.services}
+        assert offered == {f"{NS}/quadsafe_{name}" for name in ("go", "abort", "emergency")}
+        assert not offered & {f"{NS}/{name}" for name in SERVER_SERVICE_NAMES}
         # The layout's poses are read, never written.
         assert "/poses" not in ours and "/tf" not in ours and f"{NS}/pose" not in ours
         assert set(server_outputs(NAME)) >= {f"{NS}/pose", f"{NS}/odom", f"{NS}/status"}
     finally:
         m.node.shutdown()
         c.node.shutdown()
+
+
+# ---------------------------------------------------------------------- golden bytes of what the client sends
+
+
+def test_what_the_client_mode_sends_is_rclpys_bytes_and_jazzys_hashes(domain: dict[str, str]) -> None:
+    """FullState (the setpoint stream), the Arm, Land and NotifySetpointsStop requests the link sends,
+    and the Status the stand-in publishes, built by our code on the DDS backend's classes, serialise to
+    the bytes real rclpy made (../shared/ros2-golden/crazyswarm2) and carry Jazzy's RIHS01 hashes."""
+    import json
+    from pathlib import Path
+
+    import yaml
+
+    from quadsafe_ros.crazyflie.server_parameters import NOTIFY_REMAIN_VALID_MS
+    from quadsafe_ros.crazyflie.setpoint_packing import FullStateSetpoint
+    from quadsafe_ros.transport.messages import types
+    from quadsafe_ros.transport.messages.crazyswarm2 import (
+        fill_arm_request,
+        fill_land_request,
+        fill_notify_request,
+        status_msg,
+    )
+
+    golden = Path(__file__).resolve().parent / "data" / "ros2_golden" / "crazyswarm2"
+    hashes = {
+        **json.loads((golden / "index.json").read_text())["type_hashes"],
+        **json.loads((golden / "services" / "index.json").read_text())["type_hashes"],
+    }
+    node = make_node("golden_check")
+    try:
+
+        def check(msg: Any, name: str, folder: Path = golden) -> None:
+            raw = (folder / f"{name.replace('/', '__')}.cdr").read_bytes()
+            assert types.serialize(msg, name) == raw, name
+            assert types.type_hash(name) == hashes[name], name
+
+        v = yaml.safe_load((golden / "crazyflie_interfaces__msg__FullState.yaml").read_text())
+        sp = FullStateSetpoint(
+            position=tuple(v["pose"]["position"][k] for k in "xyz"),
+            velocity=tuple(v["twist"]["linear"][k] for k in "xyz"),
+            acceleration=tuple(v["acc"][k] for k in "xyz"),
+            quaternion=tuple(v["pose"]["orientation"][k] for k in "xyzw"),
+            body_rate=tuple(v["twist"]["angular"][k] for k in "xyz"),
+        )
+        stamp = v["header"]["stamp"]["sec"] + v["header"]["stamp"]["nanosec"] * 1e-9
+        check(messages.full_state_msg(node, stamp, sp, "world"), "crazyflie_interfaces/msg/FullState")
+
+        services = golden / "services"
+        arm_cls = node.service_types("crazyflie_interfaces/srv/Arm")[0]
+        check(fill_arm_request(arm_cls(), True), "crazyflie_interfaces/srv/Arm_Request", services)
+        land_cls = node.service_types("crazyflie_interfaces/srv/Land")[0]
+        check(fill_land_request(land_cls(), 0.04, 3.0), "crazyflie_interfaces/srv/Land_Request", services)
+        notify_cls = node.service_types("crazyflie_interfaces/srv/NotifySetpointsStop")[0]
+        req = fill_notify_request(notify_cls(), NOTIFY_REMAIN_VALID_MS)
+        check(req, "crazyflie_interfaces/srv/NotifySetpointsStop_Request", services)
+        for srv in ("Arm", "Land", "NotifySetpointsStop"):
+            assert (
+                types.type_hash(f"crazyflie_interfaces/srv/{srv}_Request")
+                == hashes[f"crazyflie_interfaces/srv/{srv}_Request"]
+            )
+
+        s = yaml.safe_load((golden / "crazyflie_interfaces__msg__Status.yaml").read_text())
+        status = status_msg(
+            node, s["header"]["stamp"]["sec"], "cf1", s["supervisor_info"], battery_voltage=s["battery_voltage"]
+        )
+        for field in (
+            "rssi",
+            "num_rx_broadcast",
+            "num_tx_broadcast",
+            "num_rx_unicast",
+            "num_tx_unicast",
+            "latency_unicast",
+        ):
+            setattr(status, field, s[field])  # radio statistics: the stand-in has no radio (zeros)
+        check(status, "crazyflie_interfaces/msg/Status")
+    finally:
+        node.shutdown()
+
+
+def test_an_emergency_calls_the_servers_emergency_and_the_motors_stop(domain: dict[str, str]) -> None:
+    from node_harness import all_finite
+
+    from quadsafe_ros.control.supervisor import FlightMode
+
+    sim = standin()
+    c, fs = client()
+    try:
+        give_trajectory(sim, c)
+        nodes = [sim.node, c.node]
+        assert spin(nodes, lambda: c.supervisor.mode == FlightMode.ARMED and c.server.link.ready, 30.0)
+        assert spin(nodes, lambda: sim.firmware is not None, 10.0)
+        c.supervisor.on_emergency(c.node.now(), "test: emergency")
+        assert spin(nodes, lambda: sim.standin.server.emergency, 10.0)
+        assert sim.standin.server.events[-1] == "emergency()"
+        n = len(fs.sent)
+        assert spin(nodes, lambda: sim.landed, 30.0)  # motors off: it falls and rests on the floor
+        assert len(fs.sent) == n and all_finite(fs.sent)  # and nothing is streamed after it
+        assert sim.standin.server.low_level_refusal() == "emergency stop is latched"
+    finally:
+        c.node.shutdown()
+        sim.node.shutdown()

@@ -66,9 +66,11 @@ from quadsafe_ros.transport.messages.crazyswarm2 import (
 from quadsafe_ros.transport.remote_parameters import set_remote_parameters
 
 __all__ = [
+    "CLIENT_MODE_SERVICE_PREFIX",
     "LAB_LAYOUTS",
     "POSES_TOPIC",
     "SERVER_NODE",
+    "SERVER_SERVICE_NAMES",
     "LinkState",
     "ServerLink",
     "colliding_topics",
@@ -91,6 +93,20 @@ SERVICE_TYPES = {
     "emergency": EMPTY_SRV,
 }
 """The services the client mode and the stand-in use, by name, with their types."""
+CLIENT_MODE_SERVICE_PREFIX = "quadsafe_"
+"""In client mode the controller's operator services are ``quadsafe_go``, ``quadsafe_abort``,
+``quadsafe_emergency``: the server offers ``/<name>/emergency`` (std_srvs/Empty) on the same name."""
+SERVER_SERVICE_NAMES = (
+    "takeoff",
+    "land",
+    "go_to",
+    "notify_setpoints_stop",
+    "arm",
+    "emergency",
+    "start_trajectory",
+    "upload_trajectory",
+)
+"""Every per-vehicle service of crazyflie_server (``/<name>/...``; crazyflie_server.cpp)."""
 SET_PARAMETERS_SRV = "rcl_interfaces/srv/SetParameters"
 SERVICE_POLL_S = 0.05
 """s: how often a call waits for its service to appear (discovery), up to the link's timeout."""
@@ -246,12 +262,15 @@ class ServerLink:
         if self.state != LinkState.CONFIGURING:
             return
         if failures or reason:
-            items = sorted(failures.items())
-            what = "; ".join(f"{k}: {v}" for k, v in items[:2]) + (
-                f"; and {len(items) - 2} more" if len(items) > 2 else ""
+            by_reason: dict[str, list[str]] = {}
+            for name, why in sorted(failures.items()):
+                by_reason.setdefault(why, []).append(name)
+            what = "; ".join(
+                f"{names[0]}{f' and {len(names) - 1} more' if len(names) > 1 else ''}: {why}"
+                for why, names in by_reason.items()
             )
             self._fail(
-                f"{self.server_node} refused the Lee parameters ({what or reason}); nothing is streamed"
+                f"{self.server_node} did not take the Lee parameters ({what}); nothing is streamed"
                 if failures
                 else f"setting the Lee parameters on {self.server_node} failed: {reason}; nothing is streamed"
             )

@@ -67,7 +67,11 @@ SEEN_NONCES = 1024  # nonces remembered for the duplicate check
 class OperatorInbox:
     """The operator's commands for one controller: topics (both backends) and services (rclpy)."""
 
-    def __init__(self, node: Node, handle: Callable[[OperatorRequest], tuple[bool, str]]) -> None:
+    def __init__(
+        self, node: Node, handle: Callable[[OperatorRequest], tuple[bool, str]], service_prefix: str = ""
+    ) -> None:
+        """``service_prefix`` goes before each service name (the Crazyswarm2 client mode's ``quadsafe_``:
+        the server offers ``<name>/emergency`` itself)."""
         self.node = node
         self._handle = handle
         self._seen: collections.deque[int] = collections.deque(maxlen=SEEN_NONCES)
@@ -75,9 +79,9 @@ class OperatorInbox:
         node.create_subscription(OPERATOR_COMMAND, OPERATOR_TOPIC, self._on_msg, OPERATOR_QOS)
         node.create_subscription(OPERATOR_COMMAND, ALL_OPERATOR_TOPIC, self._on_msg, OPERATOR_QOS)
         self.services = [
-            name
+            f"{service_prefix}{name}"
             for name in OPERATOR_SERVICES
-            if node.create_trigger_service(name, lambda name=name: self._on_service(name))  # type: ignore[misc]
+            if node.create_trigger_service(f"{service_prefix}{name}", lambda name=name: self._on_service(name))  # type: ignore[misc]
         ]
 
     def _on_msg(self, msg: Any) -> None:
