@@ -15,7 +15,8 @@ given: scenario (lab, seed_5m or a file; planner, sim, controller, monitor, craz
 uri (crazyflie_link) and real_time_factor (sim; 0 = as fast as possible). Left out, each
 node keeps its params file's value (else its own default: scenario lab, uri
 radio://0/80/2M/E7E7E7E7E7, real_time_factor 1.0): the ``uri`` in a lab's params file
-is not replaced by a default radio address. ``use_sim_time`` follows the backend.
+is not replaced by a default radio address. ``use_sim_time`` follows the backend unless the
+argument ``use_sim_time`` says otherwise (true beside a simulated server that publishes /clock).
 
 ``backend:=crazyswarm2`` (issue 13, next to a running ``ros2 launch crazyflie launch.py``)
 starts only the planner, controller and monitor: the lab's crazyflie_server flies the
@@ -71,7 +72,8 @@ def node_parameters(context: LaunchContext, name: str) -> list:
     backend = LaunchConfiguration("backend").perform(context)
     extra: dict[str, object] = {}
     if name != "sim":  # the sim publishes /clock on wall time
-        extra["use_sim_time"] = backend == "sim"
+        sim_time = LaunchConfiguration("use_sim_time").perform(context)
+        extra["use_sim_time"] = backend == "sim" if sim_time == "" else sim_time == "true"
     if name == "controller":  # the operator's go: automatic in simulation only (module docstring)
         extra["auto_go"] = backend == "sim" and LaunchConfiguration("manual_go").perform(context) != "true"
     if backend == "crazyswarm2" and name == "controller":  # client mode (module docstring)
@@ -231,6 +233,13 @@ def generate_launch_description() -> LaunchDescription:
             "/<name>/pose (server_pose)",
         ),
         DeclareLaunchArgument("namespace", default_value="cf1", description="the vehicle's namespace"),
+        DeclareLaunchArgument(
+            "use_sim_time",
+            default_value="",
+            choices=["", "true", "false"],
+            description="'' = true for backend:=sim only; true beside a simulated server that publishes /clock "
+            "(crazyflie launch.py backend:=sim, or sim_node server:=crazyswarm2 publish_clock:=true)",
+        ),
         DeclareLaunchArgument(
             "scenario",
             default_value="",
