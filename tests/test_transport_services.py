@@ -25,6 +25,8 @@ import pytest
 import yaml
 from backend_harness import BACKENDS, backend_env
 from dds_helpers import GOLDEN_DIR, REPO_ROOT
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from node_harness import in_process_domain
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
@@ -64,14 +66,21 @@ def spin(nodes: list[Any], until: Callable[[], bool], timeout: float) -> bool:
 # ------------------------------------------------------------------ types (no DDS needed)
 
 
+@pytest.fixture(scope="module")
+def typestore() -> None:
+    """The types come from rosbags (and their classes from cyclonedds): both absent under a bare Jazzy venv."""
+    pytest.importorskip("rosbags")
+    pytest.importorskip("cyclonedds")
+
+
 @pytest.mark.parametrize("name", sorted(n for n in HASHES if n.endswith(("_Request", "_Response"))))
-def test_service_types_hash_as_jazzy_installs_them(name: str) -> None:
+def test_service_types_hash_as_jazzy_installs_them(typestore: None, name: str) -> None:
     """The _Request / _Response halves of each .srv (what USER_DATA carries) hash as the real packages'."""
     assert types.type_hash(name) == HASHES[name]
 
 
 @pytest.mark.parametrize("path", SERVICE_GOLDEN, ids=lambda p: p.stem)
-def test_service_messages_reproduce_rclpy_bytes(path: Path) -> None:
+def test_service_messages_reproduce_rclpy_bytes(typestore: None, path: Path) -> None:
     name = type_of(path)
     raw = path.read_bytes()
     assert types.serialize(types.idl_from_dict(name, golden_values(path)), name) == raw
@@ -81,7 +90,32 @@ def test_service_messages_reproduce_rclpy_bytes(path: Path) -> None:
     assert types.idl_class(name).__idl_typename__ == f"{pkg}::srv::dds_::{short}_"
 
 
-def test_service_type_names_and_errors() -> None:
+SHARED_CRAZYSWARM2 = REPO_ROOT.parent / "shared" / "ros2-golden" / "crazyswarm2"
+
+
+@pytest.mark.skipif(not SHARED_CRAZYSWARM2.is_dir(), reason="the shared ground-truth directory is not on this machine")
+def test_vendored_crazyswarm2_services_are_the_shared_copy() -> None:
+    """The vendored request bytes are the shared ones, and our .srv copies have the installed fields."""
+    full = json.loads((SHARED_CRAZYSWARM2 / "index.json").read_text())
+    ours = json.loads((GOLDEN_DIR / "crazyswarm2" / "services" / "index.json").read_text())
+    for name, info in ours["messages"].items():
+        assert full["messages"][name] == info
+        for suffix in (".cdr", ".yaml"):
+            vendored = GOLDEN_DIR / "crazyswarm2" / "services" / f"{info['file']}{suffix}"
+            assert vendored.read_bytes() == (SHARED_CRAZYSWARM2 / f"{info['file']}{suffix}").read_bytes()
+    assert all(full["type_hashes"][k] == v for k, v in ours["type_hashes"].items())
+
+    def fields(text: str) -> list[str]:
+        return [ln.split("#")[0].strip() for ln in text.splitlines() if ln.split("#")[0].strip()]
+
+    copies = sorted((REPO_ROOT / "msg_defs" / "third_party" / "crazyflie_interfaces" / "srv").glob("*.srv"))
+    assert {p.stem for p in copies} == {"Arm", "Land", "NotifySetpointsStop", "Takeoff", "GoTo"}
+    for path in copies:
+        upstream = SHARED_CRAZYSWARM2 / "definitions" / "crazyflie_interfaces" / "srv" / path.name
+        assert fields(path.read_text()) == fields(upstream.read_text())
+
+
+def test_service_type_names_and_errors(typestore: None) -> None:
     assert types.service_type_names("std_srvs/SetBool") == (
         "std_srvs/srv/SetBool_Request",
         "std_srvs/srv/SetBool_Response",
@@ -95,6 +129,51 @@ def test_service_type_names_and_errors() -> None:
     wire = types.idl_service_wire_class("std_srvs/srv/SetBool_Request")
     assert wire.__idl_typename__ == "std_srvs::srv::dds_::SetBool_Request_"
     assert list(wire.__annotations__)[:3] == ["rmw_client_guid", "rmw_sequence_number", "data"]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    guid=st.integers(0, 2**64 - 1),
+    seq=st.integers(-(2**63), 2**63 - 1),
+    group_mask=st.integers(0, 255),
+    height=st.floats(-1e6, 1e6, width=32),
+    sec=st.integers(-(2**31), 2**31 - 1),
+    nanosec=st.integers(0, 2**32 - 1),
+)
+def test_rmw_header_framing_round_trips(
+    typestore: None, guid: int, seq: int, group_mask: int, height: float, sec: int, nanosec: int
+) -> None:
+    """Header + request and back: the header as sent, the request's fields unchanged (alignment kept)."""
+    from quadsafe_ros.transport.backends.dds_services import _split, _wire
+
+    name = "crazyflie_interfaces/srv/Land_Request"
+    values = {"group_mask": group_mask, "height": height, "duration": {"sec": sec, "nanosec": nanosec}}
+    body = types.serialize(types.idl_from_dict(name, values), name)
+    data = _wire((guid, seq), body)
+    assert len(data) % 4 == 0 and data[4:20] == guid.to_bytes(8, "little") + seq.to_bytes(8, "little", signed=True)
+    header, back = _split(data)
+    assert header == (guid, seq)
+    assert types.to_dict(types.idl_deserialize(back, name)) == values
+    wire_cls: Any = types.idl_service_wire_class(name)
+    decoded = wire_cls.deserialize(data, has_header=True)  # the DDS topic type reads the same bytes
+    assert (decoded.rmw_client_guid, decoded.rmw_sequence_number, decoded.height) == (guid, seq, height)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    value=st.one_of(
+        st.booleans(),
+        st.integers(-(2**63), 2**63 - 1),
+        st.floats(allow_nan=False, allow_infinity=False),
+        st.text(max_size=20),
+    )
+)
+def test_a_remote_parameter_value_is_typed_as_rclpy_types_it(value: Any) -> None:
+    from quadsafe_ros.transport.remote_parameters import PARAMETER_TYPES, _typed
+
+    kind, field, sent = _typed("p", value)
+    expected = {bool: 1, int: 2, float: 3, str: 4}[type(value)]
+    assert (kind, field, sent) == (expected, PARAMETER_TYPES[expected], value)
 
 
 # ------------------------------------------------------------------ DDS backend, one process
@@ -339,7 +418,13 @@ def test_services_across_two_processes(dds: dict[str, str]) -> None:
     peer = ServicePeer(dds)
     node = dds_node("caller")
     try:
-        assert peer.next() == {"event": "ready", "offered": [True, True, True]}
+        assert peer.next() == {"event": "ready", "offered": [True, True, True, True]}
+        # Straight away, before discovery has matched anything: the call waits for the server.
+        params: list[tuple[dict[str, str], str]] = []
+        set_remote_parameters(node, "/svc/server", {"a": 1.5, "locked": True}, lambda f, w: params.append((f, w)), 20.0)
+        assert spin([node], lambda: bool(params), 25)
+        assert params == [({"locked": "locked"}, "")]
+        assert peer.next() == {"event": "parameters", "names": ["a", "locked"], "types": [3, 1]}
         set_bool = node.create_client("std_srvs/srv/SetBool", "/svc/set_bool")
         explode = node.create_client("std_srvs/srv/Trigger", "/svc/explode")
         arm = node.create_client("crazyflie_interfaces/srv/Arm", "/svc/arm")
@@ -416,7 +501,7 @@ def test_remote_parameters_against_a_dds_server(dds: Any) -> None:
         values = {"flag": True, "count": -7, "gain": 0.25, "label": "cf1"}  # the golden request's values
         set_remote_parameters(caller, "/nobody", values, lambda f, why: results.append((f, why)), 1.0)
         assert spin([caller, server], lambda: bool(results), 5)
-        assert "/nobody/set_parameters: no server" in results[0][1]
+        assert "/nobody/set_parameters: no server" in results[0][1]  # after waiting 1 s for one
         assert results[0][0] == dict.fromkeys(values, results[0][1])
         set_remote_parameters(caller, "crazyflie_server", values, lambda f, why: results.append((f, why)), 5.0)
         assert spin([caller, server], lambda: len(results) == 2, 10)
@@ -517,8 +602,7 @@ def test_remote_parameters_against_a_real_rclpy_node() -> None:
                 return False
 
             results: list[tuple[dict[str, str], str]] = []
-            probe = caller.create_client("rcl_interfaces/srv/SetParameters", "/param_target/set_parameters")
-            assert spin_both(probe.service_is_ready, 20)
+            # No wait for discovery here: the first call waits for the server itself.
             values = {"gain": 0.5, "flag": True, "label": "y", "count": 3}
             set_remote_parameters(caller, "/param_target", values, lambda f, why: results.append((f, why)), 10.0)
             assert spin_both(lambda: bool(results), 20)
