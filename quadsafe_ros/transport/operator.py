@@ -3,7 +3,8 @@
 - :class:`OperatorInbox`: subscribes ``<ns>/operator`` and the global ``/all/operator``
   (quadsafe_msgs/OperatorCommand, :data:`OPERATOR_QOS`) and offers ``<ns>/go``,
   ``<ns>/abort``, ``<ns>/emergency`` (std_srvs/srv/Trigger, on both backends; one that cannot
-  be offered is logged and left out of ``services``, the topics carry the same commands). Each
+  be offered is logged and left out of ``services``, the topics carry the same commands;
+  ``service_prefix`` renames them, e.g. ``quadsafe_go`` beside Crazyswarm2's server). Each
   command reaches ``handle`` once: a nonce already seen on a topic is ignored (a
   duplicated or replayed delivery), an unknown command is logged and refused.
   ``all/`` follows Crazyswarm2 (its crazyflie_server takes ``all/cmd_full_state`` and
