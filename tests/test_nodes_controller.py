@@ -340,7 +340,8 @@ def test_out_of_range_parameters_are_named_and_defaulted(domain: dict[str, str],
     try:
         assert c.pose_source == "pose" and c.supervisor.config.arm_hold_s == 0.5
         errors = log.lines("ERROR")
-        assert any("rejected parameter 'pose_source': must be one of ['pose', 'odom']" in ln for ln in errors)
+        choices = "['pose', 'odom', 'named_pose_array']"
+        assert any(f"rejected parameter 'pose_source': must be one of {choices}" in ln for ln in errors)
         assert any("rejected parameter 'arm_hold_s': must be >= 0.0" in ln for ln in errors)
         arm(c, taps)  # and it flies with the defaults
     finally:
