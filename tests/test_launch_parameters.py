@@ -128,3 +128,18 @@ def test_go_is_automatic_in_simulation_only_and_never_on_a_real_vehicle(tmp_path
     got = resolve(backend="mocap", controller_params=str(careless))
     assert got["controller"]["auto_go"] is False
     assert resolve(real_time_factor="0.5")["controller"]["real_time_factor"] == 0.5
+
+
+@pytest.mark.parametrize(
+    ("layout", "pose_source"), [("motion_capture_tracking", "named_pose_array"), ("server_pose", "pose")]
+)
+def test_backend_crazyswarm2_starts_only_the_client_nodes_in_client_mode(layout: str, pose_source: str) -> None:
+    """Next to a running crazyflie_server: no sim, no mocap_bridge, no crazyflie_link; the controller in
+    client mode (onboard, server:=crazyswarm2) with the layout's poses; wall time and the operator's go."""
+    got = resolve(backend="crazyswarm2", lab_layout=layout)
+    assert set(got) == {"planner", "controller", "monitor"}
+    c = got["controller"]
+    assert (c["server"], c["mode"], c["pose_source"]) == ("crazyswarm2", "onboard", pose_source)
+    assert c["auto_go"] is False and c["use_sim_time"] is False
+    sim_time = resolve(backend="crazyswarm2", use_sim_time="true")  # beside a simulated server's /clock
+    assert all(p["use_sim_time"] is True for p in sim_time.values())
