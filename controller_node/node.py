@@ -424,7 +424,10 @@ class ControllerNode:
                     self._publish_failsafe(t)
                     return
             if mode == FlightMode.ARMED:
-                sup.on_gate(t, self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time))
+                # Client mode: the gate counts only once the server flies our setpoints (not a held vehicle).
+                flown = self.server is None or self.server.allows_setpoint()
+                holds = self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time)
+                sup.on_gate(t, holds and flown)
                 if sup.mode == FlightMode.TRACKING:
                     out = geometric_controller(
                         state, traj.trajectory.flat_output(0.0), traj.gains, traj.bounds.vehicle, self.attitude

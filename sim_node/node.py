@@ -311,7 +311,8 @@ class SimNode:
                 now=lambda: self.t,
                 where=lambda: position_and_yaw(self.firmware, self.mocap.truth),
                 stamp=lambda t: self._epoch + t,
-            )
+            )  # the firmware (its estimator) runs from power-on; the client's parameters change its gains
+            self.firmware = OnboardFirmware(self.standin.server.ctrl_lee(), self.gyro, rate=self.firmware_rate)
         if self.start_at_trajectory:
             node.logger.info("waiting for a trajectory to place the vehicle at its start")
         else:

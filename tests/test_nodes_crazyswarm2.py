@@ -200,13 +200,16 @@ def test_a_setpoint_is_refused_by_the_stand_in_until_lee_and_arming(domain: dict
         give_trajectory(sim)
         sp = messages.full_state_msg(sim.node, 0.0, hover_setpoint(START, 0.0), "world")
         sim.on_full_state(sp)
-        assert sim.counts["rejected_commands"] == 1 and sim.firmware is None and sim.hold.received_at is None
+        # The firmware (its estimator) runs from power-on, but no setpoint reaches it.
+        assert sim.firmware is not None and sim.firmware.setpoint is None
+        assert sim.counts["rejected_commands"] == 1 and sim.hold.received_at is None
         sim.standin.server.arm(True)
         sim.on_full_state(sp)
         assert sim.counts["rejected_commands"] == 2  # the default controller (0) is not Lee
         assert sim.standin.server.set_parameter(f"{NAME}.params.stabilizer.controller", 5) is None
         sim.on_full_state(sp)
-        assert sim.counts["rejected_commands"] == 2 and sim.firmware is not None
+        assert sim.counts["rejected_commands"] == 2 and sim.firmware.setpoint is not None
+        assert sim.hold.received_at is not None
     finally:
         sim.node.shutdown()
 
@@ -347,7 +350,7 @@ def test_an_emergency_calls_the_servers_emergency_and_the_motors_stop(domain: di
         give_trajectory(sim, c)
         nodes = [sim.node, c.node]
         assert spin(nodes, lambda: c.supervisor.mode == FlightMode.ARMED and c.server.link.ready, 30.0)
-        assert spin(nodes, lambda: sim.firmware is not None, 10.0)
+        assert spin(nodes, lambda: sim.hold.received_at is not None, 10.0)  # flying on our setpoints
         c.supervisor.on_emergency(c.node.now(), "test: emergency")
         assert spin(nodes, lambda: sim.standin.server.emergency, 10.0)
         assert sim.standin.server.events[-1] == "emergency()"

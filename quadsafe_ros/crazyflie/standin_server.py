@@ -158,6 +158,14 @@ class StandInServer:
                 f"{CONTROLLER_PARAMETER} is {self.controller}, not {LEE_CONTROLLER} (Lee): the stand-in flies "
                 "the Lee controller only (set <name>.params.stabilizer.controller)"
             )
+        gains = self.ctrl_lee()
+        note = ""
+        if any(gains.Kpos_I) or any(gains.KI):
+            note = f"integral gains Kpos_I = {gains.Kpos_I}, KI = {gains.KI} are not simulated by the stand-in"
+        return gains, note
+
+    def ctrl_lee(self) -> LeeFirmwareGains:
+        """The ``ctrlLee`` group's values as they stand (whichever controller is selected)."""
         v = self.values
 
         def vec(name: str, sep: str) -> tuple[float, float, float]:
@@ -167,7 +175,7 @@ class StandInServer:
                 float(v[f"ctrlLee.{name}{sep}z"]),
             )
 
-        gains = LeeFirmwareGains(
+        return LeeFirmwareGains(
             Kpos_P=vec("Kpos_P", ""),
             Kpos_D=vec("Kpos_D", ""),
             Kpos_I=vec("Kpos_I", ""),
@@ -180,10 +188,6 @@ class StandInServer:
             Kpos_D_limit=float(v["ctrlLee.Kpos_D_limit"]),
             Kpos_I_limit=float(v["ctrlLee.Kpos_I_limit"]),
         )
-        note = ""
-        if any(gains.Kpos_I) or any(gains.KI):
-            note = f"integral gains Kpos_I = {gains.Kpos_I}, KI = {gains.KI} are not simulated by the stand-in"
-        return gains, note
 
     # ------------------------------------------------------------------ services
 

@@ -93,6 +93,7 @@ class StandInWiring:
         self.node, self.server = node, server
         self.now, self.where, self.stamp = now, where, stamp
         self._refusal_logged = ""
+        self._flown = False  # the first setpoint flown is logged with the gains in force
         name = server.name
         ensure_message_type(node, STATUS)
         ensure_message_type(node, NAMED_POSE_ARRAY)
@@ -140,15 +141,15 @@ class StandInWiring:
         assert gains is not None
         if firmware is None:
             firmware = make(gains)
+        if firmware.gains != gains or not self._flown:
+            firmware.gains = gains
+            self._flown = True
             k = gains
             self.node.logger.info(
                 f"stand-in firmware: Lee with the ctrlLee set by the client: Kpos_P {k.Kpos_P[0]:.4g}, "
                 f"Kpos_D {k.Kpos_D[0]:.4g}, KR {k.KR[0]:.4g}, Kw {k.Komega[0]:.4g}, mass {k.mass:.4g}"
                 + (f"; {note}" if note else "")
             )
-        elif firmware.gains != gains:
-            firmware.gains = gains
-            self.node.logger.info("stand-in firmware: ctrlLee changed by the client")
         self.server.on_low_level(self.now())
         return firmware, None
 
