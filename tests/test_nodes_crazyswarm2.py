@@ -126,6 +126,10 @@ def test_at_go_the_client_selects_lee_sets_the_gains_arms_then_streams(domain: d
         # The stand-in refuses (counts) a setpoint before arm and Lee: none came before both.
         assert sim.counts["rejected_commands"] == 0 and len(fs.sent) > 0 and all_finite(fs.sent)
         assert c.server.link.calls[:2] == [f"set_parameters({count})", "arm"]
+        # The arming gate counted only while the server flew our setpoints.
+        first = messages.stamp_seconds(fs.sent[0].header.stamp)
+        assert c.supervisor.tracking_start is not None
+        assert c.supervisor.tracking_start >= first + c.supervisor.config.arm_hold_s - 1e-6
         # A failsafe: notify_setpoints_stop, then land; the stream ends once the stop is acknowledged.
         c.supervisor.trigger_failsafe(c.node.now(), "test: failsafe")
         assert spin(nodes, lambda: any(e.startswith("land(") for e in server.events), 10.0)
@@ -169,20 +173,24 @@ def test_no_server_or_a_mute_one_times_out_with_a_clear_reason(domain: dict[str,
     if server == "mute":
         mute = make_node("crazyflie_server", namespace="/")
         assert mute.create_service("rcl_interfaces/srv/SetParameters", "/crazyflie_server/set_parameters", lambda r: r)
-    c, fs = client("-p", "server_timeout_s:=0.3", "-p", "use_sim_time:=false")
+    c, fs = client("-p", "server_timeout_s:=1.0", "-p", "use_sim_time:=false")
     try:
         give_trajectory(c)
         nodes = [c.node, feeder.node]
         spin(nodes, lambda: feeder.pub.get_subscription_count() > 0, 10.0)
 
-        def fed() -> bool:
+        modes = set()
+
+        def fed() -> bool:  # hovering exactly at p_d(0): the gate would hold, were our setpoints flown
             feeder.frame(c.node.now(), [(NAME, START, None)])
+            modes.add(c.supervisor.mode)
             return c.supervisor.mode == FlightMode.FAILSAFE
 
         assert spin(nodes, fed, 20.0), c.supervisor.reason
+        assert FlightMode.ARMED in modes and FlightMode.TRACKING not in modes  # never tracks unconfigured
         reason = c.supervisor.reason
         assert reason.startswith("crazyflie_server: ") and "Lee parameters" in reason
-        assert ("not available within 0.3 s" if server == "none" else "timed out") in reason
+        assert ("not available within 1 s" if server == "none" else "timed out") in reason
         print(f"{server}: {reason}")
         assert fs.sent == [] and c.server is not None and c.server.link.calls == ["set_parameters(26)"]
     finally:
