@@ -17,7 +17,8 @@ when ``loop.mode`` is onboard, the hardware default, else ``thrust_torque``):
   motor_mixing.pwm_to_wrench): the offboard modes;
 
 and ``trajectory`` (latched) to place the vehicle at its start (and, onboard, for the
-firmware's gains). Publishes, at ``pose_rate``:
+firmware's gains). ``server: crazyswarm2``: it also plays Crazyswarm2's crazyflie_server (gains,
+controller, arming, land... from a client: quadsafe_ros/transport/server_standin.py). Publishes, at ``pose_rate``:
 
 - ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with noise
   (position, attitude; Gaussian, the loop's error bounds as standard deviations), latency
@@ -82,12 +83,12 @@ import numpy as np
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_gains
 from quadsafe_ros.crazyflie.onboard_firmware import OnboardFirmware
+from quadsafe_ros.crazyflie.standin_server import StandInServer
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.files.scenario import load_scenario
 from quadsafe_ros.geometry.so3 import rotation_from_euler_zyx
 from quadsafe_ros.model.motor_mixing import pwm_to_wrench
 from quadsafe_ros.model.state import QuadState
-from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.sim.command_hold import CommandHold, clamp_to_motors
 from quadsafe_ros.sim.ground_contact import GroundContact
 from quadsafe_ros.sim.gyro import GyroModel
@@ -95,7 +96,9 @@ from quadsafe_ros.sim.measurement import TIME_TOL, MocapMeasurementModel
 from quadsafe_ros.sim.rigid_body import RigidBodySim
 from quadsafe_ros.transport import Node, ParameterReader, default_child_frame, messages, qos, run_node
 from quadsafe_ros.transport.operator import HeartbeatPublisher
+from quadsafe_ros.transport.server_standin import StandInWiring, position_and_yaw
 from sim_node.fleet import FleetSim
+from sim_node.parameters import declare_measurements, declare_vehicle
 
 __all__ = ["SimNode", "main"]
 
@@ -123,23 +126,7 @@ class SimNode:
         self.frame_id: str = param("frame_id", "world", "world frame (ENU)")
         child = param("child_frame_id", "", "body frame name ('' = namespace name)")
         self.publish_tf: bool = param("publish_tf", True, "broadcast the true pose on /tf (frame_id -> child frame)")
-        mass = param("mass", sv.mass, "vehicle mass [kg] (default: the scenario's)", exclusive_minimum=0.0)
-        inertia = param(
-            "inertia_diagonal",
-            [float(x) for x in np.diag(sv.J)],
-            "J diagonal [kg m^2] (default: the scenario's)",
-            exclusive_minimum=0.0,
-            length=3,
-        )
-        gravity = param("gravity", sv.gravity, "[m/s^2]", exclusive_minimum=0.0)
-        arm = param("arm_length", sv.arm_length, "motor arm [m] (firmware ARM_LENGTH)", exclusive_minimum=0.0)
-        c_tf = param(
-            "torque_to_thrust",
-            sv.torque_to_thrust,
-            "yaw torque / thrust [m] (firmware THRUST2TORQUE)",
-            exclusive_minimum=0.0,
-        )
-        kappa = param("kappa_pwm", sv.kappa_pwm, "PWM per newton (thesis 5.3.3)", exclusive_minimum=0.0)
+        self.vehicle = declare_vehicle(param, sv)
         self.start_at_trajectory: bool = param(
             "start_at_trajectory", True, "place the vehicle at the first trajectory's start"
         )
@@ -172,33 +159,9 @@ class SimNode:
         self.command_timeout: float = param(
             "command_timeout_s", 0.5, "older command -> motors off [s]", exclusive_minimum=0.0
         )
-        self.position_noise: float = param(
-            "position_noise_std",
-            loop.position_noise,
-            "pose position noise std [m] (default: loop.position_noise)",
-            minimum=0.0,
-        )
-        self.attitude_noise: float = param(
-            "attitude_noise_std",
-            loop.attitude_noise,
-            "pose attitude noise std [rad] (default: loop.attitude_noise)",
-            minimum=0.0,
-        )
-        latency = param(
-            "latency_s", loop.latency, "pose latency [s], exact (default: loop.latency)", minimum=0.0, maximum=1.0
-        )
-        gyro_noise = param(
-            "gyro_noise",
-            loop.gyro_noise,
-            "gyro error bound per axis [rad/s]: bias + clipped noise (default: loop.gyro_noise)",
-            minimum=0.0,
-        )
-        gyro_walk = param(
-            "gyro_bias_random_walk",
-            0.0,
-            "gyro bias random walk [rad/s/sqrt(s)] (kept within gyro_noise / 2)",
-            minimum=0.0,
-        )
+        m = declare_measurements(param, loop)
+        self.position_noise, self.attitude_noise = m.position_noise_std, m.attitude_noise_std
+        latency, gyro_noise, gyro_walk = m.latency_s, m.gyro_noise, m.gyro_bias_random_walk
         self.dropout: float = param(
             "dropout_probability", 0.0, "probability a pose is not published", minimum=0.0, maximum=0.999
         )
@@ -215,6 +178,16 @@ class SimNode:
             "lockstep_timeout_s", 1.0, "wall time to wait for a command [s]", exclusive_minimum=0.0
         )
         self.ground_z: float = param("ground_z", 0.0, "floor height [m]")
+        server: str = param(
+            "server",
+            "",
+            "'crazyswarm2': also play crazyflie_server (its services, parameters, status, /poses)",
+            choices=("", "crazyswarm2"),
+        )
+        if server and self.command_source != "full_state":
+            server = param._reject(
+                "server", "the stand-in server flies cmd_full_state: needs command_source full_state", ""
+            )
 
         if self.lockstep and not self.publish_clock:
             self.lockstep = param._reject(
@@ -222,11 +195,6 @@ class SimNode:
             )
         if self.rtf == 0.0 and not self.lockstep:
             self.rtf = param._reject("real_time_factor", "0 (as fast as possible) needs lockstep:=true", 1.0)
-        if gyro_walk > 0.0 and gyro_noise == 0.0:
-            gyro_walk = param._reject("gyro_bias_random_walk", "needs gyro_noise > 0 (the walk stays within it)", 0.0)
-        self.vehicle = VehicleParams(
-            mass=mass, inertia=tuple(inertia), gravity=gravity, arm_length=arm, torque_to_thrust=c_tf, kappa_pwm=kappa
-        )
         self.onboard = self.command_source == "full_state"
         ratio = physics_rate / pose_rate
         self.substeps = max(1, math.ceil(ratio - 1e-9))
@@ -293,6 +261,16 @@ class SimNode:
             node.create_subscription(messages.MOTOR_PWM, "cmd_pwm", self.on_pwm, qos.DEFAULT)
         if self.start_at_trajectory or self.onboard:
             node.create_subscription(messages.TRAJECTORY, "trajectory", self.on_trajectory, qos.LATCHED)
+        self.standin: StandInWiring | None = None  # server: crazyswarm2 (quadsafe_ros/transport/server_standin.py)
+        if server:
+            self.standin = StandInWiring(
+                node,
+                StandInServer(self.child_frame_id, self.vehicle),
+                now=lambda: self.t,
+                where=lambda: position_and_yaw(self.firmware, self.mocap.truth),
+                stamp=lambda t: self._epoch + t,
+            )  # the firmware (its estimator) runs from power-on; the client's parameters change its gains
+            self.firmware = OnboardFirmware(self.standin.server.ctrl_lee(), self.gyro, rate=self.firmware_rate)
         if self.start_at_trajectory:
             node.logger.info("waiting for a trajectory to place the vehicle at its start")
         else:
@@ -333,7 +311,7 @@ class SimNode:
         self._publish_measurements()
 
     def on_trajectory(self, msg: Any) -> None:
-        if self.onboard:
+        if self.onboard and self.standin is None:  # the stand-in server's gains come from its parameters
             self._configure_firmware(msg)
         if self.sim is not None or not self.start_at_trajectory:
             return  # placed already: later trajectories do not teleport the vehicle
@@ -382,6 +360,13 @@ class SimNode:
             self.counts["rejected_commands"] += 1
             self.node.logger.error(f"rejected setpoint: {exc}")
             return
+        if self.standin is not None:
+            self.firmware, why = self.standin.on_setpoint(
+                self.firmware, lambda gains: OnboardFirmware(gains, self.gyro, rate=self.firmware_rate)
+            )
+            if why is not None:  # logged by the stand-in (once per reason)
+                self.counts["rejected_commands"] += 1
+                return
         if self.firmware is None:
             self.counts["rejected_commands"] += 1
             if not self._no_gains_logged:
@@ -434,7 +419,11 @@ class SimNode:
     # ------------------------------------------------------------------ stepping
 
     def on_tick(self) -> None:
-        if self.sim is None or self.lockstep_waiting():
+        if self.sim is None:
+            return
+        if self.standin is not None and self.standin.commands_itself(self.t):
+            self._awaiting = None  # the stand-in server's high-level commander flies: no client command due
+        if self.lockstep_waiting():
             return
         if self.lockstep and self._engaged and self.rtf == 0.0:
             self.advance_pose_period()  # after a dropped pose nothing is awaited: step on
@@ -531,6 +520,11 @@ class SimNode:
         applied = self.hold.output(self.t)
         if applied is None:
             return None  # before the first command the initial state is held
+        if self.standin is not None:
+            if self.standin.server.emergency:
+                return 0.0, np.zeros(3)  # the server's emergency stop: motors off, latched
+            if self.step_index % self.fw_steps == 0 and self.standin.tick(self.t, self.firmware):
+                self.hold.receive(self.hold.stamp, 0.0, np.zeros(3), self.t)  # the high-level commander flies
         if self.hold.stale(self.t) and not self._stale_logged:
             self._stale_logged = True
             age = self.hold.age(self.t)
@@ -602,8 +596,10 @@ class SimNode:
             self.firmware.receive_pose(t, sample.t, sample.p, sample.R)  # the extpose, on arrival
         stamp = self._epoch + sample.t
         self.pub_pose.publish(messages.pose_stamped_msg(self.node, stamp, sample.p, sample.R, self.frame_id))
+        if self.standin is not None:
+            self.standin.publish_poses(stamp, sample.p, sample.R, self.frame_id)
         self.counts["poses"] += 1
-        if self.lockstep and self._engaged:
+        if self.lockstep and self._engaged and not (self.standin is not None and self.standin.commands_itself(t)):
             self._awaiting = stamp
             self._awaiting_since = time.monotonic()
             if self.hold.stamp >= self._awaiting - STAMP_TOL:

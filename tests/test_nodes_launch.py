@@ -88,11 +88,17 @@ SHARED = REPO / "quadsafe_ros" / "transport" / "shared_parameters.py"
 
 def declared(path: Path) -> dict[str, Any]:
     """{parameter: default (or ... when not a literal)} of every param("name", default, ...) call
-    in the node's module and the wiring modules it always builds (controller_node/intake.py and
-    operator.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet),
+    in the node's module and the wiring modules it always builds (controller_node/intake.py,
+    server_client.py and operator.py, sim_node/parameters.py; not mocap_bridge's natnet source, whose parameters exist only with source natnet),
     and in the functions of transport/shared_parameters.py that they call."""
     out: dict[str, Any] = {}
-    wiring = [path.parent / w for w in {"controller_node": ("intake.py", "operator.py")}.get(path.parent.name, ())]
+    wiring = [
+        path.parent / w
+        for w in {
+            "controller_node": ("intake.py", "operator.py", "server_client.py"),
+            "sim_node": ("parameters.py",),
+        }.get(path.parent.name, ())
+    ]
     trees = [ast.parse(m.read_text()) for m in (path, *wiring)]
     called = {getattr(c.func, "id", "") for t in trees for c in ast.walk(t) if isinstance(c, ast.Call)}
     shared = [f for f in ast.parse(SHARED.read_text()).body if isinstance(f, ast.FunctionDef) and f.name in called]

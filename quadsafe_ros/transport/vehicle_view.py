@@ -24,7 +24,7 @@ from __future__ import annotations
 from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
-from quadsafe_ros.transport.interface import Logger, Node, Publisher, Subscription, Timer
+from quadsafe_ros.transport.interface import Logger, Node, Publisher, ServiceClient, Subscription, Timer
 from quadsafe_ros.transport.names import normalize_namespace
 from quadsafe_ros.transport.parameter_rules import ParameterConstraints
 from quadsafe_ros.transport.qos import QosProfile
@@ -170,6 +170,12 @@ class VehicleView:
     def create_trigger_service(self, name: str, callback: Callable[[], tuple[bool, str]]) -> bool:
         return self._node.create_trigger_service(self.topic(name), callback)
 
+    def create_service(self, srv_type: str, name: str, callback: Callable[[Any], Any]) -> bool:
+        return self._node.create_service(srv_type, self.topic(name), callback)
+
+    def create_client(self, srv_type: str, name: str) -> ServiceClient:
+        return self._node.create_client(srv_type, self.topic(name))
+
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
         return self._node.create_timer(period_s, callback)
 
@@ -180,6 +186,9 @@ class VehicleView:
 
     def message(self, type_name: str) -> type:
         return self._node.message(type_name)
+
+    def service_types(self, srv_type: str) -> tuple[type, type]:
+        return self._node.service_types(srv_type)
 
     def now(self) -> float:
         return self._node.now()
