@@ -146,3 +146,25 @@ def test_an_answer_left_inaccurate_by_the_fast_settings_is_solved_again(monkeypa
     assert reference is not None and again is not None
     assert pytest.approx(reference.T, rel=1e-6) == again.T
     assert lp.violation(again.control_points, again.durations * (1 + 1e-4)) <= 0.0
+
+
+@pytest.mark.parametrize("segments", [1, 5])
+def test_the_per_segment_parameters_spread_exactly_onto_every_control_point(segments: int) -> None:
+    # cvxpy compiles one slice per Parameter entry: a shape's Parameters hold one value per segment
+    # (the boxes one more, the last point's), spread by constant maps onto the rows they scale.
+    clear_shape_cache()
+    w, r = tube(7, segments)
+    lp = BezierLP(w, r, BOUNDS, 12)
+    P = lp._problems
+    for problem in (P.min_time, P.effort, P.feasibility):
+        # boxes 2 (S + 1), scales 3 S, junction ratios 4 (S - 1), scalar bounds and p0: ~9 S (not ~3 S Np)
+        assert sum(p.size for p in problem.parameters()) <= 9 * segments + 8
+    d = np.linspace(1.0, 2.0, segments)
+    for axis in range(3):
+        lp._set(axis, d)
+        np.testing.assert_array_equal(P._box_map @ P.lo.value, lp._LO[:, axis])
+        np.testing.assert_array_equal(P._box_map @ P.hi.value, lp._HI[:, axis])
+        np.testing.assert_allclose(P._spread[1] @ P.s1.value, np.repeat(11 / d, 11), rtol=1e-15)
+        np.testing.assert_allclose(P._spread[2] @ P.s2.value, np.repeat(110 / d**2, 10), rtol=1e-15)
+    found = lp.minimum_time(d)
+    assert found is not None and lp.violation(found.control_points, found.durations * (1 + 1e-4)) <= 0.0

@@ -65,22 +65,29 @@ class AxisProblems:
         self._proj_key: bytes | None = None
         self._proj: tuple[sp.csr_matrix, Any, Array] = (sp.csr_matrix((0, 0)), None, np.zeros(0))
 
-        self.lo = cp.Parameter(S * Np, name="box_lower")
-        self.hi = cp.Parameter(S * Np, name="box_upper")
+        # One value per segment, spread over its rows by a constant 0/1 matrix (PER_SEGMENT): cvxpy's
+        # DPP compilation builds one slice per parameter entry, so S entries compile ~Np times faster
+        # than S Np. The boxes have S + 1 entries: the last control point also lies in the last box.
+        box_rows = np.repeat(np.arange(S), Np)
+        box_rows[-1] = S
+        self._box_map = sp.csr_matrix((np.ones(S * Np), (np.arange(S * Np), box_rows)), shape=(S * Np, S + 1))
+        self.lo = cp.Parameter(S + 1, name="box_lower")
+        self.hi = cp.Parameter(S + 1, name="box_upper")
         self.p0 = cp.Parameter(name="p0")
         # Derivative bounds in physical units (m/s, m/s^2): the rows are scaled by n / delta_i
         # and n (n - 1) / delta_i^2 so the solver's absolute tolerances mean the same on
         # every segment, however short.
-        self.s1 = cp.Parameter(S * (Np - 1), nonneg=True, name="velocity_scale")
-        self.s2 = cp.Parameter(S * (Np - 2), nonneg=True, name="acceleration_scale")
+        self.s1 = cp.Parameter(S, nonneg=True, name="velocity_scale")
+        self.s2 = cp.Parameter(S, nonneg=True, name="acceleration_scale")
         self.vb = cp.Parameter(nonneg=True, name="v_bound")
         self.alo = cp.Parameter(nonpos=True, name="a_lower")
         self.ahi = cp.Parameter(nonneg=True, name="a_upper")
-        self.weights = cp.Parameter(S * (Np - 2), nonneg=True, name="effort_weights")
+        self.weights = cp.Parameter(S, nonneg=True, name="effort_weights")
         # Optional jerk (order 3) and snap (order 4) limits: rows scaled by n!/(n-r)!/delta_i^r.
         self.higher = tuple(higher)
         self.D_high = {r: sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, r)), format="csr") for r in self.higher}
-        self.s_high = {r: cp.Parameter(S * (Np - r), nonneg=True, name=f"scale_order{r}") for r in self.higher}
+        self.s_high = {r: cp.Parameter(S, nonneg=True, name=f"scale_order{r}") for r in self.higher}
+        spread = {r: sp.kron(eye_s, np.ones((Np - r, 1)), format="csr") for r in {1, 2, *self.higher}}
         self.b_high = {r: cp.Parameter(nonneg=True, name=f"bound_order{r}") for r in self.higher}
         # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters.
         self.rho = (
@@ -91,9 +98,10 @@ class AxisProblems:
 
         def common(x: cp.Variable, scale: cp.Expression | float) -> list[Any]:
             last = S * Np - 1
+            lo, hi = self._box_map @ self.lo, self._box_map @ self.hi
             cons: list[Any] = [
-                x >= self.lo * scale if not isinstance(scale, float) else x >= self.lo,
-                x <= self.hi * scale if not isinstance(scale, float) else x <= self.hi,
+                x >= lo * scale if not isinstance(scale, float) else x >= lo,
+                x <= hi * scale if not isinstance(scale, float) else x <= hi,
                 x[0:4] == (self.p0 * scale if not isinstance(scale, float) else self.p0),
                 x[last - final_rest_order : last] == x[last - final_rest_order + 1 : last + 1],
             ]
@@ -103,20 +111,21 @@ class AxisProblems:
                 for k, rho in enumerate(self.rho, start=1):
                     ek, fk = junctions[k]
                     cons.append(cp.multiply(rho, ek @ x) == fk @ x)
-            acc = cp.multiply(self.s2, D2 @ x)
+            acc = cp.multiply(spread[2] @ self.s2, D2 @ x)
             cons += [acc >= self.alo, acc <= self.ahi]
             return cons
 
         def higher_rows(x: cp.Variable) -> list[Any]:
             out: list[Any] = []
             for r in self.higher:
-                der = cp.multiply(self.s_high[r], self.D_high[r] @ x)
+                der = cp.multiply(spread[r] @ self.s_high[r], self.D_high[r] @ x)
                 out += [der <= self.b_high[r], -der <= self.b_high[r]]
             return out
 
         self._higher_rows = higher_rows
 
         self._common = common
+        self._spread = spread
         self._D1, self._D2 = D1, D2
         self.x = cp.Variable(S * Np, name="control_points")
         self._lp_cons: list[Any] | None = None
@@ -152,7 +161,7 @@ class AxisProblems:
     def _lp_constraints(self) -> list[Any]:
         if self._lp_cons is None:
             cons = self._common(self.x, 1.0)
-            vel = cp.multiply(self.s1, self._D1 @ self.x)
+            vel = cp.multiply(self._spread[1] @ self.s1, self._D1 @ self.x)
             self._lp_cons = cons + [vel <= self.vb, -vel <= self.vb] + self._higher_rows(self.x)
         return self._lp_cons
 
@@ -165,7 +174,9 @@ class AxisProblems:
     @property
     def effort(self) -> cp.Problem:
         if self._effort is None:
-            self._effort = cp.Problem(cp.Minimize(self.weights @ cp.abs(self._D2 @ self.x)), self._lp_constraints())
+            self._effort = cp.Problem(
+                cp.Minimize((self._spread[2] @ self.weights) @ cp.abs(self._D2 @ self.x)), self._lp_constraints()
+            )
         return self._effort
 
     @property
@@ -173,7 +184,9 @@ class AxisProblems:
         """The minimum-time SOCP without the jerk and snap rows (they are not convex in y, sigma)."""
         if self._min_time is None:
             cons = self._common(self.y, self.sigma)
-            cons.append(cp.abs(cp.multiply(self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma))
+            cons.append(
+                cp.abs(cp.multiply(self._spread[1] @ self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma)
+            )
             self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
         return self._min_time
 

@@ -247,6 +247,8 @@ class BezierLP:
         if np.any(p0 < LO[0]) or np.any(p0 > HI[0]):
             raise TrajectoryInfeasibleError(f"tube: the start {p0.tolist()} is not inside box 0 (check 3.7)")
         self._LO, self._HI = LO, HI
+        # The points whose box the per-segment box Parameters take: each segment's first, and the last point.
+        self._box_points = np.append(np.arange(S) * Np, S * Np - 1)
         self._problems = axis_problems(S, Np, final_rest_order, tuple(bounds.higher))
 
     # -- parameters ---------------------------------------------------------------------
@@ -265,23 +267,23 @@ class BezierLP:
         which costs as much as a tenth of a solve when all of them are re-filled).
         """
         P = self._problems
-        n, Np = self.n, self.Np
+        n = self.n
         b = self.bounds
         shrink = 1.0 - BOUND_TIGHTENING
         fill = P.fill
         axis_key = (self._token, axis)
-        fill("lo", axis_key, lambda: self._LO[:, axis])
-        fill("hi", axis_key, lambda: self._HI[:, axis])
+        fill("lo", axis_key, lambda: self._LO[self._box_points, axis])
+        fill("hi", axis_key, lambda: self._HI[self._box_points, axis])
         fill("p0", axis_key, lambda: float(self.waypoints[0, axis]))
         fill("vb", axis_key, lambda: b.v[axis] * shrink)
         fill("alo", axis_key, lambda: b.lo[axis] * shrink)
         fill("ahi", axis_key, lambda: b.hi[axis] * shrink)
         d_key = d.tobytes()
-        fill("s1", d_key, lambda: np.repeat(n / d, Np - 1))
-        fill("s2", d_key, lambda: np.repeat(falling_factorial(n, 2) / d**2, Np - 2))
-        fill("weights", d_key, lambda: np.repeat(n / d, Np - 2))
+        fill("s1", d_key, lambda: n / d)
+        fill("s2", d_key, lambda: falling_factorial(n, 2) / d**2)
+        fill("weights", d_key, lambda: n / d)
         for r, bound in b.higher.items():
-            fill(f"s_high{r}", d_key, lambda r=r: np.repeat(falling_factorial(n, r) / d**r, Np - r))
+            fill(f"s_high{r}", d_key, lambda r=r: falling_factorial(n, r) / d**r)
             fill(f"b_high{r}", axis_key, lambda bound=bound: bound[axis] * shrink)
         if self.S > 1:
             rho = d[1:] / d[:-1]
