@@ -184,9 +184,11 @@ class AxisProblems:
         """The minimum-time SOCP without the jerk and snap rows (they are not convex in y, sigma)."""
         if self._min_time is None:
             cons = self._common(self.y, self.sigma)
-            cons.append(
-                cp.abs(cp.multiply(self._spread[1] @ self.s1, self._D1 @ self.y)) <= self.vb * cp.sqrt(self.sigma)
-            )
+            # |v| <= vb sqrt(sigma) as two row blocks on one hypograph variable (cp.abs would add a
+            # variable and a row per velocity point to every solve).
+            vel = cp.multiply(self._spread[1] @ self.s1, self._D1 @ self.y)
+            root = cp.Variable(nonneg=True, name="sqrt_sigma")
+            cons += [root <= cp.sqrt(self.sigma), vel <= self.vb * root, -vel <= self.vb * root]
             self._min_time = cp.Problem(cp.Maximize(self.sigma), cons)
         return self._min_time
 
