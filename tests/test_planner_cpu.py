@@ -168,3 +168,18 @@ def test_the_per_segment_parameters_spread_exactly_onto_every_control_point(segm
         np.testing.assert_allclose(P._spread[2] @ P.s2.value, np.repeat(110 / d**2, 10), rtol=1e-15)
     found = lp.minimum_time(d)
     assert found is not None and lp.violation(found.control_points, found.durations * (1 + 1e-4)) <= 0.0
+
+
+def test_a_re_plan_on_the_compiled_problems_gives_the_cold_plans_time(seed_plan) -> None:
+    # Warm: the shapes' compiled problems and Clarabel's cached solvers are reused; the answer is the
+    # cold one's to the solver's accuracy, and both pass the verifier.
+    sc, _ = seed_plan
+    sc = replace(sc, planner=replace(sc.planner, seed=3))
+    clear_shape_cache()
+    cold = plan_mission(sc, tuned_bounds(sc))
+    warm = plan_mission(sc, tuned_bounds(sc))
+    assert warm.planner["lp_compiles"] == 0 < cold.planner["lp_compiles"]
+    assert pytest.approx(cold.duration, rel=1e-4) == warm.duration
+    assert warm.planner["lp_solves"] == cold.planner["lp_solves"]
+    for plan in (cold, warm):
+        assert verify_plan(plan, sc).ok
