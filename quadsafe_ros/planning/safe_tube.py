@@ -217,7 +217,7 @@ def closest_point(x: ArrayLike, lower: ArrayLike, upper: ArrayLike) -> Array:
 
 
 def _round_down(p: Array, r: Array, lo: Array, hi: Array) -> Array:
-    """Largest r' <= r with p - r' >= lo and p + r' <= hi in floating point (p in [lo, hi])."""
+    """Largest r' <= r with p - r' >= lo and p + r' <= hi in floating point (p in [lo, hi]), elementwise."""
     r = np.maximum(r, 0.0)
     for _ in range(64):
         bad = (p - r < lo) | (p + r > hi)
@@ -265,8 +265,8 @@ def _safe_radii(Y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha:
     np.maximum(r, 0.0, out=r)
     if olo.shape[0] == 0:
         ok = ((Y - r) >= dlo).all(axis=1) & ((Y + r) <= dhi).all(axis=1)
-        for i in np.nonzero(~ok)[0]:
-            r[i] = _round_down(Y[i], r[i], dlo, dhi)
+        if not ok.all():
+            r[~ok] = _round_down(Y[~ok], r[~ok], dlo, dhi)
         return r
     Yb = Y[:, None, :]
     gap = np.maximum(Yb - ohi, olo - Yb)  # (K, N_u, 3) per-axis separation (>= 0: on one side)
@@ -290,15 +290,19 @@ def _safe_radii(Y: Array, dlo: Array, dhi: Array, olo: Array, ohi: Array, alpha:
         & (hi <= dhi).all(axis=1)
         & np.all(np.any((hi[:, None, :] <= olo) | (lo[:, None, :] >= ohi), axis=2), axis=1)
     )
-    for i in np.nonzero(~ok)[0]:
-        y, Gi = Y[i], G[i]
-        sep = np.argmax(Gi - r[i], axis=1)[:, None] == _AXES
-        is_above = (olo - y) >= (y - ohi)
-        face_hi = np.where(sep & is_above, olo, np.inf).min(axis=0)
-        face_lo = np.where(sep & ~is_above, ohi, -np.inf).max(axis=0)
+    bad = np.nonzero(~ok)[0]
+    if bad.size:
+        # All failing points at once (a third of the vertices: ClosestPoint puts them on a face),
+        # elementwise the same as one point at a time.
+        y, Gi, ri = Y[bad], G[bad], r[bad]
+        sep = np.argmax(Gi - ri[:, None, :], axis=2)[..., None] == _AXES
+        yb = y[:, None, :]
+        is_above = (olo - yb) >= (yb - ohi)
+        face_hi = np.where(sep & is_above, olo, np.inf).min(axis=1)
+        face_lo = np.where(sep & ~is_above, ohi, -np.inf).max(axis=1)
         lo_lim = np.maximum(dlo, np.minimum(face_lo, y))
         hi_lim = np.minimum(dhi, np.maximum(face_hi, y))
-        r[i] = _round_down(y, r[i], lo_lim, hi_lim)
+        r[bad] = _round_down(y, ri, lo_lim, hi_lim)
     return r
 
 
