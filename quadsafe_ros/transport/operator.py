@@ -84,6 +84,7 @@ class OperatorInbox:
             for name in OPERATOR_SERVICES
             if node.create_trigger_service(f"{service_prefix}{name}", lambda name=name: self._on_service(name))  # type: ignore[misc]
         ]
+        self._service_prefix = service_prefix
 
     def _on_msg(self, msg: Any) -> None:
         try:
@@ -99,7 +100,8 @@ class OperatorInbox:
         self._dispatch(req)
 
     def _on_service(self, name: str) -> tuple[bool, str]:
-        return self._dispatch(OperatorRequest(name, 0, f"service {self.node.namespace.rstrip('/')}/{name}"))
+        service = f"{self.node.namespace.rstrip('/')}/{self._service_prefix}{name}"  # as the caller named it
+        return self._dispatch(OperatorRequest(name, 0, f"service {service}"))
 
     def _dispatch(self, req: OperatorRequest) -> tuple[bool, str]:
         self.counts["commands"] += 1
