@@ -65,38 +65,25 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
-import threading
-import time
-from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
 
+from quadsafe_ros.cli.sil_graph import (
+    LIVENESS_TIMEOUT_S,
+    LOCKSTEP_TIMEOUT_S,
+    GraphRun,
+    _say,
+    _StatusListener,
+    _Stop,
+    fly_graph,
+    report_processes,
+)
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 from quadsafe_ros.transport.discovery_options import DISCOVERY_RANGES
 
 ROLES = ("sim", "controller", "monitor")  # started before the planner
-STATE_NAMES = {
-    0: "WAITING",
-    1: "ARMED",
-    2: "TRACKING",
-    3: "VIOLATION",
-    4: "FAILSAFE",
-    5: "READY",
-    6: "ABORTING",
-    7: "LANDED",
-    8: "EMERGENCY",
-}
-FAILSAFE = 4
-ENDS = (FAILSAFE, 7, 8)  # FAILSAFE, LANDED (after an abort), EMERGENCY: latched, the run ends after them
-FAILSAFE_RECORD_S = 6.0  # sim seconds recorded after a failsafe (the descent or landing, and resting)
-NEVER_ARMED_S = 60.0  # sim seconds (beyond T) to wait for the arming gate before giving up
-SUBSCRIBE_TIMEOUT_S = 60.0
-LIVENESS_TIMEOUT_S = 5.0  # wall: see the module docstring ("Operator control")
-LOCKSTEP_TIMEOUT_S = 5.0  # wall seconds the sim waits for the command answering a pose  # wall: node start-up (imports) and discovery on a loaded machine
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -219,137 +206,8 @@ def _check_positive(name: str, value: float, *, zero: bool = False) -> None:
         raise ParameterError(name, f"must be {'>= 0' if zero else '> 0'} and finite, got {value!r}")
 
 
-class _Stop:
-    """SIGINT/SIGTERM on ``quadsafe sil``: the first asks for a clean stop, the next hurries it."""
-
-    def __init__(self) -> None:
-        self.requested = threading.Event()
-        self.hurry = threading.Event()
-        self.signal_name = ""
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> _Stop:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    def _handle(self, signum: int, _frame: FrameType | None) -> None:
-        if self.requested.is_set():
-            self.hurry.set()
-        self.signal_name = signal.Signals(signum).name
-        self.requested.set()
-
-
-class _StatusListener:
-    """Follows the controller's status and the trajectory over DDS to decide when the mission ends."""
-
-    def __init__(self, namespace: str) -> None:
-        from quadsafe_ros.transport import create_node, qos
-
-        self.node = create_node("sil_status", namespace=namespace, argv=["quadsafe-sil"], backend="dds")
-        self.duration: float | None = None
-        self.stamp: float | None = None  # latest controller status stamp (sim time)
-        self.state: int | None = None
-        self.trajectory_time = -1.0
-        self.tracking_since: float | None = None
-        self.failsafe_at: float | None = None
-        self.failsafe_detail = ""
-        self.first_stamp: float | None = None
-        self.transitions: list[tuple[float, int, str]] = []
-        # Best effort: this listener must never slow the graph down (no acknowledgements).
-        self.node.create_subscription(
-            "quadsafe_msgs/msg/TrackingStatus", "controller_status", self._on_status, qos.SENSOR_DATA
-        )
-        self.node.create_subscription(
-            "quadsafe_msgs/msg/BezierTrajectory", "trajectory", self._on_trajectory, qos.LATCHED
-        )
-
-    def _on_trajectory(self, msg: Any) -> None:
-        self.duration = float(sum(float(d) for d in msg.durations))
-
-    def _on_status(self, msg: Any) -> None:
-        stamp = float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
-        state = int(msg.state)
-        if self.first_stamp is None:
-            self.first_stamp = stamp
-        if state != self.state:
-            self.transitions.append((stamp, state, str(msg.detail)))
-        self.stamp, self.state = stamp, state
-        self.trajectory_time = float(msg.trajectory_time)
-        if self.tracking_since is None and self.trajectory_time >= 0.0:
-            self.tracking_since = stamp - self.trajectory_time
-        if state in ENDS and self.failsafe_at is None:
-            self.failsafe_at, self.failsafe_detail = stamp, str(msg.detail)
-
-    def spin_once(self, timeout_s: float) -> None:
-        self.node.spin_once(timeout_s)
-
-    def shutdown(self) -> None:
-        self.node.shutdown()
-
-
-class _RecorderThread:
-    """The BagRecorder (every topic) in a thread of this process; knows which topics it subscribed."""
-
-    def __init__(self, bag: Path, domain_id: int) -> None:
-        from quadsafe_ros.transport.bags.recorder import BagRecorder
-
-        self.subscribed: set[str] = set()
-        self._lock = threading.Lock()
-        self.recorder = BagRecorder(bag, all_topics=True, domain_id=domain_id, on_subscribed=self._on_subscribed)
-        self.error: BaseException | None = None
-        self.stats: Any = None
-        self.thread = threading.Thread(target=self._run, name="bag-recorder", daemon=True)
-
-    def _on_subscribed(self, topic: str, _type: str) -> None:
-        with self._lock:
-            self.subscribed.add(topic)
-
-    def _run(self) -> None:
-        try:
-            self.stats = self.recorder.run()
-        except BaseException as exc:  # reported by the main thread; the bag is closed by run()'s finally
-            self.error = exc
-
-    def start(self) -> None:
-        self.thread.start()
-
-    def has(self, topics: set[str]) -> bool:
-        with self._lock:
-            return topics <= self.subscribed
-
-    def message_count(self) -> int | None:
-        return self.recorder.message_count
-
-    def settle_and_stop(self, quiet_s: float = 0.5, limit_s: float = 5.0) -> None:
-        """Stop once no message arrived for ``quiet_s`` (at most ``limit_s``), then join (bag closed)."""
-        deadline = time.monotonic() + limit_s
-        last = self.message_count()
-        if last is None:
-            time.sleep(1.0)  # no count to watch: give in-flight samples a second on loopback
-        else:
-            since = time.monotonic()
-            while time.monotonic() < deadline and self.thread.is_alive():
-                time.sleep(0.05)
-                now = self.message_count()
-                if now != last:
-                    last, since = now, time.monotonic()
-                elif time.monotonic() - since >= quiet_s:
-                    break
-        self.recorder.stop()
-        self.thread.join(timeout=60.0)
-
-
-def _say(text: str) -> None:
-    print(f"[quadsafe sil] {text}", flush=True)
-
-
 def run(args: argparse.Namespace) -> int:
-    from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command, stop_all
+    from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command
     from quadsafe_ros.files.outputs import check_output_folder
     from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.transport import domain_id_from_env
@@ -460,117 +318,16 @@ def run(args: argparse.Namespace) -> int:
     if args.manual_go:
         uri = f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']} " if env.get("CYCLONEDDS_URI") else ""
         _say(f"--manual-go: the controller waits for it: {uri}ROS_DOMAIN_ID={domain} quadsafe go --namespace {ns}")
+    topics = ["pose", "odom", "cmd_thrust_torque", "cmd_pwm", "controller_status", "tracking_status"]
+    if args.mode == "onboard":
+        topics.append("cmd_full_state")
+    if args.link == "crazyswarm2":
+        topics.append("status")
+    needed = {f"{ns}/{t}" for t in topics} | {"/clock"}
     with _Stop() as stop:
-        return _fly(args, scenario, bag, ns, env, procs, stop, stop_all)
-
-
-def _fly(
-    args: argparse.Namespace,
-    scenario: Any,
-    bag: Path,
-    ns: str,
-    env: dict[str, str],
-    procs: dict[str, Any],
-    stop: _Stop,
-    stop_all: Callable[..., dict[str, int | None]],
-) -> int:
-    wall0 = time.monotonic()
-    recorder = _RecorderThread(bag, int(env["ROS_DOMAIN_ID"]))
-    recorder.start()
-    listener = _StatusListener(ns)
-    crashed: list[str] = []
-    outcome = ""
-    try:
-        group = 0
-        for name in ROLES:
-            procs[name].start(env, process_group=group)
-            group = group or procs[name].pid
-        topics = ["pose", "odom", "cmd_thrust_torque", "cmd_pwm", "controller_status", "tracking_status"]
-        if args.mode == "onboard":
-            topics.append("cmd_full_state")
-        if args.link == "crazyswarm2":
-            topics.append("status")
-        needed = {f"{ns}/{t}" for t in topics}
-        needed.add("/clock")
-        deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
-        while not recorder.has(needed):
-            listener.spin_once(0.05)
-            crashed = [n for n in ROLES if procs[n].poll() is not None]
-            if crashed or stop.requested.is_set() or time.monotonic() > deadline or recorder.error is not None:
-                break
-        if not (crashed or stop.requested.is_set() or recorder.error):
-            if not recorder.has(needed):
-                outcome = f"the recorder did not see every node's topics within {SUBSCRIBE_TIMEOUT_S:g} s"
-            else:
-                procs["planner"].start(env, process_group=group)
-                _say(
-                    f"sim, controller and monitor up, recorder subscribed ({time.monotonic() - wall0:.1f} s); planner started"
-                )
-                outcome, crashed = _wait_for_mission(args, listener, procs, recorder, stop, wall0)
-        elif crashed:
-            outcome = "a node exited during start-up"
-        elif recorder.error is not None:
-            outcome = f"the recorder failed: {recorder.error}"
-    finally:
-        # Stop order: the sim first (the record ends with the vehicle at rest and the other
-        # nodes' clocks stop), then the rest (the controller publishes its stop command).
-        if stop.hurry.is_set():
-            codes = stop_all(list(procs.values()), timeout=2.0)
-        else:
-            codes = {"sim": procs["sim"].stop(10.0)}
-            codes.update(stop_all([p for n, p in procs.items() if n != "sim"], timeout=10.0))
-        listener.shutdown()
-        recorder.settle_and_stop()
-    wall = time.monotonic() - wall0
-    if stop.requested.is_set() and not outcome:
-        outcome = f"interrupted ({stop.signal_name})"
-    return _report(args, scenario, bag, ns, procs, codes, crashed, outcome, recorder, listener, wall)
-
-
-def _wait_for_mission(
-    args: argparse.Namespace,
-    listener: _StatusListener,
-    procs: dict[str, Any],
-    recorder: _RecorderThread,
-    stop: _Stop,
-    wall0: float,
-) -> tuple[str, list[str]]:
-    """Spin the listener until the mission ends; returns (why it ended, "" when complete; crashed nodes)."""
-    hold = float(args.hold)
-    last_state: int | None = None
-    while True:
-        listener.spin_once(0.05)
-        now = time.monotonic()
-        crashed = [n for n, p in procs.items() if p.proc is not None and p.poll() is not None]
-        if crashed:
-            return "a node exited by itself", crashed
-        if recorder.error is not None:
-            return f"the recorder failed: {recorder.error}", []
-        if stop.requested.is_set():
-            return f"interrupted ({stop.signal_name})", []
-        if now - wall0 > args.timeout:
-            return f"wall-clock timeout ({args.timeout:g} s)", []
-        if listener.state != last_state and listener.state is not None:
-            last_state = listener.state
-            _say(
-                f"controller {STATE_NAMES.get(listener.state, listener.state)} at sim time {listener.stamp:.2f} s"
-                f" (wall {now - wall0:.1f} s)"
-            )
-        T = listener.duration
-        if listener.failsafe_at is not None and listener.stamp is not None:
-            if listener.stamp >= listener.failsafe_at + FAILSAFE_RECORD_S:
-                return f"failsafe: {listener.failsafe_detail}", []
-        elif T is not None and listener.trajectory_time >= T + hold:
-            return "", []
-        # A gate that never admits the start would otherwise run at full speed until the timeout.
-        started = listener.stamp is not None and listener.first_stamp is not None
-        if T is not None and started and listener.tracking_since is None:
-            assert listener.stamp is not None and listener.first_stamp is not None
-            if listener.stamp - listener.first_stamp > NEVER_ARMED_S + T:
-                return (
-                    f"never armed: the certified initial-state gate did not hold within {NEVER_ARMED_S:g} s + T of sim time",
-                    [],
-                )
+        listener = _StatusListener(ns)
+        run = fly_graph(args, env, procs, stop, {ns: listener}, needed, bag)
+        return _report(args, scenario, bag, ns, procs, run, listener)
 
 
 def _report(
@@ -579,32 +336,16 @@ def _report(
     bag: Path,
     ns: str,
     procs: dict[str, Any],
-    codes: dict[str, int | None],
-    crashed: list[str],
-    outcome: str,
-    recorder: _RecorderThread,
+    run: GraphRun,
     listener: _StatusListener,
-    wall: float,
 ) -> int:
     from quadsafe_ros.cli.report import load_flight
     from quadsafe_ros.validation.flight_verdict import format_summary, summarize
 
-    for name in crashed:
-        p = procs[name]
-        _say(f"{name} exited by itself with code {p.poll()}; last lines of {p.log_path}:")
-        for line in p.tail(15):
-            print(f"    {line}", flush=True)
-    unclean = {n: c for n, c in codes.items() if procs[n].proc is not None and c not in (0, None) and n not in crashed}
-    if unclean:
-        _say(f"nodes that did not stop cleanly (exit codes): {unclean}")
-    if recorder.error is not None:
-        _say(f"the recorder failed: {recorder.error}")
-    if not (bag / "metadata.yaml").exists():
-        _say(f"no complete bag at {bag}")
+    complete, unclean = report_processes(procs, run, bag)
+    if not complete:
         return 1
-    _say(
-        f"bag closed: {bag} ({recorder.stats.total if recorder.stats else '?'} messages), total wall time {wall:.1f} s"
-    )
+    outcome, crashed = run.outcome, run.crashed
     try:
         flight = load_flight(bag, namespace=ns, scenario=scenario)
     except QuadsafeError as exc:

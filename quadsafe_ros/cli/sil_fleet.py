@@ -28,27 +28,20 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 from pathlib import Path
 from typing import Any
 
 import quadsafe_ros.cli.sil as sil
-from quadsafe_ros.cli.sil import (
-    FAILSAFE_RECORD_S,
+from quadsafe_ros.cli.sil import _abs, _check_positive, _extra_params, _noise, _remove_old_bag
+from quadsafe_ros.cli.sil_graph import (
     LIVENESS_TIMEOUT_S,
     LOCKSTEP_TIMEOUT_S,
-    NEVER_ARMED_S,
-    STATE_NAMES,
-    SUBSCRIBE_TIMEOUT_S,
-    _abs,
-    _check_positive,
-    _extra_params,
-    _noise,
-    _RecorderThread,
-    _remove_old_bag,
+    GraphRun,
     _say,
     _StatusListener,
     _Stop,
+    fly_graph,
+    report_processes,
 )
 from quadsafe_ros.errors import ParameterError, QuadsafeError
 
@@ -161,134 +154,21 @@ def run_fleet(args: argparse.Namespace) -> int:
     if args.manual_go:
         uri = f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']} " if env.get("CYCLONEDDS_URI") else ""
         _say(f"--manual-go: the controllers wait for it: {uri}ROS_DOMAIN_ID={domain} quadsafe go --all")
+    topics = [*VEHICLE_TOPICS, "cmd_full_state" if args.mode == "onboard" else "cmd_thrust_torque"]
+    needed = {f"{v.namespace}/{t}" for v in roster.vehicles for t in topics} | {"/clock"}
     with _Stop() as stop:
-        return _fly(args, roster, bag, env, procs, stop)
+        listeners = {v.name: _StatusListener(v.namespace) for v in roster.vehicles}
+        run = fly_graph(args, env, procs, stop, listeners, needed, bag)
+        return _report(roster, bag, procs, run)
 
 
-def _fly(
-    args: argparse.Namespace, roster: Any, bag: Path, env: dict[str, str], procs: dict[str, Any], stop: _Stop
-) -> int:
-    from quadsafe_ros.cli._processes import stop_all
-
-    wall0 = time.monotonic()
-    recorder = _RecorderThread(bag, int(env["ROS_DOMAIN_ID"]))
-    recorder.start()
-    listeners = {v.name: _StatusListener(v.namespace) for v in roster.vehicles}
-    outcome = ""
-    crashed: list[str] = []
-    try:
-        group = 0
-        for name, p in procs.items():
-            if name != "planner":
-                p.start(env, process_group=group)
-                group = group or p.pid
-        topics = [*VEHICLE_TOPICS, "cmd_full_state" if args.mode == "onboard" else "cmd_thrust_torque"]
-        needed = {f"{v.namespace}/{t}" for v in roster.vehicles for t in topics} | {"/clock"}
-        deadline = time.monotonic() + SUBSCRIBE_TIMEOUT_S
-        while not recorder.has(needed):
-            for ls in listeners.values():
-                ls.spin_once(0.02)
-            crashed = [n for n, p in procs.items() if p.proc is not None and p.poll() is not None]
-            if crashed or stop.requested.is_set() or time.monotonic() > deadline or recorder.error is not None:
-                break
-        if crashed:
-            outcome = "a node exited during start-up"
-        elif recorder.error is not None:
-            outcome = f"the recorder failed: {recorder.error}"
-        elif not stop.requested.is_set():
-            if not recorder.has(needed):
-                outcome = f"the recorder did not see every node's topics within {SUBSCRIBE_TIMEOUT_S:g} s"
-            else:
-                procs["planner"].start(env, process_group=group)
-                _say(f"sim, controllers and monitors up ({time.monotonic() - wall0:.1f} s); planner started")
-                outcome, crashed = _wait(args, listeners, procs, recorder, stop, wall0)
-    finally:
-        if stop.hurry.is_set():
-            codes = stop_all(list(procs.values()), timeout=2.0)
-        else:
-            codes = {"sim": procs["sim"].stop(10.0)}
-            codes.update(stop_all([p for n, p in procs.items() if n != "sim"], timeout=10.0))
-        for ls in listeners.values():
-            ls.shutdown()
-        recorder.settle_and_stop()
-    if stop.requested.is_set() and not outcome:
-        outcome = f"interrupted ({stop.signal_name})"
-    return _report(args, roster, bag, procs, codes, crashed, outcome, recorder, time.monotonic() - wall0)
-
-
-def _wait(
-    args: argparse.Namespace,
-    listeners: dict[str, _StatusListener],
-    procs: dict[str, Any],
-    recorder: _RecorderThread,
-    stop: _Stop,
-    wall0: float,
-) -> tuple[str, list[str]]:
-    """Until every vehicle is done (or one fails safe, a node crashes, the timeout, Ctrl-C)."""
-    hold = float(args.hold)
-    last: dict[str, int | None] = dict.fromkeys(listeners)
-    while True:
-        for ls in listeners.values():
-            ls.spin_once(0.01)
-        crashed = [n for n, p in procs.items() if p.proc is not None and p.poll() is not None]
-        if crashed:
-            return "a node exited by itself", crashed
-        if recorder.error is not None:
-            return f"the recorder failed: {recorder.error}", []
-        if stop.requested.is_set():
-            return f"interrupted ({stop.signal_name})", []
-        now = time.monotonic()
-        if now - wall0 > args.timeout:
-            return f"wall-clock timeout ({args.timeout:g} s)", []
-        done = 0
-        for name, ls in listeners.items():
-            if ls.state != last[name] and ls.state is not None:
-                last[name] = ls.state
-                _say(f"{name}: controller {STATE_NAMES.get(ls.state, ls.state)} at sim time {ls.stamp:.2f} s")
-            if ls.failsafe_at is not None and ls.stamp is not None:
-                if ls.stamp >= ls.failsafe_at + FAILSAFE_RECORD_S:
-                    return f"{name}: failsafe: {ls.failsafe_detail}", []
-            elif ls.duration is not None and ls.trajectory_time >= ls.duration + hold:
-                done += 1
-            elif ls.duration is not None and _never_armed(ls):
-                return f"{name}: never armed within {NEVER_ARMED_S:g} s + T of sim time", []
-        if done == len(listeners):
-            return "", []
-
-
-def _never_armed(ls: _StatusListener) -> bool:
-    """The certified initial-state gate did not hold within NEVER_ARMED_S + T of sim time."""
-    if ls.duration is None or ls.stamp is None or ls.first_stamp is None or ls.tracking_since is not None:
-        return False
-    return ls.stamp - ls.first_stamp > NEVER_ARMED_S + ls.duration
-
-
-def _report(
-    args: argparse.Namespace,
-    roster: Any,
-    bag: Path,
-    procs: dict[str, Any],
-    codes: dict[str, int | None],
-    crashed: list[str],
-    outcome: str,
-    recorder: _RecorderThread,
-    wall: float,
-) -> int:
+def _report(roster: Any, bag: Path, procs: dict[str, Any], run: GraphRun) -> int:
     from quadsafe_ros.cli.report import judge_fleet
 
-    for name in crashed:
-        p = procs[name]
-        _say(f"{name} exited by itself with code {p.poll()}; last lines of {p.log_path}:")
-        for line in p.tail(15):
-            print(f"    {line}", flush=True)
-    unclean = {n: c for n, c in codes.items() if procs[n].proc is not None and c not in (0, None) and n not in crashed}
-    if unclean:
-        _say(f"nodes that did not stop cleanly (exit codes): {unclean}")
-    if not (bag / "metadata.yaml").exists():
-        _say(f"no complete bag at {bag}")
+    complete, unclean = report_processes(procs, run, bag)
+    if not complete:
         return 1
-    total = recorder.stats.total if recorder.stats else "?"
-    _say(f"bag closed: {bag} ({total} messages), total wall time {wall:.1f} s")
+    outcome, crashed = run.outcome, run.crashed
     try:
         ok, lines, _ = judge_fleet(
             bag,
