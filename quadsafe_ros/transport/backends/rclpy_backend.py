@@ -155,6 +155,32 @@ class _RclpyTimer:
         self._timer.cancel()
 
 
+class _SeverityLogger:
+    """rclpy's node logger with one call site per severity.
+
+    rclpy keys each log call by its call site and raises "Logger severity cannot be changed
+    between calls" when one site logs at two severities, as a shared helper does when it is
+    handed the level (``getattr(node.logger, level)(text)``, ``log=lambda level, text: ...``;
+    crazyflie_link and the Crazyswarm2 server link both do). Every call here goes through
+    the method of its severity, so a site never changes severity, whoever calls.
+    """
+
+    def __init__(self, logger: Any) -> None:
+        self._logger = logger
+
+    def debug(self, msg: str) -> None:
+        self._logger.debug(msg)
+
+    def info(self, msg: str) -> None:
+        self._logger.info(msg)
+
+    def warning(self, msg: str) -> None:
+        self._logger.warning(msg)
+
+    def error(self, msg: str) -> None:
+        self._logger.error(msg)
+
+
 def _descriptor(description: str, kind: str, rule: ParameterConstraints, *, read_only: bool = False) -> Any:
     """The ParameterDescriptor of a parameter: its description, constraints in words and as a range."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -202,7 +228,7 @@ class RclpyNode:
         self.name = self._node.get_name()
         self.namespace = self._node.get_namespace()
         self.fully_qualified_name = self._node.get_fully_qualified_name()
-        self.logger = self._node.get_logger()
+        self.logger = _SeverityLogger(self._node.get_logger())
         self._drops = DropLog(self.logger)
         self._services: list[Any] = []  # rclpy Service objects, kept alive with the node
         self._clients: list[RclpyClient] = []
