@@ -1,0 +1,183 @@
+"""The nonlinear remainder of the lifted loop in a hover: its exact form and its lemmas (``docs/loop_bounds.md`` (L43)-(L52)).
+
+The lifted model of :mod:`quadsafe_ros.bounds.loop_lifted` is linear; the loop as flown differs from
+it by the remainder (L38). For a hover reference (p_d, yaw_d constant; the world frame turned so that
+yaw_d = 0, which changes nothing: gravity is along e3 and every x-y input bound of the lifted bound is
+a ball) with the lifted coordinates *taken as the true quantities* (x-pitch: theta = b3_x, omega = w_y;
+y-roll: theta = b3_y, omega = -w_x, torque -tau_x), the remainder is exactly (L43):
+
+    force (N):      r_F,xy = m (F_d . b3^ - g) b3_xy,   r_F,z = m ((F_d . b3^) b3_z - g - fb_z)
+    rate (rad/s):   r_R    = (b3'_x - w_y, b3'_y + w_x),        b3' = R (w x e3)
+    torque (N m):   r_T    = -kR (e_R,y - b3^_x + fb_x/g, -e_R,x - b3^_y + fb_y/g) + (c_y, -c_x)
+
+with F_d = g e3 + fb the firmware's desired acceleration (fb the force feedback of the lifted model),
+b3^ = R exp(hat(n)) e3 the firmware's thrust axis (the attitude estimate: the true attitude times the
+last pose's attitude error, A6'), e_R the firmware's attitude error against its R_d, and
+c = w^ x J w^ - w x J w the gyro error's part of the gyroscopic term (the firmware adds w^ x J w^,
+the plant subtracts w x J w). The attitude noise enters the lifted model exactly as
+n_att = b3^_xy - b3_xy (a ball of radius 2 sin(|n|/2) <= eta_R, L44).
+
+The functions here are the lemmas' bounds, each checked against brute force in
+``tests/test_lifted_remainder.py``; :func:`exact_remainders` is the decomposition itself (the test
+checks it against the firmware's Lee law and the rigid body). The closure of the remainder (the
+time-varying small-gain fixed point) is *not* done here: see the document, (L52), for why not yet.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from quadsafe_ros.geometry.so3 import exp_so3
+from quadsafe_ros.values import Array
+
+__all__ = [
+    "exact_remainders",
+    "firmware_desired_attitude",
+    "twist_angle",
+    "noise_tilt_bound",
+    "one_minus_cos_tilt",
+    "force_remainder_bound",
+    "rate_remainder_bound",
+    "attitude_error_remainder",
+    "desired_twist",
+    "desired_direction_error",
+    "gyro_cross_bound",
+    "torque_remainder_bound",
+]
+
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+def firmware_desired_attitude(F_d: ArrayLike) -> Array:
+    """R_d of ``controller_lee.c`` for yaw_d = 0: z = F_d/||F_d||, y = z x e1 / ||z x e1||, x = y x z."""
+    z = np.asarray(F_d, dtype=float) / float(np.linalg.norm(F_d))
+    y = np.cross(z, [1.0, 0.0, 0.0])
+    y = y / float(np.linalg.norm(y))
+    return np.stack([np.cross(y, z), y, z], axis=1)
+
+
+def _swing(b: Array) -> Array:
+    """The rotation about e3 x b by angle(e3, b): the least rotation taking e3 to the unit vector b (b_z > -1)."""
+    k = np.array([-b[1], b[0], 0.0])
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + b[2])
+
+
+def twist_angle(R: ArrayLike) -> float:
+    """The twist psi of the swing-twist decomposition R = S(b3) Rz(psi) (L49), in (-pi, pi]."""
+    Ra = np.asarray(R, dtype=float)
+    T = _swing(Ra[:, 2]).T @ Ra
+    return float(math.atan2(T[1, 0], T[0, 0]))
+
+
+def exact_remainders(
+    R: ArrayLike, w: ArrayLike, n_R: ArrayLike, n_g: ArrayLike, fb: ArrayLike, J: ArrayLike, g: float, m: float,
+    kR: float, kw: float,
+) -> dict[str, Array]:  # fmt: skip
+    """The remainder (L43) of the hover loop at one instant, in the lifted coordinates; also the linear torque.
+
+    ``R``, ``w`` the true attitude and body rates, ``n_R`` the attitude estimate's error (R^ = R exp(hat(n_R))),
+    ``n_g`` the gyro's (w^ = w + n_g), ``fb`` the firmware's F_d - g e3. Returns ``F`` (3,) N, ``rate`` (2,)
+    rad/s, ``T`` (2,) N m, ``tau_lin`` (2,) (the lifted model's torque pair), ``n_att`` (2,) (b3^_xy - b3_xy).
+    """
+    Ra, wa, fba = (np.asarray(a, dtype=float) for a in (R, w, fb))
+    Ja = np.asarray(J, dtype=float)
+    wh = wa + np.asarray(n_g, dtype=float)
+    Rh = Ra @ exp_so3(np.asarray(n_R, dtype=float))
+    b3, b3h = Ra[:, 2], Rh[:, 2]
+    F_d = g * E3 + fba
+    Rd = firmware_desired_attitude(F_d)
+    E = Rd.T @ Rh - Rh.T @ Rd
+    eR = 0.5 * np.array([E[2, 1], E[0, 2], E[1, 0]])
+    c = np.cross(wh, Ja @ wh) - np.cross(wa, Ja @ wa)
+    fdot = float(F_d @ b3h)
+    F = m * np.array([(fdot - g) * b3[0], (fdot - g) * b3[1], fdot * b3[2] - g - fba[2]])
+    b3dot = Ra @ np.cross(wa, E3)
+    rate = np.array([b3dot[0] - wa[1], b3dot[1] + wa[0]])
+    T = -kR * np.array([eR[1] - b3h[0] + fba[0] / g, -eR[0] - b3h[1] + fba[1] / g]) + np.array([c[1], -c[0]])
+    tau_lin = np.array([-kR * (b3h[0] - fba[0] / g) - kw * wh[1], -kR * (b3h[1] - fba[1] / g) - kw * (-wh[0])])
+    return {"F": F, "rate": rate, "T": T, "tau_lin": tau_lin, "n_att": b3h[:2] - b3[:2], "eR": eR}
+
+
+def noise_tilt_bound(eta: float) -> float:
+    """(L44) ||b3^ - b3|| = ||(exp(hat(n)) - I) e3|| <= 2 sin(|n|/2) <= eta for |n| <= eta <= pi."""
+    return 2.0 * math.sin(0.5 * min(eta, math.pi))
+
+
+def one_minus_cos_tilt(s: float) -> float:
+    """(L45) 1 - b3_z = s^2 / (1 + sqrt(1 - s^2)) for s = ||b3_xy|| <= 1 and b3_z >= 0 (exact)."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s / (1.0 + math.sqrt(1.0 - s * s))
+
+
+def force_remainder_bound(s: float, s_hat: float, fb_xy: float, fb_z: float, g: float, m: float) -> tuple[float, float]:
+    """(L46) (||r_F,xy||, |r_F,z|) given ||b3_xy|| <= s, ||b3^_xy|| <= s_hat, ||fb_xy||, |fb_z| (b3_z, b3^_z >= 0).
+
+    F_d . b3^ - g = fb_z b3^_z + fb_xy . b3^_xy - g (1 - b3^_z); (F_d . b3^) b3_z - g - fb_z =
+    (g + fb_z)(b3^_z b3_z - 1) + (fb_xy . b3^_xy) b3_z, and 1 - b3^_z b3_z <= (1 - b3^_z) + (1 - b3_z).
+    """
+    c, ch = one_minus_cos_tilt(s), one_minus_cos_tilt(s_hat)
+    mag = abs(fb_z) + fb_xy * s_hat + g * ch
+    return m * mag * s, m * ((g + abs(fb_z)) * (c + ch) + fb_xy * s_hat)
+
+
+def rate_remainder_bound(angle_R: float, w_xy: float) -> float:
+    """(L47) ||r_R|| <= ||(R - I)(w_y, -w_x, 0)|| <= 2 sin(angle(R)/2) ||w_xy||."""
+    return 2.0 * math.sin(0.5 * min(angle_R, math.pi)) * w_xy
+
+
+def attitude_error_remainder(phi: float) -> float:
+    """(L48) For E = exp(hat(phi)), e = vee(E - E^T)/2, u = E e3 - e3: ||(e_y - u_x, e_x + u_y)|| <= (1 - cos|phi|)/2.
+
+    Exactly (1 - cos|phi|) |phi_z| ||phi_xy|| / |phi|^2 (the symmetric part of E's off-diagonal), and
+    |phi_z| ||phi_xy|| <= |phi|^2 / 2.
+    """
+    return 0.5 * (1.0 - math.cos(min(phi, math.pi)))
+
+
+def desired_twist(s_d: float) -> float:
+    """(L49b) The twist of the firmware's R_d (yaw_d = 0) for a desired axis z with ||z_xy|| <= s_d < 1, z_z > 0.
+
+    Exactly sin psi_d = -z_x z_y / (sqrt(1 - z_x^2)(1 + z_z)) with cos psi_d > 0; |z_x z_y| <= s_d^2/2 and
+    sqrt(1 - z_x^2) >= z_z give |psi_d| <= arcsin(s_d^2 / (2 z_z (1 + z_z))).
+    """
+    zz = math.sqrt(max(1.0 - s_d * s_d, 0.0))
+    return math.asin(min(1.0, s_d * s_d / (2.0 * zz * (1.0 + zz))))
+
+
+def desired_direction_error(fb_xy: float, fb: float, g: float) -> float:
+    """(L50) ||F_d,xy/||F_d|| - fb_xy/g|| = ||fb_xy|| |g - ||F_d||| / (g ||F_d||) <= ||fb_xy|| |fb| / (g (g - |fb|))."""
+    if not fb < g:
+        return math.inf
+    return fb_xy * fb / (g * (g - fb))
+
+
+def gyro_cross_bound(J_xy: float, J_z: float, w_z: float, w_xy: float, eta_g: float) -> float:
+    """(L51) J = diag(a, a, c): w x J w = (c - a) w_z (w_y, -w_x, 0), so the gyro error's part is at most
+    |c - a| (|w^_z| ||n_xy|| + |n_z| ||w_xy||) <= |c - a| eta_g (sqrt(2) (|w_z| + eta_g) + ||w_xy||) (n per axis <= eta_g)."""
+    return abs(J_z - J_xy) * eta_g * (math.sqrt(2.0) * (abs(w_z) + eta_g) + w_xy)
+
+
+def torque_remainder_bound(
+    kR: float, s: float, psi: float, eta_R: float, fb_xy: float, fb: float, g: float, gyro: float
+) -> float:
+    """(L52) ||r_T|| from the tube: ||b3_xy|| <= s, the twist |psi(R)| <= psi, ||fb_xy||, ||fb|| (< g), |n_R| <= eta_R.
+
+    ||r_T|| <= kR [(1 - cos phi)/2 + 2 sin(theta_d/2) ||b3^ - b3d|| + (L50)] + gyro, with
+    phi = angle(R_d, R^) <= theta_d + angle(R) + eta_R, angle(R) <= arcsin(s) + psi (swing-twist, L49),
+    theta_d = angle(R_d) <= arcsin(s_d) + psi_d (L49b), s_d = ||b3d_xy|| <= fb_xy / (g - fb),
+    ||b3^ - b3d|| <= noise (L44) + ||b3 - e3|| + ||e3 - b3d|| (chords 2 sin(angle/2)).
+    """
+    if not fb < g:
+        return math.inf
+    s_d = min(fb_xy / (g - fb), 1.0)
+    a_R = math.asin(min(s, 1.0)) + psi
+    a_d = math.asin(s_d)
+    theta_d = a_d + desired_twist(s_d)
+    phi = theta_d + a_R + eta_R
+    v = noise_tilt_bound(eta_R) + 2.0 * math.sin(0.5 * math.asin(min(s, 1.0))) + 2.0 * math.sin(0.5 * a_d)
+    d = attitude_error_remainder(phi) + 2.0 * math.sin(0.5 * min(theta_d, math.pi)) * v
+    return kR * (d + desired_direction_error(fb_xy, fb, g)) + gyro

@@ -1,0 +1,134 @@
+"""The hover remainder of the lifted loop, (L43)-(L52) of docs/loop_bounds.md: each lemma against brute force.
+
+- (L43) the decomposition *is* the firmware's Lee law on the rigid body: linear torque + remainder equals
+  the firmware's torque less the plant's w x J w, m F_d . b3^ b3 - m g e3 equals the lifted force plus
+  r_F, and b3' (finite differences of R exp(h hat(w))) equals the lifted rate plus r_R;
+- every bound (L44)-(L52) holds over random rotations, rates, noises and force feedbacks (hypothesis),
+  and the exact forms (L45, L48, L49b) are equalities;
+- the lifted bound stays unproven (L38 open) and says why, for a hover as for a moving reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from quadsafe_ros.bounds import MotionLimits, uniform_bounds
+from quadsafe_ros.bounds import lifted_remainder as lr
+from quadsafe_ros.bounds.loop_bounds import loop_bounds
+from quadsafe_ros.control.gains import ControlGains
+from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
+from quadsafe_ros.geometry.so3 import exp_so3
+from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.model.vehicle import CRAZYFLIE_21
+from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams
+
+GAINS = ControlGains(0.05, 0.01983472033257419, 0.03330209451269418, 0.0010276704202142226)
+VEH = CRAZYFLIE_21
+J = np.asarray(VEH.J, dtype=float)
+G = VEH.gravity
+M = VEH.mass
+
+vec = st.tuples(*(st.floats(-1.0, 1.0) for _ in range(3))).map(np.array)
+
+
+def _scaled(v: np.ndarray, r: float) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v * (r / n) if n > 1e-9 else np.zeros(3)
+
+
+@st.composite
+def hover_states(draw):
+    rot = _scaled(draw(vec), draw(st.floats(0.0, 0.6)))
+    w = _scaled(draw(vec), draw(st.floats(0.0, 5.0)))
+    n_R = _scaled(draw(vec), draw(st.floats(0.0, 0.01)))
+    n_g = draw(vec) * draw(st.floats(0.0, 0.02))
+    fb = _scaled(draw(vec), draw(st.floats(0.0, 3.0)))
+    return exp_so3(rot), w, n_R, n_g, fb
+
+
+@settings(max_examples=60, deadline=None)
+@given(hover_states())
+def test_the_decomposition_is_the_firmware_law_on_the_rigid_body(x):
+    R, w, n_R, n_g, fb = x
+    rem = lr.exact_remainders(R, w, n_R, n_g, fb, J, G, M, GAINS.kR, GAINS.kw)
+    fw = lee_firmware_gains(GAINS, VEH)
+    # the firmware sees R^ = R exp(n), w^ = w + n_g, and makes F_d = g e3 + fb (p_d - p^ = fb / Kp, v = 0, a_d = 0)
+    est = QuadState(np.zeros((1, 3)), np.zeros((1, 3)), (R @ exp_so3(n_R))[None], (w + n_g)[None])
+    out = lee_firmware_control(est, fw, fb / np.asarray(fw.Kpos_P), np.zeros(3), np.zeros(3), 0.0)
+    tau, f = out.torque[0], float(out.thrust[0])
+    plant = tau - np.cross(w, J @ w)  # J w' = tau - w x J w
+    assert np.allclose([plant[1], -plant[0]], rem["tau_lin"] + rem["T"], rtol=0, atol=1e-12)
+    acc = f / M * R[:, 2] - G * np.array([0.0, 0.0, 1.0])  # v'
+    lin = np.array([G * R[0, 2], G * R[1, 2], fb[2]])
+    assert np.allclose(M * acc, M * lin + rem["F"], atol=1e-12)
+    h = 1e-7
+    b3dot = ((R @ exp_so3(h * w))[:, 2] - (R @ exp_so3(-h * w))[:, 2]) / (2 * h)
+    assert np.allclose(b3dot[:2], np.array([w[1], -w[0]]) + rem["rate"], atol=1e-6)
+    assert np.allclose(rem["n_att"], (R @ exp_so3(n_R))[:2, 2] - R[:2, 2], atol=1e-15)
+
+
+@settings(max_examples=100, deadline=None)
+@given(hover_states())
+def test_each_lemma_holds_and_the_exact_forms_are_equalities(x):
+    R, w, n_R, n_g, fb = x
+    tol = 1e-12
+    b3, b3h = R[:, 2], (R @ exp_so3(n_R))[:, 2]
+    eta = float(np.linalg.norm(n_R))
+    assert np.linalg.norm(b3h - b3) <= lr.noise_tilt_bound(eta) + tol <= eta + 2 * tol  # (L44)
+    s, sh = float(np.linalg.norm(b3[:2])), float(np.linalg.norm(b3h[:2]))
+    assert math.isclose(1.0 - b3[2], lr.one_minus_cos_tilt(s), rel_tol=1e-9, abs_tol=1e-15)  # (L45)
+    rem = lr.exact_remainders(R, w, n_R, n_g, fb, J, G, M, GAINS.kR, GAINS.kw)
+    Fxy, Fz = lr.force_remainder_bound(s, sh, float(np.linalg.norm(fb[:2])), abs(fb[2]), G, M)  # (L46)
+    assert np.linalg.norm(rem["F"][:2]) <= Fxy + tol and abs(rem["F"][2]) <= Fz + tol
+    ang = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    assert np.linalg.norm(rem["rate"]) <= lr.rate_remainder_bound(ang, float(np.linalg.norm(w[:2]))) + tol  # (L47)
+    # (L49) swing-twist: angle(R) <= arccos(b3_z) + |psi|
+    psi = abs(lr.twist_angle(R))
+    assert ang <= math.acos(b3[2]) + psi + 1e-9
+    wz = float(w[2])
+    gy = lr.gyro_cross_bound(J[0, 0], J[2, 2], wz, float(np.linalg.norm(w[:2])), float(np.max(np.abs(n_g))))
+    c = np.cross(w + n_g, J @ (w + n_g)) - np.cross(w, J @ w)
+    assert np.linalg.norm(c[:2]) <= gy + tol  # (L51)
+    fbn = float(np.linalg.norm(fb))
+    bound = lr.torque_remainder_bound(GAINS.kR, s, psi, eta, float(np.linalg.norm(fb[:2])), fbn, G, gy)
+    assert np.linalg.norm(rem["T"]) <= bound + tol  # (L52)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.tuples(*(st.floats(-1.0, 1.0) for _ in range(3))), st.floats(0.0, 0.7))
+def test_the_attitude_error_lemma_is_exact(v, r):
+    phi = _scaled(np.asarray(v), r)
+    E = exp_so3(phi)
+    e = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    u = E[:, 2] - np.array([0.0, 0.0, 1.0])
+    got = float(np.hypot(e[1] - u[0], e[0] + u[1]))
+    a = float(np.linalg.norm(phi))
+    exact = 0.0 if a < 1e-9 else (1 - math.cos(a)) * abs(phi[2]) * float(np.linalg.norm(phi[:2])) / a**2
+    assert math.isclose(got, exact, rel_tol=1e-7, abs_tol=1e-14)  # (L48), exactly
+    assert got <= lr.attitude_error_remainder(a) + 1e-15
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.0, 2 * math.pi), st.floats(0.0, 1.2), st.floats(0.0, 3.0))
+def test_the_desired_attitude_twist_and_direction(ph, a, fbn):
+    z = np.array([math.sin(a) * math.cos(ph), math.sin(a) * math.sin(ph), math.cos(a)])
+    Rd = lr.firmware_desired_attitude(z)
+    psi_d = lr.twist_angle(Rd)
+    exact = math.asin(-z[0] * z[1] / (math.sqrt(1 - z[0] ** 2) * (1 + z[2])))
+    assert math.isclose(psi_d, exact, rel_tol=1e-9, abs_tol=1e-12)  # (L49b), exactly
+    assert abs(psi_d) <= lr.desired_twist(math.sin(a)) + 1e-12
+    fb = fbn * np.array([math.cos(ph) * math.sin(a), math.sin(ph) * math.sin(a), math.cos(a) * (1 if ph < 3 else -1)])
+    F = G * np.array([0.0, 0.0, 1.0]) + fb
+    err = float(np.linalg.norm(F[:2] / np.linalg.norm(F) - fb[:2] / G))
+    assert err <= lr.desired_direction_error(float(np.linalg.norm(fb[:2])), float(np.linalg.norm(fb)), G) + 1e-14
+
+
+def test_the_lifted_bound_stays_unproven_and_says_why():
+    ub = uniform_bounds(VEH, GAINS, 0.5298, 0.6716, Limits(), InitialSetParams())
+    for motion in (MotionLimits.hover(), MotionLimits(accel=1.0, jerk=2.0, snap=10.0, speed=1.0)):
+        lb = loop_bounds(ub, LoopParams(), motion=motion, structure="lifted")
+        assert not lb.proven and "(L38)" in lb.remainder
