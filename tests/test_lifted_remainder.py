@@ -132,3 +132,38 @@ def test_the_lifted_bound_stays_unproven_and_says_why():
     for motion in (MotionLimits.hover(), MotionLimits(accel=1.0, jerk=2.0, snap=10.0, speed=1.0)):
         lb = loop_bounds(ub, LoopParams(), motion=motion, structure="lifted")
         assert not lb.proven and "(L38)" in lb.remainder
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    from quadsafe_ros.geometry.so3 import quaternion_from_rotation
+
+    x, y, z, w = np.asarray(quaternion_from_rotation(R), dtype=float).reshape(4)  # ROS order, w >= 0
+    return np.array([w, x, y, z])
+
+
+@settings(max_examples=100, deadline=None)
+@given(hover_states(), hover_states())
+def test_the_yaw_lemmas(x, y):
+    R, w, n_R, _, _ = x
+    R2 = y[0]
+    b3 = R[:, 2]
+    alpha = math.acos(float(np.clip(b3[2], -1.0, 1.0)))
+    psi = lr.twist_angle(R)
+    h = 1e-6
+    dpsi = (lr.twist_angle(R @ exp_so3(h * w)) - lr.twist_angle(R @ exp_so3(-h * w))) / (2 * h)
+    assert abs(dpsi - w[2]) <= lr.twist_rate_remainder_bound(alpha, float(np.linalg.norm(w[:2]))) + 1e-6  # (L53)
+    e_z = 0.5 * (R[1, 0] - R[0, 1])
+    assert math.isclose(e_z, math.cos(alpha / 2) ** 2 * math.sin(psi), abs_tol=1e-12)  # (L54), exactly
+    assert abs(e_z - psi) <= lr.yaw_error_remainder(alpha, psi) + 1e-12
+    # (L55) twist of a product of swings
+    S1 = lr._swing(R[:, 2])
+    S2 = lr._swing(R2[:, 2])
+    a1, a2 = alpha, math.acos(float(np.clip(R2[2, 2], -1.0, 1.0)))
+    assert abs(lr.twist_angle(S1.T @ S2)) <= lr.swing_product_twist_bound(a1, a2) + 1e-12
+    assert abs(2 * math.atan2(_quat(R)[3], _quat(R)[0]) - psi) < 1e-9  # psi = 2 atan2(q_z, q_w)
+    # (L56) along R exp(t hat(n)) with a larger step
+    phi = 20.0 * n_R
+    a = float(np.linalg.norm(phi))
+    amax = alpha + a
+    d = abs(lr.twist_angle(R @ exp_so3(phi)) - psi)
+    assert d <= lr.twist_lipschitz_bound(a, amax) + 1e-12

@@ -46,6 +46,10 @@ __all__ = [
     "desired_direction_error",
     "gyro_cross_bound",
     "torque_remainder_bound",
+    "twist_rate_remainder_bound",
+    "yaw_error_remainder",
+    "swing_product_twist_bound",
+    "twist_lipschitz_bound",
 ]
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -181,3 +185,40 @@ def torque_remainder_bound(
     v = noise_tilt_bound(eta_R) + 2.0 * math.sin(0.5 * math.asin(min(s, 1.0))) + 2.0 * math.sin(0.5 * a_d)
     d = attitude_error_remainder(phi) + 2.0 * math.sin(0.5 * min(theta_d, math.pi)) * v
     return kR * (d + desired_direction_error(fb_xy, fb, g)) + gyro
+
+
+# ---------------------------------------------------------------- the yaw axis (L53)-(L56)
+
+
+def twist_rate_remainder_bound(alpha: float, w_xy: float) -> float:
+    """(L53) The twist's kinematics: psi' = w_z + rho, |rho| <= tan(alpha/2) ||w_xy||, alpha = arccos(b3_z) < pi.
+
+    With q = (q_w, q_x, q_y, q_z) the attitude's unit quaternion (q' = q (0, w)/2), psi = 2 atan2(q_z, q_w) and
+    psi' - w_z = [(q_z q_x - q_w q_y) w_x + (q_w q_x + q_z q_y) w_y] / (q_w^2 + q_z^2); the coefficient vector has
+    the norm sqrt(q_x^2 + q_y^2) / sqrt(q_w^2 + q_z^2) = tan(alpha/2).
+    """
+    return math.tan(0.5 * min(alpha, math.pi - 1e-12)) * w_xy
+
+
+def yaw_error_remainder(alpha_E: float, psi_E: float) -> float:
+    """(L54) For E = S Rz(psi_E) (swing angle alpha_E): e_R,z = (E_21 - E_12)/2 = cos^2(alpha_E/2) sin(psi_E) exactly,
+    so |e_R,z - psi_E| <= (|psi_E| - sin|psi_E|) + sin^2(alpha_E/2) |psi_E| (|psi_E| <= pi)."""
+    a = abs(psi_E)
+    return (a - math.sin(a)) + math.sin(0.5 * alpha_E) ** 2 * a
+
+
+def swing_product_twist_bound(alpha_1: float, alpha_2: float) -> float:
+    """(L55) The twist chi of S_1^T S_2 for swings of angles alpha_1, alpha_2 (< pi): with s_k = sin(alpha_k/2),
+    c_k = cos(alpha_k/2), tan(chi/2) = -(a x b)_z / (c_1 c_2 + a . b) (a, b the quaternions' horizontal parts,
+    |a| = s_1, |b| = s_2), so |chi| <= 2 atan(s_1 s_2 / (c_1 c_2 - s_1 s_2)) while s_1 s_2 < c_1 c_2."""
+    s1, s2 = math.sin(0.5 * alpha_1), math.sin(0.5 * alpha_2)
+    c1, c2 = math.cos(0.5 * alpha_1), math.cos(0.5 * alpha_2)
+    den = c1 * c2 - s1 * s2
+    return math.inf if den <= 0.0 else 2.0 * math.atan(s1 * s2 / den)
+
+
+def twist_lipschitz_bound(angle: float, alpha_max: float) -> float:
+    """(L56) |psi(R exp(hat(phi))) - psi(R)| <= |phi| / cos(alpha_max/2), alpha_max the largest swing angle on the path
+    R exp(t hat(phi)), t in [0, 1] (at most alpha(R) + |phi|): integrate (L53) with the constant body rate phi
+    (|phi_z| + tan(alpha/2) |phi_xy| <= |phi| / cos(alpha/2), Cauchy-Schwarz)."""
+    return math.inf if alpha_max >= math.pi else angle / math.cos(0.5 * alpha_max)
