@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from quadsafe_ros.bounds import MotionLimits, uniform_bounds
 from quadsafe_ros.bounds import lifted_remainder as lr
 from quadsafe_ros.bounds.loop_bounds import loop_bounds
+from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
 from quadsafe_ros.geometry.so3 import exp_so3
@@ -131,7 +132,10 @@ def test_the_lifted_bound_stays_unproven_and_says_why():
     ub = uniform_bounds(VEH, GAINS, 0.5298, 0.6716, Limits(), InitialSetParams())
     for motion in (MotionLimits.hover(), MotionLimits(accel=1.0, jerk=2.0, snap=10.0, speed=1.0)):
         lb = loop_bounds(ub, LoopParams(), motion=motion, structure="lifted")
+        assert isinstance(lb, LiftedLoopBounds)
         assert not lb.proven and "(L38)" in lb.remainder
+        hover = motion.accel == 0.0
+        assert ("L43-L56" in lb.remainder) == hover and ("first-order" in lb.remainder) == (not hover)
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -161,6 +165,11 @@ def test_the_yaw_lemmas(x, y):
     a1, a2 = alpha, math.acos(float(np.clip(R2[2, 2], -1.0, 1.0)))
     assert abs(lr.twist_angle(S1.T @ S2)) <= lr.swing_product_twist_bound(a1, a2) + 1e-12
     assert abs(2 * math.atan2(_quat(R)[3], _quat(R)[0]) - psi) < 1e-9  # psi = 2 atan2(q_z, q_w)
+    # (L55) psi(R2^T R) = psi(R) - psi(R2) + psi(S2^T S1), and the noise's twist |nu| <= |n|
+    lhs = lr.twist_angle(R2.T @ R)
+    rhs = psi - lr.twist_angle(R2) + lr.twist_angle(S2.T @ S1)
+    assert abs(math.remainder(lhs - rhs, 2 * math.pi)) < 1e-9
+    assert abs(lr.twist_angle(exp_so3(n_R))) <= float(np.linalg.norm(n_R)) + 1e-15
     # (L56) along R exp(t hat(n)) with a larger step
     phi = 20.0 * n_R
     a = float(np.linalg.norm(phi))

@@ -50,6 +50,9 @@ loop_lifted, loop_lifted_bounds: the lifted sampled loop (structure "lifted", se
     LiftedLoopBounds, lifted_loop_bounds   L_p', L_v', L_f', L_p'(V1(0), t) of the linearised lifted loop
                                 (hold, latency, estimator, firmware inside the dynamics; proven False: remainder L38 open)
     LiftedGains, lifted_gains   the l1 norms of its impulse responses per input symbol, tails, free responses
+lifted_remainder: the hover remainder of the lifted loop, exactly (L43), and its lemmas (L44)-(L56); closure open (L57)
+    exact_remainders            force, rate and torque remainders of the firmware's loop against the lifted model
+    torque_remainder_bound      (L52); force_remainder_bound (L46), rate_remainder_bound (L47), the yaw's (L53)-(L56)
     LiftedAxis, lifted_axes, LiftedTiming, lifted_timing, lifted_radius, LIFT_MARGIN   the model, its timing, stability
 loop_report: which bound covers the scenario's loop (the planner's margin rule)
     LoopMargin, margin_for_loop the tightest proven L_p' where admissible, else the ideal L_p, and which it is
@@ -91,6 +94,12 @@ from quadsafe_ros.bounds.initial_set import (
     initial_set_margins,
     nominal_initial_state,
     sample_certified_initial_states,
+)
+from quadsafe_ros.bounds.lifted_remainder import (
+    exact_remainders,
+    force_remainder_bound,
+    rate_remainder_bound,
+    torque_remainder_bound,
 )
 from quadsafe_ros.bounds.loop_bounds import (
     ADMISSIBLE_QUANTITIES,
@@ -238,6 +247,11 @@ __all__ = [
     "lifted_timing",
     "lifted_radius",
     "LIFT_MARGIN",
+    # lifted_remainder
+    "exact_remainders",
+    "force_remainder_bound",
+    "rate_remainder_bound",
+    "torque_remainder_bound",
     # loop_envelopes
     "InputErrorBounds",
     "Env",

@@ -47,6 +47,15 @@ COMPONENT_SYMBOLS = ("eta_p", "eta_g", "quantum")
 """Input symbols bounded per component (LoopParams: position_noise, gyro_noise per axis; the setpoint's rounding);
 the others are balls."""
 
+NOT_CLOSED_HOVER = (
+    "the linearisation's remainder (L38) is not closed: its exact form and lemmas for a hover are proven (L43-L56), "
+    "the closure is not (L57: the yaw loop lifted, the time-varying kernels, the first-exit fixed point); a bound for "
+    "the linearised lifted loop, not a proof for the nonlinear one"
+)
+NOT_CLOSED_MOVING = (
+    "the linearisation's remainder (L38) is not closed: a moving reference leaves first-order terms (relative size "
+    "accel/g) that need the linearisation about the reference; a bound for the linearised lifted loop, not a proof "
+)
 NOT_CLOSED = (
     "the linearisation's remainder (L38) is not closed: a bound for the linearised lifted loop, not a proof "
     "for the nonlinear one"
@@ -279,7 +288,13 @@ def lifted_loop_bounds(
     return LiftedLoopBounds(
         ideal=ub, loop=loop, motion=motion, L_p=L_p, L_v=L_v, L_f=L_f, t_m=t_m, L_inf=L_inf,
         free=share_p.pop("free"), terms=share_p, gains=G, _curves=curves, _isc=isc,
+        remainder=NOT_CLOSED_HOVER if _is_hover(motion) else NOT_CLOSED_MOVING,
     )  # fmt: skip
+
+
+def _is_hover(motion: MotionLimits) -> bool:
+    """A hover reference (p_d, yaw_d constant): no speed, acceleration, jerk or snap (``MotionLimits.hover()``)."""
+    return motion.speed == 0.0 and motion.accel == motion.jerk == motion.snap == motion.crackle == 0.0
 
 
 def lifted_delay_margin(
