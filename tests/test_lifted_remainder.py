@@ -176,3 +176,62 @@ def test_the_yaw_lemmas(x, y):
     amax = alpha + a
     d = abs(lr.twist_angle(R @ exp_so3(phi)) - psi)
     assert d <= lr.twist_lipschitz_bound(a, amax) + 1e-12
+
+
+def _lifted_setup():
+    from dataclasses import replace
+
+    from quadsafe_ros.bounds.loop_lifted import lifted_axes, lifted_gains
+
+    loop = LoopParams()
+    G = lifted_gains(GAINS, VEH, replace(loop, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0))
+    return G, lifted_axes(GAINS, VEH, loop)[0]
+
+
+def _slot_responses(ax, N: int, kind: str, periods: int, out: str) -> tuple[np.ndarray, np.ndarray]:
+    """Brute force: y at every tick (rows) per slot (columns: the input at tick m, then its kicks), and each slot's tick."""
+    n = ax.A[0].shape[0]
+    ticks = periods * N
+    kick = ax.kick[kind]
+    cols = ticks * (1 + ax.n_plant)
+    Z = np.zeros((n, cols))
+    Y = np.zeros((ticks, cols))
+    tick_of = np.repeat(np.arange(ticks), 1 + ax.n_plant)
+    weight = np.tile(np.concatenate([[1.0], kick[: ax.n_plant]]), ticks)
+    for i in range(ticks):
+        q = i % N
+        Y[i] = ax.out[q][out][0] @ Z
+        Z = ax.A[q] @ Z
+        base = i * (1 + ax.n_plant)
+        Z[:, base] += ax.B[q][kind][:, 0]
+        for c in range(ax.n_plant):
+            Z[c, base + 1 + c] += 1.0
+    return Y * weight[None, :], tick_of
+
+
+def test_the_causal_response_to_a_time_varying_remainder_is_attained_and_never_exceeded():
+    """(L57.2) against brute force: sign-matched remainder sequences of a decaying, per-period envelope attain it
+    (to LIFT_MARGIN), random ones stay below, at every tick; and it uses the past only."""
+    from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN
+
+    G, ax = _lifted_setup()
+    N = G.timing.N
+    periods = 40
+    rng = np.random.default_rng(7)
+    for kind, sym in (("t_rem", "T_rem"), ("f_rem", "F_rem"), ("r_rem", "R_rem")):
+        env = 1e-4 * (0.2 + np.exp(-np.arange(periods) / 6.0))  # per period: as a decaying transient
+        R = np.repeat(env[:, None], N, axis=1)
+        bound = lr.causal_response(G, "x-pitch", "p", sym, R).reshape(-1)
+        Y, tick_of = _slot_responses(ax, N, kind, periods, "p")
+        Rs = R.reshape(-1)[tick_of]
+        attained = np.abs(Y) @ Rs  # the sign-matched sequence for each output tick
+        assert np.all(attained <= bound * (1 + 1e-9) + 1e-18)
+        assert np.all(bound <= attained * (1 + LIFT_MARGIN) * (1 + 1e-9) + 1e-18)
+        for _ in range(5):
+            y = Y @ (rng.uniform(-1.0, 1.0, Rs.size) * Rs)
+            assert np.all(np.abs(y) <= bound + 1e-18)
+        # causality: a remainder from tick m on changes nothing before tick m + 1
+        R2 = R.copy()
+        R2[20:] *= 10.0
+        b2 = lr.causal_response(G, "x-pitch", "p", sym, R2).reshape(-1)
+        assert np.array_equal(b2[: 20 * N + 1], bound[: 20 * N + 1]) and b2[20 * N + 2] > bound[20 * N + 2]

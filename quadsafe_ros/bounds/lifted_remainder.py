@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from quadsafe_ros.bounds.loop_lifted import LiftedGains
 from quadsafe_ros.geometry.so3 import exp_so3
 from quadsafe_ros.values import Array
 
@@ -50,6 +51,7 @@ __all__ = [
     "yaw_error_remainder",
     "swing_product_twist_bound",
     "twist_lipschitz_bound",
+    "causal_response",
 ]
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -222,3 +224,33 @@ def twist_lipschitz_bound(angle: float, alpha_max: float) -> float:
     R exp(t hat(phi)), t in [0, 1] (at most alpha(R) + |phi|): integrate (L53) with the constant body rate phi
     (|phi_z| + tan(alpha/2) |phi_xy| <= |phi| / cos(alpha/2), Cauchy-Schwarz)."""
     return math.inf if alpha_max >= math.pi else angle / math.cos(0.5 * alpha_max)
+
+
+# ---------------------------------------------------------------- (L57.2) time-varying remainder envelopes
+
+
+def causal_response(G: LiftedGains, axis: str, out: str, symbol: str, R: ArrayLike) -> Array:
+    """(L57.2) A bound of ``out``'s response, per tick, to a remainder ``symbol`` of time-varying size.
+
+    ``R`` (n, N): a bound of the remainder on each tick interval [t_i, t_i + delta) of the periods 0 .. n - 1
+    (n at most the horizon H; the remainder zero before t = 0). With K = ``G.lag[axis][out][symbol]`` the bound at
+    tick (k, p) is sum_{r >= 1} K[r, p] max_q R[k - r, q] + K[0, p] max_{q < p} R[k, q]: the triangle inequality
+    slot by slot (each slot's |impulse response| times its bound, L37), the slots of one input period
+    bounded by that period's largest R, and row 0 holding only the earlier phases (causality). So the bound
+    at a tick uses R on the intervals before it only: what the first-exit argument needs. Direct convolution
+    (no FFT); K carries LIFT_MARGIN.
+    """
+    K = G.lag[axis][out][symbol]
+    Ra = np.asarray(R, dtype=float)
+    n, N = Ra.shape
+    if K.shape[1] != N or not 1 <= n <= K.shape[0] - 1:
+        raise ValueError(f"R must have shape (n, {K.shape[1]}) with 1 <= n <= {K.shape[0] - 1}")
+    if np.any(Ra < 0.0) or not np.all(np.isfinite(Ra)):
+        raise ValueError("R must be finite and nonnegative")
+    run = np.zeros_like(Ra)
+    run[:, 1:] = np.maximum.accumulate(Ra, axis=1)[:, :-1]
+    resp = K[0][None, :] * run
+    Rmax = Ra.max(axis=1)
+    for p in range(N):
+        resp[1:, p] += np.convolve(K[1:n, p], Rmax[: n - 1])[: n - 1]
+    return resp

@@ -53,6 +53,7 @@ __all__ = [
     "OUTPUTS",
     "SYMBOLS",
     "SETPOINT_QUANTUM",
+    "REMAINDER_SYMBOLS",
     "lifted_radius",
     "initial_columns",
 ]
@@ -314,6 +315,8 @@ def lifted_axes(
 SYMBOLS = (
     "eta_p", "eta_R", "eta_g", "quantum", "jerk", "jerk_ff", "jerk_kick", "speed", "accel", "F_rem", "T_rem", "R_rem",
 )  # fmt: skip
+REMAINDER_SYMBOLS = ("F_rem", "T_rem", "R_rem")
+"""The remainder's input symbols (L38), whose per-lag kernels :class:`LiftedGains` keeps (``lag``)."""
 SETPOINT_QUANTUM = 1e-3
 """The full-state setpoint's int16 units (m, m/s, m/s^2; crazyflie-facts): each value is off by at most half of it."""
 """What each input's bound is a multiple of (L36, L38): the noise bounds, the motion limits, the remainders' bounds."""
@@ -360,6 +363,10 @@ class LiftedGains:
     free_tail: dict[str, dict[str, float]]
     radius: dict[str, float]
     contraction: dict[str, tuple[float, int]]
+    lag: dict[str, dict[str, dict[str, Array]]] = field(default_factory=dict)
+    """``lag[axis][out][symbol]`` (H + 1, N) for the remainder symbols (REMAINDER_SYMBOLS): row r the part of
+    ``cum`` from the input period r periods before the output alone (the rows' differences; row 0 holds only
+    the inputs at earlier phases of the output's period, by causality); the last row includes the tail."""
 
     def l1(self, axis: str, out: str, symbol: str) -> float:
         """sup over the output phases of the weighted l1 norm (L37)."""
@@ -433,8 +440,11 @@ def _radius(ax: LiftedAxis, tm: LiftedTiming) -> float:
 
 def _axis_gains(
     ax: LiftedAxis, tm: LiftedTiming, g: float, periods: int, chunk: int = 256
-) -> tuple[dict[str, dict[str, Array]], dict[str, Array], dict[str, float], float, tuple[float, int], int]:
-    """(cum, free, free_tail, radius, (kappa, n0), horizon) of one axis (L37, L39, L40); see :class:`LiftedGains`."""
+) -> tuple[
+    dict[str, dict[str, Array]], dict[str, dict[str, Array]], dict[str, Array], dict[str, float], float,
+    tuple[float, int], int,
+]:  # fmt: skip
+    """(cum, lag, free, free_tail, radius, (kappa, n0), horizon) of one axis (L37, L39, L40); see :class:`LiftedGains`."""
     N = tm.N
     n = ax.A[0].shape[0]
     slots = _slots(ax, tm)
@@ -543,6 +553,7 @@ def _axis_gains(
             np.sum(tails[w_pairs_a] * tm.h**2 / 2.0 + tails[w_pairs_a + 1] * tm.h)
         )
     out_cum: dict[str, dict[str, Array]] = {}
+    out_lag: dict[str, dict[str, Array]] = {}
     out_free: dict[str, Array] = {}
     out_ftail: dict[str, float] = {}
     for a, nm in enumerate(names):
@@ -551,13 +562,14 @@ def _axis_gains(
         c[-1] += Ga[:, None] * tail_sym[None, :]
         c *= 1.0 + LIFT_MARGIN
         out_cum[nm] = {s: c[:, :, i] for i, s in enumerate(SYMBOLS) if np.any(c[-1, :, i])}
+        out_lag[nm] = {s: np.diff(out_cum[nm][s], axis=0, prepend=0.0) for s in REMAINDER_SYMBOLS if s in out_cum[nm]}
         if nm in sbp_outs and sbp_kinds:
             tail_k = {k: float(tails[sbp_idx[k]].sum()) for k in sbp_kinds}
             acc = _summation_by_parts(signed[(nm, "jd")], tm, g, H, Ga, tail_k["jd"])
             out_cum[nm]["sbp_accel"] = np.broadcast_to(acc * (1.0 + LIFT_MARGIN), (H + 1, N))
         out_free[nm] = free[nm]
         out_ftail[nm] = float(np.max(Ga)) * float(np.max(tails[S:]))
-    return out_cum, out_free, out_ftail, rho, (kappa, n0), H
+    return out_cum, out_lag, out_free, out_ftail, rho, (kappa, n0), H
 
 
 def _summation_by_parts(signed: Array, tm: LiftedTiming, g: float, H: int, Ga: Array, tail: float) -> Array:
@@ -596,16 +608,17 @@ def lifted_gains(
     """The weighted l1 norms (L37) with tails (L39) and the free responses (L40) of the lifted loop of ``loop``."""
     tm = lifted_timing(loop)
     axes = lifted_axes(gains, vehicle, loop, estimator)
-    cum, free, ftail, radius, contr, per = {}, {}, {}, {}, {}, {}
+    cum, lag, free, ftail, radius, contr, per = {}, {}, {}, {}, {}, {}, {}
     if periods is None:  # one horizon for every axis: the slowest period map's mode decayed by e^-32
         rho = max(_radius(ax, tm) for ax in axes)
         if not rho < 1.0:
             raise Inadmissible("stability", f"the lifted loop is not stable (period-map radius {rho:.6f})")
         periods = int(min(60000, max(400, math.ceil(32.0 / -math.log(rho)))))
     for ax in axes:
-        c, f, ft, rho, k, H = _axis_gains(ax, tm, vehicle.gravity, periods)
-        cum[ax.name], free[ax.name], ftail[ax.name], radius[ax.name], contr[ax.name], per[ax.name] = c, f, ft, rho, k, H
-    return LiftedGains(tm, per, cum, free, ftail, radius, contr)
+        c, lg, f, ft, rho, k, H = _axis_gains(ax, tm, vehicle.gravity, periods)
+        cum[ax.name], lag[ax.name], free[ax.name], ftail[ax.name] = c, lg, f, ft
+        radius[ax.name], contr[ax.name], per[ax.name] = rho, k, H
+    return LiftedGains(tm, per, cum, free, ftail, radius, contr, lag)
 
 
 def lifted_radius(
