@@ -235,3 +235,47 @@ def test_the_causal_response_to_a_time_varying_remainder_is_attained_and_never_e
         R2[20:] *= 10.0
         b2 = lr.causal_response(G, "x-pitch", "p", sym, R2).reshape(-1)
         assert np.array_equal(b2[: 20 * N + 1], bound[: 20 * N + 1]) and b2[20 * N + 2] > bound[20 * N + 2]
+
+
+def test_the_yaw_loop_kernels_are_attained_by_sign_matched_inputs_and_match_the_held_torque_loop():
+    """(L57.1) against brute force: the tick-held yaw loop (exact between ticks) driven by sign-matched inputs
+    attains each kernel's sum (to LIFT_MARGIN), random bounded inputs stay below; the free response is the loop's."""
+    from scipy.linalg import expm
+
+    from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN
+
+    delta, Jz = 0.002, float(J[2, 2])
+    y = lr.yaw_gains(GAINS.kR, GAINS.kw, Jz, delta, ticks=600)
+    assert y.radius < 1.0
+    Ad = expm(np.array([[0.0, 1.0], [0.0, 0.0]]) * delta)
+    G_tau = np.array([delta**2 / (2 * Jz), delta / Jz])
+
+    def run(x0, nu, ng, tr):
+        x = np.asarray(x0, dtype=float)
+        out = [x.copy()]
+        for i in range(len(nu)):
+            tau = -GAINS.kR * (x[0] + nu[i]) - GAINS.kw * (x[1] + ng[i]) + tr[i]
+            x = Ad @ x + G_tau * tau
+            out.append(x.copy())
+        return np.array(out)
+
+    T = 300
+    traj = run([0.01, -0.5], np.zeros(T), np.zeros(T), np.zeros(T))
+    assert np.allclose(traj[:T, 0], y.free["psi"][:T] @ [0.01, -0.5], atol=1e-12)
+    assert np.allclose(traj[:T, 1], y.free["wz"][:T] @ [0.01, -0.5], atol=1e-12)
+    rng = np.random.default_rng(5)
+    for sym, which in (("nu", 0), ("n_g", 1), ("t_rem", 2)):
+        for o, row in (("psi", 0), ("wz", 1)):
+            imp = []
+            for m in range(T):
+                u = np.zeros((3, T))
+                u[which, m] = 1.0
+                imp.append(run([0.0, 0.0], *u)[T, row])
+            imp = np.array(imp)
+            u = np.zeros((3, T))
+            u[which] = np.sign(imp)
+            got = abs(run([0.0, 0.0], *u)[T, row])
+            bound = float(y.kernel[o][sym][1 : T + 1].sum())
+            assert got <= bound * (1 + 1e-9) and bound <= got * (1 + LIFT_MARGIN) * (1 + 1e-9)
+            u[which] = rng.uniform(-1, 1, T)
+            assert abs(run([0.0, 0.0], *u)[T, row]) <= bound

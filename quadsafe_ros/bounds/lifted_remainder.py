@@ -26,6 +26,7 @@ time-varying small-gain fixed point) is *not* done here: see the document, (L52)
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -52,6 +53,8 @@ __all__ = [
     "swing_product_twist_bound",
     "twist_lipschitz_bound",
     "causal_response",
+    "YawGains",
+    "yaw_gains",
 ]
 
 E3 = np.array([0.0, 0.0, 1.0])
@@ -254,3 +257,68 @@ def causal_response(G: LiftedGains, axis: str, out: str, symbol: str, R: ArrayLi
     for p in range(N):
         resp[1:, p] += np.convolve(K[1:n, p], Rmax[: n - 1])[: n - 1]
     return resp
+
+
+# ---------------------------------------------------------------- (L57.1) the yaw loop on the tick grid
+
+
+@dataclass(frozen=True, eq=False)
+class YawGains:
+    """The yaw loop lifted on the firmware's tick grid (L57.1): psi' = w_z + rho, J_zz w_z' = tau_z held per tick,
+    tau_z = -kR (psi + nu + e) - kw (w_z + n_g,z) (the attitude estimate is current: no latency, A6').
+
+    ``kernel[out][symbol]`` (n,) the |impulse response| of ``out`` ("psi", "wz") at lag k ticks per unit of the
+    input (symbols "nu" yaw noise, "n_g" gyro z, "t_rem" torque remainder N m, "r_rem" rate remainder rad/s with
+    its kick), raised by LIFT_MARGIN; ``tail[out][symbol]`` bounds the sum beyond the grid; ``free[out]``
+    (n, 2) the response to unit (psi(0), w_z(0)); ``radius`` the tick map's spectral radius.
+    """
+
+    kernel: dict[str, dict[str, Array]]
+    tail: dict[str, dict[str, float]]
+    free: dict[str, Array]
+    radius: float
+
+    def l1(self, out: str, symbol: str) -> float:
+        """The whole l1 gain (L37): the grid's sum plus its tail."""
+        return float(self.kernel[out][symbol].sum()) + self.tail[out][symbol]
+
+
+def yaw_gains(kR: float, kw: float, J_zz: float, delta: float, ticks: int = 4096) -> YawGains:
+    """The yaw loop's kernels (L57.1) on ``ticks`` ticks of ``delta`` and a verified geometric tail (as L39)."""
+    from scipy.linalg import expm
+
+    from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, _split_continuous, _zoh
+
+    Ac = np.array([[0.0, 1.0], [0.0, 0.0]])
+    Ad = expm(Ac * delta)
+    G_tau = _zoh(Ac, np.array([0.0, 1.0 / J_zz]), delta)[1]
+    G_r, kick = _split_continuous(Ac, np.array([1.0, 0.0]), delta)
+    A = Ad + np.outer(G_tau, [-kR, -kw])
+    radius = float(np.max(np.abs(np.linalg.eigvals(A))))
+    if not radius < 1.0:
+        raise ValueError(f"the yaw loop is not stable on the tick grid (radius {radius:.6f})")
+    cols = {"nu": [-kR * G_tau], "n_g": [-kw * G_tau], "t_rem": [G_tau], "r_rem": [G_r, kick[0] * np.eye(2)[0]]}
+    cols["r_rem"].append(kick[1] * np.eye(2)[1])
+    P = np.empty((ticks, 2, 2))
+    P[0] = np.eye(2)
+    for k in range(1, ticks):
+        P[k] = A @ P[k - 1]
+    kappa = float(np.linalg.norm(A @ P[-1], 2))  # ||A^ticks||
+    if not kappa < 1.0:
+        raise ValueError("the yaw loop's tail does not contract on the grid: use more ticks")
+    kernel: dict[str, dict[str, Array]] = {}
+    tail: dict[str, dict[str, float]] = {}
+    for o, row in (("psi", 0), ("wz", 1)):
+        kernel[o], tail[o] = {}, {}
+        for sym, cl in cols.items():
+            # the input at tick m acts on z_{m+1}: the response at lag k >= 1 is [A^(k-1) b]_row
+            kern = np.zeros(ticks + 1)
+            for b in cl:
+                kern[1:] += np.abs(P[:, row, :] @ b)
+            kernel[o][sym] = kern * (1.0 + LIFT_MARGIN)
+            G_sum = float(np.sum(np.linalg.norm(P[:, row, :], axis=1)))
+            tail[o][sym] = (
+                (1.0 + LIFT_MARGIN) * kappa / (1.0 - kappa) * G_sum * sum(float(np.linalg.norm(b)) for b in cl)
+            )
+    free = {o: P[:, row, :].copy() for o, row in (("psi", 0), ("wz", 1))}
+    return YawGains(kernel, tail, free, radius)
