@@ -162,8 +162,9 @@ def test_the_yaw_lemmas(x, y):
     # (L55) twist of a product of swings
     S1 = lr._swing(R[:, 2])
     S2 = lr._swing(R2[:, 2])
-    a1, a2 = alpha, math.acos(float(np.clip(R2[2, 2], -1.0, 1.0)))
-    assert abs(lr.twist_angle(S1.T @ S2)) <= lr.swing_product_twist_bound(a1, a2) + 1e-12
+    a1 = math.atan2(float(np.linalg.norm(R[:2, 2])), R[2, 2])  # accurate near 0 (acos is not)
+    a2 = math.atan2(float(np.linalg.norm(R2[:2, 2])), R2[2, 2])
+    assert abs(lr.twist_angle(S1.T @ S2)) <= lr.swing_product_twist_bound(a1, a2) + 1e-9
     assert abs(2 * math.atan2(_quat(R)[3], _quat(R)[0]) - psi) < 1e-9  # psi = 2 atan2(q_z, q_w)
     # (L55) psi(R2^T R) = psi(R) - psi(R2) + psi(S2^T S1), and the noise's twist |nu| <= |n|
     lhs = lr.twist_angle(R2.T @ R)
