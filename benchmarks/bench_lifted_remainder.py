@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     for k in np.ndindex(S.shape):
         s, fxy, fz_ = float(S[k]), float(FBxy[k]), float(FBz[k])
         Fxy[k], Fz[k] = lr.force_remainder_bound(s, s + eta_R, fxy, fz_, g, m)
-        Rr[k] = lr.rate_remainder_bound(math.asin(min(s, 1.0)) + float(PSI[k]), float(W[k]))
+        Rr[k] = lr.rate_remainder_split(math.asin(min(s, 1.0)), float(PSI[k]), float(W[k]))  # (L47b)
         gy = lr.gyro_cross_bound(float(J[0, 0]), float(J[2, 2]), float(WZ[k]), float(W[k]), eta_g)
         Tt[k] = lr.torque_remainder_bound(GAINS.kR, s, float(PSI[k]), eta_R, fxy, math.hypot(fxy, fz_), g, gy)
     print("lifted hover remainder (section 11b; one evaluation on the linearised tube, NOT a bound)")

@@ -85,11 +85,14 @@ def test_each_lemma_holds_and_the_exact_forms_are_equalities(x):
     rem = lr.exact_remainders(R, w, n_R, n_g, fb, J, G, M, GAINS.kR, GAINS.kw)
     Fxy, Fz = lr.force_remainder_bound(s, sh, float(np.linalg.norm(fb[:2])), abs(fb[2]), G, M)  # (L46)
     assert np.linalg.norm(rem["F"][:2]) <= Fxy + tol and abs(rem["F"][2]) <= Fz + tol
-    ang = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    ang = math.atan2(float(np.linalg.norm(skew)), 0.5 * (np.trace(R) - 1.0))  # accurate near 0 (arccos is not)
     assert np.linalg.norm(rem["rate"]) <= lr.rate_remainder_bound(ang, float(np.linalg.norm(w[:2]))) + tol  # (L47)
     # (L49) swing-twist: angle(R) <= arccos(b3_z) + |psi|
     psi = abs(lr.twist_angle(R))
     assert ang <= math.acos(b3[2]) + psi + 1e-9
+    alpha = math.atan2(s, b3[2])
+    assert np.linalg.norm(rem["rate"]) <= lr.rate_remainder_split(alpha, psi, float(np.linalg.norm(w[:2]))) + tol
     wz = float(w[2])
     gy = lr.gyro_cross_bound(J[0, 0], J[2, 2], wz, float(np.linalg.norm(w[:2])), float(np.max(np.abs(n_g))))
     c = np.cross(w + n_g, J @ (w + n_g)) - np.cross(w, J @ w)

@@ -43,6 +43,7 @@ __all__ = [
     "one_minus_cos_tilt",
     "force_remainder_bound",
     "rate_remainder_bound",
+    "rate_remainder_split",
     "attitude_error_remainder",
     "desired_twist",
     "desired_direction_error",
@@ -138,6 +139,16 @@ def rate_remainder_bound(angle_R: float, w_xy: float) -> float:
     return 2.0 * math.sin(0.5 * min(angle_R, math.pi)) * w_xy
 
 
+def rate_remainder_split(alpha: float, psi: float, w_xy: float) -> float:
+    """(L47b) With R = S Rz(psi) (L49): ||r_R|| <= (2 sin(|psi|/2) + 1 - cos(alpha)) ||w_xy||, alpha = arccos(b3_z).
+
+    (R - I) v = S (Rz v - v) + (S - I) v for the horizontal v = w x e3; ||Rz v - v|| = 2 sin(|psi|/2) ||v||, and S
+    (a rotation by alpha about a horizontal axis k) keeps a horizontal v's horizontal part at
+    cos(alpha) v + (1 - cos alpha)(k . v) k: the tilt enters at second order, only the twist at first.
+    """
+    return (2.0 * math.sin(0.5 * min(abs(psi), math.pi)) + 1.0 - math.cos(alpha)) * w_xy
+
+
 def attitude_error_remainder(phi: float) -> float:
     """(L48) For E = exp(hat(phi)), e = vee(E - E^T)/2, u = E e3 - e3: ||(e_y - u_x, e_x + u_y)|| <= (1 - cos|phi|)/2.
 
@@ -178,7 +189,9 @@ def torque_remainder_bound(
     ||r_T|| <= kR [(1 - cos phi)/2 + 2 sin(theta_d/2) ||b3^ - b3d|| + (L50)] + gyro, with
     phi = angle(R_d, R^) <= theta_d + angle(R) + eta_R, angle(R) <= arcsin(s) + psi (swing-twist, L49),
     theta_d = angle(R_d) <= arcsin(s_d) + psi_d (L49b), s_d = ||b3d_xy|| <= fb_xy / (g - fb),
-    ||b3^ - b3d|| <= noise (L44) + ||b3 - e3|| + ||e3 - b3d|| (chords 2 sin(angle/2)).
+    ||b3^ - b3d|| <= noise (L44) + ||b3 - e3|| + ||e3 - b3d|| (chords 2 sin(angle/2)). (L52b) The first term is
+    exactly |e_z| ||e_xy|| / (1 + cos phi) (L48 with e = sin|phi| k); |e_z| <= |psi_E| <= psi + eta_R + |psi_d| +
+    |chi| + |chi_2| (L54, L55) and ||e_xy|| <= ||v|| + (1 - cos phi)/2: the smaller of the two holds.
     """
     if not fb < g:
         return math.inf
@@ -186,9 +199,18 @@ def torque_remainder_bound(
     a_R = math.asin(min(s, 1.0)) + psi
     a_d = math.asin(s_d)
     theta_d = a_d + desired_twist(s_d)
-    phi = theta_d + a_R + eta_R
+    phi = min(theta_d + a_R + eta_R, math.pi)
     v = noise_tilt_bound(eta_R) + 2.0 * math.sin(0.5 * math.asin(min(s, 1.0))) + 2.0 * math.sin(0.5 * a_d)
-    d = attitude_error_remainder(phi) + 2.0 * math.sin(0.5 * min(theta_d, math.pi)) * v
+    crude = attitude_error_remainder(phi)
+    # (L52b) exactly |e_z| ||e_xy|| / (1 + cos|phi|): the yaw error (L54, L55) times the tilt error
+    a_tilt = math.asin(min(s, 1.0))
+    a_hat = math.asin(min(s + noise_tilt_bound(eta_R), 1.0))
+    yaw_err = (
+        psi + eta_R + desired_twist(s_d) + swing_product_twist_bound(a_d, a_hat)
+        + swing_product_twist_bound(a_tilt, eta_R)
+    )  # fmt: skip
+    fine = yaw_err * (v + crude) / (1.0 + math.cos(phi))
+    d = min(crude, fine) + 2.0 * math.sin(0.5 * min(theta_d, math.pi)) * v
     return kR * (d + desired_direction_error(fb_xy, fb, g)) + gyro
 
 
