@@ -8,9 +8,10 @@ For the lab loop (onboard 500 Hz, 100 Hz, 20 ms, 0.5 mm + 2 mrad + 0.01 rad/s) a
 (L57.1): its free response from the initial set's yaw (L56) plus the yaw noise and gyro through its l1
 gains), prints the remainders at t = 0 and 1 s, and pushes them through the lifted kernels per lag
 (L57.2: the causal response) to print the first iterate's increments of e_p, the tilt and the rates.
-This is one step of the fixed point (L57.5), not its closure: the tube values are taken at the ticks
-(not the interval sups of L57.3), the initial map's remainder (L57.4) is left out, and nothing is
-iterated. It tells which remainder terms a closure has to beat.
+Then it iterates that map (``--iterate``): not the closure (L57.5): the tube values are taken at the
+ticks (not the interval sups of L57.3), the initial map's remainder (L57.4) and the window's echo are
+left out, and there is no strict check. It tells which remainder terms a closure has to beat, and
+whether the map settles.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--periods", type=int, default=300, help="hold periods evaluated (default 300: 3 s)")
     ap.add_argument("--quick", action="store_true", help="150 periods")
+    ap.add_argument("--iterate", type=int, default=30, help="fixed-point steps to explore (0: none)")
     args = ap.parse_args(argv)
     if args.quick:
         args.periods = min(args.periods, 150)
@@ -67,13 +69,28 @@ def main(argv: list[str] | None = None) -> int:
     PSI = (np.abs(y.free["psi"]) @ [psi0, wz0] + noise).reshape(n, G.timing.N)
     WZ = (np.abs(y.free["wz"]) @ [psi0, wz0] + y.l1("wz", "nu") * loop.attitude_noise).reshape(n, G.timing.N)
     eta_R, eta_g = loop.attitude_noise, loop.gyro_noise
-    Fxy, Fz, Rr, Tt = (np.zeros_like(S) for _ in range(4))
-    for k in np.ndindex(S.shape):
-        s, fxy, fz_ = float(S[k]), float(FBxy[k]), float(FBz[k])
-        Fxy[k], Fz[k] = lr.force_remainder_bound(s, s + eta_R, fxy, fz_, g, m)
-        Rr[k] = lr.rate_remainder_split(math.asin(min(s, 1.0)), float(PSI[k]), float(W[k]))  # (L47b)
-        gy = lr.gyro_cross_bound(float(J[0, 0]), float(J[2, 2]), float(WZ[k]), float(W[k]), eta_g)
-        Tt[k] = lr.torque_remainder_bound(GAINS.kR, s, float(PSI[k]), eta_R, fxy, math.hypot(fxy, fz_), g, gy)
+
+    def remainders(S, W, FBxy, FBz, PSI, WZ):  # type: ignore[no-untyped-def]
+        """(L46), (L47b), (L52b) per tick; the yaw's torque (kR x (L49b), (L54), (L55)) and rate (L53) remainders."""
+        out = [np.zeros_like(S) for _ in range(6)]
+        for k in np.ndindex(S.shape):
+            s, fxy, fz_, psi, w = float(S[k]), float(FBxy[k]), float(FBz[k]), float(PSI[k]), float(W[k])
+            if not (s < 1.0 and math.hypot(fxy, fz_) < g):
+                raise ArithmeticError("the tube left the lemmas' domain (tilt >= 90 deg or ||fb|| >= g)")
+            out[0][k], out[1][k] = lr.force_remainder_bound(s, s + eta_R, fxy, fz_, g, m)
+            a = math.asin(s)
+            out[2][k] = lr.rate_remainder_split(a, psi, w)  # (L47b)
+            gy = lr.gyro_cross_bound(float(J[0, 0]), float(J[2, 2]), float(WZ[k]), w, eta_g)
+            out[3][k] = lr.torque_remainder_bound(GAINS.kR, s, psi, eta_R, fxy, math.hypot(fxy, fz_), g, gy)
+            s_d = fxy / (g - math.hypot(fxy, fz_))
+            a_d, a_h = math.asin(min(s_d, 1.0)), math.asin(min(s + eta_R, 1.0))
+            chi = lr.swing_product_twist_bound(a_d, a_h) + lr.swing_product_twist_bound(a, eta_R)
+            psi_E = psi + eta_R + lr.desired_twist(s_d) + chi
+            out[4][k] = GAINS.kR * (lr.desired_twist(s_d) + chi + lr.yaw_error_remainder(a_d + a + psi + eta_R, psi_E))
+            out[5][k] = lr.twist_rate_remainder_bound(a, w)  # (L53)
+        return out
+
+    Fxy, Fz, Rr, Tt, _, _ = remainders(S, W, FBxy, FBz, PSI, WZ)
     print("lifted hover remainder (section 11b; one evaluation on the linearised tube, NOT a bound)")
     print(f"  linearised tube: L_p' {lb.L_p:.4f} m; tilt sup {S.max():.4f} rad, rates sup {W.max():.3f} rad/s")
     print(f"  yaw tube (L57.1, L56): psi(0) <= {psi0:.4f} rad, |w_z(0)| <= {wz0:.3f} rad/s, yaw sup {PSI.max():.4f},")
@@ -105,7 +122,49 @@ def main(argv: list[str] | None = None) -> int:
         )
     }  # fmt: skip
     print("  e_p's increment by term (not additive): " + ", ".join(f"{k} {v:.4f} m" for k, v in parts.items()))
+    if args.iterate:
+        _iterate(args.iterate, G, y, remainders, (S, W, FBxy, FBz, PSI, WZ, P))
     return 0
+
+
+def _iterate(count, G, y, remainders, tube0):  # type: ignore[no-untyped-def]
+    """The fixed-point map X -> linear tube + responses to the remainders of X, iterated from the linear tube
+    (L57.5's iteration without its interval sups (L57.3), initial map (L57.4) or strict check): does it settle?"""
+    S0, W0, FX0, FZ0, PS0, WZ0, P0 = tube0
+    N = G.timing.N
+
+    def yaw(out: str, R: np.ndarray, sym: str) -> np.ndarray:
+        r = R.reshape(-1)
+        K = y.kernel[out][sym][: r.size + 1]
+        return np.convolve(K[1:], r)[: r.size].reshape(-1, N) if r.size > 1 else 0.0 * R  # lag >= 1
+
+    X = (S0, W0, FX0, FZ0, PS0, WZ0)
+    print(f"  fixed-point iteration (not a proof; {count} steps at most):")
+    for it in range(1, count + 1):
+        try:
+            Fxy, Fz, Rr, Tt, Ty, Ry = remainders(*X)
+        except ArithmeticError as exc:
+            print(f"    step {it}: stopped: {exc}")
+            return
+        cr = lr.causal_response
+        rem = (("F_rem", Fxy), ("R_rem", Rr), ("T_rem", Tt))
+
+        def xy(out: str, rem: tuple[tuple[str, np.ndarray], ...] = rem) -> np.ndarray:
+            return np.asarray(sum(lr.causal_response(G, "x-pitch", out, k, R) for k, R in rem))
+
+        new = (
+            S0 + xy("th"), W0 + xy("w"), FX0 + xy("fb"), FZ0 + cr(G, "z", "fb", "F_rem", Fz),
+            PS0 + yaw("psi", Ty, "t_rem") + yaw("psi", Ry, "r_rem"), WZ0 + yaw("wz", Ty, "t_rem") + yaw("wz", Ry, "r_rem"),
+        )  # fmt: skip
+        change = max(float(np.max(np.abs(a - b) / np.maximum(b, 1e-12))) for a, b in zip(new, X, strict=True))
+        X = new
+        p = P0 + np.hypot(xy("p"), cr(G, "z", "p", "F_rem", Fz))
+        print(
+            f"    step {it}: e_p sup {p.max():.4f} m, tilt {X[0].max():.4f} rad, rates {X[1].max():.3f} rad/s, "
+            f"yaw {X[4].max():.4f} rad; largest relative change {change:.2e}"
+        )
+        if change < 1e-6:
+            return
 
 
 if __name__ == "__main__":
