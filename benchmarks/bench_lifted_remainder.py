@@ -36,12 +36,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--periods", type=int, default=300, help="hold periods evaluated (default 300: 3 s)")
     ap.add_argument("--quick", action="store_true", help="150 periods")
     ap.add_argument("--iterate", type=int, default=30, help="fixed-point steps to explore (0: none)")
+    ap.add_argument("--latency", type=float, default=None, help="the loop's latency (s; default the lab's 0.02)")
+    ap.add_argument("--psi-bar", type=float, default=None, help="the initial set's Psi_bar (default the scenario's)")
     args = ap.parse_args(argv)
     if args.quick:
         args.periods = min(args.periods, 150)
     veh = CRAZYFLIE_21
-    ub = uniform_bounds(veh, GAINS, 0.5298, 0.6716, Limits(), InitialSetParams())
-    loop = LoopParams()
+    iset = InitialSetParams() if args.psi_bar is None else InitialSetParams(psi_bar=args.psi_bar)
+    ub = uniform_bounds(veh, GAINS, 0.5298, 0.6716, Limits(), iset)
+    loop = LoopParams() if args.latency is None else LoopParams(latency=args.latency)
     lb = lifted_loop_bounds(ub, loop, MotionLimits.hover())
     G = lb.gains
     U = input_bounds(loop, MotionLimits.hover())
