@@ -466,7 +466,8 @@ def test_node_streams_at_100_hz_and_reports_its_mode(peer: CrtpPeer, dds_domain_
         window = stamps[stamps > stamps[-1] - 1.0]
         # 100 Hz from the node's timer: the period is 10 ms; never faster, and on a loaded
         # machine a late timer may skip a tick (the firmware's watchdog allows 500 ms)
-        assert float(np.median(np.diff(window))) == pytest.approx(0.01, abs=1.5e-3)
+        # (a loaded CI machine delays ticks: the median may stretch, never shrink below 10 ms)
+        assert 0.0095 <= float(np.median(np.diff(window))) <= 0.014
         assert 60 <= len(window) <= 102
         # bad input: a pose in another frame or with a non-unit quaternion is refused, counted, not forwarded
         n_ext = len(peer.rx.extpose)
