@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.integrate import trapezoid  # numpy 1.26 (the pinned environment) has no np.trapezoid
 from scipy.linalg import expm
 
 from quadsafe_ros.bounds import MotionLimits, margin_for_loop, uniform_bounds
@@ -364,11 +365,11 @@ def test_a_moving_reference_enters_the_lifted_model_as_its_exogenous_inputs():
         if qph == 0:
             r = np.linspace(max(t_i - h, 0.0), t_i, 401) if t_i > 0 else np.zeros(2)
             acc = np.array([pva(x)[2] for x in r])
-            u["w_ref"] = np.array([np.trapezoid((t_i - r) * acc, r), np.trapezoid(acc, r)])
+            u["w_ref"] = np.array([trapezoid((t_i - r) * acc, r), trapezoid(acc, r)])
         y[i] = _output(ax, qph, "p", z, u)
         z = _step(ax, qph, z, u)
         jf = np.array([pva(t_i + s)[3] / g for s in s_fine])
-        kick = np.trapezoid(P_fine * (jf - u["jd"][0])[:, None], s_fine, axis=0)
+        kick = trapezoid(P_fine * (jf - u["jd"][0])[:, None], s_fine, axis=0)
         assert np.all(np.abs(kick) <= dev * 24 * c4 / g * d + 1e-15)  # |j - mean| <= snap delta
         z[:4] += kick
     res = simulate_loop(
