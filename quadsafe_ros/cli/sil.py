@@ -65,6 +65,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -206,43 +207,39 @@ def _check_positive(name: str, value: float, *, zero: bool = False) -> None:
         raise ParameterError(name, f"must be {'>= 0' if zero else '> 0'} and finite, got {value!r}")
 
 
-def run(args: argparse.Namespace) -> int:
-    from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command
+@dataclass(frozen=True)
+class RunSetup:
+    """The checked options of a SIL run and the graph's environment (:func:`prepare_run`)."""
+
+    position_noise: float
+    attitude_noise: float
+    extra: dict[str, list[str]]
+    domain: int
+    bag: Path
+    log_dir: Path
+    env: dict[str, str]
+    dds_where: str
+
+
+def prepare_run(args: argparse.Namespace, loop: Any, files: tuple[tuple[str, str | None], ...]) -> RunSetup:
+    """Check the options shared by ``quadsafe sil`` and ``--roster`` (every check before anything is
+    created or removed), then prepare the bag and log folders and this process's DDS environment."""
+    from quadsafe_ros.cli._processes import loopback_environment
     from quadsafe_ros.files.outputs import check_output_folder
-    from quadsafe_ros.files.scenario import load_scenario
     from quadsafe_ros.transport import domain_id_from_env
 
-    if args.scenario is None:
-        raise ParameterError("scenario", "give a scenario file or shipped name (or --roster for several vehicles)")
-    scenario = load_scenario(args.scenario)
-    loop = scenario.loop
-    if args.latency is None:
-        args.latency = loop.latency
-    if args.pose_rate is None:
-        args.pose_rate = loop.pose_rate
-    if args.mode is None:
-        args.mode = loop.mode
-    if args.link == "crazyswarm2" and args.mode != "onboard":
-        raise ParameterError("--link", "crazyswarm2 streams full-state setpoints: it needs --mode onboard")
     for name in ("real_time_factor", "latency", "dropout", "hold"):
         _check_positive(f"--{name.replace('_', '-')}", getattr(args, name), zero=True)
     for name in ("timeout", "pose_rate"):
         _check_positive(f"--{name.replace('_', '-')}", getattr(args, name))
     pos_noise, att_noise = _noise(args.noise, (loop.position_noise, loop.attitude_noise))
     extra = _extra_params(args.param)
-    for flag, path in (("--gains", args.gains), ("--plan", args.plan)):
+    for flag, path in files:
         if path and not Path(path).is_file():
             raise ParameterError(flag, f"{path}: no such file")
     domain = args.domain if args.domain is not None else domain_id_from_env()
     if not 0 <= domain <= 232:
         raise ParameterError("--domain", f"must be a DDS domain id in 0..232, got {domain}")
-    v = scenario.vehicle
-    J = np.asarray(v.J, dtype=float)
-    if np.any(np.diag(np.diag(J)) != J):
-        raise ParameterError(
-            "scenario.vehicle.inertia", "sim_node simulates a diagonal inertia only (its inertia_diagonal)"
-        )
-    # Every check before anything is created or removed: the bag folder (and its parent), the logs.
     bag = Path(args.bag)
     if bag.exists() and not args.overwrite:
         raise ParameterError("--bag", f"{bag} already exists (choose another directory, or --overwrite)")
@@ -258,6 +255,40 @@ def run(args: argparse.Namespace) -> int:
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
         os.environ[key] = env[key]
+    return RunSetup(pos_noise, att_noise, extra, domain, bag, log_dir, env, dds_where)
+
+
+def run(args: argparse.Namespace) -> int:
+    from quadsafe_ros.cli._processes import NodeProcess, node_command
+    from quadsafe_ros.files.scenario import load_scenario
+
+    if args.scenario is None:
+        raise ParameterError("scenario", "give a scenario file or shipped name (or --roster for several vehicles)")
+    scenario = load_scenario(args.scenario)
+    loop = scenario.loop
+    if args.latency is None:
+        args.latency = loop.latency
+    if args.pose_rate is None:
+        args.pose_rate = loop.pose_rate
+    if args.mode is None:
+        args.mode = loop.mode
+    if args.link == "crazyswarm2" and args.mode != "onboard":
+        raise ParameterError("--link", "crazyswarm2 streams full-state setpoints: it needs --mode onboard")
+    v = scenario.vehicle
+    J = np.asarray(v.J, dtype=float)
+    if np.any(np.diag(np.diag(J)) != J):
+        raise ParameterError(
+            "scenario.vehicle.inertia", "sim_node simulates a diagonal inertia only (its inertia_diagonal)"
+        )
+    run_setup = prepare_run(args, loop, (("--gains", args.gains), ("--plan", args.plan)))
+    pos_noise, att_noise, extra = run_setup.position_noise, run_setup.attitude_noise, run_setup.extra
+    domain, bag, log_dir, env, dds_where = (
+        run_setup.domain,
+        run_setup.bag,
+        run_setup.log_dir,
+        run_setup.env,
+        run_setup.dds_where,
+    )
     ns = "/" + args.namespace.strip("/")
     scenario_arg = scenario.source if Path(scenario.source).is_file() else args.scenario
     sim_time = {"use_sim_time": True}

@@ -27,12 +27,11 @@ Exit status as ``quadsafe sil``: 0 only if every vehicle's mission holds and the
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import Any
 
 import quadsafe_ros.cli.sil as sil
-from quadsafe_ros.cli.sil import _abs, _check_positive, _extra_params, _noise, _remove_old_bag
+from quadsafe_ros.cli.sil import _abs, prepare_run
 from quadsafe_ros.cli.sil_graph import (
     LIVENESS_TIMEOUT_S,
     LOCKSTEP_TIMEOUT_S,
@@ -66,10 +65,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_fleet(args: argparse.Namespace) -> int:
-    from quadsafe_ros.cli._processes import NodeProcess, loopback_environment, node_command
-    from quadsafe_ros.files.outputs import check_output_folder
+    from quadsafe_ros.cli._processes import NodeProcess, node_command
     from quadsafe_ros.files.roster import load_roster, resolve_roster
-    from quadsafe_ros.transport import domain_id_from_env
 
     if args.scenario is not None:
         raise ParameterError("--roster", "flies the roster's scenarios: give no SCENARIO with it")
@@ -82,31 +79,15 @@ def run_fleet(args: argparse.Namespace) -> int:
     args.latency = loop.latency if args.latency is None else args.latency
     args.pose_rate = loop.pose_rate if args.pose_rate is None else args.pose_rate
     args.mode = loop.mode if args.mode is None else args.mode
-    for name in ("real_time_factor", "latency", "dropout", "hold"):
-        _check_positive(f"--{name.replace('_', '-')}", getattr(args, name), zero=True)
-    for name in ("timeout", "pose_rate"):
-        _check_positive(f"--{name.replace('_', '-')}", getattr(args, name))
-    pos_noise, att_noise = _noise(args.noise, (loop.position_noise, loop.attitude_noise))
-    extra = _extra_params(args.param)
-    if args.gains and not Path(args.gains).is_file():
-        raise ParameterError("--gains", f"{args.gains}: no such file")
-    domain = args.domain if args.domain is not None else domain_id_from_env()
-    if not 0 <= domain <= 232:
-        raise ParameterError("--domain", f"must be a DDS domain id in 0..232, got {domain}")
-    bag = Path(args.bag)
-    if bag.exists() and not args.overwrite:
-        raise ParameterError("--bag", f"{bag} already exists (choose another directory, or --overwrite)")
-    if not bag.exists():
-        check_output_folder(bag, "--bag")
-    log_dir = Path(args.log_dir) if args.log_dir else bag.resolve().parent
-    check_output_folder(log_dir, "--log-dir")
-    if bag.exists():
-        _remove_old_bag(bag)
-    log_dir.mkdir(parents=True, exist_ok=True)
-    env, dds_where = loopback_environment(domain, args.discovery_range)
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "QUADSAFE_TRANSPORT"):
-        os.environ[key] = env[key]
+    run_setup = prepare_run(args, loop, (("--gains", args.gains),))
+    pos_noise, att_noise, extra = run_setup.position_noise, run_setup.attitude_noise, run_setup.extra
+    domain, bag, log_dir, env, dds_where = (
+        run_setup.domain,
+        run_setup.bag,
+        run_setup.log_dir,
+        run_setup.env,
+        run_setup.dds_where,
+    )
 
     sim_time = {"use_sim_time": True}
     roster_arg = str(path)
