@@ -27,8 +27,9 @@
     gyro_bias_random_walk: 0.0     # [rad/s/sqrt(s)] (0: a constant bias)
     command_timeout_s: 0.5         # commands older than this: motors off (firmware watchdog)
     # Perturbations (the thesis's Webots runs had "stochastic perturbations"):
-    # position_noise_std: 0.0005   # [m]                       (default: loop.position_noise)
-    # attitude_noise_std: 0.002    # [rad]                     (default: loop.attitude_noise)
+    # position_noise: 0.0005       # [m] per axis              (default: loop.position_noise)
+    # attitude_noise: 0.002        # [rad] angle               (default: loop.attitude_noise)
+    noise_distribution: truncated_normal  # inside those bounds (the loop bounds' assumption); uniform; gaussian (beyond)
     # latency_s: 0.02              # [s], exact: pose stamped at measurement, published later (default: loop.latency)
     dropout_probability: 0.0
     motor_saturation: true         # thrust/torque (and the firmware's) through the PWM clamp

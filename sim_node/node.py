@@ -21,7 +21,8 @@ firmware's gains). ``server: crazyswarm2``: it also plays Crazyswarm2's crazyfli
 controller, arming, land... from a client: quadsafe_ros/transport/server_standin.py). Publishes, at ``pose_rate``:
 
 - ``pose`` (geometry_msgs/PoseStamped): what a mocap system would report, with noise
-  (position, attitude; Gaussian, the loop's error bounds as standard deviations), latency
+  (position per axis, attitude angle; by default a truncated normal inside the loop's declared
+  bounds, which the loop bounds assume; ``noise_distribution:=gaussian`` goes beyond them), latency
   (the stamp is the measurement time, published ``latency_s`` later, exactly: the state
   at that instant is integrated to, not rounded to a physics step) and dropouts (the
   core's :class:`~quadsafe_ros.sim.measurement.MocapMeasurementModel`);
@@ -160,7 +161,7 @@ class SimNode:
             "command_timeout_s", 0.5, "older command -> motors off [s]", exclusive_minimum=0.0
         )
         m = declare_measurements(param, loop)
-        self.position_noise, self.attitude_noise = m.position_noise_std, m.attitude_noise_std
+        self.position_noise, self.attitude_noise = m.position_noise, m.attitude_noise
         latency, gyro_noise, gyro_walk = m.latency_s, m.gyro_noise, m.gyro_bias_random_walk
         self.dropout: float = param(
             "dropout_probability", 0.0, "probability a pose is not published", minimum=0.0, maximum=0.999
@@ -217,8 +218,9 @@ class SimNode:
         self.rng = np.random.default_rng(seed)
         self.mocap = MocapMeasurementModel(
             rng=self.rng,
-            position_noise_std=self.position_noise,
-            attitude_noise_std=self.attitude_noise,
+            position_noise=self.position_noise,
+            attitude_noise=self.attitude_noise,
+            noise_distribution=m.noise_distribution,
             latency_s=latency,
             dropout_probability=self.dropout,
         )
@@ -283,7 +285,7 @@ class SimNode:
                 else ""
             )
             + f"; pose {pose_rate:g} Hz, latency {latency * 1e3:g} ms, noise {self.position_noise * 1e3:g} mm / "
-            f"{self.attitude_noise * 1e3:g} mrad, dropout {self.dropout:g}"
+            f"{self.attitude_noise * 1e3:g} mrad ({m.noise_distribution}), dropout {self.dropout:g}"
         )
         # The stepping timer runs on the wall clock of this process (the sim owns sim time).
         tick = self.dt / (self.rtf if self.rtf > 0 else 1.0)

@@ -15,6 +15,7 @@ import numpy as np
 
 from quadsafe_ros.model.vehicle import VehicleParams
 from quadsafe_ros.parameters import LoopParams
+from quadsafe_ros.sim.measurement import MOCAP_NOISE_DISTRIBUTIONS
 from quadsafe_ros.transport import ParameterReader
 
 __all__ = ["MeasurementParams", "declare_measurements", "declare_vehicle"]
@@ -48,8 +49,9 @@ def declare_vehicle(param: ParameterReader, sv: VehicleParams) -> VehicleParams:
 class MeasurementParams:
     """What the simulated mocap and gyro report: noise, exact latency, the gyro's error bound."""
 
-    position_noise_std: float
-    attitude_noise_std: float
+    position_noise: float
+    attitude_noise: float
+    noise_distribution: str
     latency_s: float
     gyro_noise: float
     gyro_bias_random_walk: float
@@ -58,16 +60,25 @@ class MeasurementParams:
 def declare_measurements(param: ParameterReader, loop: LoopParams) -> MeasurementParams:
     """The measurement parameters, defaulting to the scenario's loop as flown."""
     position_noise = param(
-        "position_noise_std",
+        "position_noise",
         loop.position_noise,
-        "pose position noise std [m] (default: loop.position_noise)",
+        "pose position noise per axis [m]: its bound (truncated_normal, uniform) or std (gaussian) "
+        "(default: loop.position_noise)",
         minimum=0.0,
     )
     attitude_noise = param(
-        "attitude_noise_std",
+        "attitude_noise",
         loop.attitude_noise,
-        "pose attitude noise std [rad] (default: loop.attitude_noise)",
+        "pose attitude noise angle [rad]: its bound (truncated_normal, uniform) or per-axis std (gaussian) "
+        "(default: loop.attitude_noise)",
         minimum=0.0,
+    )
+    distribution = param(
+        "noise_distribution",
+        "truncated_normal",
+        "pose noise within the bounds the loop bounds assume (truncated_normal: sigma = bound / 2; uniform) "
+        "or beyond them (gaussian)",
+        choices=MOCAP_NOISE_DISTRIBUTIONS,
     )
     latency = param(
         "latency_s", loop.latency, "pose latency [s], exact (default: loop.latency)", minimum=0.0, maximum=1.0
@@ -83,4 +94,4 @@ def declare_measurements(param: ParameterReader, loop: LoopParams) -> Measuremen
     )
     if gyro_walk > 0.0 and gyro_noise == 0.0:
         gyro_walk = param._reject("gyro_bias_random_walk", "needs gyro_noise > 0 (the walk stays within it)", 0.0)
-    return MeasurementParams(position_noise, attitude_noise, latency, gyro_noise, gyro_walk)
+    return MeasurementParams(position_noise, attitude_noise, distribution, latency, gyro_noise, gyro_walk)

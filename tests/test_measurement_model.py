@@ -44,9 +44,11 @@ def test_without_perturbations_the_pose_is_the_truth_and_no_random_number_is_dra
     assert rng.bit_generator.state == before
 
 
-def test_noise_has_the_configured_standard_deviations() -> None:
+def test_gaussian_noise_has_the_configured_standard_deviations() -> None:
     sigma_p, sigma_R, n = 0.01, 0.02, 4000
-    model = MocapMeasurementModel(rng=np.random.default_rng(7), position_noise_std=sigma_p, attitude_noise_std=sigma_R)
+    model = MocapMeasurementModel(
+        rng=np.random.default_rng(7), position_noise=sigma_p, attitude_noise=sigma_R, noise_distribution="gaussian"
+    )
     truth = state_at(3)
     model.reset(truth)
     dp, dR = [], []
@@ -134,12 +136,37 @@ def test_dropouts_lose_the_configured_fraction_of_frames() -> None:
     assert lost / n == pytest.approx(q, abs=0.015)
 
 
+@pytest.mark.parametrize("distribution", ["truncated_normal", "uniform"])
+def test_bounded_noise_stays_inside_the_declared_bounds_and_fills_them(distribution: str) -> None:
+    """The loop bounds assume |n_p,i| <= position_noise and ||n_R|| <= attitude_noise (LoopParams): the default draws."""
+    bound_p, bound_R, n = 0.0005, 0.002, 4000
+    model = MocapMeasurementModel(
+        rng=np.random.default_rng(3), position_noise=bound_p, attitude_noise=bound_R, noise_distribution=distribution
+    )
+    truth = state_at(3)
+    model.reset(truth)
+    dp, angle = [], []
+    for _ in range(n):
+        s = model.measure(0.0)
+        assert s is not None
+        dp.append(s.p - truth.p[0])
+        angle.append(float(np.linalg.norm(log_so3(truth.R[0].T @ s.R))))
+    dp_a = np.abs(np.array(dp))
+    assert dp_a.max() <= bound_p * (1 + 1e-9) and max(angle) <= bound_R * (1 + 1e-9)
+    assert dp_a.max(axis=0).min() > 0.9 * bound_p and max(angle) > 0.9 * bound_R  # the bounds are reached
+    assert np.mean(np.array(dp), axis=0) == pytest.approx(np.zeros(3), abs=4 * bound_p / np.sqrt(n))
+
+
+def test_the_default_distribution_is_the_bounded_one() -> None:
+    assert MocapMeasurementModel(rng=np.random.default_rng(0)).noise_distribution == "truncated_normal"
+
+
 def test_one_seed_one_stream() -> None:
     def stream(seed: int) -> list[tuple[float, ...]]:
         model = MocapMeasurementModel(
             rng=np.random.default_rng(seed),
-            position_noise_std=0.01,
-            attitude_noise_std=0.01,
+            position_noise=0.01,
+            attitude_noise=0.01,
             dropout_probability=0.2,
         )
         model.reset(state_at(0))
@@ -156,8 +183,9 @@ def test_one_seed_one_stream() -> None:
 def test_bad_settings_are_refused_by_name() -> None:
     rng = np.random.default_rng(0)
     cases: list[tuple[dict[str, object], str]] = [
-        ({"position_noise_std": -0.1}, "position_noise_std"),
-        ({"attitude_noise_std": float("nan")}, "attitude_noise_std"),
+        ({"position_noise": -0.1}, "position_noise"),
+        ({"attitude_noise": float("nan")}, "attitude_noise"),
+        ({"noise_distribution": "cauchy"}, "noise_distribution"),
         ({"latency_s": -0.01}, "latency_s"),
         ({"dropout_probability": 1.0}, "dropout_probability"),
         ({"dropout_probability": True}, "dropout_probability"),

@@ -43,9 +43,9 @@ OFFBOARD_EXACT = (
     "-p",
     "latency_s:=0.0",
     "-p",
-    "position_noise_std:=0.0",
+    "position_noise:=0.0",
     "-p",
-    "attitude_noise_std:=0.0",
+    "attitude_noise:=0.0",
 )
 
 
@@ -180,8 +180,13 @@ def test_pwm_source_flies_exactly_as_saturated_thrust_torque(make: Any, f_ratio:
         assert (v1[2] - v0[2]) / (t1 - t0) == pytest.approx((f_max - M_G) / CF.mass, rel=0.01)
 
 
-def test_noise_perturbs_the_pose_only_and_odom_is_the_truth(make: Any) -> None:
-    sim, taps = make(*LOCKSTEP, "-p", "position_noise_std:=0.01", "-p", "attitude_noise_std:=0.02", "-p", "seed:=7")
+@pytest.mark.parametrize("distribution", ["truncated_normal", "uniform", "gaussian"])
+def test_noise_perturbs_the_pose_only_and_odom_is_the_truth(make: Any, distribution: str) -> None:
+    sim, taps = make(
+        *LOCKSTEP,
+        *("-p", "position_noise:=0.01", "-p", "attitude_noise:=0.02", "-p", "seed:=7"),
+        *("-p", f"noise_distribution:={distribution}"),
+    )
     answer(sim, taps, M_G, n=400)
     poses = taps["pub_pose"].sent
     odom = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m for m in taps["pub_odom"].sent}
@@ -192,8 +197,14 @@ def test_noise_perturbs_the_pose_only_and_odom_is_the_truth(make: Any) -> None:
         _, s = messages.odometry_from_msg(truth)
         dp.append(meas.p - s.p[0])
         angles.append(log_so3(s.R[0].T @ meas.R))
-    assert np.std(dp, axis=0) == pytest.approx([0.01] * 3, rel=0.15)
-    assert np.std(angles, axis=0) == pytest.approx([0.02] * 3, rel=0.15)
+    dp_a, ang = np.abs(np.array(dp)), np.linalg.norm(angles, axis=1)
+    if distribution == "gaussian":  # beyond the bounds: the numbers are standard deviations
+        assert np.std(dp, axis=0) == pytest.approx([0.01] * 3, rel=0.15)
+        assert np.std(angles, axis=0) == pytest.approx([0.02] * 3, rel=0.15)
+        assert dp_a.max() > 0.01 and ang.max() > 0.02
+    else:  # inside the declared bounds (per axis, the angle), which the loop bounds assume, and spread over them
+        assert dp_a.max() <= 0.01 + 1e-9 and ang.max() <= 0.02 + 1e-9
+        assert np.std(dp, axis=0).min() > 0.3 * 0.01 and ang.max() > 0.7 * 0.02
     _, p, _ = odom_state(taps["pub_odom"].sent[-1])
     assert np.abs(p - [0.0, 0.0, 1.0]).max() < 5e-3  # the truth hovers (PWM rounding only)
 

@@ -35,7 +35,7 @@ def log(capsys: pytest.CaptureFixture[str]) -> LogCapture:
 def fleet() -> Iterator[tuple[FleetSim, dict[str, dict[str, Any]]]]:
     with in_process_domain():
         args = ["-p", "roster:=lab_pair", "-p", "command_source:=thrust_torque", "-p", "latency_s:=0.0"]
-        args += ["-p", "position_noise_std:=0.0", "-p", "attitude_noise_std:=0.0", "-p", "start_at_trajectory:=false"]
+        args += ["-p", "position_noise:=0.0", "-p", "attitude_noise:=0.0", "-p", "start_at_trajectory:=false"]
         args += ["-p", "lockstep:=true", "-p", "real_time_factor:=0.0", "-p", "lockstep_timeout_s:=0.2"]
         for name, p in STARTS.items():
             args += ["-p", f"{name}.initial_position:=[{p[0]}, {p[1]}, {p[2]}]"]

@@ -139,7 +139,7 @@ def fly_the_lab_loop(curve: PiecewiseBezier, hover_s: float, seed: int) -> tuple
     rng = np.random.default_rng(seed)
     fw = OnboardFirmware(FW, GyroModel.from_error_bound(loop.gyro_noise, rng=np.random.default_rng([seed, 1])))
     mocap = MocapMeasurementModel(
-        rng=rng, position_noise_std=loop.position_noise, attitude_noise_std=loop.attitude_noise, latency_s=loop.latency
+        rng=rng, position_noise=loop.position_noise, attitude_noise=loop.attitude_noise, latency_s=loop.latency
     )
     p0 = curve.flat_output(0.0).p[0]
     sim = RigidBodySim(QuadState.from_arrays(p0), V, max_substep=DT)

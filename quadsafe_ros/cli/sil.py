@@ -131,7 +131,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--noise",
         default=None,
         metavar="POS[,ATT]",
-        help="mocap noise: position std [m] and attitude std [rad], e.g. 0.0005,0.001 "
+        help="mocap noise bounds: position per axis [m] and attitude angle [rad], e.g. 0.0005,0.001, drawn inside "
+        "them (-p sim:noise_distribution:=gaussian: standard deviations instead) "
         "(default: the scenario's loop.position_noise, loop.attitude_noise)",
     )
     parser.add_argument(
@@ -169,7 +170,7 @@ def _noise(text: str | None, default: tuple[float, float]) -> tuple[float, float
     except ValueError:
         raise ParameterError("--noise", f"expected POS or POS,ATT (numbers), got {text!r}") from None
     if len(values) not in (1, 2) or any(not (v >= 0.0 and v < 1.0) for v in values):
-        raise ParameterError("--noise", f"expected 1 or 2 standard deviations in [0, 1), got {text!r}")
+        raise ParameterError("--noise", f"expected 1 or 2 noise bounds in [0, 1), got {text!r}")
     return values[0], values[1] if len(values) == 2 else 0.0
 
 
@@ -310,8 +311,8 @@ def run(args: argparse.Namespace) -> int:
             "arm_length": v.arm_length,
             "torque_to_thrust": v.torque_to_thrust,
             "kappa_pwm": v.kappa_pwm,
-            "position_noise_std": pos_noise,
-            "attitude_noise_std": att_noise,
+            "position_noise": pos_noise,
+            "attitude_noise": att_noise,
             "latency_s": float(args.latency),
             "dropout_probability": float(args.dropout),
             "seed": int(args.seed),

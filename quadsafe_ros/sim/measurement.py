@@ -3,9 +3,20 @@
 At each pose instant t the model reports the true state at t - ``latency_s`` exactly (the
 stamp is that measurement time, not rounded to a physics step), perturbed by
 
-- position noise: p + n_p, n_p ~ N(0, position_noise_std^2 I3) [m];
-- attitude noise: R exp(hat(n_R)), n_R ~ N(0, attitude_noise_std^2 I3) [rad], a rotation
-  vector in the body frame;
+- position noise: p + n_p [m];
+- attitude noise: R exp(hat(n_R)) [rad], n_R a rotation vector in the body frame;
+
+drawn as ``noise_distribution`` says:
+
+- ``truncated_normal`` (the default) or ``uniform``: *inside the declared bounds* of the loop as
+  flown (:class:`~quadsafe_ros.parameters.LoopParams`): |n_p,i| <= ``position_noise`` per axis,
+  ||n_R|| <= ``attitude_noise`` (the angle), by the same draws as the sampled-loop certificate
+  (:class:`~quadsafe_ros.sim.loop_measurement.BoundedNoise`: sigma = bound / 2, redrawn outside).
+  The loop bounds (``docs/loop_bounds.md``) assume exactly this, so a simulated flight can be
+  checked against them;
+- ``gaussian``: n_p ~ N(0, position_noise^2 I3), n_R ~ N(0, attitude_noise^2 I3), unbounded: a
+  robustness test *beyond* the declared bounds (about a third of the position components and
+  most attitude draws fall outside them), under which the loop bounds promise nothing;
 
 and loses the whole frame with probability ``dropout_probability``, independently per
 frame. During the first ``latency_s`` nothing is measured yet (a mocap stream starts late,
@@ -19,9 +30,9 @@ interpolated between the recorded states around it: position by the cubic Hermit
 polynomial of (p, v) at both ends, velocity by its derivative, attitude along the
 geodesic R0 exp(s log(R0^T R1)), body rates linearly.
 
-Every draw comes from the one numpy Generator given, in a fixed order per frame (dropout,
-then position, then attitude; a draw only for a nonzero setting), so a seed fixes the
-stream.
+Every draw comes from the numpy Generator given, in a fixed order per frame (dropout, then
+position, then attitude; a draw only for a nonzero setting), so a seed fixes the stream; the
+bounded distributions draw position and attitude from two streams spawned from it.
 """
 
 from __future__ import annotations
@@ -34,9 +45,13 @@ import numpy as np
 from quadsafe_ros.errors import ParameterError
 from quadsafe_ros.geometry.so3 import exp_so3, log_so3
 from quadsafe_ros.model.state import QuadState
+from quadsafe_ros.sim.loop_measurement import NOISE_DISTRIBUTIONS, BoundedNoise
 from quadsafe_ros.values import Array, finite_number
 
-__all__ = ["TIME_TOL", "MocapMeasurementModel", "MocapSample"]
+__all__ = ["TIME_TOL", "MOCAP_NOISE_DISTRIBUTIONS", "MocapMeasurementModel", "MocapSample"]
+
+MOCAP_NOISE_DISTRIBUTIONS = (*NOISE_DISTRIBUTIONS, "gaussian")
+"""Bounded (the certificate's draws) first, then the unbounded Gaussian (module docstring)."""
 
 TIME_TOL = 1e-9
 """s: two times closer than this are the same instant (sums of physics steps round)."""
@@ -62,16 +77,32 @@ class MocapMeasurementModel:
         self,
         *,
         rng: np.random.Generator,
-        position_noise_std: float = 0.0,
-        attitude_noise_std: float = 0.0,
+        position_noise: float = 0.0,
+        attitude_noise: float = 0.0,
+        noise_distribution: str = "truncated_normal",
         latency_s: float = 0.0,
         dropout_probability: float = 0.0,
     ) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ParameterError("rng", f"must be a numpy.random.Generator, got {type(rng).__name__}")
+        if noise_distribution not in MOCAP_NOISE_DISTRIBUTIONS:
+            raise ParameterError(
+                "noise_distribution",
+                f"must be one of {', '.join(MOCAP_NOISE_DISTRIBUTIONS)}, got {noise_distribution!r}",
+            )
         self.rng = rng
-        self.position_noise_std = finite_number("position_noise_std", position_noise_std, nonneg=True)
-        self.attitude_noise_std = finite_number("attitude_noise_std", attitude_noise_std, nonneg=True)
+        self.position_noise = finite_number("position_noise", position_noise, nonneg=True)
+        """Per-axis bound (bounded distributions) or standard deviation (gaussian) [m]."""
+        self.attitude_noise = finite_number("attitude_noise", attitude_noise, nonneg=True)
+        """Angle bound (bounded distributions) or per-component standard deviation (gaussian) [rad]."""
+        self.noise_distribution = noise_distribution
+        self._bounded: tuple[BoundedNoise, BoundedNoise] | None = None
+        if noise_distribution != "gaussian":
+            gp, ga = rng.spawn(2)
+            self._bounded = (
+                BoundedNoise([gp], self.position_noise, shape="box", distribution=noise_distribution),
+                BoundedNoise([ga], self.attitude_noise, shape="ball", distribution=noise_distribution),
+            )
         self.latency_s = finite_number("latency_s", latency_s, nonneg=True)
         """The latency [s], exact."""
         self.dropout_probability = finite_number("dropout_probability", dropout_probability, nonneg=True)
@@ -143,10 +174,14 @@ class MocapMeasurementModel:
             return None
         p = measured.p[0]
         R = measured.R[0]
-        if self.position_noise_std > 0.0:
-            p = p + self.rng.normal(0.0, self.position_noise_std, 3)
-        if self.attitude_noise_std > 0.0:
-            R = R @ exp_so3(self.rng.normal(0.0, self.attitude_noise_std, 3))
+        if self._bounded is not None:
+            p = p + self._bounded[0].draw()[0]
+            R = R @ exp_so3(self._bounded[1].draw()[0])
+            return MocapSample(want, p, R)
+        if self.position_noise > 0.0:
+            p = p + self.rng.normal(0.0, self.position_noise, 3)
+        if self.attitude_noise > 0.0:
+            R = R @ exp_so3(self.rng.normal(0.0, self.attitude_noise, 3))
         return MocapSample(want, p, R)
 
 
