@@ -31,6 +31,12 @@ initial_set: the certified initial set (4.62) of Corollary 3
     InitialSample, nominal_initial_state, initial_errors, sample_certified_initial_states   the sampler of 5.1.4
     ArmingGate, WEBOTS_GATE the arming thresholds (5.2; certified: ArmingGate.from_bounds)
     classify_position_errors    the picture of Figure 5.7
+robust_gate: the arming gate under measurement noise (docs/loop_bounds.md section 12g, G1-G9)
+    RobustArmingGate            (4.62) for every true state within the gate estimate's error bounds (G3-G7)
+    estimate_error_bounds, EstimateErrorBounds, HoverLimits, GATE_ESTIMATOR   the estimate's error bounds (G1, G2)
+    kalman_state_error_gains, KalmanStateGains   the Kalman filter's position and velocity kernels (G1)
+    psi_upper, desired_attitude_shift, robust_margins   the attitude lemmas (G4, G5) and the robust test
+    gate_room, GateRoom, largest_gate_noise, require_gate_admissible, GATE_ROOM   room for the gate (G8, G9)
 loop_bounds: the bounds of the loop as flown (docs/loop_bounds.md: Theorem 4.3.1 with bounded input errors)
     LoopBounds, loop_bounds     L_p', L_v', L_f', L'(x, y, t) of the sampled, delayed, noisy loop (the fixed point L23)
     loop_bounds_from_errors     the same for given input-error bounds (L5-L14); the thesis's at zero errors (L15)
@@ -137,6 +143,23 @@ from quadsafe_ros.bounds.loop_measurements import (
 from quadsafe_ros.bounds.loop_report import LoopMargin, margin_for_loop
 from quadsafe_ros.bounds.lyapunov import V1, V2, ErrorsLike, V, V1_from_arrays, V2_from_arrays, ew_energy
 from quadsafe_ros.bounds.reference import bound_L, bound_t_m, c1_c2, v2_bar
+from quadsafe_ros.bounds.robust_gate import (
+    GATE_ESTIMATOR,
+    GATE_ROOM,
+    EstimateErrorBounds,
+    GateRoom,
+    HoverLimits,
+    KalmanStateGains,
+    RobustArmingGate,
+    desired_attitude_shift,
+    estimate_error_bounds,
+    gate_room,
+    kalman_state_error_gains,
+    largest_gate_noise,
+    psi_upper,
+    require_gate_admissible,
+    robust_margins,
+)
 from quadsafe_ros.bounds.theorem_421 import Theorem421Bound, theorem_421_bound
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds, uniform_bounds
 from quadsafe_ros.lazy import lazy_exports
@@ -222,6 +245,22 @@ __all__ = [
     "ArmingGate",
     "WEBOTS_GATE",
     "classify_position_errors",
+    # robust_gate
+    "RobustArmingGate",
+    "estimate_error_bounds",
+    "EstimateErrorBounds",
+    "HoverLimits",
+    "GATE_ESTIMATOR",
+    "kalman_state_error_gains",
+    "KalmanStateGains",
+    "psi_upper",
+    "desired_attitude_shift",
+    "robust_margins",
+    "gate_room",
+    "GateRoom",
+    "largest_gate_noise",
+    "require_gate_admissible",
+    "GATE_ROOM",
     # loop_bounds
     "LoopBounds",
     "loop_bounds",

@@ -147,6 +147,10 @@ def _run(args: argparse.Namespace, outputs: RunOutputs, staged: Path, staged_plo
     loop = None if args.ideal else scenario.loop
     checked = None
     if loop is not None:
+        # the arming gate must have room in the initial set under the loop's noise (docs/loop_bounds.md G8, G9)
+        from quadsafe_ros.bounds.robust_gate import require_gate_admissible
+
+        require_gate_admissible(b, loop)
         try:
             checked = loop_bounds_for(b, loop, plan.trajectory)
         except ParameterError as exc:  # LoopNotAdmissible: no proven bound covers this loop yet

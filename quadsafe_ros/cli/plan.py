@@ -46,9 +46,12 @@ def _plan_for_loop(scenario: Any, gains: Any, plan: Any, **options: Any) -> tupl
     """
     from quadsafe_ros.bounds.loop_measurements import MotionLimits
     from quadsafe_ros.bounds.loop_report import LOOP, margin_for_loop
+    from quadsafe_ros.bounds.robust_gate import require_gate_admissible
     from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
 
     bounds = bounds_for(scenario, gains)[0]
+    if gains is None:  # (given gains were checked before planning)
+        require_gate_admissible(bounds, scenario.loop)
     lm = margin_for_loop(bounds, scenario.loop, MotionLimits.of_trajectory(plan.trajectory))
     first = plan
     for _ in range(3):
@@ -62,6 +65,7 @@ def _plan_for_loop(scenario: Any, gains: Any, plan: Any, **options: Any) -> tupl
 
 
 def run(args: argparse.Namespace) -> int:
+    from quadsafe_ros.bounds.robust_gate import require_gate_admissible
     from quadsafe_ros.errors import QuadsafeError
     from quadsafe_ros.files.gains_file import load_gains
     from quadsafe_ros.files.outputs import RunOutputs
@@ -77,9 +81,11 @@ def run(args: argparse.Namespace) -> int:
         gains = load_gains(args.gains, scenario.vehicle) if args.gains else None
         if gains is not None:
             try:
-                bounds_for(scenario, gains)  # tuned for this scenario's a_max and initial set?
+                given = bounds_for(scenario, gains)[0]  # tuned for this scenario's a_max and initial set?
             except QuadsafeError as exc:
                 raise QuadsafeError(f"{args.gains}: {exc}") from None
+            # the arming gate must have room in the initial set under the loop's noise (docs/loop_bounds.md G8)
+            require_gate_admissible(given, scenario.loop)
         else:
             print(f"tuning gains for {scenario.name} (no --gains given) ...", flush=True)
         progress = not args.no_progress and sys.stderr.isatty()

@@ -83,6 +83,10 @@ def run(args: argparse.Namespace) -> int:
     margin = result.delay_margin_s
     if margin is None or margin < loop.latency:  # tune_for_loop refuses these already: never write one
         raise QuadsafeError(f"loop.latency: {loop.latency:g} s is above the tuned gains' delay margin {margin} s")
+    # the arming gate must have room in the initial set under the loop's noise (docs/loop_bounds.md G8, G9)
+    from quadsafe_ros.bounds.robust_gate import require_gate_admissible
+
+    require_gate_admissible(result.bounds, loop)
     path = save_gains(args.out, result)
     g, b = result.gains, result.bounds
     # the loop's proven bound beside the thesis's (docs/loop_bounds.md section 10), for a hover: the
