@@ -84,6 +84,7 @@ from controller_node.operator import ControllerOperator
 from controller_node.server_client import ControllerServerClient
 from quadsafe_ros.bounds.initial_set import ArmingGate
 from quadsafe_ros.bounds.lyapunov import V1, V2
+from quadsafe_ros.bounds.robust_gate import robust_gate_for
 from quadsafe_ros.control.flight_status import input_notes, status_detail, trajectory_complete
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
 from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S
@@ -239,6 +240,8 @@ class ControllerNode:
             )
         )
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
+        # under the loop's declared noise: (4.62) and these thresholds for every true state the estimate can hide
+        self.robust_gate, gate_note = robust_gate_for(loop, self.attitude, self.gate)
         for name in LIVE_SUPERVISOR_PARAMETERS:  # `ros2 param set` applies these; the rest are read-only
             param.live(name, functools.partial(self._retune_supervisor, name))
         self.estimator = VelocityEstimator(est)
@@ -289,7 +292,7 @@ class ControllerNode:
             f"controller up: scenario {self.scenario.name}, mode {self.mode}"
             + (f" (setpoints at {control_rate:g} Hz, lead {self.setpoint_lead * 1e3:g} ms)" if self.onboard else "")
             + f", pose from '{self.pose_source}', attitude {self.attitude}, "
-            f"gate V1 <= {gate_v1:g}, Psi <= {gate_psi:g}, e_w energy <= {gate_ew:g} (and (4.62)), "
+            f"gate V1 <= {gate_v1:g}, Psi <= {gate_psi:g}, e_w energy <= {gate_ew:g} (and (4.62)) {gate_note}, "
             f"pose timeout {pose_timeout:g} s; waiting for a trajectory"
         )
 
@@ -347,7 +350,11 @@ class ControllerNode:
             return
         if verdict.reanchored:
             self.estimator = VelocityEstimator(self.estimator.config)
+            if self.robust_gate is not None:
+                self.robust_gate.reset()
         e = self.estimator.update(meas.t, meas.p, meas.R)
+        if self.robust_gate is not None:
+            self.robust_gate.observe(meas.t, meas.p, meas.R)
         self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
 
     def on_odom(self, msg: Any) -> None:
@@ -358,6 +365,8 @@ class ControllerNode:
             self.intake.malformed(now, str(exc))
             return
         if self.intake.admit(now, t, state.p[0], state.R[0], state.v[0]) is not None:
+            if self.robust_gate is not None:
+                self.robust_gate.observe(t, state.p[0], state.R[0])
             self._control(t, state, valid=True)
 
     def on_watchdog(self) -> None:
@@ -417,7 +426,10 @@ class ControllerNode:
             if mode == FlightMode.ARMED:
                 # Client mode: the gate counts only once the server flies our setpoints (not a held vehicle).
                 flown = self.server is None or self.server.allows_setpoint()
-                holds = self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time)
+                if self.robust_gate is not None:
+                    holds = self.robust_gate.holds(desired, traj.bounds, valid=valid, t=t, start_time=traj.start_time)
+                else:
+                    holds = self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time)
                 sup.on_gate(t, holds and flown)
                 if sup.mode == FlightMode.TRACKING:
                     out = geometric_controller(

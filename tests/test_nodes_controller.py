@@ -32,8 +32,10 @@ from node_harness import (
 )
 
 from controller_node.node import ControllerNode
+from quadsafe_ros.bounds.robust_gate import RobustArmingGate
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.model.motor_mixing import pwm_to_wrench
+from quadsafe_ros.trajectories.flat_output import FlatOutput
 from quadsafe_ros.transport import messages, qos
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
@@ -143,8 +145,20 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(domain: dict[st
     first = s.index(FlightMode.TRACKING)
     assert all(m == FlightMode.ARMED for m in s[:first])
     v1 = [m.v1 for m in taps["pub_status"].sent[n_before : n_before + first]]
-    gate_from = max(k for k in range(first) if v1[k] > LAB.initial_set.V1_bar) + 1
-    assert gate_from > 1  # the estimator's transient really held the gate shut
+    settled = max(k for k in range(first) if v1[k] > LAB.initial_set.V1_bar) + 1
+    assert settled > 1  # the estimator's transient really held the gate shut
+    # The lab loop declares mocap noise: the gate is the robust one (docs/loop_bounds.md G2-G7), on its
+    # own estimate. Replayed here on the same poses: tracking starts arm_hold_s after it holds for good.
+    assert c.robust_gate is not None
+    replay = RobustArmingGate(LAB.loop, thresholds=c.gate)
+    hover, bounds = FlatOutput.constant(START, 0.0), c.trajectory.bounds
+    held = []
+    for k in range(150 + first):
+        stamp, p = (t0 + k * 0.01, START + [0.1, 0.0, 0.0]) if k < 150 else (t_start + (k - 150) * 0.01, START)
+        replay.observe(stamp, p, np.eye(3))
+        held.append(replay.check(hover, bounds))
+    gate_from = max(k for k in range(150 + first) if not held[k]) + 1 - 150
+    assert gate_from > settled  # it waits for its error bound, not only for the estimate
     assert first - gate_from in (50, 51)  # held for arm_hold_s (float stamps: 50 or 51 poses)
     armed_at = t_start + first * 0.01
     msg = taps["pub_status"].sent[n_before + first]

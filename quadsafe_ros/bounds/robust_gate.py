@@ -33,7 +33,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike
 
-from quadsafe_ros.bounds.initial_set import InitialSetMargins, certified_initial
+from quadsafe_ros.bounds.initial_set import ArmingGate, InitialSetMargins, certified_initial
 from quadsafe_ros.bounds.loop_bounds import LoopNotAdmissible, _bisect_upper
 from quadsafe_ros.bounds.loop_measurements import _abs_linear_integral, kalman_error_gains
 from quadsafe_ros.bounds.lyapunov import V1_from_arrays, ew_energy
@@ -62,6 +62,7 @@ __all__ = [
     "largest_gate_noise",
     "require_gate_admissible",
     "RobustArmingGate",
+    "robust_gate_for",
 ]
 
 SQRT3 = math.sqrt(3.0)
@@ -449,6 +450,8 @@ class RobustArmingGate:
     The estimator starts at rest with its steady-state covariance (so its gain is the (G1) gain)
     and restarts when a pose interval is off the declared period by more than
     :data:`PERIOD_TOLERANCE`; the bounds include the start's decaying error (:meth:`EstimateErrorBounds.at`).
+    ``thresholds`` (a parameterised :class:`ArmingGate`, e.g. the thesis's Webots one) are applied to
+    the same worst-case values: the gate then also holds them for every hidden true state.
     """
 
     def __init__(
@@ -458,6 +461,7 @@ class RobustArmingGate:
         estimator: VelocityEstimatorParams = GATE_ESTIMATOR,
         hover: HoverLimits | None = None,
         attitude: str = "minimal",
+        thresholds: ArmingGate | None = None,
     ) -> None:
         if attitude != "minimal":
             raise ParameterError(
@@ -466,6 +470,7 @@ class RobustArmingGate:
         self.loop = loop
         self.estimator = estimator
         self.errors = estimate_error_bounds(loop, estimator, hover)
+        self.thresholds = thresholds
         self.period = 1.0 / loop.pose_rate
         self._filter = BatchVelocityEstimator(estimator)
         self._t: float | None = None
@@ -503,9 +508,36 @@ class RobustArmingGate:
             out = geometric_controller(self.state(), desired, bounds.gains, bounds.vehicle, "minimal")
         except QuadsafeError:
             return False
-        self.last = robust_margins(out, desired, bounds, self.errors.at(self._k))
-        return bool(self.last.ok[0] and certified_initial(out.errors, bounds)[0])
+        mg = robust_margins(out, desired, bounds, self.errors.at(self._k))
+        self.last = mg
+        ok = bool(mg.ok[0] and certified_initial(out.errors, bounds)[0])
+        th = self.thresholds
+        if th is not None:  # the parameterised gate's thresholds, on the same worst-case values
+            ok = ok and bool(mg.V1[0] <= th.V1_max and mg.psi[0] <= th.psi_max and mg.ew_energy[0] <= th.ew_energy_max)
+        return ok
 
     def holds(self, desired: FlatOutput, bounds: UniformBounds, *, valid: bool, t: float, start_time: float) -> bool:
         """The arming test while ARMED (as :meth:`ArmingGate.holds`), on the gate's estimate at ``t``."""
         return bool(valid and t >= start_time and self.check(desired, bounds))
+
+
+def robust_gate_for(
+    loop: LoopParams, attitude: str, thresholds: ArmingGate | None = None
+) -> tuple[RobustArmingGate | None, str]:
+    """The arming gate for a controller flying ``loop``: (gate, what it is, for the log).
+
+    The robust gate (G3-G7) where the loop declares mocap noise and R_d is the minimal one (2.28);
+    None (the estimate-based :class:`ArmingGate` then serves) for an exact loop, where the
+    estimate is the state, or the yaw attitude (2.45), which (G5) does not cover.
+    """
+    if loop.position_noise == 0.0 and loop.attitude_noise == 0.0:
+        return None, "on the estimate (the loop declares exact poses)"
+    if attitude != "minimal":
+        return None, f"on the estimate: the noise-robust gate covers the minimal R_d only, not {attitude!r}"
+    gate = RobustArmingGate(loop, attitude=attitude, thresholds=thresholds)
+    e = gate.errors
+    return gate, (
+        f"for every true state within the gate estimate's error bounds (|p| {e.position * 1e3:.2f} mm, "
+        f"|v| {e.velocity * 1e3:.1f} mm/s, {e.attitude * 1e3:.1f} mrad, |w| {e.rate:.2f} rad/s; "
+        "docs/loop_bounds.md G2)"
+    )
