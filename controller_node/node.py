@@ -84,7 +84,7 @@ from controller_node.operator import ControllerOperator
 from controller_node.server_client import ControllerServerClient
 from quadsafe_ros.bounds.initial_set import ArmingGate
 from quadsafe_ros.bounds.lyapunov import V1, V2
-from quadsafe_ros.bounds.robust_gate import robust_gate_for
+from quadsafe_ros.bounds.robust_gate import LoopArmingGate
 from quadsafe_ros.control.flight_status import input_notes, status_detail, trajectory_complete
 from quadsafe_ros.control.geometric_controller import ATTITUDE_MODES, ControlOutput, geometric_controller
 from quadsafe_ros.control.liveness import HEARTBEAT_TIMEOUT_S
@@ -241,7 +241,7 @@ class ControllerNode:
         )
         self.gate = ArmingGate(V1_max=gate_v1, psi_max=gate_psi, ew_energy_max=gate_ew)
         # under the loop's declared noise: (4.62) and these thresholds for every true state the estimate can hide
-        self.robust_gate, gate_note = robust_gate_for(loop, self.attitude, self.gate)
+        self.arming = LoopArmingGate(loop, self.attitude, self.gate)
         for name in LIVE_SUPERVISOR_PARAMETERS:  # `ros2 param set` applies these; the rest are read-only
             param.live(name, functools.partial(self._retune_supervisor, name))
         self.estimator = VelocityEstimator(est)
@@ -292,7 +292,7 @@ class ControllerNode:
             f"controller up: scenario {self.scenario.name}, mode {self.mode}"
             + (f" (setpoints at {control_rate:g} Hz, lead {self.setpoint_lead * 1e3:g} ms)" if self.onboard else "")
             + f", pose from '{self.pose_source}', attitude {self.attitude}, "
-            f"gate V1 <= {gate_v1:g}, Psi <= {gate_psi:g}, e_w energy <= {gate_ew:g} (and (4.62)) {gate_note}, "
+            f"gate V1 <= {gate_v1:g}, Psi <= {gate_psi:g}, e_w energy <= {gate_ew:g} (and (4.62)), "
             f"pose timeout {pose_timeout:g} s; waiting for a trajectory"
         )
 
@@ -322,12 +322,14 @@ class ControllerNode:
         self._hover = FlatOutput.constant(p0, cmd.trajectory.psi)
         self.supervisor.on_trajectory(self.node.now())
         b = cmd.bounds
+        gate_note = self.arming.select(b)  # the robust gate where these gains leave it room (G8')
         self.node.logger.info(
             f"trajectory accepted: verified against scenario {self.scenario.name} "
             f"({len(verdict.report.claims)} claims, {verdict.seconds * 1e3:.1f} ms), "
             f"{cmd.trajectory.segment_count} segments, T = {cmd.duration:.2f} s, start "
             f"{np.round(p0, 3).tolist()}; gains kp={b.gains.kp:.4g} kv={b.gains.kv:.4g} kR={b.gains.kR:.4g} "
-            f"kw={b.gains.kw:.4g}, L_p = {b.L_p:.4f} m; gate implies (4.62): {self.gate.implies_certified(b)}"
+            f"kw={b.gains.kw:.4g}, L_p = {b.L_p:.4f} m; gate implies (4.62): {self.gate.implies_certified(b)}; "
+            f"{gate_note}"
         )
 
     def _decode_trajectory(self, msg: Any) -> messages.TrajectoryCommand:
@@ -350,11 +352,9 @@ class ControllerNode:
             return
         if verdict.reanchored:
             self.estimator = VelocityEstimator(self.estimator.config)
-            if self.robust_gate is not None:
-                self.robust_gate.reset()
+            self.arming.reset()
         e = self.estimator.update(meas.t, meas.p, meas.R)
-        if self.robust_gate is not None:
-            self.robust_gate.observe(meas.t, meas.p, meas.R)
+        self.arming.observe(meas.t, meas.p, meas.R)
         self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
 
     def on_odom(self, msg: Any) -> None:
@@ -365,8 +365,7 @@ class ControllerNode:
             self.intake.malformed(now, str(exc))
             return
         if self.intake.admit(now, t, state.p[0], state.R[0], state.v[0]) is not None:
-            if self.robust_gate is not None:
-                self.robust_gate.observe(t, state.p[0], state.R[0])
+            self.arming.observe(t, state.p[0], state.R[0])
             self._control(t, state, valid=True)
 
     def on_watchdog(self) -> None:
@@ -426,10 +425,9 @@ class ControllerNode:
             if mode == FlightMode.ARMED:
                 # Client mode: the gate counts only once the server flies our setpoints (not a held vehicle).
                 flown = self.server is None or self.server.allows_setpoint()
-                if self.robust_gate is not None:
-                    holds = self.robust_gate.holds(desired, traj.bounds, valid=valid, t=t, start_time=traj.start_time)
-                else:
-                    holds = self.gate.holds(out.errors, traj.bounds, valid=valid, t=t, start_time=traj.start_time)
+                holds = self.arming.holds(
+                    out.errors, desired, traj.bounds, valid=valid, t=t, start_time=traj.start_time
+                )
                 sup.on_gate(t, holds and flown)
                 if sup.mode == FlightMode.TRACKING:
                     out = geometric_controller(

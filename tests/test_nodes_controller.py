@@ -24,6 +24,7 @@ from node_harness import (
     LogCapture,
     all_finite,
     in_process_domain,
+    lab_bounds,
     line_trajectory,
     make_node,
     spin,
@@ -33,6 +34,7 @@ from node_harness import (
 
 from controller_node.node import ControllerNode
 from quadsafe_ros.bounds.robust_gate import RobustArmingGate
+from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.control.supervisor import FlightMode
 from quadsafe_ros.model.motor_mixing import pwm_to_wrench
 from quadsafe_ros.trajectories.flat_output import FlatOutput
@@ -42,6 +44,7 @@ pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
 
 M_G = LAB.vehicle.mass * LAB.vehicle.gravity
 START = np.asarray(LAB.start)
+TUNED_GAINS = ControlGains(0.05, 0.0197, 0.0333, 0.001027)  # near the tuned optimum (test_autotune)
 
 
 @pytest.fixture
@@ -128,6 +131,9 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(domain: dict[st
     # (and pose_position_noise_m: a 10 cm jump in 10 ms is more than the plausibility model allows)
     c, taps = controller("-p", "hover_failsafe:=false", "-p", "pose_position_noise_m:=0.05")
     c.on_trajectory(trajectory_msg(c.node))
+    # the seed's gains (kR = 0.005) leave the robust gate no room under the lab's noise (G8'): the
+    # estimate gate, and the log says it is not certified under that noise
+    assert not c.arming.active and any("NOT certified under the loop's noise" in ln for ln in log.lines("INFO"))
     t0 = c.node.now() - 5.0
     # 10 cm off the start: V1 = kp |e_p|^2 / 2 = 2.5e-4 > V1_bar = 1e-4, so (4.62) fails: hover, never track.
     t = feed(c, t0, 150, START + [0.1, 0.0, 0.0])
@@ -145,20 +151,8 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(domain: dict[st
     first = s.index(FlightMode.TRACKING)
     assert all(m == FlightMode.ARMED for m in s[:first])
     v1 = [m.v1 for m in taps["pub_status"].sent[n_before : n_before + first]]
-    settled = max(k for k in range(first) if v1[k] > LAB.initial_set.V1_bar) + 1
-    assert settled > 1  # the estimator's transient really held the gate shut
-    # The lab loop declares mocap noise: the gate is the robust one (docs/loop_bounds.md G2-G7), on its
-    # own estimate. Replayed here on the same poses: tracking starts arm_hold_s after it holds for good.
-    assert c.robust_gate is not None
-    replay = RobustArmingGate(LAB.loop, thresholds=c.gate)
-    hover, bounds = FlatOutput.constant(START, 0.0), c.trajectory.bounds
-    held = []
-    for k in range(150 + first):
-        stamp, p = (t0 + k * 0.01, START + [0.1, 0.0, 0.0]) if k < 150 else (t_start + (k - 150) * 0.01, START)
-        replay.observe(stamp, p, np.eye(3))
-        held.append(replay.check(hover, bounds))
-    gate_from = max(k for k in range(150 + first) if not held[k]) + 1 - 150
-    assert gate_from > settled  # it waits for its error bound, not only for the estimate
+    gate_from = max(k for k in range(first) if v1[k] > LAB.initial_set.V1_bar) + 1
+    assert gate_from > 1  # the estimator's transient really held the gate shut
     assert first - gate_from in (50, 51)  # held for arm_hold_s (float stamps: 50 or 51 poses)
     armed_at = t_start + first * 0.01
     msg = taps["pub_status"].sent[n_before + first]
@@ -166,6 +160,37 @@ def test_arming_gate_holds_tracking_until_certified_for_arm_hold(domain: dict[st
     # Commands answer poses: stamped with the pose's stamp (a lockstep sim waits for it).
     assert messages.stamp_seconds(taps["pub_tt"].sent[-1].header.stamp) == pytest.approx(t - 0.01)
     assert states(taps)[-1] == FlightMode.TRACKING and taps["pub_status"].sent[-1].trajectory_time > 0.0
+    assert_commands_safe(taps)
+    c.node.shutdown()
+
+
+def test_under_the_loops_noise_the_gate_is_the_robust_one_where_the_gains_leave_it_room(
+    domain: dict[str, str], log: LogCapture
+) -> None:
+    # The lab loop declares 0.5 mm + 2 mrad: with gains whose e_w budget has room (kR = 0.0333) the
+    # controller arms on the robust gate (docs/loop_bounds.md 12g), on its own estimate of the poses.
+    c, taps = controller()
+    c.on_trajectory(trajectory_msg(c.node, bounds=lab_bounds(TUNED_GAINS)))
+    assert c.arming.active and any("within the gate estimate's error bounds" in ln for ln in log.lines("INFO"))
+    rng = np.random.default_rng(0)
+    t0 = c.node.now() - 5.0
+    poses = [START + rng.uniform(-5e-4, 5e-4, 3) for _ in range(200)]
+    for k, p in enumerate(poses):
+        feed(c, t0 + k * 0.01, 1, p)
+        if c.supervisor.mode == FlightMode.TRACKING:
+            break
+    first = k
+    assert c.supervisor.mode == FlightMode.TRACKING
+    # Replayed: tracking starts arm_hold_s after the robust gate holds for good, not before.
+    replay = RobustArmingGate(LAB.loop, thresholds=c.gate)
+    hover, bounds = FlatOutput.constant(START, 0.0), c.trajectory.bounds
+    held = []
+    for k in range(first + 1):
+        replay.observe(t0 + k * 0.01, poses[k], np.eye(3))
+        held.append(replay.check(hover, bounds))
+    gate_from = max(k for k in range(first + 1) if not held[k]) + 1
+    assert gate_from > 5  # the gate estimator's start held it shut
+    assert first - gate_from in (50, 51)
     assert_commands_safe(taps)
     c.node.shutdown()
 

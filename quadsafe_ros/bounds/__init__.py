@@ -33,6 +33,7 @@ initial_set: the certified initial set (4.62) of Corollary 3
     classify_position_errors    the picture of Figure 5.7
 robust_gate: the arming gate under measurement noise (docs/loop_bounds.md section 12g, G1-G9)
     RobustArmingGate            (4.62) for every true state within the gate estimate's error bounds (G3-G7)
+    LoopArmingGate              the controller's gate: the robust one where it can hold (G8'), else the estimate's
     estimate_error_bounds, EstimateErrorBounds, HoverLimits, GATE_ESTIMATOR   the estimate's error bounds (G1, G2)
     kalman_state_error_gains, KalmanStateGains   the Kalman filter's position and velocity kernels (G1)
     psi_upper, desired_attitude_shift, robust_margins   the attitude lemmas (G4, G5) and the robust test
@@ -150,6 +151,7 @@ from quadsafe_ros.bounds.robust_gate import (
     GateRoom,
     HoverLimits,
     KalmanStateGains,
+    LoopArmingGate,
     RobustArmingGate,
     desired_attitude_shift,
     estimate_error_bounds,
@@ -247,6 +249,7 @@ __all__ = [
     "classify_position_errors",
     # robust_gate
     "RobustArmingGate",
+    "LoopArmingGate",
     "estimate_error_bounds",
     "EstimateErrorBounds",
     "HoverLimits",

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from quadsafe_ros.bounds.initial_set import ArmingGate, InitialSetMargins, certified_initial
 from quadsafe_ros.bounds.loop_bounds import LoopNotAdmissible, _bisect_upper
 from quadsafe_ros.bounds.loop_measurements import _abs_linear_integral, kalman_error_gains
-from quadsafe_ros.bounds.lyapunov import V1_from_arrays, ew_energy
+from quadsafe_ros.bounds.lyapunov import ErrorsLike, V1_from_arrays, ew_energy
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.control.geometric_controller import ControlOutput, geometric_controller
 from quadsafe_ros.control.velocity_estimator import BatchVelocityEstimator, VelocityEstimatorParams
@@ -62,7 +62,7 @@ __all__ = [
     "largest_gate_noise",
     "require_gate_admissible",
     "RobustArmingGate",
-    "robust_gate_for",
+    "LoopArmingGate",
 ]
 
 SQRT3 = math.sqrt(3.0)
@@ -376,8 +376,14 @@ def gate_room(
     estimator: VelocityEstimatorParams = GATE_ESTIMATOR,
     hover: HoverLimits | None = None,
     room: float = GATE_ROOM,
+    holding: bool = False,
 ) -> GateRoom:
-    """(G8): the robust bounds (G3)-(G7) at the estimate on the nominal hover, as shares of (4.62)'s budgets."""
+    """(G8): the robust bounds (G3)-(G7) at the estimate on the nominal hover, as shares of (4.62)'s budgets.
+
+    ``holding``: (G8') the e_w share for a nominal *true* state, the estimate's rate off by r_w (the
+    rate is a difference of noisy attitudes, so its error is as large as its bound in practice,
+    unlike the filtered position and velocity): whether the gate can actually hold, not only exist.
+    """
     room = finite_number("gate.room", room, nonneg=True)
     try:
         err = estimate_error_bounds(loop, estimator, hover)
@@ -389,9 +395,14 @@ def gate_room(
     return GateRoom(
         V1=math.sqrt(float(mg.V1[0]) / mg.V1_max),
         psi=ang / math.acos(1.0 - mg.psi_max),
-        ew=math.sqrt(float(mg.ew_energy[0]) / mg.ew_energy_max),
+        ew=(math.sqrt(2.0 * float(mg.ew_energy[0])) + (_sqrt_lam(bounds) * err.rate if holding else 0.0))
+        / math.sqrt(2.0 * mg.ew_energy_max),
         room=room,
     )
+
+
+def _sqrt_lam(bounds: UniformBounds) -> float:
+    return math.sqrt(float(np.max(np.linalg.eigvalsh(bounds.vehicle.J))))
 
 
 def largest_gate_noise(bounds: UniformBounds, loop: LoopParams, quantity: str, **kw: object) -> float:
@@ -521,23 +532,68 @@ class RobustArmingGate:
         return bool(valid and t >= start_time and self.check(desired, bounds))
 
 
-def robust_gate_for(
-    loop: LoopParams, attitude: str, thresholds: ArmingGate | None = None
-) -> tuple[RobustArmingGate | None, str]:
-    """The arming gate for a controller flying ``loop``: (gate, what it is, for the log).
+class LoopArmingGate:
+    """The controller's arming gate for its loop: the robust gate where it can hold, else the estimate gate.
 
-    The robust gate (G3-G7) where the loop declares mocap noise and R_d is the minimal one (2.28);
-    None (the estimate-based :class:`ArmingGate` then serves) for an exact loop, where the
-    estimate is the state, or the yaw attitude (2.45), which (G5) does not cover.
+    Built from the scenario's loop, R_d's mode and the parameterised thresholds (an
+    :class:`ArmingGate`); its estimator hears every pose (:meth:`observe`). Each accepted trajectory's
+    gains decide (:meth:`select`): the robust gate (G3)-(G7) when the loop declares mocap noise, R_d is
+    the minimal one (2.28) and (G8') leaves the gate room to hold; otherwise the estimate gate (5.2)
+    with (4.62) on the estimate (for an exact loop it is the state; otherwise the note says the arming
+    is not certified under the noise). :meth:`holds` is the one test the controller asks while ARMED.
     """
-    if loop.position_noise == 0.0 and loop.attitude_noise == 0.0:
-        return None, "on the estimate (the loop declares exact poses)"
-    if attitude != "minimal":
-        return None, f"on the estimate: the noise-robust gate covers the minimal R_d only, not {attitude!r}"
-    gate = RobustArmingGate(loop, attitude=attitude, thresholds=thresholds)
-    e = gate.errors
-    return gate, (
-        f"for every true state within the gate estimate's error bounds (|p| {e.position * 1e3:.2f} mm, "
-        f"|v| {e.velocity * 1e3:.1f} mm/s, {e.attitude * 1e3:.1f} mrad, |w| {e.rate:.2f} rad/s; "
-        "docs/loop_bounds.md G2)"
-    )
+
+    def __init__(self, loop: LoopParams, attitude: str, thresholds: ArmingGate) -> None:
+        self.loop = loop
+        self.thresholds = thresholds
+        self.robust: RobustArmingGate | None = None
+        self.why = ""
+        if loop.position_noise == 0.0 and loop.attitude_noise == 0.0:
+            self.why = "the loop declares exact poses"
+        elif attitude != "minimal":
+            self.why = f"the noise-robust gate covers the minimal R_d only, not {attitude!r}"
+        else:
+            self.robust = RobustArmingGate(loop, attitude=attitude, thresholds=thresholds)
+        self.active = False
+
+    def observe(self, t: float, p: ArrayLike, R: ArrayLike) -> None:
+        if self.robust is not None:
+            self.robust.observe(t, p, R)
+
+    def reset(self) -> None:
+        if self.robust is not None:
+            self.robust.reset()
+
+    def select(self, bounds: UniformBounds) -> str:
+        """Choose the gate for a trajectory's gains; returns what it is, for the log."""
+        self.active = False
+        if self.robust is None:
+            return f"arming gate on the estimate ({self.why})"
+        r = gate_room(bounds, self.loop, holding=True)
+        if not r.ok:
+            return (
+                f"arming gate on the estimate, NOT certified under the loop's noise: for these gains the robust gate "
+                f"has no room to hold (shares of (4.62): V1 {r.V1:.2f}, Psi {r.psi:.2f}, e_w {r.ew:.2f} > "
+                f"{1 - r.room:.2f}; docs/loop_bounds.md G8')"
+            )
+        self.active = True
+        e = self.robust.errors
+        return (
+            f"arming gate for every true state within the gate estimate's error bounds (|p| {e.position * 1e3:.2f} mm, "
+            f"|v| {e.velocity * 1e3:.1f} mm/s, {e.attitude * 1e3:.1f} mrad, |w| {e.rate:.2f} rad/s; docs/loop_bounds.md G2)"
+        )
+
+    def holds(
+        self,
+        errors: ErrorsLike,
+        desired: FlatOutput,
+        bounds: UniformBounds,
+        *,
+        valid: bool,
+        t: float,
+        start_time: float,
+    ) -> bool:
+        """The arming test while ARMED: the robust gate's, or the thresholds' on ``errors`` (the controller's estimate)."""
+        if self.active and self.robust is not None:
+            return self.robust.holds(desired, bounds, valid=valid, t=t, start_time=start_time)
+        return self.thresholds.holds(errors, bounds, valid=valid, t=t, start_time=start_time)
