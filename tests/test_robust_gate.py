@@ -297,3 +297,25 @@ def test_the_lab_hover_arms_within_seconds_under_noise_and_the_true_state_is_cer
             armed = r.t[k]
             break
     assert armed is not None and armed < 3.5, f"did not arm within 3.5 s (held {held.mean():.0%} of poses)"
+
+
+def test_the_controllers_gate_is_robust_where_the_gains_leave_it_room_else_the_estimates() -> None:
+    from quadsafe_ros.bounds.initial_set import WEBOTS_GATE
+    from quadsafe_ros.bounds.robust_gate import LoopArmingGate
+
+    gate = LoopArmingGate(LAB, "minimal", WEBOTS_GATE)
+    assert "error bounds" in gate.select(TUNED) and gate.active
+    assert gate_room(TUNED, LAB, holding=True).ok and not gate_room(SEED, LAB, holding=True).ok
+    note = gate.select(SEED)  # kR = 0.005: the e_w budget 1.5e-5 cannot hold the differenced rates' error
+    assert not gate.active and "NOT certified" in note and "e_w 1.26" in note
+    for loop, attitude, why in ((LoopParams.ideal(), "minimal", "exact poses"), (LAB, "yaw", "minimal R_d only")):
+        g = LoopArmingGate(loop, attitude, WEBOTS_GATE)
+        assert why in g.select(TUNED) and not g.active
+    # the estimate gate is the thresholds' test on the controller's errors
+    zero = geometric_controller(
+        QuadState(P0[None], np.zeros((1, 3)), np.eye(3)[None], np.zeros((1, 3))), HOVER, SEED.gains, SEED.vehicle
+    ).errors
+    assert gate.holds(zero, HOVER, SEED, valid=True, t=1.0, start_time=0.0)
+    assert not gate.holds(zero, HOVER, SEED, valid=False, t=1.0, start_time=0.0)
+    gate.select(TUNED)  # the robust gate has heard nothing yet: it does not hold whatever the errors
+    assert not gate.holds(zero, HOVER, TUNED, valid=True, t=1.0, start_time=0.0)
