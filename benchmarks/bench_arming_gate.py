@@ -2,7 +2,8 @@
 
 The lab hover is flown by the sampled loop (onboard firmware Lee at 500 Hz, 100 Hz, 20 ms, the tuned
 gains), from a start a little off the hover point; the gate hears the truth plus mocap errors within
-the declared bounds at 100 Hz. For each noise level and seed it prints when each gate has held for
+the declared bounds at 100 Hz (or, ``--noise-model gaussian``, Gaussians whose standard deviation is the
+bound, as ``sim_node`` draws them: the case the issue measured). For each noise level and seed it prints when each gate has held for
 arm_hold_s = 0.5 s, whether the true state was in (4.62) there, and the share of poses where the
 gate held while the true state was outside (4.62).
 
@@ -56,7 +57,7 @@ def _armed(held: np.ndarray) -> int | None:
     return None
 
 
-def fly(noise: float, seed: int, duration: float) -> dict[str, object]:
+def fly(noise: float, seed: int, duration: float, model: str = "bounded") -> dict[str, object]:
     loop = replace(LoopParams(), position_noise=noise)
     rng = np.random.default_rng(seed)
     x0 = QuadState(
@@ -70,8 +71,12 @@ def fly(noise: float, seed: int, duration: float) -> dict[str, object]:
         t_final=duration, record_dt=0.01, onboard_law=firmware_lee_law(TUNED),
     )  # fmt: skip
     n = r.t.size
-    p_meas = r.p[:, 0] + rng.uniform(-noise, noise, (n, 3))
-    R_meas = r.R[:, 0] @ exp_so3(_ball(rng, loop.attitude_noise, n))
+    if model == "bounded":  # within the declared bounds (H3), as the sampled-loop simulator draws them
+        p_meas = r.p[:, 0] + rng.uniform(-noise, noise, (n, 3))
+        R_meas = r.R[:, 0] @ exp_so3(_ball(rng, loop.attitude_noise, n))
+    else:  # as sim_node draws them: Gaussians whose standard deviation is the declared bound
+        p_meas = r.p[:, 0] + rng.normal(0.0, noise, (n, 3))
+        R_meas = r.R[:, 0] @ exp_so3(rng.normal(0.0, loop.attitude_noise, (n, 3)))
     hover = FlatOutput.constant(P0, 0.0)
     robust, est = RobustArmingGate(loop, thresholds=WEBOTS_GATE), VelocityEstimator()
     held_r = np.zeros(n, dtype=bool)
@@ -102,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="2 seeds")
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--duration", type=float, default=6.0, help="hover length [s]")
+    ap.add_argument(
+        "--noise-model", choices=("bounded", "gaussian", "both"), default="both",
+        help="mocap errors within the bounds, or Gaussians with the bound as std (sim_node's)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     lab = LoopParams()
@@ -113,8 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{largest_gate_noise(TUNED, lab, 'attitude_noise') * 1e3:.2f} mrad"
     )
     t0 = time.perf_counter()
-    for noise in (0.0005, 0.001):
-        rows = [fly(noise, s, args.duration) for s in range(seeds)]
+    models = ("bounded", "gaussian") if args.noise_model == "both" else (args.noise_model,)
+    for model, noise in ((m, x) for m in models for x in (0.0005, 0.001)):
+        rows = [fly(noise, s, args.duration, model) for s in range(seeds)]
         for name in ("robust", "estimate"):
             times = [row[name][0] for row in rows]  # type: ignore[index]
             ok = [row[name][1] for row in rows]  # type: ignore[index]
@@ -122,11 +132,13 @@ def main(argv: list[str] | None = None) -> int:
             armed = [t for t in times if t is not None]
             med = float(np.median(armed)) if armed else math.nan
             print(
-                f"noise {noise * 1e3:.1f} mm + 2 mrad, {name:8s} gate: armed in {len(armed)}/{seeds} runs, "
+                f"{model} noise {noise * 1e3:.1f} mm + 2 mrad, {name:8s} gate: armed in {len(armed)}/{seeds} runs, "
                 f"time to arm median {med:.2f} s (max {max(armed) if armed else math.nan:.2f} s), true state in (4.62) "
                 f"at arming {sum(bool(o) for o in ok)}/{len(armed)}, poses held with the truth outside {bad:.1%} (worst run)"
             )
-    print(f"({seeds} seeds x 2 noise levels, {args.duration:g} s hovers, {time.perf_counter() - t0:.1f} s wall)")
+    print(
+        f"({seeds} seeds x {2 * len(models)} noise cases, {args.duration:g} s hovers, {time.perf_counter() - t0:.1f} s wall)"
+    )
     return 0
 
 

@@ -260,13 +260,24 @@ def test_the_gate_restarts_on_a_gap_and_never_passes_a_non_finite_pose() -> None
 # --------------------------------------------------------------------------- the lab hover, flown
 
 
-@pytest.mark.parametrize("noise", [0.0005, 0.001])
-def test_the_lab_hover_arms_within_seconds_under_noise_and_the_true_state_is_certified(noise: float) -> None:
+@pytest.mark.parametrize(
+    ("noise", "model", "tf"),
+    [(0.0005, "bounded", 4.0), (0.001, "bounded", 4.0), (0.001, "gaussian", 6.0)],
+    ids=["0.5mm", "1mm", "1mm-gaussian"],
+)
+def test_the_lab_hover_arms_within_seconds_under_noise_and_the_true_state_is_certified(
+    noise: float, model: str, tf: float
+) -> None:
+    """The sampled loop's lab hover (onboard firmware, 20 ms) with the gate hearing mocap noise.
+
+    ``bounded``: errors within the declared bounds (H3): wherever the gate holds, the truth is in
+    (4.62). ``gaussian``: as sim_node draws them, Gaussians whose standard deviation is the bound (the
+    issue's measured case, where the estimate gate never holds): the robust gate still arms.
+    """
     loop = replace(LAB, position_noise=noise)
     x0 = QuadState(
         np.array([[0.01, -0.01, 1.005]]), np.zeros((1, 3)), exp_so3(np.array([[0.01, 0.0, 0.0]])), np.zeros((1, 3))
     )
-    tf = 4.0
     r = simulate_loop(
         x0, Hover(P0, duration=tf), TUNED.gains, CRAZYFLIE_21, loop, rng=np.random.default_rng(1),
         t_final=tf, record_dt=0.01, onboard_law=firmware_lee_law(TUNED),
@@ -276,11 +287,15 @@ def test_the_lab_hover_arms_within_seconds_under_noise_and_the_true_state_is_cer
     dt = np.diff(r.t)[:, None]
     assert np.max(np.linalg.norm(np.diff(r.v[:, 0], axis=0) / dt, axis=1)) <= hv.accel
     assert np.max(np.linalg.norm(r.w[:, 0], axis=1)) <= hv.rate
-    # the gate hears the mocap: the truth plus errors within the declared bounds
+    # the gate hears the mocap: the truth plus errors
     rng = np.random.default_rng(2)
     n = r.t.size
-    p_meas = r.p[:, 0] + rng.uniform(-noise, noise, (n, 3))
-    R_meas = r.R[:, 0] @ exp_so3(_ball(rng, loop.attitude_noise, n))
+    if model == "bounded":
+        p_meas = r.p[:, 0] + rng.uniform(-noise, noise, (n, 3))
+        R_meas = r.R[:, 0] @ exp_so3(_ball(rng, loop.attitude_noise, n))
+    else:
+        p_meas = r.p[:, 0] + rng.normal(0.0, noise, (n, 3))
+        R_meas = r.R[:, 0] @ exp_so3(rng.normal(0.0, loop.attitude_noise, (n, 3)))
     gate = RobustArmingGate(loop)
     held = np.zeros(n, dtype=bool)
     for k in range(n):
@@ -288,15 +303,17 @@ def test_the_lab_hover_arms_within_seconds_under_noise_and_the_true_state_is_cer
         held[k] = gate.holds(HOVER, TUNED, valid=True, t=r.t[k], start_time=0.0)
     truth = TrackingErrors(*(getattr(r.errors, f)[:, 0] for f in ("e_p", "e_v", "e_R", "e_w", "Psi")))
     inside = certified_initial(truth, TUNED)
-    assert np.all(inside[held])  # wherever the gate holds, the true state is in (4.62)
+    if model == "bounded":
+        assert np.all(inside[held])  # wherever the gate holds, the true state is in (4.62)
     run = 0
     armed = None
     for k in range(n):
         run = run + 1 if held[k] else 0
         if run > 50:  # held for arm_hold_s = 0.5 s
-            armed = r.t[k]
+            armed = k
             break
-    assert armed is not None and armed < 3.5, f"did not arm within 3.5 s (held {held.mean():.0%} of poses)"
+    assert armed is not None and r.t[armed] < tf - 0.5, f"did not arm (held {held.mean():.0%} of poses)"
+    assert inside[armed]
 
 
 def test_the_controllers_gate_is_robust_where_the_gains_leave_it_room_else_the_estimates() -> None:
