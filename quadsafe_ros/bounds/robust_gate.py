@@ -27,7 +27,7 @@ Only the minimal desired attitude (2.28) is covered (the bound (L18d) on R_d's c
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -409,7 +409,6 @@ def largest_gate_noise(bounds: UniformBounds, loop: LoopParams, quantity: str, *
     """(G9): the largest ``loop.<quantity>`` (position_noise, attitude_noise) the gate has room for (bisection)."""
     if quantity not in ("position_noise", "attitude_noise"):
         raise ParameterError("quantity", f"must be position_noise or attitude_noise, got {quantity!r}")
-    from dataclasses import replace
 
     def ok(v: float) -> bool:
         return gate_room(bounds, replace(loop, **{quantity: v}), **kw).ok  # type: ignore[arg-type]
@@ -428,8 +427,14 @@ def require_gate_admissible(bounds: UniformBounds, loop: LoopParams | None, **kw
     r = gate_room(bounds, loop, **kw)  # type: ignore[arg-type]
     if r.ok:
         return r
-    q = r.limiting
-    lim = largest_gate_noise(bounds, loop, q, **kw)
+    # the quantity of the largest share first; the other where changing that one alone cannot help
+    order = [r.limiting, *(x for x in ("position_noise", "attitude_noise") if x != r.limiting)]
+    q, lim = order[0], -math.inf
+    for cand in order:
+        lim_c = largest_gate_noise(bounds, loop, cand, **kw)
+        if lim_c > -math.inf:
+            q, lim = cand, lim_c
+            break
     unit = "m" if q == "position_noise" else "rad"
     c = bounds.initial_set
     why = (
@@ -438,8 +443,10 @@ def require_gate_admissible(bounds: UniformBounds, loop: LoopParams | None, **kw
         f"Psi_bar = {c.psi_bar:g}), more than the {1 - r.room:.0%} that leaves the gate room to hold"
     )
     if lim == -math.inf:
-        return_problem = f"{getattr(loop, q):.4g} {unit}: no value makes the gate admissible; {why}"
-        raise LoopNotAdmissible(f"loop.{q}", return_problem, reason=why)
+        problem = (
+            f"{getattr(loop, q):.4g} {unit}: no noise level alone makes the gate admissible for these gains; {why}"
+        )
+        raise LoopNotAdmissible(f"loop.{q}", problem, reason=why)
     raise LoopNotAdmissible(
         f"loop.{q}",
         f"{getattr(loop, q):.4g} {unit} exceeds the largest {lim:.4g} {unit} the arming gate has room for; {why} "
