@@ -3,7 +3,7 @@
 The lab hover is flown by the sampled loop (onboard firmware Lee at 500 Hz, 100 Hz, 20 ms, the tuned
 gains), from a start a little off the hover point; the gate hears the truth plus mocap errors within
 the declared bounds at 100 Hz (or, ``--noise-model gaussian``, Gaussians whose standard deviation is the
-bound, as ``sim_node`` draws them: the case the issue measured). For each noise level and seed it prints when each gate has held for
+bound, as ``sim_node`` draws them with ``noise_distribution:=gaussian``; its default stays inside the bounds: the case the issue measured). For each noise level and seed it prints when each gate has held for
 arm_hold_s = 0.5 s, whether the true state was in (4.62) there, and the share of poses where the
 gate held while the true state was outside (4.62).
 
@@ -74,7 +74,7 @@ def fly(noise: float, seed: int, duration: float, model: str = "bounded") -> dic
     if model == "bounded":  # within the declared bounds (H3), as the sampled-loop simulator draws them
         p_meas = r.p[:, 0] + rng.uniform(-noise, noise, (n, 3))
         R_meas = r.R[:, 0] @ exp_so3(_ball(rng, loop.attitude_noise, n))
-    else:  # as sim_node draws them: Gaussians whose standard deviation is the declared bound
+    else:  # as sim_node draws them with noise_distribution:=gaussian (std = the declared bound)
         p_meas = r.p[:, 0] + rng.normal(0.0, noise, (n, 3))
         R_meas = r.R[:, 0] @ exp_so3(rng.normal(0.0, loop.attitude_noise, (n, 3)))
     hover = FlatOutput.constant(P0, 0.0)
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=6.0, help="hover length [s]")
     ap.add_argument(
         "--noise-model", choices=("bounded", "gaussian", "both"), default="both",
-        help="mocap errors within the bounds, or Gaussians with the bound as std (sim_node's)",
+        help="mocap errors within the bounds, or Gaussians with the bound as std (sim_node with noise_distribution:=gaussian)",
     )  # fmt: skip
     args = ap.parse_args(argv)
     seeds = 2 if args.quick else args.seeds

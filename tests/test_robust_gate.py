@@ -271,7 +271,7 @@ def test_the_lab_hover_arms_within_seconds_under_noise_and_the_true_state_is_cer
     """The sampled loop's lab hover (onboard firmware, 20 ms) with the gate hearing mocap noise.
 
     ``bounded``: errors within the declared bounds (H3): wherever the gate holds, the truth is in
-    (4.62). ``gaussian``: as sim_node draws them, Gaussians whose standard deviation is the bound (the
+    (4.62). ``gaussian``: as sim_node draws them with noise_distribution:=gaussian, Gaussians whose std is the bound (the
     issue's measured case, where the estimate gate never holds): the robust gate still arms.
     """
     loop = replace(LAB, position_noise=noise)
