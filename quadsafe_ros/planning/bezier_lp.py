@@ -71,7 +71,7 @@ import scipy.linalg
 from numpy.typing import ArrayLike
 
 from quadsafe_ros.errors import ParameterError, QuadsafeError
-from quadsafe_ros.planning.axis_problems import CONTINUITY_ORDER, axis_problems
+from quadsafe_ros.planning.axis_problems import CONTINUITY_ORDER, axis_problems, equality_projector
 from quadsafe_ros.planning.motion_limits import (
     WELL_DEFINED_EPS,
     DerivativeBounds,
@@ -183,6 +183,7 @@ class BezierLP:
         *,
         final_rest_order: int = 3,
         solver: str | None = None,
+        shape_segments: int | None = None,
     ) -> None:
         w = np.asarray(waypoints, dtype=float)
         r = np.asarray(radii, dtype=float)
@@ -213,7 +214,14 @@ class BezierLP:
         self.fallback_solvers = [s for s in ("HIGHS", "SCIPY", "CLARABEL") if s != self.solver and s in _installed()]
         S = w.shape[0] - 1
         Np = control_points
-        need = lp_memory_estimate(S, Np)
+        if shape_segments is not None and (
+            isinstance(shape_segments, bool) or not isinstance(shape_segments, int) or shape_segments < 1
+        ):
+            raise ParameterError("shape_segments", f"must be an integer >= 1, got {shape_segments!r}")
+        # The compiled shape: the tube's own segments, or more (padding, axis_problems) so that the
+        # candidate tubes of a plan share one compilation.
+        self.shape_segments = max(S, shape_segments or S)
+        need = lp_memory_estimate(self.shape_segments, Np)
         if need > MAX_LP_BYTES:
             raise ParameterError(
                 "trajectory.control_points",
@@ -249,7 +257,8 @@ class BezierLP:
         self._LO, self._HI = LO, HI
         # The points whose box the per-segment box Parameters take: each segment's first, and the last point.
         self._box_points = np.append(np.arange(S) * Np, S * Np - 1)
-        self._problems = axis_problems(S, Np, final_rest_order, tuple(bounds.higher))
+        self._problems = axis_problems(self.shape_segments, Np, final_rest_order, tuple(bounds.higher))
+        self._projector = equality_projector(S, Np, final_rest_order)
 
     # -- parameters ---------------------------------------------------------------------
     def _check_durations(self, durations: ArrayLike) -> Array:
@@ -261,34 +270,29 @@ class BezierLP:
     def _set(self, axis: int, d: Array) -> None:
         """Fill the shared Parameters for one axis and durations, skipping those already holding these values.
 
-        The Parameters belong to the shape's :class:`~quadsafe_ros.planning.axis_problems.AxisProblems`,
-        shared by every tube of that shape: the box and bound values are keyed by this LP and the
-        axis, the duration-dependent ones by the durations' bytes (cvxpy validates every assignment,
-        which costs as much as a tenth of a solve when all of them are re-filled).
+        The two Parameters belong to the shape's :class:`~quadsafe_ros.planning.axis_problems.AxisProblems`,
+        shared by every tube of that shape (padded when the tube has fewer segments): the box and bound
+        values are keyed by this LP and the axis, the duration-dependent ones by the durations' bytes
+        (cvxpy validates every assignment).
         """
         P = self._problems
-        n = self.n
         b = self.bounds
         shrink = 1.0 - BOUND_TIGHTENING
-        fill = P.fill
-        axis_key = (self._token, axis)
-        fill("lo", axis_key, lambda: self._LO[self._box_points, axis])
-        fill("hi", axis_key, lambda: self._HI[self._box_points, axis])
-        fill("p0", axis_key, lambda: float(self.waypoints[0, axis]))
-        fill("vb", axis_key, lambda: b.v[axis] * shrink)
-        fill("alo", axis_key, lambda: b.lo[axis] * shrink)
-        fill("ahi", axis_key, lambda: b.hi[axis] * shrink)
-        d_key = d.tobytes()
-        fill("s1", d_key, lambda: n / d)
-        fill("s2", d_key, lambda: falling_factorial(n, 2) / d**2)
-        fill("weights", d_key, lambda: n / d)
-        for r, bound in b.higher.items():
-            fill(f"s_high{r}", d_key, lambda r=r: falling_factorial(n, r) / d**r)
-            fill(f"b_high{r}", axis_key, lambda bound=bound: bound[axis] * shrink)
-        if self.S > 1:
-            rho = d[1:] / d[:-1]
-            for k in range(1, CONTINUITY_ORDER + 1):
-                fill(f"rho{k}", d_key, lambda k=k: rho**k)
+        points = self._box_points
+        P.fill(
+            "axis_values",
+            (self._token, axis),
+            lambda: P.axis_vector(
+                self._LO[points, axis],
+                self._HI[points, axis],
+                float(self.waypoints[0, axis]),
+                b.v[axis] * shrink,
+                b.lo[axis] * shrink,
+                b.hi[axis] * shrink,
+                {r: bound[axis] * shrink for r, bound in b.higher.items()},
+            ),
+        )
+        P.fill("duration_values", d.tobytes(), lambda: P.duration_vector(d))
 
     def _run(self, problem: cp.Problem, solver: str, *, inaccurate_ok: bool = False) -> bool:
         """Solve; True for a status of OPTIMAL (and OPTIMAL_INACCURATE when ``inaccurate_ok``).
@@ -362,7 +366,7 @@ class BezierLP:
             ok = False
             for solver in [self.solver, *self.fallback_solvers]:
                 if self._run(problem, solver) and P.x.value is not None:
-                    x = self.polish(np.asarray(P.x.value, dtype=float), axis, d)
+                    x = self.polish(np.asarray(P.x.value[: self.S * self.Np], dtype=float), axis, d)
                     out[:, :, axis] = x.reshape(self.S, self.Np)
                     if self.violation(out, d, axes=(axis,)) <= 0.0:
                         ok = True
@@ -385,10 +389,10 @@ class BezierLP:
         lo, hi = self._LO[:, axis], self._HI[:, axis]
         p0 = float(self.waypoints[0, axis])
         for _ in range(rounds):
-            v = np.clip(self._problems.project_on_equalities(v, p0, durations), lo, hi)
+            v = np.clip(self._projector.project(v, p0, durations), lo, hi)
         # Where a point sits on its box, alternating projections converge slowly: project the
         # equality residual onto the points off the boxes only (those on them stay put).
-        A, _, b = self._problems.equality_projector(durations)
+        A, _, b = self._projector.matrices(durations)
         for _ in range(3):
             r = A @ v - b * p0
             if float(np.max(np.abs(r), initial=0.0)) <= 1e-13 * (1.0 + float(np.max(np.abs(v)))):
@@ -447,7 +451,7 @@ class BezierLP:
             if not s > 0.0 or P.y.value is None:
                 return None
             sigmas[axis] = s
-            cps[:, :, axis] = np.asarray(P.y.value).reshape(self.S, self.Np) / s
+            cps[:, :, axis] = np.asarray(P.y.value[: self.S * self.Np]).reshape(self.S, self.Np) / s
             if cutoff is not None and T_ref / math.sqrt(s) > cutoff:
                 self._time_order.remove(axis)
                 self._time_order.insert(0, axis)

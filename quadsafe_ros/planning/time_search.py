@@ -343,6 +343,7 @@ def exact_time_scale(
     rounds: int = 0,
     cutoff: float | None = None,
     first_axis: int | None = None,
+    shape_segments: int | None = None,
 ) -> Prepared:
     """A tube's LP, the exact minimum T of the thesis's allocation q ~ length (one SOCP per axis), and
     ``rounds`` usage re-allocation rounds (3 SOCPs each).
@@ -350,11 +351,21 @@ def exact_time_scale(
     What :func:`synthesize_trajectory`'s search starts from (pass it back as ``prepared``: nothing is
     solved twice), and a ranking of tubes by the time a curve through them takes. ``cutoff`` stops the
     last round as soon as one axis needs longer (the tube then cannot beat a ranking's best);
-    ``first_axis`` is solved first (the one expected to bind, so that a cutoff stops soonest).
+    ``first_axis`` is solved first (the one expected to bind, so that a cutoff stops soonest);
+    ``shape_segments`` pads the LP to that many segments (one compiled shape for several tubes, with
+    each tube's own optimum: :mod:`~quadsafe_ros.planning.axis_problems`).
     """
     cfg = config or TrajectoryParams()
     w = np.asarray(tube.waypoints, dtype=float)
-    lp = BezierLP(w, tube.radii, bounds, cfg.control_points, final_rest_order=final_rest_order, solver=solver)
+    lp = BezierLP(
+        w,
+        tube.radii,
+        bounds,
+        cfg.control_points,
+        final_rest_order=final_rest_order,
+        solver=solver,
+        shape_segments=shape_segments,
+    )
     if first_axis is not None:
         lp.prefer_axis(first_axis)
     out = Prepared(lp, lp.minimum_time(allocation_weights(w, 1.0) * cfg.T0))

@@ -99,6 +99,22 @@ class PlanSearch:
     solve_cpu_s: float = 0.0
 
 
+def _ranking_skips(order: list[int], proxies: list[float], segments: list[int]) -> dict[int, str]:
+    """Why each tube left out of the exact ranking is (PROXY_SLACK, RANKING_SEGMENTS), in stop-and-go ``order``."""
+    best = min(proxies)
+    skips: dict[int, str] = {}
+    solved, extra = 0, 0  # tubes to solve, and their segments after the first
+    for k in order:
+        if proxies[k] > (1.0 + PROXY_SLACK) * best:
+            skips[k] = f"stop-and-go time more than {PROXY_SLACK:.0%} above the best"
+        elif solved and extra + segments[k] > RANKING_SEGMENTS:
+            skips[k] = f"ranking budget of {RANKING_SEGMENTS} segments beyond the first tube spent"
+        else:
+            extra += segments[k] if solved else 0
+            solved += 1
+    return skips
+
+
 def _past(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() > deadline
 
@@ -165,27 +181,22 @@ def plan_trajectory(
         proxies = [float(t.max(axis=1).sum()) for t in per_axis]
         for (idx, _), proxy in zip(tubes, proxies, strict=True):
             candidates[idx]["T_proxy"] = proxy
-        best_proxy = min(proxies)
         order = sorted(range(len(tubes)), key=lambda k: (proxies[k], tubes[k][0]))
         best_T: float | None = None
         slow_axis: int | None = None
         pruned: list[tuple[float, int, SafeTube, Any]] = []
-        extra_segments = 0  # segments of the tubes solved after the first
+        skips = _ranking_skips(order, proxies, [tube.waypoints.shape[0] - 1 for _, tube in tubes])
+        # One compiled shape for every tube ranked (the others padded to the most segments, exactly
+        # their own problems: axis_problems): a cold plan compiles once.
+        shape = max(tubes[k][1].waypoints.shape[0] - 1 for k in order if k not in skips)
         for rank, k in enumerate(order):
             idx, tube = tubes[k]
-            segments = tube.waypoints.shape[0] - 1
-            skip = None
-            if proxies[k] > (1.0 + PROXY_SLACK) * best_proxy:
-                skip = f"stop-and-go time more than {PROXY_SLACK:.0%} above the best"
-            elif ranked and extra_segments + segments > RANKING_SEGMENTS:
-                skip = f"ranking budget of {RANKING_SEGMENTS} segments beyond the first tube spent"
+            skip = skips.get(k)
             if skip is not None:
                 # Not solved; still tried (last) should every ranked tube fail to host a curve.
                 candidates[idx]["not_solved"] = skip
                 pruned.append((np.inf, idx, tube, None))
                 continue
-            if ranked:
-                extra_segments += segments
             if rank > 0 and _past(deadline):
                 budget_note = budget_note or f"time budget of {cfg.time_budget_s:g} s spent while ranking tubes"
                 break
@@ -199,6 +210,7 @@ def plan_trajectory(
                 cutoff=best_T,  # an axis slower than the best so far: this round cannot win
                 # The axis that bound the last tube (else the polyline's slowest): a cutoff stops soonest.
                 first_axis=slow_axis if slow_axis is not None else int(np.argmax(per_axis[k].sum(axis=0))),
+                shape_segments=shape,
             )
             slow_axis = prepared.lp.slowest_axis
             T = prepared.T
