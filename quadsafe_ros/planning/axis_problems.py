@@ -68,10 +68,9 @@ class AxisProblems:
     * ``min_time``: the minimum-time SOCP of the module docstring (variables y, sigma) for
       the reference durations whose bounds fill the same parameters.
 
-    Two Parameters hold every number: ``axis_values`` (boxes, p0, the bounds of one axis) and
-    ``duration_values`` (the scales, effort weights, junction ratios of the durations). cvxpy
-    validates every assignment, so two assignments per solve cost less than a dozen; the named
-    parts (``lo``, ``s1``, ``rho``...) are slices of them.
+    The Parameters come in two groups, filled together (:meth:`fill`): one axis's boxes, p0 and bounds
+    (:meth:`axis_vector`) and the durations' scales, effort weights and junction ratios
+    (:meth:`duration_vector`).
 
     Padding (a tube of S' < S segments on this shape): segments S'..S-1 sit in the final point's box
     with the last real duration; the junction after segment S' - 1 imposes the real end's rest
@@ -90,7 +89,7 @@ class AxisProblems:
         self._rest = final_rest_order
         self.compiled: set[tuple[int, str]] = set()  # (problem, solver) pairs already compiled
         self.owner: dict[tuple[int, str], object] = {}  # (problem, solver) -> the BezierLP that solved it last
-        self._filled: dict[str, object] = {}  # Parameter name -> key of the value it holds (fill)
+        self._filled: dict[str, object] = {}  # Parameter group -> key of the values it holds (fill)
 
         # One value per segment, spread over its rows by a constant 0/1 matrix (PER_SEGMENT): cvxpy's
         # DPP compilation builds one slice per parameter entry, so S entries compile ~Np times faster
@@ -99,27 +98,28 @@ class AxisProblems:
         box_rows[-1] = S
         self._box_map = sp.csr_matrix((np.ones(S * Np), (np.arange(S * Np), box_rows)), shape=(S * Np, S + 1))
         self.higher = tuple(higher)
-        H = len(self.higher)
         J = max(S - 1, 0)
-        # axis_values: lo (S + 1), hi (S + 1), p0, v bound, a lower, a upper, the jerk/snap bounds.
-        self.axis_values = cp.Parameter(2 * S + 6 + H, name="axis_values")
-        av = self.axis_values
-        self.lo, self.hi = av[0 : S + 1], av[S + 1 : 2 * S + 2]
-        self.p0, self.vb, self.alo, self.ahi = av[2 * S + 2], av[2 * S + 3], av[2 * S + 4], av[2 * S + 5]
-        self.b_high = {r: av[2 * S + 6 + i] for i, r in enumerate(self.higher)}
-        # duration_values (all >= 0): velocity, acceleration scales and effort weights (S each), the
-        # jerk/snap scales (S each), the junction ratios rho^k (k = 1..4, S - 1 each) and phi (S - 1).
-        # Derivative bounds in physical units (m/s, m/s^2): the rows are scaled by n / delta_i and
-        # n (n - 1) / delta_i^2 so the solver's absolute tolerances mean the same on every segment.
-        self._dur_size = (3 + H) * S + (CONTINUITY_ORDER + 1) * J
-        self.duration_values = cp.Parameter(self._dur_size, nonneg=True, name="duration_values")
-        dv = self.duration_values
-        self.s1, self.s2, self.weights = dv[0:S], dv[S : 2 * S], dv[2 * S : 3 * S]
-        self.s_high = {r: dv[(3 + i) * S : (4 + i) * S] for i, r in enumerate(self.higher)}
-        base = (3 + H) * S
-        # No junctions with one segment (and no zero-size slices).
-        self.rho = [dv[base + (k - 1) * J : base + k * J] for k in range(1, CONTINUITY_ORDER + 1)] if J else []
-        self.phi = dv[base + CONTINUITY_ORDER * J : base + (CONTINUITY_ORDER + 1) * J] if J else None
+        self.lo = cp.Parameter(S + 1, name="box_lower")
+        self.hi = cp.Parameter(S + 1, name="box_upper")
+        self.p0 = cp.Parameter(name="p0")
+        # Derivative bounds in physical units (m/s, m/s^2): the rows are scaled by n / delta_i
+        # and n (n - 1) / delta_i^2 so the solver's absolute tolerances mean the same on
+        # every segment, however short.
+        self.s1 = cp.Parameter(S, nonneg=True, name="velocity_scale")
+        self.s2 = cp.Parameter(S, nonneg=True, name="acceleration_scale")
+        self.vb = cp.Parameter(nonneg=True, name="v_bound")
+        self.alo = cp.Parameter(nonpos=True, name="a_lower")
+        self.ahi = cp.Parameter(nonneg=True, name="a_upper")
+        self.weights = cp.Parameter(S, nonneg=True, name="effort_weights")
+        # Optional jerk (order 3) and snap (order 4) limits: rows scaled by n!/(n-r)!/delta_i^r.
+        self.s_high = {r: cp.Parameter(S, nonneg=True, name=f"scale_order{r}") for r in self.higher}
+        self.b_high = {r: cp.Parameter(nonneg=True, name=f"bound_order{r}") for r in self.higher}
+        # No junctions with one segment; cvxpy < 1.7 refuses zero-size parameters. (One Parameter
+        # for all of these, sliced, would be validated once per fill, but compiles ~50 % slower.)
+        self.rho = (
+            [cp.Parameter(J, nonneg=True, name=f"rho_pow{k}") for k in range(1, CONTINUITY_ORDER + 1)] if J else []
+        )
+        self.phi = cp.Parameter(J, nonneg=True, name="rest_weight") if J else None
         self.D_high = {r: sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, r)), format="csr") for r in self.higher}
         spread = {r: sp.kron(eye_s, np.ones((Np - r, 1)), format="csr") for r in {1, 2, *self.higher}}
 
@@ -165,27 +165,33 @@ class AxisProblems:
 
     def axis_vector(
         self, box_lo: Array, box_hi: Array, p0: float, v: float, a_lo: float, a_hi: float, higher: dict[int, float]
-    ) -> Array:
-        """``axis_values`` for a tube of S' <= S segments: its S' + 1 box corners (each segment's box,
-        then the final point's), p0 and one axis's bounds; padding segments get the final point's box."""
+    ) -> dict[str, Any]:
+        """The per-axis Parameter values for a tube of S' <= S segments: its S' + 1 box corners (each
+        segment's box, then the final point's), p0 and one axis's bounds; padding gets the final point's box."""
         s = box_lo.shape[0] - 1
         if not 1 <= s <= self.S or box_hi.shape != box_lo.shape:
             raise ParameterError("segments", f"a tube of {s} segments does not fit a shape of {self.S}")
         pad = self.S - s
-        lo = np.concatenate([box_lo[:s], np.repeat(box_lo[-1:], pad + 1)])
-        hi = np.concatenate([box_hi[:s], np.repeat(box_hi[-1:], pad + 1)])
-        extra = [higher[r] for r in self.higher]
-        return np.concatenate([lo, hi, [p0, v, a_lo, a_hi], extra])
+        out: dict[str, Any] = {
+            "lo": np.concatenate([box_lo[:s], np.repeat(box_lo[-1:], pad + 1)]),
+            "hi": np.concatenate([box_hi[:s], np.repeat(box_hi[-1:], pad + 1)]),
+            "p0": p0,
+            "vb": v,
+            "alo": a_lo,
+            "ahi": a_hi,
+        }
+        out.update({f"b_high{r}": higher[r] for r in self.higher})
+        return out
 
-    def duration_vector(self, durations: Array) -> Array:
-        """``duration_values`` for the S' <= S durations of a tube (padding module docstring)."""
+    def duration_vector(self, durations: Array) -> dict[str, Any]:
+        """The duration-dependent Parameter values for the S' <= S durations of a tube (padding: class docstring)."""
         s = durations.shape[0]
         if not 1 <= s <= self.S:
             raise ParameterError("segments", f"a tube of {s} segments does not fit a shape of {self.S}")
         n, S = self.n, self.S
         d = np.concatenate([durations, np.repeat(durations[-1:], S - s)])
-        parts = [n / d, falling_factorial(n, 2) / d**2, n / d]
-        parts += [falling_factorial(n, r) / d**r for r in self.higher]
+        out: dict[str, Any] = {"s1": n / d, "s2": falling_factorial(n, 2) / d**2, "weights": n / d}
+        out.update({f"s_high{r}": falling_factorial(n, r) / d**r for r in self.higher})
         if S > 1:
             ratio = d[1:] / d[:-1]
             rho = [ratio**k for k in range(1, CONTINUITY_ORDER + 1)]
@@ -194,20 +200,32 @@ class AxisProblems:
                 phi[s - 1] = 0.0
                 for k in range(1, CONTINUITY_ORDER + 1):
                     rho[k - 1][s - 1] = 1.0 if k <= self._rest else 0.0
-            parts += [*rho, phi]
-        return np.concatenate(parts)
+            out.update({f"rho{k}": rho[k - 1] for k in range(1, CONTINUITY_ORDER + 1)})
+            out["phi"] = phi
+        return out
 
-    def fill(self, name: str, key: object, value: Any) -> None:
-        """Set Parameter ``name`` to ``value()`` unless it already holds the value made for ``key``.
+    def _parameter(self, name: str) -> cp.Parameter:
+        if name.startswith("rho"):
+            return self.rho[int(name[3:]) - 1]
+        if name.startswith("s_high"):
+            return self.s_high[int(name[6:])]
+        if name.startswith("b_high"):
+            return self.b_high[int(name[6:])]
+        par: cp.Parameter = getattr(self, name)
+        return par
 
-        ``key`` identifies the value (the caller's LP and axis, or the durations' bytes); a Parameter
+    def fill(self, group: str, key: object, values: Any) -> None:
+        """Set the Parameters of ``values()`` (:meth:`axis_vector` or :meth:`duration_vector`'s dictionary)
+        unless ``group`` already holds the values made for ``key``.
+
+        ``key`` identifies the values (the caller's LP and axis, or the durations' bytes); a group
         assigned under the same key is left alone, since cvxpy validates every assignment.
         """
-        if self._filled.get(name) == key:
+        if self._filled.get(group) == key:
             return
-        par: cp.Parameter = getattr(self, name)
-        par.value = value()
-        self._filled[name] = key
+        for name, value in values().items():
+            self._parameter(name).value = value
+        self._filled[group] = key
 
     # The problems are built on first use: cvxpy's DPP compilation is the costly part of a
     # first solve, and a growth-rule-only synthesis never needs the effort LP or the SOCP.

@@ -280,7 +280,7 @@ class BezierLP:
         shrink = 1.0 - BOUND_TIGHTENING
         points = self._box_points
         P.fill(
-            "axis_values",
+            "axis",
             (self._token, axis),
             lambda: P.axis_vector(
                 self._LO[points, axis],
@@ -292,7 +292,7 @@ class BezierLP:
                 {r: bound[axis] * shrink for r, bound in b.higher.items()},
             ),
         )
-        P.fill("duration_values", d.tobytes(), lambda: P.duration_vector(d))
+        P.fill("durations", d.tobytes(), lambda: P.duration_vector(d))
 
     def _run(self, problem: cp.Problem, solver: str, *, inaccurate_ok: bool = False) -> bool:
         """Solve; True for a status of OPTIMAL (and OPTIMAL_INACCURATE when ``inaccurate_ok``).
