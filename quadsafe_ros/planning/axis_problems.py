@@ -110,7 +110,8 @@ class AxisProblems:
         self.vb = cp.Parameter(nonneg=True, name="v_bound")
         self.alo = cp.Parameter(nonpos=True, name="a_lower")
         self.ahi = cp.Parameter(nonneg=True, name="a_upper")
-        self.weights = cp.Parameter(S, nonneg=True, name="effort_weights")
+        # The effort weights n / delta_i (module docstring of bezier_lp) are the velocity scales.
+        self.weights = self.s1
         # Optional jerk (order 3) and snap (order 4) limits: rows scaled by n!/(n-r)!/delta_i^r.
         self.s_high = {r: cp.Parameter(S, nonneg=True, name=f"scale_order{r}") for r in self.higher}
         self.b_high = {r: cp.Parameter(nonneg=True, name=f"bound_order{r}") for r in self.higher}
@@ -190,7 +191,7 @@ class AxisProblems:
             raise ParameterError("segments", f"a tube of {s} segments does not fit a shape of {self.S}")
         n, S = self.n, self.S
         d = np.concatenate([durations, np.repeat(durations[-1:], S - s)])
-        out: dict[str, Any] = {"s1": n / d, "s2": falling_factorial(n, 2) / d**2, "weights": n / d}
+        out: dict[str, Any] = {"s1": n / d, "s2": falling_factorial(n, 2) / d**2}
         out.update({f"s_high{r}": falling_factorial(n, r) / d**r for r in self.higher})
         if S > 1:
             ratio = d[1:] / d[:-1]
