@@ -3,8 +3,9 @@
 No timing here (benchmarks/bench_planner.py measures CPU): these check that the tubes left out by
 the stop-and-go time are the ones it says, that a plan still passes the independent verifier with
 a T no worse than a stated bound and a small solve count, that Parameters shared by two tubes of
-one shape never leak values between them, and that an answer the fast solver settings leave
-inaccurate is solved again with the solver's defaults.
+one shape never leak values between them, that an answer the fast solver settings leave
+inaccurate is solved again with the solver's defaults, and that a tube padded to a larger shape
+(one compilation per plan) keeps exactly its own problem.
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ def test_stop_and_go_time_grows_with_the_distance_and_is_zero_at_rest() -> None:
 @pytest.fixture(scope="module")
 def seed_plan():
     sc = load_scenario("seed_5m")
+    clear_shape_cache()  # as a fresh process: the compilation counts below are this plan's
     return sc, plan_mission(sc, tuned_bounds(sc))
 
 
@@ -183,3 +185,54 @@ def test_a_re_plan_on_the_compiled_problems_gives_the_cold_plans_time(seed_plan)
     assert warm.planner["lp_solves"] == cold.planner["lp_solves"]
     for plan in (cold, warm):
         assert verify_plan(plan, sc).ok
+
+
+def _effort(cps: np.ndarray, d: np.ndarray) -> float:
+    """The effort LP's objective (bezier_lp's docstring): sum_i (n / delta_i) sum_k |Delta^2 c_i^k|."""
+    n = cps.shape[1] - 1
+    return float(np.sum(np.abs(np.diff(cps, n=2, axis=1)) * (n / d)[:, None, None]))
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10_000), segments=st.integers(1, 5), pad=st.integers(1, 3))
+def test_a_tube_padded_to_a_larger_shape_keeps_its_own_problem(seed: int, segments: int, pad: int) -> None:
+    # One compiled shape per plan: a tube of fewer segments is solved on the larger shape. Its minimum
+    # time, its feasibility at any durations and its effort optimum are those of its own problem.
+    w, r = tube(seed, segments)
+    q = np.linspace(1.0, 2.0, segments) * 3.0
+    own = BezierLP(w, r, BOUNDS, 12)
+    padded = BezierLP(w, r, BOUNDS, 12, shape_segments=segments + pad)
+    assert padded.shape_segments == segments + pad and segments + pad == padded._problems.S
+    a, b = own.minimum_time(q), padded.minimum_time(q)
+    assert (a is None) == (b is None)  # no curve through the tube: none when padded either
+    if a is None or b is None:
+        return
+    assert pytest.approx(a.T, rel=1e-6) == b.T
+    assert own.violation(b.control_points, b.durations * (1 + 1e-4)) <= 0.0
+    scale = a.T / q.sum()
+    for factor in (0.98, 1.02):
+        assert own.feasible(q * scale * factor) == padded.feasible(q * scale * factor) == (factor > 1.0)
+    slow = q * scale * 1.2
+    c_own, c_pad = own.solve(slow), padded.solve(slow)
+    assert c_own is not None and c_pad is not None and own.violation(c_pad, slow) <= 0.0
+    assert pytest.approx(_effort(c_own, slow), rel=1e-5, abs=1e-9) == _effort(c_pad, slow)
+
+
+def test_a_padded_tube_and_a_full_one_share_a_shape_without_leaking() -> None:
+    clear_shape_cache()
+    (w1, r1), (w2, r2) = tube(11, 5), tube(12, 3)
+    full, short = BezierLP(w1, r1, BOUNDS, 12), BezierLP(w2, r2, BOUNDS, 12, shape_segments=5)
+    first_full, first_short = full.minimum_time(np.full(5, 4.0)), short.minimum_time(np.full(3, 4.0))
+    again_full = full.minimum_time(np.full(5, 4.0))
+    assert first_full is not None and first_short is not None and again_full is not None
+    assert full.compiles == 1 and short.compiles == 0  # the short tube reused the full one's compilation
+    assert pytest.approx(first_full.T, rel=1e-6) == again_full.T
+    alone = BezierLP(w2, r2, BOUNDS, 12).minimum_time(np.full(3, 4.0))
+    assert alone is not None and pytest.approx(alone.T, rel=1e-6) == first_short.T
+
+
+def test_a_cold_plan_compiles_one_shape_for_tubes_of_different_sizes(seed_plan) -> None:
+    sc, plan = seed_plan
+    ranked = [c["boxes"] for c in plan.planner["candidate_tubes"] if c["T_scale"] is not None]
+    assert len(set(ranked)) > 1  # planner seed 0 ranks tubes of 15 and 18 boxes
+    assert plan.planner["lp_compiles"] == 1 and verify_plan(plan, sc).ok
