@@ -273,6 +273,7 @@ class EqualityProjector:
         self._junctions = junction_maps(S, Np)
         self._key: bytes | None = None
         self._proj: tuple[sp.csr_matrix, Any, Array] = (sp.csr_matrix((0, 0)), None, np.zeros(0))
+        self.transpose = sp.csr_matrix((0, 0))  # A^T of the last matrices(), as CSR (scipy's .T builds one per call)
 
     def matrices(self, durations: Array) -> tuple[sp.csr_matrix, Any, Array]:
         """(A, Cholesky factor of A A^T, b without p0) of the equality constraints for these durations.
@@ -301,6 +302,7 @@ class EqualityProjector:
             # the start 4, the end <= 4, and a segment has >= 10): A A^T is positive definite.
             factor = scipy.linalg.cho_factor((A @ A.T).toarray())
             self._key, self._proj = key, (A, factor, b)
+            self.transpose = A.T.tocsr()
         return self._proj
 
     def project(self, x: Array, p0: float, durations: Array) -> Array:
@@ -312,7 +314,7 @@ class EqualityProjector:
         smaller than the relative tightening of the derivative bounds.
         """
         A, factor, b = self.matrices(durations)
-        return np.asarray(x - A.T @ scipy.linalg.cho_solve(factor, A @ x - b * p0))
+        return np.asarray(x - self.transpose @ scipy.linalg.cho_solve(factor, A @ x - b * p0))
 
 
 SHAPE_CACHE_SIZE = 8

@@ -393,19 +393,20 @@ class BezierLP:
         # Where a point sits on its box, alternating projections converge slowly: project the
         # equality residual onto the points off the boxes only (those on them stay put).
         A, _, b = self._projector.matrices(durations)
+        At = self._projector.transpose
         for _ in range(3):
             r = A @ v - b * p0
             if float(np.max(np.abs(r), initial=0.0)) <= 1e-13 * (1.0 + float(np.max(np.abs(v)))):
                 break
             free = (v > lo) & (v < hi)
-            AF = A[:, free]
-            gram = (AF @ AF.T).toarray()
+            AtF = At[free]  # (A restricted to the free points)^T, rows of the CSR transpose
+            gram = (AtF.T @ AtF).toarray()
             try:
                 factor = scipy.linalg.cho_factor(gram)
             except np.linalg.LinAlgError:
                 break
             w = v.copy()
-            w[free] -= AF.T @ scipy.linalg.cho_solve(factor, r)
+            w[free] -= AtF @ scipy.linalg.cho_solve(factor, r)
             v = np.clip(w, lo, hi)
         return v
 
