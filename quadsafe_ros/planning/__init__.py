@@ -46,7 +46,8 @@ time_search: the total time (imported on first use)
     segment_usage           how much of the derivative bounds each segment uses (re-allocation)
     TubeLike                what the synthesis reads from a tube: waypoints and radii (3.7)
 axis_problems: the compiled cvxpy problems of one tube shape, cached per process (imported on first use)
-    axis_problems, clear_shape_cache, AxisProblems
+    axis_problems, clear_shape_cache, AxisProblems   (a tube of fewer segments padded onto a larger shape)
+    equality_projector, EqualityProjector             the equality rows of a tube, to polish an answer
 tube_search: candidate tubes ranked by their exact minimum time (imported on first use)
     plan_trajectory         several RRTs, ordered by stop-and-go time, ranked by the SOCP's minimum time,
                             the time search on the best
@@ -85,7 +86,13 @@ from quadsafe_ros.planning.tube_diagnosis import NoSafeTube, diagnose_no_tube
 from quadsafe_ros.planning.verifier import RECEIVED_EPS, Claim, VerificationReport, verify_curve, verify_plan
 
 if TYPE_CHECKING:
-    from quadsafe_ros.planning.axis_problems import AxisProblems, axis_problems, clear_shape_cache
+    from quadsafe_ros.planning.axis_problems import (
+        AxisProblems,
+        EqualityProjector,
+        axis_problems,
+        clear_shape_cache,
+        equality_projector,
+    )
     from quadsafe_ros.planning.bezier_lp import BezierLP, MinimumTime
     from quadsafe_ros.planning.pipeline import bounds_for, plan_mission
     from quadsafe_ros.planning.time_search import (
@@ -112,7 +119,10 @@ _LAZY = {
         ),
         "quadsafe_ros.planning.time_search",
     ),
-    **dict.fromkeys(("AxisProblems", "axis_problems", "clear_shape_cache"), "quadsafe_ros.planning.axis_problems"),
+    **dict.fromkeys(
+        ("AxisProblems", "EqualityProjector", "axis_problems", "clear_shape_cache", "equality_projector"),
+        "quadsafe_ros.planning.axis_problems",
+    ),
     **dict.fromkeys(("PlanSearch", "candidate_seed", "plan_trajectory"), "quadsafe_ros.planning.tube_search"),
     **dict.fromkeys(("bounds_for", "plan_mission"), "quadsafe_ros.planning.pipeline"),
 }
@@ -165,8 +175,10 @@ __all__ = [
     "exact_time_scale",
     # axis_problems (lazy)
     "AxisProblems",
+    "EqualityProjector",
     "axis_problems",
     "clear_shape_cache",
+    "equality_projector",
     # tube_search (lazy)
     "plan_trajectory",
     "PlanSearch",

@@ -40,7 +40,7 @@ CONTINUITY_ORDER = 4
 """C^4 junctions: the controller uses p_d up to snap (2.26)-(2.27)."""
 
 
-def junction_maps(S: int, Np: int) -> list[tuple[sp.csr_matrix, sp.csr_matrix]]:
+def _junction_maps(S: int, Np: int) -> list[tuple[sp.csr_matrix, sp.csr_matrix]]:
     """Per order r = 0..4, (E_r, F_r): row j of E_r takes the r-th difference at the end of segment j,
     row j of F_r the one at the start of segment j + 1 (shape (S - 1, S Np))."""
     n = Np - 1
@@ -84,7 +84,7 @@ class AxisProblems:
         eye_s = sp.identity(S, format="csr")
         D1 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 1)), format="csr")
         D2 = sp.kron(eye_s, sp.csr_matrix(difference_matrix(Np, 2)), format="csr")
-        junctions = junction_maps(S, Np)
+        junctions = _junction_maps(S, Np)
         self.S, self.Np, self.n = S, Np, n
         self._rest = final_rest_order
         self.compiled: set[tuple[int, str]] = set()  # (problem, solver) pairs already compiled
@@ -270,7 +270,7 @@ class EqualityProjector:
 
     def __init__(self, S: int, Np: int, final_rest_order: int) -> None:
         self._S, self._Np, self._rest = S, Np, final_rest_order
-        self._junctions = junction_maps(S, Np)
+        self._junctions = _junction_maps(S, Np)
         self._key: bytes | None = None
         self._proj: tuple[sp.csr_matrix, Any, Array] = (sp.csr_matrix((0, 0)), None, np.zeros(0))
         self.transpose = sp.csr_matrix((0, 0))  # A^T of the last matrices(), as CSR (scipy's .T builds one per call)
