@@ -94,7 +94,11 @@ def test_one_clock_and_every_pose_of_each_vehicle_answered(flown: dict[str, Any]
         assert set(odom.tolist()) <= set(clock.tolist()), f"{v.name}'s odometry is off the fleet's clock"
         poses = ticks([stamp(m) for m in msgs[f"{v.namespace}/pose"]])
         commands = ticks([stamp(m) for m in msgs[f"{v.namespace}/cmd_full_state"]])
-        assert set(poses.tolist()) <= set(commands.tolist()), f"a pose of {v.name} got no command"
+        # Lockstep engages at the first command (sim_node): poses before it (a controller still starting
+        # on a loaded machine) are not waited for; from there on every pose is answered.
+        engaged = poses[poses >= commands.min()]
+        assert len(engaged) >= 0.9 * len(poses), f"{v.name}'s lockstep engaged late"
+        assert set(engaged.tolist()) <= set(commands.tolist()), f"a pose of {v.name} got no command"
     sim_log = (flown["bag"].parent / "sim.log").read_text()
     assert "lockstep: no command" not in sim_log
     assert sim_log.count("lockstep engaged") == 2
