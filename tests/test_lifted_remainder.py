@@ -5,7 +5,7 @@
   r_F, and b3' (finite differences of R exp(h hat(w))) equals the lifted rate plus r_R;
 - every bound (L44)-(L52) holds over random rotations, rates, noises and force feedbacks (hypothesis),
   and the exact forms (L45, L48, L49b) are equalities;
-- the lifted bound stays unproven (L38 open) and says why, for a hover as for a moving reference.
+- the lifted bound says which case holds: a moving reference unproven (L38), the closure (L58-L66) for a hover.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from quadsafe_ros.bounds import MotionLimits, uniform_bounds
 from quadsafe_ros.bounds import lifted_remainder as lr
 from quadsafe_ros.bounds.loop_bounds import loop_bounds
-from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds
+from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds, lifted_loop_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.crazyflie.firmware_gains import lee_firmware_control, lee_firmware_gains
 from quadsafe_ros.geometry.so3 import exp_so3
@@ -131,14 +131,17 @@ def test_the_desired_attitude_twist_and_direction(ph, a, fbn):
     assert err <= lr.desired_direction_error(float(np.linalg.norm(fb[:2])), float(np.linalg.norm(fb)), G) + 1e-14
 
 
-def test_the_lifted_bound_stays_unproven_and_says_why():
+def test_the_lifted_bound_says_which_case_holds():
+    """A moving reference stays unproven (first-order remainders, L38); the linearised hover bound alone (close=False)
+    is unproven and says which lemmas hold; the closed hover bound is tests/test_lifted_closure.py's."""
     ub = uniform_bounds(VEH, GAINS, 0.5298, 0.6716, Limits(), InitialSetParams())
-    for motion in (MotionLimits.hover(), MotionLimits(accel=1.0, jerk=2.0, snap=10.0, speed=1.0)):
-        lb = loop_bounds(ub, LoopParams(), motion=motion, structure="lifted")
-        assert isinstance(lb, LiftedLoopBounds)
-        assert not lb.proven and "(L38)" in lb.remainder
-        hover = motion.accel == 0.0
-        assert ("L43-L56" in lb.remainder) == hover and ("first-order" in lb.remainder) == (not hover)
+    moving = loop_bounds(
+        ub, LoopParams(), motion=MotionLimits(accel=1.0, jerk=2.0, snap=10.0, speed=1.0), structure="lifted"
+    )
+    assert isinstance(moving, LiftedLoopBounds)
+    assert not moving.proven and "(L38)" in moving.remainder and "first-order" in moving.remainder
+    hover = lifted_loop_bounds(ub, LoopParams(), MotionLimits.hover(), close=False)
+    assert not hover.proven and "L43-L56" in hover.remainder
 
 
 def _quat(R: np.ndarray) -> np.ndarray:

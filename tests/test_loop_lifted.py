@@ -28,8 +28,8 @@ from quadsafe_ros.bounds import MotionLimits, margin_for_loop, uniform_bounds
 from quadsafe_ros.bounds.initial_set import sample_certified_initial_states
 from quadsafe_ros.bounds.loop_bounds import loop_bounds
 from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, _weight, initial_columns, lifted_axes, lifted_gains
-from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds
-from quadsafe_ros.bounds.loop_report import NOT_COVERED
+from quadsafe_ros.bounds.loop_lifted_bounds import LiftedLoopBounds, lifted_loop_bounds
+from quadsafe_ros.bounds.loop_report import LOOP, NOT_COVERED
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.crazyflie.onboard_firmware import firmware_lee_law
 from quadsafe_ros.errors import ParameterError
@@ -158,7 +158,7 @@ def test_the_sign_matched_input_attains_the_l1_gain_and_random_inputs_stay_below
 @given(st.floats(0.0, 1.0), st.floats(-1.0, 1.0), st.integers(0, 2**31 - 1))
 def test_free_response_and_inputs_together_stay_within_the_time_varying_bound_between_ticks(scale, sgn, seed):
     """(L40)-(L42): the linearised loop from a certified state under bounded inputs, on a 0.2 ms grid, stays below L_p'(t)."""
-    lb = loop_bounds(TUNED, LAB, motion=MotionLimits.hover(), structure="lifted")
+    lb = lifted_loop_bounds(TUNED, LAB, MotionLimits.hover(), close=False)  # the linearised bound itself
     assert isinstance(lb, LiftedLoopBounds)
     axes = lifted_axes(GAINS, CRAZYFLIE_21, LAB)
     tm = lb.gains.timing
@@ -218,8 +218,9 @@ def _held_part(ax, tm, frac: float, lam: np.ndarray) -> np.ndarray:
 def test_the_lab_loop_flown_nonlinearly_stays_within_the_lifted_bound(lab):
     """Closed loop: the lab's onboard loop in a hover, from demanding certified states, inside L_p', L_v', L_p'(t).
 
-    Evidence for the linearised bound, not a proof of it for the nonlinear loop (its remainder L38 is open).
+    The bound is the closed one (L58-L66, proven for a hover); the firmware law refuses error clamps inside it.
     """
+    assert lab.proven
     rng = np.random.default_rng(3)
     T = 3.0
     s = sample_certified_initial_states(HOVER, TUNED, 6, rng, p_halfwidth=0.05, w_halfwidth=2.5)
@@ -234,16 +235,21 @@ def test_the_lab_loop_flown_nonlinearly_stays_within_the_lifted_bound(lab):
     V1 = np.asarray(s.margins.V1, dtype=float)
     bound = lab.position_bound(V1[None, :], 0.0, res.t[:, None])
     assert np.all(ep <= bound)
-    # demanding enough to mean something (when written: 0.62 of L_p', 0.955 of L_p'(t) at its closest)
+    # demanding enough to mean something (linearised bound: 0.62 of L_p', 0.955 of L_p'(t); closed: see the report)
     assert np.max(ep) >= 0.4 * lab.L_p and np.max(ep / bound) >= 0.5
 
 
-def test_margin_for_loop_shows_the_lifted_bound_beside_and_never_takes_an_unproven_one(lab):
+def test_margin_for_loop_takes_the_closed_hover_bound_and_never_an_unproven_one(lab):
     lm = margin_for_loop(TUNED, LAB, MotionLimits.hover())
+    assert lm.lifted is not None and lm.lifted.proven and lab.proven
+    assert lm.which == LOOP and lm.margin == pytest.approx(lab.L_p) and lab.L_p < TUNED.L_p
+    assert "loop L_p'" in lm.line() and "lifted loop, section 11" in lm.line()
+    # a moving reference: the lifted bound is unproven, shown beside, never taken
+    moving = MotionLimits(accel=0.5, jerk=1.0, snap=5.0, speed=0.5)
+    lm = margin_for_loop(TUNED, LAB, moving)
     assert lm.lifted is not None and not lm.lifted.proven
     assert lm.which == NOT_COVERED and lm.margin == TUNED.L_p
     assert "lifted L_p'" in lm.line() and "not a proof" in lm.line()
-    assert lab.L_p < TUNED.L_p
 
 
 def test_bad_input_names_the_field():

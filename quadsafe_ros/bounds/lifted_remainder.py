@@ -26,7 +26,8 @@ time-varying small-gain fixed point) is *not* done here: see the document, (L52)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -59,6 +60,9 @@ __all__ = [
 ]
 
 E3 = np.array([0.0, 0.0, 1.0])
+
+Num = Any
+"""A float or an array of them: the bounds below are elementwise (numpy), so a whole tube is bounded at once."""
 
 
 def firmware_desired_attitude(F_d: ArrayLike) -> Array:
@@ -117,13 +121,13 @@ def noise_tilt_bound(eta: float) -> float:
     return 2.0 * math.sin(0.5 * min(eta, math.pi))
 
 
-def one_minus_cos_tilt(s: float) -> float:
+def one_minus_cos_tilt(s: Num) -> Num:
     """(L45) 1 - b3_z = s^2 / (1 + sqrt(1 - s^2)) for s = ||b3_xy|| <= 1 and b3_z >= 0 (exact)."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s / (1.0 + math.sqrt(1.0 - s * s))
+    s = np.clip(s, 0.0, 1.0)
+    return s * s / (1.0 + np.sqrt(1.0 - s * s))
 
 
-def force_remainder_bound(s: float, s_hat: float, fb_xy: float, fb_z: float, g: float, m: float) -> tuple[float, float]:
+def force_remainder_bound(s: Num, s_hat: Num, fb_xy: Num, fb_z: Num, g: Num, m: Num) -> tuple[Num, Num]:
     """(L46) (||r_F,xy||, |r_F,z|) given ||b3_xy|| <= s, ||b3^_xy|| <= s_hat, ||fb_xy||, |fb_z| (b3_z, b3^_z >= 0).
 
     F_d . b3^ - g = fb_z b3^_z + fb_xy . b3^_xy - g (1 - b3^_z); (F_d . b3^) b3_z - g - fb_z =
@@ -139,51 +143,49 @@ def rate_remainder_bound(angle_R: float, w_xy: float) -> float:
     return 2.0 * math.sin(0.5 * min(angle_R, math.pi)) * w_xy
 
 
-def rate_remainder_split(alpha: float, psi: float, w_xy: float) -> float:
+def rate_remainder_split(alpha: Num, psi: Num, w_xy: Num) -> Num:
     """(L47b) With R = S Rz(psi) (L49): ||r_R|| <= (2 sin(|psi|/2) + 1 - cos(alpha)) ||w_xy||, alpha = arccos(b3_z).
 
     (R - I) v = S (Rz v - v) + (S - I) v for the horizontal v = w x e3; ||Rz v - v|| = 2 sin(|psi|/2) ||v||, and S
     (a rotation by alpha about a horizontal axis k) keeps a horizontal v's horizontal part at
     cos(alpha) v + (1 - cos alpha)(k . v) k: the tilt enters at second order, only the twist at first.
     """
-    return (2.0 * math.sin(0.5 * min(abs(psi), math.pi)) + 1.0 - math.cos(alpha)) * w_xy
+    return (2.0 * np.sin(0.5 * np.minimum(np.abs(psi), math.pi)) + 1.0 - np.cos(alpha)) * w_xy
 
 
-def attitude_error_remainder(phi: float) -> float:
+def attitude_error_remainder(phi: Num) -> Num:
     """(L48) For E = exp(hat(phi)), e = vee(E - E^T)/2, u = E e3 - e3: ||(e_y - u_x, e_x + u_y)|| <= (1 - cos|phi|)/2.
 
     Exactly (1 - cos|phi|) |phi_z| ||phi_xy|| / |phi|^2 (the symmetric part of E's off-diagonal), and
     |phi_z| ||phi_xy|| <= |phi|^2 / 2.
     """
-    return 0.5 * (1.0 - math.cos(min(phi, math.pi)))
+    return 0.5 * (1.0 - np.cos(np.minimum(phi, math.pi)))
 
 
-def desired_twist(s_d: float) -> float:
+def desired_twist(s_d: Num) -> Num:
     """(L49b) The twist of the firmware's R_d (yaw_d = 0) for a desired axis z with ||z_xy|| <= s_d < 1, z_z > 0.
 
     Exactly sin psi_d = -z_x z_y / (sqrt(1 - z_x^2)(1 + z_z)) with cos psi_d > 0; |z_x z_y| <= s_d^2/2 and
     sqrt(1 - z_x^2) >= z_z give |psi_d| <= arcsin(s_d^2 / (2 z_z (1 + z_z))).
     """
-    zz = math.sqrt(max(1.0 - s_d * s_d, 0.0))
-    return math.asin(min(1.0, s_d * s_d / (2.0 * zz * (1.0 + zz))))
+    zz = np.sqrt(np.maximum(1.0 - s_d * s_d, 0.0))
+    with np.errstate(divide="ignore"):
+        return np.arcsin(np.minimum(1.0, s_d * s_d / (2.0 * zz * (1.0 + zz))))
 
 
-def desired_direction_error(fb_xy: float, fb: float, g: float) -> float:
+def desired_direction_error(fb_xy: Num, fb: Num, g: Num) -> Num:
     """(L50) ||F_d,xy/||F_d|| - fb_xy/g|| = ||fb_xy|| |g - ||F_d||| / (g ||F_d||) <= ||fb_xy|| |fb| / (g (g - |fb|))."""
-    if not fb < g:
-        return math.inf
-    return fb_xy * fb / (g * (g - fb))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(fb < g, fb_xy * fb / (g * (g - fb)), math.inf)
 
 
-def gyro_cross_bound(J_xy: float, J_z: float, w_z: float, w_xy: float, eta_g: float) -> float:
+def gyro_cross_bound(J_xy: Num, J_z: Num, w_z: Num, w_xy: Num, eta_g: Num) -> Num:
     """(L51) J = diag(a, a, c): w x J w = (c - a) w_z (w_y, -w_x, 0), so the gyro error's part is at most
     |c - a| (|w^_z| ||n_xy|| + |n_z| ||w_xy||) <= |c - a| eta_g (sqrt(2) (|w_z| + eta_g) + ||w_xy||) (n per axis <= eta_g)."""
-    return abs(J_z - J_xy) * eta_g * (math.sqrt(2.0) * (abs(w_z) + eta_g) + w_xy)
+    return abs(J_z - J_xy) * eta_g * (math.sqrt(2.0) * (np.abs(w_z) + eta_g) + w_xy)
 
 
-def torque_remainder_bound(
-    kR: float, s: float, psi: float, eta_R: float, fb_xy: float, fb: float, g: float, gyro: float
-) -> float:
+def torque_remainder_bound(kR: Num, s: Num, psi: Num, eta_R: Num, fb_xy: Num, fb: Num, g: Num, gyro: Num) -> Num:
     """(L52) ||r_T|| from the tube: ||b3_xy|| <= s, the twist |psi(R)| <= psi, ||fb_xy||, ||fb|| (< g), |n_R| <= eta_R.
 
     ||r_T|| <= kR [(1 - cos phi)/2 + 2 sin(theta_d/2) ||b3^ - b3d|| + (L50)] + gyro, with
@@ -193,55 +195,56 @@ def torque_remainder_bound(
     exactly |e_z| ||e_xy|| / (1 + cos phi) (L48 with e = sin|phi| k); |e_z| <= |psi_E| <= psi + eta_R + |psi_d| +
     |chi| + |chi_2| (L54, L55) and ||e_xy|| <= ||v|| + (1 - cos phi)/2: the smaller of the two holds.
     """
-    if not fb < g:
-        return math.inf
-    s_d = min(fb_xy / (g - fb), 1.0)
-    a_R = math.asin(min(s, 1.0)) + psi
-    a_d = math.asin(s_d)
+    ok = fb < g
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_d = np.where(ok, np.minimum(fb_xy / np.where(ok, g - fb, 1.0), 1.0), 1.0)
+    a_R = np.arcsin(np.minimum(s, 1.0)) + psi
+    a_d = np.arcsin(s_d)
     theta_d = a_d + desired_twist(s_d)
-    phi = min(theta_d + a_R + eta_R, math.pi)
-    v = noise_tilt_bound(eta_R) + 2.0 * math.sin(0.5 * math.asin(min(s, 1.0))) + 2.0 * math.sin(0.5 * a_d)
+    phi = np.minimum(theta_d + a_R + eta_R, math.pi)
+    v = noise_tilt_bound(eta_R) + 2.0 * np.sin(0.5 * np.arcsin(np.minimum(s, 1.0))) + 2.0 * np.sin(0.5 * a_d)
     crude = attitude_error_remainder(phi)
     # (L52b) exactly |e_z| ||e_xy|| / (1 + cos|phi|): the yaw error (L54, L55) times the tilt error
-    a_tilt = math.asin(min(s, 1.0))
-    a_hat = math.asin(min(s + noise_tilt_bound(eta_R), 1.0))
+    a_tilt = np.arcsin(np.minimum(s, 1.0))
+    a_hat = np.arcsin(np.minimum(s + noise_tilt_bound(eta_R), 1.0))
     yaw_err = (
         psi + eta_R + desired_twist(s_d) + swing_product_twist_bound(a_d, a_hat)
         + swing_product_twist_bound(a_tilt, eta_R)
     )  # fmt: skip
-    fine = yaw_err * (v + crude) / (1.0 + math.cos(phi))
-    d = min(crude, fine) + 2.0 * math.sin(0.5 * min(theta_d, math.pi)) * v
-    return kR * (d + desired_direction_error(fb_xy, fb, g)) + gyro
+    fine = yaw_err * (v + crude) / (1.0 + np.cos(phi))
+    d = np.minimum(crude, fine) + 2.0 * np.sin(0.5 * np.minimum(theta_d, math.pi)) * v
+    return np.where(ok, kR * (d + desired_direction_error(fb_xy, fb, g)) + gyro, math.inf)
 
 
 # ---------------------------------------------------------------- the yaw axis (L53)-(L56)
 
 
-def twist_rate_remainder_bound(alpha: float, w_xy: float) -> float:
+def twist_rate_remainder_bound(alpha: Num, w_xy: Num) -> Num:
     """(L53) The twist's kinematics: psi' = w_z + rho, |rho| <= tan(alpha/2) ||w_xy||, alpha = arccos(b3_z) < pi.
 
     With q = (q_w, q_x, q_y, q_z) the attitude's unit quaternion (q' = q (0, w)/2), psi = 2 atan2(q_z, q_w) and
     psi' - w_z = [(q_z q_x - q_w q_y) w_x + (q_w q_x + q_z q_y) w_y] / (q_w^2 + q_z^2); the coefficient vector has
     the norm sqrt(q_x^2 + q_y^2) / sqrt(q_w^2 + q_z^2) = tan(alpha/2).
     """
-    return math.tan(0.5 * min(alpha, math.pi - 1e-12)) * w_xy
+    return np.tan(0.5 * np.minimum(alpha, math.pi - 1e-12)) * w_xy
 
 
-def yaw_error_remainder(alpha_E: float, psi_E: float) -> float:
+def yaw_error_remainder(alpha_E: Num, psi_E: Num) -> Num:
     """(L54) For E = S Rz(psi_E) (swing angle alpha_E): e_R,z = (E_21 - E_12)/2 = cos^2(alpha_E/2) sin(psi_E) exactly,
     so |e_R,z - psi_E| <= (|psi_E| - sin|psi_E|) + sin^2(alpha_E/2) |psi_E| (|psi_E| <= pi)."""
-    a = abs(psi_E)
-    return (a - math.sin(a)) + math.sin(0.5 * alpha_E) ** 2 * a
+    a = np.abs(psi_E)
+    return (a - np.sin(a)) + np.sin(0.5 * alpha_E) ** 2 * a
 
 
-def swing_product_twist_bound(alpha_1: float, alpha_2: float) -> float:
+def swing_product_twist_bound(alpha_1: Num, alpha_2: Num) -> Num:
     """(L55) The twist chi of S_1^T S_2 for swings of angles alpha_1, alpha_2 (< pi): with s_k = sin(alpha_k/2),
     c_k = cos(alpha_k/2), tan(chi/2) = -(a x b)_z / (c_1 c_2 + a . b) (a, b the quaternions' horizontal parts,
     |a| = s_1, |b| = s_2), so |chi| <= 2 atan(s_1 s_2 / (c_1 c_2 - s_1 s_2)) while s_1 s_2 < c_1 c_2."""
-    s1, s2 = math.sin(0.5 * alpha_1), math.sin(0.5 * alpha_2)
-    c1, c2 = math.cos(0.5 * alpha_1), math.cos(0.5 * alpha_2)
+    s1, s2 = np.sin(0.5 * np.asarray(alpha_1)), np.sin(0.5 * np.asarray(alpha_2))
+    c1, c2 = np.cos(0.5 * np.asarray(alpha_1)), np.cos(0.5 * np.asarray(alpha_2))
     den = c1 * c2 - s1 * s2
-    return math.inf if den <= 0.0 else 2.0 * math.atan(s1 * s2 / den)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0.0, 2.0 * np.arctan(s1 * s2 / np.where(den > 0.0, den, 1.0)), math.inf)
 
 
 def twist_lipschitz_bound(angle: float, alpha_max: float) -> float:
@@ -299,6 +302,8 @@ class YawGains:
     tail: dict[str, dict[str, float]]
     free: dict[str, Array]
     radius: float
+    free_tail: dict[str, float] = field(default_factory=dict)
+    """``free_tail[out]`` bounds ||e_out^T A^k|| for every k >= the grid's length (the free response beyond it)."""
 
     def l1(self, out: str, symbol: str) -> float:
         """The whole l1 gain (L37): the grid's sum plus its tail."""
@@ -343,4 +348,6 @@ def yaw_gains(kR: float, kw: float, J_zz: float, delta: float, ticks: int = 4096
                 (1.0 + LIFT_MARGIN) * kappa / (1.0 - kappa) * G_sum * sum(float(np.linalg.norm(b)) for b in cl)
             )
     free = {o: P[:, row, :].copy() for o, row in (("psi", 0), ("wz", 1))}
-    return YawGains(kernel, tail, free, radius)
+    # beyond the grid: e_row^T A^(m T + j) = (e_row^T A^j) (A^T)^m, so its norm is at most kappa max_j ||e_row^T A^j||
+    free_tail = {o: kappa * float(np.max(np.linalg.norm(P[:, row, :], axis=1))) for o, row in (("psi", 0), ("wz", 1))}
+    return YawGains(kernel, tail, free, radius, free_tail)

@@ -56,6 +56,13 @@ NOT_CLOSED_MOVING = (
     "the linearisation's remainder (L38) is not closed: a moving reference leaves first-order terms (relative size "
     "accel/g) that need the linearisation about the reference; a bound for the linearised lifted loop, not a proof "
 )
+CLOSED_HOVER = (
+    "the hover remainder (L38) is closed (L58-L66): the exact initial map, the remainder lemmas (L43-L56) on the "
+    "tube's interval sups, the window, its echo and the tail, and a strict post-fixed point (1 + eps) Phi(X) <= X "
+    "(eps = 1e-3); assumes (A6'), the firmware's error clamps inactive within L_p', L_v' (lee_firmware_gains checks "
+    "them, and gravity and J, when given these bounds)"
+)
+NOT_CLOSED_REFUSED = "the hover remainder's closure (L62-L65) refused; a bound for the linearised lifted loop only"
 NOT_CLOSED = (
     "the linearisation's remainder (L38) is not closed: a bound for the linearised lifted loop, not a proof "
     "for the nonlinear one"
@@ -183,6 +190,10 @@ class LiftedLoopBounds:
     proven: bool = False
     remainder: str = NOT_CLOSED
     structure: str = "lifted"
+    closure: Any = field(default=None, repr=False)
+    """The closed hover tube (:class:`~quadsafe_ros.bounds.lifted_closure.HoverClosure`) where ``proven``."""
+    refused: str = ""
+    """Where the hover closure refused: the tube quantity ("closure.S", ... or "initial_set") that failed."""
     _curves: dict[str, Array] = field(default_factory=dict, repr=False)
     _isc: dict[str, float] = field(default_factory=dict, repr=False)
 
@@ -242,8 +253,15 @@ def lifted_loop_bounds(
     loop: LoopParams,
     motion: MotionLimits,
     estimator: VelocityEstimatorParams | None = None,
+    *,
+    close: bool = True,
 ) -> LiftedLoopBounds:
-    """The lifted bound (L41)-(L42) for the gains, vehicle and initial set of ``ub``; raises Inadmissible."""
+    """The lifted bound (L41)-(L42) for the gains, vehicle and initial set of ``ub``; raises Inadmissible.
+
+    For a hover (``MotionLimits.hover()``) and ``close`` the remainder is closed (L62)-(L66): the bound is then
+    proven (``proven``, ``closure``), or, where the closure refuses, the linearised one with ``refused`` naming the
+    tube quantity and ``remainder`` saying why. ``close=False``: the linearised bound alone (section 11).
+    """
     # the gains depend on the loop's timing only: one cache entry for every noise bound
     timing_only = replace(loop, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0)
     G = lifted_gains(ub.gains, ub.vehicle, timing_only, estimator)
@@ -285,10 +303,51 @@ def lifted_loop_bounds(
     n_rows, N = total.shape
     t_m = (k // N * N + k % N) * d if k // N < n_rows - 1 else math.inf
     L_inf = float(np.max(curves["p_rest"][-1] - _free(G, ub, "p")[1][-1]))
-    return LiftedLoopBounds(
+    linear = LiftedLoopBounds(
         ideal=ub, loop=loop, motion=motion, L_p=L_p, L_v=L_v, L_f=L_f, t_m=t_m, L_inf=L_inf,
         free=share_p.pop("free"), terms=share_p, gains=G, _curves=curves, _isc=isc,
         remainder=NOT_CLOSED_HOVER if _is_hover(motion) else NOT_CLOSED_MOVING,
+    )  # fmt: skip
+    if not (close and _is_hover(motion)):
+        return linear
+    key = (ub.gains, ub.vehicle, ub.initial_set, ub.V1_bar, np.asarray(ub.M1p).tobytes(), loop, estimator)
+    if key not in _CLOSURES:
+        if len(_CLOSURES) >= 16:
+            _CLOSURES.pop(next(iter(_CLOSURES)))
+        _CLOSURES[key] = _closure_or_refusal(ub, loop, G)
+    return _closed(linear, ub, G, _CLOSURES[key])
+
+
+_CLOSURES: dict[tuple[Any, ...], Any] = {}
+"""The hover closures computed (a closure costs seconds; the bound is asked for again by plan, tune and certify)."""
+
+
+def _closure_or_refusal(ub: UniformBounds, loop: LoopParams, G: LiftedGains) -> Any:
+    from quadsafe_ros.bounds.lifted_closure import close_hover
+
+    try:
+        return close_hover(ub, loop, G)
+    except Inadmissible as exc:
+        return exc
+
+
+def _closed(linear: LiftedLoopBounds, ub: UniformBounds, G: LiftedGains, c: Any) -> LiftedLoopBounds:
+    """The hover closure (L62)-(L66): the proven bound, or the linearised one with the refusal (naming the quantity)."""
+    if isinstance(c, Inadmissible):
+        return replace(linear, remainder=f"{NOT_CLOSED_REFUSED} [{c.quantity}]: {c}", refused=c.quantity)
+    n = c.window
+    curves = dict(linear._curves)
+    for o in ("p", "v"):
+        v1 = np.array(curves[f"{o}_v1"], dtype=float)
+        rest = np.empty_like(v1)
+        rest[:n] = c.tube[o] - math.sqrt(ub.V1_bar) * v1[:n]  # the closed tube less its V1(0) part (L66)
+        v1[n:], rest[n:] = 0.0, c.late[o]
+        curves[f"{o}_v1"], curves[f"{o}_rest"] = v1, rest
+    k = int(np.argmax(c.tube["p"]))
+    t_m = k * G.timing.delta if float(np.max(c.tube["p"])) >= c.late["p"] else math.inf
+    return replace(
+        linear, L_p=c.L_p, L_v=c.L_v, L_f=c.L_f, t_m=t_m, L_inf=c.late["p"], proven=True,
+        remainder=CLOSED_HOVER, closure=c, _curves=curves, _isc=dict(c.isc),
     )  # fmt: skip
 
 
