@@ -23,7 +23,11 @@ import numpy as np
 
 from quadsafe_ros.bounds import MotionLimits, uniform_bounds
 from quadsafe_ros.bounds import lifted_remainder as lr
-from quadsafe_ros.bounds.loop_lifted_bounds import _free, _free_maps, _inputs, input_bounds, lifted_loop_bounds
+from quadsafe_ros.bounds.lifted_linear_tube import free_maps as _free_maps
+from quadsafe_ros.bounds.lifted_linear_tube import free_response as _free
+from quadsafe_ros.bounds.lifted_linear_tube import input_bounds
+from quadsafe_ros.bounds.lifted_linear_tube import input_sums as _inputs
+from quadsafe_ros.bounds.loop_lifted_bounds import lifted_loop_bounds
 from quadsafe_ros.control.gains import ControlGains
 from quadsafe_ros.model.vehicle import CRAZYFLIE_21
 from quadsafe_ros.parameters import InitialSetParams, Limits, LoopParams

@@ -47,13 +47,19 @@ loop_linear, loop_linear_fixed: the linear comparison (structure "linear", secti
     LinearLoopBounds            its result: L_p', L_v', L_f', the time-varying L_p'(V1(0), t), e_R and e_w envelopes
     LinearKernels, linear_kernels   free responses and |impulse responses| of the linear error systems on a grid
 loop_lifted, loop_lifted_bounds: the lifted sampled loop (structure "lifted", section 11, L34-L42)
-    LiftedLoopBounds, lifted_loop_bounds   L_p', L_v', L_f', L_p'(V1(0), t) of the linearised lifted loop
-                                (hold, latency, estimator, firmware inside the dynamics; proven False: remainder L38 open)
+    LiftedLoopBounds, lifted_loop_bounds   L_p', L_v', L_f', L_p'(V1(0), t) of the lifted loop (hold, latency,
+                                estimator, firmware inside the dynamics); proven for a hover (the closure, L58-L66),
+                                the linearised loop's bound only for a moving reference (remainder L38 open there)
     LiftedGains, lifted_gains   the l1 norms of its impulse responses per input symbol, tails, free responses
-lifted_remainder: the hover remainder of the lifted loop, exactly (L43), and its lemmas (L44)-(L56); closure open (L57)
+lifted_remainder: the hover remainder of the lifted loop, exactly (L43), and its lemmas (L44)-(L57.2)
     exact_remainders            force, rate and torque remainders of the firmware's loop against the lifted model
     torque_remainder_bound      (L52); force_remainder_bound (L46), rate_remainder_bound (L47), the yaw's (L53)-(L56)
     LiftedAxis, lifted_axes, LiftedTiming, lifted_timing, lifted_radius, LIFT_MARGIN   the model, its timing, stability
+lifted_initial: the certified set's exact map into the lifted coordinates (L58)-(L61)
+    initial_map_bounds, InitialMap  its distance from the linear map (L40), the yaw loop's initial state
+lifted_closure: the closure of the hover remainder (L62)-(L66): a strict post-fixed point of the tube
+    close_hover, HoverClosure   the closed tube, L_p', L_v', L_f', or Inadmissible naming the quantity
+lifted_linear_tube: the linear tube (L40), (L41) shared by the lifted bound and the closure
 loop_report: which bound covers the scenario's loop (the planner's margin rule)
     LoopMargin, margin_for_loop the tightest proven L_p' where admissible, else the ideal L_p, and which it is
 loop_measurements: the loop's timing and estimators (L16, L20)
@@ -95,6 +101,8 @@ from quadsafe_ros.bounds.initial_set import (
     nominal_initial_state,
     sample_certified_initial_states,
 )
+from quadsafe_ros.bounds.lifted_closure import HoverClosure, close_hover
+from quadsafe_ros.bounds.lifted_initial import InitialMap, initial_map_bounds
 from quadsafe_ros.bounds.lifted_remainder import (
     exact_remainders,
     force_remainder_bound,
@@ -247,6 +255,11 @@ __all__ = [
     "lifted_timing",
     "lifted_radius",
     "LIFT_MARGIN",
+    # lifted_initial, lifted_closure
+    "InitialMap",
+    "initial_map_bounds",
+    "HoverClosure",
+    "close_hover",
     # lifted_remainder
     "exact_remainders",
     "force_remainder_bound",

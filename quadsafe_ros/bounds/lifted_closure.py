@@ -26,10 +26,23 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from quadsafe_ros.bounds import lifted_remainder as lr
 from quadsafe_ros.bounds.lifted_initial import InitialMap, certified_set_radii, initial_map_bounds
+from quadsafe_ros.bounds.lifted_linear_tube import free_maps, free_response, input_bounds, input_sums
+from quadsafe_ros.bounds.lifted_remainder import (
+    desired_twist,
+    force_remainder_bound,
+    gyro_cross_bound,
+    noise_tilt_bound,
+    rate_remainder_split,
+    swing_product_twist_bound,
+    torque_remainder_bound,
+    twist_rate_remainder_bound,
+    yaw_error_remainder,
+    yaw_gains,
+)
 from quadsafe_ros.bounds.loop_envelopes import Inadmissible
 from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, LiftedGains
+from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.parameters import LoopParams
 from quadsafe_ros.values import Array
@@ -145,9 +158,6 @@ class _Maps:
     """The pieces of Phi (L62)-(L64) for one loop: linear tubes, kernels, constants."""
 
     def __init__(self, ub: UniformBounds, loop: LoopParams, G: LiftedGains, window: int) -> None:
-        from quadsafe_ros.bounds.loop_lifted_bounds import _free, _free_maps, _inputs, input_bounds
-        from quadsafe_ros.bounds.loop_measurements import MotionLimits
-
         veh = ub.vehicle
         self.G, self.n, self.N = G, window, G.timing.N
         self.delta = G.timing.delta
@@ -163,13 +173,13 @@ class _Maps:
         self.init = initial_map_bounds(F, V, A, EWz, ub.gains.kp, ub.gains.kv, self.m, self.g)
         U = input_bounds(loop, MotionLimits.hover())
         sx = math.sqrt(ub.V1_bar)
-        Mis = _free_maps(ub)[1]
+        Mis = free_maps(ub)[1]
         lin: dict[str, Array] = {}
         self.v1: dict[str, Array] = {}
         for out, key in (("p", "p"), ("v", "v"), ("f", "f"), ("th", "S"), ("w", "W"), ("fb", "FBxy")):
-            v1, att = _free(G, ub, out)
+            v1, att = free_response(G, ub, out)
             axes = ("x-pitch", "z") if out in ("p", "v", "f") else ("x-pitch",)
-            Pxy, Pz, _ = _inputs(G, out, U, axes)
+            Pxy, Pz, _ = input_sums(G, out, U, axes)
             fr = (
                 np.abs(G.free["x-pitch"][out][..., 2]) * self.init.theta
                 + np.abs(G.free["x-pitch"][out][..., 3]) * self.init.omega
@@ -180,11 +190,11 @@ class _Maps:
             self.v1[key] = sx * v1
         fz = np.linalg.norm(G.free["z"]["fb"][..., :2] @ Mis, axis=-1) * (1.0 + LIFT_MARGIN)
         fz[-1] = max(float(np.max(fz[-1])), G.free_tail["z"]["fb"] * float(np.linalg.norm(Mis, 2)) * 2.0)
-        lin["FBz"] = sx * fz + _inputs(G, "fb", U, ("z",))[1]
+        lin["FBz"] = sx * fz + input_sums(G, "fb", U, ("z",))[1]
         self.x0 = {k: np.array(v[:window]) for k, v in lin.items()}
         self.x0_late = {k: float(np.max(v[window:])) for k, v in lin.items()}
         # the yaw loop (L57.1) from its initial state (L60, L61), with the yaw noise and the gyro's z error
-        self.y = lr.yaw_gains(self.kR, self.kw, self.Jzz, self.delta, ticks=window * self.N)
+        self.y = yaw_gains(self.kR, self.kw, self.Jzz, self.delta, ticks=window * self.N)
         z0 = np.array([self.init.psi, self.init.w_z])
         for key, o in (("PSI", "psi"), ("WZ", "wz")):
             noise = self.y.l1(o, "nu") * self.eta_R + self.y.l1(o, "n_g") * self.eta_g
@@ -198,7 +208,7 @@ class _Maps:
         """The remainder bounds per tick interval (L46, L47b, L52b with (L62)'s within-tick terms; L53-L55 yaw)."""
         g, m, d, kR, kw = self.g, self.m, self.delta, self.kR, self.kw
         S, W, FBxy, FBz, PSI, WZ = (np.asarray(X[k], dtype=float) for k in TUBE_KEYS)
-        nb = lr.noise_tilt_bound(self.eta_R)
+        nb = noise_tilt_bound(self.eta_R)
         fb = np.hypot(FBxy, FBz)
         s_hat = S + nb
         _refuse(s_hat, 1.0, "S", "the tilt's estimate ||b3^_xy|| reaches 1 (90 deg)")
@@ -206,14 +216,14 @@ class _Maps:
         _refuse(fb, g * b3hz, "FBxy", "the force feedback ||fb|| reaches g b3^_z (no positive thrust, L46, L50)")
         s_d = np.minimum(FBxy / (g - fb), 1.0)
         a, a_d = np.arcsin(S), np.arcsin(s_d)
-        chi = lr.swing_product_twist_bound(a_d, np.arcsin(np.minimum(s_hat, 1.0))) + lr.swing_product_twist_bound(
+        chi = swing_product_twist_bound(a_d, np.arcsin(np.minimum(s_hat, 1.0))) + swing_product_twist_bound(
             a, self.eta_R
         )
-        psi_E = PSI + self.eta_R + lr.desired_twist(s_d) + chi  # (L54), (L55)
+        psi_E = PSI + self.eta_R + desired_twist(s_d) + chi  # (L54), (L55)
         tau_z = kR * np.minimum(psi_E, 1.0) + kw * (WZ + self.eta_g)  # |e_R,z| <= min(|psi_E|, 1)
         WZi = WZ + d * tau_z / self.Jzz  # J_zz w_z' = tau_z, held (J_xx = J_yy)
-        gy = lr.gyro_cross_bound(self.Jxx, self.Jzz, WZ, W, self.eta_g)
-        RT = lr.torque_remainder_bound(kR, S, PSI, self.eta_R, FBxy, fb, g, gy)  # at the tick (L52, L52b)
+        gy = gyro_cross_bound(self.Jxx, self.Jzz, WZ, W, self.eta_g)
+        RT = torque_remainder_bound(kR, S, PSI, self.eta_R, FBxy, fb, g, gy)  # at the tick (L52, L52b)
         TAU = kR * (s_hat + FBxy / g) + kw * (W + math.sqrt(2.0) * self.eta_g) + RT  # the held pair torque
         ca = abs(self.Jzz - self.Jxx)
         den = 1.0 - 2.0 * d * ca * WZi / self.Jxx
@@ -225,11 +235,11 @@ class _Maps:
         _refuse(Si + nb, 1.0, "S", "the tilt ||b3_xy|| reaches 1 within a tick (90 deg)")
         ai = np.arcsin(Si)
         PSIi = PSI + d * (WZi + np.tan(0.5 * ai) * Wi)  # (L53)
-        Fxy, Fz = lr.force_remainder_bound(Si, Si + nb, FBxy, FBz, g, m)
-        Ty = kR * (lr.desired_twist(s_d) + chi + lr.yaw_error_remainder(a_d + a + PSI + self.eta_R, psi_E))
+        Fxy, Fz = force_remainder_bound(Si, Si + nb, FBxy, FBz, g, m)
+        Ty = kR * (desired_twist(s_d) + chi + yaw_error_remainder(a_d + a + PSI + self.eta_R, psi_E))
         return {
-            "Fxy": np.asarray(Fxy), "Fz": np.asarray(Fz), "Rr": np.asarray(lr.rate_remainder_split(ai, PSIi, Wi)),
-            "Tt": np.asarray(RT + gyro_in), "Ty": np.asarray(Ty), "Ry": np.asarray(lr.twist_rate_remainder_bound(ai, Wi)),
+            "Fxy": np.asarray(Fxy), "Fz": np.asarray(Fz), "Rr": np.asarray(rate_remainder_split(ai, PSIi, Wi)),
+            "Tt": np.asarray(RT + gyro_in), "Ty": np.asarray(Ty), "Ry": np.asarray(twist_rate_remainder_bound(ai, Wi)),
             "Si": Si, "Wi": Wi,
         }  # fmt: skip
 
