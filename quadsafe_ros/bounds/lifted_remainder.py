@@ -20,7 +20,7 @@ n_att = b3^_xy - b3_xy (a ball of radius 2 sin(|n|/2) <= eta_R, L44).
 The functions here are the lemmas' bounds, each checked against brute force in
 ``tests/test_lifted_remainder.py``; :func:`exact_remainders` is the decomposition itself (the test
 checks it against the firmware's Lee law and the rigid body). The closure of the remainder (the
-time-varying small-gain fixed point) is *not* done here: see the document, (L52), for why not yet.
+time-varying small-gain fixed point) is :mod:`quadsafe_ros.bounds.lifted_closure` (L58)-(L66).
 """
 
 from __future__ import annotations

@@ -56,8 +56,8 @@ __all__ = [
 STRUCTURES = ("V", "V1", "linear", "lifted")
 """The comparison behind the bounds: sqrt(V) = sqrt(V1 + V2) as in the thesis (reduces to it exactly), sqrt(V1)
 alone (L10'), the linear comparison of the error dynamics (L25-L33, section 10), or the lifted sampled loop
-(L34-L42, section 11: hold, latency, estimator and firmware inside the linear dynamics; a bound for the
-linearised loop, its remainder L38 not closed, so ``LiftedLoopBounds.proven`` is False)."""
+(L34-L42, section 11: hold, latency, estimator and firmware inside the linear dynamics; proven for a hover,
+whose remainder L38 is closed (L58-L66), and a bound for the linearised loop only along a moving reference)."""
 RATE_QUANTITIES = ("control_rate", "pose_rate", "firmware_rate")
 ADMISSIBLE_QUANTITIES = ("latency", "position_noise", "attitude_noise", "gyro_noise", *RATE_QUANTITIES)
 _UNITS = {

@@ -16,10 +16,11 @@ derivative, itself from the dynamics (e_p' = e_v, e_v' = g e_theta or the vertic
 
 What is proven, and what is not (:attr:`LiftedLoopBounds.proven`): (L41)-(L42) bound the errors of
 the *linearised* lifted loop exactly (up to the numerical margins of L39). The nonlinear loop's
-errors differ from it by the response to the linearisation's remainder (L38: the motion along the
-trajectory against hover, C - I, w x J w, the large-angle terms), which this module does not close
-(section 11, "What is not done"): the bound is reported beside the proven ones, never used as the
-planner's margin.
+errors differ from it by the response to the linearisation's remainder (L38). For a hover reference
+that remainder is closed (:mod:`quadsafe_ros.bounds.lifted_closure`, (L58)-(L66)): the bound returned is
+then the closed one and ``proven`` is True (or, where the closure refuses, the linearised one with
+``refused`` naming the quantity). For a moving reference it is not closed (first-order terms of relative
+size accel/g): the bound is reported beside the proven ones, never used as the planner's margin.
 """
 
 from __future__ import annotations
@@ -75,8 +76,9 @@ class LiftedLoopBounds:
     ``L_p``, ``L_v``, ``L_f`` bound ||e_p||, ||e_v||, ||kp e_p + kv e_v|| of the linearised lifted loop
     for every start in the certified set (4.62), every t >= 0 (ticks and between), every noise
     sequence within the loop's bounds and every reference within ``motion``; ``terms`` each input's
-    share of L_p (and ``free`` the free response's sup); ``proven`` False: the remainder (L38) is not
-    closed (:data:`NOT_CLOSED`). :meth:`position_bound` is the time-varying bound L_p'(V1(0), t).
+    share of L_p (and ``free`` the free response's sup); ``proven`` True for a hover whose remainder closes
+    (L58-L66; then L_p etc. are the closed bound's), False otherwise (``remainder`` says why).
+    :meth:`position_bound` is the time-varying bound L_p'(V1(0), t).
     """
 
     ideal: UniformBounds

@@ -2,8 +2,8 @@
 
 :func:`margin_for_loop` is the rule the planner and the CLIs share: the tightest of the loop's
 *proven* bounds L_p' that admits the loop (the linear comparison, L25-L33; the lifted bound of section
-11, L34-L42, once its remainder L38 is closed: until then ``LiftedLoopBounds.proven`` is False and it is
-shown beside the others, never taken); the thesis's ideal-loop L_p where the scenario declares the ideal
+11, L34-L42, where its remainder L38 is closed, a hover (L58-L66): elsewhere ``LiftedLoopBounds.proven`` is
+False and it is shown beside the others, never taken); the thesis's ideal-loop L_p where the scenario declares the ideal
 loop (or none); and, where no proven bound admits the loop, the ideal L_p with a statement that no
 proven bound covers the loop as flown. :class:`LoopMargin` says which, and :meth:`LoopMargin.line` is
 the console line of ``quadsafe tune``, ``plan`` and ``certify``.
