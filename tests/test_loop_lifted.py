@@ -235,7 +235,7 @@ def test_the_lab_loop_flown_nonlinearly_stays_within_the_lifted_bound(lab):
     V1 = np.asarray(s.margins.V1, dtype=float)
     bound = lab.position_bound(V1[None, :], 0.0, res.t[:, None])
     assert np.all(ep <= bound)
-    # demanding enough to mean something (linearised bound: 0.62 of L_p', 0.955 of L_p'(t); closed: see the report)
+    # demanding enough to mean something (closed bound: 0.47 of L_p', 0.955 of L_p'(t) at its closest, early on)
     assert np.max(ep) >= 0.4 * lab.L_p and np.max(ep / bound) >= 0.5
 
 
