@@ -165,3 +165,25 @@ def test_a_moving_reference_stays_unproven_and_says_why():
     lb = lifted_loop_bounds(TUNED, LAB, MotionLimits(accel=1.0, jerk=2.0, snap=10.0, speed=1.0))
     assert not lb.proven and lb.remainder == NOT_CLOSED_MOVING and lb.closure is None
     assert math.isfinite(lb.L_p)
+
+
+def test_the_yaw_response_bounds_the_held_torque_yaw_loop_at_every_tick():
+    """(L57.1), (L64): the yaw loop driven, tick by tick, by the sign-matched torque within R stays below the response
+    the closure charges at that tick (the input on [t_m, t_m+1) acts from t_m+1 on: causal)."""
+    from scipy.linalg import expm
+
+    from quadsafe_ros.bounds.lifted_remainder import yaw_gains
+    from quadsafe_ros.bounds.loop_lifted import _zoh
+
+    kR, kw, Jz, d = GAINS.kR, GAINS.kw, float(VEH.J[2, 2]), 0.002
+    mp = object.__new__(lc._Maps)
+    mp.y, mp.N = yaw_gains(kR, kw, Jz, d, ticks=500), 5
+    R = np.exp(-np.arange(500) / 30.0) * np.random.default_rng(1).uniform(0.5, 1.0, 500)
+    resp = mp._yaw("psi", "t_rem", R.reshape(100, 5)).reshape(-1)
+    Ac = np.array([[0.0, 1.0], [0.0, 0.0]])
+    Gt = _zoh(Ac, np.array([0.0, 1.0 / Jz]), d)[1]
+    A = expm(Ac * d) + np.outer(Gt, [-kR, -kw])
+    assert resp[0] == pytest.approx(float(R.max()) * (mp.y.tail["psi"]["t_rem"]))  # nothing has acted yet
+    for T in (1, 2, 5, 40, 200, 499):
+        c = np.array([(np.linalg.matrix_power(A, T - 1 - m) @ Gt)[0] for m in range(T)])
+        assert float(np.sum(np.abs(c) * R[:T])) <= resp[T] * (1.0 + 1e-12)

@@ -252,7 +252,10 @@ class _Maps:
         k = self.y.kernel[o][sym]
         L = min(ECHO_TICKS, r.size)
         far = float(np.sum(k[L + 1 :])) + self.y.tail[o][sym]
-        return (np.convolve(k[1 : L + 1], r)[: r.size] + float(np.max(r)) * far).reshape(-1, self.N)
+        out = np.zeros(r.size)
+        # tick t: sum over the earlier intervals m < t of k[t - m] r[m] (the input on [t_m, t_m+1) acts from t_m+1 on)
+        out[1:] = np.convolve(k[1 : L + 1], r)[: r.size - 1]
+        return (out + float(np.max(r)) * far).reshape(-1, self.N)
 
     def _late(self, K: Array, R: Array, RL: float) -> float:
         return late_response(K, R, RL)
