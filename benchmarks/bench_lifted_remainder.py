@@ -8,7 +8,7 @@ For the lab loop (onboard 500 Hz, 100 Hz, 20 ms, 0.5 mm + 2 mrad + 0.01 rad/s) a
 (L57.1): its free response from the initial set's yaw (L56) plus the yaw noise and gyro through its l1
 gains), prints the remainders at t = 0 and 1 s, and pushes them through the lifted kernels per lag
 (L57.2: the causal response) to print the first iterate's increments of e_p, the tilt and the rates.
-Then it iterates that map (``--iterate``): not the closure (L57.5): the tube values are taken at the
+Then it iterates that map (``--iterate``): not the closure (that is ``bounds.lifted_closure``, L58-L66): the tube values are taken at the
 ticks (not the interval sups of L57.3), the initial map's remainder (L57.4) and the window's echo are
 left out, and there is no strict check. It tells which remainder terms a closure has to beat, and
 whether the map settles.
@@ -143,7 +143,9 @@ def _iterate(count, G, y, remainders, tube0):  # type: ignore[no-untyped-def]
     def yaw(out: str, R: np.ndarray, sym: str) -> np.ndarray:
         r = R.reshape(-1)
         K = y.kernel[out][sym][: r.size + 1]
-        return np.convolve(K[1:], r)[: r.size].reshape(-1, N) if r.size > 1 else 0.0 * R  # lag >= 1
+        out = np.zeros(r.size)
+        out[1:] = np.convolve(K[1:], r)[: r.size - 1]  # the input on interval m acts from tick m + 1 on
+        return out.reshape(-1, N)
 
     X = (S0, W0, FX0, FZ0, PS0, WZ0)
     print(f"  fixed-point iteration (not a proof; {count} steps at most):")
