@@ -247,8 +247,14 @@ def test_the_margin_rule_names_the_bound_it_uses(tuned) -> None:
     hover = MotionLimits.hover()
     ideal = margin_for_loop(tuned, LoopParams.ideal(), hover)
     assert ideal.which == IDEAL and ideal.margin == tuned.L_p and "ideal loop" in ideal.line()
+    # the lab loop in a hover: the linear comparison does not admit it, the lifted bound's closure (L58-L66) covers it
     lab = margin_for_loop(tuned, LoopParams(), hover)
-    assert lab.which == NOT_COVERED and lab.margin == tuned.L_p and lab.reason and "NOT covered" in lab.line()
+    assert lab.which == LOOP and lab.loop_bounds is not None and lab.loop_bounds.structure == "lifted"
+    assert lab.margin == lab.loop_bounds.L_p < tuned.L_p and "lifted loop, section 11" in lab.line()
+    # ... along a moving reference no proven bound covers it
+    moving = margin_for_loop(tuned, LoopParams(), MotionLimits(accel=0.5, jerk=1.0, snap=5.0, speed=0.5))
+    assert moving.which == NOT_COVERED and moving.margin == tuned.L_p and moving.reason
+    assert "NOT covered" in moving.line()
     fast = margin_for_loop(tuned, FAST, hover)
     assert fast.which == LOOP and fast.loop_bounds is not None and fast.margin == fast.loop_bounds.L_p
     assert "L_p'" in fast.line() and f"{tuned.L_p:.4f}" in fast.line()
