@@ -16,10 +16,11 @@ derivative, itself from the dynamics (e_p' = e_v, e_v' = g e_theta or the vertic
 
 What is proven, and what is not (:attr:`LiftedLoopBounds.proven`): (L41)-(L42) bound the errors of
 the *linearised* lifted loop exactly (up to the numerical margins of L39). The nonlinear loop's
-errors differ from it by the response to the linearisation's remainder (L38: the motion along the
-trajectory against hover, C - I, w x J w, the large-angle terms), which this module does not close
-(section 11, "What is not done"): the bound is reported beside the proven ones, never used as the
-planner's margin.
+errors differ from it by the response to the linearisation's remainder (L38). For a hover reference
+that remainder is closed (:mod:`quadsafe_ros.bounds.lifted_closure`, (L58)-(L66)): the bound returned is
+then the closed one and ``proven`` is True (or, where the closure refuses, the linearised one with
+``refused`` naming the quantity). For a moving reference it is not closed (first-order terms of relative
+size accel/g): the bound is reported beside the proven ones, never used as the planner's margin.
 """
 
 from __future__ import annotations
@@ -31,8 +32,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from quadsafe_ros.bounds.lifted_closure import close_hover
+from quadsafe_ros.bounds.lifted_linear_tube import COMPONENT_SYMBOLS, free_maps, free_response, input_bounds, input_sums
 from quadsafe_ros.bounds.loop_envelopes import Inadmissible
-from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, SETPOINT_QUANTUM, LiftedGains, lifted_gains, lifted_radius
+from quadsafe_ros.bounds.loop_lifted import LIFT_MARGIN, LiftedGains, lifted_gains, lifted_radius
 from quadsafe_ros.bounds.loop_measurements import MotionLimits
 from quadsafe_ros.bounds.uniform_bounds import UniformBounds
 from quadsafe_ros.control.gains import ControlGains
@@ -43,9 +46,6 @@ from quadsafe_ros.values import Array
 
 __all__ = ["LiftedLoopBounds", "lifted_loop_bounds", "lifted_delay_margin", "COMPONENT_SYMBOLS", "input_bounds"]
 
-COMPONENT_SYMBOLS = ("eta_p", "eta_g", "quantum")
-"""Input symbols bounded per component (LoopParams: position_noise, gyro_noise per axis; the setpoint's rounding);
-the others are balls."""
 
 NOT_CLOSED_HOVER = (
     "the linearisation's remainder (L38) is not closed: its exact form and lemmas for a hover are proven (L43-L56), "
@@ -56,106 +56,17 @@ NOT_CLOSED_MOVING = (
     "the linearisation's remainder (L38) is not closed: a moving reference leaves first-order terms (relative size "
     "accel/g) that need the linearisation about the reference; a bound for the linearised lifted loop, not a proof "
 )
+CLOSED_HOVER = (
+    "the hover remainder (L38) is closed (L58-L66): the exact initial map, the remainder lemmas (L43-L56) on the "
+    "tube's interval sups, the window, its echo and the tail, and a strict post-fixed point (1 + eps) Phi(X) <= X "
+    "(eps = 1e-3); assumes (A6'), the firmware's error clamps inactive within L_p', L_v' (lee_firmware_gains checks "
+    "them, and gravity and J, when given these bounds)"
+)
+NOT_CLOSED_REFUSED = "the hover remainder's closure (L62-L65) refused; a bound for the linearised lifted loop only"
 NOT_CLOSED = (
     "the linearisation's remainder (L38) is not closed: a bound for the linearised lifted loop, not a proof "
     "for the nonlinear one"
 )
-
-
-def input_bounds(loop: LoopParams, motion: MotionLimits) -> dict[str, float]:
-    """The bound of each input symbol (L36): the loop's noise bounds and the motion limits (A8, A12)."""
-    if motion.speed is None:
-        raise Inadmissible("motion.speed", "the lifted bound needs a bound on the reference's speed (motion.speed)")
-    return {
-        "eta_p": loop.position_noise,
-        "eta_R": loop.attitude_noise,
-        "eta_g": loop.gyro_noise,
-        "quantum": 0.5 * SETPOINT_QUANTUM,
-        "jerk": motion.jerk,
-        "jerk_ff": motion.jerk,
-        "jerk_kick": motion.jerk,
-        "speed": float(motion.speed),
-        "accel": motion.accel,
-    }
-
-
-def _free_maps(ub: UniformBounds) -> tuple[Array, Array, float, float, float]:
-    """(T, M2^-1/2, ER0, EW0 / sqrt(J_xx), sqrt(V1_bar)): the certified set (4.62) in the lifted axis's coordinates (L40).
-
-    Columns of T: (e_p, e_v, e_R, e_w) -> (e_p, e_v, e_theta, w) per horizontal axis, linearised about
-    hover (A11: the reference at rest at t = 0): theta = e_R + theta_d, theta_d = -(kp e_p + kv e_v)/(m g)
-    (2.28), w = e_w + theta_d' with the model's e_v' = g theta (2.26).
-    """
-    veh = ub.vehicle
-    m, g = veh.mass, veh.gravity
-    kp, kv = ub.gains.kp, ub.gains.kv
-    T = np.array(
-        [
-            [1.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 0.0],
-            [-kp / (m * g), -kv / (m * g), 1.0, 0.0],
-            [(kv / m) * kp / (m * g), -kp / (m * g) + (kv / m) * kv / (m * g), -kv / m, 1.0],
-        ]
-    )
-    M2 = np.asarray(ub.M1p, dtype=float)[np.ix_([0, 3], [0, 3])]
-    w, V = np.linalg.eigh(0.5 * (M2 + M2.T))
-    Mis = (V / np.sqrt(w)) @ V.T
-    iset = ub.initial_set
-    s0 = iset.alpha_psi * iset.psi_bar
-    ER0 = math.sqrt(s0 * (2.0 - s0))
-    EW0 = math.sqrt(2.0 * ub.gains.kR * (1.0 - iset.alpha_psi) * iset.psi_bar)
-    return T, Mis, ER0, EW0 / math.sqrt(float(veh.J[0, 0])), math.sqrt(ub.V1_bar)
-
-
-def _free(G: LiftedGains, ub: UniformBounds, out: str) -> tuple[Array, Array]:
-    """(per unit sqrt(V1(0)) part, attitude part) of the worst free response of ``out`` (L40), (H + 1, N) each.
-
-    V1 part: sup over sum_i z_i^T M2 z_i <= 1 of ||(a_x . z_x, a_y . z_y, a_z . z_z)|| = max over the
-    axes of ||M2^-1/2 a||; attitude part (x-y only): |coefficient of e_R| ER0 + |of e_w| EW0 / sqrt(J_xx).
-    """
-    T, Mis, ER0, EW0, _ = _free_maps(ub)
-    fx = G.free["x-pitch"][out] @ T
-    v1 = np.linalg.norm(fx[..., :2] @ Mis, axis=-1)
-    if out in G.free["z"]:
-        v1 = np.maximum(v1, np.linalg.norm(G.free["z"][out][..., :2] @ Mis, axis=-1))
-    att = np.abs(fx[..., 2]) * ER0 + np.abs(fx[..., 3]) * EW0
-    # beyond the horizon (L39): every unit column's response is below free_tail, so each coefficient is
-    # below free_tail times the column sums of |T| (at most 1 + sum |T|)
-    tail = max(G.free_tail["x-pitch"][out], G.free_tail["z"].get(out, 0.0)) * (1.0 + float(np.abs(T).sum()))
-    v1[-1] = np.maximum(v1[-1], tail * float(np.linalg.norm(Mis, 2)) * 2.0)
-    att[-1] = np.maximum(att[-1], tail * (ER0 + EW0))
-    return v1 * (1.0 + LIFT_MARGIN), att * (1.0 + LIFT_MARGIN)
-
-
-def _inputs(
-    G: LiftedGains, out: str, U: dict[str, float], axes: tuple[str, ...] = ("x-pitch", "z")
-) -> tuple[Array, Array, dict[str, float]]:
-    """(P_xy, P_z) (H + 1, N) of (L41) and each symbol's share of sup P_xy (its l1 gain times its bound)."""
-    Pxy = np.zeros(1)
-    Pz = np.zeros(1)
-    share: dict[str, float] = {}
-    for sym, u in U.items():
-        for axis, prefix in (("x-pitch", ""), ("z", "z.")):
-            # the x-y pair: a ball input as it is, a per-component bound times sqrt(2); the vertical axis alone
-            k = math.sqrt(2.0) if sym in COMPONENT_SYMBOLS and axis == "x-pitch" else 1.0
-            cum = G.cum[axis].get(out, {})
-            cx = cum.get(sym)
-            if cx is None or u <= 0.0 or axis not in axes:
-                continue
-            term = k * u * cx
-            if sym == "jerk_ff" and "sbp_accel" in cum:
-                # (L37b) the same input bounded through the acceleration (summation by parts): the smaller holds
-                term = np.minimum(term, U["accel"] * cum["sbp_accel"])
-            if axis == "z":
-                Pz = Pz + term
-            else:
-                Pxy = Pxy + term
-            share[prefix + sym] = float(np.max(term[-1]))
-    return np.broadcast_to(Pxy, _shape(G)), np.broadcast_to(Pz, _shape(G)), share
-
-
-def _shape(G: LiftedGains) -> tuple[int, int]:
-    return G.free["x-pitch"]["p"].shape[:2]
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,8 +76,9 @@ class LiftedLoopBounds:
     ``L_p``, ``L_v``, ``L_f`` bound ||e_p||, ||e_v||, ||kp e_p + kv e_v|| of the linearised lifted loop
     for every start in the certified set (4.62), every t >= 0 (ticks and between), every noise
     sequence within the loop's bounds and every reference within ``motion``; ``terms`` each input's
-    share of L_p (and ``free`` the free response's sup); ``proven`` False: the remainder (L38) is not
-    closed (:data:`NOT_CLOSED`). :meth:`position_bound` is the time-varying bound L_p'(V1(0), t).
+    share of L_p (and ``free`` the free response's sup); ``proven`` True for a hover whose remainder closes
+    (L58-L66; then L_p etc. are the closed bound's), False otherwise (``remainder`` says why).
+    :meth:`position_bound` is the time-varying bound L_p'(V1(0), t).
     """
 
     ideal: UniformBounds
@@ -183,6 +95,10 @@ class LiftedLoopBounds:
     proven: bool = False
     remainder: str = NOT_CLOSED
     structure: str = "lifted"
+    closure: Any = field(default=None, repr=False)
+    """The closed hover tube (:class:`~quadsafe_ros.bounds.lifted_closure.HoverClosure`) where ``proven``."""
+    refused: str = ""
+    """Where the hover closure refused: the tube quantity ("closure.S", ... or "initial_set") that failed."""
     _curves: dict[str, Array] = field(default_factory=dict, repr=False)
     _isc: dict[str, float] = field(default_factory=dict, repr=False)
 
@@ -242,8 +158,15 @@ def lifted_loop_bounds(
     loop: LoopParams,
     motion: MotionLimits,
     estimator: VelocityEstimatorParams | None = None,
+    *,
+    close: bool = True,
 ) -> LiftedLoopBounds:
-    """The lifted bound (L41)-(L42) for the gains, vehicle and initial set of ``ub``; raises Inadmissible."""
+    """The lifted bound (L41)-(L42) for the gains, vehicle and initial set of ``ub``; raises Inadmissible.
+
+    For a hover (``MotionLimits.hover()``) and ``close`` the remainder is closed (L62)-(L66): the bound is then
+    proven (``proven``, ``closure``), or, where the closure refuses, the linearised one with ``refused`` naming the
+    tube quantity and ``remainder`` saying why. ``close=False``: the linearised bound alone (section 11).
+    """
     # the gains depend on the loop's timing only: one cache entry for every noise bound
     timing_only = replace(loop, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0)
     G = lifted_gains(ub.gains, ub.vehicle, timing_only, estimator)
@@ -256,17 +179,17 @@ def lifted_loop_bounds(
     curves: dict[str, Array] = {}
     share_p: dict[str, float] = {}
     for out in ("p", "v", "f", "th", "w", "tau"):
-        v1, att = _free(G, ub, out)
+        v1, att = free_response(G, ub, out)
         axes = ("x-pitch", "z") if out in ("p", "v", "f") else ("x-pitch",)
-        Pxy, Pz, share = _inputs(G, out, U, axes)
+        Pxy, Pz, share = input_sums(G, out, U, axes)
         rest = att + np.sqrt(Pxy**2 + Pz**2)
         curves[f"{out}_v1"], curves[f"{out}_rest"] = v1, rest
         sup[out] = float(np.max(sx * v1 + rest))
         if out == "p":
             share_p = share
             share_p["free"] = float(np.max(sx * v1 + att))
-    Pxy, Pz, _ = _inputs(G, "fb", U, ("z",))
-    v1z = np.linalg.norm(G.free["z"]["fb"][..., :2] @ _free_maps(ub)[1], axis=-1) * (1.0 + LIFT_MARGIN)
+    Pxy, Pz, _ = input_sums(G, "fb", U, ("z",))
+    v1z = np.linalg.norm(G.free["z"]["fb"][..., :2] @ free_maps(ub)[1], axis=-1) * (1.0 + LIFT_MARGIN)
     fb_z = float(np.max(sx * v1z + Pz))
     # (L42) between ticks: |f| <= max of the neighbours + (delta/2) sup |f'| on the tick, f' from the dynamics
     J = float(ub.vehicle.J[0, 0])
@@ -284,11 +207,50 @@ def lifted_loop_bounds(
     k = int(np.argmax(total))
     n_rows, N = total.shape
     t_m = (k // N * N + k % N) * d if k // N < n_rows - 1 else math.inf
-    L_inf = float(np.max(curves["p_rest"][-1] - _free(G, ub, "p")[1][-1]))
-    return LiftedLoopBounds(
+    L_inf = float(np.max(curves["p_rest"][-1] - free_response(G, ub, "p")[1][-1]))
+    linear = LiftedLoopBounds(
         ideal=ub, loop=loop, motion=motion, L_p=L_p, L_v=L_v, L_f=L_f, t_m=t_m, L_inf=L_inf,
         free=share_p.pop("free"), terms=share_p, gains=G, _curves=curves, _isc=isc,
         remainder=NOT_CLOSED_HOVER if _is_hover(motion) else NOT_CLOSED_MOVING,
+    )  # fmt: skip
+    if not (close and _is_hover(motion)):
+        return linear
+    key = (ub.gains, ub.vehicle, ub.initial_set, ub.V1_bar, np.asarray(ub.M1p).tobytes(), loop, estimator)
+    if key not in _CLOSURES:
+        if len(_CLOSURES) >= 16:
+            _CLOSURES.pop(next(iter(_CLOSURES)))
+        _CLOSURES[key] = _closure_or_refusal(ub, loop, G)
+    return _closed(linear, ub, G, _CLOSURES[key])
+
+
+_CLOSURES: dict[tuple[Any, ...], Any] = {}
+"""The hover closures computed (a closure costs seconds; the bound is asked for again by plan, tune and certify)."""
+
+
+def _closure_or_refusal(ub: UniformBounds, loop: LoopParams, G: LiftedGains) -> Any:
+    try:
+        return close_hover(ub, loop, G)
+    except Inadmissible as exc:
+        return exc
+
+
+def _closed(linear: LiftedLoopBounds, ub: UniformBounds, G: LiftedGains, c: Any) -> LiftedLoopBounds:
+    """The hover closure (L62)-(L66): the proven bound, or the linearised one with the refusal (naming the quantity)."""
+    if isinstance(c, Inadmissible):
+        return replace(linear, remainder=f"{NOT_CLOSED_REFUSED} [{c.quantity}]: {c}", refused=c.quantity)
+    n = c.window
+    curves = dict(linear._curves)
+    for o in ("p", "v"):
+        v1 = np.array(curves[f"{o}_v1"], dtype=float)
+        rest = np.empty_like(v1)
+        rest[:n] = c.tube[o] - math.sqrt(ub.V1_bar) * v1[:n]  # the closed tube less its V1(0) part (L66)
+        v1[n:], rest[n:] = 0.0, c.late[o]
+        curves[f"{o}_v1"], curves[f"{o}_rest"] = v1, rest
+    k = int(np.argmax(c.tube["p"]))
+    t_m = k * G.timing.delta if float(np.max(c.tube["p"])) >= c.late["p"] else math.inf
+    return replace(
+        linear, L_p=c.L_p, L_v=c.L_v, L_f=c.L_f, t_m=t_m, L_inf=c.late["p"], proven=True,
+        remainder=CLOSED_HOVER, closure=c, _curves=curves, _isc=dict(c.isc),
     )  # fmt: skip
 
 
