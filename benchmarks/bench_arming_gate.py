@@ -1,4 +1,4 @@
-"""Time to arm, and the true state at arming, for the robust gate (docs/loop_bounds.md 12g) and the estimate gate.
+"""Time to arm, and the true state at arming, for the robust gate (docs/loop_bounds.md section 12) and the estimate gate.
 
 The lab hover is flown by the sampled loop (onboard firmware Lee at 500 Hz, 100 Hz, 20 ms, the tuned
 gains), from a start a little off the hover point; the gate hears the truth plus mocap errors within

@@ -1,7 +1,7 @@
 """Noise larger than the initial set leaves the arming gate no room: tune, plan and certify refuse it (G8, G9).
 
 Each refusal exits 2 before any tuning output, planning or simulation is written, and names the
-limiting loop quantity and the largest value that would work (docs/loop_bounds.md section 12g).
+limiting loop quantity and the largest value that would work (docs/loop_bounds.md section 12).
 """
 
 from __future__ import annotations

@@ -168,7 +168,7 @@ def test_under_the_loops_noise_the_gate_is_the_robust_one_where_the_gains_leave_
     domain: dict[str, str], log: LogCapture
 ) -> None:
     # The lab loop declares 0.5 mm + 2 mrad: with gains whose e_w budget has room (kR = 0.0333) the
-    # controller arms on the robust gate (docs/loop_bounds.md 12g), on its own estimate of the poses.
+    # controller arms on the robust gate (docs/loop_bounds.md section 12), on its own estimate of the poses.
     c, taps = controller()
     c.on_trajectory(trajectory_msg(c.node, bounds=lab_bounds(TUNED_GAINS)))
     assert c.arming.active and any("within the gate estimate's error bounds" in ln for ln in log.lines("INFO"))

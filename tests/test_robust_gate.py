@@ -1,4 +1,4 @@
-"""Specification of the arming gate under measurement noise (docs/loop_bounds.md section 12g, G1-G9).
+"""Specification of the arming gate under measurement noise (docs/loop_bounds.md section 12, G1-G9).
 
 Each bound is checked against brute force: the attitude lemmas (G4, G5) on random rotations and
 forces, the estimator's error bounds (G1, G2) on the filter itself, the robust test (G3-G7) on

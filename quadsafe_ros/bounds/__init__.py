@@ -31,7 +31,7 @@ initial_set: the certified initial set (4.62) of Corollary 3
     InitialSample, nominal_initial_state, initial_errors, sample_certified_initial_states   the sampler of 5.1.4
     ArmingGate, WEBOTS_GATE the arming thresholds (5.2; certified: ArmingGate.from_bounds)
     classify_position_errors    the picture of Figure 5.7
-robust_gate: the arming gate under measurement noise (docs/loop_bounds.md section 12g, G1-G9)
+robust_gate: the arming gate under measurement noise (docs/loop_bounds.md section 12, G1-G9)
     RobustArmingGate            (4.62) for every true state within the gate estimate's error bounds (G3-G7)
     LoopArmingGate              the controller's gate: the robust one where it can hold (G8'), else the estimate's
     estimate_error_bounds, EstimateErrorBounds, HoverLimits, GATE_ESTIMATOR   the estimate's error bounds (G1, G2)

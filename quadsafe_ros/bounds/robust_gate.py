@@ -3,7 +3,7 @@
 The thesis's gate (5.2) and the certified test (4.62) are evaluated on the controller's
 *estimate*. With mocap noise an estimate inside (4.62) does not put the true state inside, and
 a gate tight enough to be safe never holds on a noisy estimate. This module is the gate of
-``docs/loop_bounds.md`` section 12g:
+``docs/loop_bounds.md`` section 12:
 
 - :func:`kalman_state_error_gains` (G1): the l1 norms of the steady-state Kalman filter's
   position- *and* velocity-error kernels (the velocity ones are L20a's), and its transient;
