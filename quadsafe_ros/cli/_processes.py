@@ -61,21 +61,34 @@ def format_param(value: Any) -> str:
 
 
 def node_command(
-    name: str, namespace: str, params: Mapping[str, Any] | None = None, extra: Sequence[str] = ()
+    name: str,
+    namespace: str,
+    params: Mapping[str, Any] | None = None,
+    extra: Sequence[str] = (),
+    python: str | None = None,
 ) -> list[str]:
-    """The command line of one node: ``python -m quadsafe_ros node NAME --ros-args ...``."""
-    cmd = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={namespace}"]
+    """The command line of one node: ``python -m quadsafe_ros node NAME --ros-args ...`` (``python``:
+    this interpreter unless given, e.g. one with rclpy: cli/sil_rclpy.py)."""
+    cmd = [python or sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={namespace}"]
     for key, value in (params or {}).items():
         cmd += ["-p", f"{key}:={format_param(value)}"]
     return cmd + list(extra)
 
 
 class NodeProcess:
-    """One node in a child process, its output in ``log_path``."""
+    """One node in a child process, its output in ``log_path``; ``env``: its own environment
+    (a node under another interpreter), used instead of the one :meth:`start` is given."""
 
-    def __init__(self, name: str, command: Sequence[str], log_path: str | os.PathLike[str]) -> None:
+    def __init__(
+        self,
+        name: str,
+        command: Sequence[str],
+        log_path: str | os.PathLike[str],
+        env: Mapping[str, str] | None = None,
+    ) -> None:
         self.name = name
         self.command = list(command)
+        self.env = None if env is None else dict(env)
         self.log_path = Path(log_path)
         self.proc: subprocess.Popen[bytes] | None = None
         self.started_at = 0.0
@@ -87,7 +100,7 @@ class NodeProcess:
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(
                 self.command,
-                env=dict(env),
+                env=dict(env if self.env is None else self.env),
                 cwd=cwd,
                 stdin=subprocess.DEVNULL,
                 stdout=log,

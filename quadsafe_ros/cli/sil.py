@@ -6,6 +6,7 @@
                  [--timeout S] [--seed S] [--mode onboard|offboard] [--noise POS[,ATT]]
                  [--latency S] [--dropout P] [--pose-rate HZ] [--hold S] [--log-dir DIR]
                  [--manual-go] [-p NODE:NAME:=VALUE ...]
+                 [--rclpy NODE[,NODE...] [--rclpy-setup SCRIPT ...] [--rclpy-python PYTHON]]
 
 The loop flown is the scenario's (``loop:``, LoopParams; the defaults describe the lab):
 by default the hardware's own, ``onboard``: the controller streams full-state setpoints
@@ -27,6 +28,11 @@ command ``ros2 run`` takes, on Cyclone DDS pinned to loopback):
 3. planner_node: plans the scenario (or loads ``--plan``), verifies and publishes the
    latched tube and trajectory; the sim places the vehicle at p_d(0), the controller
    hovers there until the certified initial-state gate (4.62) holds, then tracks.
+
+A mixed graph: ``--rclpy controller,monitor`` runs those nodes under real rclpy (the
+interpreter and environment that ``--rclpy-setup`` scripts, e.g. /opt/ros/jazzy/setup.bash,
+give), the rest on the DDS backend, over Cyclone DDS on the one domain (cli/sil_rclpy.py).
+An interpreter that cannot import rclpy there is refused before anything starts.
 
 Operator control (issue 12): the controller arms only on the operator's go. The SIL sends
 it (the controller's ``auto_go``) unless ``--manual-go``: then run ``quadsafe go
@@ -71,6 +77,7 @@ from typing import Any
 
 import numpy as np
 
+from quadsafe_ros.cli import sil_rclpy
 from quadsafe_ros.cli.sil_graph import (
     LIVENESS_TIMEOUT_S,
     LOCKSTEP_TIMEOUT_S,
@@ -158,6 +165,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="NODE:NAME:=VALUE",
         help="extra node parameter, e.g. controller:arm_hold_s:=1.0 (repeatable)",
     )
+    sil_rclpy.add_arguments(parser)
 
 
 def _noise(text: str | None, default: tuple[float, float]) -> tuple[float, float]:
@@ -280,6 +288,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(
             "scenario.vehicle.inertia", "sim_node simulates a diagonal inertia only (its inertia_diagonal)"
         )
+    rclpy_nodes, rcl = sil_rclpy.prepare_rclpy(args, (*ROLES, "planner"))
     run_setup = prepare_run(args, loop, (("--gains", args.gains), ("--plan", args.plan)))
     pos_noise, att_noise, extra = run_setup.position_noise, run_setup.attitude_noise, run_setup.extra
     domain, bag, log_dir, env, dds_where = (
@@ -334,6 +343,7 @@ def run(args: argparse.Namespace) -> int:
         name: NodeProcess(name, node_command(name, ns, params[name], extra.get(name, ())), log_dir / f"{name}.log")
         for name in (*ROLES, "planner")
     }
+    sil_rclpy.use_rclpy(procs, rclpy_nodes, rcl, env)
     _say(f"scenario {scenario.name} ({scenario.source}), namespace {ns}, DDS domain {domain}, {dds_where}")
     _say(
         f"loop: {args.mode}"
@@ -345,6 +355,8 @@ def run(args: argparse.Namespace) -> int:
         + f", pose {args.pose_rate:g} Hz, latency {args.latency * 1e3:g} ms, mocap noise {pos_noise * 1e3:g} mm / "
         f"{att_noise * 1e3:g} mrad, dropout {args.dropout:g}"
     )
+    if rcl is not None:
+        _say(rcl.describe(rclpy_nodes) + "; the other nodes on the DDS backend")
     _say(f"bag {bag}, node logs {log_dir}/<node>.log")
     if args.manual_go:
         uri = f"CYCLONEDDS_URI={env['CYCLONEDDS_URI']} " if env.get("CYCLONEDDS_URI") else ""

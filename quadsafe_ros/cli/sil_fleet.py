@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import quadsafe_ros.cli.sil as sil
+from quadsafe_ros.cli import sil_rclpy
 from quadsafe_ros.cli.sil import _abs, prepare_run
 from quadsafe_ros.cli.sil_graph import (
     LIVENESS_TIMEOUT_S,
@@ -79,6 +80,7 @@ def run_fleet(args: argparse.Namespace) -> int:
     args.latency = loop.latency if args.latency is None else args.latency
     args.pose_rate = loop.pose_rate if args.pose_rate is None else args.pose_rate
     args.mode = loop.mode if args.mode is None else args.mode
+    rclpy_nodes, rcl = sil_rclpy.prepare_rclpy(args, (*sil.ROLES, "planner"))
     run_setup = prepare_run(args, loop, (("--gains", args.gains),))
     pos_noise, att_noise, extra = run_setup.position_noise, run_setup.attitude_noise, run_setup.extra
     domain, bag, log_dir, env, dds_where = (
@@ -127,6 +129,9 @@ def run_fleet(args: argparse.Namespace) -> int:
     procs["planner"] = NodeProcess(
         "planner", node_command("planner", "/", planner, extra.get("planner", ())), log_dir / "planner.log"
     )
+    sil_rclpy.use_rclpy(procs, rclpy_nodes, rcl, env)
+    if rcl is not None:
+        _say(rcl.describe(rclpy_nodes) + "; the other nodes on the DDS backend")
     _say(
         f"roster {roster.name} ({path}): {', '.join(roster.names)}; DDS domain {domain}, {dds_where}; "
         f"loop {args.mode}, pose {args.pose_rate:g} Hz, latency {args.latency * 1e3:g} ms"

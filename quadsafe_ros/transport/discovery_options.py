@@ -62,6 +62,7 @@ __all__ = [
     "cyclone_config",
     "discovery_options_from_env",
     "rmw_config_fragment",
+    "rmw_loopback_uri",
     "security_enabled",
 ]
 
@@ -200,6 +201,19 @@ def cyclone_config(options: DiscoveryOptions, env: Mapping[str, str] | None = No
     if options.range == "LOCALHOST" and not options.static_peers and not user:
         config += _LOOPBACK_FRAGMENT
     return config + user
+
+
+def rmw_loopback_uri(env: Mapping[str, str] | None = None) -> str:
+    """The CYCLONEDDS_URI that gives an rmw_cyclonedds process :func:`cyclone_config`'s configuration.
+
+    rmw puts its own fragment before CYCLONEDDS_URI, so for ``LOCALHOST`` (no static peers, no
+    CYCLONEDDS_URI of the user's) this is the loopback pin alone; otherwise "" (nothing to add).
+    """
+    env = os.environ if env is None else env
+    options = discovery_options_from_env(env)
+    if options.range == "LOCALHOST" and not options.static_peers and not env.get("CYCLONEDDS_URI", ""):
+        return _LOOPBACK_FRAGMENT.rstrip(",")
+    return ""
 
 
 def security_enabled(env: Mapping[str, str] | None = None) -> bool:
