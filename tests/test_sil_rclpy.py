@@ -91,7 +91,7 @@ def test_only_the_named_roles_run_under_rclpy(tmp_path: Path) -> None:
             assert p.env is not None and p.env["ROS_DOMAIN_ID"] == "82" and p.env["QUADSAFE_TRANSPORT"] == "rclpy"
         else:
             assert p.command[0] == sys.executable and p.env is None
-    assert "controller_cf1, " not in rcl.describe(("controller",)) and "/opt/py/python3" in rcl.describe(("x",))
+    assert rcl.describe(("controller", "monitor")).startswith("controller, monitor under rclpy (/opt/py/python3, ")
 
 
 def test_a_node_process_with_its_own_environment_runs_in_it(tmp_path: Path) -> None:

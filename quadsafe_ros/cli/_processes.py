@@ -61,15 +61,10 @@ def format_param(value: Any) -> str:
 
 
 def node_command(
-    name: str,
-    namespace: str,
-    params: Mapping[str, Any] | None = None,
-    extra: Sequence[str] = (),
-    python: str | None = None,
+    name: str, namespace: str, params: Mapping[str, Any] | None = None, extra: Sequence[str] = ()
 ) -> list[str]:
-    """The command line of one node: ``python -m quadsafe_ros node NAME --ros-args ...`` (``python``:
-    this interpreter unless given, e.g. one with rclpy: cli/sil_rclpy.py)."""
-    cmd = [python or sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={namespace}"]
+    """The command line of one node: ``python -m quadsafe_ros node NAME --ros-args ...``."""
+    cmd = [sys.executable, "-m", "quadsafe_ros", "node", name, "--ros-args", "-r", f"__ns:={namespace}"]
     for key, value in (params or {}).items():
         cmd += ["-p", f"{key}:={format_param(value)}"]
     return cmd + list(extra)
@@ -77,7 +72,7 @@ def node_command(
 
 class NodeProcess:
     """One node in a child process, its output in ``log_path``; ``env``: its own environment
-    (a node under another interpreter), used instead of the one :meth:`start` is given."""
+    (a node under another interpreter: cli/sil_rclpy.py), used instead of the one :meth:`start` is given."""
 
     def __init__(
         self,

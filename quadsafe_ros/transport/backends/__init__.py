@@ -13,6 +13,9 @@ console.py:
     StderrLogger                     ROS-format console logging (the DDS backend)
 dds_endpoints.py:
     dds_qos, raw_take, user_data_value  QoS, raw takes, USER_DATA entries of DDS endpoints
+dds_subscription.py:
+    DdsSubscription                  a topic's reader and callback (raw takes, deserialised one by one)
+    dds_subscription.dispatch_in_order  a sim-time node's backlog in the order written: /clock interleaved
 dds_services.py:
     DdsService, DdsClient            services as rmw_cyclonedds puts them on the wire
     service_topics, endpoint_id      '/x' -> rq/xRequest, rr/xReply; rmw's client/service id

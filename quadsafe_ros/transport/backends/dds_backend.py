@@ -25,6 +25,8 @@ What makes a plain-DDS process indistinguishable from an rmw_cyclonedds one (see
 Callbacks and timers run from ``spin()``/``spin_once()`` in the caller's thread: a
 WaitSet with one ReadCondition per reader and a GuardCondition for shutdown blocks until
 data arrives or the next timer is due, so delivery latency is one wake-up, not a poll.
+On sim time, what a stalled process received is handled in the order it was written, each
+``/clock`` sample after the messages sent before it (dds_subscription.dispatch_in_order).
 """
 
 from __future__ import annotations
@@ -38,14 +40,15 @@ from typing import Any, ClassVar
 from quadsafe_ros.errors import QuadsafeError
 from quadsafe_ros.transport import discovery
 from quadsafe_ros.transport.backends.console import StderrLogger
-from quadsafe_ros.transport.backends.dds_endpoints import dds_qos, raw_take
+from quadsafe_ros.transport.backends.dds_endpoints import dds_qos
 from quadsafe_ros.transport.backends.dds_services import DdsClient, DdsService
+from quadsafe_ros.transport.backends.dds_subscription import DdsSubscription as _DdsSubscription
+from quadsafe_ros.transport.backends.dds_subscription import dispatch_in_order
 from quadsafe_ros.transport.clock import RosClock, TimerSchedule, seconds_to_stamp
 from quadsafe_ros.transport.cyclone_domain import acquire_domain
 from quadsafe_ros.transport.domain import domain_id_from_env
 from quadsafe_ros.transport.guards import (
     DropLog,
-    guarded_subscription_callback,
     guarded_timer_callback,
     refuse_non_finite,
     trigger_callback,
@@ -65,7 +68,6 @@ _NEEDS_CYCLONEDDS = (
     "the DDS transport needs the cyclonedds Python package: pip install 'quadsafe-ros[dds]' "
     "(or source ROS 2 Jazzy to run on rclpy)"
 )
-_TAKE_BATCH = 32
 
 
 class _Context:
@@ -197,61 +199,6 @@ class _DdsPublisher:
         from cyclonedds.util import duration
 
         return bool(self.writer.wait_for_acks(duration(seconds=max(0.0, timeout_s))))
-
-
-class _DdsSubscription:
-    def __init__(
-        self,
-        node: DdsNode,
-        type_name: str,
-        topic: str,
-        callback: Callable[[Any], None],
-        qos: QosProfile,
-        *,
-        check: bool = True,
-    ) -> None:
-        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState
-        from cyclonedds.sub import DataReader
-
-        self._node = node
-        self.type_name = type_name
-        self.topic = topic
-        self.qos = qos
-        self.cls: Any = idl_class(type_name)
-        dds_topic = node._ctx.topic(dds_topic_name(topic), type_name)
-        self.reader = DataReader(node._ctx.participant, dds_topic, qos=dds_qos(qos, type_name, writer=False))
-        self.mask = SampleState.NotRead | ViewState.Any | InstanceState.Any
-        self.condition = ReadCondition(self.reader, self.mask)
-        self._deliver = (
-            guarded_subscription_callback(topic, callback, node.logger, node._drops, type_name) if check else callback
-        )
-        self.received = 0
-
-    def get_publisher_count(self) -> int:
-        return len(self.reader.get_matched_publications())
-
-    def dispatch(self, one_at_a_time: bool = False) -> int:
-        """Take what is waiting and run the callback per valid sample; returns how many ran."""
-        ran = 0
-        while True:
-            batch = raw_take(self.reader, self.mask, 1 if one_at_a_time else _TAKE_BATCH)
-            if not batch:
-                return ran
-            for data, info in batch:
-                if not info.valid_data:
-                    continue  # "no writers"/disposed notifications carry no message
-                try:
-                    msg = self.cls.deserialize(data)
-                except Exception as exc:  # malformed CDR: struct.error, UnicodeDecodeError, IndexError...
-                    self._node._drops.drop(
-                        self.topic, f"cannot deserialise {len(data)} bytes as {self.type_name}: {exc}", "malformed"
-                    )
-                    continue
-                self.received += 1
-                ran += 1
-                self._deliver(msg)
-            if self._node._halted():
-                return ran
 
 
 class _DdsTimer:
@@ -546,10 +493,17 @@ class DdsNode:
             ran = 0
             if triggered:
                 self._guard.take()
-                for sub in list(self._subscriptions):
-                    ran += sub.dispatch(one_at_a_time=sub is getattr(self, "_clock_sub", None))
-                    if self._halted():
-                        return
+                clock = getattr(self, "_clock_sub", None)
+                others = [s for s in self._subscriptions if s is not clock]
+                if clock is not None:  # on sim time: in the order written, /clock one sample at a time
+                    ran += dispatch_in_order(clock, others, self._halted)
+                else:
+                    for sub in others:
+                        ran += sub.dispatch()
+                        if self._halted():
+                            break
+                if self._halted():
+                    return
                 for service in list(self._services):
                     ran += service.dispatch()
                     if self._halted():
