@@ -71,11 +71,19 @@ def node_command(
 
 
 class NodeProcess:
-    """One node in a child process, its output in ``log_path``."""
+    """One node in a child process, its output in ``log_path``; ``env``: its own environment
+    (a node under another interpreter: cli/sil_rclpy.py), used instead of the one :meth:`start` is given."""
 
-    def __init__(self, name: str, command: Sequence[str], log_path: str | os.PathLike[str]) -> None:
+    def __init__(
+        self,
+        name: str,
+        command: Sequence[str],
+        log_path: str | os.PathLike[str],
+        env: Mapping[str, str] | None = None,
+    ) -> None:
         self.name = name
         self.command = list(command)
+        self.env = None if env is None else dict(env)
         self.log_path = Path(log_path)
         self.proc: subprocess.Popen[bytes] | None = None
         self.started_at = 0.0
@@ -87,7 +95,7 @@ class NodeProcess:
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(
                 self.command,
-                env=dict(env),
+                env=dict(env if self.env is None else self.env),
                 cwd=cwd,
                 stdin=subprocess.DEVNULL,
                 stdout=log,
