@@ -6,9 +6,11 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
+from scenario_files import write_open_room
 
 from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
 from quadsafe_ros.cli import main
@@ -96,18 +98,8 @@ def test_verify_against_a_changed_scenario_file(planned: tuple[Path, Path, str],
     assert "PASS" not in out  # -q prints only failures
 
 
-def _write_scenario(tmp_path: Path, **changes) -> Path:
-    doc = {
-        "domain": {"lower": [0, 0, 0], "upper": [4, 4, 4]},
-        "start": [0.6, 0.6, 1.0],
-        "target": {"lower": [3, 3, 3], "upper": [4, 4, 4]},
-        "obstacles": [],
-        "planner": {"max_vertices": 150},
-    }
-    doc.update(changes)
-    path = tmp_path / "scenario.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return path
+def _write_scenario(tmp_path: Path, **changes: Any) -> Path:
+    return write_open_room(tmp_path / "scenario.yaml", **changes)
 
 
 def test_no_safe_tube_exits_nonzero_with_the_closest_approach(tmp_path: Path, gains_path: Path, capsys) -> None:

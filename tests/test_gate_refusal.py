@@ -10,7 +10,7 @@ import re
 from pathlib import Path
 
 import pytest
-import yaml
+from scenario_files import write_open_room
 
 from quadsafe_ros.bounds.robust_gate import largest_gate_noise
 from quadsafe_ros.bounds.uniform_bounds import uniform_bounds
@@ -23,17 +23,7 @@ SEED_GAINS = ControlGains(0.05, 0.03, 0.005, 0.001)
 
 
 def _scenario(tmp_path: Path, name: str, **loop: float) -> Path:
-    doc = {
-        "domain": {"lower": [0, 0, 0], "upper": [4, 4, 4]},
-        "start": [0.6, 0.6, 1.0],
-        "target": {"lower": [3, 3, 3], "upper": [4, 4, 4]},
-        "obstacles": [],
-        "planner": {"max_vertices": 150},
-        "loop": loop,
-    }
-    path = tmp_path / name
-    path.write_text(yaml.safe_dump(doc))
-    return path
+    return write_open_room(tmp_path / name, loop=loop)
 
 
 def _gains(tmp_path: Path, scenario: Path) -> Path:

@@ -44,11 +44,8 @@ def test_without_perturbations_the_pose_is_the_truth_and_no_random_number_is_dra
     assert rng.bit_generator.state == before
 
 
-def test_gaussian_noise_has_the_configured_standard_deviations() -> None:
-    sigma_p, sigma_R, n = 0.01, 0.02, 4000
-    model = MocapMeasurementModel(
-        rng=np.random.default_rng(7), position_noise=sigma_p, attitude_noise=sigma_R, noise_distribution="gaussian"
-    )
+def noise_samples(model: MocapMeasurementModel, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` poses of one fixed true state: the position errors and the body-frame rotation vectors of the noise."""
     truth = state_at(3)
     model.reset(truth)
     dp, dR = [], []
@@ -56,9 +53,17 @@ def test_gaussian_noise_has_the_configured_standard_deviations() -> None:
         s = model.measure(0.0)
         assert s is not None
         dp.append(s.p - truth.p[0])
-        dR.append(log_so3(truth.R[0].T @ s.R))  # the body-frame rotation vector of the noise
+        dR.append(log_so3(truth.R[0].T @ s.R))
         assert abs(np.linalg.det(s.R) - 1.0) < 1e-12
-    dp_a, dR_a = np.array(dp), np.array(dR)
+    return np.array(dp), np.array(dR)
+
+
+def test_gaussian_noise_has_the_configured_standard_deviations() -> None:
+    sigma_p, sigma_R, n = 0.01, 0.02, 4000
+    model = MocapMeasurementModel(
+        rng=np.random.default_rng(7), position_noise=sigma_p, attitude_noise=sigma_R, noise_distribution="gaussian"
+    )
+    dp_a, dR_a = noise_samples(model, n)
     # Sample std within 5 % (its relative standard error is 1/sqrt(2n) = 1.1 %), mean within 4 standard errors.
     np.testing.assert_allclose(dp_a.std(axis=0), sigma_p, rtol=0.05)
     np.testing.assert_allclose(dR_a.std(axis=0), sigma_R, rtol=0.05)
@@ -143,18 +148,11 @@ def test_bounded_noise_stays_inside_the_declared_bounds_and_fills_them(distribut
     model = MocapMeasurementModel(
         rng=np.random.default_rng(3), position_noise=bound_p, attitude_noise=bound_R, noise_distribution=distribution
     )
-    truth = state_at(3)
-    model.reset(truth)
-    dp, angle = [], []
-    for _ in range(n):
-        s = model.measure(0.0)
-        assert s is not None
-        dp.append(s.p - truth.p[0])
-        angle.append(float(np.linalg.norm(log_so3(truth.R[0].T @ s.R))))
-    dp_a = np.abs(np.array(dp))
-    assert dp_a.max() <= bound_p * (1 + 1e-9) and max(angle) <= bound_R * (1 + 1e-9)
-    assert dp_a.max(axis=0).min() > 0.9 * bound_p and max(angle) > 0.9 * bound_R  # the bounds are reached
-    assert np.mean(np.array(dp), axis=0) == pytest.approx(np.zeros(3), abs=4 * bound_p / np.sqrt(n))
+    dp, dR = noise_samples(model, n)
+    dp_a, angle = np.abs(dp), np.linalg.norm(dR, axis=1)
+    assert dp_a.max() <= bound_p * (1 + 1e-9) and angle.max() <= bound_R * (1 + 1e-9)
+    assert dp_a.max(axis=0).min() > 0.9 * bound_p and angle.max() > 0.9 * bound_R  # the bounds are reached
+    assert np.mean(dp, axis=0) == pytest.approx(np.zeros(3), abs=4 * bound_p / np.sqrt(n))
 
 
 def test_the_default_distribution_is_the_bounded_one() -> None:
