@@ -2,7 +2,9 @@
 
 It runs through ``run_node`` like every real node. ``idle`` has no timer, subscription or
 traffic (rclpy.spin would block in rcl_wait forever); ``busy`` burns 30 ms of Python in a
-10 ms timer (always behind: a callback is running whenever a signal comes); ``sleepy``
+10 ms timer (always behind: a callback is running whenever a signal comes); ``swallow`` and
+``mangle`` start with library code that catches a signal's KeyboardInterrupt (it goes on, or it
+raises ImportError instead); ``sleepy``
 blocks 50 ms per callback in C (time.sleep); ``pairs`` publishes message n on ``first``,
 burns 20 ms, then message n on ``second`` (a signal must not cut a pair). ``on_exit`` publishes a last message on
 ``last_words`` and waits for its acknowledgement, as the controller's stop command does,
@@ -37,6 +39,23 @@ class SignalNode:
             self.second = node.create_publisher(messages.TRACKING_STATUS, "second", PAIRS_QOS)
             node.create_timer(0.01, self.pair)
         print(f"signal_node {mode} up", file=sys.stderr, flush=True)
+        if mode in ("swallow", "mangle"):
+            self.library_start(mangle=mode == "mangle")
+
+    @staticmethod
+    def library_start(*, mangle: bool) -> None:
+        """Starting work whose library code catches the KeyboardInterrupt of a signal (a solver probe
+        whose import it interrupted): ``swallow`` goes on as if nothing came, ``mangle`` raises ImportError."""
+        print("signal_node starting", file=sys.stderr, flush=True)
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end:
+            try:
+                time.sleep(0.01)
+            except KeyboardInterrupt:
+                if mangle:
+                    raise ImportError('generic_type: type "ObjSense" is already registered!') from None
+                break  # swallowed: the start goes on
+        print("signal_node started", file=sys.stderr, flush=True)
 
     def burn(self) -> None:
         end = time.monotonic() + 0.03

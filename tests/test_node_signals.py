@@ -119,6 +119,22 @@ def test_a_signal_while_the_node_is_starting_ends_it_quietly(env: dict[str, str]
         proc.kill()
 
 
+@pytest.mark.parametrize("mode", ["swallow", "mangle"])
+def test_a_signal_swallowed_or_mangled_by_library_code_while_starting_still_stops_the_node(
+    env: dict[str, str], mode: str
+) -> None:
+    """A C extension's import cut by Ctrl-C (the planner's solvers) may turn the KeyboardInterrupt into an
+    ImportError that a solver probe catches: the node must stop anyway, at once, quietly, never spin on."""
+    proc = signal_node(env, mode)
+    try:
+        proc.wait_for("signal_node starting")
+        stops_cleanly(proc, signal.SIGINT, signal.SIGINT)
+        assert "interrupted while starting, shutting down" in proc.output
+        assert "on_exit done" not in proc.output and "ImportError" not in proc.output
+    finally:
+        proc.kill()
+
+
 def _probe(env: dict[str, str]) -> tuple[Any, dict[str, list[Any]]]:
     probe = create_node("probe", argv=["probe", "--ros-args", "-r", f"__ns:={NS}"])
     got: dict[str, list[Any]] = {"pwm": [], "status": []}

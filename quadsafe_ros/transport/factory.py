@@ -113,6 +113,13 @@ def _command_line(name: str, args: list[str], build: Callable[..., object]) -> i
     return 2
 
 
+def _interrupted_while_starting(stop: StopSignals, node: Node) -> int:
+    stop.begin_exit()
+    node.logger.info("interrupted while starting, shutting down")
+    node.shutdown()
+    return 0
+
+
 def run_node(
     name: str,
     build: Callable[[Node], T],
@@ -148,16 +155,23 @@ def run_node(
         try:
             obj = build(node)
         except KeyboardInterrupt:
-            stop.begin_exit()
-            node.logger.info("interrupted while starting, shutting down")
-            node.shutdown()
-            return 0
+            return _interrupted_while_starting(stop, node)
         except QuadsafeError as exc:
+            if stop.requested:
+                return _interrupted_while_starting(stop, node)
             stop.begin_exit()
             code, what = next(((c, w) for kind, c, w in refusals if isinstance(exc, kind)), (2, "cannot start"))
             node.logger.error(f"{what}: {shorten(str(exc), MAX_MESSAGE_CHARS)}")  # one line, no traceback
             node.shutdown()
             return code
+        except Exception:
+            if not stop.requested:
+                raise
+            # What a signal cut short fails in its own way (an import interrupted half-way raises
+            # ImportError on the next try): the user asked to stop, so this is the interruption.
+            return _interrupted_while_starting(stop, node)
+        if stop.requested:  # a signal while building, its KeyboardInterrupt swallowed by library code
+            return _interrupted_while_starting(stop, node)
         code = 0
         try:
             node.spin()

@@ -19,10 +19,12 @@ last command (the controller's stop) and exit 0. Three things make that hard:
 
 :class:`StopSignals` (a context manager; ``run_node`` and both backends' ``spin()`` use it):
 
-- the first SIGINT or SIGTERM raises KeyboardInterrupt in the main thread (a node that
-  is still starting, e.g. the planner planning, stops there), except inside
-  ``spinning()``, where it sets ``requested`` and the spin loop returns after the
-  current callback;
+- the first SIGINT or SIGTERM sets ``requested`` and raises KeyboardInterrupt in the main
+  thread (a node that is still starting, e.g. the planner planning, stops there), except
+  inside ``spinning()``, where it only sets ``requested`` and the spin loop returns after the
+  current callback. ``requested`` stays set, so a KeyboardInterrupt that library code
+  swallowed (or turned into another exception) still stops the node: ``run_node`` checks it
+  after building, and the spin loops return at once;
 - every later one is ignored (and counted in ``received``), as are all of them once
   ``begin_exit()`` has been called (the node stopped for another reason and is exiting);
 - leaving restores the handlers found on entry, unless a signal came: the process is
@@ -88,6 +90,9 @@ class StopSignals:
             self.requested = True  # the spin loop sees it after the callback that runs now
             return
         self.exiting = True
+        # Also a request: library code may swallow the KeyboardInterrupt (a C extension's import
+        # turns it into an ImportError that a solver probe catches), and the node must stop anyway.
+        self.requested = True
         raise KeyboardInterrupt
 
     @contextlib.contextmanager
