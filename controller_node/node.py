@@ -354,7 +354,8 @@ class ControllerNode:
             self.estimator = VelocityEstimator(self.estimator.config)
             self.arming.reset()
         e = self.estimator.update(meas.t, meas.p, meas.R)
-        self.arming.observe(meas.t, meas.p, meas.R)
+        if self.supervisor.mode != FlightMode.TRACKING:  # the gate is not asked while tracking (a gap restarts it)
+            self.arming.observe(meas.t, meas.p, meas.R)
         self._control(meas.t, QuadState(e.p[None], e.v[None], e.R[None], e.w[None]), valid=e.valid)
 
     def on_odom(self, msg: Any) -> None:
@@ -365,7 +366,8 @@ class ControllerNode:
             self.intake.malformed(now, str(exc))
             return
         if self.intake.admit(now, t, state.p[0], state.R[0], state.v[0]) is not None:
-            self.arming.observe(t, state.p[0], state.R[0])
+            if self.supervisor.mode != FlightMode.TRACKING:
+                self.arming.observe(t, state.p[0], state.R[0])
             self._control(t, state, valid=True)
 
     def on_watchdog(self) -> None:

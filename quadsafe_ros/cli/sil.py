@@ -71,9 +71,8 @@ from __future__ import annotations
 
 import argparse
 import os
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -216,9 +215,8 @@ def _check_positive(name: str, value: float, *, zero: bool = False) -> None:
         raise ParameterError(name, f"must be {'>= 0' if zero else '> 0'} and finite, got {value!r}")
 
 
-@dataclass(frozen=True)
-class RunSetup:
-    """The checked options of a SIL run and the graph's environment (:func:`prepare_run`)."""
+class RunSetup(NamedTuple):
+    """The checked options of a SIL run and the graph's environment (:func:`prepare_run`), unpacked by its callers."""
 
     position_noise: float
     attitude_noise: float
@@ -290,14 +288,8 @@ def run(args: argparse.Namespace) -> int:
             "scenario.vehicle.inertia", "sim_node simulates a diagonal inertia only (its inertia_diagonal)"
         )
     rclpy_nodes, rcl = sil_rclpy.prepare_rclpy(args, (*ROLES, "planner"))
-    run_setup = prepare_run(args, loop, (("--gains", args.gains), ("--plan", args.plan)))
-    pos_noise, att_noise, extra = run_setup.position_noise, run_setup.attitude_noise, run_setup.extra
-    domain, bag, log_dir, env, dds_where = (
-        run_setup.domain,
-        run_setup.bag,
-        run_setup.log_dir,
-        run_setup.env,
-        run_setup.dds_where,
+    pos_noise, att_noise, extra, domain, bag, log_dir, env, dds_where = prepare_run(
+        args, loop, (("--gains", args.gains), ("--plan", args.plan))
     )
     ns = "/" + args.namespace.strip("/")
     scenario_arg = scenario.source if Path(scenario.source).is_file() else args.scenario

@@ -81,14 +81,8 @@ def run_fleet(args: argparse.Namespace) -> int:
     args.pose_rate = loop.pose_rate if args.pose_rate is None else args.pose_rate
     args.mode = loop.mode if args.mode is None else args.mode
     rclpy_nodes, rcl = sil_rclpy.prepare_rclpy(args, (*sil.ROLES, "planner"))
-    run_setup = prepare_run(args, loop, (("--gains", args.gains),))
-    pos_noise, att_noise, extra = run_setup.position_noise, run_setup.attitude_noise, run_setup.extra
-    domain, bag, log_dir, env, dds_where = (
-        run_setup.domain,
-        run_setup.bag,
-        run_setup.log_dir,
-        run_setup.env,
-        run_setup.dds_where,
+    pos_noise, att_noise, extra, domain, bag, log_dir, env, dds_where = prepare_run(
+        args, loop, (("--gains", args.gains),)
     )
 
     sim_time = {"use_sim_time": True}
